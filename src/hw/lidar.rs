@@ -1,0 +1,83 @@
+//! The planar lidar: ray-cast truth → [`LaserScan`] with seeded range noise and dropouts.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::msg::LaserScan;
+use crate::scenario;
+use crate::sim::RayHit;
+
+pub struct Lidar {
+    cfg: scenario::Lidar,
+    angle_min: f64,
+    angle_increment: f64,
+    bearings: Vec<f64>,
+    rng: ChaCha8Rng,
+}
+
+impl Lidar {
+    pub fn new(cfg: &scenario::Lidar, rng: ChaCha8Rng) -> Self {
+        let fov = cfg.fov_deg.to_radians();
+        let n = cfg.beams as usize;
+        // A full circle has no repeated beam at +π; a partial fan includes both edges.
+        let full = (cfg.fov_deg - 360.0).abs() < 1e-9;
+        let angle_increment = if full {
+            fov / n as f64
+        } else {
+            fov / (n - 1) as f64
+        };
+        let angle_min = -fov / 2.0;
+        let bearings = (0..n)
+            .map(|i| angle_min + i as f64 * angle_increment)
+            .collect();
+        Self {
+            cfg: cfg.clone(),
+            angle_min,
+            angle_increment,
+            bearings,
+            rng,
+        }
+    }
+
+    /// Beam bearings in the lidar frame, rad: where the simulator must cast.
+    pub fn bearings(&self) -> &[f64] {
+        &self.bearings
+    }
+
+    /// Maximum range, m: the ray-cast cut-off.
+    pub fn max_range(&self) -> f64 {
+        self.cfg.max_range
+    }
+
+    /// Turns one ray per beam into a scan stamped `stamp_ns`.
+    pub fn scan(&mut self, stamp_ns: u64, hits: &[RayHit]) -> LaserScan {
+        debug_assert_eq!(hits.len(), self.bearings.len());
+        let (min, max) = (self.cfg.min_range, self.cfg.max_range);
+        let ranges = hits
+            .iter()
+            .map(|hit| {
+                // Both draws happen for every beam, so the noise sequence does not depend on
+                // what the beams hit.
+                let n: f64 = self.rng.sample(StandardNormal);
+                let lost = self.rng.random::<f64>() < self.cfg.dropout_probability;
+                if !hit.distance.is_finite() {
+                    return f64::INFINITY;
+                }
+                if lost {
+                    return f64::NAN;
+                }
+                let r = hit.distance + self.cfg.range_noise_std * n;
+                if r < min || r > max { f64::INFINITY } else { r }
+            })
+            .collect();
+        LaserScan {
+            stamp_ns,
+            angle_min: self.angle_min,
+            angle_increment: self.angle_increment,
+            range_min: min,
+            range_max: max,
+            ranges,
+        }
+    }
+}

@@ -1,0 +1,93 @@
+//! Differential-drive odometry: tick increments → [`OdometryDelta`] with covariance.
+
+use nalgebra::{Matrix2, Matrix2x3, Matrix3};
+
+use crate::geometry::Pose2;
+use crate::msg::{OdometryDelta, WheelTicks};
+use crate::robot::RobotDescription;
+use crate::scenario;
+
+pub struct Odometry {
+    /// Wheel travel per tick, m (nominal radius from the URDF).
+    metres_per_tick: [f64; 2],
+    track: f64,
+    slip_var_per_metre: f64,
+    tick_noise_var: f64,
+    last: Option<WheelTicks>,
+    pose: Pose2,
+}
+
+impl Odometry {
+    /// Odometry from the nominal robot (URDF wheel radii and track) and the encoders' noise
+    /// specification, starting at `start`.
+    pub fn new(robot: &RobotDescription, cfg: &scenario::Encoders, start: Pose2) -> Self {
+        let per_tick = |w: &crate::robot::Wheel| {
+            std::f64::consts::TAU * w.radius / w.ticks_per_revolution as f64
+        };
+        Self {
+            metres_per_tick: [per_tick(&robot.left_wheel), per_tick(&robot.right_wheel)],
+            track: robot.track(),
+            slip_var_per_metre: cfg.slip_std * cfg.slip_std,
+            tick_noise_var: cfg.tick_noise_std * cfg.tick_noise_std,
+            last: None,
+            pose: start,
+        }
+    }
+
+    /// The odometry-only pose: every delta so far compounded onto the start.
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
+    /// Takes a new encoder reading; returns the motion since the previous one (none for the
+    /// first reading).
+    pub fn update(&mut self, ticks: &WheelTicks) -> Option<OdometryDelta> {
+        let last = self.last.replace(*ticks)?;
+        let d_left = (ticks.left - last.left) as f64 * self.metres_per_tick[0];
+        let d_right = (ticks.right - last.right) as f64 * self.metres_per_tick[1];
+        let delta = self.delta(d_left, d_right, last.stamp_ns, ticks.stamp_ns);
+        self.pose = self
+            .pose
+            .oplus(&Pose2::new(delta.dx, delta.dy, delta.dtheta));
+        Some(delta)
+    }
+
+    /// Motion and covariance for wheel travels `d_l`, `d_r` (m).
+    ///
+    /// Δs = (d_r + d_l)/2, Δθ = (d_r − d_l)/b, and the chord of the arc in the start frame:
+    /// Δx = Δs cos(Δθ/2), Δy = Δs sin(Δθ/2). The covariance is the standard differential-drive
+    /// error propagation Σ_Δ = F Σ_lr Fᵀ with F = ∂(Δx, Δy, Δθ)/∂(d_l, d_r) and
+    /// Σ_lr = diag(k|d_l| + q_l², k|d_r| + q_r²) — R. Siegwart, I. Nourbakhsh, D. Scaramuzza,
+    /// "Introduction to Autonomous Mobile Robots", 2nd ed., §5.2.4, eqs. (5.7)–(5.9), written in
+    /// the start frame (θ = 0). k is the slip variance per metre; q² is the read-out variance of
+    /// one increment: quantization, (tick)²/6 as the difference of two readings each uniform over
+    /// a tick, plus twice the tick read-out noise.
+    pub fn delta(&self, d_l: f64, d_r: f64, start_ns: u64, stamp_ns: u64) -> OdometryDelta {
+        let b = self.track;
+        let ds = 0.5 * (d_r + d_l);
+        let dth = (d_r - d_l) / b;
+        let (s, c) = (0.5 * dth).sin_cos();
+        #[rustfmt::skip]
+        let f = Matrix2x3::new(
+            0.5 * c + ds * s / (2.0 * b), 0.5 * s - ds * c / (2.0 * b), -1.0 / b,
+            0.5 * c - ds * s / (2.0 * b), 0.5 * s + ds * c / (2.0 * b),  1.0 / b,
+        )
+        .transpose();
+        let read_var = |m: f64| m * m * (1.0 / 6.0 + 2.0 * self.tick_noise_var);
+        let sigma_lr = Matrix2::new(
+            self.slip_var_per_metre * d_l.abs() + read_var(self.metres_per_tick[0]),
+            0.0,
+            0.0,
+            self.slip_var_per_metre * d_r.abs() + read_var(self.metres_per_tick[1]),
+        );
+        let cov: Matrix3<f64> = f * sigma_lr * f.transpose();
+        OdometryDelta {
+            start_ns,
+            stamp_ns,
+            dx: ds * c,
+            dy: ds * s,
+            dtheta: dth,
+            covariance: [0, 1, 2].map(|i| [0, 1, 2].map(|j| cov[(i, j)])),
+        }
+    }
+}

@@ -1,0 +1,56 @@
+//! The messages at the seams between stages: plain, serializable structs stamped in integer
+//! nanoseconds of simulated time. They are what the hardware layer gives (what a real robot's
+//! drivers would), what the logs record and what a replay feeds back into the estimator.
+
+use serde::{Deserialize, Serialize};
+
+/// Cumulative encoder counts of both wheels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WheelTicks {
+    pub stamp_ns: u64,
+    pub left: i64,
+    pub right: i64,
+}
+
+/// The robot's motion between two encoder readings, in the robot frame at the earlier reading,
+/// with its covariance (row-major 3×3, order Δx, Δy, Δθ; m and rad).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OdometryDelta {
+    /// Time of the earlier reading.
+    pub start_ns: u64,
+    /// Time of the later reading.
+    pub stamp_ns: u64,
+    pub dx: f64,
+    pub dy: f64,
+    pub dtheta: f64,
+    pub covariance: [[f64; 3]; 3],
+}
+
+/// One planar lidar scan, taken at `stamp_ns` (all beams at once).
+///
+/// Beam `i` points at `angle_min + i · angle_increment` in the lidar frame (counter-clockwise,
+/// rad). `ranges[i]` is the distance to the first surface in m, `+inf` when nothing was hit
+/// between `range_min` and `range_max`, and `NaN` when the return was lost (a dropout).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LaserScan {
+    pub stamp_ns: u64,
+    pub angle_min: f64,
+    pub angle_increment: f64,
+    pub range_min: f64,
+    pub range_max: f64,
+    pub ranges: Vec<f64>,
+}
+
+impl LaserScan {
+    /// Bearing of beam `i` in the lidar frame, rad.
+    pub fn angle(&self, i: usize) -> f64 {
+        self.angle_min + i as f64 * self.angle_increment
+    }
+}
+
+/// Left and right wheel angular-velocity commands, rad/s.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WheelCommand {
+    pub left: f64,
+    pub right: f64,
+}

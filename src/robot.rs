@@ -1,0 +1,365 @@
+//! The robot's nominal description, read from its URDF (`models/diffbot.urdf`).
+//!
+//! This is what the estimator believes about the robot: the odometry model takes the wheel radius
+//! and the track from here and nowhere else. The simulated robot is generated from the same
+//! numbers (see [`crate::sim::mjcf`]), so the two can only differ by the scenario's deliberate
+//! perturbations.
+
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+/// Joint and link names the URDF must provide.
+pub const LEFT_WHEEL_JOINT: &str = "left_wheel_joint";
+pub const RIGHT_WHEEL_JOINT: &str = "right_wheel_joint";
+pub const LIDAR_JOINT: &str = "lidar_joint";
+pub const BASE_LINK: &str = "base_link";
+
+#[derive(Debug, Error)]
+pub enum RobotError {
+    #[error("{path}: cannot read the robot description: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a valid URDF: {message}")]
+    Urdf { path: PathBuf, message: String },
+    #[error("{path}: {what}")]
+    Structure { path: PathBuf, what: String },
+}
+
+/// Inertial properties of one link, in that link's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Inertial {
+    /// Centre of mass in the link frame, m.
+    pub com: [f64; 3],
+    /// Mass, kg.
+    pub mass: f64,
+    /// Principal moments about the link axes at the centre of mass, kg·m² (no products allowed).
+    pub diag_inertia: [f64; 3],
+}
+
+/// A solid box, the chassis's collision shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxShape {
+    pub center: [f64; 3],
+    /// Full edge lengths, m.
+    pub size: [f64; 3],
+}
+
+/// A ball caster: a sphere fixed to the chassis that slides on the ground.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Caster {
+    pub name: String,
+    /// Centre in base_link, m.
+    pub center: [f64; 3],
+    pub radius: f64,
+    pub inertial: Inertial,
+}
+
+/// One driven wheel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Wheel {
+    pub joint: String,
+    /// Axle position in base_link, m.
+    pub position: [f64; 3],
+    pub radius: f64,
+    pub width: f64,
+    pub inertial: Inertial,
+    /// Encoder resolution, ticks per wheel revolution.
+    pub ticks_per_revolution: u32,
+}
+
+/// Everything mjslam needs to know about the differential-drive robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotDescription {
+    pub name: String,
+    pub source: PathBuf,
+    pub chassis: BoxShape,
+    pub chassis_inertial: Inertial,
+    pub left_wheel: Wheel,
+    pub right_wheel: Wheel,
+    pub casters: Vec<Caster>,
+    /// Lidar origin in base_link, m; the scan plane is horizontal, beam 0 along base x rotated by
+    /// `lidar_yaw`.
+    pub lidar_position: [f64; 3],
+    /// Yaw of the lidar frame relative to base_link, rad.
+    pub lidar_yaw: f64,
+    pub lidar_inertial: Inertial,
+    /// Lidar housing: a cylinder of this radius and length centred on the lidar origin.
+    pub lidar_radius: f64,
+    pub lidar_length: f64,
+}
+
+impl RobotDescription {
+    /// Distance between the two wheel contact points, m.
+    pub fn track(&self) -> f64 {
+        (self.left_wheel.position[1] - self.right_wheel.position[1]).abs()
+    }
+
+    /// Mean nominal wheel radius, m.
+    pub fn wheel_radius(&self) -> f64 {
+        0.5 * (self.left_wheel.radius + self.right_wheel.radius)
+    }
+
+    /// Reads and checks a robot URDF.
+    pub fn load(path: &Path) -> Result<Self, RobotError> {
+        let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses URDF text; `path` names the file in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, RobotError> {
+        let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Urdf {
+            path: path.to_owned(),
+            message: e.to_string().replace('\n', " "),
+        })?;
+        let ticks = read_encoders(text, path)?;
+        Reader { urdf: &urdf, path }.description(ticks)
+    }
+}
+
+struct Reader<'a> {
+    urdf: &'a urdf_rs::Robot,
+    path: &'a Path,
+}
+
+impl Reader<'_> {
+    fn err(&self, what: impl Into<String>) -> RobotError {
+        RobotError::Structure {
+            path: self.path.to_owned(),
+            what: what.into(),
+        }
+    }
+
+    fn joint(&self, name: &str) -> Result<&urdf_rs::Joint, RobotError> {
+        self.urdf
+            .joints
+            .iter()
+            .find(|j| j.name == name)
+            .ok_or_else(|| self.err(format!("expected a joint named `{name}`, found none")))
+    }
+
+    fn link(&self, name: &str) -> Result<&urdf_rs::Link, RobotError> {
+        self.urdf
+            .links
+            .iter()
+            .find(|l| l.name == name)
+            .ok_or_else(|| self.err(format!("expected a link named `{name}`, found none")))
+    }
+
+    fn child_of_base(&self, joint: &urdf_rs::Joint) -> Result<&urdf_rs::Link, RobotError> {
+        if joint.parent.link != BASE_LINK {
+            return Err(self.err(format!(
+                "joint `{}`: expected parent link `{BASE_LINK}`, found `{}`",
+                joint.name, joint.parent.link
+            )));
+        }
+        self.link(&joint.child.link)
+    }
+
+    fn inertial(&self, link: &urdf_rs::Link) -> Result<Inertial, RobotError> {
+        let i = &link.inertial;
+        let t = &i.inertia;
+        if i.mass.value <= 0.0 {
+            return Err(self.err(format!("link `{}`: expected a positive mass", link.name)));
+        }
+        if t.ixy != 0.0 || t.ixz != 0.0 || t.iyz != 0.0 || i.origin.rpy.iter().any(|a| *a != 0.0) {
+            return Err(self.err(format!(
+                "link `{}`: expected an inertia diagonal in the link frame (zero ixy, ixz, iyz and rpy)",
+                link.name
+            )));
+        }
+        let diag = [t.ixx, t.iyy, t.izz];
+        let triangle = diag[0] + diag[1] >= diag[2]
+            && diag[1] + diag[2] >= diag[0]
+            && diag[0] + diag[2] >= diag[1];
+        if diag.iter().any(|d| *d <= 0.0) || !triangle {
+            return Err(self.err(format!(
+                "link `{}`: inertia {diag:?} is not physical (positive, triangle inequality)",
+                link.name
+            )));
+        }
+        Ok(Inertial {
+            com: *i.origin.xyz,
+            mass: i.mass.value,
+            diag_inertia: diag,
+        })
+    }
+
+    fn single_collision<'l>(
+        &self,
+        link: &'l urdf_rs::Link,
+    ) -> Result<&'l urdf_rs::Collision, RobotError> {
+        match link.collision.as_slice() {
+            [c] => Ok(c),
+            other => Err(self.err(format!(
+                "link `{}`: expected exactly one <collision>, found {}",
+                link.name,
+                other.len()
+            ))),
+        }
+    }
+
+    fn wheel(&self, joint_name: &str, ticks: &[(String, u32)]) -> Result<Wheel, RobotError> {
+        let joint = self.joint(joint_name)?;
+        if !matches!(joint.joint_type, urdf_rs::JointType::Continuous) {
+            return Err(self.err(format!("joint `{joint_name}`: expected type `continuous`")));
+        }
+        if *joint.axis.xyz != [0.0, 1.0, 0.0] || joint.origin.rpy.iter().any(|a| *a != 0.0) {
+            return Err(self.err(format!(
+                "joint `{joint_name}`: expected axis `0 1 0` and no rotation in its origin"
+            )));
+        }
+        let link = self.child_of_base(joint)?;
+        let collision = self.single_collision(link)?;
+        let urdf_rs::Geometry::Cylinder { radius, length } = collision.geometry else {
+            return Err(self.err(format!(
+                "link `{}`: expected a cylinder collision",
+                link.name
+            )));
+        };
+        let [roll, pitch, yaw] = *collision.origin.rpy;
+        let axis_along_y =
+            ((roll.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-6) && pitch == 0.0 && yaw == 0.0;
+        if !axis_along_y || collision.origin.xyz.iter().any(|v| *v != 0.0) {
+            return Err(self.err(format!(
+                "link `{}`: expected the wheel cylinder centred on the joint with rpy `±1.5708 0 0`",
+                link.name
+            )));
+        }
+        let ticks_per_revolution = ticks
+            .iter()
+            .find(|(j, _)| j == joint_name)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| {
+                self.err(format!(
+                    "expected <encoder joint=\"{joint_name}\" ticks_per_revolution=\"N\"/>, found none"
+                ))
+            })?;
+        Ok(Wheel {
+            joint: joint_name.to_owned(),
+            position: *joint.origin.xyz,
+            radius,
+            width: length,
+            inertial: self.inertial(link)?,
+            ticks_per_revolution,
+        })
+    }
+
+    fn description(&self, ticks: Vec<(String, u32)>) -> Result<RobotDescription, RobotError> {
+        let base = self.link(BASE_LINK)?;
+        let collision = self.single_collision(base)?;
+        let urdf_rs::Geometry::Box { size } = &collision.geometry else {
+            return Err(self.err(format!("link `{BASE_LINK}`: expected a box collision")));
+        };
+        if collision.origin.rpy.iter().any(|a| *a != 0.0) {
+            return Err(self.err(format!("link `{BASE_LINK}`: expected an unrotated box")));
+        }
+        let chassis = BoxShape {
+            center: *collision.origin.xyz,
+            size: **size,
+        };
+
+        let left_wheel = self.wheel(LEFT_WHEEL_JOINT, &ticks)?;
+        let right_wheel = self.wheel(RIGHT_WHEEL_JOINT, &ticks)?;
+        if left_wheel.position[1] <= right_wheel.position[1] {
+            return Err(self.err(format!(
+                "expected `{LEFT_WHEEL_JOINT}` at +y and `{RIGHT_WHEEL_JOINT}` at -y of {BASE_LINK}"
+            )));
+        }
+
+        let mut casters = Vec::new();
+        for joint in self
+            .urdf
+            .joints
+            .iter()
+            .filter(|j| j.name.starts_with("caster"))
+        {
+            if !matches!(joint.joint_type, urdf_rs::JointType::Fixed) {
+                return Err(self.err(format!("joint `{}`: expected a fixed caster", joint.name)));
+            }
+            let link = self.child_of_base(joint)?;
+            let urdf_rs::Geometry::Sphere { radius } = self.single_collision(link)?.geometry else {
+                return Err(self.err(format!("link `{}`: expected a sphere collision", link.name)));
+            };
+            casters.push(Caster {
+                name: link.name.clone(),
+                center: *joint.origin.xyz,
+                radius,
+                inertial: self.inertial(link)?,
+            });
+        }
+        if casters.is_empty() {
+            return Err(self.err("expected at least one fixed joint named `caster…`, found none"));
+        }
+
+        let lidar_joint = self.joint(LIDAR_JOINT)?;
+        let [roll, pitch, lidar_yaw] = *lidar_joint.origin.rpy;
+        if roll != 0.0 || pitch != 0.0 {
+            return Err(self.err(format!(
+                "joint `{LIDAR_JOINT}`: expected a level lidar (roll = pitch = 0)"
+            )));
+        }
+        let lidar_link = self.child_of_base(lidar_joint)?;
+        let urdf_rs::Geometry::Cylinder {
+            radius: lidar_radius,
+            length: lidar_length,
+        } = self.single_collision(lidar_link)?.geometry
+        else {
+            return Err(self.err(format!("link `{}`: expected a cylinder", lidar_link.name)));
+        };
+
+        Ok(RobotDescription {
+            name: self.urdf.name.clone(),
+            source: self.path.to_owned(),
+            chassis,
+            chassis_inertial: self.inertial(base)?,
+            left_wheel,
+            right_wheel,
+            casters,
+            lidar_position: *lidar_joint.origin.xyz,
+            lidar_yaw,
+            lidar_inertial: self.inertial(lidar_link)?,
+            lidar_radius,
+            lidar_length,
+        })
+    }
+}
+
+/// Reads mjslam's `<encoder joint=".." ticks_per_revolution=".."/>` elements, which urdf-rs
+/// does not know.
+fn read_encoders(text: &str, path: &Path) -> Result<Vec<(String, u32)>, RobotError> {
+    let doc = roxmltree::Document::parse(text).map_err(|e| RobotError::Urdf {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    let mut out = Vec::new();
+    for node in doc
+        .root_element()
+        .children()
+        .filter(|n| n.has_tag_name("encoder"))
+    {
+        let line = doc.text_pos_at(node.range().start).row;
+        let structure = |what: String| RobotError::Structure {
+            path: path.to_owned(),
+            what: format!("line {line}: <encoder>: {what}"),
+        };
+        let joint = node
+            .attribute("joint")
+            .ok_or_else(|| structure("expected a `joint` attribute".into()))?;
+        let ticks = node
+            .attribute("ticks_per_revolution")
+            .ok_or_else(|| structure("expected a `ticks_per_revolution` attribute".into()))?;
+        let ticks: u32 = ticks.parse().ok().filter(|t| *t > 0).ok_or_else(|| {
+            structure(format!(
+                "ticks_per_revolution: expected a positive integer, found `{ticks}`"
+            ))
+        })?;
+        out.push((joint.to_owned(), ticks));
+    }
+    Ok(out)
+}

@@ -1,0 +1,433 @@
+//! Scenario files: what a mission runs (world, robot, route, rates, noise, seed).
+//!
+//! A scenario is TOML, parsed with serde; unknown keys are rejected and every value is checked
+//! before anything reaches MuJoCo, so a mistake is a one-line message naming the file, the place
+//! and what was expected. Relative paths are resolved against the scenario file's folder. Every
+//! field documents its unit and default; a file only overrides what it needs.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    #[error("{path}: cannot read the scenario: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}:{line}:{column}: {key}{message}")]
+    Parse {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        key: String,
+        message: String,
+    },
+    #[error("{path}: {key}: expected {expected}, found {found}")]
+    Invalid {
+        path: PathBuf,
+        key: String,
+        expected: String,
+        found: String,
+    },
+}
+
+/// A runnable mission.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// MJCF world file (walls, poles, floor), relative to the scenario file. Required.
+    pub world: PathBuf,
+    /// The robot's URDF, relative to the scenario file. Required.
+    pub robot: PathBuf,
+    /// Mission length limit in simulated seconds; the mission ends earlier when the route is
+    /// done. Required.
+    pub duration: f64,
+    /// Seed of every random generator of the run (default 0).
+    #[serde(default)]
+    pub seed: u64,
+    /// Start pose of the robot in the world, `[x, y, θ]` in m, m, rad (default `[0, 0, 0]`).
+    #[serde(default)]
+    pub start: [f64; 3],
+    #[serde(default)]
+    pub physics: Physics,
+    #[serde(default)]
+    pub perturbation: Perturbation,
+    pub route: Route,
+    #[serde(default)]
+    pub control: Control,
+    #[serde(default)]
+    pub encoders: Encoders,
+    #[serde(default)]
+    pub lidar: Lidar,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Physics {
+    /// Physics time step, s (default 0.002).
+    pub timestep: f64,
+}
+
+impl Default for Physics {
+    fn default() -> Self {
+        Self { timestep: 0.002 }
+    }
+}
+
+/// Differences between the true (simulated) robot and its nominal URDF: the source of
+/// odometry's systematic error.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Perturbation {
+    /// True left wheel radius over nominal (default 1.0; 1.005 is +0.5%).
+    pub left_wheel_radius_scale: f64,
+    /// True right wheel radius over nominal (default 1.0).
+    pub right_wheel_radius_scale: f64,
+    /// True track over nominal (default 1.0).
+    pub track_scale: f64,
+}
+
+impl Default for Perturbation {
+    fn default() -> Self {
+        Self {
+            left_wheel_radius_scale: 1.0,
+            right_wheel_radius_scale: 1.0,
+            track_scale: 1.0,
+        }
+    }
+}
+
+/// The route the waypoint follower drives.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Route {
+    /// Waypoints `[x, y]` in the world frame, m, driven in order. Required, at least one.
+    pub waypoints: Vec<[f64; 2]>,
+    /// How many times the waypoint list is driven (default 1). Each lap after the first starts
+    /// again at the first waypoint.
+    #[serde(default = "one")]
+    pub laps: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+
+/// The waypoint follower (pure pursuit).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Control {
+    /// Control rate, Hz (default 20).
+    pub rate: f64,
+    /// Cruise speed, m/s (default 0.3).
+    pub speed: f64,
+    /// Pure-pursuit look-ahead distance, m (default 0.4).
+    pub lookahead: f64,
+    /// Turn-rate limit, rad/s (default 1.5).
+    pub max_turn_rate: f64,
+    /// Linear acceleration limit, m/s² (default 0.5).
+    pub max_acceleration: f64,
+    /// A waypoint counts as reached within this distance, m (default 0.15).
+    pub tolerance: f64,
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Self {
+            rate: 20.0,
+            speed: 0.3,
+            lookahead: 0.4,
+            max_turn_rate: 1.5,
+            max_acceleration: 0.5,
+            tolerance: 0.15,
+        }
+    }
+}
+
+/// Wheel encoders. The odometry's covariance model uses the same numbers (the sensor's data
+/// sheet), so the estimator's belief is honest about the random part of the error; the
+/// perturbation above is the part it does not know.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Encoders {
+    /// Rate of `WheelTicks` messages, Hz (default 100).
+    pub rate: f64,
+    /// Wheel slip as a random walk of each wheel's travelled distance: the standard deviation
+    /// after 1 m of wheel travel, m/√m (default 0: none). Its variance grows with |distance|,
+    /// as in the odometry error model of Siegwart & Nourbakhsh.
+    pub slip_std: f64,
+    /// Gaussian read-out noise added to each tick count, ticks (default 0: none).
+    pub tick_noise_std: f64,
+}
+
+impl Default for Encoders {
+    fn default() -> Self {
+        Self {
+            rate: 100.0,
+            slip_std: 0.0,
+            tick_noise_std: 0.0,
+        }
+    }
+}
+
+/// The planar lidar.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Lidar {
+    /// Scan rate, Hz (default 10).
+    pub rate: f64,
+    /// Beams per scan (default 360).
+    pub beams: u32,
+    /// Field of view, degrees, centred on the lidar's x axis (default 360).
+    pub fov_deg: f64,
+    /// Returns beyond this are reported as +inf, m (default 8).
+    pub max_range: f64,
+    /// Returns closer than this are reported as +inf too (the sensor cannot see them), m
+    /// (default 0.05).
+    pub min_range: f64,
+    /// Standard deviation of the Gaussian range noise, m (default 0: none).
+    pub range_noise_std: f64,
+    /// Probability that a beam's return is lost (reported as NaN), 0–1 (default 0).
+    pub dropout_probability: f64,
+}
+
+impl Default for Lidar {
+    fn default() -> Self {
+        Self {
+            rate: 10.0,
+            beams: 360,
+            fov_deg: 360.0,
+            max_range: 8.0,
+            min_range: 0.05,
+            range_noise_std: 0.0,
+            dropout_probability: 0.0,
+        }
+    }
+}
+
+/// A scenario with its paths resolved.
+#[derive(Debug, Clone)]
+pub struct LoadedScenario {
+    /// The scenario file.
+    pub path: PathBuf,
+    pub scenario: Scenario,
+    /// `scenario.world`, resolved.
+    pub world_path: PathBuf,
+    /// `scenario.robot`, resolved.
+    pub robot_path: PathBuf,
+}
+
+impl LoadedScenario {
+    /// Reads, parses and checks a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses scenario text; `path` names the file in messages and anchors relative paths.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| parse_error(text, path, &e))?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let loaded = Self {
+            path: path.to_owned(),
+            world_path: base.join(&scenario.world),
+            robot_path: base.join(&scenario.robot),
+            scenario,
+        };
+        loaded.validate()?;
+        Ok(loaded)
+    }
+
+    /// Checks the values serde cannot: ranges, and that the referenced files exist.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let invalid = |key: &str, expected: &str, found: String| ScenarioError::Invalid {
+            path: self.path.clone(),
+            key: key.to_owned(),
+            expected: expected.to_owned(),
+            found,
+        };
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(key, "a positive number", v.to_string()))
+            }
+        };
+        let non_negative = |key: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(key, "a number ≥ 0", v.to_string()))
+            }
+        };
+        for (key, file) in [("world", &self.world_path), ("robot", &self.robot_path)] {
+            if !file.is_file() {
+                return Err(invalid(
+                    key,
+                    "an existing file",
+                    format!("`{}`", file.display()),
+                ));
+            }
+        }
+        positive("duration", s.duration)?;
+        if s.start.iter().any(|v| !v.is_finite()) {
+            return Err(invalid(
+                "start",
+                "three finite numbers [x, y, θ]",
+                format!("{:?}", s.start),
+            ));
+        }
+        positive("physics.timestep", s.physics.timestep)?;
+        if s.physics.timestep > 0.01 {
+            return Err(invalid(
+                "physics.timestep",
+                "at most 0.01 s (the robot's contacts need small steps)",
+                s.physics.timestep.to_string(),
+            ));
+        }
+        for (key, v) in [
+            (
+                "perturbation.left_wheel_radius_scale",
+                s.perturbation.left_wheel_radius_scale,
+            ),
+            (
+                "perturbation.right_wheel_radius_scale",
+                s.perturbation.right_wheel_radius_scale,
+            ),
+            ("perturbation.track_scale", s.perturbation.track_scale),
+        ] {
+            if !(v.is_finite() && (0.5..=1.5).contains(&v)) {
+                return Err(invalid(key, "a scale between 0.5 and 1.5", v.to_string()));
+            }
+        }
+        if s.route.waypoints.is_empty() {
+            return Err(invalid(
+                "route.waypoints",
+                "at least one [x, y] waypoint",
+                "none".into(),
+            ));
+        }
+        if let Some(i) = s
+            .route
+            .waypoints
+            .iter()
+            .position(|w| w.iter().any(|v| !v.is_finite()))
+        {
+            return Err(invalid(
+                &format!("route.waypoints[{i}]"),
+                "finite coordinates",
+                format!("{:?}", s.route.waypoints[i]),
+            ));
+        }
+        if s.route.laps == 0 {
+            return Err(invalid("route.laps", "at least 1", "0".into()));
+        }
+        let c = &s.control;
+        positive("control.rate", c.rate)?;
+        positive("control.speed", c.speed)?;
+        positive("control.lookahead", c.lookahead)?;
+        positive("control.max_turn_rate", c.max_turn_rate)?;
+        positive("control.max_acceleration", c.max_acceleration)?;
+        positive("control.tolerance", c.tolerance)?;
+        let e = &s.encoders;
+        positive("encoders.rate", e.rate)?;
+        non_negative("encoders.slip_std", e.slip_std)?;
+        non_negative("encoders.tick_noise_std", e.tick_noise_std)?;
+        let l = &s.lidar;
+        positive("lidar.rate", l.rate)?;
+        if l.beams < 2 || l.beams > 100_000 {
+            return Err(invalid(
+                "lidar.beams",
+                "between 2 and 100000",
+                l.beams.to_string(),
+            ));
+        }
+        if !(l.fov_deg.is_finite() && l.fov_deg > 0.0 && l.fov_deg <= 360.0) {
+            return Err(invalid(
+                "lidar.fov_deg",
+                "a field of view in (0, 360]",
+                l.fov_deg.to_string(),
+            ));
+        }
+        positive("lidar.max_range", l.max_range)?;
+        non_negative("lidar.min_range", l.min_range)?;
+        if l.min_range >= l.max_range {
+            return Err(invalid(
+                "lidar.min_range",
+                &format!("less than lidar.max_range ({})", l.max_range),
+                l.min_range.to_string(),
+            ));
+        }
+        non_negative("lidar.range_noise_std", l.range_noise_std)?;
+        if !(0.0..=1.0).contains(&l.dropout_probability) {
+            return Err(invalid(
+                "lidar.dropout_probability",
+                "a probability in [0, 1]",
+                l.dropout_probability.to_string(),
+            ));
+        }
+        for (key, rate) in [
+            ("encoders.rate", e.rate),
+            ("lidar.rate", l.rate),
+            ("control.rate", c.rate),
+        ] {
+            if rate * s.physics.timestep > 1.0 {
+                return Err(invalid(
+                    key,
+                    &format!("at most the physics rate ({} Hz)", 1.0 / s.physics.timestep),
+                    rate.to_string(),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Turns a toml error into one line: `file:line:col: table.key: message`.
+fn parse_error(text: &str, path: &Path, e: &toml::de::Error) -> ScenarioError {
+    let offset = e.span().map(|s| s.start).unwrap_or(0).min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+    ScenarioError::Parse {
+        path: path.to_owned(),
+        line,
+        column,
+        key: key_at(text, line)
+            .map(|k| format!("{k}: "))
+            .unwrap_or_default(),
+        message: e.message().replace('\n', " ").trim().to_owned(),
+    }
+}
+
+/// The dotted key defined on `line` (1-based), prefixed by the table header above it.
+fn key_at(text: &str, line: usize) -> Option<String> {
+    let lines: Vec<&str> = text.lines().collect();
+    let this = lines.get(line.checked_sub(1)?)?.trim();
+    let header = |l: &str| {
+        l.strip_prefix('[')
+            .map(|h| h.trim_matches(['[', ']', ' ']).to_owned())
+    };
+    if let Some(h) = header(this) {
+        return Some(h);
+    }
+    let key = this
+        .split_once('=')
+        .map(|(k, _)| k.trim().to_owned())
+        .filter(|k| !k.is_empty())?;
+    let table = lines[..line - 1]
+        .iter()
+        .rev()
+        .find_map(|l| header(l.trim()));
+    Some(match table {
+        Some(t) => format!("{t}.{key}"),
+        None => key,
+    })
+}

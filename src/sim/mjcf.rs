@@ -1,0 +1,150 @@
+//! The simulated robot's MJCF, generated from the nominal [`RobotDescription`] so the simulator
+//! and the estimator start from the same numbers.
+//!
+//! MuJoCo can compile a URDF itself, but the result has a fixed base, no actuators and no
+//! sensors; this builds the model a mobile robot needs: a free-floating base, velocity-actuated
+//! wheel hinges, ball casters that slide (frictionless, with a `priority` above the floor's so
+//! their contact parameters win instead of being mixed by maximum), and a lidar site. Every robot
+//! geom is in [`ROBOT_GEOM_GROUP`], which the lidar's ray casts exclude.
+
+use std::fmt::Write;
+
+use crate::robot::{Inertial, RobotDescription};
+use crate::scenario::Perturbation;
+
+/// Geom group of every robot geom; worlds must not use it.
+pub const ROBOT_GEOM_GROUP: usize = 3;
+/// Name of the base body (carrying the free joint).
+pub const BASE_BODY: &str = "base";
+pub const BASE_JOINT: &str = "base_free";
+pub const LEFT_WHEEL_JOINT: &str = "left_wheel";
+pub const RIGHT_WHEEL_JOINT: &str = "right_wheel";
+pub const LEFT_MOTOR: &str = "left_motor";
+pub const RIGHT_MOTOR: &str = "right_motor";
+pub const LIDAR_SITE: &str = "lidar";
+
+/// Velocity-servo gain of the wheel motors, N·m per rad/s. With the robot's inertia reflected to
+/// a wheel (about 4e-3 kg·m²) this is a ~8 ms time constant: stiff, yet resolved at 2 ms steps
+/// by the implicit integrator.
+const MOTOR_KV: f64 = 0.5;
+/// Motor torque limit, N·m (a 30 N push per wheel at 5 cm radius).
+const MOTOR_TORQUE: f64 = 1.5;
+/// Wheel command limit, rad/s.
+const MOTOR_SPEED: f64 = 40.0;
+
+fn inertial_xml(out: &mut String, i: &Inertial) {
+    let [x, y, z] = i.com;
+    let [ixx, iyy, izz] = i.diag_inertia;
+    let _ = writeln!(
+        out,
+        r#"      <inertial pos="{x} {y} {z}" mass="{}" diaginertia="{ixx} {iyy} {izz}"/>"#,
+        i.mass
+    );
+}
+
+/// The robot as an MJCF document (a `<mujoco>` root holding a worldbody, actuators and contact
+/// settings), to be included into a world. `perturbation` scales the true wheel radii and track.
+pub fn robot_mjcf(robot: &RobotDescription, perturbation: &Perturbation) -> String {
+    let mut out = String::new();
+    let r_left = robot.left_wheel.radius * perturbation.left_wheel_radius_scale;
+    let r_right = robot.right_wheel.radius * perturbation.right_wheel_radius_scale;
+    // The base starts with its axle at the height of the larger wheel; settling takes care of the
+    // rest.
+    let z0 = r_left.max(r_right);
+    let _ = writeln!(out, r#"<mujoco model="{}">"#, robot.name);
+    let _ = writeln!(out, "  <worldbody>");
+    let _ = writeln!(out, r#"    <body name="{BASE_BODY}" pos="0 0 {z0}">"#);
+    let _ = writeln!(out, r#"      <freejoint name="{BASE_JOINT}"/>"#);
+    inertial_xml(&mut out, &robot.chassis_inertial);
+    let [cx, cy, cz] = robot.chassis.center;
+    let [sx, sy, sz] = robot.chassis.size.map(|s| s / 2.0);
+    let _ = writeln!(
+        out,
+        r#"      <geom name="chassis" type="box" pos="{cx} {cy} {cz}" size="{sx} {sy} {sz}" group="{ROBOT_GEOM_GROUP}" rgba="0.2 0.4 0.8 1"/>"#
+    );
+
+    // The track is scaled symmetrically about the axle midpoint.
+    let mid = 0.5 * (robot.left_wheel.position[1] + robot.right_wheel.position[1]);
+    for (wheel, radius, joint, name) in [
+        (&robot.left_wheel, r_left, LEFT_WHEEL_JOINT, "left_wheel"),
+        (
+            &robot.right_wheel,
+            r_right,
+            RIGHT_WHEEL_JOINT,
+            "right_wheel",
+        ),
+    ] {
+        let [x, y, z] = wheel.position;
+        let y = mid + (y - mid) * perturbation.track_scale;
+        let half_width = wheel.width / 2.0;
+        let _ = writeln!(out, r#"      <body name="{name}" pos="{x} {y} {z}">"#);
+        let _ = writeln!(
+            out,
+            r#"        <joint name="{joint}" type="hinge" axis="0 1 0" damping="0.002" armature="0.0005"/>"#
+        );
+        out.push_str("  ");
+        inertial_xml(&mut out, &wheel.inertial);
+        // The tire touches the ground through a sphere of the wheel's radius: one contact point
+        // in the wheel's mid-plane, so the effective track is the modelled one (a cylinder's
+        // rim contacts wander across its width and scrub when turning). The cylinder is the
+        // visual.
+        let _ = writeln!(
+            out,
+            r#"        <geom name="{name}_tire" type="sphere" size="{radius}" friction="1.0 0.0 0.0" condim="3" solref="0.004 1" group="{ROBOT_GEOM_GROUP}" rgba="0 0 0 0"/>"#
+        );
+        let _ = writeln!(
+            out,
+            r#"        <geom name="{name}_visual" type="cylinder" size="{radius} {half_width}" zaxis="0 1 0" contype="0" conaffinity="0" mass="0" group="{ROBOT_GEOM_GROUP}" rgba="0.1 0.1 0.1 1"/>"#
+        );
+        let _ = writeln!(out, "      </body>");
+    }
+
+    for caster in &robot.casters {
+        let [x, y, z] = caster.center;
+        let _ = writeln!(
+            out,
+            r#"      <body name="{}" pos="{x} {y} {z}">"#,
+            caster.name
+        );
+        out.push_str("  ");
+        inertial_xml(&mut out, &caster.inertial);
+        let _ = writeln!(
+            out,
+            r#"        <geom name="{}_ball" type="sphere" size="{}" condim="1" friction="0 0 0" priority="1" group="{ROBOT_GEOM_GROUP}" rgba="0.7 0.7 0.7 1"/>"#,
+            caster.name, caster.radius
+        );
+        let _ = writeln!(out, "      </body>");
+    }
+
+    let [lx, ly, lz] = robot.lidar_position;
+    let (qw, qz) = ((robot.lidar_yaw / 2.0).cos(), (robot.lidar_yaw / 2.0).sin());
+    let _ = writeln!(
+        out,
+        r#"      <body name="lidar" pos="{lx} {ly} {lz}" quat="{qw} 0 0 {qz}">"#
+    );
+    out.push_str("  ");
+    inertial_xml(&mut out, &robot.lidar_inertial);
+    let _ = writeln!(
+        out,
+        r#"        <geom name="lidar_housing" type="cylinder" size="{} {}" group="{ROBOT_GEOM_GROUP}" rgba="0.9 0.3 0.1 1"/>"#,
+        robot.lidar_radius,
+        robot.lidar_length / 2.0
+    );
+    let _ = writeln!(out, r#"        <site name="{LIDAR_SITE}" size="0.01"/>"#);
+    let _ = writeln!(out, "      </body>");
+    let _ = writeln!(out, "    </body>");
+    let _ = writeln!(out, "  </worldbody>");
+    let _ = writeln!(out, "  <actuator>");
+    for (motor, joint) in [
+        (LEFT_MOTOR, LEFT_WHEEL_JOINT),
+        (RIGHT_MOTOR, RIGHT_WHEEL_JOINT),
+    ] {
+        let _ = writeln!(
+            out,
+            r#"    <velocity name="{motor}" joint="{joint}" kv="{MOTOR_KV}" ctrlrange="-{MOTOR_SPEED} {MOTOR_SPEED}" forcerange="-{MOTOR_TORQUE} {MOTOR_TORQUE}"/>"#
+        );
+    }
+    let _ = writeln!(out, "  </actuator>");
+    let _ = writeln!(out, "</mujoco>");
+    out
+}

@@ -1,0 +1,339 @@
+use std::path::{Path, PathBuf};
+
+use mujoco_rs::prelude::*;
+use mujoco_rs::wrappers::mj_auxiliary::MjVfs;
+use thiserror::Error;
+
+use super::mjcf::{self, ROBOT_GEOM_GROUP};
+use crate::geometry::{Pose2, wrap_angle};
+use crate::msg::WheelCommand;
+use crate::robot::RobotDescription;
+use crate::scenario::Perturbation;
+
+#[derive(Debug, Error)]
+pub enum SimError {
+    #[error("{path}: cannot read the world: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: MuJoCo refused the world: {message}")]
+    Mujoco { path: PathBuf, message: String },
+    #[error("{path}: {what}")]
+    World { path: PathBuf, what: String },
+}
+
+/// The simulator's truth about the robot at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundTruth {
+    pub stamp_ns: u64,
+    /// Planar pose of the base (axle midpoint) in the world.
+    pub pose: Pose2,
+    /// Height of the base above the world origin, m.
+    pub z: f64,
+    /// Angle between the chassis's up axis and the world's, rad.
+    pub tilt: f64,
+    /// True wheel angles (left, right), rad, unwrapped.
+    pub wheel_angles: [f64; 2],
+}
+
+/// One lidar ray's truth: what it hit and how far away.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayHit {
+    /// Distance to the hit, m; +inf when nothing was hit within the cut-off.
+    pub distance: f64,
+    /// The geom hit, if any.
+    pub geom: Option<usize>,
+}
+
+/// A world with the robot in it, ready to step.
+pub struct World {
+    data: MjData<Box<MjModel>>,
+    timestep_ns: u64,
+    step_count: u64,
+    base_qpos: usize,
+    wheel_qpos: [usize; 2],
+    motors: [usize; 2],
+    lidar_offset: [f64; 3],
+    lidar_yaw: f64,
+    ray_groups: [u8; 6],
+    path: PathBuf,
+}
+
+/// The name the composed model gives the world file inside MuJoCo's virtual file system.
+fn vfs_name(path: &Path) -> String {
+    path.file_name()
+        .map_or_else(|| "world.xml".into(), |n| n.to_string_lossy().into_owned())
+}
+
+impl World {
+    /// Loads `world_path` (an MJCF file holding the environment) and puts the robot generated
+    /// from `robot` into it, at `start`, with a physics step of `timestep` seconds.
+    pub fn load(
+        world_path: &Path,
+        robot: &RobotDescription,
+        perturbation: &Perturbation,
+        timestep: f64,
+        start: Pose2,
+    ) -> Result<Self, SimError> {
+        let world_xml = std::fs::read(world_path).map_err(|source| SimError::Io {
+            path: world_path.to_owned(),
+            source,
+        })?;
+        let robot_xml = mjcf::robot_mjcf(robot, perturbation);
+        let world_name = vfs_name(world_path);
+        let main_xml = format!(
+            r#"<mujoco model="mjslam">
+  <include file="{world_name}"/>
+  <include file="robot.generated.xml"/>
+  <option timestep="{timestep}" integrator="implicitfast"/>
+</mujoco>"#
+        );
+        let refused = |message: String| SimError::Mujoco {
+            path: world_path.to_owned(),
+            message: message.split_whitespace().collect::<Vec<_>>().join(" "),
+        };
+        let mut vfs = MjVfs::new();
+        for (name, bytes) in [
+            (world_name.as_str(), world_xml.as_slice()),
+            ("robot.generated.xml", robot_xml.as_bytes()),
+            ("mjslam.main.xml", main_xml.as_bytes()),
+        ] {
+            vfs.add_from_buffer(name, bytes)
+                .map_err(|e| refused(e.to_string()))?;
+        }
+        let model = MjModel::from_xml_vfs("mjslam.main.xml", &vfs).map_err(|e| match e {
+            MjModelError::LoadFailed(m) => refused(m),
+            other => refused(other.to_string()),
+        })?;
+
+        let path = world_path.to_owned();
+        let world_err = |what: String| SimError::World {
+            path: path.clone(),
+            what,
+        };
+        if let Some(g) = model
+            .geom_group()
+            .iter()
+            .zip(model.geom_bodyid())
+            .position(|(g, b)| {
+                *g as usize == ROBOT_GEOM_GROUP && model.body_rootid()[*b as usize] == 0
+            })
+        {
+            let name = model
+                .id_to_name(MjtObjBase::mjOBJ_GEOM, g)
+                .unwrap_or("(unnamed)");
+            return Err(world_err(format!(
+                "geom `{name}` uses group {ROBOT_GEOM_GROUP}, which is reserved for the robot"
+            )));
+        }
+        let id = |kind: MjtObjBase, name: &str| {
+            model.name_to_id(kind, name).ok_or_else(|| {
+                world_err(format!(
+                    "the composed model lacks the robot's `{name}` (a name clash?)"
+                ))
+            })
+        };
+        let qpos_of = |name: &str| -> Result<usize, SimError> {
+            Ok(model.jnt_qposadr()[id(MjtObjBase::mjOBJ_JOINT, name)?] as usize)
+        };
+        let base_qpos = qpos_of(mjcf::BASE_JOINT)?;
+        let wheel_qpos = [
+            qpos_of(mjcf::LEFT_WHEEL_JOINT)?,
+            qpos_of(mjcf::RIGHT_WHEEL_JOINT)?,
+        ];
+        let motors = [
+            id(MjtObjBase::mjOBJ_ACTUATOR, mjcf::LEFT_MOTOR)?,
+            id(MjtObjBase::mjOBJ_ACTUATOR, mjcf::RIGHT_MOTOR)?,
+        ];
+        let timestep_ns = (timestep * 1e9).round() as u64;
+
+        let mut ray_groups = [1u8; 6];
+        ray_groups[ROBOT_GEOM_GROUP] = 0;
+        let mut data = MjData::new(Box::new(model));
+        {
+            let q = &mut data.qpos_mut()[base_qpos..base_qpos + 7];
+            q[0] = start.x;
+            q[1] = start.y;
+            q[3] = (start.theta / 2.0).cos();
+            q[6] = (start.theta / 2.0).sin();
+        }
+        data.forward();
+        Ok(Self {
+            data,
+            timestep_ns,
+            step_count: 0,
+            base_qpos,
+            wheel_qpos,
+            motors,
+            lidar_offset: robot.lidar_position,
+            lidar_yaw: robot.lidar_yaw,
+            ray_groups,
+            path,
+        })
+    }
+
+    /// The compiled model (for inspection).
+    pub fn model(&self) -> &MjModel {
+        self.data.model()
+    }
+
+    /// The world file this was loaded from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Physics step, ns.
+    pub fn timestep_ns(&self) -> u64 {
+        self.timestep_ns
+    }
+
+    /// Simulated time, ns (an integer count of steps, free of float drift).
+    pub fn time_ns(&self) -> u64 {
+        self.step_count * self.timestep_ns
+    }
+
+    /// Sets the wheel angular-velocity commands (held until the next call).
+    pub fn set_command(&mut self, cmd: WheelCommand) {
+        let ctrl = self.data.ctrl_mut();
+        ctrl[self.motors[0]] = cmd.left;
+        ctrl[self.motors[1]] = cmd.right;
+    }
+
+    /// Advances physics by one step.
+    pub fn step(&mut self) {
+        self.data.step();
+        self.step_count += 1;
+    }
+
+    /// Ground truth read from the state after the last step (qpos only, which `step()` leaves
+    /// already integrated, unlike body poses and sensor data that are one stage behind).
+    pub fn truth(&self) -> GroundTruth {
+        let qpos = self.data.qpos();
+        let q = &qpos[self.base_qpos..self.base_qpos + 7];
+        let (w, x, y, z) = (q[3], q[4], q[5], q[6]);
+        let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+        let norm2 = w * w + x * x + y * y + z * z;
+        let cos_tilt = (1.0 - 2.0 * (x * x + y * y) / norm2).clamp(-1.0, 1.0);
+        GroundTruth {
+            stamp_ns: self.time_ns(),
+            pose: Pose2::new(q[0], q[1], wrap_angle(yaw)),
+            z: q[2],
+            tilt: cos_tilt.acos(),
+            wheel_angles: [qpos[self.wheel_qpos[0]], qpos[self.wheel_qpos[1]]],
+        }
+    }
+
+    /// True if any position or velocity is NaN or infinite.
+    pub fn diverged(&self) -> bool {
+        self.data
+            .qpos()
+            .iter()
+            .chain(self.data.qvel())
+            .any(|v| !v.is_finite())
+    }
+
+    /// MuJoCo's warnings raised so far, as (kind, count), e.g. `mjWARN_BADQACC`.
+    pub fn warnings(&self) -> Vec<(String, i32)> {
+        self.data
+            .warning()
+            .iter()
+            .enumerate()
+            .filter(|(_, w)| w.number > 0)
+            .map(|(i, w)| (warning_name(i).to_owned(), w.number))
+            .collect()
+    }
+
+    /// The lidar's world position and rotation (row-major 3×3) from the base pose in qpos.
+    fn lidar_frame(&self) -> ([f64; 3], [[f64; 3]; 3]) {
+        let q = &self.data.qpos()[self.base_qpos..self.base_qpos + 7];
+        let r = quat_to_mat([q[3], q[4], q[5], q[6]]);
+        let o = self.lidar_offset;
+        let pos = [0, 1, 2].map(|i| q[i] + r[i][0] * o[0] + r[i][1] * o[1] + r[i][2] * o[2]);
+        (pos, r)
+    }
+
+    /// Casts one ray per bearing (rad, in the lidar frame) in the lidar's scan plane, ignoring
+    /// the robot's own geoms, and reports hits up to `max_range` metres.
+    ///
+    /// The world's geoms are static, so their poses are current; the robot's are excluded, so
+    /// no kinematics pass is needed before casting.
+    pub fn cast_rays(&mut self, bearings: &[f64], max_range: f64) -> Vec<RayHit> {
+        let (origin, r) = self.lidar_frame();
+        let dirs: Vec<[f64; 3]> = bearings
+            .iter()
+            .map(|b| {
+                let (s, c) = (b + self.lidar_yaw).sin_cos();
+                [0, 1, 2].map(|i| r[i][0] * c + r[i][1] * s)
+            })
+            .collect();
+        let (geoms, dists) = self.data.multi_ray(
+            &origin,
+            &dirs,
+            Some(&self.ray_groups),
+            true,
+            None,
+            max_range,
+            None,
+        );
+        geoms
+            .into_iter()
+            .zip(dists)
+            .map(|(geom, d)| match geom {
+                Some(g) if d >= 0.0 && d <= max_range => RayHit {
+                    distance: d,
+                    geom: Some(g),
+                },
+                _ => RayHit {
+                    distance: f64::INFINITY,
+                    geom: None,
+                },
+            })
+            .collect()
+    }
+
+    /// Name of a geom, if it has one.
+    pub fn geom_name(&self, id: usize) -> Option<&str> {
+        self.model().id_to_name(MjtObjBase::mjOBJ_GEOM, id)
+    }
+
+    /// True if the geom belongs to the robot.
+    pub fn is_robot_geom(&self, id: usize) -> bool {
+        self.model().geom_group()[id] as usize == ROBOT_GEOM_GROUP
+    }
+}
+
+fn quat_to_mat([w, x, y, z]: [f64; 4]) -> [[f64; 3]; 3] {
+    let n = (w * w + x * x + y * y + z * z).sqrt();
+    let (w, x, y, z) = (w / n, x / n, y / n, z / n);
+    [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ]
+}
+
+fn warning_name(i: usize) -> &'static str {
+    const NAMES: [&str; 7] = [
+        "mjWARN_INERTIA",
+        "mjWARN_CONTACTFULL",
+        "mjWARN_CNSTRFULL",
+        "mjWARN_BADQPOS",
+        "mjWARN_BADQVEL",
+        "mjWARN_BADQACC",
+        "mjWARN_BADCTRL",
+    ];
+    NAMES.get(i).copied().unwrap_or("mjWARN_UNKNOWN")
+}
