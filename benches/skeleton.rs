@@ -1,1 +1,72 @@
-fn main() {}
+//! Bare MuJoCo stepping of the two_rows world against the full skeleton loop (encoders,
+//! odometry, lidar, control) over the same simulated time, in one run.
+//!
+//! `cargo bench --bench skeleton` (or `scripts/dev bench`). Both benches simulate
+//! `SIM_SECONDS` of the shipped two_rows scenario; divan reports the wall time per run, so the
+//! real-time factor is `SIM_SECONDS / time` and the loop's overhead is the ratio of the two times.
+
+use std::path::PathBuf;
+
+use mjslam::geometry::Pose2;
+use mjslam::mission::{Mission, NoSink};
+use mjslam::msg::WheelCommand;
+use mjslam::robot::RobotDescription;
+use mjslam::scenario::LoadedScenario;
+use mjslam::sim::World;
+
+const SIM_SECONDS: f64 = 10.0;
+
+fn main() {
+    divan::main();
+}
+
+fn scenario() -> LoadedScenario {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/two_rows.toml");
+    let mut s = LoadedScenario::load(&path).expect("the shipped scenario loads");
+    s.scenario.duration = SIM_SECONDS;
+    s
+}
+
+/// MuJoCo alone: the same world and robot, a constant forward command, no hardware layer.
+#[divan::bench(sample_count = 10)]
+fn bare_mujoco_steps(bencher: divan::Bencher) {
+    let s = scenario();
+    let robot = RobotDescription::load(&s.robot_path).expect("robot");
+    let steps = (SIM_SECONDS / s.scenario.physics.timestep).round() as usize;
+    bencher
+        .with_inputs(|| {
+            let st = s.scenario.start;
+            let mut w = World::load(
+                &s.world_path,
+                &robot,
+                &s.scenario.perturbation,
+                s.scenario.physics.timestep,
+                Pose2::new(st[0], st[1], st[2]),
+            )
+            .expect("world");
+            w.set_command(WheelCommand {
+                left: 6.0,
+                right: 6.0,
+            });
+            w
+        })
+        .bench_local_values(|mut w| {
+            for _ in 0..steps {
+                w.step();
+            }
+            w
+        });
+}
+
+/// The whole skeleton: physics, encoders at 100 Hz, odometry, 360-beam lidar at 10 Hz, pure
+/// pursuit at 20 Hz.
+#[divan::bench(sample_count = 10)]
+fn full_skeleton_loop(bencher: divan::Bencher) {
+    let s = scenario();
+    bencher
+        .with_inputs(|| Mission::new(s.clone()).expect("mission"))
+        .bench_local_values(|mut m| {
+            m.run(&mut NoSink).expect("run");
+            m
+        });
+}

@@ -21,7 +21,7 @@ use crate::hw::noise_rng;
 use crate::hw::odometry::Odometry;
 use crate::msg::{LaserScan, OdometryDelta, WheelTicks};
 use crate::robot::RobotDescription;
-use crate::scenario::LoadedScenario;
+use crate::scenario::{LoadedScenario, PoseSource};
 use crate::sim::{GroundTruth, RayHit, World};
 
 /// Noise streams, one per source (see [`noise_rng`]).
@@ -229,7 +229,11 @@ impl Mission {
                 if self.follower.done() {
                     break;
                 }
-                let cmd = self.follower.command(self.odometry.pose(), control_dt);
+                let pose = match s.control.steer_by {
+                    PoseSource::Odometry => self.odometry.pose(),
+                    PoseSource::GroundTruth => self.world.truth().pose,
+                };
+                let cmd = self.follower.command(pose, control_dt);
                 self.world.set_command(cmd);
             }
             if self.stop.load(Ordering::Relaxed) {

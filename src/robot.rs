@@ -17,10 +17,10 @@ pub const BASE_LINK: &str = "base_link";
 
 #[derive(Debug, Error)]
 pub enum RobotError {
-    #[error("{path}: cannot read the robot description: {source}")]
+    #[error("{path}: cannot read the robot description: {cause}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{path}: not a valid URDF: {message}")]
     Urdf { path: PathBuf, message: String },
@@ -104,20 +104,22 @@ impl RobotDescription {
 
     /// Reads and checks a robot URDF.
     pub fn load(path: &Path) -> Result<Self, RobotError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| RobotError::Io {
             path: path.to_owned(),
-            source,
+            cause,
         })?;
         Self::parse(&text, path)
     }
 
     /// Parses URDF text; `path` names the file in error messages.
     pub fn parse(text: &str, path: &Path) -> Result<Self, RobotError> {
+        // The XML and its root are checked first: urdf-rs's messages for a non-URDF file do not
+        // say what was expected.
+        let ticks = read_encoders(text, path)?;
         let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Urdf {
             path: path.to_owned(),
             message: e.to_string().replace('\n', " "),
         })?;
-        let ticks = read_encoders(text, path)?;
         Reader { urdf: &urdf, path }.description(ticks)
     }
 }
@@ -337,12 +339,18 @@ fn read_encoders(text: &str, path: &Path) -> Result<Vec<(String, u32)>, RobotErr
         path: path.to_owned(),
         message: e.to_string(),
     })?;
+    let root = doc.root_element();
+    if !root.has_tag_name("robot") {
+        return Err(RobotError::Urdf {
+            path: path.to_owned(),
+            message: format!(
+                "expected a <robot> root element, found <{}>",
+                root.tag_name().name()
+            ),
+        });
+    }
     let mut out = Vec::new();
-    for node in doc
-        .root_element()
-        .children()
-        .filter(|n| n.has_tag_name("encoder"))
-    {
+    for node in root.children().filter(|n| n.has_tag_name("encoder")) {
         let line = doc.text_pos_at(node.range().start).row;
         let structure = |what: String| RobotError::Structure {
             path: path.to_owned(),

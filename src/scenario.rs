@@ -12,10 +12,10 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum ScenarioError {
-    #[error("{path}: cannot read the scenario: {source}")]
+    #[error("{path}: cannot read the scenario: {cause}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{path}:{line}:{column}: {key}{message}")]
     Parse {
@@ -132,6 +132,18 @@ pub struct Control {
     pub max_acceleration: f64,
     /// A waypoint counts as reached within this distance, m (default 0.15).
     pub tolerance: f64,
+    /// The pose the follower steers by (default `odometry`; `ground_truth` cheats, for tests of
+    /// the hardware layer that must stay on the route).
+    pub steer_by: PoseSource,
+}
+
+/// Where the follower's pose comes from.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseSource {
+    #[default]
+    Odometry,
+    GroundTruth,
 }
 
 impl Default for Control {
@@ -143,6 +155,7 @@ impl Default for Control {
             max_turn_rate: 1.5,
             max_acceleration: 0.5,
             tolerance: 0.15,
+            steer_by: PoseSource::Odometry,
         }
     }
 }
@@ -223,9 +236,9 @@ pub struct LoadedScenario {
 impl LoadedScenario {
     /// Reads, parses and checks a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| ScenarioError::Io {
             path: path.to_owned(),
-            source,
+            cause,
         })?;
         Self::parse(&text, path)
     }
@@ -400,15 +413,16 @@ fn parse_error(text: &str, path: &Path, e: &toml::de::Error) -> ScenarioError {
         path: path.to_owned(),
         line,
         column,
-        key: key_at(text, line)
+        key: key_at(text, line, e.message().starts_with("missing field"))
             .map(|k| format!("{k}: "))
             .unwrap_or_default(),
         message: e.message().replace('\n', " ").trim().to_owned(),
     }
 }
 
-/// The dotted key defined on `line` (1-based), prefixed by the table header above it.
-fn key_at(text: &str, line: usize) -> Option<String> {
+/// The dotted key defined on `line` (1-based), prefixed by the table header above it; with
+/// `table_only` (a missing field: toml points at the table that lacks it), only a header.
+fn key_at(text: &str, line: usize, table_only: bool) -> Option<String> {
     let lines: Vec<&str> = text.lines().collect();
     let this = lines.get(line.checked_sub(1)?)?.trim();
     let header = |l: &str| {
@@ -417,6 +431,9 @@ fn key_at(text: &str, line: usize) -> Option<String> {
     };
     if let Some(h) = header(this) {
         return Some(h);
+    }
+    if table_only {
+        return None;
     }
     let key = this
         .split_once('=')

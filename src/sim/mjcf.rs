@@ -27,8 +27,9 @@ pub const LIDAR_SITE: &str = "lidar";
 /// a wheel (about 4e-3 kg·m²) this is a ~8 ms time constant: stiff, yet resolved at 2 ms steps
 /// by the implicit integrator.
 const MOTOR_KV: f64 = 0.5;
-/// Motor torque limit, N·m (a 30 N push per wheel at 5 cm radius).
-const MOTOR_TORQUE: f64 = 1.5;
+/// Motor torque limit, N·m: a 12 N push per wheel at 5 cm radius, below the ~15 N the tires can
+/// take before they skid (friction 1, about half of the 3.7 kg robot on each wheel).
+const MOTOR_TORQUE: f64 = 0.6;
 /// Wheel command limit, rad/s.
 const MOTOR_SPEED: f64 = 40.0;
 
@@ -87,10 +88,11 @@ pub fn robot_mjcf(robot: &RobotDescription, perturbation: &Perturbation) -> Stri
         // The tire touches the ground through a sphere of the wheel's radius: one contact point
         // in the wheel's mid-plane, so the effective track is the modelled one (a cylinder's
         // rim contacts wander across its width and scrub when turning). The cylinder is the
-        // visual.
+        // visual. A stiff contact keeps the tire's sink, and so the rolling radius's shrink,
+        // near 0.1 mm.
         let _ = writeln!(
             out,
-            r#"        <geom name="{name}_tire" type="sphere" size="{radius}" friction="1.0 0.0 0.0" condim="3" solref="0.004 1" group="{ROBOT_GEOM_GROUP}" rgba="0 0 0 0"/>"#
+            r#"        <geom name="{name}_tire" type="sphere" size="{radius}" friction="1.0 0.0 0.0" condim="3" solref="0.004 1" solimp="0.99 0.999 0.0005" group="{ROBOT_GEOM_GROUP}" rgba="0 0 0 0"/>"#
         );
         let _ = writeln!(
             out,

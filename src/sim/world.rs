@@ -12,10 +12,10 @@ use crate::scenario::Perturbation;
 
 #[derive(Debug, Error)]
 pub enum SimError {
-    #[error("{path}: cannot read the world: {source}")]
+    #[error("{path}: cannot read the world: {cause}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{path}: MuJoCo refused the world: {message}")]
     Mujoco { path: PathBuf, message: String },
@@ -76,9 +76,9 @@ impl World {
         timestep: f64,
         start: Pose2,
     ) -> Result<Self, SimError> {
-        let world_xml = std::fs::read(world_path).map_err(|source| SimError::Io {
+        let world_xml = std::fs::read(world_path).map_err(|cause| SimError::Io {
             path: world_path.to_owned(),
-            source,
+            cause,
         })?;
         let robot_xml = mjcf::robot_mjcf(robot, perturbation);
         let world_name = vfs_name(world_path);
@@ -93,6 +93,12 @@ impl World {
             path: world_path.to_owned(),
             message: message.split_whitespace().collect::<Vec<_>>().join(" "),
         };
+        // The world alone first: compiled from its own file, MuJoCo's messages keep that file's
+        // line numbers (through the include below they would not).
+        MjModel::from_xml(world_path).map_err(|e| match e {
+            MjModelError::LoadFailed(m) => refused(m),
+            other => refused(other.to_string()),
+        })?;
         let mut vfs = MjVfs::new();
         for (name, bytes) in [
             (world_name.as_str(), world_xml.as_slice()),

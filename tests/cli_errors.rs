@@ -1,0 +1,187 @@
+//! Every bad input to `mjslam run` ends in a one-line error that names the file, the place and
+//! what was expected, with a non-zero exit and no panic.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+/// A scenario whose model paths are absolute, so it can live in a temporary folder.
+fn scenario_text(world: &Path, robot: &Path) -> String {
+    format!(
+        "world = \"{}\"\nrobot = \"{}\"\nduration = 1.0\nseed = 1\nstart = [0.0, 0.0, 0.0]\n\n\
+         [route]\nwaypoints = [[1.0, 0.0]]\n\n[lidar]\nrate = 10.0\nbeams = 90\n",
+        world.display(),
+        robot.display()
+    )
+}
+
+fn shipped() -> (std::path::PathBuf, std::path::PathBuf) {
+    let repo = common::repo();
+    (
+        repo.join("models/worlds/two_rows.xml"),
+        repo.join("models/diffbot.urdf"),
+    )
+}
+
+/// Runs `mjslam run <scenario>`; returns stderr after checking the exit and the one-line shape.
+fn run_fails(scenario: &Path) -> String {
+    let out_dir = tempfile::tempdir().expect("temp dir");
+    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("run")
+        .arg(scenario)
+        .arg("--out")
+        .arg(out_dir.path())
+        .output()
+        .expect("the binary runs");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(
+        !out.status.success(),
+        "bad input must fail; stderr: {stderr}"
+    );
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert!(!stderr.contains("panicked"), "a panic: {stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one line expected, got: {stderr}");
+    assert!(lines[0].starts_with("error: "), "got: {stderr}");
+    stderr
+}
+
+fn assert_has(stderr: &str, parts: &[&str]) {
+    for p in parts {
+        assert!(stderr.contains(p), "expected `{p}` in: {stderr}");
+    }
+}
+
+#[test]
+fn malformed_toml_names_file_and_line() {
+    let (world, robot) = shipped();
+    let text = scenario_text(&world, &robot).replace("duration = 1.0", "duration = = 1.0");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(&err, &[&format!("{}:3:", path.display()), "duration"]);
+}
+
+#[test]
+fn unknown_key_is_rejected_with_its_name() {
+    let (world, robot) = shipped();
+    let text = scenario_text(&world, &robot).replace("beams = 90", "beems = 90");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(
+        &err,
+        &[
+            &path.display().to_string(),
+            "lidar.beems",
+            "unknown field",
+            "beams",
+        ],
+    );
+}
+
+#[test]
+fn wrong_type_names_key_and_expected_type() {
+    let (world, robot) = shipped();
+    let text = scenario_text(&world, &robot).replace("rate = 10.0", "rate = \"fast\"");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(&err, &[":11:8:", "lidar.rate", "invalid type", "f64"]);
+}
+
+#[test]
+fn missing_field_names_it() {
+    let (world, robot) = shipped();
+    let text = scenario_text(&world, &robot).replace("duration = 1.0\n", "");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(
+        &err,
+        &[&path.display().to_string(), "missing field `duration`"],
+    );
+}
+
+#[test]
+fn out_of_range_value_names_key_and_bound() {
+    let (world, robot) = shipped();
+    let text = scenario_text(&world, &robot).replace("beams = 90", "beams = 0");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(&err, &["lidar.beams", "expected", "found 0"]);
+
+    let text = scenario_text(&world, &robot).replace("duration = 1.0", "duration = -5.0");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(&err, &["duration", "expected", "-5"]);
+}
+
+#[test]
+fn missing_model_file_is_named() {
+    let (_, robot) = shipped();
+    let world = Path::new("/nonexistent/world.xml");
+    let (_d, path) = common::temp_file("bad.toml", &scenario_text(world, &robot));
+    let err = run_fails(&path);
+    assert_has(
+        &err,
+        &[
+            "world",
+            "/nonexistent/world.xml",
+            "expected an existing file",
+        ],
+    );
+}
+
+#[test]
+fn missing_scenario_file_is_named() {
+    let err = run_fails(Path::new("/nonexistent/scenario.toml"));
+    assert_has(
+        &err,
+        &["/nonexistent/scenario.toml", "cannot read the scenario"],
+    );
+}
+
+#[test]
+fn mjcf_that_mujoco_refuses_names_file_and_line() {
+    let (_, robot) = shipped();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let world = dir.path().join("world.xml");
+    std::fs::write(
+        &world,
+        "<mujoco>\n  <worldbody>\n    <geom type=\"box\" size=\"1 1\" bogus=\"2\"/>\n  </worldbody>\n</mujoco>\n",
+    )
+    .unwrap();
+    let scenario = dir.path().join("s.toml");
+    std::fs::write(&scenario, scenario_text(&world, &robot)).unwrap();
+    let err = run_fails(&scenario);
+    assert_has(
+        &err,
+        &[
+            &world.display().to_string(),
+            "MuJoCo refused the world",
+            "line 3",
+        ],
+    );
+}
+
+#[test]
+fn bad_urdf_is_named() {
+    let (world, _) = shipped();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let robot = dir.path().join("robot.urdf");
+    std::fs::write(&robot, "<notarobot/>\n").unwrap();
+    let scenario = dir.path().join("s.toml");
+    std::fs::write(&scenario, scenario_text(&world, &robot)).unwrap();
+    let err = run_fails(&scenario);
+    assert_has(&err, &[&robot.display().to_string(), "<robot>"]);
+
+    // A real URDF that lacks the parts a differential drive needs.
+    std::fs::write(
+        &robot,
+        "<robot name=\"r\"><link name=\"base_link\"/></robot>\n",
+    )
+    .unwrap();
+    let err = run_fails(&scenario);
+    assert_has(
+        &err,
+        &[&robot.display().to_string(), "base_link", "expected"],
+    );
+}

@@ -1,0 +1,61 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use mjslam::mission::Sink;
+use mjslam::msg::{LaserScan, OdometryDelta, WheelTicks};
+use mjslam::robot::RobotDescription;
+use mjslam::scenario::LoadedScenario;
+use mjslam::sim::{GroundTruth, RayHit};
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn robot() -> RobotDescription {
+    RobotDescription::load(&repo().join("models/diffbot.urdf")).expect("the shipped URDF loads")
+}
+
+pub fn scenario(name: &str) -> LoadedScenario {
+    LoadedScenario::load(&repo().join("scenarios").join(name)).expect("shipped scenario loads")
+}
+
+/// Writes `text` to `name` in a fresh temporary folder; returns the folder (kept alive by the
+/// caller) and the file's path.
+pub fn temp_file(name: &str, text: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join(name);
+    std::fs::write(&path, text).expect("write temp file");
+    (dir, path)
+}
+
+pub fn exists(p: &Path) -> bool {
+    p.exists()
+}
+
+/// Keeps everything a mission produced.
+#[derive(Default)]
+pub struct Recorder {
+    pub truth: Vec<GroundTruth>,
+    pub ticks: Vec<WheelTicks>,
+    pub deltas: Vec<OdometryDelta>,
+    pub scans: Vec<LaserScan>,
+    pub hits: Vec<Vec<RayHit>>,
+}
+
+impl Sink for Recorder {
+    fn truth(&mut self, truth: &GroundTruth) {
+        self.truth.push(*truth);
+    }
+    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
+        self.ticks.push(*ticks);
+    }
+    fn odometry(&mut self, delta: &OdometryDelta, _pose: &mjslam::geometry::Pose2) {
+        self.deltas.push(*delta);
+    }
+    fn scan(&mut self, scan: &LaserScan, truth: &[RayHit]) {
+        self.scans.push(scan.clone());
+        self.hits.push(truth.to_vec());
+    }
+}
