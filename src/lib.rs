@@ -5,6 +5,7 @@
 //! [`mission`] runs the loop a [`scenario`] describes.
 
 pub mod control;
+pub mod eval;
 pub mod geometry;
 pub mod hw;
 pub mod mission;
@@ -12,3 +13,4 @@ pub mod msg;
 pub mod robot;
 pub mod scenario;
 pub mod sim;
+pub mod slam;

@@ -16,12 +16,15 @@ use anyhow::{Result, bail};
 use crate::control::Follower;
 use crate::geometry::{Pose2, wrap_angle};
 use crate::hw::encoders::Encoders;
+use crate::eval::{MappedFeature, SlamRecord, SlamStep};
 use crate::hw::lidar::Lidar;
+use crate::hw::marks::MarkDetector;
 use crate::hw::noise_rng;
 use crate::hw::odometry::Odometry;
-use crate::msg::{LaserScan, OdometryDelta, WheelTicks};
+use crate::msg::{LaserScan, OdometryDelta, PointScan, WheelTicks};
 use crate::robot::RobotDescription;
-use crate::scenario::{LoadedScenario, PoseSource};
+use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
+use crate::slam::{Outcome, Slam, sigma_major};
 use crate::sim::{GroundTruth, RayHit, World};
 
 /// Noise streams, one per source (see [`noise_rng`]).
@@ -37,6 +40,8 @@ pub trait Sink {
     fn odometry(&mut self, _delta: &OdometryDelta, _pose: &Pose2) {}
     /// A scan and the per-beam truth it was made from.
     fn scan(&mut self, _scan: &LaserScan, _truth: &[RayHit]) {}
+    /// The marks found in a scan, as the estimator gets them.
+    fn marks(&mut self, _marks: &PointScan) {}
 }
 
 /// A sink that takes nothing.
@@ -60,6 +65,8 @@ pub struct Summary {
     /// MuJoCo warnings raised, (kind, count).
     pub warnings: Vec<(String, i32)>,
     pub interrupted: bool,
+    /// The SLAM run's record, when the scenario has a `[slam]` table.
+    pub slam: Option<SlamRecord>,
 }
 
 impl Summary {
@@ -106,15 +113,19 @@ impl std::fmt::Display for Summary {
         )?;
         writeln!(f, "max chassis tilt     {:.2}°", self.max_tilt.to_degrees())?;
         if self.warnings.is_empty() {
-            write!(f, "MuJoCo warnings      none")
+            write!(f, "MuJoCo warnings      none")?;
         } else {
             let w: Vec<String> = self
                 .warnings
                 .iter()
                 .map(|(k, n)| format!("{k} ×{n}"))
                 .collect();
-            write!(f, "MuJoCo warnings      {}", w.join(", "))
+            write!(f, "MuJoCo warnings      {}", w.join(", "))?;
         }
+        if let Some(slam) = &self.slam {
+            write!(f, "\n{slam}")?;
+        }
+        Ok(())
     }
 }
 
@@ -149,6 +160,8 @@ pub struct Mission {
     encoders: Encoders,
     odometry: Odometry,
     lidar: Lidar,
+    detector: MarkDetector,
+    slam: Option<Slam>,
     follower: Follower,
     stop: Arc<AtomicBool>,
 }
@@ -170,6 +183,8 @@ impl Mission {
             encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, ENCODER_STREAM)),
             odometry: Odometry::new(&robot, &s.encoders, start),
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
+            detector: MarkDetector::new(&s.marks, &s.lidar),
+            slam: s.slam.as_ref().map(|cfg| Slam::new(start, cfg)),
             follower: Follower::new(&s.route, &s.control, &robot, start),
             stop: Arc::new(AtomicBool::new(false)),
             world,
@@ -196,6 +211,12 @@ impl Mission {
         let mut distance = 0.0;
         let mut max_tilt: f64 = 0.0;
         let mut interrupted = false;
+        let mut record = self.slam.as_ref().map(|_| SlamRecord::default());
+        let sensor = Pose2::new(
+            self.robot.lidar_position[0],
+            self.robot.lidar_position[1],
+            self.robot.lidar_yaw,
+        );
 
         while self.world.time_ns() <= end_ns {
             let now = self.world.time_ns();
@@ -216,6 +237,15 @@ impl Mission {
                 sink.wheel_ticks(&ticks);
                 if let Some(delta) = self.odometry.update(&ticks) {
                     sink.odometry(&delta, &self.odometry.pose());
+                    if let Some(slam) = &mut self.slam {
+                        slam.predict(&delta);
+                    }
+                }
+                if let (Some(slam), Some(rec)) = (&self.slam, &mut record) {
+                    rec.stamps_ns.push(now);
+                    rec.truth.push(truth.pose);
+                    rec.odometry.push(self.odometry.pose());
+                    rec.slam.push(slam.pose());
                 }
             }
             if lidar_due.due(now) {
@@ -224,6 +254,42 @@ impl Mission {
                     .cast_rays(self.lidar.bearings(), self.lidar.max_range());
                 let scan = self.lidar.scan(now, &hits);
                 sink.scan(&scan, &hits);
+                if let (Some(slam), Some(rec)) = (&mut self.slam, &mut record) {
+                    let detections = self.detector.detect(&scan);
+                    let truth_ids: Vec<Option<String>> = detections
+                        .iter()
+                        .map(|d| true_mark(&self.world, &hits, &d.beams))
+                        .collect();
+                    let known = slam_cfg_known(s);
+                    let marks = PointScan {
+                        stamp_ns: now,
+                        sensor,
+                        marks: detections
+                            .into_iter()
+                            .zip(&truth_ids)
+                            .map(|(d, id)| {
+                                let mut obs = d.obs;
+                                // Distinguishable marks: the detector reads the mark's identity
+                                // (the lecture's colour), here the simulator's geom name.
+                                obs.id = if known { id.clone() } else { None };
+                                obs
+                            })
+                            .collect(),
+                    };
+                    sink.marks(&marks);
+                    let before = sigmas(slam);
+                    let outcomes = slam.observe_points(&marks);
+                    let after = sigmas(slam);
+                    score(rec, &self.world, &hits, &outcomes, &truth_ids);
+                    rec.steps.push(SlamStep {
+                        stamp_ns: now,
+                        robot_sigma_before: before.0,
+                        robot_sigma_after: after.0,
+                        feature_sigma_before: before.1,
+                        feature_sigma_after: after.1,
+                        outcomes: outcomes.into_iter().zip(truth_ids).collect(),
+                    });
+                }
             }
             if control_due.due(now) {
                 if self.follower.done() {
@@ -232,6 +298,10 @@ impl Mission {
                 let pose = match s.control.steer_by {
                     PoseSource::Odometry => self.odometry.pose(),
                     PoseSource::GroundTruth => self.world.truth().pose,
+                    PoseSource::Slam => self
+                        .slam
+                        .as_ref()
+                        .map_or_else(|| self.odometry.pose(), |slam| slam.pose()),
                 };
                 let cmd = self.follower.command(pose, control_dt);
                 self.world.set_command(cmd);
@@ -244,6 +314,27 @@ impl Mission {
         }
         let final_truth = self.world.truth();
         distance += final_truth.pose.distance(&last_truth.pose);
+        if let (Some(slam), Some(rec)) = (&self.slam, &mut record) {
+            let ekf = slam.ekf();
+            rec.final_map = ekf
+                .features()
+                .iter()
+                .enumerate()
+                .map(|(i, f)| {
+                    let m = ekf.feature(i);
+                    let c = ekf.feature_covariance(i);
+                    MappedFeature {
+                        mean: [m.x, m.y],
+                        covariance: [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
+                        label: f.label.clone(),
+                        truth: rec.feature_truth.get(i).cloned().flatten(),
+                        observations: f.observations,
+                    }
+                })
+                .collect();
+            let p = ekf.pose_covariance();
+            rec.final_pose_covariance = [[p[(0, 0)], p[(0, 1)]], [p[(1, 0)], p[(1, 1)]]];
+        }
         Ok(Summary {
             distance,
             sim_time: self.world.time_ns() as f64 * 1e-9,
@@ -256,6 +347,77 @@ impl Mission {
             max_tilt,
             warnings: self.world.warnings(),
             interrupted,
+            slam: record,
         })
+    }
+}
+
+fn slam_cfg_known(s: &crate::scenario::Scenario) -> bool {
+    s.slam
+        .as_ref()
+        .is_some_and(|c| c.correspondence == Correspondence::Known)
+}
+
+/// The geom most of a detection's beams truly hit, by name: the mark it came from.
+fn true_mark(world: &World, hits: &[RayHit], beams: &[usize]) -> Option<String> {
+    let mut counts: Vec<(usize, usize)> = Vec::new();
+    for g in beams.iter().filter_map(|&b| hits.get(b)?.geom) {
+        match counts.iter_mut().find(|(id, _)| *id == g) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((g, 1)),
+        }
+    }
+    let (g, _) = counts.into_iter().max_by_key(|&(_, n)| n)?;
+    Some(world.geom_name(g).map_or_else(|| format!("geom_{g}"), str::to_owned))
+}
+
+/// Robot position σ and every feature's position σ.
+fn sigmas(slam: &Slam) -> (f64, Vec<f64>) {
+    let ekf = slam.ekf();
+    let p = ekf.pose_covariance();
+    let robot = sigma_major(&p.fixed_view::<2, 2>(0, 0).into_owned());
+    let features = (0..ekf.features().len())
+        .map(|i| sigma_major(&ekf.feature_covariance(i)))
+        .collect();
+    (robot, features)
+}
+
+/// Scores one scan's association outcomes against the true marks.
+fn score(
+    rec: &mut SlamRecord,
+    world: &World,
+    hits: &[RayHit],
+    outcomes: &[Outcome],
+    truth_ids: &[Option<String>],
+) {
+    for (o, t) in outcomes.iter().zip(truth_ids) {
+        match *o {
+            Outcome::New { feature } => {
+                debug_assert_eq!(feature, rec.feature_truth.len());
+                rec.feature_truth.push(t.clone());
+                if let Some(name) = t
+                    && !rec.true_marks.contains_key(name)
+                    && let Some(g) = hits.iter().filter_map(|h| h.geom).find(|&g| {
+                        world.geom_name(g) == Some(name.as_str())
+                    })
+                {
+                    rec.true_marks.insert(name.clone(), world.geom_position(g));
+                }
+            }
+            Outcome::Updated { feature, nis } => {
+                rec.nis.push(nis);
+                tally(rec, feature, t);
+            }
+            Outcome::Counted { feature } => tally(rec, feature, t),
+            Outcome::Ambiguous => rec.ambiguous += 1,
+        }
+    }
+}
+
+fn tally(rec: &mut SlamRecord, feature: usize, truth: &Option<String>) {
+    if rec.feature_truth.get(feature) == Some(truth) {
+        rec.right_associations += 1;
+    } else {
+        rec.wrong_associations += 1;
     }
 }

@@ -54,3 +54,23 @@ pub struct WheelCommand {
     pub left: f64,
     pub right: f64,
 }
+
+/// One mark (pole) seen in a scan: range and bearing of its centre in the sensor frame, with
+/// their covariance (row-major 2×2, order range, bearing; m and rad).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointObs {
+    pub range: f64,
+    pub bearing: f64,
+    pub covariance: [[f64; 2]; 2],
+    /// The mark's identity when marks are distinguishable (the lecture's "different colours");
+    /// `None` when correspondence is unknown.
+    pub id: Option<String>,
+}
+
+/// The marks found in one scan, taken at `stamp_ns` by a sensor at `sensor` in the robot frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointScan {
+    pub stamp_ns: u64,
+    pub sensor: crate::geometry::Pose2,
+    pub marks: Vec<PointObs>,
+}

@@ -62,6 +62,12 @@ pub struct Scenario {
     pub encoders: Encoders,
     #[serde(default)]
     pub lidar: Lidar,
+    /// Mark (pole) detection in the scans (defaults as documented on [`Marks`]).
+    #[serde(default)]
+    pub marks: Marks,
+    /// The EKF SLAM; without this table the mission runs on odometry alone.
+    #[serde(default)]
+    pub slam: Option<Slam>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -144,6 +150,8 @@ pub enum PoseSource {
     #[default]
     Odometry,
     GroundTruth,
+    /// The EKF SLAM estimate (needs a `[slam]` table).
+    Slam,
 }
 
 impl Default for Control {
@@ -217,6 +225,93 @@ impl Default for Lidar {
             min_range: 0.05,
             range_noise_std: 0.0,
             dropout_probability: 0.0,
+        }
+    }
+}
+
+/// Finding marks (poles) in a scan: clusters of returns of about a pole's size.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Marks {
+    /// Only poles whose centre is within this range are reported, m (default 2.5): the
+    /// lecture's limited sensing range, which makes the map grow as the robot drives.
+    pub max_range: f64,
+    /// Radius of the poles, m (default 0.08): the detector fits a circle of this radius.
+    pub radius: f64,
+    /// Adjacent returns further apart than this belong to different clusters, m (default 0.15).
+    pub cluster_gap: f64,
+    /// A cluster wider than this is not a pole (a wall, say), m (default 0.3).
+    pub max_width: f64,
+    /// A bearing noise floor added to the fit's own covariance, rad (default 0.001).
+    pub bearing_std: f64,
+    /// A range noise floor added to the fit's own covariance, m (default 0.001).
+    pub range_std: f64,
+}
+
+impl Default for Marks {
+    fn default() -> Self {
+        Self {
+            max_range: 2.5,
+            radius: 0.08,
+            cluster_gap: 0.15,
+            max_width: 0.3,
+            bearing_std: 0.001,
+            range_std: 0.001,
+        }
+    }
+}
+
+/// Whether the estimator is told which mark it sees.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Correspondence {
+    /// Every mark is distinguishable (the lecture's "different colours"): the id comes with it.
+    #[default]
+    Known,
+    /// No ids: the estimator associates by Mahalanobis distance.
+    Unknown,
+}
+
+/// How a new feature's covariance is initialized.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum InitializationMode {
+    /// From the inverse observation model's Jacobians, with cross-covariances (the lab).
+    #[default]
+    Jacobian,
+    /// An uncorrelated block of `large_variance` (the lecture's shortcut, for comparison).
+    LargeVariance,
+}
+
+/// The EKF SLAM's settings.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Slam {
+    /// `known` (default) or `unknown` data association.
+    pub correspondence: Correspondence,
+    /// Confidence of the χ² gate under which the nearest feature is accepted, 0–1 (default 0.99).
+    pub association_confidence: f64,
+    /// Confidence of the χ² gate above which an observation starts a new feature; between the
+    /// two gates it is dropped as ambiguous, 0–1 (default 0.9999).
+    pub new_feature_confidence: f64,
+    /// Observations (the first sighting included) a feature needs before it takes part in
+    /// updates (default 1: from its second sighting on; the lab uses 5).
+    pub min_observations: u32,
+    /// `jacobian` (default) or `large_variance`.
+    pub initialization: InitializationMode,
+    /// The variance of `large_variance` initialization, m² (default 100).
+    pub large_variance: f64,
+}
+
+impl Default for Slam {
+    fn default() -> Self {
+        Self {
+            correspondence: Correspondence::Known,
+            association_confidence: 0.99,
+            new_feature_confidence: 0.9999,
+            min_observations: 1,
+            initialization: InitializationMode::Jacobian,
+            large_variance: 100.0,
         }
     }
 }
@@ -384,6 +479,43 @@ impl LoadedScenario {
                 "lidar.dropout_probability",
                 "a probability in [0, 1]",
                 l.dropout_probability.to_string(),
+            ));
+        }
+        let m = &s.marks;
+        positive("marks.max_range", m.max_range)?;
+        positive("marks.radius", m.radius)?;
+        positive("marks.cluster_gap", m.cluster_gap)?;
+        positive("marks.max_width", m.max_width)?;
+        positive("marks.bearing_std", m.bearing_std)?;
+        positive("marks.range_std", m.range_std)?;
+        if let Some(slam) = &s.slam {
+            for (key, v) in [
+                ("slam.association_confidence", slam.association_confidence),
+                ("slam.new_feature_confidence", slam.new_feature_confidence),
+            ] {
+                if !(v > 0.0 && v < 1.0) {
+                    return Err(invalid(key, "a probability in (0, 1)", v.to_string()));
+                }
+            }
+            if slam.new_feature_confidence < slam.association_confidence {
+                return Err(invalid(
+                    "slam.new_feature_confidence",
+                    &format!(
+                        "at least slam.association_confidence ({})",
+                        slam.association_confidence
+                    ),
+                    slam.new_feature_confidence.to_string(),
+                ));
+            }
+            if slam.min_observations == 0 {
+                return Err(invalid("slam.min_observations", "at least 1", "0".into()));
+            }
+            positive("slam.large_variance", slam.large_variance)?;
+        } else if c.steer_by == PoseSource::Slam {
+            return Err(invalid(
+                "control.steer_by",
+                "`odometry` or `ground_truth` when the scenario has no [slam] table",
+                "`slam`".into(),
             ));
         }
         for (key, rate) in [

@@ -303,6 +303,13 @@ impl World {
         self.model().id_to_name(MjtObjBase::mjOBJ_GEOM, id)
     }
 
+    /// World-frame (x, y) of a geom from the last kinematics pass: current for the world's
+    /// static geoms (the marks), one step behind for the robot's.
+    pub fn geom_position(&self, id: usize) -> [f64; 2] {
+        let p = self.data.geom_xpos()[id];
+        [p[0], p[1]]
+    }
+
     /// True if the geom belongs to the robot.
     pub fn is_robot_geom(&self, id: usize) -> bool {
         self.model().geom_group()[id] as usize == ROBOT_GEOM_GROUP

@@ -1,0 +1,161 @@
+//! Mark (pole) detection: clusters of lidar returns of about a pole's size → range and bearing
+//! of each pole's centre, with a covariance.
+//!
+//! A cluster is a run of returns, in beam order, each within `cluster_gap` of the previous one
+//! (a single dropout inside a run does not split it). A cluster no wider than `max_width` is a
+//! pole; its centre is the least-squares fit of a circle of the known `radius` to its points
+//! (Gauss–Newton on Σ(|pᵢ − c| − radius)²), and the fit's covariance `σ² (JᵀJ)⁻¹`, turned to
+//! range/bearing and floored by `range_std`, `bearing_std`, is the observation's.
+
+use nalgebra::{Matrix2, Vector2};
+
+use crate::msg::{LaserScan, PointObs};
+use crate::scenario;
+
+/// A pole found in one scan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    /// Range and bearing of the centre in the sensor frame, with covariance; `id` is unset.
+    pub obs: PointObs,
+    /// The beams of the cluster.
+    pub beams: Vec<usize>,
+}
+
+/// Smallest `|cos|` of a beam's incidence on the pole counted in the weights: grazing beams
+/// would otherwise get unbounded weight.
+const MIN_INCIDENCE: f64 = 0.3;
+
+pub struct MarkDetector {
+    cfg: scenario::Marks,
+    /// The lidar's range noise, m: the datasheet figure the fit's covariance scales with.
+    range_noise_std: f64,
+}
+
+impl MarkDetector {
+    pub fn new(cfg: &scenario::Marks, lidar: &scenario::Lidar) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            range_noise_std: lidar.range_noise_std,
+        }
+    }
+
+    pub fn detect(&self, scan: &LaserScan) -> Vec<Detection> {
+        let n = scan.ranges.len();
+        let point = |i: usize| {
+            let (s, c) = scan.angle(i).sin_cos();
+            Vector2::new(scan.ranges[i] * c, scan.ranges[i] * s)
+        };
+        let finite: Vec<usize> = (0..n).filter(|&i| scan.ranges[i].is_finite()).collect();
+        if finite.is_empty() {
+            return Vec::new();
+        }
+        let joins = |a: usize, b: usize| {
+            let step = (b + n - a) % n;
+            (1..=2).contains(&step) && (point(a) - point(b)).norm() < self.cfg.cluster_gap
+        };
+        let mut clusters: Vec<Vec<usize>> = Vec::new();
+        for &i in &finite {
+            match clusters.last_mut() {
+                Some(c) if joins(*c.last().expect("clusters are never empty"), i) => c.push(i),
+                _ => clusters.push(vec![i]),
+            }
+        }
+        // A full circle: the last cluster may continue into the first.
+        let full = (scan.angle_increment * n as f64 - std::f64::consts::TAU).abs() < 1e-9;
+        if full && clusters.len() > 1 {
+            let last = *clusters.last().unwrap().last().unwrap();
+            if joins(last, clusters[0][0]) {
+                let mut tail = clusters.pop().unwrap();
+                tail.append(&mut clusters[0]);
+                clusters[0] = tail;
+            }
+        }
+        clusters
+            .into_iter()
+            .filter_map(|beams| {
+                let pts: Vec<Vector2<f64>> = beams.iter().map(|&i| point(i)).collect();
+                let width = (pts[0] - pts[pts.len() - 1]).norm();
+                if width > self.cfg.max_width {
+                    return None;
+                }
+                let obs = self.fit(&pts, scan.angle_increment)?;
+                (obs.range <= self.cfg.max_range).then_some(Detection { obs, beams })
+            })
+            .collect()
+    }
+
+    /// Fits a circle of the known radius to `pts` (sensor frame), each point's range noise
+    /// weighted by how much it moves the point off the circle: a residual `|pᵢ − c| − radius`
+    /// changes with the range by `|jᵢ · uᵢ|`, `jᵢ` the circle's normal and `uᵢ` the beam.
+    fn fit(&self, pts: &[Vector2<f64>], increment: f64) -> Option<PointObs> {
+        let radius = self.cfg.radius;
+        let mean = pts.iter().sum::<Vector2<f64>>() / pts.len() as f64;
+        // Start behind the returns' mean, seen from the sensor.
+        let mut c = mean + radius * mean.normalize();
+        // Jᵀ W J with W in units of 1/σ² (σ applied below).
+        let mut jtwj = Matrix2::zeros();
+        if pts.len() >= 2 {
+            for _ in 0..10 {
+                let mut jtwr = Vector2::zeros();
+                jtwj = Matrix2::zeros();
+                for p in pts {
+                    let d = c - p;
+                    let dist = d.norm();
+                    if dist < 1e-9 {
+                        continue;
+                    }
+                    let j = d / dist; // ∂|p − c|/∂c
+                    let cos = j.dot(&p.normalize()).abs().max(MIN_INCIDENCE);
+                    let w = 1.0 / (cos * cos);
+                    jtwj += w * j * j.transpose();
+                    jtwr += w * j * (dist - radius);
+                }
+                let Some(inv) = jtwj.try_inverse() else { break };
+                let step = inv * jtwr;
+                c -= step;
+                if step.norm() < 1e-9 {
+                    break;
+                }
+            }
+        }
+        let jtj = jtwj;
+        let range = c.norm();
+        if !range.is_finite() || range < radius {
+            return None;
+        }
+        let bearing = c.y.atan2(c.x);
+        // The fit's covariance in the sensor's Cartesian frame, turned to (range, bearing).
+        let sigma2 = self.range_noise_std.powi(2);
+        let polar = Matrix2::new(
+            c.x / range,
+            c.y / range,
+            -c.y / (range * range),
+            c.x / (range * range),
+        );
+        let fit_cov = match jtj.try_inverse() {
+            Some(inv) if pts.len() >= 3 => polar * (sigma2 * inv) * polar.transpose(),
+            // Too few points to fit both directions: the range is one return's, the bearing
+            // is known to a beam's width.
+            _ => Matrix2::new(
+                sigma2 / pts.len() as f64,
+                0.0,
+                0.0,
+                increment * increment / 12.0,
+            ),
+        };
+        let cov = fit_cov
+            + Matrix2::new(
+                self.cfg.range_std.powi(2),
+                0.0,
+                0.0,
+                self.cfg.bearing_std.powi(2),
+            );
+        let cov = 0.5 * (cov + cov.transpose());
+        Some(PointObs {
+            range,
+            bearing,
+            covariance: [[cov[(0, 0)], cov[(0, 1)]], [cov[(1, 0)], cov[(1, 1)]]],
+            id: None,
+        })
+    }
+}

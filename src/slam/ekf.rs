@@ -1,0 +1,252 @@
+//! The EKF SLAM state: the robot pose followed by 2-parameter features in order of creation,
+//! with a dense symmetric covariance (DESIGN.md, "Estimator rules").
+//!
+//! The model-specific parts (what h is, how a feature is created) live in the feature modules;
+//! this file only knows that every measurement touches the pose block and one feature block.
+
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, Vector2};
+
+use crate::geometry::{Pose2, wrap_angle};
+use crate::msg::OdometryDelta;
+
+/// The kinds of feature the map can hold. Each is two numbers in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FeatureKind {
+    /// A point mark `(x, y)`, m.
+    Point,
+    /// An infinite line `(ρ, φ)`: distance from the origin (m, ≥ 0) and normal direction (rad).
+    Line,
+}
+
+/// What the filter knows about one feature besides its state block.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Feature {
+    pub kind: FeatureKind,
+    /// Index of its first state component.
+    pub index: usize,
+    /// How many times it has been observed, its first sighting included.
+    pub observations: u32,
+    /// The identity it was created with, when correspondences are known.
+    pub label: Option<String>,
+}
+
+/// How a new feature's covariance is initialized.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Initialization {
+    /// The lab's augmentation: the new block and its cross-covariances come from the inverse
+    /// observation model's Jacobians, `P_nn = Gx P_rr Gxᵀ + Gz R Gzᵀ`, `P_n· = Gx P_r·`.
+    Jacobian,
+    /// The lecture's shortcut: the inverse model's mean, an uncorrelated block of this variance
+    /// (m² or rad²) on the diagonal.
+    LargeVariance(f64),
+}
+
+/// A linearized measurement of one feature: innovation, Jacobians, noise.
+#[derive(Debug, Clone, Copy)]
+pub struct Innovation {
+    /// `z − h(x̂)`, angles wrapped.
+    pub nu: Vector2<f64>,
+    /// `∂h/∂pose`.
+    pub hx: Matrix2x3<f64>,
+    /// `∂h/∂feature`.
+    pub hm: Matrix2<f64>,
+    /// Measurement noise covariance.
+    pub r: Matrix2<f64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Ekf {
+    x: DVector<f64>,
+    p: DMatrix<f64>,
+    features: Vec<Feature>,
+}
+
+impl Ekf {
+    /// A filter that starts at `pose` with covariance `p0` and an empty map.
+    pub fn new(pose: Pose2, p0: Matrix3<f64>) -> Self {
+        let mut p = DMatrix::zeros(3, 3);
+        p.copy_from(&p0);
+        Self {
+            x: DVector::from_vec(vec![pose.x, pose.y, pose.theta]),
+            p,
+            features: Vec::new(),
+        }
+    }
+
+    pub fn pose(&self) -> Pose2 {
+        Pose2::new(self.x[0], self.x[1], self.x[2])
+    }
+
+    pub fn state(&self) -> &DVector<f64> {
+        &self.x
+    }
+
+    pub fn covariance(&self) -> &DMatrix<f64> {
+        &self.p
+    }
+
+    pub fn features(&self) -> &[Feature] {
+        &self.features
+    }
+
+    /// The state block of feature `i`.
+    pub fn feature(&self, i: usize) -> Vector2<f64> {
+        let j = self.features[i].index;
+        Vector2::new(self.x[j], self.x[j + 1])
+    }
+
+    /// The covariance block of feature `i`.
+    pub fn feature_covariance(&self, i: usize) -> Matrix2<f64> {
+        let j = self.features[i].index;
+        self.p.fixed_view::<2, 2>(j, j).into_owned()
+    }
+
+    /// The covariance of the pose.
+    pub fn pose_covariance(&self) -> Matrix3<f64> {
+        self.p.fixed_view::<3, 3>(0, 0).into_owned()
+    }
+
+    /// Prediction by compounding the odometry increment, `x⁺ = x ⊕ u` (lab eq. for the motion
+    /// model): `P_rr ← J1 P_rr J1ᵀ + J2 Q J2ᵀ`, `P_rm ← J1 P_rm`. O(n): the map is untouched.
+    pub fn predict(&mut self, delta: &OdometryDelta) {
+        let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
+        let q = Matrix3::from_fn(|r, c| delta.covariance[r][c]);
+        self.predict_with(&u, &q);
+    }
+
+    /// [`Self::predict`] with the increment and its covariance given directly.
+    pub fn predict_with(&mut self, u: &Pose2, q: &Matrix3<f64>) {
+        let (next, j1, j2) = self.pose().compose(u);
+        self.x[0] = next.x;
+        self.x[1] = next.y;
+        self.x[2] = next.theta;
+        let prr = self.p.fixed_view::<3, 3>(0, 0).into_owned();
+        let new_rr = j1 * prr * j1.transpose() + j2 * q * j2.transpose();
+        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&symmetrize3(&new_rr));
+        let n = self.x.len();
+        if n > 3 {
+            let prm = j1 * self.p.view((0, 3), (3, n - 3));
+            self.p.view_mut((0, 3), (3, n - 3)).copy_from(&prm);
+            self.p.view_mut((3, 0), (n - 3, 3)).copy_from(&prm.transpose());
+        }
+    }
+
+    /// The innovation covariance `S = H P Hᵀ + R` of a measurement of feature `i`, from the pose
+    /// and feature blocks only: O(1).
+    pub fn innovation_covariance(&self, i: usize, inn: &Innovation) -> Matrix2<f64> {
+        let j = self.features[i].index;
+        let prr = self.p.fixed_view::<3, 3>(0, 0);
+        let prm = self.p.fixed_view::<3, 2>(0, j);
+        let pmm = self.p.fixed_view::<2, 2>(j, j);
+        let hprm = inn.hx * prm * inn.hm.transpose();
+        let s = inn.hx * prr * inn.hx.transpose()
+            + hprm
+            + hprm.transpose()
+            + inn.hm * pmm * inn.hm.transpose()
+            + inn.r;
+        0.5 * (s + s.transpose())
+    }
+
+    /// The squared Mahalanobis distance `νᵀ S⁻¹ ν` of a measurement of feature `i`, or `None`
+    /// when S is not invertible.
+    pub fn mahalanobis2(&self, i: usize, inn: &Innovation) -> Option<f64> {
+        let s = self.innovation_covariance(i, inn);
+        let s_inv = s.try_inverse()?;
+        Some((inn.nu.transpose() * s_inv * inn.nu)[(0, 0)])
+    }
+
+    /// The EKF update with a measurement of feature `i`. H is zero but for the pose block and
+    /// feature `i`'s block, so `P Hᵀ` and `K` take O(n), and `P ← P − K S Kᵀ` is one O(n²) pass
+    /// over the upper triangle, mirrored. Returns the normalized innovation squared (NIS), or
+    /// `None` (and changes nothing) when S is not invertible.
+    pub fn update(&mut self, i: usize, inn: &Innovation) -> Option<f64> {
+        let j = self.features[i].index;
+        let n = self.x.len();
+        // P Hᵀ = P[:, pose] Hxᵀ + P[:, j..j+2] Hmᵀ  (n × 2).
+        let pht = self.p.columns(0, 3) * inn.hx.transpose()
+            + self.p.columns(j, 2) * inn.hm.transpose();
+        let s = inn.hx * pht.fixed_view::<3, 2>(0, 0)
+            + inn.hm * pht.fixed_view::<2, 2>(j, 0)
+            + inn.r;
+        let s = 0.5 * (s + s.transpose());
+        let s_inv = s.try_inverse()?;
+        let s_inv = 0.5 * (s_inv + s_inv.transpose());
+        let nis = (inn.nu.transpose() * s_inv * inn.nu)[(0, 0)];
+        let k = &pht * s_inv; // n × 2
+        self.x += &k * inn.nu;
+        self.x[2] = wrap_angle(self.x[2]);
+        self.normalize_feature_blocks();
+        // P −= K (P Hᵀ)ᵀ  (= K S Kᵀ), upper triangle then mirrored.
+        for c in 0..n {
+            let (a0, a1) = (pht[(c, 0)], pht[(c, 1)]);
+            for r in 0..=c {
+                self.p[(r, c)] -= k[(r, 0)] * a0 + k[(r, 1)] * a1;
+            }
+        }
+        self.p.fill_lower_triangle_with_upper_triangle();
+        Some(nis)
+    }
+
+    /// Adds a feature whose value `m` came from the inverse observation model `g(x, z)` with
+    /// Jacobians `gx = ∂g/∂pose`, `gz = ∂g/∂z` and measurement noise `r`. Returns its index.
+    pub fn augment(
+        &mut self,
+        kind: FeatureKind,
+        label: Option<String>,
+        m: Vector2<f64>,
+        gx: &Matrix2x3<f64>,
+        gz: &Matrix2<f64>,
+        r: &Matrix2<f64>,
+        init: Initialization,
+    ) -> usize {
+        let n = self.x.len();
+        let mut x = std::mem::replace(&mut self.x, DVector::zeros(0)).resize_vertically(n + 2, 0.0);
+        x[n] = m.x;
+        x[n + 1] = m.y;
+        self.x = x;
+        let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
+        let mut p = p.resize(n + 2, n + 2, 0.0);
+        match init {
+            Initialization::Jacobian => {
+                let prr = p.fixed_view::<3, 3>(0, 0).into_owned();
+                let pnn = gx * prr * gx.transpose() + gz * r * gz.transpose();
+                let cross = gx * p.view((0, 0), (3, n)); // 2 × n
+                p.view_mut((n, 0), (2, n)).copy_from(&cross);
+                p.view_mut((0, n), (n, 2)).copy_from(&cross.transpose());
+                p.fixed_view_mut::<2, 2>(n, n)
+                    .copy_from(&(0.5 * (pnn + pnn.transpose())));
+            }
+            Initialization::LargeVariance(v) => {
+                p[(n, n)] = v;
+                p[(n + 1, n + 1)] = v;
+            }
+        }
+        self.p = p;
+        self.features.push(Feature {
+            kind,
+            index: n,
+            observations: 1,
+            label,
+        });
+        self.features.len() - 1
+    }
+
+    /// Counts one more observation of feature `i`.
+    pub fn count_observation(&mut self, i: usize) {
+        self.features[i].observations += 1;
+    }
+
+    /// Wraps every line's normal direction after an update (a wrap leaves the covariance as it
+    /// is; a sign flip of ρ would not, and is left to the line model).
+    fn normalize_feature_blocks(&mut self) {
+        for f in &self.features {
+            if f.kind == FeatureKind::Line {
+                self.x[f.index + 1] = wrap_angle(self.x[f.index + 1]);
+            }
+        }
+    }
+}
+
+fn symmetrize3(m: &Matrix3<f64>) -> Matrix3<f64> {
+    0.5 * (m + m.transpose())
+}
