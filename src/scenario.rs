@@ -242,6 +242,9 @@ pub struct Marks {
     pub cluster_gap: f64,
     /// A cluster wider than this is not a pole (a wall, say), m (default 0.3).
     pub max_width: f64,
+    /// Fewest returns a cluster needs to count as a pole (default 3): fewer cannot fix both
+    /// coordinates of the centre.
+    pub min_points: u32,
     /// A bearing noise floor added to the fit's own covariance, rad (default 0.001).
     pub bearing_std: f64,
     /// A range noise floor added to the fit's own covariance, m (default 0.001).
@@ -255,6 +258,7 @@ impl Default for Marks {
             radius: 0.08,
             cluster_gap: 0.15,
             max_width: 0.3,
+            min_points: 3,
             bearing_std: 0.001,
             range_std: 0.001,
         }
@@ -486,6 +490,9 @@ impl LoadedScenario {
         positive("marks.radius", m.radius)?;
         positive("marks.cluster_gap", m.cluster_gap)?;
         positive("marks.max_width", m.max_width)?;
+        if m.min_points < 2 {
+            return Err(invalid("marks.min_points", "at least 2", m.min_points.to_string()));
+        }
         positive("marks.bearing_std", m.bearing_std)?;
         positive("marks.range_std", m.range_std)?;
         if let Some(slam) = &s.slam {

@@ -75,7 +75,7 @@ impl MarkDetector {
             .filter_map(|beams| {
                 let pts: Vec<Vector2<f64>> = beams.iter().map(|&i| point(i)).collect();
                 let width = (pts[0] - pts[pts.len() - 1]).norm();
-                if width > self.cfg.max_width {
+                if width > self.cfg.max_width || pts.len() < self.cfg.min_points as usize {
                     return None;
                 }
                 let obs = self.fit(&pts, scan.angle_increment)?;

@@ -1,0 +1,126 @@
+//! The lecture's mission, closed loop on the SLAM estimate, scored against ground truth.
+//!
+//! Noise (scenarios/two_rows.toml): a true left wheel 0.2% larger and a track 0.5% wider than the
+//! URDF, 4 mm/√m of random wheel slip, 1 cm lidar range noise and 1% dropouts. Odometry alone
+//! ends 0.9–3.2% of the ~33 m driven away from the truth on seeds 1–3.
+
+mod common;
+
+use mjslam::eval::SlamRecord;
+use mjslam::mission::{Mission, NoSink};
+use mjslam::scenario::Correspondence;
+use mjslam::slam::Outcome;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+const SEEDS: [u64; 3] = [1, 2, 3];
+
+fn run(seed: u64, correspondence: Correspondence) -> SlamRecord {
+    let mut s = common::scenario("two_rows.toml");
+    s.scenario.seed = seed;
+    s.scenario.slam.as_mut().expect("two_rows has SLAM").correspondence = correspondence;
+    let mut m = Mission::new(s).expect("mission loads");
+    let summary = m.run(&mut NoSink).expect("mission runs");
+    assert!(summary.route_done, "seed {seed}: the route must be finished");
+    summary.slam.expect("a SLAM record")
+}
+
+#[test]
+fn known_correspondence_beats_odometry_and_maps_every_mark_once() {
+    for seed in SEEDS {
+        let rec = run(seed, Correspondence::Known);
+        let (slam, odo) = (rec.slam_ate(), rec.odometry_ate());
+        assert!(
+            slam <= 0.3 * odo,
+            "seed {seed}: SLAM ATE {slam:.3} m vs odometry {odo:.3} m"
+        );
+        // Odometry really is bad enough for the comparison to mean something.
+        assert!(odo > 0.2, "seed {seed}: odometry ATE only {odo:.3} m");
+        let per_mark = rec.features_per_mark();
+        let expected: Vec<String> = (1..=8).map(|i| format!("mark_{i}")).collect();
+        assert_eq!(
+            per_mark.keys().cloned().collect::<Vec<_>>(),
+            expected,
+            "seed {seed}: every mark mapped"
+        );
+        assert!(
+            per_mark.values().all(|&n| n == 1),
+            "seed {seed}: each exactly once: {per_mark:?}"
+        );
+        assert_eq!(rec.final_map.len(), 8);
+        let err = rec.mean_map_error();
+        // Measured 0.006–0.016 m on these seeds.
+        assert!(err <= 0.03, "seed {seed}: mean mark error {err:.3} m");
+    }
+}
+
+#[test]
+fn loop_closure_on_mark_1_shrinks_every_uncertainty() {
+    for seed in SEEDS {
+        let rec = run(seed, Correspondence::Known);
+        let sees_mark_1 = |s: &mjslam::eval::SlamStep| {
+            s.outcomes.iter().any(|(o, t)| {
+                matches!(o, Outcome::Updated { .. }) && t.as_deref() == Some("mark_1")
+            })
+        };
+        // The first sighting after the longest time without one.
+        let seen: Vec<usize> = (0..rec.steps.len())
+            .filter(|&i| sees_mark_1(&rec.steps[i]))
+            .collect();
+        let (gap, k) = seen
+            .windows(2)
+            .map(|w| (rec.steps[w[1]].stamp_ns - rec.steps[w[0]].stamp_ns, w[1]))
+            .max()
+            .expect("mark_1 seen at least twice");
+        assert!(
+            gap > 30_000_000_000,
+            "seed {seed}: mark_1 must be out of sight for a while, gap {gap} ns"
+        );
+        let step = &rec.steps[k];
+        let (before, after) = (step.robot_sigma_before, step.robot_sigma_after);
+        assert!(
+            after <= 0.5 * before,
+            "seed {seed}: robot σ {before:.4} → {after:.4} m at the loop closure"
+        );
+        for (i, (b, a)) in step
+            .feature_sigma_before
+            .iter()
+            .zip(&step.feature_sigma_after)
+            .enumerate()
+        {
+            assert!(a < b, "seed {seed}: feature {i} σ {b:.4} → {a:.4} m");
+        }
+        assert_eq!(step.feature_sigma_before.len(), 8, "all marks mapped by then");
+    }
+}
+
+#[test]
+fn unknown_correspondence_has_no_duplicates_and_no_wrong_association() {
+    for seed in SEEDS {
+        let rec = run(seed, Correspondence::Unknown);
+        assert_eq!(rec.duplicates(), 0, "seed {seed}: {:?}", rec.features_per_mark());
+        assert_eq!(rec.wrong_associations, 0, "seed {seed}");
+        assert_eq!(rec.final_map.len(), 8, "seed {seed}");
+        assert!(rec.right_associations > 1000, "seed {seed}");
+        assert!(rec.slam_ate() <= 0.3 * rec.odometry_ate(), "seed {seed}");
+    }
+}
+
+#[test]
+fn innovation_statistics_are_honest() {
+    for seed in SEEDS {
+        let rec = run(seed, Correspondence::Known);
+        let n = rec.nis.len();
+        assert!(n > 1000, "seed {seed}: {n} updates");
+        // The sum of n NIS values of 2 dof each is χ² with 2n dof if the filter is consistent.
+        let chi2 = ChiSquared::new(2.0 * n as f64).unwrap();
+        let (lo, hi) = (
+            chi2.inverse_cdf(0.005) / n as f64,
+            chi2.inverse_cdf(0.995) / n as f64,
+        );
+        let mean = rec.mean_nis();
+        assert!(
+            (lo..=hi).contains(&mean),
+            "seed {seed}: mean NIS {mean:.3} outside the 99% band [{lo:.3}, {hi:.3}]"
+        );
+    }
+}
