@@ -1,0 +1,124 @@
+//! The filter's algebra: the sparse O(n) prediction and O(n²) update equal the textbook dense
+//! formulas, and the covariance stays symmetric and positive semi-definite over a long random
+//! sequence of predict / update / augment.
+
+use mjslam::geometry::{Pose2, wrap_angle};
+use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, point};
+use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_cov2(rng: &mut ChaCha8Rng) -> Matrix2<f64> {
+    let a = Matrix2::from_fn(|_, _| rng.random_range(-0.05..0.05));
+    a * a.transpose() + Matrix2::identity() * 1e-4
+}
+
+fn random_cov3(rng: &mut ChaCha8Rng) -> Matrix3<f64> {
+    let a = Matrix3::from_fn(|_, _| rng.random_range(-0.02..0.02));
+    a * a.transpose() + Matrix3::identity() * 1e-6
+}
+
+/// The pose-and-feature Jacobian as a full 2 × n row block.
+fn dense_h(n: usize, j: usize, inn: &Innovation) -> DMatrix<f64> {
+    let mut h = DMatrix::zeros(2, n);
+    h.view_mut((0, 0), (2, 3)).copy_from(&inn.hx);
+    h.view_mut((0, j), (2, 2)).copy_from(&inn.hm);
+    h
+}
+
+fn innovation(ekf: &Ekf, i: usize, z: Vector2<f64>, r: Matrix2<f64>) -> Innovation {
+    let (h, hx, hm) = point::observe(&ekf.pose(), &Pose2::default(), &ekf.feature(i));
+    Innovation {
+        nu: Vector2::new(z.x - h.x, wrap_angle(z.y - h.y)),
+        hx,
+        hm,
+        r,
+    }
+}
+
+fn check_symmetric_psd(p: &DMatrix<f64>, step: usize) {
+    let asym = (p - p.transpose()).abs().max();
+    assert!(asym <= 1e-12, "step {step}: asymmetry {asym:e}");
+    let min_eig = p.clone().symmetric_eigen().eigenvalues.min();
+    assert!(min_eig >= -1e-12, "step {step}: smallest eigenvalue {min_eig:e}");
+}
+
+#[test]
+fn long_random_sequence_keeps_covariance_symmetric_psd_and_equal_to_dense_formulas() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut ekf = Ekf::new(Pose2::new(0.3, -0.2, 3.1), random_cov3(&mut rng));
+    let mut worst_dense_diff: f64 = 0.0;
+    for step in 0..800 {
+        let p_before = ekf.covariance().clone();
+        let n = ekf.state().len();
+        match rng.random_range(0..10) {
+            0..=3 => {
+                let u = Pose2::new(
+                    rng.random_range(-0.1..0.3),
+                    rng.random_range(-0.05..0.05),
+                    rng.random_range(-0.3..0.3),
+                );
+                let q = random_cov3(&mut rng);
+                let (_, j1, j2) = ekf.pose().compose(&u);
+                ekf.predict_with(&u, &q);
+                // Dense: F P Fᵀ + G Q Gᵀ with F = blkdiag(J1, I), G = [J2; 0].
+                let mut f = DMatrix::identity(n, n);
+                f.view_mut((0, 0), (3, 3)).copy_from(&j1);
+                let mut g = DMatrix::zeros(n, 3);
+                g.view_mut((0, 0), (3, 3)).copy_from(&j2);
+                let dense = &f * &p_before * f.transpose() + &g * q * g.transpose();
+                worst_dense_diff = worst_dense_diff.max((ekf.covariance() - dense).abs().max());
+            }
+            4..=8 if !ekf.features().is_empty() => {
+                let i = rng.random_range(0..ekf.features().len());
+                let r = random_cov2(&mut rng);
+                let z = Vector2::new(rng.random_range(0.5..4.0), rng.random_range(-3.1..3.1));
+                let inn = innovation(&ekf, i, z, r);
+                let h = dense_h(n, ekf.features()[i].index, &inn);
+                if ekf.update(i, &inn).is_some() {
+                    // Dense: P − P Hᵀ (H P Hᵀ + R)⁻¹ H P.
+                    let s = &h * &p_before * h.transpose() + r;
+                    let k = &p_before * h.transpose() * s.try_inverse().unwrap();
+                    let dense = &p_before - &k * &h * &p_before;
+                    worst_dense_diff =
+                        worst_dense_diff.max((ekf.covariance() - dense).abs().max());
+                }
+            }
+            _ => {
+                let r = random_cov2(&mut rng);
+                let z = Vector2::new(rng.random_range(0.5..4.0), rng.random_range(-3.1..3.1));
+                let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
+                ekf.augment(FeatureKind::Point, None, m, &gx, &gz, &r, Initialization::Jacobian);
+                // Dense: P⁺ = Y blkdiag(P, R) Yᵀ with Y = [I 0; Gx 0… Gz].
+                let mut y = DMatrix::zeros(n + 2, n + 2);
+                y.view_mut((0, 0), (n, n)).fill_with_identity();
+                y.view_mut((n, 0), (2, 3)).copy_from(&gx);
+                y.view_mut((n, n), (2, 2)).copy_from(&gz);
+                let mut big = DMatrix::zeros(n + 2, n + 2);
+                big.view_mut((0, 0), (n, n)).copy_from(&p_before);
+                big.view_mut((n, n), (2, 2)).copy_from(&r);
+                let dense = &y * big * y.transpose();
+                worst_dense_diff = worst_dense_diff.max((ekf.covariance() - dense).abs().max());
+            }
+        }
+        check_symmetric_psd(ekf.covariance(), step);
+    }
+    assert!(ekf.features().len() > 20, "the map grew: {}", ekf.features().len());
+    assert!(
+        worst_dense_diff < 1e-10,
+        "sparse and dense formulas differ by {worst_dense_diff:e}"
+    );
+}
+
+#[test]
+fn large_variance_initialization_is_uncorrelated() {
+    let mut ekf = Ekf::new(Pose2::default(), Matrix3::identity() * 0.01);
+    let z = Vector2::new(2.0, 0.5);
+    let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
+    let r = Matrix2::identity() * 1e-4;
+    ekf.augment(FeatureKind::Point, None, m, &gx, &gz, &r, Initialization::LargeVariance(100.0));
+    let p = ekf.covariance();
+    assert_eq!(p[(3, 3)], 100.0);
+    assert_eq!(p[(4, 4)], 100.0);
+    assert_eq!(p.view((0, 3), (3, 2)).abs().max(), 0.0);
+}
