@@ -63,7 +63,11 @@ pub struct MappedFeature {
 /// Root-mean-square position error of `estimate` against `truth`, m. Both start in the same
 /// frame (the SLAM map's frame is the start pose), so no alignment is applied.
 pub fn ate_rmse(estimate: &[Pose2], truth: &[Pose2]) -> f64 {
-    assert_eq!(estimate.len(), truth.len(), "paths must be sampled together");
+    assert_eq!(
+        estimate.len(),
+        truth.len(),
+        "paths must be sampled together"
+    );
     if truth.is_empty() {
         return 0.0;
     }
@@ -103,7 +107,10 @@ impl SlamRecord {
 
     /// True marks mapped more than once.
     pub fn duplicates(&self) -> usize {
-        self.features_per_mark().values().filter(|&&n| n > 1).count()
+        self.features_per_mark()
+            .values()
+            .filter(|&&n| n > 1)
+            .count()
     }
 
     /// Distance of each feature from its true mark, m.
@@ -149,7 +156,12 @@ impl SlamRecord {
         }
         out.push('\n');
         for s in &self.steps {
-            let _ = write!(out, "{:.3},{:.6}", s.stamp_ns as f64 * 1e-9, s.robot_sigma_after);
+            let _ = write!(
+                out,
+                "{:.3},{:.6}",
+                s.stamp_ns as f64 * 1e-9,
+                s.robot_sigma_after
+            );
             for i in 0..self.feature_truth.len() {
                 match s.feature_sigma_after.get(i) {
                     Some(v) => {
@@ -168,7 +180,11 @@ impl std::fmt::Display for SlamRecord {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let (pos, head) = self.final_error();
         let (slam_ate, odo_ate) = (self.slam_ate(), self.odometry_ate());
-        writeln!(f, "SLAM final error     {pos:.3} m, {:.2}°", head.to_degrees())?;
+        writeln!(
+            f,
+            "SLAM final error     {pos:.3} m, {:.2}°",
+            head.to_degrees()
+        )?;
         writeln!(
             f,
             "ATE RMSE             SLAM {slam_ate:.3} m, odometry {odo_ate:.3} m (ratio {:.2})",

@@ -10,6 +10,7 @@ pub mod geometry;
 pub mod hw;
 pub mod mission;
 pub mod msg;
+pub mod plot;
 pub mod robot;
 pub mod scenario;
 pub mod sim;

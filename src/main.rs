@@ -25,7 +25,8 @@ enum Command {
 struct RunArgs {
     /// The scenario file (TOML).
     scenario: PathBuf,
-    /// Folder for the run's outputs (the resolved scenario, the summary).
+    /// Folder for the run's outputs: the resolved scenario, the summary and, with SLAM, the
+    /// per-step uncertainties (sigma.csv) and the figure (slam.png).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Override the scenario's seed.
@@ -59,6 +60,16 @@ fn run(args: RunArgs) -> Result<()> {
         };
         write("scenario.resolved.toml", &resolved)?;
         write("summary.txt", &format!("{summary}\n"))?;
+        if let Some(slam) = &summary.slam {
+            write("sigma.csv", &slam.sigma_csv())?;
+            let title = format!(
+                "{} (seed {})",
+                args.scenario.display(),
+                mission.scenario.scenario.seed
+            );
+            mjslam::plot::slam_figure(slam, &title, &out.join("slam.png"))?;
+            println!("wrote {}", out.join("slam.png").display());
+        }
     }
     if summary.interrupted {
         anyhow::bail!("interrupted at t = {:.3} s", summary.sim_time);

@@ -14,9 +14,9 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 
 use crate::control::Follower;
+use crate::eval::{MappedFeature, SlamRecord, SlamStep};
 use crate::geometry::{Pose2, wrap_angle};
 use crate::hw::encoders::Encoders;
-use crate::eval::{MappedFeature, SlamRecord, SlamStep};
 use crate::hw::lidar::Lidar;
 use crate::hw::marks::MarkDetector;
 use crate::hw::noise_rng;
@@ -24,8 +24,8 @@ use crate::hw::odometry::Odometry;
 use crate::msg::{LaserScan, OdometryDelta, PointScan, WheelTicks};
 use crate::robot::RobotDescription;
 use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
-use crate::slam::{Outcome, Slam, sigma_major};
 use crate::sim::{GroundTruth, RayHit, World};
+use crate::slam::{Outcome, Slam, sigma_major};
 
 /// Noise streams, one per source (see [`noise_rng`]).
 const ENCODER_STREAM: u64 = 1;
@@ -368,7 +368,11 @@ fn true_mark(world: &World, hits: &[RayHit], beams: &[usize]) -> Option<String> 
         }
     }
     let (g, _) = counts.into_iter().max_by_key(|&(_, n)| n)?;
-    Some(world.geom_name(g).map_or_else(|| format!("geom_{g}"), str::to_owned))
+    Some(
+        world
+            .geom_name(g)
+            .map_or_else(|| format!("geom_{g}"), str::to_owned),
+    )
 }
 
 /// Robot position σ and every feature's position σ.
@@ -397,9 +401,10 @@ fn score(
                 rec.feature_truth.push(t.clone());
                 if let Some(name) = t
                     && !rec.true_marks.contains_key(name)
-                    && let Some(g) = hits.iter().filter_map(|h| h.geom).find(|&g| {
-                        world.geom_name(g) == Some(name.as_str())
-                    })
+                    && let Some(g) = hits
+                        .iter()
+                        .filter_map(|h| h.geom)
+                        .find(|&g| world.geom_name(g) == Some(name.as_str()))
                 {
                     rec.true_marks.insert(name.clone(), world.geom_position(g));
                 }

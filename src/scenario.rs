@@ -491,7 +491,11 @@ impl LoadedScenario {
         positive("marks.cluster_gap", m.cluster_gap)?;
         positive("marks.max_width", m.max_width)?;
         if m.min_points < 2 {
-            return Err(invalid("marks.min_points", "at least 2", m.min_points.to_string()));
+            return Err(invalid(
+                "marks.min_points",
+                "at least 2",
+                m.min_points.to_string(),
+            ));
         }
         positive("marks.bearing_std", m.bearing_std)?;
         positive("marks.range_std", m.range_std)?;

@@ -3,7 +3,7 @@
 //! sequence of predict / update / augment.
 
 use mjslam::geometry::{Pose2, wrap_angle};
-use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, point};
+use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, NewFeature, point};
 use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -40,7 +40,10 @@ fn check_symmetric_psd(p: &DMatrix<f64>, step: usize) {
     let asym = (p - p.transpose()).abs().max();
     assert!(asym <= 1e-12, "step {step}: asymmetry {asym:e}");
     let min_eig = p.clone().symmetric_eigen().eigenvalues.min();
-    assert!(min_eig >= -1e-12, "step {step}: smallest eigenvalue {min_eig:e}");
+    assert!(
+        min_eig >= -1e-12,
+        "step {step}: smallest eigenvalue {min_eig:e}"
+    );
 }
 
 #[test]
@@ -80,15 +83,24 @@ fn long_random_sequence_keeps_covariance_symmetric_psd_and_equal_to_dense_formul
                     let s = &h * &p_before * h.transpose() + r;
                     let k = &p_before * h.transpose() * s.try_inverse().unwrap();
                     let dense = &p_before - &k * &h * &p_before;
-                    worst_dense_diff =
-                        worst_dense_diff.max((ekf.covariance() - dense).abs().max());
+                    worst_dense_diff = worst_dense_diff.max((ekf.covariance() - dense).abs().max());
                 }
             }
             _ => {
                 let r = random_cov2(&mut rng);
                 let z = Vector2::new(rng.random_range(0.5..4.0), rng.random_range(-3.1..3.1));
                 let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
-                ekf.augment(FeatureKind::Point, None, m, &gx, &gz, &r, Initialization::Jacobian);
+                ekf.augment(
+                    NewFeature {
+                        kind: FeatureKind::Point,
+                        label: None,
+                        value: m,
+                        gx,
+                        gz,
+                        r,
+                    },
+                    Initialization::Jacobian,
+                );
                 // Dense: P⁺ = Y blkdiag(P, R) Yᵀ with Y = [I 0; Gx 0… Gz].
                 let mut y = DMatrix::zeros(n + 2, n + 2);
                 y.view_mut((0, 0), (n, n)).fill_with_identity();
@@ -103,7 +115,11 @@ fn long_random_sequence_keeps_covariance_symmetric_psd_and_equal_to_dense_formul
         }
         check_symmetric_psd(ekf.covariance(), step);
     }
-    assert!(ekf.features().len() > 20, "the map grew: {}", ekf.features().len());
+    assert!(
+        ekf.features().len() > 20,
+        "the map grew: {}",
+        ekf.features().len()
+    );
     assert!(
         worst_dense_diff < 1e-10,
         "sparse and dense formulas differ by {worst_dense_diff:e}"
@@ -116,7 +132,17 @@ fn large_variance_initialization_is_uncorrelated() {
     let z = Vector2::new(2.0, 0.5);
     let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
     let r = Matrix2::identity() * 1e-4;
-    ekf.augment(FeatureKind::Point, None, m, &gx, &gz, &r, Initialization::LargeVariance(100.0));
+    ekf.augment(
+        NewFeature {
+            kind: FeatureKind::Point,
+            label: None,
+            value: m,
+            gx,
+            gz,
+            r,
+        },
+        Initialization::LargeVariance(100.0),
+    );
     let p = ekf.covariance();
     assert_eq!(p[(3, 3)], 100.0);
     assert_eq!(p[(4, 4)], 100.0);

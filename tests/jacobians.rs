@@ -10,7 +10,11 @@ const STEP: f64 = 1e-6;
 
 /// Central differences of `f` at `x`; `angles` marks the outputs to wrap (their differences
 /// across ±π would otherwise jump by 2π).
-fn numeric(f: &dyn Fn(&DVector<f64>) -> DVector<f64>, x: &DVector<f64>, angles: &[usize]) -> DMatrix<f64> {
+fn numeric(
+    f: &dyn Fn(&DVector<f64>) -> DVector<f64>,
+    x: &DVector<f64>,
+    angles: &[usize],
+) -> DMatrix<f64> {
     let m = f(x).len();
     let mut j = DMatrix::zeros(m, x.len());
     for c in 0..x.len() {
@@ -82,7 +86,11 @@ fn compounding_and_inverse() {
 }
 
 fn sensors() -> Vec<Pose2> {
-    vec![Pose2::new(0.0, 0.0, 0.0), Pose2::new(0.05, 0.0, 0.0), Pose2::new(0.1, -0.03, 0.4)]
+    vec![
+        Pose2::new(0.0, 0.0, 0.0),
+        Pose2::new(0.05, 0.0, 0.0),
+        Pose2::new(0.1, -0.03, 0.4),
+    ]
 }
 
 #[test]
@@ -93,7 +101,10 @@ fn range_bearing_observation() {
             for ang in [0.0, 0.7, PI / 2.0, PI - 1e-6, -PI + 1e-6, -2.0] {
                 let d = 2.5;
                 let sp = x.oplus(&s);
-                let m = Vector2::new(sp.x + d * (sp.theta + ang).cos(), sp.y + d * (sp.theta + ang).sin());
+                let m = Vector2::new(
+                    sp.x + d * (sp.theta + ang).cos(),
+                    sp.y + d * (sp.theta + ang).sin(),
+                );
                 let v = DVector::from_vec(vec![x.x, x.y, x.theta, m.x, m.y]);
                 let f = |v: &DVector<f64>| {
                     let (z, _, _) = point::observe(&pose(v, 0), &s, &Vector2::new(v[3], v[4]));
@@ -113,7 +124,13 @@ fn range_bearing_observation() {
 fn inverse_observation() {
     for x in poses() {
         for s in sensors() {
-            for (r, b) in [(0.5, 0.0), (2.0, 1.2), (3.0, PI - 1e-6), (1.5, -PI + 1e-6), (4.0, -0.3)] {
+            for (r, b) in [
+                (0.5, 0.0),
+                (2.0, 1.2),
+                (3.0, PI - 1e-6),
+                (1.5, -PI + 1e-6),
+                (4.0, -0.3),
+            ] {
                 let v = DVector::from_vec(vec![x.x, x.y, x.theta, r, b]);
                 let f = |v: &DVector<f64>| {
                     let (m, _, _) = point::invert(&pose(v, 0), &s, &Vector2::new(v[3], v[4]));

@@ -17,10 +17,17 @@ const SEEDS: [u64; 3] = [1, 2, 3];
 fn run(seed: u64, correspondence: Correspondence) -> SlamRecord {
     let mut s = common::scenario("two_rows.toml");
     s.scenario.seed = seed;
-    s.scenario.slam.as_mut().expect("two_rows has SLAM").correspondence = correspondence;
+    s.scenario
+        .slam
+        .as_mut()
+        .expect("two_rows has SLAM")
+        .correspondence = correspondence;
     let mut m = Mission::new(s).expect("mission loads");
     let summary = m.run(&mut NoSink).expect("mission runs");
-    assert!(summary.route_done, "seed {seed}: the route must be finished");
+    assert!(
+        summary.route_done,
+        "seed {seed}: the route must be finished"
+    );
     summary.slam.expect("a SLAM record")
 }
 
@@ -89,7 +96,11 @@ fn loop_closure_on_mark_1_shrinks_every_uncertainty() {
         {
             assert!(a < b, "seed {seed}: feature {i} σ {b:.4} → {a:.4} m");
         }
-        assert_eq!(step.feature_sigma_before.len(), 8, "all marks mapped by then");
+        assert_eq!(
+            step.feature_sigma_before.len(),
+            8,
+            "all marks mapped by then"
+        );
     }
 }
 
@@ -97,7 +108,12 @@ fn loop_closure_on_mark_1_shrinks_every_uncertainty() {
 fn unknown_correspondence_has_no_duplicates_and_no_wrong_association() {
     for seed in SEEDS {
         let rec = run(seed, Correspondence::Unknown);
-        assert_eq!(rec.duplicates(), 0, "seed {seed}: {:?}", rec.features_per_mark());
+        assert_eq!(
+            rec.duplicates(),
+            0,
+            "seed {seed}: {:?}",
+            rec.features_per_mark()
+        );
         assert_eq!(rec.wrong_associations, 0, "seed {seed}");
         assert_eq!(rec.final_map.len(), 8, "seed {seed}");
         assert!(rec.right_associations > 1000, "seed {seed}");

@@ -54,6 +54,18 @@ pub struct Innovation {
     pub r: Matrix2<f64>,
 }
 
+/// A feature to add: its value `m = g(x, z)` from the inverse observation model, with
+/// `gx = ∂g/∂pose`, `gz = ∂g/∂z` and the measurement's noise `r`.
+#[derive(Debug, Clone)]
+pub struct NewFeature {
+    pub kind: FeatureKind,
+    pub label: Option<String>,
+    pub value: Vector2<f64>,
+    pub gx: Matrix2x3<f64>,
+    pub gz: Matrix2<f64>,
+    pub r: Matrix2<f64>,
+}
+
 #[derive(Debug, Clone)]
 pub struct Ekf {
     x: DVector<f64>,
@@ -122,12 +134,16 @@ impl Ekf {
         self.x[2] = next.theta;
         let prr = self.p.fixed_view::<3, 3>(0, 0).into_owned();
         let new_rr = j1 * prr * j1.transpose() + j2 * q * j2.transpose();
-        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&symmetrize3(&new_rr));
+        self.p
+            .fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&symmetrize3(&new_rr));
         let n = self.x.len();
         if n > 3 {
             let prm = j1 * self.p.view((0, 3), (3, n - 3));
             self.p.view_mut((0, 3), (3, n - 3)).copy_from(&prm);
-            self.p.view_mut((3, 0), (n - 3, 3)).copy_from(&prm.transpose());
+            self.p
+                .view_mut((3, 0), (n - 3, 3))
+                .copy_from(&prm.transpose());
         }
     }
 
@@ -163,11 +179,10 @@ impl Ekf {
         let j = self.features[i].index;
         let n = self.x.len();
         // P Hᵀ = P[:, pose] Hxᵀ + P[:, j..j+2] Hmᵀ  (n × 2).
-        let pht = self.p.columns(0, 3) * inn.hx.transpose()
-            + self.p.columns(j, 2) * inn.hm.transpose();
-        let s = inn.hx * pht.fixed_view::<3, 2>(0, 0)
-            + inn.hm * pht.fixed_view::<2, 2>(j, 0)
-            + inn.r;
+        let pht =
+            self.p.columns(0, 3) * inn.hx.transpose() + self.p.columns(j, 2) * inn.hm.transpose();
+        let s =
+            inn.hx * pht.fixed_view::<3, 2>(0, 0) + inn.hm * pht.fixed_view::<2, 2>(j, 0) + inn.r;
         let s = 0.5 * (s + s.transpose());
         let s_inv = s.try_inverse()?;
         let s_inv = 0.5 * (s_inv + s_inv.transpose());
@@ -187,18 +202,17 @@ impl Ekf {
         Some(nis)
     }
 
-    /// Adds a feature whose value `m` came from the inverse observation model `g(x, z)` with
-    /// Jacobians `gx = ∂g/∂pose`, `gz = ∂g/∂z` and measurement noise `r`. Returns its index.
-    pub fn augment(
-        &mut self,
-        kind: FeatureKind,
-        label: Option<String>,
-        m: Vector2<f64>,
-        gx: &Matrix2x3<f64>,
-        gz: &Matrix2<f64>,
-        r: &Matrix2<f64>,
-        init: Initialization,
-    ) -> usize {
+    /// Adds a feature from the inverse observation model (see [`NewFeature`]). Returns its
+    /// index.
+    pub fn augment(&mut self, new: NewFeature, init: Initialization) -> usize {
+        let NewFeature {
+            kind,
+            label,
+            value: m,
+            gx,
+            gz,
+            r,
+        } = new;
         let n = self.x.len();
         let mut x = std::mem::replace(&mut self.x, DVector::zeros(0)).resize_vertically(n + 2, 0.0);
         x[n] = m.x;

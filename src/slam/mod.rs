@@ -12,7 +12,7 @@ use statrs::distribution::{ChiSquared, ContinuousCDF};
 use crate::geometry::Pose2;
 use crate::msg::{OdometryDelta, PointScan};
 use crate::scenario::{self, Correspondence};
-pub use ekf::{Ekf, Feature, FeatureKind, Initialization, Innovation};
+pub use ekf::{Ekf, Feature, FeatureKind, Initialization, Innovation, NewFeature};
 
 /// What became of one observation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -167,9 +167,15 @@ impl Slam {
                     Correspondence::Known => scan.marks[k].id.clone(),
                     Correspondence::Unknown => None,
                 };
-                let i = self
-                    .ekf
-                    .augment(FeatureKind::Point, label, m, &gx, &gz, r, init);
+                let new = NewFeature {
+                    kind: FeatureKind::Point,
+                    label,
+                    value: m,
+                    gx,
+                    gz,
+                    r: *r,
+                };
+                let i = self.ekf.augment(new, init);
                 out[k] = Outcome::New { feature: i };
             }
         }

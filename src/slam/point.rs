@@ -10,7 +10,11 @@ use crate::geometry::{Pose2, wrap_angle};
 
 /// The observation model `z = h(x, m) = (range, bearing)` of a world point `m` seen from the
 /// robot at `x`, with `Hx = ∂h/∂x` (2×3) and `Hm = ∂h/∂m` (2×2).
-pub fn observe(x: &Pose2, sensor: &Pose2, m: &Vector2<f64>) -> (Vector2<f64>, Matrix2x3<f64>, Matrix2<f64>) {
+pub fn observe(
+    x: &Pose2,
+    sensor: &Pose2,
+    m: &Vector2<f64>,
+) -> (Vector2<f64>, Matrix2x3<f64>, Matrix2<f64>) {
     // Sensor pose in the world and its Jacobian with respect to x (J1⊕).
     let (s, j1, _) = x.compose(sensor);
     let (dx, dy) = (m.x - s.x, m.y - s.y);
@@ -33,7 +37,11 @@ pub fn observe(x: &Pose2, sensor: &Pose2, m: &Vector2<f64>) -> (Vector2<f64>, Ma
 
 /// The inverse model `m = g(x, z)` that puts a new mark into the map, with `Gx = ∂g/∂x` (2×3)
 /// and `Gz = ∂g/∂z` (2×2): the lab's augmentation Jacobians.
-pub fn invert(x: &Pose2, sensor: &Pose2, z: &Vector2<f64>) -> (Vector2<f64>, Matrix2x3<f64>, Matrix2<f64>) {
+pub fn invert(
+    x: &Pose2,
+    sensor: &Pose2,
+    z: &Vector2<f64>,
+) -> (Vector2<f64>, Matrix2x3<f64>, Matrix2<f64>) {
     let (s, j1, _) = x.compose(sensor);
     let (r, b) = (z.x, z.y);
     let a = s.theta + b;

@@ -1,0 +1,73 @@
+//! EKF update cost per observation against the number of point features n, next to the time
+//! to stream the covariance once (read and write every entry) at the same n.
+//!
+//! `cargo bench --bench ekf`. The update is O(n²) (one pass over P, plus O(n) for S and K), so
+//! its ratio to one streaming pass of P should stay roughly constant as n grows.
+
+use mjslam::geometry::{Pose2, wrap_angle};
+use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, NewFeature, point};
+use nalgebra::{Matrix2, Matrix3, Vector2};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const SIZES: [usize; 4] = [25, 100, 400, 1000];
+
+fn main() {
+    divan::main();
+}
+
+/// A filter with `n` point marks scattered round the robot.
+fn filter(n: usize) -> Ekf {
+    let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+    let mut ekf = Ekf::new(Pose2::default(), Matrix3::identity() * 1e-4);
+    let r = Matrix2::new(1e-4, 0.0, 0.0, 1e-5);
+    for _ in 0..n {
+        let z = Vector2::new(rng.random_range(0.5..8.0), rng.random_range(-3.1..3.1));
+        let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
+        ekf.augment(
+            NewFeature {
+                kind: FeatureKind::Point,
+                label: None,
+                value: m,
+                gx,
+                gz,
+                r,
+            },
+            Initialization::Jacobian,
+        );
+        ekf.predict_with(&Pose2::new(0.01, 0.0, 0.001), &(Matrix3::identity() * 1e-6));
+    }
+    ekf
+}
+
+#[divan::bench(args = SIZES, sample_count = 20)]
+fn update_one_observation(bencher: divan::Bencher, n: usize) {
+    let base = filter(n);
+    let r = Matrix2::new(1e-4, 0.0, 0.0, 1e-5);
+    bencher
+        .with_inputs(|| base.clone())
+        .bench_local_refs(|ekf| {
+            let i = n / 2;
+            let (h, hx, hm) = point::observe(&ekf.pose(), &Pose2::default(), &ekf.feature(i));
+            let z = h + Vector2::new(0.01, 0.002);
+            let inn = Innovation {
+                nu: Vector2::new(z.x - h.x, wrap_angle(z.y - h.y)),
+                hx,
+                hm,
+                r,
+            };
+            ekf.update(i, &inn)
+        });
+}
+
+#[divan::bench(args = SIZES, sample_count = 20)]
+fn stream_covariance_once(bencher: divan::Bencher, n: usize) {
+    let base = filter(n);
+    bencher
+        .with_inputs(|| base.covariance().clone())
+        .bench_local_refs(|p| {
+            for v in p.iter_mut() {
+                *v *= 1.000_000_1;
+            }
+        });
+}
