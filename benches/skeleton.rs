@@ -1,5 +1,6 @@
 //! Bare MuJoCo stepping of the two_rows world against the full skeleton loop (encoders,
-//! odometry, lidar, control) over the same simulated time, in one run.
+//! odometry, lidar, control) and the closed loop with SLAM, over the same simulated time, in one
+//! run.
 //!
 //! `cargo bench --bench skeleton` (or `scripts/dev bench`). Both benches simulate
 //! `SIM_SECONDS` of the shipped two_rows scenario; divan reports the wall time per run, so the
@@ -59,9 +60,23 @@ fn bare_mujoco_steps(bencher: divan::Bencher) {
 }
 
 /// The whole skeleton: physics, encoders at 100 Hz, odometry, 360-beam lidar at 10 Hz, pure
-/// pursuit at 20 Hz.
+/// pursuit at 20 Hz (on odometry, no SLAM).
 #[divan::bench(sample_count = 10)]
 fn full_skeleton_loop(bencher: divan::Bencher) {
+    let mut s = scenario();
+    s.scenario.slam = None;
+    s.scenario.control.steer_by = mjslam::scenario::PoseSource::Odometry;
+    bencher
+        .with_inputs(|| Mission::new(s.clone()).expect("mission"))
+        .bench_local_values(|mut m| {
+            m.run(&mut NoSink).expect("run");
+            m
+        });
+}
+
+/// The closed loop of two_rows as shipped: the skeleton plus mark detection and EKF SLAM.
+#[divan::bench(sample_count = 10)]
+fn closed_loop_with_slam(bencher: divan::Bencher) {
     let s = scenario();
     bencher
         .with_inputs(|| Mission::new(s.clone()).expect("mission"))
