@@ -185,3 +185,33 @@ fn bad_urdf_is_named() {
         &[&robot.display().to_string(), "base_link", "expected"],
     );
 }
+
+#[test]
+fn slam_settings_are_checked() {
+    let (world, robot) = shipped();
+    let base = scenario_text(&world, &robot);
+    let text = format!("{base}\n[control]\nsteer_by = \"slam\"\n");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(&err, &["control.steer_by", "no [slam] table"]);
+
+    let text = format!("{base}\n[slam]\nassociation_confidence = 1.5\n");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(
+        &err,
+        &[
+            "slam.association_confidence",
+            "a probability in (0, 1)",
+            "1.5",
+        ],
+    );
+
+    let text = format!("{base}\n[slam]\ncorrespondence = \"guess\"\n");
+    let (_d, path) = common::temp_file("bad.toml", &text);
+    let err = run_fails(&path);
+    assert_has(
+        &err,
+        &["slam.correspondence", "unknown variant `guess`", "known"],
+    );
+}

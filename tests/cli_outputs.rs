@@ -17,12 +17,23 @@ fn run_writes_figure_and_sigma_table() {
         .output()
         .expect("the binary runs");
     let stdout = String::from_utf8_lossy(&status.stdout);
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
-    for line in ["ATE RMSE", "SLAM final error", "marks mapped         8", "mean map error"] {
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    for line in [
+        "ATE RMSE",
+        "SLAM final error",
+        "marks mapped         8",
+        "mean map error",
+    ] {
         assert!(stdout.contains(line), "summary lacks `{line}`:\n{stdout}");
     }
 
-    let img = image::open(out.path().join("slam.png")).expect("a PNG that decodes").to_rgb8();
+    let img = image::open(out.path().join("slam.png"))
+        .expect("a PNG that decodes")
+        .to_rgb8();
     assert_eq!(img.dimensions(), (1000, 1000));
     // The three paths' colours are all there (true black, odometry orange, SLAM blue).
     let has = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
@@ -50,7 +61,10 @@ fn run_writes_figure_and_sigma_table() {
     assert!(drop >= 1, "no loop closure visible in robot σ");
     // Every mark's σ column is filled from its creation on.
     for c in 2..header.len() {
-        let first = rows.iter().position(|r| r[c].is_some()).expect("mark created");
+        let first = rows
+            .iter()
+            .position(|r| r[c].is_some())
+            .expect("mark created");
         assert!(rows[first..].iter().all(|r| r[c].is_some_and(|v| v > 0.0)));
     }
 }
