@@ -14,18 +14,19 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 
 use crate::control::Follower;
-use crate::eval::{MappedFeature, SlamRecord, SlamStep};
+use crate::eval::{MappedFeature, SlamRecord, SlamStep, TrueLine, group_faces};
 use crate::geometry::{Pose2, wrap_angle};
 use crate::hw::encoders::Encoders;
 use crate::hw::lidar::Lidar;
+use crate::hw::lines::{LineExtractor, Segment};
 use crate::hw::marks::MarkDetector;
 use crate::hw::noise_rng;
 use crate::hw::odometry::Odometry;
-use crate::msg::{LaserScan, OdometryDelta, PointScan, WheelTicks};
+use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
 use crate::robot::RobotDescription;
-use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
+use crate::scenario::{Correspondence, FeatureSet, LoadedScenario, PoseSource, SlamMode};
 use crate::sim::{GroundTruth, RayHit, World};
-use crate::slam::{Outcome, Slam, sigma_major};
+use crate::slam::{FeatureKind, MapLine, Outcome, Slam, sigma_major};
 
 /// Noise streams, one per source (see [`noise_rng`]).
 const ENCODER_STREAM: u64 = 1;
@@ -42,6 +43,8 @@ pub trait Sink {
     fn scan(&mut self, _scan: &LaserScan, _truth: &[RayHit]) {}
     /// The marks found in a scan, as the estimator gets them.
     fn marks(&mut self, _marks: &PointScan) {}
+    /// The lines extracted from a scan, as the estimator gets them.
+    fn lines(&mut self, _lines: &LineScan) {}
 }
 
 /// A sink that takes nothing.
@@ -161,6 +164,9 @@ pub struct Mission {
     odometry: Odometry,
     lidar: Lidar,
     detector: MarkDetector,
+    extractor: LineExtractor,
+    /// The world's true lines (for scoring, and the map of localization).
+    true_lines: Vec<TrueLine>,
     slam: Option<Slam>,
     follower: Follower,
     stop: Arc<AtomicBool>,
@@ -179,12 +185,28 @@ impl Mission {
             s.physics.timestep,
             start,
         )?;
+        let true_lines = group_faces(&world.wall_faces());
         Ok(Self {
             encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, ENCODER_STREAM)),
             odometry: Odometry::new(&robot, &s.encoders, start),
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
             detector: MarkDetector::new(&s.marks, &s.lidar),
-            slam: s.slam.as_ref().map(|cfg| Slam::new(start, cfg)),
+            extractor: LineExtractor::new(&s.lines, &s.lidar),
+            slam: s.slam.as_ref().map(|cfg| match cfg.mode {
+                SlamMode::Slam => Slam::new(start, cfg),
+                SlamMode::Localization => {
+                    let map: Vec<MapLine> = true_lines
+                        .iter()
+                        .map(|l| MapLine {
+                            line: nalgebra::Vector2::new(l.rho, l.phi),
+                            label: Some(l.name.clone()),
+                            extent: l.extent(),
+                        })
+                        .collect();
+                    Slam::localization(start, cfg, &map)
+                }
+            }),
+            true_lines,
             follower: Follower::new(&s.route, &s.control, &robot, start),
             stop: Arc::new(AtomicBool::new(false)),
             world,
@@ -255,39 +277,64 @@ impl Mission {
                 let scan = self.lidar.scan(now, &hits);
                 sink.scan(&scan, &hits);
                 if let (Some(slam), Some(rec)) = (&mut self.slam, &mut record) {
-                    let detections = self.detector.detect(&scan);
-                    let truth_ids: Vec<Option<String>> = detections
-                        .iter()
-                        .map(|d| true_mark(&self.world, &hits, &d.beams))
-                        .collect();
-                    let known = slam_cfg_known(s);
-                    let marks = PointScan {
-                        stamp_ns: now,
-                        sensor,
-                        marks: detections
-                            .into_iter()
-                            .zip(&truth_ids)
-                            .map(|(d, id)| {
-                                let mut obs = d.obs;
-                                // Distinguishable marks: the detector reads the mark's identity
-                                // (the lecture's colour), here the simulator's geom name.
-                                obs.id = if known { id.clone() } else { None };
-                                obs
-                            })
-                            .collect(),
-                    };
-                    sink.marks(&marks);
+                    let cfg = s.slam.as_ref().expect("a SLAM has its settings");
+                    let truth_pose = self.world.truth().pose;
                     let before = sigmas(slam);
-                    let outcomes = slam.observe_points(&marks);
+                    let mut outcomes = Vec::new();
+                    if cfg.features.contains(&FeatureSet::Points) {
+                        let detections = self.detector.detect(&scan);
+                        let truth_ids: Vec<Option<String>> = detections
+                            .iter()
+                            .map(|d| true_mark(&self.world, &hits, &d.beams))
+                            .collect();
+                        let known = cfg.correspondence == Correspondence::Known;
+                        let marks = PointScan {
+                            stamp_ns: now,
+                            sensor,
+                            marks: detections
+                                .into_iter()
+                                .zip(&truth_ids)
+                                .map(|(d, id)| {
+                                    let mut obs = d.obs;
+                                    // Distinguishable marks: the detector reads the mark's
+                                    // identity (the lecture's colour), the simulator's geom name.
+                                    obs.id = if known { id.clone() } else { None };
+                                    obs
+                                })
+                                .collect(),
+                        };
+                        sink.marks(&marks);
+                        let o = slam.observe_points(&marks);
+                        score_points(rec, &self.world, &hits, &o, &truth_ids);
+                        outcomes.extend(o.into_iter().zip(truth_ids));
+                    }
+                    if cfg.features.contains(&FeatureSet::Lines) {
+                        let segments = self.extractor.extract(&scan);
+                        let truth_ids: Vec<Option<String>> = segments
+                            .iter()
+                            .map(|seg| {
+                                true_line(&self.true_lines, &hits, seg, &truth_pose, &sensor)
+                            })
+                            .collect();
+                        let lines = LineScan {
+                            stamp_ns: now,
+                            sensor,
+                            lines: segments.into_iter().map(|seg| seg.obs).collect(),
+                        };
+                        sink.lines(&lines);
+                        let o = slam.observe_lines(&lines);
+                        score_lines(rec, &o, &truth_ids);
+                        outcomes.extend(o.into_iter().zip(truth_ids));
+                    }
+                    rec.removed.extend(slam.take_removed());
                     let after = sigmas(slam);
-                    score(rec, &self.world, &hits, &outcomes, &truth_ids);
                     rec.steps.push(SlamStep {
                         stamp_ns: now,
                         robot_sigma_before: before.0,
                         robot_sigma_after: after.0,
                         feature_sigma_before: before.1,
                         feature_sigma_after: after.1,
-                        outcomes: outcomes.into_iter().zip(truth_ids).collect(),
+                        outcomes,
                     });
                 }
             }
@@ -324,14 +371,22 @@ impl Mission {
                     let m = ekf.feature(i);
                     let c = ekf.feature_covariance(i);
                     MappedFeature {
+                        uid: f.uid,
+                        kind: f.kind,
                         mean: [m.x, m.y],
+                        extent: f.extent,
                         covariance: [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
                         label: f.label.clone(),
-                        truth: rec.feature_truth.get(i).cloned().flatten(),
+                        truth: match f.kind {
+                            // Localization's map lines are the true lines themselves.
+                            FeatureKind::Line if f.label.is_some() => f.label.clone(),
+                            _ => rec.feature_truth.get(&f.uid).cloned().flatten(),
+                        },
                         observations: f.observations,
                     }
                 })
                 .collect();
+            rec.true_lines = self.true_lines.clone();
             let p = ekf.pose_covariance();
             rec.final_pose_covariance = [[p[(0, 0)], p[(0, 1)]], [p[(1, 0)], p[(1, 1)]]];
         }
@@ -352,12 +407,6 @@ impl Mission {
     }
 }
 
-fn slam_cfg_known(s: &crate::scenario::Scenario) -> bool {
-    s.slam
-        .as_ref()
-        .is_some_and(|c| c.correspondence == Correspondence::Known)
-}
-
 /// The geom most of a detection's beams truly hit, by name: the mark it came from.
 fn true_mark(world: &World, hits: &[RayHit], beams: &[usize]) -> Option<String> {
     let mut counts: Vec<(usize, usize)> = Vec::new();
@@ -375,19 +424,64 @@ fn true_mark(world: &World, hits: &[RayHit], beams: &[usize]) -> Option<String> 
     )
 }
 
-/// Robot position σ and every feature's position σ.
-fn sigmas(slam: &Slam) -> (f64, Vec<f64>) {
+/// The true line a segment came from: among the faces of the geom most of its beams hit, the
+/// one nearest to the segment's line put in the world by the true pose.
+fn true_line(
+    lines: &[TrueLine],
+    hits: &[RayHit],
+    seg: &Segment,
+    truth: &Pose2,
+    sensor: &Pose2,
+) -> Option<String> {
+    let mut counts: Vec<(usize, usize)> = Vec::new();
+    for g in seg.beams.iter().filter_map(|&b| hits.get(b)?.geom) {
+        match counts.iter_mut().find(|(id, _)| *id == g) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((g, 1)),
+        }
+    }
+    let (g, n) = counts.into_iter().max_by_key(|&(_, n)| n)?;
+    // A segment mostly off one geom is a mixture, not a wall.
+    if n * 10 < seg.beams.len() * 8 {
+        return None;
+    }
+    let z = nalgebra::Vector2::new(seg.obs.rho, seg.obs.alpha);
+    let (w, _, _) = crate::slam::line::invert(truth, sensor, &z);
+    lines
+        .iter()
+        .filter(|l| l.faces.iter().any(|f| f.geom == g))
+        .map(|l| {
+            let d = (l.rho - w.x).abs() + wrap_angle(l.phi - w.y).abs();
+            (l, (l.rho - w.x).abs(), wrap_angle(l.phi - w.y).abs(), d)
+        })
+        .filter(|&(_, dr, dp, _)| dr < 0.15 && dp < 5f64.to_radians())
+        .min_by(|a, b| a.3.total_cmp(&b.3))
+        .map(|(l, ..)| l.name.clone())
+}
+
+/// Robot position σ and every feature's σ (points: position; lines: ρ), by uid.
+fn sigmas(slam: &Slam) -> (f64, Vec<(u64, f64)>) {
     let ekf = slam.ekf();
     let p = ekf.pose_covariance();
     let robot = sigma_major(&p.fixed_view::<2, 2>(0, 0).into_owned());
-    let features = (0..ekf.features().len())
-        .map(|i| sigma_major(&ekf.feature_covariance(i)))
+    let features = ekf
+        .features()
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let c = ekf.feature_covariance(i);
+            let sigma = match f.kind {
+                FeatureKind::Point => sigma_major(&c),
+                FeatureKind::Line => c[(0, 0)].max(0.0).sqrt(),
+            };
+            (f.uid, sigma)
+        })
         .collect();
     (robot, features)
 }
 
-/// Scores one scan's association outcomes against the true marks.
-fn score(
+/// Scores one scan's mark outcomes against the true marks.
+fn score_points(
     rec: &mut SlamRecord,
     world: &World,
     hits: &[RayHit],
@@ -395,33 +489,51 @@ fn score(
     truth_ids: &[Option<String>],
 ) {
     for (o, t) in outcomes.iter().zip(truth_ids) {
-        match *o {
-            Outcome::New { feature } => {
-                debug_assert_eq!(feature, rec.feature_truth.len());
-                rec.feature_truth.push(t.clone());
-                if let Some(name) = t
-                    && !rec.true_marks.contains_key(name)
-                    && let Some(g) = hits
-                        .iter()
-                        .filter_map(|h| h.geom)
-                        .find(|&g| world.geom_name(g) == Some(name.as_str()))
-                {
-                    rec.true_marks.insert(name.clone(), world.geom_position(g));
-                }
-            }
-            Outcome::Updated { feature, nis } => {
-                rec.nis.push(nis);
-                tally(rec, feature, t);
-            }
-            Outcome::Counted { feature } => tally(rec, feature, t),
-            Outcome::Ambiguous => rec.ambiguous += 1,
+        if let Outcome::New { .. } = o
+            && let Some(name) = t
+            && !rec.true_marks.contains_key(name)
+            && let Some(g) = hits
+                .iter()
+                .filter_map(|h| h.geom)
+                .find(|&g| world.geom_name(g) == Some(name.as_str()))
+        {
+            rec.true_marks.insert(name.clone(), world.geom_position(g));
         }
+        score(rec, o, t);
     }
 }
 
-fn tally(rec: &mut SlamRecord, feature: usize, truth: &Option<String>) {
-    if rec.feature_truth.get(feature) == Some(truth) {
+/// Scores one scan's line outcomes against the true lines.
+fn score_lines(rec: &mut SlamRecord, outcomes: &[Outcome], truth_ids: &[Option<String>]) {
+    for (o, t) in outcomes.iter().zip(truth_ids) {
+        if let Some(name) = t {
+            *rec.line_sightings.entry(name.clone()).or_insert(0) += 1;
+        }
+        score(rec, o, t);
+    }
+}
+
+fn score(rec: &mut SlamRecord, o: &Outcome, truth: &Option<String>) {
+    match *o {
+        Outcome::New { feature } => {
+            rec.feature_truth.insert(feature, truth.clone());
+        }
+        Outcome::Updated { feature, nis } => {
+            rec.nis.push(nis);
+            tally(rec, feature, truth);
+        }
+        Outcome::Counted { feature } => tally(rec, feature, truth),
+        Outcome::Ambiguous => rec.ambiguous += 1,
+    }
+}
+
+fn tally(rec: &mut SlamRecord, feature: u64, truth: &Option<String>) {
+    // Localization's map lines carry their true name as the uid's label.
+    let expected = rec.feature_truth.get(&feature).cloned().flatten();
+    if expected.is_some() && expected == *truth {
         rec.right_associations += 1;
+    } else if truth.is_none() || expected.is_none() {
+        // Unscorable: a segment across several walls, or a feature of unknown origin.
     } else {
         rec.wrong_associations += 1;
     }

@@ -74,3 +74,23 @@ pub struct PointScan {
     pub sensor: crate::geometry::Pose2,
     pub marks: Vec<PointObs>,
 }
+
+/// One line extracted from a scan, in the sensor frame: `{p : p · (cos α, sin α) = ρ}` with
+/// ρ ≥ 0, covariance row-major 2×2 (order ρ, α; m and rad), and the segment's end points
+/// (the first and last of its returns projected on the line), m.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LineObs {
+    pub rho: f64,
+    pub alpha: f64,
+    pub covariance: [[f64; 2]; 2],
+    pub start: [f64; 2],
+    pub end: [f64; 2],
+}
+
+/// The lines found in one scan, taken at `stamp_ns` by a sensor at `sensor` in the robot frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LineScan {
+    pub stamp_ns: u64,
+    pub sensor: crate::geometry::Pose2,
+    pub lines: Vec<LineObs>,
+}

@@ -65,6 +65,9 @@ pub struct Scenario {
     /// Mark (pole) detection in the scans (defaults as documented on [`Marks`]).
     #[serde(default)]
     pub marks: Marks,
+    /// Line extraction from the scans (defaults as documented on [`Lines`]).
+    #[serde(default)]
+    pub lines: Lines,
     /// The EKF SLAM; without this table the mission runs on odometry alone.
     #[serde(default)]
     pub slam: Option<Slam>,
@@ -265,6 +268,85 @@ impl Default for Marks {
     }
 }
 
+/// Split-and-merge line extraction (see `hw::lines`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Lines {
+    /// Neighbouring returns further apart than this start a new run, m (default 0.25).
+    pub range_gap: f64,
+    /// A segment is split while a point lies further than this from its chord, and merged with
+    /// its neighbour while their joint fit stays within it, m (default 0.03).
+    pub split_distance: f64,
+    /// Fewest returns in a line (default 10).
+    pub min_points: u32,
+    /// Shortest line, m (default 0.5).
+    pub min_length: f64,
+    /// A ρ noise floor added to the propagated covariance, m (default 0.002).
+    pub rho_std: f64,
+    /// An α noise floor added to the propagated covariance, rad (default 0.002).
+    pub alpha_std: f64,
+}
+
+impl Default for Lines {
+    fn default() -> Self {
+        Self {
+            range_gap: 0.25,
+            split_distance: 0.03,
+            min_points: 10,
+            min_length: 0.5,
+            rho_std: 0.002,
+            alpha_std: 0.002,
+        }
+    }
+}
+
+/// What the estimator does with its map.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SlamMode {
+    /// Build the map while localizing in it.
+    #[default]
+    Slam,
+    /// EKF localization on the true map of wall lines read from the world (the lab's baseline):
+    /// no augmentation. Needs `features` to include `lines`.
+    Localization,
+}
+
+/// The feature kinds the estimator uses.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureSet {
+    /// Point marks (poles), by range and bearing.
+    Points,
+    /// Wall lines, in polar form.
+    Lines,
+}
+
+/// A χ² association threshold for lines, given either way the literature does.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Gate {
+    /// The gate's probability: the χ²₂ quantile at this confidence, 0–1 (0.99 → D² < 9.21).
+    Probability(f64),
+    /// The squared Mahalanobis distance D² itself, as the lab's "χ² = 0.7".
+    D2(f64),
+}
+
+impl Gate {
+    /// The threshold on D² = νᵀ S⁻¹ ν.
+    pub fn d2(&self) -> f64 {
+        match *self {
+            Gate::D2(v) => v,
+            Gate::Probability(p) => {
+                use statrs::distribution::{ChiSquared, ContinuousCDF};
+                ChiSquared::new(2.0)
+                    .expect("2 degrees of freedom is a valid χ²")
+                    .inverse_cdf(p)
+            }
+        }
+    }
+}
+
 /// Whether the estimator is told which mark it sees.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
@@ -305,6 +387,19 @@ pub struct Slam {
     pub initialization: InitializationMode,
     /// The variance of `large_variance` initialization, m² (default 100).
     pub large_variance: f64,
+    /// `slam` (default) or `localization`.
+    pub mode: SlamMode,
+    /// The feature kinds used (default `["points"]`).
+    pub features: Vec<FeatureSet>,
+    /// Lines: a map line is associated when its D² is the smallest and below this gate; an
+    /// unmatched line starts a new feature (the lab). `{ probability = 0.99 }` (default) or
+    /// `{ d2 = 0.7 }`.
+    pub line_gate: Gate,
+    /// Lines: associations (the first sighting included) a line needs before it takes part in
+    /// updates (default 5, the lab's; 0 or 1 use every line at once).
+    pub line_min_observations: u32,
+    /// Features not yet confirmed that go unseen this long are dropped, s (default 1).
+    pub unconfirmed_timeout: f64,
 }
 
 impl Default for Slam {
@@ -316,6 +411,11 @@ impl Default for Slam {
             min_observations: 1,
             initialization: InitializationMode::Jacobian,
             large_variance: 100.0,
+            mode: SlamMode::Slam,
+            features: vec![FeatureSet::Points],
+            line_gate: Gate::Probability(0.99),
+            line_min_observations: 5,
+            unconfirmed_timeout: 1.0,
         }
     }
 }
@@ -485,6 +585,19 @@ impl LoadedScenario {
                 l.dropout_probability.to_string(),
             ));
         }
+        let ln = &s.lines;
+        positive("lines.range_gap", ln.range_gap)?;
+        positive("lines.split_distance", ln.split_distance)?;
+        positive("lines.min_length", ln.min_length)?;
+        positive("lines.rho_std", ln.rho_std)?;
+        positive("lines.alpha_std", ln.alpha_std)?;
+        if ln.min_points < 3 {
+            return Err(invalid(
+                "lines.min_points",
+                "at least 3",
+                ln.min_points.to_string(),
+            ));
+        }
         let m = &s.marks;
         positive("marks.max_range", m.max_range)?;
         positive("marks.radius", m.radius)?;
@@ -522,6 +635,38 @@ impl LoadedScenario {
                 return Err(invalid("slam.min_observations", "at least 1", "0".into()));
             }
             positive("slam.large_variance", slam.large_variance)?;
+            positive("slam.unconfirmed_timeout", slam.unconfirmed_timeout)?;
+            match slam.line_gate {
+                Gate::Probability(p) if !(p > 0.0 && p < 1.0) => {
+                    return Err(invalid(
+                        "slam.line_gate.probability",
+                        "a probability in (0, 1)",
+                        p.to_string(),
+                    ));
+                }
+                Gate::D2(v) if !(v.is_finite() && v > 0.0) => {
+                    return Err(invalid(
+                        "slam.line_gate.d2",
+                        "a positive number",
+                        v.to_string(),
+                    ));
+                }
+                _ => {}
+            }
+            if slam.features.is_empty() {
+                return Err(invalid(
+                    "slam.features",
+                    "at least one of \"points\", \"lines\"",
+                    "[]".into(),
+                ));
+            }
+            if slam.mode == SlamMode::Localization && !slam.features.contains(&FeatureSet::Lines) {
+                return Err(invalid(
+                    "slam.mode",
+                    "`slam` unless slam.features includes \"lines\" (localization uses the true wall lines)",
+                    "`localization`".into(),
+                ));
+            }
         } else if c.steer_by == PoseSource::Slam {
             return Err(invalid(
                 "control.steer_by",

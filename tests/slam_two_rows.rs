@@ -88,13 +88,13 @@ fn loop_closure_on_mark_1_shrinks_every_uncertainty() {
             after <= 0.5 * before,
             "seed {seed}: robot σ {before:.4} → {after:.4} m at the loop closure"
         );
-        for (i, (b, a)) in step
-            .feature_sigma_before
-            .iter()
-            .zip(&step.feature_sigma_after)
-            .enumerate()
-        {
-            assert!(a < b, "seed {seed}: feature {i} σ {b:.4} → {a:.4} m");
+        for &(uid, b) in &step.feature_sigma_before {
+            let (_, a) = *step
+                .feature_sigma_after
+                .iter()
+                .find(|(u, _)| *u == uid)
+                .expect("no feature is dropped");
+            assert!(a < b, "seed {seed}: feature {uid} σ {b:.4} → {a:.4} m");
         }
         assert_eq!(
             step.feature_sigma_before.len(),

@@ -4,6 +4,7 @@
 
 pub mod encoders;
 pub mod lidar;
+pub mod lines;
 pub mod marks;
 pub mod odometry;
 

@@ -4,4 +4,4 @@
 pub mod mjcf;
 mod world;
 
-pub use world::{GroundTruth, RayHit, SimError, World};
+pub use world::{GroundTruth, RayHit, SimError, WallFace, World};

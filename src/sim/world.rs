@@ -37,6 +37,25 @@ pub struct GroundTruth {
     pub wheel_angles: [f64; 2],
 }
 
+/// One side face of a box in the world, as a line (see [`World::wall_faces`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WallFace {
+    pub geom: usize,
+    /// `geom.+x`, `geom.-y`, …: the geom's name and the face's outward axis.
+    pub name: String,
+    /// The line `(ρ, φ)`, ρ ≥ 0.
+    pub rho: f64,
+    pub phi: f64,
+    pub start: [f64; 2],
+    pub end: [f64; 2],
+}
+
+impl WallFace {
+    pub fn length(&self) -> f64 {
+        (self.end[0] - self.start[0]).hypot(self.end[1] - self.start[1])
+    }
+}
+
 /// One lidar ray's truth: what it hit and how far away.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RayHit {
@@ -308,6 +327,48 @@ impl World {
     pub fn geom_position(&self, id: usize) -> [f64; 2] {
         let p = self.data.geom_xpos()[id];
         [p[0], p[1]]
+    }
+
+    /// The side faces of every box of the world (walls, pillars) as lines in the plane: the
+    /// true map of line features. Each face is the line `{p : p · n = ρ}` with ρ ≥ 0, its end
+    /// points and the geom it belongs to.
+    pub fn wall_faces(&self) -> Vec<WallFace> {
+        let model = self.model();
+        let mut out = Vec::new();
+        for g in 0..model.geom_type().len() {
+            if model.geom_type()[g] != MjtGeomBase::mjGEOM_BOX || self.is_robot_geom(g) {
+                continue;
+            }
+            let pos = self.data.geom_xpos()[g];
+            let m = self.data.geom_xmat()[g];
+            let size = model.geom_size()[g];
+            // Local x and y axes in the world (columns of the row-major rotation).
+            let ax = [m[0], m[3]];
+            let ay = [m[1], m[4]];
+            let name = self
+                .geom_name(g)
+                .map_or_else(|| format!("geom_{g}"), str::to_owned);
+            for (axis, other, half, half_other, tag) in [
+                (ax, ay, size[0], size[1], "x"),
+                (ay, ax, size[1], size[0], "y"),
+            ] {
+                for sign in [1.0, -1.0] {
+                    let n = [sign * axis[0], sign * axis[1]];
+                    let q = [pos[0] + half * n[0], pos[1] + half * n[1]];
+                    let rho = q[0] * n[0] + q[1] * n[1];
+                    let (rho, phi, _) = crate::slam::line::normalize(rho, n[1].atan2(n[0]));
+                    out.push(WallFace {
+                        geom: g,
+                        name: format!("{name}.{}{tag}", if sign > 0.0 { '+' } else { '-' }),
+                        rho,
+                        phi,
+                        start: [q[0] - half_other * other[0], q[1] - half_other * other[1]],
+                        end: [q[0] + half_other * other[0], q[1] + half_other * other[1]],
+                    });
+                }
+            }
+        }
+        out
     }
 
     /// True if the geom belongs to the robot.

@@ -28,6 +28,13 @@ pub struct Feature {
     pub observations: u32,
     /// The identity it was created with, when correspondences are known.
     pub label: Option<String>,
+    /// A number that stays with the feature while others come and go.
+    pub uid: u64,
+    /// When it was last observed, ns.
+    pub last_seen_ns: u64,
+    /// For lines: the span seen along the line, as coordinates along its direction
+    /// `(−sin φ, cos φ)`, m (for display).
+    pub extent: Option<[f64; 2]>,
 }
 
 /// How a new feature's covariance is initialized.
@@ -39,6 +46,9 @@ pub enum Initialization {
     /// The lecture's shortcut: the inverse model's mean, an uncorrelated block of this variance
     /// (m² or rad²) on the diagonal.
     LargeVariance(f64),
+    /// A known, exact feature (the true map of EKF localization): zero covariance, which no
+    /// update changes.
+    Fixed,
 }
 
 /// A linearized measurement of one feature: innovation, Jacobians, noise.
@@ -71,6 +81,7 @@ pub struct Ekf {
     x: DVector<f64>,
     p: DMatrix<f64>,
     features: Vec<Feature>,
+    next_uid: u64,
 }
 
 impl Ekf {
@@ -82,6 +93,7 @@ impl Ekf {
             x: DVector::from_vec(vec![pose.x, pose.y, pose.theta]),
             p,
             features: Vec::new(),
+            next_uid: 0,
         }
     }
 
@@ -190,7 +202,6 @@ impl Ekf {
         let k = &pht * s_inv; // n × 2
         self.x += &k * inn.nu;
         self.x[2] = wrap_angle(self.x[2]);
-        self.normalize_feature_blocks();
         // P −= K (P Hᵀ)ᵀ  (= K S Kᵀ), upper triangle then mirrored.
         for c in 0..n {
             let (a0, a1) = (pht[(c, 0)], pht[(c, 1)]);
@@ -199,6 +210,7 @@ impl Ekf {
             }
         }
         self.p.fill_lower_triangle_with_upper_triangle();
+        self.normalize_feature_blocks();
         Some(nis)
     }
 
@@ -234,6 +246,7 @@ impl Ekf {
                 p[(n, n)] = v;
                 p[(n + 1, n + 1)] = v;
             }
+            Initialization::Fixed => {}
         }
         self.p = p;
         self.features.push(Feature {
@@ -241,22 +254,71 @@ impl Ekf {
             index: n,
             observations: 1,
             label,
+            uid: self.next_uid,
+            last_seen_ns: 0,
+            extent: None,
         });
+        self.next_uid += 1;
         self.features.len() - 1
     }
 
     /// Counts one more observation of feature `i`.
     pub fn count_observation(&mut self, i: usize) {
-        self.features[i].observations += 1;
+        self.features[i].observations = self.features[i].observations.saturating_add(1);
     }
 
-    /// Wraps every line's normal direction after an update (a wrap leaves the covariance as it
-    /// is; a sign flip of ρ would not, and is left to the line model).
+    /// Sets feature `i`'s observation count.
+    pub fn set_observations(&mut self, i: usize, n: u32) {
+        self.features[i].observations = n;
+    }
+
+    /// Marks feature `i` as seen at `stamp_ns`, over `span` along it (lines).
+    pub fn touch(&mut self, i: usize, stamp_ns: u64, span: Option<[f64; 2]>) {
+        let f = &mut self.features[i];
+        f.last_seen_ns = stamp_ns;
+        if let Some([a, b]) = span {
+            let (lo, hi) = (a.min(b), a.max(b));
+            f.extent = Some(match f.extent {
+                Some([l, h]) => [l.min(lo), h.max(hi)],
+                None => [lo, hi],
+            });
+        }
+    }
+
+    /// The index of the feature with this uid.
+    pub fn index_of(&self, uid: u64) -> Option<usize> {
+        self.features.iter().position(|f| f.uid == uid)
+    }
+
+    /// Keeps every line in canonical form after an update: ρ ≥ 0 (a flip `(ρ, φ) → (−ρ, φ + π)`
+    /// has Jacobian diag(−1, 1), so ρ's row and column of P change sign) and φ wrapped.
     fn normalize_feature_blocks(&mut self) {
         for f in &self.features {
-            if f.kind == FeatureKind::Line {
-                self.x[f.index + 1] = wrap_angle(self.x[f.index + 1]);
+            if f.kind != FeatureKind::Line {
+                continue;
             }
+            let j = f.index;
+            if self.x[j] < 0.0 {
+                self.x[j] = -self.x[j];
+                self.x[j + 1] += std::f64::consts::PI;
+                self.p.row_mut(j).neg_mut();
+                self.p.column_mut(j).neg_mut();
+            }
+            self.x[j + 1] = wrap_angle(self.x[j + 1]);
+        }
+    }
+
+    /// Removes feature `i` from the state (its rows and columns of P), renumbering the later
+    /// ones. O(n²).
+    pub fn remove(&mut self, i: usize) {
+        let j = self.features[i].index;
+        let x = std::mem::replace(&mut self.x, DVector::zeros(0));
+        self.x = x.remove_rows(j, 2);
+        let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
+        self.p = p.remove_rows(j, 2).remove_columns(j, 2);
+        self.features.remove(i);
+        for f in &mut self.features[i..] {
+            f.index -= 2;
         }
     }
 }

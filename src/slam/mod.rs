@@ -1,37 +1,39 @@
-//! EKF SLAM: the filter ([`ekf`]), the feature models ([`point`]) and data association.
+//! EKF SLAM: the filter ([`ekf`]), the feature models ([`point`], [`line`]) and data
+//! association.
 //!
 //! The estimator sees only messages ([`crate::msg`]): odometry increments to predict with, and
 //! observations of features to associate, update with and grow the map from.
 
 pub mod ekf;
+pub mod line;
 pub mod point;
 
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
-use crate::geometry::Pose2;
-use crate::msg::{OdometryDelta, PointScan};
-use crate::scenario::{self, Correspondence};
+use crate::geometry::{Pose2, wrap_angle};
+use crate::msg::{LineScan, OdometryDelta, PointScan};
+use crate::scenario::{self, Correspondence, SlamMode};
 pub use ekf::{Ekf, Feature, FeatureKind, Initialization, Innovation, NewFeature};
 
-/// What became of one observation.
+/// What became of one observation. `feature` is the feature's uid ([`Feature::uid`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
-    /// Associated with feature `feature` and used in an update with this NIS.
-    Updated { feature: usize, nis: f64 },
-    /// Associated with a feature that has not yet been seen `min_observations` times: counted,
-    /// not used.
-    Counted { feature: usize },
+    /// Associated with the feature and used in an update with this NIS.
+    Updated { feature: u64, nis: f64 },
+    /// Associated with a feature not yet confirmed (`min_observations`): counted, not used.
+    Counted { feature: u64 },
     /// Started a new feature.
-    New { feature: usize },
-    /// Between the association gate and the new-feature gate, or lost a contest for a feature
-    /// to a closer observation of the same scan: dropped.
+    New { feature: u64 },
+    /// Points: between the association gate and the new-feature gate, or lost a contest for a
+    /// feature to a closer observation of the same scan. Localization: matched no map line.
+    /// Dropped.
     Ambiguous,
 }
 
 impl Outcome {
-    /// The feature the observation went to, if any.
-    pub fn feature(&self) -> Option<usize> {
+    /// The uid of the feature the observation went to, if any.
+    pub fn feature(&self) -> Option<u64> {
         match *self {
             Outcome::Updated { feature, .. }
             | Outcome::Counted { feature }
@@ -41,15 +43,29 @@ impl Outcome {
     }
 }
 
+/// A known line of the true map, for EKF localization.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapLine {
+    /// `(ρ, φ)` in the world frame.
+    pub line: Vector2<f64>,
+    pub label: Option<String>,
+    /// Span along the line, for display.
+    pub extent: [f64; 2],
+}
+
 /// The SLAM front and back end together: association policy around an [`Ekf`].
 #[derive(Debug, Clone)]
 pub struct Slam {
     ekf: Ekf,
     cfg: scenario::Slam,
-    /// χ²₂ quantile at `association_confidence`: accept the nearest feature below this.
+    /// χ²₂ quantile at `association_confidence`: accept the nearest point below this.
     gate_accept: f64,
-    /// χ²₂ quantile at `new_feature_confidence`: start a new feature above this.
+    /// χ²₂ quantile at `new_feature_confidence`: start a new point above this.
     gate_new: f64,
+    /// The line gate on D².
+    line_gate: f64,
+    /// Uids of unconfirmed features dropped since the last [`Self::take_removed`].
+    removed: Vec<u64>,
 }
 
 impl Slam {
@@ -60,8 +76,33 @@ impl Slam {
             ekf: Ekf::new(start, Matrix3::zeros()),
             gate_accept: chi2.inverse_cdf(cfg.association_confidence),
             gate_new: chi2.inverse_cdf(cfg.new_feature_confidence),
+            line_gate: cfg.line_gate.d2(),
             cfg: cfg.clone(),
+            removed: Vec::new(),
         }
+    }
+
+    /// EKF localization: the same filter with the map fixed to `map` (zero covariance, never
+    /// grown).
+    pub fn localization(start: Pose2, cfg: &scenario::Slam, map: &[MapLine]) -> Self {
+        let mut slam = Self::new(start, cfg);
+        slam.cfg.mode = SlamMode::Localization;
+        for l in map {
+            let i = slam.ekf.augment(
+                NewFeature {
+                    kind: FeatureKind::Line,
+                    label: l.label.clone(),
+                    value: l.line,
+                    gx: nalgebra::Matrix2x3::zeros(),
+                    gz: Matrix2::zeros(),
+                    r: Matrix2::zeros(),
+                },
+                Initialization::Fixed,
+            );
+            slam.ekf.set_observations(i, u32::MAX);
+            slam.ekf.touch(i, 0, Some(l.extent));
+        }
+        slam
     }
 
     pub fn ekf(&self) -> &Ekf {
@@ -72,17 +113,23 @@ impl Slam {
         self.ekf.pose()
     }
 
-    /// The association gates (accept below, new above), squared Mahalanobis distances.
-    pub fn gates(&self) -> (f64, f64) {
-        (self.gate_accept, self.gate_new)
+    /// The point association gates (accept below, new above) and the line gate, on D².
+    pub fn gates(&self) -> (f64, f64, f64) {
+        (self.gate_accept, self.gate_new, self.line_gate)
     }
 
     pub fn predict(&mut self, delta: &OdometryDelta) {
         self.ekf.predict(delta);
     }
 
-    /// Associates the marks of one scan, updates with the matched ones (sequentially, each
-    /// relinearized at the current estimate) and adds the new ones. One outcome per mark.
+    /// The uids of unconfirmed features dropped since the last call.
+    pub fn take_removed(&mut self) -> Vec<u64> {
+        std::mem::take(&mut self.removed)
+    }
+
+    /// Associates the marks of one scan against the estimate before it, updates with the
+    /// matched ones (sequentially, each relinearized at the current estimate) and adds the new
+    /// ones. One outcome per mark.
     pub fn observe_points(&mut self, scan: &PointScan) -> Vec<Outcome> {
         let obs: Vec<(Vector2<f64>, Matrix2<f64>)> = scan
             .marks
@@ -95,7 +142,6 @@ impl Slam {
             })
             .collect();
 
-        // Association against the estimate before this scan's updates.
         let mut choice: Vec<Choice> = Vec::with_capacity(obs.len());
         for (k, (z, r)) in obs.iter().enumerate() {
             let c = match self.cfg.correspondence {
@@ -109,14 +155,7 @@ impl Slam {
                     }
                 }
                 Correspondence::Unknown => {
-                    let best = (0..self.ekf.features().len())
-                        .filter(|&i| self.ekf.features()[i].kind == FeatureKind::Point)
-                        .filter_map(|i| {
-                            let inn = self.point_innovation(i, &scan.sensor, z, r);
-                            self.ekf.mahalanobis2(i, &inn).map(|d2| (i, d2))
-                        })
-                        .min_by(|a, b| a.1.total_cmp(&b.1));
-                    match best {
+                    match self.nearest(FeatureKind::Point, &scan.sensor, z, r) {
                         Some((i, d2)) if d2 < self.gate_accept => Choice::Match(i, d2),
                         Some((_, d2)) if d2 <= self.gate_new => Choice::Ambiguous,
                         _ => Choice::New,
@@ -125,7 +164,7 @@ impl Slam {
             };
             choice.push(c);
         }
-        // One observation per feature per scan: the closest keeps it.
+        // One observation per mark per scan: the closest keeps it.
         for a in 0..choice.len() {
             for b in 0..choice.len() {
                 if let (Choice::Match(fa, da), Choice::Match(fb, db)) = (choice[a], choice[b])
@@ -137,66 +176,240 @@ impl Slam {
                 }
             }
         }
-
+        // Indices are stable until the first augmentation or removal, which come last.
+        let uids: Vec<Option<u64>> = choice
+            .iter()
+            .map(|c| match *c {
+                Choice::Match(i, _) => Some(self.ekf.features()[i].uid),
+                _ => None,
+            })
+            .collect();
         let mut out = vec![Outcome::Ambiguous; obs.len()];
         for (k, (z, r)) in obs.iter().enumerate() {
-            if let Choice::Match(i, _) = choice[k] {
-                let seen = self.ekf.features()[i].observations;
-                self.ekf.count_observation(i);
-                out[k] = if seen >= self.cfg.min_observations {
-                    let inn = self.point_innovation(i, &scan.sensor, z, r);
-                    match self.ekf.update(i, &inn) {
-                        Some(nis) => Outcome::Updated { feature: i, nis },
-                        None => Outcome::Ambiguous,
-                    }
-                } else {
-                    Outcome::Counted { feature: i }
-                };
+            if let Some(uid) = uids[k] {
+                out[k] = self.use_match(
+                    uid,
+                    FeatureKind::Point,
+                    scan.stamp_ns,
+                    &scan.sensor,
+                    z,
+                    r,
+                    None,
+                );
             }
         }
         for (k, (z, r)) in obs.iter().enumerate() {
             if choice[k] == Choice::New {
-                let (m, gx, gz) = point::invert(&self.ekf.pose(), &scan.sensor, z);
-                let init = match self.cfg.initialization {
-                    scenario::InitializationMode::Jacobian => Initialization::Jacobian,
-                    scenario::InitializationMode::LargeVariance => {
-                        Initialization::LargeVariance(self.cfg.large_variance)
-                    }
-                };
                 let label = match self.cfg.correspondence {
                     Correspondence::Known => scan.marks[k].id.clone(),
                     Correspondence::Unknown => None,
                 };
-                let new = NewFeature {
-                    kind: FeatureKind::Point,
+                out[k] = self.add(
+                    FeatureKind::Point,
                     label,
-                    value: m,
-                    gx,
-                    gz,
-                    r: *r,
-                };
-                let i = self.ekf.augment(new, init);
-                out[k] = Outcome::New { feature: i };
+                    scan.stamp_ns,
+                    &scan.sensor,
+                    z,
+                    r,
+                    None,
+                );
             }
         }
+        self.drop_unconfirmed(FeatureKind::Point, scan.stamp_ns);
         out
     }
 
-    /// The linearized range/bearing measurement `z` of point feature `i`.
-    fn point_innovation(
+    /// The lab's line step, one line at a time: the map line of least D² (`lineDist`) is
+    /// associated when D² is under the gate, and the filter updated; an unmatched line becomes
+    /// a new feature (SLAM) or is dropped (localization).
+    pub fn observe_lines(&mut self, scan: &LineScan) -> Vec<Outcome> {
+        let mut out = Vec::with_capacity(scan.lines.len());
+        for l in &scan.lines {
+            let z = Vector2::new(l.rho, l.alpha);
+            let r = Matrix2::from_fn(|a, b| l.covariance[a][b]);
+            let ends = [l.start, l.end];
+            let o = match self.nearest(FeatureKind::Line, &scan.sensor, &z, &r) {
+                Some((i, d2)) if d2 < self.line_gate => {
+                    let uid = self.ekf.features()[i].uid;
+                    self.use_match(
+                        uid,
+                        FeatureKind::Line,
+                        scan.stamp_ns,
+                        &scan.sensor,
+                        &z,
+                        &r,
+                        Some(ends),
+                    )
+                }
+                _ if self.cfg.mode == SlamMode::Localization => Outcome::Ambiguous,
+                _ => self.add(
+                    FeatureKind::Line,
+                    None,
+                    scan.stamp_ns,
+                    &scan.sensor,
+                    &z,
+                    &r,
+                    Some(ends),
+                ),
+            };
+            out.push(o);
+        }
+        self.drop_unconfirmed(FeatureKind::Line, scan.stamp_ns);
+        out
+    }
+
+    fn min_observations(&self, kind: FeatureKind) -> u32 {
+        match kind {
+            FeatureKind::Point => self.cfg.min_observations,
+            FeatureKind::Line => self.cfg.line_min_observations,
+        }
+    }
+
+    /// Counts the association, and updates if the feature is confirmed.
+    #[allow(clippy::too_many_arguments)]
+    fn use_match(
+        &mut self,
+        uid: u64,
+        kind: FeatureKind,
+        stamp_ns: u64,
+        sensor: &Pose2,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+        ends: Option<[[f64; 2]; 2]>,
+    ) -> Outcome {
+        let i = self.ekf.index_of(uid).expect("matched features exist");
+        let seen = self.ekf.features()[i].observations;
+        self.ekf.count_observation(i);
+        let out = if seen >= self.min_observations(kind) {
+            let inn = self.linearize(i, sensor, z, r);
+            match self.ekf.update(i, &inn) {
+                Some(nis) => Outcome::Updated { feature: uid, nis },
+                None => Outcome::Ambiguous,
+            }
+        } else {
+            Outcome::Counted { feature: uid }
+        };
+        let span = ends.map(|e| self.span(i, sensor, e));
+        self.ekf.touch(i, stamp_ns, span);
+        out
+    }
+
+    /// Augments the state with a new feature from observation `z`.
+    #[allow(clippy::too_many_arguments)]
+    fn add(
+        &mut self,
+        kind: FeatureKind,
+        label: Option<String>,
+        stamp_ns: u64,
+        sensor: &Pose2,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+        ends: Option<[[f64; 2]; 2]>,
+    ) -> Outcome {
+        let x = self.ekf.pose();
+        let (value, gx, gz) = match kind {
+            FeatureKind::Point => point::invert(&x, sensor, z),
+            FeatureKind::Line => line::invert(&x, sensor, z),
+        };
+        let init = match self.cfg.initialization {
+            scenario::InitializationMode::Jacobian => Initialization::Jacobian,
+            scenario::InitializationMode::LargeVariance => {
+                Initialization::LargeVariance(self.cfg.large_variance)
+            }
+        };
+        let new = NewFeature {
+            kind,
+            label,
+            value,
+            gx,
+            gz,
+            r: *r,
+        };
+        let i = self.ekf.augment(new, init);
+        let span = ends.map(|e| self.span(i, sensor, e));
+        self.ekf.touch(i, stamp_ns, span);
+        Outcome::New {
+            feature: self.ekf.features()[i].uid,
+        }
+    }
+
+    /// Drops features of `kind` that never got confirmed and have not been seen for
+    /// `unconfirmed_timeout`.
+    fn drop_unconfirmed(&mut self, kind: FeatureKind, now_ns: u64) {
+        let min = self.min_observations(kind);
+        if min <= 1 {
+            return;
+        }
+        let timeout = (self.cfg.unconfirmed_timeout * 1e9) as u64;
+        while let Some(i) = self.ekf.features().iter().position(|f| {
+            f.kind == kind
+                && f.observations < min
+                && now_ns.saturating_sub(f.last_seen_ns) > timeout
+        }) {
+            self.removed.push(self.ekf.features()[i].uid);
+            self.ekf.remove(i);
+        }
+    }
+
+    /// The feature of `kind` with the least D² to observation `z`, and that D².
+    fn nearest(
+        &self,
+        kind: FeatureKind,
+        sensor: &Pose2,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+    ) -> Option<(usize, f64)> {
+        (0..self.ekf.features().len())
+            .filter(|&i| self.ekf.features()[i].kind == kind)
+            .filter_map(|i| {
+                let inn = self.linearize(i, sensor, z, r);
+                self.ekf.mahalanobis2(i, &inn).map(|d2| (i, d2))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// The linearized measurement `z` of feature `i` at the current estimate.
+    fn linearize(
         &self,
         i: usize,
         sensor: &Pose2,
         z: &Vector2<f64>,
         r: &Matrix2<f64>,
     ) -> Innovation {
-        let (h, hx, hm) = point::observe(&self.ekf.pose(), sensor, &self.ekf.feature(i));
-        Innovation {
-            nu: Vector2::new(z.x - h.x, crate::geometry::wrap_angle(z.y - h.y)),
-            hx,
-            hm,
-            r: *r,
+        let x = self.ekf.pose();
+        let f = self.ekf.feature(i);
+        match self.ekf.features()[i].kind {
+            FeatureKind::Point => {
+                let (h, hx, hm) = point::observe(&x, sensor, &f);
+                Innovation {
+                    nu: Vector2::new(z.x - h.x, wrap_angle(z.y - h.y)),
+                    hx,
+                    hm,
+                    r: *r,
+                }
+            }
+            FeatureKind::Line => {
+                let (h, mut hx, mut hm) = line::observe(&x, sensor, &f);
+                let (nu, flip) = line::innovation(z, &h);
+                if flip {
+                    hx.row_mut(0).neg_mut();
+                    hm.row_mut(0).neg_mut();
+                }
+                Innovation { nu, hx, hm, r: *r }
+            }
         }
+    }
+
+    /// Where an observed segment's end points fall along line feature `i`, from the current
+    /// pose estimate.
+    fn span(&self, i: usize, sensor: &Pose2, ends: [[f64; 2]; 2]) -> [f64; 2] {
+        let s = self.ekf.pose().oplus(sensor);
+        let phi = self.ekf.feature(i).y;
+        let dir = [-phi.sin(), phi.cos()];
+        ends.map(|e| {
+            let w = s.transform_point(e);
+            w[0] * dir[0] + w[1] * dir[1]
+        })
     }
 }
 

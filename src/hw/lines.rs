@@ -1,0 +1,232 @@
+//! Line extraction: split-and-merge (iterative end-point fit) over a scan's returns, with a
+//! total-least-squares refit of every segment and its (ρ, α) covariance.
+//!
+//! 1. The returns, in beam order, are cut into runs wherever two neighbours are further apart
+//!    than `range_gap` (or more than one dropout apart).
+//! 2. Each run is split recursively at the point furthest from the chord between its ends while
+//!    that distance exceeds `split_distance`.
+//! 3. Neighbouring segments of a run are merged while their joint fit stays within
+//!    `split_distance` of every point.
+//! 4. Segments with fewer than `min_points` returns or shorter than `min_length` are dropped;
+//!    the rest are refitted by total least squares.
+//!
+//! The covariance is the first-order propagation of independent range noise σ on every return
+//! through the total-least-squares fit, `C = σ² Σᵢ Jᵢ Jᵢᵀ`, `Jᵢ = ∂(ρ, α)/∂rᵢ` (Arras & Siegwart,
+//! "Feature extraction and scene interpretation for map-based navigation and map building",
+//! SPIE 1997, eq. 8–11; Pfister, Roumeliotis & Burdick, ICRA 2003). With `q = p − c` (c the
+//! centroid), `n = (cos α, sin α)`, `t = (−sin α, cos α)`, `sᵢ = t·qᵢ`, `eᵢ = n·qᵢ`:
+//!
+//! ```text
+//! ∂α/∂pᵢ = −(sᵢ n + eᵢ t)ᵀ / Σⱼ (sⱼ² − eⱼ²),   ∂ρ/∂pᵢ = nᵀ/N + (t·c) ∂α/∂pᵢ,   ∂pᵢ/∂rᵢ = uᵢ
+//! ```
+//!
+//! (uᵢ the beam's direction), derived from the fit's optimality condition Σ eᵢ sᵢ = 0 by the
+//! implicit function theorem.
+
+use nalgebra::{Matrix2, Vector2};
+
+use crate::msg::{LaserScan, LineObs};
+use crate::scenario;
+
+/// A line found in one scan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segment {
+    pub obs: LineObs,
+    /// The beams of the segment.
+    pub beams: Vec<usize>,
+}
+
+pub struct LineExtractor {
+    cfg: scenario::Lines,
+    range_noise_std: f64,
+}
+
+impl LineExtractor {
+    pub fn new(cfg: &scenario::Lines, lidar: &scenario::Lidar) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            range_noise_std: lidar.range_noise_std,
+        }
+    }
+
+    pub fn extract(&self, scan: &LaserScan) -> Vec<Segment> {
+        let n = scan.ranges.len();
+        let beams: Vec<usize> = (0..n)
+            .filter(|&i| scan.ranges[i].is_finite() && scan.ranges[i] > 0.0)
+            .collect();
+        if beams.len() < 2 {
+            return Vec::new();
+        }
+        let point = |i: usize| {
+            let (s, c) = scan.angle(i).sin_cos();
+            Vector2::new(scan.ranges[i] * c, scan.ranges[i] * s)
+        };
+        let pts: Vec<Vector2<f64>> = beams.iter().map(|&i| point(i)).collect();
+        let near = |a: usize, b: usize| {
+            let step = (beams[b] + n - beams[a]) % n;
+            (1..=2).contains(&step) && (pts[a] - pts[b]).norm() <= self.cfg.range_gap
+        };
+        // Runs of indices into `beams`; on a full circle the last may continue into the first.
+        let mut runs: Vec<Vec<usize>> = Vec::new();
+        for k in 0..beams.len() {
+            match runs.last_mut() {
+                Some(r) if near(*r.last().expect("runs are never empty"), k) => r.push(k),
+                _ => runs.push(vec![k]),
+            }
+        }
+        let full = (scan.angle_increment * n as f64 - std::f64::consts::TAU).abs() < 1e-9;
+        if full && runs.len() > 1 {
+            let last = *runs.last().unwrap().last().unwrap();
+            if near(last, runs[0][0]) {
+                let mut tail = runs.pop().unwrap();
+                tail.append(&mut runs[0]);
+                runs[0] = tail;
+            }
+        }
+
+        let mut out = Vec::new();
+        for run in runs {
+            if run.len() < self.cfg.min_points as usize {
+                continue;
+            }
+            let run_pts: Vec<Vector2<f64>> = run.iter().map(|&k| pts[k]).collect();
+            let mut cuts = vec![0, run_pts.len()];
+            self.split(&run_pts, 0, run_pts.len(), &mut cuts);
+            cuts.sort_unstable();
+            cuts.dedup();
+            let mut segs: Vec<(usize, usize)> = cuts.windows(2).map(|w| (w[0], w[1])).collect();
+            // Merge neighbours whose joint fit is still good.
+            let mut k = 0;
+            while k + 1 < segs.len() {
+                let (a, _) = segs[k];
+                let (_, b) = segs[k + 1];
+                if max_residual(&run_pts[a..b]) <= self.cfg.split_distance {
+                    segs[k] = (a, b);
+                    segs.remove(k + 1);
+                } else {
+                    k += 1;
+                }
+            }
+            for (a, b) in segs {
+                let seg = &run_pts[a..b];
+                if seg.len() < self.cfg.min_points as usize {
+                    continue;
+                }
+                let Some(obs) = self.fit(seg) else { continue };
+                let length = (Vector2::from(obs.end) - Vector2::from(obs.start)).norm();
+                if length < self.cfg.min_length {
+                    continue;
+                }
+                out.push(Segment {
+                    obs,
+                    beams: run[a..b].iter().map(|&k| beams[k]).collect(),
+                });
+            }
+        }
+        out
+    }
+
+    /// Recursive iterative end-point fit over `pts[a..b]`, recording split indices in `cuts`.
+    fn split(&self, pts: &[Vector2<f64>], a: usize, b: usize, cuts: &mut Vec<usize>) {
+        if b - a < 3 {
+            return;
+        }
+        let (p, q) = (pts[a], pts[b - 1]);
+        let d = q - p;
+        let len = d.norm();
+        let (far, dist) = (a + 1..b - 1)
+            .map(|k| {
+                let r = pts[k] - p;
+                let dist = if len < 1e-12 {
+                    r.norm()
+                } else {
+                    (d.x * r.y - d.y * r.x).abs() / len
+                };
+                (k, dist)
+            })
+            .max_by(|x, y| x.1.total_cmp(&y.1))
+            .expect("at least one interior point");
+        if dist > self.cfg.split_distance {
+            cuts.push(far);
+            self.split(pts, a, far, cuts);
+            self.split(pts, far, b, cuts);
+        }
+    }
+
+    /// Total-least-squares fit of a segment with its first-order covariance.
+    fn fit(&self, pts: &[Vector2<f64>]) -> Option<LineObs> {
+        let (alpha, rho, c) = tls(pts)?;
+        let nrm = Vector2::new(alpha.cos(), alpha.sin());
+        let t = Vector2::new(-alpha.sin(), alpha.cos());
+        let (mut sum_s2_e2, mut jac) = (0.0, Vec::with_capacity(pts.len()));
+        for p in pts {
+            let q = p - c;
+            let (s, e) = (t.dot(&q), nrm.dot(&q));
+            sum_s2_e2 += s * s - e * e;
+            jac.push((s, e, *p));
+        }
+        if sum_s2_e2 <= 1e-12 {
+            return None;
+        }
+        let npts = pts.len() as f64;
+        let tc = t.dot(&c);
+        let mut cov = Matrix2::zeros();
+        for (s, e, p) in jac {
+            let u = p.normalize();
+            let dalpha_dp = -(s * nrm + e * t) / sum_s2_e2;
+            let da = dalpha_dp.dot(&u);
+            let dr = nrm.dot(&u) / npts + tc * da;
+            let j = Vector2::new(dr, da);
+            cov += j * j.transpose();
+        }
+        cov *= self.range_noise_std.powi(2);
+        let floor = Matrix2::new(
+            self.cfg.rho_std.powi(2),
+            0.0,
+            0.0,
+            self.cfg.alpha_std.powi(2),
+        );
+        let cov = cov + floor;
+        // End points: the first and last returns projected on the line.
+        let project = |p: &Vector2<f64>| p - (nrm.dot(p) - rho) * nrm;
+        let (start, end) = (project(&pts[0]), project(&pts[pts.len() - 1]));
+        Some(LineObs {
+            rho,
+            alpha,
+            covariance: [[cov[(0, 0)], cov[(0, 1)]], [cov[(1, 0)], cov[(1, 1)]]],
+            start: [start.x, start.y],
+            end: [end.x, end.y],
+        })
+    }
+}
+
+/// Total least squares: the normal direction α, the distance ρ ≥ 0 and the centroid.
+fn tls(pts: &[Vector2<f64>]) -> Option<(f64, f64, Vector2<f64>)> {
+    if pts.len() < 2 {
+        return None;
+    }
+    let c = pts.iter().sum::<Vector2<f64>>() / pts.len() as f64;
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let q = p - c;
+        sxx += q.x * q.x;
+        syy += q.y * q.y;
+        sxy += q.x * q.y;
+    }
+    // The normal is the direction of least spread: α = ½ atan2(−2 sxy, syy − sxx).
+    let alpha = 0.5 * (-2.0 * sxy).atan2(syy - sxx);
+    let rho = c.x * alpha.cos() + c.y * alpha.sin();
+    let (rho, alpha, _) = crate::slam::line::normalize(rho, alpha);
+    rho.is_finite().then_some((alpha, rho, c))
+}
+
+/// The largest distance of a point from the segment's total-least-squares line.
+fn max_residual(pts: &[Vector2<f64>]) -> f64 {
+    match tls(pts) {
+        Some((alpha, rho, _)) => pts
+            .iter()
+            .map(|p| (p.x * alpha.cos() + p.y * alpha.sin() - rho).abs())
+            .fold(0.0, f64::max),
+        None => 0.0,
+    }
+}
