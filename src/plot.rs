@@ -9,6 +9,7 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::eval::SlamRecord;
+use crate::slam::FeatureKind;
 
 /// χ²₂ quantile at 0.95: the 95% ellipse is `dᵀ P⁻¹ d = 5.991`.
 const CHI2_2_95: f64 = 5.991_464_547_107_979;
@@ -58,6 +59,13 @@ pub fn slam_figure(rec: &SlamRecord, title: &str, path: &Path) -> Result<()> {
         xs.push(m[0]);
         ys.push(m[1]);
     }
+    let has_lines = rec.final_map.iter().any(|f| f.kind == FeatureKind::Line);
+    if has_lines {
+        for f in rec.true_lines.iter().flat_map(|l| &l.faces) {
+            xs.extend([f.start[0], f.end[0]]);
+            ys.extend([f.start[1], f.end[1]]);
+        }
+    }
     let (x0, x1) = bounds(&xs);
     let (y0, y1) = bounds(&ys);
     // Equal scale on both axes.
@@ -86,6 +94,43 @@ pub fn slam_figure(rec: &SlamRecord, title: &str, path: &Path) -> Result<()> {
         .draw()
         .map_err(draw)?;
 
+    let est = RGBColor(200, 20, 60);
+    if has_lines {
+        let grey = RGBColor(150, 150, 150);
+        let mut first = true;
+        for f in rec.true_lines.iter().flat_map(|l| &l.faces) {
+            let series = chart
+                .draw_series(LineSeries::new(
+                    [(f.start[0], f.start[1]), (f.end[0], f.end[1])],
+                    grey.stroke_width(5),
+                ))
+                .map_err(draw)?;
+            if first {
+                series.label("true walls").legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(5))
+                });
+                first = false;
+            }
+        }
+        let mut first = true;
+        for f in rec.final_map.iter().filter(|f| f.kind == FeatureKind::Line) {
+            let Some([t0, t1]) = f.extent else { continue };
+            let (rho, phi) = (f.mean[0], f.mean[1]);
+            let (n, d) = ([phi.cos(), phi.sin()], [-phi.sin(), phi.cos()]);
+            let at = |t: f64| (rho * n[0] + t * d[0], rho * n[1] + t * d[1]);
+            let series = chart
+                .draw_series(LineSeries::new([at(t0), at(t1)], est.stroke_width(2)))
+                .map_err(draw)?;
+            if first {
+                series
+                    .label("estimated lines (seen extent)")
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], est.stroke_width(2))
+                    });
+                first = false;
+            }
+        }
+    }
     let odo_color = RGBColor(230, 120, 20);
     let slam_color = RGBColor(30, 90, 220);
     chart
@@ -117,25 +162,27 @@ pub fn slam_figure(rec: &SlamRecord, title: &str, path: &Path) -> Result<()> {
             PathElement::new(vec![(x, y), (x + 20, y)], slam_color.stroke_width(2))
         });
 
-    chart
-        .draw_series(
-            rec.true_marks
-                .values()
-                .map(|m| Circle::new((m[0], m[1]), 6, BLACK.filled())),
-        )
-        .map_err(draw)?
-        .label("true marks")
-        .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
-    let est = RGBColor(200, 20, 60);
-    chart
-        .draw_series(
-            rec.final_map
-                .iter()
-                .map(|f| Cross::new((f.mean[0], f.mean[1]), 6, est.stroke_width(2))),
-        )
-        .map_err(draw)?
-        .label("estimated marks, 95% ellipses (×10)")
-        .legend(move |(x, y)| Cross::new((x + 10, y), 5, est.stroke_width(2)));
+    if rec.final_map.iter().any(|f| f.kind == FeatureKind::Point) {
+        chart
+            .draw_series(
+                rec.true_marks
+                    .values()
+                    .map(|m| Circle::new((m[0], m[1]), 6, BLACK.filled())),
+            )
+            .map_err(draw)?
+            .label("true marks")
+            .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
+        chart
+            .draw_series(
+                rec.final_map
+                    .iter()
+                    .filter(|f| f.kind == FeatureKind::Point)
+                    .map(|f| Cross::new((f.mean[0], f.mean[1]), 6, est.stroke_width(2))),
+            )
+            .map_err(draw)?
+            .label("estimated marks, 95% ellipses (×10)")
+            .legend(move |(x, y)| Cross::new((x + 10, y), 5, est.stroke_width(2)));
+    }
     // The ellipses are centimetres across: drawn 10× enlarged to be visible at this scale.
     let scaled = |c: [[f64; 2]; 2]| {
         [
@@ -143,7 +190,11 @@ pub fn slam_figure(rec: &SlamRecord, title: &str, path: &Path) -> Result<()> {
             [100.0 * c[1][0], 100.0 * c[1][1]],
         ]
     };
-    for f in &rec.final_map {
+    for f in rec
+        .final_map
+        .iter()
+        .filter(|f| f.kind == FeatureKind::Point)
+    {
         chart
             .draw_series(LineSeries::new(
                 ellipse(f.mean, scaled(f.covariance)),
