@@ -24,6 +24,8 @@ pub struct SlamRecord {
     pub feature_truth: BTreeMap<u64, Option<String>>,
     /// Uids of unconfirmed features the estimator dropped.
     pub removed: Vec<u64>,
+    /// `(fused, into)` uids of duplicate features the estimator fused.
+    pub fused: Vec<(u64, u64)>,
     /// The true position of every mark a detection ever came from.
     pub true_marks: BTreeMap<String, [f64; 2]>,
     /// Every true line of the world.
@@ -214,16 +216,36 @@ impl SlamRecord {
             .collect()
     }
 
-    /// Line features that stand for no true line within 10 cm and 3°: the lab's "bad lines".
-    pub fn spurious_lines(&self) -> usize {
+    /// The true line each line feature is nearest to within 10 cm and 3°, if any.
+    pub fn nearest_true_lines(&self) -> Vec<(u64, Option<String>)> {
         self.final_map
             .iter()
             .filter(|f| f.kind == FeatureKind::Line)
-            .filter(|f| {
-                !self.true_lines.iter().any(|t| {
-                    (f.mean[0] - t.rho).abs() < 0.10
-                        && wrap_angle(f.mean[1] - t.phi).abs() < 3f64.to_radians()
-                })
+            .map(|f| {
+                let best = self
+                    .true_lines
+                    .iter()
+                    .map(|t| {
+                        let dr = (f.mean[0] - t.rho).abs();
+                        let dp = wrap_angle(f.mean[1] - t.phi).abs();
+                        (t, dr, dp)
+                    })
+                    .filter(|&(_, dr, dp)| dr < 0.10 && dp < 3f64.to_radians())
+                    .min_by(|a, b| (a.1 + a.2).total_cmp(&(b.1 + b.2)));
+                (f.uid, best.map(|(t, ..)| t.name.clone()))
+            })
+            .collect()
+    }
+
+    /// The lab's "bad lines": line features that stand for no true line (none within 10 cm
+    /// and 3°), plus every feature beyond the first that stands for the same true line.
+    pub fn spurious_lines(&self) -> usize {
+        let mut seen = std::collections::BTreeSet::new();
+        self.nearest_true_lines()
+            .into_iter()
+            .filter(|(_, t)| match t {
+                Some(name) => !seen.insert(name.clone()),
+                None => true,
             })
             .count()
     }

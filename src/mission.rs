@@ -327,6 +327,7 @@ impl Mission {
                         outcomes.extend(o.into_iter().zip(truth_ids));
                     }
                     rec.removed.extend(slam.take_removed());
+                    rec.fused.extend(slam.take_fused());
                     let after = sigmas(slam);
                     rec.steps.push(SlamStep {
                         stamp_ns: now,

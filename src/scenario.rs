@@ -275,11 +275,13 @@ pub struct Lines {
     /// Neighbouring returns further apart than this start a new run, m (default 0.25).
     pub range_gap: f64,
     /// A segment is split while a point lies further than this from its chord, and merged with
-    /// its neighbour while their joint fit stays within it, m (default 0.03).
+    /// its neighbour while their joint fit stays within it, m (default 0.06: well above the
+    /// range noise, or noise alone splits walls).
     pub split_distance: f64,
-    /// Fewest returns in a line (default 10).
+    /// Fewest returns in a line (default 15).
     pub min_points: u32,
-    /// Shortest line, m (default 0.5).
+    /// Shortest line, m (default 0.8): shorter segments are too easily bent by a corner's or a
+    /// door edge's returns.
     pub min_length: f64,
     /// A ρ noise floor added to the propagated covariance, m (default 0.002).
     pub rho_std: f64,
@@ -291,9 +293,9 @@ impl Default for Lines {
     fn default() -> Self {
         Self {
             range_gap: 0.25,
-            split_distance: 0.03,
-            min_points: 10,
-            min_length: 0.5,
+            split_distance: 0.06,
+            min_points: 15,
+            min_length: 0.8,
             rho_std: 0.002,
             alpha_std: 0.002,
         }
@@ -395,6 +397,10 @@ pub struct Slam {
     /// unmatched line starts a new feature (the lab). `{ probability = 0.99 }` (default) or
     /// `{ d2 = 0.7 }`.
     pub line_gate: Gate,
+    /// Lines: an unmatched line starts a new feature only when its least D² is above this gate;
+    /// between the two gates it is dropped as ambiguous (default: unset, the lab's rule that
+    /// every unmatched line is new).
+    pub line_new_gate: Option<Gate>,
     /// Lines: associations (the first sighting included) a line needs before it takes part in
     /// updates (default 5, the lab's; 0 or 1 use every line at once).
     pub line_min_observations: u32,
@@ -414,6 +420,7 @@ impl Default for Slam {
             mode: SlamMode::Slam,
             features: vec![FeatureSet::Points],
             line_gate: Gate::Probability(0.99),
+            line_new_gate: None,
             line_min_observations: 5,
             unconfirmed_timeout: 1.0,
         }

@@ -7,8 +7,9 @@
 //!    that distance exceeds `split_distance`.
 //! 3. Neighbouring segments of a run are merged while their joint fit stays within
 //!    `split_distance` of every point.
-//! 4. Segments with fewer than `min_points` returns or shorter than `min_length` are dropped;
-//!    the rest are refitted by total least squares.
+//! 4. End points more than 3σ (at least 1 cm) off their segment's fit are trimmed (returns from
+//!    round a corner); segments with fewer than `min_points` returns or shorter than
+//!    `min_length` are dropped; the rest are refitted by total least squares.
 //!
 //! The covariance is the first-order propagation of independent range noise σ on every return
 //! through the total-least-squares fit, `C = σ² Σᵢ Jᵢ Jᵢᵀ`, `Jᵢ = ∂(ρ, α)/∂rᵢ` (Arras & Siegwart,
@@ -108,6 +109,7 @@ impl LineExtractor {
                 }
             }
             for (a, b) in segs {
+                let (a, b) = self.trim(&run_pts, a, b);
                 let seg = &run_pts[a..b];
                 if seg.len() < self.cfg.min_points as usize {
                     continue;
@@ -124,6 +126,29 @@ impl LineExtractor {
             }
         }
         out
+    }
+
+    /// Drops end points that sit off the segment's own fit by more than 3σ of the range noise
+    /// (at least 1 cm): returns from the neighbouring wall round a corner, which the split
+    /// threshold is too coarse to cut off.
+    fn trim(&self, pts: &[Vector2<f64>], mut a: usize, mut b: usize) -> (usize, usize) {
+        let limit = (2.0 * self.range_noise_std).max(0.01);
+        while b - a > self.cfg.min_points as usize {
+            let Some((alpha, rho, _)) = tls(&pts[a..b]) else {
+                break;
+            };
+            let res = |p: &Vector2<f64>| (p.x * alpha.cos() + p.y * alpha.sin() - rho).abs();
+            let (ra, rb) = (res(&pts[a]), res(&pts[b - 1]));
+            if ra.max(rb) <= limit {
+                break;
+            }
+            if ra >= rb {
+                a += 1;
+            } else {
+                b -= 1;
+            }
+        }
+        (a, b)
     }
 
     /// Recursive iterative end-point fit over `pts[a..b]`, recording split indices in `cuts`.

@@ -308,6 +308,68 @@ impl Ekf {
         }
     }
 
+    /// The squared Mahalanobis distance between features `i` and `j` of the same kind: the
+    /// difference `d = mᵢ − mⱼ` (second component wrapped when both are lines) under its
+    /// covariance `Pᵢᵢ + Pⱼⱼ − Pᵢⱼ − Pⱼᵢ`. `None` when that is singular.
+    pub fn feature_distance2(&self, i: usize, j: usize) -> Option<f64> {
+        let (d, c) = self.difference(i, j);
+        let inv = c.try_inverse()?;
+        Some((d.transpose() * inv * d)[(0, 0)])
+    }
+
+    fn difference(&self, i: usize, j: usize) -> (Vector2<f64>, Matrix2<f64>) {
+        let (a, b) = (self.features[i].index, self.features[j].index);
+        let mut d = self.feature(i) - self.feature(j);
+        if self.features[i].kind == FeatureKind::Line {
+            d.y = wrap_angle(d.y);
+        }
+        let c = self.p.fixed_view::<2, 2>(a, a) + self.p.fixed_view::<2, 2>(b, b)
+            - self.p.fixed_view::<2, 2>(a, b)
+            - self.p.fixed_view::<2, 2>(b, a);
+        (d, 0.5 * (c + c.transpose()))
+    }
+
+    /// Fuses feature `j` into feature `i` (two estimates of one landmark): an update with the
+    /// exact constraint `mᵢ − mⱼ = 0` (H = [… I … −I …], R → 0), after which `j` carries no
+    /// more information than `i` and is removed. O(n²). Returns false (and changes nothing)
+    /// when the difference's covariance is singular.
+    pub fn fuse(&mut self, i: usize, j: usize) -> bool {
+        let (d, c) = self.difference(i, j);
+        let s = c + Matrix2::identity() * 1e-12;
+        let Some(s_inv) = s.try_inverse() else {
+            return false;
+        };
+        let (a, b) = (self.features[i].index, self.features[j].index);
+        let n = self.x.len();
+        let pht = self.p.columns(a, 2) - self.p.columns(b, 2); // n × 2
+        let k = &pht * s_inv;
+        self.x -= &k * d;
+        self.x[2] = wrap_angle(self.x[2]);
+        for col in 0..n {
+            let (a0, a1) = (pht[(col, 0)], pht[(col, 1)]);
+            for row in 0..=col {
+                self.p[(row, col)] -= k[(row, 0)] * a0 + k[(row, 1)] * a1;
+            }
+        }
+        self.p.fill_lower_triangle_with_upper_triangle();
+        let (obs, seen, extent) = {
+            let fj = &self.features[j];
+            (fj.observations, fj.last_seen_ns, fj.extent)
+        };
+        let fi = &mut self.features[i];
+        fi.observations = fi.observations.saturating_add(obs);
+        fi.last_seen_ns = fi.last_seen_ns.max(seen);
+        if let Some([lo, hi]) = extent {
+            fi.extent = Some(match fi.extent {
+                Some([l, h]) => [l.min(lo), h.max(hi)],
+                None => [lo, hi],
+            });
+        }
+        self.remove(j);
+        self.normalize_feature_blocks();
+        true
+    }
+
     /// Removes feature `i` from the state (its rows and columns of P), renumbering the later
     /// ones. O(n²).
     pub fn remove(&mut self, i: usize) {

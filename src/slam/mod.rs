@@ -64,8 +64,12 @@ pub struct Slam {
     gate_new: f64,
     /// The line gate on D².
     line_gate: f64,
+    /// Above this D² an unmatched line is new; between the gates it is dropped.
+    line_new_gate: f64,
     /// Uids of unconfirmed features dropped since the last [`Self::take_removed`].
     removed: Vec<u64>,
+    /// `(fused, into)` uid pairs since the last [`Self::take_fused`].
+    fused: Vec<(u64, u64)>,
 }
 
 impl Slam {
@@ -77,8 +81,10 @@ impl Slam {
             gate_accept: chi2.inverse_cdf(cfg.association_confidence),
             gate_new: chi2.inverse_cdf(cfg.new_feature_confidence),
             line_gate: cfg.line_gate.d2(),
+            line_new_gate: cfg.line_new_gate.unwrap_or(cfg.line_gate).d2(),
             cfg: cfg.clone(),
             removed: Vec::new(),
+            fused: Vec::new(),
         }
     }
 
@@ -125,6 +131,11 @@ impl Slam {
     /// The uids of unconfirmed features dropped since the last call.
     pub fn take_removed(&mut self) -> Vec<u64> {
         std::mem::take(&mut self.removed)
+    }
+
+    /// `(fused, into)` uid pairs of duplicate features fused since the last call.
+    pub fn take_fused(&mut self) -> Vec<(u64, u64)> {
+        std::mem::take(&mut self.fused)
     }
 
     /// Associates the marks of one scan against the estimate before it, updates with the
@@ -242,6 +253,7 @@ impl Slam {
                     )
                 }
                 _ if self.cfg.mode == SlamMode::Localization => Outcome::Ambiguous,
+                Some((_, d2)) if d2 <= self.line_new_gate => Outcome::Ambiguous,
                 _ => self.add(
                     FeatureKind::Line,
                     None,
@@ -254,8 +266,44 @@ impl Slam {
             };
             out.push(o);
         }
+        self.fuse_duplicates(FeatureKind::Line, scan.stamp_ns);
         self.drop_unconfirmed(FeatureKind::Line, scan.stamp_ns);
         out
+    }
+
+    /// Fuses every pair of features of `kind`, one of them seen at `stamp_ns`, whose difference
+    /// is inside the association gate: two estimates of one landmark, which would otherwise
+    /// share its observations and double their weight. The older keeps its uid.
+    fn fuse_duplicates(&mut self, kind: FeatureKind, stamp_ns: u64) {
+        if self.cfg.mode == SlamMode::Localization {
+            return;
+        }
+        let gate = match kind {
+            FeatureKind::Point => self.gate_accept,
+            FeatureKind::Line => self.line_gate,
+        };
+        loop {
+            let fs = self.ekf.features();
+            let pair = (0..fs.len())
+                .filter(|&j| fs[j].kind == kind && fs[j].last_seen_ns == stamp_ns)
+                .flat_map(|j| (0..fs.len()).map(move |i| (i, j)))
+                .find(|&(i, j)| {
+                    i != j
+                        && fs[i].kind == kind
+                        && self.ekf.feature_distance2(i, j).is_some_and(|d2| d2 < gate)
+                });
+            let Some((i, j)) = pair else { break };
+            let (keep, gone) = if fs[i].uid < fs[j].uid {
+                (i, j)
+            } else {
+                (j, i)
+            };
+            let (keep_uid, gone_uid) = (fs[keep].uid, fs[gone].uid);
+            if !self.ekf.fuse(keep, gone) {
+                break;
+            }
+            self.fused.push((gone_uid, keep_uid));
+        }
     }
 
     fn min_observations(&self, kind: FeatureKind) -> u32 {
