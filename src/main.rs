@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use mjslam::mission::{Mission, NoSink};
-use mjslam::scenario::LoadedScenario;
+use mjslam::scenario::{FeatureSet, Gate, LoadedScenario, SlamMode};
 
 #[derive(Parser)]
 #[command(name = "mjslam", version, about = "A MuJoCo testbed for EKF SLAM")]
@@ -19,6 +19,34 @@ struct Cli {
 enum Command {
     /// Run a mission and print its summary.
     Run(RunArgs),
+    /// The lab's χ² study: run a scenario's line SLAM over a grid of association thresholds and
+    /// min_observations, print a table and write one map per cell.
+    Sweep(SweepArgs),
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// The scenario file (TOML); its [slam] must use lines.
+    scenario: PathBuf,
+    /// Line association thresholds on the squared Mahalanobis distance D² = νᵀS⁻¹ν (the lab's
+    /// "χ² = 0.7" is D² < 0.7), comma-separated.
+    #[arg(long, value_delimiter = ',', conflicts_with = "gate_probability")]
+    chi2: Vec<f64>,
+    /// Line association gates as probabilities instead (0.99 → D² < 9.21), comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    gate_probability: Vec<f64>,
+    /// min_observations values, comma-separated (0 or 1: every line used at once).
+    #[arg(long, value_delimiter = ',', default_value = "0,5")]
+    min_obs: Vec<u32>,
+    /// Folder for the maps (one PNG per cell) and the table (sweep.csv).
+    #[arg(long, default_value = "out/sweep")]
+    out: PathBuf,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override the scenario's duration, s.
+    #[arg(long)]
+    duration: Option<f64>,
 }
 
 #[derive(clap::Args)]
@@ -35,16 +63,48 @@ struct RunArgs {
     /// Override the scenario's duration, s.
     #[arg(long)]
     duration: Option<f64>,
+    /// Override the scenario's slam.mode: `slam`, or `localization` on the true wall lines.
+    #[arg(long, value_enum)]
+    mode: Option<Mode>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Mode {
+    Slam,
+    Localization,
+}
+
+/// Loads a scenario and applies the overrides every command shares.
+fn load(
+    path: &std::path::Path,
+    seed: Option<u64>,
+    duration: Option<f64>,
+) -> Result<LoadedScenario> {
+    let mut scenario = LoadedScenario::load(path)?;
+    if let Some(seed) = seed {
+        scenario.scenario.seed = seed;
+    }
+    if let Some(duration) = duration {
+        scenario.scenario.duration = duration;
+        scenario.validate().context("--duration")?;
+    }
+    Ok(scenario)
 }
 
 fn run(args: RunArgs) -> Result<()> {
-    let mut scenario = LoadedScenario::load(&args.scenario)?;
-    if let Some(seed) = args.seed {
-        scenario.scenario.seed = seed;
-    }
-    if let Some(duration) = args.duration {
-        scenario.scenario.duration = duration;
-        scenario.validate().context("--duration")?;
+    let mut scenario = load(&args.scenario, args.seed, args.duration)?;
+    if let Some(mode) = args.mode {
+        let Some(slam) = scenario.scenario.slam.as_mut() else {
+            anyhow::bail!(
+                "--mode: {} has no [slam] table to set the mode of",
+                args.scenario.display()
+            );
+        };
+        slam.mode = match mode {
+            Mode::Slam => SlamMode::Slam,
+            Mode::Localization => SlamMode::Localization,
+        };
+        scenario.validate().context("--mode")?;
     }
     let resolved = toml::to_string(&scenario.scenario).context("serializing the scenario")?;
     let mut mission = Mission::new(scenario)?;
@@ -77,6 +137,145 @@ fn run(args: RunArgs) -> Result<()> {
     Ok(())
 }
 
+fn sweep(args: SweepArgs) -> Result<()> {
+    let base = load(&args.scenario, args.seed, args.duration)?;
+    let uses_lines = base
+        .scenario
+        .slam
+        .as_ref()
+        .is_some_and(|s| s.features.contains(&FeatureSet::Lines) && s.mode == SlamMode::Slam);
+    if !uses_lines {
+        anyhow::bail!(
+            "{}: the sweep needs a [slam] table in `slam` mode with \"lines\" in slam.features",
+            args.scenario.display()
+        );
+    }
+    let gates: Vec<Gate> = if !args.gate_probability.is_empty() {
+        args.gate_probability
+            .iter()
+            .map(|&p| Gate::Probability(p))
+            .collect()
+    } else if !args.chi2.is_empty() {
+        args.chi2.iter().map(|&v| Gate::D2(v)).collect()
+    } else {
+        anyhow::bail!(
+            "give the thresholds: --chi2 0.3,0.7,2,5.99 (D²) or --gate-probability 0.5,0.99"
+        );
+    };
+    let cells: Vec<(Gate, u32)> = gates
+        .iter()
+        .flat_map(|&g| args.min_obs.iter().map(move |&m| (g, m)))
+        .collect();
+    // Every cell is checked before any runs.
+    let scenarios: Vec<LoadedScenario> = cells
+        .iter()
+        .map(|&(gate, min_obs)| {
+            let mut s = base.clone();
+            let slam = s.scenario.slam.as_mut().expect("checked above");
+            slam.line_gate = gate;
+            // The lab's rule: every unmatched line is new.
+            slam.line_new_gate = None;
+            slam.line_min_observations = min_obs;
+            s.validate()
+                .with_context(|| format!("--chi2/--gate-probability {gate:?}"))?;
+            Ok(s)
+        })
+        .collect::<Result<_>>()?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    eprintln!(
+        "sweep: {} runs on {} threads",
+        cells.len(),
+        rayon::current_num_threads()
+    );
+    use rayon::prelude::*;
+    let records: Vec<mjslam::eval::SlamRecord> = scenarios
+        .into_par_iter()
+        .map(|s| -> Result<_> {
+            let mut m = Mission::new(s)?;
+            let summary = m.run(&mut NoSink)?;
+            Ok(summary.slam.expect("a SLAM scenario"))
+        })
+        .collect::<Result<_>>()?;
+    let mut table = String::from(
+        "gate,d2_threshold,min_observations,lines_mapped,bad_lines,walls_seen,walls_mapped_once,slam_ate_m,odometry_ate_m,mean_rho_error_m,mean_phi_error_deg\n",
+    );
+    println!(
+        "{:<18} {:>8} {:>6} {:>10} {:>13} {:>9} {:>9} {:>13}",
+        "gate",
+        "min_obs",
+        "lines",
+        "bad lines",
+        "walls mapped",
+        "SLAM ATE",
+        "odo ATE",
+        "line error"
+    );
+    for (&(gate, min_obs), rec) in cells.iter().zip(&records) {
+        let nearest = rec.nearest_true_lines();
+        let seen = rec.seen_lines(1.0, 20);
+        let once = seen
+            .iter()
+            .filter(|w| {
+                nearest
+                    .iter()
+                    .filter(|(_, n)| n.as_deref() == Some(w.name.as_str()))
+                    .count()
+                    == 1
+            })
+            .count();
+        let lines = nearest.len();
+        let errs = rec.line_errors();
+        let n = errs.len().max(1) as f64;
+        let (er, ep) = (
+            errs.iter().map(|e| e.1).sum::<f64>() / n,
+            (errs.iter().map(|e| e.2).sum::<f64>() / n).to_degrees(),
+        );
+        let label = match gate {
+            Gate::D2(v) => format!("D² < {v}"),
+            Gate::Probability(p) => format!("p = {p} (D² < {:.2})", gate.d2()),
+        };
+        println!(
+            "{label:<18} {min_obs:>8} {lines:>6} {:>10} {:>13} {:>8.3}m {:>8.3}m {:>6.3}m {:>4.2}°",
+            rec.spurious_lines(),
+            format!("{once}/{}", seen.len()),
+            rec.slam_ate(),
+            rec.odometry_ate(),
+            er,
+            ep
+        );
+        table.push_str(&format!(
+            "{label},{},{min_obs},{lines},{},{},{once},{:.4},{:.4},{er:.4},{ep:.3}\n",
+            gate.d2(),
+            rec.spurious_lines(),
+            seen.len(),
+            rec.slam_ate(),
+            rec.odometry_ate()
+        ));
+        let name = match gate {
+            Gate::D2(v) => format!("d2_{v}_min{min_obs}.png"),
+            Gate::Probability(p) => format!("p_{p}_min{min_obs}.png"),
+        };
+        let title = format!(
+            "{}: {label}, min_observations {min_obs}, {} bad lines",
+            args.scenario
+                .file_stem()
+                .unwrap_or_default()
+                .to_string_lossy(),
+            rec.spurious_lines()
+        );
+        mjslam::plot::slam_figure(rec, &title, &args.out.join(&name))?;
+    }
+    let csv = args.out.join("sweep.csv");
+    std::fs::write(&csv, table).with_context(|| format!("writing {}", csv.display()))?;
+    println!(
+        "wrote {} and one map per cell in {}",
+        csv.display(),
+        args.out.display()
+    );
+    Ok(())
+}
+
 /// Ctrl-C ends the mission at the next step instead of killing the process.
 fn ctrlc_stop(stop: std::sync::Arc<std::sync::atomic::AtomicBool>) {
     let _ = ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed));
@@ -86,6 +285,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run(args),
+        Command::Sweep(args) => sweep(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

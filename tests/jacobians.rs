@@ -147,3 +147,92 @@ fn inverse_observation() {
         }
     }
 }
+
+/// World lines (ρ, φ) including φ near ±π and ρ near 0.
+fn world_lines() -> Vec<(f64, f64)> {
+    vec![
+        (2.0, 0.3),
+        (1.5, PI - 1e-6),
+        (0.7, -PI + 1e-6),
+        (3.0, -1.2),
+        (1e-3, 2.0),
+        (0.05, 1e-9),
+    ]
+}
+
+#[test]
+fn line_observation() {
+    use mjslam::slam::line;
+    let mut flips = 0;
+    for x in poses() {
+        for s in sensors() {
+            for (rho, phi) in world_lines() {
+                let l = Vector2::new(rho, phi);
+                let (z, hx, hl) = line::observe(&x, &s, &l);
+                // The raw ρ' decides the branch; skip the measure-zero neighbourhood of ρ' = 0
+                // where the normalization jumps.
+                let sp = x.oplus(&s);
+                let raw = rho - (sp.x * phi.cos() + sp.y * phi.sin());
+                if raw.abs() < 1e-4 {
+                    continue;
+                }
+                flips += usize::from(raw < 0.0);
+                let v = DVector::from_vec(vec![x.x, x.y, x.theta, rho, phi]);
+                let f = |v: &DVector<f64>| {
+                    let (z, _, _) = line::observe(&pose(v, 0), &s, &Vector2::new(v[3], v[4]));
+                    DVector::from_vec(vec![z.x, z.y])
+                };
+                let num = numeric(&f, &v, &[1]);
+                assert!(z.x >= 0.0);
+                assert_close("line Hx", &dm(&hx), &num.columns(0, 3).into_owned());
+                assert_close("line Hl", &dm(&hl), &num.columns(3, 2).into_owned());
+            }
+        }
+    }
+    assert!(
+        flips > 5,
+        "the sign-flip branch must be exercised ({flips})"
+    );
+}
+
+#[test]
+fn line_inverse_observation() {
+    use mjslam::slam::line;
+    let mut flips = 0;
+    for x in poses() {
+        for s in sensors() {
+            for (r, a) in [
+                (2.0, 0.3),
+                (0.5, PI - 1e-6),
+                (1.0, -PI + 1e-6),
+                (1e-3, 1.0),
+                (4.0, -2.5),
+            ] {
+                let sp = x.oplus(&s);
+                let phi = a + sp.theta;
+                let raw = r + sp.x * phi.cos() + sp.y * phi.sin();
+                if raw.abs() < 1e-4 {
+                    continue;
+                }
+                flips += usize::from(raw < 0.0);
+                let v = DVector::from_vec(vec![x.x, x.y, x.theta, r, a]);
+                let f = |v: &DVector<f64>| {
+                    let (m, _, _) = line::invert(&pose(v, 0), &s, &Vector2::new(v[3], v[4]));
+                    DVector::from_vec(vec![m.x, m.y])
+                };
+                let num = numeric(&f, &v, &[1]);
+                let (l, gx, gz) = line::invert(&x, &s, &Vector2::new(r, a));
+                assert!(l.x >= 0.0);
+                assert_close("line Gx", &dm(&gx), &num.columns(0, 3).into_owned());
+                assert_close("line Gz", &dm(&gz), &num.columns(3, 2).into_owned());
+                // g inverts h (up to the equivalent sign-flipped form when ρ' is ~0).
+                let (z, _, _) = line::observe(&x, &s, &l);
+                assert!((z.x - r).abs() < 1e-9 && wrap_angle(z.y - a).abs() < 1e-9);
+            }
+        }
+    }
+    assert!(
+        flips > 5,
+        "the sign-flip branch must be exercised ({flips})"
+    );
+}
