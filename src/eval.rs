@@ -26,7 +26,7 @@ pub struct SlamRecord {
     pub removed: Vec<u64>,
     /// `(fused, into)` uids of duplicate features the estimator fused.
     pub fused: Vec<(u64, u64)>,
-    /// The true position of every mark a detection ever came from.
+    /// The true position of every mark (pole) of the world.
     pub true_marks: BTreeMap<String, [f64; 2]>,
     /// Every true line of the world.
     pub true_lines: Vec<TrueLine>,
@@ -335,10 +335,10 @@ impl std::fmt::Display for SlamRecord {
             .iter()
             .filter(|f| f.kind == FeatureKind::Line)
             .count();
-        if points > 0 || !self.true_marks.is_empty() {
+        if points > 0 {
             writeln!(
                 f,
-                "marks mapped         {points} ({} true marks seen, {} mapped twice or more)",
+                "marks mapped         {points} ({} true marks, {} mapped twice or more)",
                 self.true_marks.len(),
                 self.duplicates()
             )?;

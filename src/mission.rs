@@ -233,7 +233,10 @@ impl Mission {
         let mut distance = 0.0;
         let mut max_tilt: f64 = 0.0;
         let mut interrupted = false;
-        let mut record = self.slam.as_ref().map(|_| SlamRecord::default());
+        let mut record = self.slam.as_ref().map(|_| SlamRecord {
+            true_marks: self.world.poles().into_iter().collect(),
+            ..SlamRecord::default()
+        });
         let sensor = Pose2::new(
             self.robot.lidar_position[0],
             self.robot.lidar_position[1],
@@ -305,7 +308,7 @@ impl Mission {
                         };
                         sink.marks(&marks);
                         let o = slam.observe_points(&marks);
-                        score_points(rec, &self.world, &hits, &o, &truth_ids);
+                        score_points(rec, &o, &truth_ids);
                         outcomes.extend(o.into_iter().zip(truth_ids));
                     }
                     if cfg.features.contains(&FeatureSet::Lines) {
@@ -482,24 +485,8 @@ fn sigmas(slam: &Slam) -> (f64, Vec<(u64, f64)>) {
 }
 
 /// Scores one scan's mark outcomes against the true marks.
-fn score_points(
-    rec: &mut SlamRecord,
-    world: &World,
-    hits: &[RayHit],
-    outcomes: &[Outcome],
-    truth_ids: &[Option<String>],
-) {
+fn score_points(rec: &mut SlamRecord, outcomes: &[Outcome], truth_ids: &[Option<String>]) {
     for (o, t) in outcomes.iter().zip(truth_ids) {
-        if let Outcome::New { .. } = o
-            && let Some(name) = t
-            && !rec.true_marks.contains_key(name)
-            && let Some(g) = hits
-                .iter()
-                .filter_map(|h| h.geom)
-                .find(|&g| world.geom_name(g) == Some(name.as_str()))
-        {
-            rec.true_marks.insert(name.clone(), world.geom_position(g));
-        }
         score(rec, o, t);
     }
 }

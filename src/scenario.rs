@@ -248,6 +248,9 @@ pub struct Marks {
     /// Fewest returns a cluster needs to count as a pole (default 3): fewer cannot fix both
     /// coordinates of the centre.
     pub min_points: u32,
+    /// A cluster whose returns' RMS distance from the fitted circle exceeds this (plus twice
+    /// the lidar's range noise) is not a pole, m (default 0.01).
+    pub max_fit_residual: f64,
     /// A bearing noise floor added to the fit's own covariance, rad (default 0.001).
     pub bearing_std: f64,
     /// A range noise floor added to the fit's own covariance, m (default 0.001).
@@ -262,6 +265,7 @@ impl Default for Marks {
             cluster_gap: 0.15,
             max_width: 0.3,
             min_points: 3,
+            max_fit_residual: 0.01,
             bearing_std: 0.001,
             range_std: 0.001,
         }
@@ -610,6 +614,7 @@ impl LoadedScenario {
         positive("marks.radius", m.radius)?;
         positive("marks.cluster_gap", m.cluster_gap)?;
         positive("marks.max_width", m.max_width)?;
+        positive("marks.max_fit_residual", m.max_fit_residual)?;
         if m.min_points < 2 {
             return Err(invalid(
                 "marks.min_points",

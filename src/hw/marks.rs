@@ -3,7 +3,9 @@
 //!
 //! A cluster is a run of returns, in beam order, each within `cluster_gap` of the previous one
 //! (a single dropout inside a run does not split it). A cluster no wider than `max_width` is a
-//! pole; its centre is the least-squares fit of a circle of the known `radius` to its points
+//! pole if the beams beside it return from further away (a pole stands in front of its
+//! background) and its returns fit a circle of the pole's radius to within `max_fit_residual`
+//! (plus twice the range noise); its centre is the least-squares fit of a circle of the known `radius` to its points
 //! (Gauss–Newton on Σ(|pᵢ − c| − radius)²), and the fit's covariance `σ² (JᵀJ)⁻¹`, turned to
 //! range/bearing and floored by `range_std`, `bearing_std`, is the observation's.
 
@@ -78,7 +80,29 @@ impl MarkDetector {
                 if width > self.cfg.max_width || pts.len() < self.cfg.min_points as usize {
                     return None;
                 }
+                // A pole stands in front of what is beside it: the beams just outside the
+                // cluster return from further away, or not at all (a wall's end does not).
+                let nearest = pts.iter().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
+                let beside = |i: usize| {
+                    let r = scan.ranges[i];
+                    r.is_nan() || r > nearest + self.cfg.cluster_gap
+                };
+                let (first, last) = (beams[0], beams[beams.len() - 1]);
+                if !beside((first + n - 1) % n) || !beside((last + 1) % n) {
+                    return None;
+                }
                 let obs = self.fit(&pts, scan.angle_increment)?;
+                // And its returns lie on a circle of the pole's radius.
+                let c = Vector2::new(obs.range * obs.bearing.cos(), obs.range * obs.bearing.sin());
+                let rms = (pts
+                    .iter()
+                    .map(|p| ((p - c).norm() - self.cfg.radius).powi(2))
+                    .sum::<f64>()
+                    / pts.len() as f64)
+                    .sqrt();
+                if rms > 2.0 * self.range_noise_std + self.cfg.max_fit_residual {
+                    return None;
+                }
                 (obs.range <= self.cfg.max_range).then_some(Detection { obs, beams })
             })
             .collect()

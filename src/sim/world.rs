@@ -329,6 +329,22 @@ impl World {
         [p[0], p[1]]
     }
 
+    /// Every cylinder of the world (the poles, i.e. the true marks), by name, with its (x, y).
+    pub fn poles(&self) -> Vec<(String, [f64; 2])> {
+        let model = self.model();
+        (0..model.geom_type().len())
+            .filter(|&g| {
+                model.geom_type()[g] == MjtGeomBase::mjGEOM_CYLINDER && !self.is_robot_geom(g)
+            })
+            .map(|g| {
+                let name = self
+                    .geom_name(g)
+                    .map_or_else(|| format!("geom_{g}"), str::to_owned);
+                (name, self.geom_position(g))
+            })
+            .collect()
+    }
+
     /// The side faces of every box of the world (walls, pillars) as lines in the plane: the
     /// true map of line features. Each face is the line `{p : p · n = ρ}` with ρ ≥ 0, its end
     /// points and the geom it belongs to.
