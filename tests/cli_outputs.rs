@@ -68,3 +68,62 @@ fn run_writes_figure_and_sigma_table() {
         assert!(rows[first..].iter().all(|r| r[c].is_some_and(|v| v > 0.0)));
     }
 }
+
+#[test]
+fn sweep_prints_the_table_and_writes_a_map_per_cell() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let run = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("sweep")
+        .arg(common::repo().join("scenarios/office.toml"))
+        .args([
+            "--chi2",
+            "0.7,5.99",
+            "--min-obs",
+            "0,5",
+            "--duration",
+            "30",
+            "--out",
+        ])
+        .arg(out.path())
+        .output()
+        .expect("the binary runs");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let rows: Vec<&str> = stdout.lines().filter(|l| l.starts_with("D² <")).collect();
+    assert_eq!(rows.len(), 4, "one row per cell:\n{stdout}");
+    for name in ["d2_0.7_min0", "d2_0.7_min5", "d2_5.99_min0", "d2_5.99_min5"] {
+        let img = image::open(out.path().join(format!("{name}.png"))).expect("a PNG per cell");
+        assert_eq!(image::GenericImageView::dimensions(&img), (1000, 1000));
+    }
+    let csv = std::fs::read_to_string(out.path().join("sweep.csv")).expect("sweep.csv");
+    let bad: Vec<usize> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(4).unwrap().parse().unwrap())
+        .collect();
+    // The lab's observation: the poor threshold makes more bad lines than the good one.
+    assert!(
+        bad[0] > bad[2] && bad[1] > bad[3],
+        "bad lines per cell: {bad:?}"
+    );
+}
+
+#[test]
+fn sweep_without_lines_is_refused() {
+    let run = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("sweep")
+        .arg(common::repo().join("scenarios/two_rows.toml"))
+        .args(["--chi2", "0.7"])
+        .output()
+        .expect("the binary runs");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1));
+    assert!(
+        stderr.contains("two_rows.toml") && stderr.contains("\"lines\""),
+        "{stderr}"
+    );
+}

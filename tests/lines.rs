@@ -30,7 +30,9 @@ fn sensor_pose(world: &World) -> Pose2 {
 }
 
 /// A face in the sensor frame: (ρ, α) normalized, and its end points.
-fn face_in_sensor(face: &WallFace, s: &Pose2) -> (f64, f64, [f64; 2], [f64; 2]) {
+type SensorFace = (f64, f64, [f64; 2], [f64; 2]);
+
+fn face_in_sensor(face: &WallFace, s: &Pose2) -> SensorFace {
     let (sp, cp) = face.phi.sin_cos();
     let rho = face.rho - (s.x * cp + s.y * sp);
     let (rho, alpha, _) = mjslam::slam::line::normalize(rho, face.phi - s.theta);
@@ -79,7 +81,7 @@ fn office_walls_found_once_accurately_and_never_bridged() {
         let scan = lidar.scan(world.time_ns(), &hits);
         let segments = extractor.extract(&scan);
         let sp = sensor_pose(&world);
-        let faces: Vec<(WallFace, (f64, f64, [f64; 2], [f64; 2]))> = world
+        let faces: Vec<(WallFace, SensorFace)> = world
             .wall_faces()
             .into_iter()
             .map(|f| {

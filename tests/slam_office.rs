@@ -115,3 +115,39 @@ fn min_observations_cuts_bad_lines_under_a_poor_threshold() {
         "the poor threshold should make bad lines: {without}"
     );
 }
+
+#[test]
+fn mixed_map_holds_poles_and_walls_in_one_state() {
+    for seed in [1, 2] {
+        let mut s = common::scenario("mixed.toml");
+        s.scenario.seed = seed;
+        let mut m = Mission::new(s).expect("mission loads");
+        let summary = m.run(&mut NoSink).expect("mission runs");
+        assert!(summary.route_done, "seed {seed}");
+        let rec = summary.slam.expect("a SLAM record");
+        let per_pole = rec.features_per_mark();
+        assert_eq!(
+            per_pole.get("pole_1"),
+            Some(&1),
+            "seed {seed}: {per_pole:?}"
+        );
+        assert_eq!(
+            per_pole.get("pole_2"),
+            Some(&1),
+            "seed {seed}: {per_pole:?}"
+        );
+        let points = rec
+            .final_map
+            .iter()
+            .filter(|f| f.kind == mjslam::slam::FeatureKind::Point);
+        assert_eq!(points.count(), 2, "seed {seed}: only the poles are marks");
+        assert!(
+            rec.mean_map_error() < 0.03,
+            "seed {seed}: {:.3} m",
+            rec.mean_map_error()
+        );
+        assert_eq!(rec.spurious_lines(), 0, "seed {seed}");
+        assert!(rec.seen_lines(1.0, 20).len() >= 8, "seed {seed}");
+        assert!(rec.slam_ate() <= 0.3 * rec.odometry_ate(), "seed {seed}");
+    }
+}
