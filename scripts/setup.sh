@@ -1,12 +1,39 @@
 #!/usr/bin/env bash
-# Installs what mjslam needs that cargo does not: MuJoCo's C library, taken from the PyPI wheel
-# `mujoco==$MUJOCO_VERSION` (it ships libmujoco.so and the headers), into .mujoco/ of this
-# checkout (git-ignored). Idempotent: a complete install is left alone.
+# Installs what mjslam needs that cargo does not. Idempotent: a complete install is left alone.
+#   scripts/setup.sh          MuJoCo's C library, taken from the PyPI wheel mujoco==3.17.0 (it
+#                             ships libmujoco.so and the headers), into .mujoco/ (git-ignored)
+#   scripts/setup.sh --test   also the Python readers the tests check logs with (the mcap
+#                             reader, its protobuf decoder, rerun-sdk), into .venv/ (git-ignored),
+#                             pinned in scripts/requirements-test.txt
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 version=3.17.0
 dest="$root/.mujoco/$version"
+
+install_venv() {
+    local venv="$root/.venv" req="$root/scripts/requirements-test.txt"
+    local stamp="$venv/.mjslam-requirements"
+    if [ -x "$venv/bin/python" ] && [ -f "$stamp" ] && cmp -s "$req" "$stamp"; then
+        return 0
+    fi
+    echo "setup: installing the test tools into $venv (pip: $(tr '\n' ' ' < "$req"))" >&2
+    rm -rf "$venv"
+    python3 -m venv "$venv" || {
+        echo "setup: error: python3 -m venv failed; the tests need a Python 3 with venv" >&2
+        exit 1
+    }
+    if ! "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$req" >"$venv/pip.log" 2>&1; then
+        cat "$venv/pip.log" >&2
+        echo "setup: error: could not install the test tools from PyPI (see pip's output above)" >&2
+        exit 1
+    fi
+    cp "$req" "$stamp"
+}
+
+if [ "${1:-}" = "--test" ]; then
+    install_venv
+fi
 
 if [ -f "$dest/lib/libmujoco.so.$version" ] && [ -L "$dest/lib/libmujoco.so" ] \
     && [ -f "$dest/include/mujoco/mujoco.h" ]; then

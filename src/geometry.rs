@@ -9,7 +9,7 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 /// A planar pose: position (m) and heading (rad) of a frame in its parent frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Pose2 {
     pub x: f64,
     pub y: f64,

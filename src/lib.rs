@@ -5,9 +5,11 @@
 //! [`mission`] runs the loop a [`scenario`] describes.
 
 pub mod control;
+pub mod estimator;
 pub mod eval;
 pub mod geometry;
 pub mod hw;
+pub mod log;
 pub mod mission;
 pub mod msg;
 pub mod plot;

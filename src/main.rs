@@ -5,7 +5,10 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use mjslam::mission::{Mission, NoSink};
+use mjslam::log::Tee;
+use mjslam::log::mcap::McapSink;
+use mjslam::log::rrd::RrdSink;
+use mjslam::mission::{Mission, NoSink, Sink};
 use mjslam::scenario::{FeatureSet, Gate, LoadedScenario, SlamMode};
 
 #[derive(Parser)]
@@ -19,6 +22,9 @@ struct Cli {
 enum Command {
     /// Run a mission and print its summary.
     Run(RunArgs),
+    /// Re-run SLAM from a run's MCAP log alone (no physics) and print the same summary; with
+    /// other SLAM settings, the alternative run.
+    Replay(ReplayArgs),
     /// The lab's χ² study: run a scenario's line SLAM over a grid of association thresholds and
     /// min_observations, print a table and write one map per cell.
     Sweep(SweepArgs),
@@ -66,6 +72,44 @@ struct RunArgs {
     /// Override the scenario's slam.mode: `slam`, or `localization` on the true wall lines.
     #[arg(long, value_enum)]
     mode: Option<Mode>,
+    #[command(flatten)]
+    logs: LogArgs,
+}
+
+#[derive(clap::Args)]
+struct LogArgs {
+    /// Write the run to this MCAP file (for Foxglove, and for `mjslam replay`).
+    #[arg(long)]
+    mcap: Option<PathBuf>,
+    /// Write the run to this rerun recording (.rrd, rerun 0.36).
+    #[arg(long)]
+    rrd: Option<PathBuf>,
+}
+
+impl LogArgs {
+    /// The sinks asked for; files are created now, so a bad path fails before the run.
+    fn sinks(&self) -> Result<Tee> {
+        let mut tee = Tee::default();
+        if let Some(p) = &self.mcap {
+            tee.sinks.push(Box::new(McapSink::create(p)?));
+        }
+        if let Some(p) = &self.rrd {
+            tee.sinks.push(Box::new(RrdSink::create(p)?));
+        }
+        Ok(tee)
+    }
+}
+
+#[derive(clap::Args)]
+struct ReplayArgs {
+    /// The MCAP log of a run (`mjslam run … --mcap`).
+    log: PathBuf,
+    /// Re-run with this scenario's [slam] settings instead of the recorded ones (the sensor
+    /// data stay the recorded ones).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    #[command(flatten)]
+    logs: LogArgs,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -107,10 +151,15 @@ fn run(args: RunArgs) -> Result<()> {
         scenario.validate().context("--mode")?;
     }
     let resolved = toml::to_string(&scenario.scenario).context("serializing the scenario")?;
+    let mut sinks = args.logs.sinks()?;
     let mut mission = Mission::new(scenario)?;
     let stop = mission.stop_flag();
     ctrlc_stop(stop);
-    let summary = mission.run(&mut NoSink)?;
+    // The logs are finished whatever happens, so nothing the run knew is lost.
+    let result = mission.run(&mut sinks);
+    let finished = sinks.finish(result.as_ref().ok().map(|s| s.run_end()).as_ref());
+    let summary = result?;
+    finished?;
     println!("{summary}");
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -133,6 +182,49 @@ fn run(args: RunArgs) -> Result<()> {
     }
     if summary.interrupted {
         anyhow::bail!("interrupted at t = {:.3} s", summary.sim_time);
+    }
+    Ok(())
+}
+
+fn replay(args: ReplayArgs) -> Result<()> {
+    let slam = match &args.scenario {
+        Some(path) => {
+            let s = LoadedScenario::load(path)?;
+            Some(s.scenario.slam.ok_or_else(|| {
+                anyhow::anyhow!(
+                    "--scenario {}: has no [slam] table to replay with",
+                    path.display()
+                )
+            })?)
+        }
+        None => None,
+    };
+    let mut sinks = args.logs.sinks()?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    ctrlc_stop(stop.clone());
+    let r = mjslam::log::replay::replay(&args.log, slam.as_ref(), &mut sinks, &stop)?;
+    if let Some(w) = &r.warning {
+        eprintln!("warning: {w}");
+    }
+    println!("{}", r.summary);
+    let same = r.steps.len() == r.recorded_steps.len()
+        && r.steps.iter().zip(&r.recorded_steps).all(|(a, b)| {
+            a.pose == b.pose && a.pose_covariance == b.pose_covariance && a.features == b.features
+        });
+    println!(
+        "replayed {} SLAM steps: {}",
+        r.steps.len(),
+        if same {
+            "the estimate is the recorded one, bit for bit"
+        } else {
+            "the estimate differs from the recorded one"
+        }
+    );
+    if r.summary.interrupted
+        && r.warning.is_none()
+        && stop.load(std::sync::atomic::Ordering::Relaxed)
+    {
+        anyhow::bail!("interrupted at t = {:.3} s", r.summary.sim_time);
     }
     Ok(())
 }
@@ -286,6 +378,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(args) => run(args),
         Command::Sweep(args) => sweep(args),
+        Command::Replay(args) => replay(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -12,9 +12,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
 
 use crate::control::Follower;
-use crate::eval::{MappedFeature, SlamRecord, SlamStep, TrueLine, group_faces};
+use crate::estimator::{Estimator, ObservationTruth, StepLog, TrueMap};
+use crate::eval::{SlamRecord, TrueLine, group_faces};
 use crate::geometry::{Pose2, wrap_angle};
 use crate::hw::encoders::Encoders;
 use crate::hw::lidar::Lidar;
@@ -24,9 +26,8 @@ use crate::hw::noise_rng;
 use crate::hw::odometry::Odometry;
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
 use crate::robot::RobotDescription;
-use crate::scenario::{Correspondence, FeatureSet, LoadedScenario, PoseSource, SlamMode};
+use crate::scenario::{Correspondence, FeatureSet, LoadedScenario, PoseSource};
 use crate::sim::{GroundTruth, RayHit, World};
-use crate::slam::{FeatureKind, MapLine, Outcome, Slam, sigma_major};
 
 /// Noise streams, one per source (see [`noise_rng`]).
 const ENCODER_STREAM: u64 = 1;
@@ -35,16 +36,57 @@ const LIDAR_STREAM: u64 = 2;
 /// Receives what the mission produces. Every method defaults to doing nothing, so a sink takes
 /// only what it needs.
 pub trait Sink {
+    /// Once, before the first step.
+    fn start(&mut self, _start: &RunStart) {}
     fn truth(&mut self, _truth: &GroundTruth) {}
     fn wheel_ticks(&mut self, _ticks: &WheelTicks) {}
-    /// An odometry increment and the odometry-only pose after it.
-    fn odometry(&mut self, _delta: &OdometryDelta, _pose: &Pose2) {}
+    /// Every encoder reading: the increment since the previous one (none at the first) and the
+    /// odometry-only pose after it.
+    fn odometry(&mut self, _stamp_ns: u64, _delta: Option<&OdometryDelta>, _pose: &Pose2) {}
     /// A scan and the per-beam truth it was made from.
     fn scan(&mut self, _scan: &LaserScan, _truth: &[RayHit]) {}
     /// The marks found in a scan, as the estimator gets them.
     fn marks(&mut self, _marks: &PointScan) {}
     /// The lines extracted from a scan, as the estimator gets them.
     fn lines(&mut self, _lines: &LineScan) {}
+    /// The true identities of the scan's marks and lines (for scoring only).
+    fn observation_truth(&mut self, _truth: &ObservationTruth) {}
+    /// The estimate after a scan's SLAM step.
+    fn slam_step(&mut self, _step: &StepLog) {}
+    /// Once, at the end, also after an interruption (`end` then says so) or an error (`end` is
+    /// `None`): a file sink finishes its file here.
+    fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// What a sink learns before the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunStart {
+    /// The resolved scenario (every default filled in), as TOML.
+    pub scenario_toml: String,
+    /// Where the scenario came from.
+    pub scenario_path: String,
+    pub start: Pose2,
+    /// The lidar in the robot frame.
+    pub sensor: Pose2,
+    /// The world's true marks and lines.
+    pub truth: TrueMap,
+}
+
+/// What a run ends with besides the estimator's record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct RunEnd {
+    pub distance: f64,
+    pub sim_time: f64,
+    pub steps: u64,
+    pub waypoints_reached: usize,
+    pub route_done: bool,
+    pub final_truth: Pose2,
+    pub final_odometry: Pose2,
+    pub max_tilt: f64,
+    pub warnings: Vec<(String, i32)>,
+    pub interrupted: bool,
 }
 
 /// A sink that takes nothing.
@@ -73,6 +115,40 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// The part of the summary a log keeps (the rest is the estimator's, or the wall clock's).
+    pub fn run_end(&self) -> RunEnd {
+        RunEnd {
+            distance: self.distance,
+            sim_time: self.sim_time,
+            steps: self.steps,
+            waypoints_reached: self.waypoints_reached,
+            route_done: self.route_done,
+            final_truth: self.final_truth,
+            final_odometry: self.final_odometry,
+            max_tilt: self.max_tilt,
+            warnings: self.warnings.clone(),
+            interrupted: self.interrupted,
+        }
+    }
+
+    /// A summary from a log's end record and a (re-)run estimator's record.
+    pub fn from_end(end: &RunEnd, wall_time: f64, slam: Option<SlamRecord>) -> Self {
+        Self {
+            distance: end.distance,
+            sim_time: end.sim_time,
+            wall_time,
+            steps: end.steps,
+            waypoints_reached: end.waypoints_reached,
+            route_done: end.route_done,
+            final_truth: end.final_truth,
+            final_odometry: end.final_odometry,
+            max_tilt: end.max_tilt,
+            warnings: end.warnings.clone(),
+            interrupted: end.interrupted,
+            slam,
+        }
+    }
+
     pub fn real_time_factor(&self) -> f64 {
         self.sim_time / self.wall_time.max(1e-9)
     }
@@ -167,7 +243,8 @@ pub struct Mission {
     extractor: LineExtractor,
     /// The world's true lines (for scoring, and the map of localization).
     true_lines: Vec<TrueLine>,
-    slam: Option<Slam>,
+    truth_map: TrueMap,
+    estimator: Option<Estimator>,
     follower: Follower,
     stop: Arc<AtomicBool>,
 }
@@ -186,26 +263,18 @@ impl Mission {
             start,
         )?;
         let true_lines = group_faces(&world.wall_faces());
+        let truth_map = TrueMap::new(world.poles().into_iter().collect(), &true_lines);
         Ok(Self {
             encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, ENCODER_STREAM)),
             odometry: Odometry::new(&robot, &s.encoders, start),
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
             detector: MarkDetector::new(&s.marks, &s.lidar),
             extractor: LineExtractor::new(&s.lines, &s.lidar),
-            slam: s.slam.as_ref().map(|cfg| match cfg.mode {
-                SlamMode::Slam => Slam::new(start, cfg),
-                SlamMode::Localization => {
-                    let map: Vec<MapLine> = true_lines
-                        .iter()
-                        .map(|l| MapLine {
-                            line: nalgebra::Vector2::new(l.rho, l.phi),
-                            label: Some(l.name.clone()),
-                            extent: l.extent(),
-                        })
-                        .collect();
-                    Slam::localization(start, cfg, &map)
-                }
-            }),
+            estimator: s
+                .slam
+                .as_ref()
+                .map(|cfg| Estimator::new(start, cfg, &truth_map)),
+            truth_map,
             true_lines,
             follower: Follower::new(&s.route, &s.control, &robot, start),
             stop: Arc::new(AtomicBool::new(false)),
@@ -233,15 +302,18 @@ impl Mission {
         let mut distance = 0.0;
         let mut max_tilt: f64 = 0.0;
         let mut interrupted = false;
-        let mut record = self.slam.as_ref().map(|_| SlamRecord {
-            true_marks: self.world.poles().into_iter().collect(),
-            ..SlamRecord::default()
-        });
         let sensor = Pose2::new(
             self.robot.lidar_position[0],
             self.robot.lidar_position[1],
             self.robot.lidar_yaw,
         );
+        sink.start(&RunStart {
+            scenario_toml: toml::to_string(s).unwrap_or_default(),
+            scenario_path: self.scenario.path.display().to_string(),
+            start: Pose2::new(s.start[0], s.start[1], s.start[2]),
+            sensor,
+            truth: self.truth_map.clone(),
+        });
 
         while self.world.time_ns() <= end_ns {
             let now = self.world.time_ns();
@@ -260,17 +332,13 @@ impl Mission {
                 sink.truth(&truth);
                 let ticks = self.encoders.read(&truth);
                 sink.wheel_ticks(&ticks);
-                if let Some(delta) = self.odometry.update(&ticks) {
-                    sink.odometry(&delta, &self.odometry.pose());
-                    if let Some(slam) = &mut self.slam {
-                        slam.predict(&delta);
+                let delta = self.odometry.update(&ticks);
+                sink.odometry(now, delta.as_ref(), &self.odometry.pose());
+                if let Some(est) = &mut self.estimator {
+                    if let Some(delta) = &delta {
+                        est.predict(delta);
                     }
-                }
-                if let (Some(slam), Some(rec)) = (&self.slam, &mut record) {
-                    rec.stamps_ns.push(now);
-                    rec.truth.push(truth.pose);
-                    rec.odometry.push(self.odometry.pose());
-                    rec.slam.push(slam.pose());
+                    est.sample(now, truth.pose, self.odometry.pose());
                 }
             }
             if lidar_due.due(now) {
@@ -279,24 +347,25 @@ impl Mission {
                     .cast_rays(self.lidar.bearings(), self.lidar.max_range());
                 let scan = self.lidar.scan(now, &hits);
                 sink.scan(&scan, &hits);
-                if let (Some(slam), Some(rec)) = (&mut self.slam, &mut record) {
-                    let cfg = s.slam.as_ref().expect("a SLAM has its settings");
+                if let Some(est) = &mut self.estimator {
                     let truth_pose = self.world.truth().pose;
-                    let before = sigmas(slam);
-                    let mut outcomes = Vec::new();
-                    if cfg.features.contains(&FeatureSet::Points) {
+                    let mut truth = ObservationTruth {
+                        stamp_ns: now,
+                        ..ObservationTruth::default()
+                    };
+                    let marks = est.uses(FeatureSet::Points).then(|| {
                         let detections = self.detector.detect(&scan);
-                        let truth_ids: Vec<Option<String>> = detections
+                        truth.marks = detections
                             .iter()
                             .map(|d| true_mark(&self.world, &hits, &d.beams))
                             .collect();
-                        let known = cfg.correspondence == Correspondence::Known;
-                        let marks = PointScan {
+                        let known = est.config().correspondence == Correspondence::Known;
+                        PointScan {
                             stamp_ns: now,
                             sensor,
                             marks: detections
                                 .into_iter()
-                                .zip(&truth_ids)
+                                .zip(&truth.marks)
                                 .map(|(d, id)| {
                                     let mut obs = d.obs;
                                     // Distinguishable marks: the detector reads the mark's
@@ -305,41 +374,31 @@ impl Mission {
                                     obs
                                 })
                                 .collect(),
-                        };
-                        sink.marks(&marks);
-                        let o = slam.observe_points(&marks);
-                        score_points(rec, &o, &truth_ids);
-                        outcomes.extend(o.into_iter().zip(truth_ids));
-                    }
-                    if cfg.features.contains(&FeatureSet::Lines) {
+                        }
+                    });
+                    let lines = est.uses(FeatureSet::Lines).then(|| {
                         let segments = self.extractor.extract(&scan);
-                        let truth_ids: Vec<Option<String>> = segments
+                        truth.lines = segments
                             .iter()
                             .map(|seg| {
                                 true_line(&self.true_lines, &hits, seg, &truth_pose, &sensor)
                             })
                             .collect();
-                        let lines = LineScan {
+                        LineScan {
                             stamp_ns: now,
                             sensor,
                             lines: segments.into_iter().map(|seg| seg.obs).collect(),
-                        };
-                        sink.lines(&lines);
-                        let o = slam.observe_lines(&lines);
-                        score_lines(rec, &o, &truth_ids);
-                        outcomes.extend(o.into_iter().zip(truth_ids));
-                    }
-                    rec.removed.extend(slam.take_removed());
-                    rec.fused.extend(slam.take_fused());
-                    let after = sigmas(slam);
-                    rec.steps.push(SlamStep {
-                        stamp_ns: now,
-                        robot_sigma_before: before.0,
-                        robot_sigma_after: after.0,
-                        feature_sigma_before: before.1,
-                        feature_sigma_after: after.1,
-                        outcomes,
+                        }
                     });
+                    if let Some(m) = &marks {
+                        sink.marks(m);
+                    }
+                    if let Some(l) = &lines {
+                        sink.lines(l);
+                    }
+                    sink.observation_truth(&truth);
+                    let step = est.step(now, marks.as_ref(), lines.as_ref(), &truth);
+                    sink.slam_step(&step);
                 }
             }
             if control_due.due(now) {
@@ -350,9 +409,9 @@ impl Mission {
                     PoseSource::Odometry => self.odometry.pose(),
                     PoseSource::GroundTruth => self.world.truth().pose,
                     PoseSource::Slam => self
-                        .slam
+                        .estimator
                         .as_ref()
-                        .map_or_else(|| self.odometry.pose(), |slam| slam.pose()),
+                        .map_or_else(|| self.odometry.pose(), Estimator::pose),
                 };
                 let cmd = self.follower.command(pose, control_dt);
                 self.world.set_command(cmd);
@@ -365,35 +424,7 @@ impl Mission {
         }
         let final_truth = self.world.truth();
         distance += final_truth.pose.distance(&last_truth.pose);
-        if let (Some(slam), Some(rec)) = (&self.slam, &mut record) {
-            let ekf = slam.ekf();
-            rec.final_map = ekf
-                .features()
-                .iter()
-                .enumerate()
-                .map(|(i, f)| {
-                    let m = ekf.feature(i);
-                    let c = ekf.feature_covariance(i);
-                    MappedFeature {
-                        uid: f.uid,
-                        kind: f.kind,
-                        mean: [m.x, m.y],
-                        extent: f.extent,
-                        covariance: [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
-                        label: f.label.clone(),
-                        truth: match f.kind {
-                            // Localization's map lines are the true lines themselves.
-                            FeatureKind::Line if f.label.is_some() => f.label.clone(),
-                            _ => rec.feature_truth.get(&f.uid).cloned().flatten(),
-                        },
-                        observations: f.observations,
-                    }
-                })
-                .collect();
-            rec.true_lines = self.true_lines.clone();
-            let p = ekf.pose_covariance();
-            rec.final_pose_covariance = [[p[(0, 0)], p[(0, 1)]], [p[(1, 0)], p[(1, 1)]]];
-        }
+        let record = self.estimator.take().map(Estimator::finish);
         Ok(Summary {
             distance,
             sim_time: self.world.time_ns() as f64 * 1e-9,
@@ -461,68 +492,4 @@ fn true_line(
         .filter(|&(_, dr, dp, _)| dr < 0.15 && dp < 5f64.to_radians())
         .min_by(|a, b| a.3.total_cmp(&b.3))
         .map(|(l, ..)| l.name.clone())
-}
-
-/// Robot position σ and every feature's σ (points: position; lines: ρ), by uid.
-fn sigmas(slam: &Slam) -> (f64, Vec<(u64, f64)>) {
-    let ekf = slam.ekf();
-    let p = ekf.pose_covariance();
-    let robot = sigma_major(&p.fixed_view::<2, 2>(0, 0).into_owned());
-    let features = ekf
-        .features()
-        .iter()
-        .enumerate()
-        .map(|(i, f)| {
-            let c = ekf.feature_covariance(i);
-            let sigma = match f.kind {
-                FeatureKind::Point => sigma_major(&c),
-                FeatureKind::Line => c[(0, 0)].max(0.0).sqrt(),
-            };
-            (f.uid, sigma)
-        })
-        .collect();
-    (robot, features)
-}
-
-/// Scores one scan's mark outcomes against the true marks.
-fn score_points(rec: &mut SlamRecord, outcomes: &[Outcome], truth_ids: &[Option<String>]) {
-    for (o, t) in outcomes.iter().zip(truth_ids) {
-        score(rec, o, t);
-    }
-}
-
-/// Scores one scan's line outcomes against the true lines.
-fn score_lines(rec: &mut SlamRecord, outcomes: &[Outcome], truth_ids: &[Option<String>]) {
-    for (o, t) in outcomes.iter().zip(truth_ids) {
-        if let Some(name) = t {
-            *rec.line_sightings.entry(name.clone()).or_insert(0) += 1;
-        }
-        score(rec, o, t);
-    }
-}
-
-fn score(rec: &mut SlamRecord, o: &Outcome, truth: &Option<String>) {
-    match *o {
-        Outcome::New { feature } => {
-            rec.feature_truth.insert(feature, truth.clone());
-        }
-        Outcome::Updated { feature, nis } => {
-            rec.nis.push(nis);
-            tally(rec, feature, truth);
-        }
-        Outcome::Counted { feature } => tally(rec, feature, truth),
-        Outcome::Ambiguous => rec.ambiguous += 1,
-    }
-}
-
-fn tally(rec: &mut SlamRecord, feature: u64, truth: &Option<String>) {
-    // Localization's map lines carry their true name as the uid's label.
-    let expected = rec.feature_truth.get(&feature).cloned().flatten();
-    if expected.is_some() && expected == *truth {
-        rec.right_associations += 1;
-    } else if truth.is_none() || expected.is_none() {
-        // Unscorable: a segment across several walls, or a feature of unknown origin.
-    } else {
-        rec.wrong_associations += 1;
-    }
 }

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Cumulative encoder counts of both wheels.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct WheelTicks {
     pub stamp_ns: u64,
     pub left: i64,
@@ -14,7 +14,7 @@ pub struct WheelTicks {
 
 /// The robot's motion between two encoder readings, in the robot frame at the earlier reading,
 /// with its covariance (row-major 3×3, order Δx, Δy, Δθ; m and rad).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct OdometryDelta {
     /// Time of the earlier reading.
     pub start_ns: u64,
@@ -31,7 +31,7 @@ pub struct OdometryDelta {
 /// Beam `i` points at `angle_min + i · angle_increment` in the lidar frame (counter-clockwise,
 /// rad). `ranges[i]` is the distance to the first surface in m, `+inf` when nothing was hit
 /// between `range_min` and `range_max`, and `NaN` when the return was lost (a dropout).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LaserScan {
     pub stamp_ns: u64,
     pub angle_min: f64,
@@ -49,7 +49,7 @@ impl LaserScan {
 }
 
 /// Left and right wheel angular-velocity commands, rad/s.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct WheelCommand {
     pub left: f64,
     pub right: f64,
@@ -57,7 +57,7 @@ pub struct WheelCommand {
 
 /// One mark (pole) seen in a scan: range and bearing of its centre in the sensor frame, with
 /// their covariance (row-major 2×2, order range, bearing; m and rad).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PointObs {
     pub range: f64,
     pub bearing: f64,
@@ -68,7 +68,7 @@ pub struct PointObs {
 }
 
 /// The marks found in one scan, taken at `stamp_ns` by a sensor at `sensor` in the robot frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PointScan {
     pub stamp_ns: u64,
     pub sensor: crate::geometry::Pose2,
@@ -78,7 +78,7 @@ pub struct PointScan {
 /// One line extracted from a scan, in the sensor frame: `{p : p · (cos α, sin α) = ρ}` with
 /// ρ ≥ 0, covariance row-major 2×2 (order ρ, α; m and rad), and the segment's end points
 /// (the first and last of its returns projected on the line), m.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LineObs {
     pub rho: f64,
     pub alpha: f64,
@@ -88,7 +88,7 @@ pub struct LineObs {
 }
 
 /// The lines found in one scan, taken at `stamp_ns` by a sensor at `sensor` in the robot frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LineScan {
     pub stamp_ns: u64,
     pub sensor: crate::geometry::Pose2,

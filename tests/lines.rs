@@ -147,7 +147,7 @@ fn office_walls_found_once_accurately_and_never_bridged() {
                 let matching: Vec<_> = segments
                     .iter()
                     .filter(|seg| {
-                        seg.beams.iter().filter(|b| (i..=j).contains(b)).count() > count / 2
+                        seg.beams.iter().filter(|&&b| (i..=j).contains(&b)).count() > count / 2
                     })
                     .collect();
                 assert_eq!(

@@ -51,8 +51,15 @@ impl Sink for Recorder {
     fn wheel_ticks(&mut self, ticks: &WheelTicks) {
         self.ticks.push(*ticks);
     }
-    fn odometry(&mut self, delta: &OdometryDelta, _pose: &mjslam::geometry::Pose2) {
-        self.deltas.push(*delta);
+    fn odometry(
+        &mut self,
+        _stamp_ns: u64,
+        delta: Option<&OdometryDelta>,
+        _pose: &mjslam::geometry::Pose2,
+    ) {
+        if let Some(d) = delta {
+            self.deltas.push(*d);
+        }
     }
     fn scan(&mut self, scan: &LaserScan, truth: &[RayHit]) {
         self.scans.push(scan.clone());

@@ -1,0 +1,471 @@
+//! The MCAP log: one chunked, zstd-compressed file with summary and indexes; log time (and
+//! publish time) is simulated time in ns.
+//!
+//! Topics, a stable interface (`json` = JSON with a published JSON Schema; `foxglove.*` =
+//! Foxglove's well-known protobuf schemas, shown by Foxglove's panels as they are):
+//!
+//! | topic | schema | what |
+//! |---|---|---|
+//! | `/run/start` | json `RunStart` | the resolved scenario (TOML), start pose, lidar mount, true map |
+//! | `/truth/pose` | foxglove.PoseInFrame | ground-truth base pose, frame `world` |
+//! | `/truth/observations` | json `ObservationTruth` | the true identity of every mark and line of a scan |
+//! | `/wheel_ticks` | json `WheelTicks` | cumulative encoder counts |
+//! | `/odometry` | json `OdometryRecord` | the increment (+ covariance) and the odometry-only pose |
+//! | `/odometry/pose` | foxglove.PoseInFrame | the odometry-only pose |
+//! | `/lidar/scan` | foxglove.LaserScan | the scan, frame `lidar` (+inf: no return, NaN: dropout) |
+//! | `/perception/marks` | json `PointScan` | marks: range, bearing, covariance |
+//! | `/perception/lines` | json `LineScan` | lines: ρ, α, covariance, end points |
+//! | `/slam/pose` | foxglove.PoseInFrame | the SLAM pose |
+//! | `/slam/step` | json `StepLog` | pose covariance, the map (features, covariance, uid, confirmation), association decisions with D², metrics |
+//! | `/tf` | foxglove.FrameTransforms | `world → base_link` (SLAM estimate), `base_link → lidar` |
+//! | `/scene` | foxglove.SceneUpdate | true walls and marks (entity `truth`), the map with 95% ellipses and the robot's (entity `slam`) |
+//! | `/run/end` | json `RunEnd` | how the run ended (written by `finish`, also after Ctrl-C) |
+//!
+//! The resolved scenario is also a metadata record `mjslam` and an attachment
+//! `scenario.resolved.toml`.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use foxglove::Encode;
+use foxglove::messages as fg;
+
+use super::OdometryRecord;
+use crate::estimator::{ObservationTruth, StepLog};
+use crate::geometry::Pose2;
+use crate::mission::{RunEnd, RunStart, Sink};
+use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
+use crate::sim::{GroundTruth, RayHit};
+
+pub const RUN_START: &str = "/run/start";
+pub const TRUTH_POSE: &str = "/truth/pose";
+pub const TRUTH_OBSERVATIONS: &str = "/truth/observations";
+pub const WHEEL_TICKS: &str = "/wheel_ticks";
+pub const ODOMETRY: &str = "/odometry";
+pub const ODOMETRY_POSE: &str = "/odometry/pose";
+pub const LIDAR_SCAN: &str = "/lidar/scan";
+pub const MARKS: &str = "/perception/marks";
+pub const LINES: &str = "/perception/lines";
+pub const SLAM_POSE: &str = "/slam/pose";
+pub const SLAM_STEP: &str = "/slam/step";
+pub const TF: &str = "/tf";
+pub const SCENE: &str = "/scene";
+pub const RUN_END: &str = "/run/end";
+
+/// Chunks of 256 KiB: a killed run loses at most the chunk being written.
+const CHUNK_SIZE: u64 = 256 * 1024;
+
+type McapWriter = mcap::Writer<BufWriter<File>>;
+
+/// Writes a run to an MCAP file.
+pub struct McapSink {
+    path: PathBuf,
+    writer: Option<McapWriter>,
+    channels: BTreeMap<&'static str, u16>,
+    sequence: u32,
+    /// Messages written per topic.
+    counts: BTreeMap<&'static str, u64>,
+    /// The first write error; reported by `finish` (a sink cannot fail mid-step).
+    error: Option<anyhow::Error>,
+    sensor: Pose2,
+    last_truth_ns: u64,
+}
+
+impl McapSink {
+    pub fn create(path: &Path) -> Result<Self> {
+        let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(CHUNK_SIZE))
+            .profile("")
+            .library(format!("mjslam {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .with_context(|| format!("starting the MCAP file {}", path.display()))?;
+        let mut sink = Self {
+            path: path.to_owned(),
+            writer: Some(writer),
+            channels: BTreeMap::new(),
+            sequence: 0,
+            counts: BTreeMap::new(),
+            error: None,
+            sensor: Pose2::default(),
+            last_truth_ns: 0,
+        };
+        sink.try_(|s| s.add_channels());
+        Ok(sink)
+    }
+
+    /// Messages written so far, per topic.
+    pub fn counts(&self) -> &BTreeMap<&'static str, u64> {
+        &self.counts
+    }
+
+    fn add_channels(&mut self) -> Result<()> {
+        let w = self.writer.as_mut().expect("open until finish");
+        let json = |w: &mut McapWriter, name: &str, schema: schemars::Schema| -> Result<u16> {
+            let data = serde_json::to_vec(&schema)?;
+            Ok(w.add_schema(name, "jsonschema", &data)?)
+        };
+        let fox = |w: &mut McapWriter, s: Option<foxglove::Schema>| -> Result<u16> {
+            let s = s.expect("foxglove's well-known messages have schemas");
+            Ok(w.add_schema(&s.name, &s.encoding, &s.data)?)
+        };
+        let none = BTreeMap::new();
+        let pose = fox(w, fg::PoseInFrame::get_schema())?;
+        let json_topics: [(&'static str, &str, schemars::Schema); 8] = [
+            (
+                RUN_START,
+                "mjslam.RunStart",
+                schemars::schema_for!(RunStartSchema),
+            ),
+            (
+                TRUTH_OBSERVATIONS,
+                "mjslam.ObservationTruth",
+                schemars::schema_for!(ObservationTruth),
+            ),
+            (
+                WHEEL_TICKS,
+                "mjslam.WheelTicks",
+                schemars::schema_for!(WheelTicks),
+            ),
+            (
+                ODOMETRY,
+                "mjslam.OdometryRecord",
+                schemars::schema_for!(OdometryRecord),
+            ),
+            (MARKS, "mjslam.PointScan", schemars::schema_for!(PointScan)),
+            (LINES, "mjslam.LineScan", schemars::schema_for!(LineScan)),
+            (SLAM_STEP, "mjslam.StepLog", schemars::schema_for!(StepLog)),
+            (RUN_END, "mjslam.RunEnd", schemars::schema_for!(RunEnd)),
+        ];
+        for (topic, name, schema) in json_topics {
+            let id = json(w, name, schema)?;
+            let ch = w.add_channel(id, topic, "json", &none)?;
+            self.channels.insert(topic, ch);
+        }
+        for topic in [TRUTH_POSE, ODOMETRY_POSE, SLAM_POSE] {
+            let ch = w.add_channel(pose, topic, "protobuf", &none)?;
+            self.channels.insert(topic, ch);
+        }
+        let scan = fox(w, fg::LaserScan::get_schema())?;
+        self.channels.insert(
+            LIDAR_SCAN,
+            w.add_channel(scan, LIDAR_SCAN, "protobuf", &none)?,
+        );
+        let tf = fox(w, fg::FrameTransforms::get_schema())?;
+        self.channels
+            .insert(TF, w.add_channel(tf, TF, "protobuf", &none)?);
+        let scene = fox(w, fg::SceneUpdate::get_schema())?;
+        self.channels
+            .insert(SCENE, w.add_channel(scene, SCENE, "protobuf", &none)?);
+        Ok(())
+    }
+
+    fn try_(&mut self, f: impl FnOnce(&mut Self) -> Result<()>) {
+        if self.error.is_none()
+            && let Err(e) = f(self)
+        {
+            self.error = Some(e.context(format!("writing {}", self.path.display())));
+        }
+    }
+
+    fn write_bytes(&mut self, topic: &'static str, stamp_ns: u64, data: &[u8]) {
+        self.try_(|s| {
+            let channel_id = s.channels[topic];
+            s.sequence += 1;
+            let header = mcap::records::MessageHeader {
+                channel_id,
+                sequence: s.sequence,
+                log_time: stamp_ns,
+                publish_time: stamp_ns,
+            };
+            s.writer
+                .as_mut()
+                .expect("open until finish")
+                .write_to_known_channel(&header, data)?;
+            *s.counts.entry(topic).or_insert(0) += 1;
+            Ok(())
+        });
+    }
+
+    fn json<T: serde::Serialize>(&mut self, topic: &'static str, stamp_ns: u64, msg: &T) {
+        match serde_json::to_vec(msg) {
+            Ok(data) => self.write_bytes(topic, stamp_ns, &data),
+            Err(e) => self.try_(|_| Err(e.into())),
+        }
+    }
+
+    fn proto<T: Encode>(&mut self, topic: &'static str, stamp_ns: u64, msg: &T) {
+        let mut buf = Vec::with_capacity(msg.encoded_len().unwrap_or(256));
+        match msg.encode(&mut buf) {
+            Ok(()) => self.write_bytes(topic, stamp_ns, &buf),
+            Err(e) => {
+                let e = anyhow::anyhow!("encoding a {topic} message: {e}");
+                self.try_(|_| Err(e));
+            }
+        }
+    }
+}
+
+/// The JSON Schema of `/run/start` (RunStart holds the true map, whose types need no schema of
+/// their own elsewhere).
+#[derive(schemars::JsonSchema)]
+#[allow(dead_code)]
+struct RunStartSchema {
+    scenario_toml: String,
+    scenario_path: String,
+    start: Pose2,
+    sensor: Pose2,
+    truth: serde_json::Value,
+}
+
+fn timestamp(ns: u64) -> fg::Timestamp {
+    fg::Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
+}
+
+fn fg_pose(p: &Pose2) -> fg::Pose {
+    let (s, c) = (0.5 * p.theta).sin_cos();
+    fg::Pose {
+        position: Some(fg::Vector3 {
+            x: p.x,
+            y: p.y,
+            z: 0.0,
+        }),
+        orientation: Some(fg::Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: s,
+            w: c,
+        }),
+    }
+}
+
+fn pose_in_frame(ns: u64, p: &Pose2) -> fg::PoseInFrame {
+    fg::PoseInFrame {
+        timestamp: Some(timestamp(ns)),
+        frame_id: "world".into(),
+        pose: Some(fg_pose(p)),
+    }
+}
+
+fn color(r: f64, g: f64, b: f64, a: f64) -> Option<fg::Color> {
+    Some(fg::Color { r, g, b, a })
+}
+
+fn line(points: &[(f64, f64)], rgba: (f64, f64, f64, f64), thickness: f64) -> fg::LinePrimitive {
+    fg::LinePrimitive {
+        r#type: fg::line_primitive::Type::LineStrip as i32,
+        pose: Some(fg_pose(&Pose2::default())),
+        thickness,
+        scale_invariant: false,
+        points: points
+            .iter()
+            .map(|&(x, y)| fg::Point3 { x, y, z: 0.02 })
+            .collect(),
+        color: color(rgba.0, rgba.1, rgba.2, rgba.3),
+        colors: Vec::new(),
+        indices: Vec::new(),
+    }
+}
+
+fn entity(ns: u64, id: &str) -> fg::SceneEntity {
+    fg::SceneEntity {
+        timestamp: Some(timestamp(ns)),
+        frame_id: "world".into(),
+        id: id.into(),
+        ..Default::default()
+    }
+}
+
+impl Sink for McapSink {
+    fn start(&mut self, start: &RunStart) {
+        self.sensor = start.sensor;
+        self.json(RUN_START, 0, start);
+        self.try_(|s| {
+            let w = s.writer.as_mut().expect("open until finish");
+            w.write_metadata(&mcap::records::Metadata {
+                name: "mjslam".into(),
+                metadata: BTreeMap::from([
+                    ("scenario_path".into(), start.scenario_path.clone()),
+                    ("scenario_toml".into(), start.scenario_toml.clone()),
+                    ("version".into(), env!("CARGO_PKG_VERSION").into()),
+                ]),
+            })?;
+            w.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: "scenario.resolved.toml".into(),
+                media_type: "application/toml".into(),
+                data: std::borrow::Cow::Borrowed(start.scenario_toml.as_bytes()),
+            })?;
+            Ok(())
+        });
+        // The true world, once.
+        let mut truth = entity(0, "truth");
+        for l in &start.truth.lines {
+            for (_, a, b) in &l.faces {
+                truth.lines.push(line(
+                    &[(a[0], a[1]), (b[0], b[1])],
+                    (0.5, 0.5, 0.5, 1.0),
+                    0.05,
+                ));
+            }
+        }
+        for m in start.truth.marks.values() {
+            truth.cylinders.push(fg::CylinderPrimitive {
+                pose: Some(fg_pose(&Pose2::new(m[0], m[1], 0.0))),
+                size: Some(fg::Vector3 {
+                    x: 0.16,
+                    y: 0.16,
+                    z: 1.2,
+                }),
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: color(0.1, 0.1, 0.1, 1.0),
+            });
+        }
+        self.proto(
+            SCENE,
+            0,
+            &fg::SceneUpdate {
+                deletions: Vec::new(),
+                entities: vec![truth],
+            },
+        );
+    }
+
+    fn truth(&mut self, truth: &GroundTruth) {
+        self.last_truth_ns = truth.stamp_ns;
+        self.proto(
+            TRUTH_POSE,
+            truth.stamp_ns,
+            &pose_in_frame(truth.stamp_ns, &truth.pose),
+        );
+    }
+
+    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
+        self.json(WHEEL_TICKS, ticks.stamp_ns, ticks);
+    }
+
+    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
+        let rec = OdometryRecord {
+            stamp_ns,
+            delta: delta.copied(),
+            pose: *pose,
+        };
+        self.json(ODOMETRY, stamp_ns, &rec);
+        self.proto(ODOMETRY_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
+    }
+
+    fn scan(&mut self, scan: &LaserScan, _truth: &[RayHit]) {
+        let n = scan.ranges.len();
+        let msg = fg::LaserScan {
+            timestamp: Some(timestamp(scan.stamp_ns)),
+            frame_id: "lidar".into(),
+            pose: Some(fg_pose(&Pose2::default())),
+            start_angle: scan.angle_min,
+            end_angle: scan.angle(n.saturating_sub(1)),
+            ranges: scan.ranges.clone(),
+            intensities: Vec::new(),
+        };
+        self.proto(LIDAR_SCAN, scan.stamp_ns, &msg);
+    }
+
+    fn marks(&mut self, marks: &PointScan) {
+        self.json(MARKS, marks.stamp_ns, marks);
+    }
+
+    fn lines(&mut self, lines: &LineScan) {
+        self.json(LINES, lines.stamp_ns, lines);
+    }
+
+    fn observation_truth(&mut self, truth: &ObservationTruth) {
+        self.json(TRUTH_OBSERVATIONS, truth.stamp_ns, truth);
+    }
+
+    fn slam_step(&mut self, step: &StepLog) {
+        let ns = step.stamp_ns;
+        self.proto(SLAM_POSE, ns, &pose_in_frame(ns, &step.pose));
+        self.json(SLAM_STEP, ns, step);
+        let s = self.sensor;
+        let tf = |parent: &str, child: &str, p: &Pose2| {
+            let fp = fg_pose(p);
+            fg::FrameTransform {
+                timestamp: Some(timestamp(ns)),
+                parent_frame_id: parent.into(),
+                child_frame_id: child.into(),
+                translation: fp.position,
+                rotation: fp.orientation,
+            }
+        };
+        self.proto(
+            TF,
+            ns,
+            &fg::FrameTransforms {
+                transforms: vec![
+                    tf("world", "base_link", &step.pose),
+                    tf("base_link", "lidar", &s),
+                ],
+            },
+        );
+        let mut slam = entity(ns, "slam");
+        let red = (0.8, 0.1, 0.25, 1.0);
+        for f in &step.features {
+            if f.kind == "line" {
+                let (rho, phi) = (f.mean[0], f.mean[1]);
+                let [t0, t1] = f.extent.unwrap_or([-1.0, 1.0]);
+                let at = |t: f64| {
+                    (
+                        rho * phi.cos() - t * phi.sin(),
+                        rho * phi.sin() + t * phi.cos(),
+                    )
+                };
+                slam.lines.push(line(&[at(t0), at(t1)], red, 0.03));
+            } else {
+                slam.lines
+                    .push(line(&super::ellipse95(f.mean, f.covariance), red, 0.01));
+            }
+        }
+        let p = step.pose_covariance;
+        slam.lines.push(line(
+            &super::ellipse95(
+                [step.pose.x, step.pose.y],
+                [[p[0][0], p[0][1]], [p[1][0], p[1][1]]],
+            ),
+            (0.1, 0.35, 0.85, 1.0),
+            0.01,
+        ));
+        self.proto(
+            SCENE,
+            ns,
+            &fg::SceneUpdate {
+                deletions: Vec::new(),
+                entities: vec![slam],
+            },
+        );
+    }
+
+    fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
+        if let Some(end) = end {
+            let ns = self.last_truth_ns;
+            self.json(RUN_END, ns, end);
+        }
+        if let Some(mut w) = self.writer.take() {
+            let done = w
+                .finish()
+                .with_context(|| format!("finishing {}", self.path.display()));
+            if self.error.is_none()
+                && let Err(e) = done
+            {
+                self.error = Some(e);
+            }
+        }
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}

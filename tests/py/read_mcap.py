@@ -1,0 +1,60 @@
+"""Reads an MCAP file with the PyPI `mcap` reader and prints what it found as JSON.
+
+Every message is read; JSON channels are parsed, protobuf channels decoded against the schema
+the file carries (mcap-protobuf-support). Exits non-zero on any read or decode error.
+"""
+import json
+import sys
+from collections import Counter
+
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+path = sys.argv[1]
+counts = Counter()
+schemas = {}
+encodings = {}
+decoded = Counter()
+last_time = {}
+examples = {}
+protobuf = DecoderFactory()
+decoders = {}
+with open(path, "rb") as f:
+    reader = make_reader(f)
+    summary = reader.get_summary()
+    for schema, channel, message in reader.iter_messages(log_time_order=False):
+        topic = channel.topic
+        counts[topic] += 1
+        last_time[topic] = max(last_time.get(topic, 0), message.log_time)
+        if schema is None or not schema.data:
+            raise SystemExit(f"{topic}: no schema")
+        schemas[topic] = schema.name
+        encodings[topic] = f"{channel.message_encoding}/{schema.encoding}"
+        if channel.message_encoding == "json":
+            value = json.loads(message.data)
+            json.loads(schema.data)  # the schema itself is JSON Schema
+        elif channel.message_encoding == "protobuf":
+            if channel.id not in decoders:
+                decoders[channel.id] = protobuf.decoder_for("protobuf", schema)
+            value = decoders[channel.id](message.data)
+            value = type(value).__name__
+        else:
+            raise SystemExit(f"{topic}: unexpected encoding {channel.message_encoding}")
+        decoded[topic] += 1
+        if topic not in examples and isinstance(value, dict):
+            examples[topic] = sorted(value.keys())
+    metadata = [m.name for m in reader.iter_metadata()]
+    attachments = [a.name for a in reader.iter_attachments()]
+print(json.dumps({
+    "counts": counts,
+    "decoded": decoded,
+    "schemas": schemas,
+    "encodings": encodings,
+    "last_time": last_time,
+    "keys": examples,
+    "metadata": metadata,
+    "attachments": attachments,
+    "chunks": len(summary.chunk_indexes) if summary else 0,
+    "compression": sorted({c.compression for c in summary.chunk_indexes}) if summary else [],
+    "statistics_messages": summary.statistics.message_count if summary and summary.statistics else None,
+}))
