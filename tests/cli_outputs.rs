@@ -127,3 +127,37 @@ fn sweep_without_lines_is_refused() {
         "{stderr}"
     );
 }
+
+#[test]
+fn replay_prints_the_runs_summary_from_its_log() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mcap = dir.path().join("run.mcap");
+    let run = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("run")
+        .arg(common::repo().join("scenarios/two_rows.toml"))
+        .args(["--duration", "40", "--mcap"])
+        .arg(&mcap)
+        .output()
+        .expect("the binary runs");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let replay = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("replay")
+        .arg(&mcap)
+        .output()
+        .expect("the binary runs");
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let (online, offline) = (
+        String::from_utf8_lossy(&run.stdout).into_owned(),
+        String::from_utf8_lossy(&replay.stdout).into_owned(),
+    );
+    assert!(offline.contains("the estimate is the recorded one, bit for bit"), "{offline}");
+    // Every line of the summary but the wall clock's is the same.
+    let keep = |s: &str| -> Vec<String> {
+        s.lines()
+            .filter(|l| !l.starts_with("wall time") && !l.starts_with("real-time factor"))
+            .filter(|l| !l.starts_with("replayed") && !l.starts_with("wrote"))
+            .map(str::to_owned)
+            .collect()
+    };
+    assert_eq!(keep(&online), keep(&offline));
+}
