@@ -442,8 +442,8 @@ impl Mission {
     }
 }
 
-/// The geom most of a detection's beams truly hit, by name: the mark it came from.
-fn true_mark(world: &World, hits: &[RayHit], beams: &[usize]) -> Option<String> {
+/// The geom most of `beams` truly hit, and how many of them hit it.
+fn majority_geom(hits: &[RayHit], beams: &[usize]) -> Option<(usize, usize)> {
     let mut counts: Vec<(usize, usize)> = Vec::new();
     for g in beams.iter().filter_map(|&b| hits.get(b)?.geom) {
         match counts.iter_mut().find(|(id, _)| *id == g) {
@@ -451,7 +451,12 @@ fn true_mark(world: &World, hits: &[RayHit], beams: &[usize]) -> Option<String> 
             None => counts.push((g, 1)),
         }
     }
-    let (g, _) = counts.into_iter().max_by_key(|&(_, n)| n)?;
+    counts.into_iter().max_by_key(|&(_, n)| n)
+}
+
+/// The geom most of a detection's beams truly hit, by name: the mark it came from.
+fn true_mark(world: &World, hits: &[RayHit], beams: &[usize]) -> Option<String> {
+    let (g, _) = majority_geom(hits, beams)?;
     Some(
         world
             .geom_name(g)
@@ -468,14 +473,7 @@ fn true_line(
     truth: &Pose2,
     sensor: &Pose2,
 ) -> Option<String> {
-    let mut counts: Vec<(usize, usize)> = Vec::new();
-    for g in seg.beams.iter().filter_map(|&b| hits.get(b)?.geom) {
-        match counts.iter_mut().find(|(id, _)| *id == g) {
-            Some((_, n)) => *n += 1,
-            None => counts.push((g, 1)),
-        }
-    }
-    let (g, n) = counts.into_iter().max_by_key(|&(_, n)| n)?;
+    let (g, n) = majority_geom(hits, &seg.beams)?;
     // A segment mostly off one geom is a mixture, not a wall.
     if n * 10 < seg.beams.len() * 8 {
         return None;

@@ -11,9 +11,6 @@ use plotters::style::FontStyle;
 use crate::eval::SlamRecord;
 use crate::slam::FeatureKind;
 
-/// χ²₂ quantile at 0.95: the 95% ellipse is `dᵀ P⁻¹ d = 5.991`.
-const CHI2_2_95: f64 = 5.991_464_547_107_979;
-
 static FONT: Once = Once::new();
 
 /// Registers the embedded DejaVu Sans as plotters' "sans-serif" (no system fonts needed).
@@ -27,23 +24,7 @@ fn register_font() {
     });
 }
 
-/// Points of the 95% ellipse of covariance `c` around `centre`.
-fn ellipse(centre: [f64; 2], c: [[f64; 2]; 2]) -> Vec<(f64, f64)> {
-    let m = nalgebra::Matrix2::new(c[0][0], c[0][1], c[1][0], c[1][1]);
-    let eig = nalgebra::SymmetricEigen::new(0.5 * (m + m.transpose()));
-    let k = CHI2_2_95.sqrt();
-    (0..=72)
-        .map(|i| {
-            let a = i as f64 * std::f64::consts::TAU / 72.0;
-            let u = nalgebra::Vector2::new(
-                k * eig.eigenvalues[0].max(0.0).sqrt() * a.cos(),
-                k * eig.eigenvalues[1].max(0.0).sqrt() * a.sin(),
-            );
-            let p = eig.eigenvectors * u;
-            (centre[0] + p.x, centre[1] + p.y)
-        })
-        .collect()
-}
+use crate::log::ellipse95 as ellipse;
 
 /// Writes the figure of a SLAM run to `path`.
 pub fn slam_figure(rec: &SlamRecord, title: &str, path: &Path) -> Result<()> {

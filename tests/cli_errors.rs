@@ -215,3 +215,29 @@ fn slam_settings_are_checked() {
         &["slam.correspondence", "unknown variant `guess`", "known"],
     );
 }
+
+#[test]
+fn unwritable_log_and_unreadable_replay_are_named() {
+    let scenario = common::repo().join("scenarios/two_rows.toml");
+    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("run")
+        .arg(&scenario)
+        .args(["--mcap", "/nonexistent/dir/run.mcap"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_has(&err, &["creating /nonexistent/dir/run.mcap"]);
+
+    let (_d, garbage) = common::temp_file("garbage.mcap", "not an mcap file\n");
+    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("replay")
+        .arg(&garbage)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_has(&err, &[&garbage.display().to_string(), "not"]);
+    assert_eq!(err.lines().count(), 1, "{err}");
+}

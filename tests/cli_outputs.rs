@@ -139,18 +139,29 @@ fn replay_prints_the_runs_summary_from_its_log() {
         .arg(&mcap)
         .output()
         .expect("the binary runs");
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let replay = Command::new(env!("CARGO_BIN_EXE_mjslam"))
         .arg("replay")
         .arg(&mcap)
         .output()
         .expect("the binary runs");
-    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
     let (online, offline) = (
         String::from_utf8_lossy(&run.stdout).into_owned(),
         String::from_utf8_lossy(&replay.stdout).into_owned(),
     );
-    assert!(offline.contains("the estimate is the recorded one, bit for bit"), "{offline}");
+    assert!(
+        offline.contains("the estimate is the recorded one, bit for bit"),
+        "{offline}"
+    );
     // Every line of the summary but the wall clock's is the same.
     let keep = |s: &str| -> Vec<String> {
         s.lines()

@@ -148,3 +148,57 @@ fn large_variance_initialization_is_uncorrelated() {
     assert_eq!(p[(4, 4)], 100.0);
     assert_eq!(p.view((0, 3), (3, 2)).abs().max(), 0.0);
 }
+
+#[test]
+fn an_update_that_flips_a_lines_sign_flips_its_covariance_too() {
+    use mjslam::slam::line;
+    let mut ekf = Ekf::new(Pose2::new(0.5, 0.2, 0.1), Matrix3::identity() * 1e-4);
+    // A line passing 2 mm from the origin, seen by the robot.
+    let (z, _, _) = line::observe(&ekf.pose(), &Pose2::default(), &Vector2::new(0.002, 0.3));
+    let (l, gx, gz) = line::invert(&ekf.pose(), &Pose2::default(), &z);
+    let r = Matrix2::new(4e-4, 1e-5, 1e-5, 1e-4);
+    ekf.augment(
+        NewFeature {
+            kind: FeatureKind::Line,
+            label: None,
+            value: l,
+            gx,
+            gz,
+            r,
+        },
+        Initialization::Jacobian,
+    );
+    let p0 = ekf.covariance().clone();
+    let x0 = ekf.state().clone();
+    let (_, hx, hm) = line::observe(&ekf.pose(), &Pose2::default(), &ekf.feature(0));
+    // An innovation that drags the line's ρ well below zero.
+    let inn = Innovation {
+        nu: Vector2::new(0.05, 0.0),
+        hx,
+        hm,
+        r,
+    };
+    let h = dense_h(5, 3, &inn);
+    let s = &h * &p0 * h.transpose() + r;
+    let k = &p0 * h.transpose() * s.try_inverse().unwrap();
+    let x_dense = &x0 + &k * inn.nu;
+    let p_dense = &p0 - &k * &h * &p0;
+    assert!(
+        x_dense[3] < 0.0,
+        "the test must cross ρ = 0: {}",
+        x_dense[3]
+    );
+    ekf.update(0, &inn).expect("S invertible");
+    // (ρ, φ) → (−ρ, φ + π): Jacobian T = diag(1, 1, 1, −1, 1), P → T P Tᵀ.
+    let mut t = DMatrix::identity(5, 5);
+    t[(3, 3)] = -1.0;
+    let expected = &t * p_dense * &t;
+    let diff = (ekf.covariance() - &expected).abs().max();
+    assert!(diff < 1e-12, "covariance differs by {diff:e}");
+    assert!(
+        (ekf.state()[3] + x_dense[3]).abs() < 1e-12,
+        "ρ ≥ 0 after the flip"
+    );
+    assert!(wrap_angle(ekf.state()[4] - x_dense[4] - std::f64::consts::PI).abs() < 1e-12);
+    check_symmetric_psd(ekf.covariance(), 0);
+}
