@@ -69,6 +69,7 @@ impl TrueMap {
                         phi: l.phi,
                         start: *start,
                         end: *end,
+                        normal: [0.0, 0.0],
                     })
                     .collect(),
             })

@@ -480,9 +480,14 @@ fn true_line(
     }
     let z = nalgebra::Vector2::new(seg.obs.rho, seg.obs.alpha);
     let (w, _, _) = crate::slam::line::invert(truth, sensor, &z);
+    let s = truth.oplus(sensor);
+    // Only the geom's faces that face the sensor can have been seen.
+    let visible = |f: &crate::sim::WallFace| {
+        f.geom == g && f.normal[0] * (s.x - f.start[0]) + f.normal[1] * (s.y - f.start[1]) > 0.0
+    };
     lines
         .iter()
-        .filter(|l| l.faces.iter().any(|f| f.geom == g))
+        .filter(|l| l.faces.iter().any(visible))
         .map(|l| {
             let d = (l.rho - w.x).abs() + wrap_angle(l.phi - w.y).abs();
             (l, (l.rho - w.x).abs(), wrap_angle(l.phi - w.y).abs(), d)

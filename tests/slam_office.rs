@@ -67,6 +67,8 @@ fn office_line_slam_maps_every_seen_wall_once_and_beats_odometry() {
             );
         }
         assert_eq!(rec.spurious_lines(), 0, "seed {seed}: {nearest:?}");
+        // Scored against the simulator's true faces: every association went to its own wall.
+        assert_eq!(rec.wrong_associations, 0, "seed {seed}");
     }
 }
 
@@ -147,6 +149,10 @@ fn mixed_map_holds_poles_and_walls_in_one_state() {
             rec.mean_map_error()
         );
         assert_eq!(rec.spurious_lines(), 0, "seed {seed}");
+        assert_eq!(
+            rec.wrong_associations, 0,
+            "seed {seed}: poles and walls kept apart"
+        );
         assert!(rec.seen_lines(1.0, 20).len() >= 8, "seed {seed}");
         assert!(rec.slam_ate() <= 0.3 * rec.odometry_ate(), "seed {seed}");
     }

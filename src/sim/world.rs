@@ -48,6 +48,8 @@ pub struct WallFace {
     pub phi: f64,
     pub start: [f64; 2],
     pub end: [f64; 2],
+    /// The outward normal: the face is seen only from this side.
+    pub normal: [f64; 2],
 }
 
 impl WallFace {
@@ -380,6 +382,7 @@ impl World {
                         phi,
                         start: [q[0] - half_other * other[0], q[1] - half_other * other[1]],
                         end: [q[0] + half_other * other[0], q[1] + half_other * other[1]],
+                        normal: n,
                     });
                 }
             }
