@@ -161,6 +161,9 @@ fn run(args: RunArgs) -> Result<()> {
     let summary = result?;
     finished?;
     println!("{summary}");
+    if let Some(report) = sinks.report() {
+        println!("{report}");
+    }
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         let write = |name: &str, text: &str| {
@@ -207,6 +210,9 @@ fn replay(args: ReplayArgs) -> Result<()> {
         eprintln!("warning: {w}");
     }
     println!("{}", r.summary);
+    if let Some(report) = sinks.report() {
+        println!("{report}");
+    }
     let same = r.steps.len() == r.recorded_steps.len()
         && r.steps.iter().zip(&r.recorded_steps).all(|(a, b)| {
             a.pose == b.pose && a.pose_covariance == b.pose_covariance && a.features == b.features

@@ -58,6 +58,10 @@ pub trait Sink {
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
         Ok(())
     }
+    /// A line for the user about what the sink wrote (after `finish`).
+    fn report(&self) -> Option<String> {
+        None
+    }
 }
 
 /// What a sink learns before the run.

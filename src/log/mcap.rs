@@ -448,6 +448,20 @@ impl Sink for McapSink {
         );
     }
 
+    fn report(&self) -> Option<String> {
+        let total: u64 = self.counts.values().sum();
+        let per: Vec<String> = self
+            .counts
+            .iter()
+            .map(|(t, n)| format!("{t} {n}"))
+            .collect();
+        Some(format!(
+            "wrote {} ({total} messages: {})",
+            self.path.display(),
+            per.join(", ")
+        ))
+    }
+
     fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
         if let Some(end) = end {
             let ns = self.last_truth_ns;

@@ -95,4 +95,8 @@ impl Sink for Tee {
         }
         first.map_or(Ok(()), Err)
     }
+    fn report(&self) -> Option<String> {
+        let lines: Vec<String> = self.sinks.iter().filter_map(|s| s.report()).collect();
+        (!lines.is_empty()).then(|| lines.join("\n"))
+    }
 }

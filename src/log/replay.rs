@@ -46,6 +46,22 @@ pub fn replay(
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
 ) -> Result<Replay> {
+    match replay_into(path, slam, sink, stop) {
+        Ok(r) => Ok(r),
+        Err(e) => {
+            // What was replayed so far still reaches the output logs.
+            let _ = sink.finish(None);
+            Err(e)
+        }
+    }
+}
+
+fn replay_into(
+    path: &Path,
+    slam: Option<&scenario::Slam>,
+    sink: &mut dyn Sink,
+    stop: &Arc<AtomicBool>,
+) -> Result<Replay> {
     let started = Instant::now();
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let mut stream = mcap::MessageStream::new(&bytes)

@@ -337,6 +337,10 @@ impl Sink for RrdSink {
         self.try_(r);
     }
 
+    fn report(&self) -> Option<String> {
+        Some(format!("wrote {}", self.path.display()))
+    }
+
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
         self.log_paths();
         if let Err(e) = self.rec.flush_blocking()
