@@ -260,6 +260,17 @@ impl Estimator {
         });
         let pose = self.slam.pose();
         let p = self.slam.ekf().pose_covariance();
+        // NEES of the pose against the truth (3 dof); none while P is still singular (the start).
+        let e = nalgebra::Vector3::new(
+            pose.x - self.last_truth.x,
+            pose.y - self.last_truth.y,
+            wrap_angle(pose.theta - self.last_truth.theta),
+        );
+        if let Some(inv) = p.try_inverse()
+            && p.determinant() > 1e-30
+        {
+            self.rec.nees.push((e.transpose() * inv * e)[(0, 0)]);
+        }
         StepLog {
             stamp_ns,
             pose,

@@ -19,6 +19,8 @@ pub struct SlamRecord {
     pub steps: Vec<SlamStep>,
     /// NIS of every observation used in an update (2 degrees of freedom each).
     pub nis: Vec<f64>,
+    /// NEES of the pose against the truth after every SLAM step (3 degrees of freedom).
+    pub nees: Vec<f64>,
     /// The true identity (simulator geom name for marks, true line name for lines) of the
     /// observation that created each feature, by feature uid.
     pub feature_truth: BTreeMap<u64, Option<String>>,
@@ -365,11 +367,21 @@ impl std::fmt::Display for SlamRecord {
             "associations         {} right, {} wrong, {} ambiguous dropped",
             self.right_associations, self.wrong_associations, self.ambiguous
         )?;
-        write!(
+        writeln!(
             f,
             "mean NIS             {:.2} over {} updates (2 dof: expected 2)",
             self.mean_nis(),
             self.nis.len()
+        )?;
+        let nees = if self.nees.is_empty() {
+            0.0
+        } else {
+            self.nees.iter().sum::<f64>() / self.nees.len() as f64
+        };
+        write!(
+            f,
+            "mean pose NEES       {nees:.2} over {} steps (3 dof: expected 3)",
+            self.nees.len()
         )
     }
 }

@@ -138,5 +138,10 @@ fn innovation_statistics_are_honest() {
             (lo..=hi).contains(&mean),
             "seed {seed}: mean NIS {mean:.3} outside the 99% band [{lo:.3}, {hi:.3}]"
         );
+        // The pose against the truth: consecutive NEES values are strongly correlated, so no
+        // χ² band applies; the filter must at least not be overconfident by more than 2×
+        // (measured 1.3–2.2 on these seeds, 3 expected).
+        let nees = rec.nees.iter().sum::<f64>() / rec.nees.len() as f64;
+        assert!(nees < 6.0, "seed {seed}: mean pose NEES {nees:.2} (3 dof)");
     }
 }
