@@ -151,8 +151,9 @@ fn run(args: RunArgs) -> Result<()> {
         scenario.validate().context("--mode")?;
     }
     let resolved = toml::to_string(&scenario.scenario).context("serializing the scenario")?;
-    let mut sinks = args.logs.sinks()?;
     let mut mission = Mission::new(scenario)?;
+    // Log files only once the run can start: a bad scenario leaves no empty log behind.
+    let mut sinks = args.logs.sinks()?;
     let stop = mission.stop_flag();
     ctrlc_stop(stop);
     // The logs are finished whatever happens, so nothing the run knew is lost.
