@@ -124,7 +124,9 @@ pub struct AssociationLog {
     pub outcome: String,
     /// The feature's uid.
     pub feature: Option<u64>,
-    /// D² = νᵀS⁻¹ν of the update (`updated` only).
+    /// D² = νᵀS⁻¹ν at association time: to the feature it went to, or to the nearest feature
+    /// when it was dropped or started a new one (none: no feature to compare with). The update's
+    /// own NIS, at the estimate of the moment, is in the step's metrics.
     pub d2: Option<f64>,
 }
 
@@ -223,20 +225,22 @@ impl Estimator {
         let mut assoc = Vec::new();
         if let Some(marks) = marks {
             let o = self.slam.observe_points(marks);
+            let d2 = self.slam.last_d2().to_vec();
             for (k, (out, t)) in o.iter().zip(pad(&truth.marks, o.len())).enumerate() {
                 score(&mut self.rec, out, &t);
-                assoc.push(association("mark", k, out));
+                assoc.push(association("mark", k, out, d2.get(k).copied().flatten()));
                 outcomes.push((*out, t));
             }
         }
         if let Some(lines) = lines {
             let o = self.slam.observe_lines(lines);
+            let d2 = self.slam.last_d2().to_vec();
             for (k, (out, t)) in o.iter().zip(pad(&truth.lines, o.len())).enumerate() {
                 if let Some(name) = &t {
                     *self.rec.line_sightings.entry(name.clone()).or_insert(0) += 1;
                 }
                 score(&mut self.rec, out, &t);
-                assoc.push(association("line", k, out));
+                assoc.push(association("line", k, out, d2.get(k).copied().flatten()));
                 outcomes.push((*out, t));
             }
         }
@@ -359,12 +363,12 @@ fn pad(truth: &[Option<String>], n: usize) -> Vec<Option<String>> {
     (0..n).map(|k| truth.get(k).cloned().flatten()).collect()
 }
 
-fn association(kind: &str, index: usize, o: &Outcome) -> AssociationLog {
-    let (outcome, d2) = match *o {
-        Outcome::Updated { nis, .. } => ("updated", Some(nis)),
-        Outcome::Counted { .. } => ("counted", None),
-        Outcome::New { .. } => ("new", None),
-        Outcome::Ambiguous => ("dropped", None),
+fn association(kind: &str, index: usize, o: &Outcome, d2: Option<f64>) -> AssociationLog {
+    let outcome = match *o {
+        Outcome::Updated { .. } => "updated",
+        Outcome::Counted { .. } => "counted",
+        Outcome::New { .. } => "new",
+        Outcome::Ambiguous => "dropped",
     };
     AssociationLog {
         observation: kind.into(),

@@ -280,6 +280,17 @@ fn mcap_round_trip_gives_identical_messages() {
     assert_eq!(marks, capture.marks);
     assert_eq!(lines, capture.lines);
     assert_eq!(steps, capture.steps);
+    // Every association decision carries its D² once there is a feature to compare with.
+    let all: Vec<_> = steps.iter().flat_map(|s| &s.associations).collect();
+    assert!(
+        all.iter()
+            .filter(|a| a.outcome == "updated")
+            .all(|a| a.d2.is_some())
+    );
+    assert!(
+        all.iter()
+            .any(|a| a.outcome == "new" && a.d2.is_some_and(|d| d > 0.0))
+    );
     // One step per scan, t = 0 to 20 s inclusive.
     assert!(!marks.is_empty() && !lines.is_empty() && steps.len() == 201);
 }

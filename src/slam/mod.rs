@@ -70,6 +70,9 @@ pub struct Slam {
     removed: Vec<u64>,
     /// `(fused, into)` uid pairs since the last [`Self::take_fused`].
     fused: Vec<(u64, u64)>,
+    /// Per observation of the last `observe_*` call: D² to the feature it was associated with,
+    /// or to the nearest one when it was not.
+    last_d2: Vec<Option<f64>>,
 }
 
 impl Slam {
@@ -85,6 +88,7 @@ impl Slam {
             cfg: cfg.clone(),
             removed: Vec::new(),
             fused: Vec::new(),
+            last_d2: Vec::new(),
         }
     }
 
@@ -133,6 +137,13 @@ impl Slam {
         std::mem::take(&mut self.removed)
     }
 
+    /// Per observation of the last `observe_points` / `observe_lines`: D² = νᵀS⁻¹ν at
+    /// association time to the feature it went to, or to the nearest when it was dropped or
+    /// started a new one (none: no feature to compare with).
+    pub fn last_d2(&self) -> &[Option<f64>] {
+        &self.last_d2
+    }
+
     /// `(fused, into)` uid pairs of duplicate features fused since the last call.
     pub fn take_fused(&mut self) -> Vec<(u64, u64)> {
         std::mem::take(&mut self.fused)
@@ -154,6 +165,7 @@ impl Slam {
             .collect();
 
         let mut choice: Vec<Choice> = Vec::with_capacity(obs.len());
+        self.last_d2.clear();
         for (k, (z, r)) in obs.iter().enumerate() {
             let c = match self.cfg.correspondence {
                 Correspondence::Known => {
@@ -161,12 +173,21 @@ impl Slam {
                     match self.ekf.features().iter().position(|f| {
                         f.kind == FeatureKind::Point && id.is_some() && f.label.as_deref() == id
                     }) {
-                        Some(i) => Choice::Match(i, 0.0),
-                        None => Choice::New,
+                        Some(i) => {
+                            let inn = self.linearize(i, &scan.sensor, z, r);
+                            self.last_d2.push(self.ekf.mahalanobis2(i, &inn));
+                            Choice::Match(i, 0.0)
+                        }
+                        None => {
+                            self.last_d2.push(None);
+                            Choice::New
+                        }
                     }
                 }
                 Correspondence::Unknown => {
-                    match self.nearest(FeatureKind::Point, &scan.sensor, z, r) {
+                    let best = self.nearest(FeatureKind::Point, &scan.sensor, z, r);
+                    self.last_d2.push(best.map(|b| b.1));
+                    match best {
                         Some((i, d2)) if d2 < self.gate_accept => Choice::Match(i, d2),
                         Some((_, d2)) if d2 <= self.gate_new => Choice::Ambiguous,
                         _ => Choice::New,
@@ -234,12 +255,15 @@ impl Slam {
     /// associated when D² is under the gate, and the filter updated; an unmatched line becomes
     /// a new feature (SLAM) or is dropped (localization).
     pub fn observe_lines(&mut self, scan: &LineScan) -> Vec<Outcome> {
+        self.last_d2.clear();
         let mut out = Vec::with_capacity(scan.lines.len());
         for l in &scan.lines {
             let z = Vector2::new(l.rho, l.alpha);
             let r = Matrix2::from_fn(|a, b| l.covariance[a][b]);
             let ends = [l.start, l.end];
-            let o = match self.nearest(FeatureKind::Line, &scan.sensor, &z, &r) {
+            let best = self.nearest(FeatureKind::Line, &scan.sensor, &z, &r);
+            self.last_d2.push(best.map(|b| b.1));
+            let o = match best {
                 Some((i, d2)) if d2 < self.line_gate => {
                     let uid = self.ekf.features()[i].uid;
                     self.use_match(
