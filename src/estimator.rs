@@ -148,7 +148,6 @@ pub struct Estimator {
     slam: Slam,
     cfg: scenario::Slam,
     rec: SlamRecord,
-    true_lines: Vec<TrueLine>,
     last_truth: Pose2,
 }
 
@@ -175,10 +174,9 @@ impl Estimator {
             cfg: cfg.clone(),
             rec: SlamRecord {
                 true_marks: truth.marks.clone(),
-                true_lines: true_lines.clone(),
+                true_lines,
                 ..SlamRecord::default()
             },
-            true_lines,
             last_truth: start,
         }
     }
@@ -189,10 +187,6 @@ impl Estimator {
 
     pub fn config(&self) -> &scenario::Slam {
         &self.cfg
-    }
-
-    pub fn true_lines(&self) -> &[TrueLine] {
-        &self.true_lines
     }
 
     pub fn pose(&self) -> Pose2 {

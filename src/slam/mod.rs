@@ -123,11 +123,6 @@ impl Slam {
         self.ekf.pose()
     }
 
-    /// The point association gates (accept below, new above) and the line gate, on D².
-    pub fn gates(&self) -> (f64, f64, f64) {
-        (self.gate_accept, self.gate_new, self.line_gate)
-    }
-
     pub fn predict(&mut self, delta: &OdometryDelta) {
         self.ekf.predict(delta);
     }
@@ -221,12 +216,14 @@ impl Slam {
             if let Some(uid) = uids[k] {
                 out[k] = self.use_match(
                     uid,
-                    FeatureKind::Point,
-                    scan.stamp_ns,
-                    &scan.sensor,
-                    z,
-                    r,
-                    None,
+                    &Obs {
+                        kind: FeatureKind::Point,
+                        stamp_ns: scan.stamp_ns,
+                        sensor: &scan.sensor,
+                        z: *z,
+                        r: *r,
+                        ends: None,
+                    },
                 );
             }
         }
@@ -237,13 +234,15 @@ impl Slam {
                     Correspondence::Unknown => None,
                 };
                 out[k] = self.add(
-                    FeatureKind::Point,
                     label,
-                    scan.stamp_ns,
-                    &scan.sensor,
-                    z,
-                    r,
-                    None,
+                    &Obs {
+                        kind: FeatureKind::Point,
+                        stamp_ns: scan.stamp_ns,
+                        sensor: &scan.sensor,
+                        z: *z,
+                        r: *r,
+                        ends: None,
+                    },
                 );
             }
         }
@@ -260,33 +259,24 @@ impl Slam {
         for l in &scan.lines {
             let z = Vector2::new(l.rho, l.alpha);
             let r = Matrix2::from_fn(|a, b| l.covariance[a][b]);
-            let ends = [l.start, l.end];
+            let obs = Obs {
+                kind: FeatureKind::Line,
+                stamp_ns: scan.stamp_ns,
+                sensor: &scan.sensor,
+                z,
+                r,
+                ends: Some([l.start, l.end]),
+            };
             let best = self.nearest(FeatureKind::Line, &scan.sensor, &z, &r);
             self.last_d2.push(best.map(|b| b.1));
             let o = match best {
                 Some((i, d2)) if d2 < self.line_gate => {
                     let uid = self.ekf.features()[i].uid;
-                    self.use_match(
-                        uid,
-                        FeatureKind::Line,
-                        scan.stamp_ns,
-                        &scan.sensor,
-                        &z,
-                        &r,
-                        Some(ends),
-                    )
+                    self.use_match(uid, &obs)
                 }
                 _ if self.cfg.mode == SlamMode::Localization => Outcome::Ambiguous,
                 Some((_, d2)) if d2 <= self.line_new_gate => Outcome::Ambiguous,
-                _ => self.add(
-                    FeatureKind::Line,
-                    None,
-                    scan.stamp_ns,
-                    &scan.sensor,
-                    &z,
-                    &r,
-                    Some(ends),
-                ),
+                _ => self.add(None, &obs),
             };
             out.push(o);
         }
@@ -338,22 +328,12 @@ impl Slam {
     }
 
     /// Counts the association, and updates if the feature is confirmed.
-    #[allow(clippy::too_many_arguments)]
-    fn use_match(
-        &mut self,
-        uid: u64,
-        kind: FeatureKind,
-        stamp_ns: u64,
-        sensor: &Pose2,
-        z: &Vector2<f64>,
-        r: &Matrix2<f64>,
-        ends: Option<[[f64; 2]; 2]>,
-    ) -> Outcome {
+    fn use_match(&mut self, uid: u64, o: &Obs) -> Outcome {
         let i = self.ekf.index_of(uid).expect("matched features exist");
         let seen = self.ekf.features()[i].observations;
         self.ekf.count_observation(i);
-        let out = if seen >= self.min_observations(kind) {
-            let inn = self.linearize(i, sensor, z, r);
+        let out = if seen >= self.min_observations(o.kind) {
+            let inn = self.linearize(i, o.sensor, &o.z, &o.r);
             match self.ekf.update(i, &inn) {
                 Some(nis) => Outcome::Updated { feature: uid, nis },
                 None => Outcome::Ambiguous,
@@ -361,23 +341,14 @@ impl Slam {
         } else {
             Outcome::Counted { feature: uid }
         };
-        let span = ends.map(|e| self.span(i, sensor, e));
-        self.ekf.touch(i, stamp_ns, span);
+        let span = o.ends.map(|e| self.span(i, o.sensor, e));
+        self.ekf.touch(i, o.stamp_ns, span);
         out
     }
 
-    /// Augments the state with a new feature from observation `z`.
-    #[allow(clippy::too_many_arguments)]
-    fn add(
-        &mut self,
-        kind: FeatureKind,
-        label: Option<String>,
-        stamp_ns: u64,
-        sensor: &Pose2,
-        z: &Vector2<f64>,
-        r: &Matrix2<f64>,
-        ends: Option<[[f64; 2]; 2]>,
-    ) -> Outcome {
+    /// Augments the state with a new feature from the observation.
+    fn add(&mut self, label: Option<String>, o: &Obs) -> Outcome {
+        let (kind, sensor, z) = (o.kind, o.sensor, &o.z);
         let x = self.ekf.pose();
         let (value, gx, gz) = match kind {
             FeatureKind::Point => point::invert(&x, sensor, z),
@@ -395,11 +366,11 @@ impl Slam {
             value,
             gx,
             gz,
-            r: *r,
+            r: o.r,
         };
         let i = self.ekf.augment(new, init);
-        let span = ends.map(|e| self.span(i, sensor, e));
-        self.ekf.touch(i, stamp_ns, span);
+        let span = o.ends.map(|e| self.span(i, sensor, e));
+        self.ekf.touch(i, o.stamp_ns, span);
         Outcome::New {
             feature: self.ekf.features()[i].uid,
         }
@@ -483,6 +454,17 @@ impl Slam {
             w[0] * dir[0] + w[1] * dir[1]
         })
     }
+}
+
+/// One observation as the association steps use it.
+struct Obs<'a> {
+    kind: FeatureKind,
+    stamp_ns: u64,
+    sensor: &'a Pose2,
+    z: Vector2<f64>,
+    r: Matrix2<f64>,
+    /// Lines: the segment's end points in the sensor frame.
+    ends: Option<[[f64; 2]; 2]>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]

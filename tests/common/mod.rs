@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use mjslam::mission::Sink;
 use mjslam::msg::{LaserScan, OdometryDelta, WheelTicks};
@@ -28,10 +28,6 @@ pub fn temp_file(name: &str, text: &str) -> (tempfile::TempDir, PathBuf) {
     let path = dir.path().join(name);
     std::fs::write(&path, text).expect("write temp file");
     (dir, path)
-}
-
-pub fn exists(p: &Path) -> bool {
-    p.exists()
 }
 
 /// Keeps everything a mission produced.
