@@ -5,13 +5,14 @@
 
 use std::path::PathBuf;
 
+use mjslam::geometry::FeatureKind;
 use mjslam::geometry::Pose2;
 use mjslam::hw::lidar::Lidar;
-use mjslam::hw::lines::LineExtractor;
 use mjslam::hw::noise_rng;
 use mjslam::msg::{LaserScan, LineObs, LineScan, WheelCommand};
+use mjslam::perception::lines::LineExtractor;
 use mjslam::robot::RobotDescription;
-use mjslam::scenario::{self, FeatureSet, Perturbation};
+use mjslam::scenario::{self, Perturbation};
 use mjslam::sim::World;
 use mjslam::slam::{Slam, line};
 use nalgebra::Vector2;
@@ -52,11 +53,11 @@ fn extract_lines_per_scan(bencher: divan::Bencher, beams: u32) {
     bencher.bench_local(|| extractor.extract(divan::black_box(&scan)));
 }
 
-fn slam_cfg() -> scenario::Slam {
-    scenario::Slam {
-        features: vec![FeatureSet::Lines],
+fn slam_cfg() -> scenario::SlamSettings {
+    scenario::SlamSettings {
+        features: vec![FeatureKind::Line],
         line_min_observations: 0,
-        ..scenario::Slam::default()
+        ..scenario::SlamSettings::default()
     }
 }
 
@@ -89,7 +90,7 @@ fn scan_of(slam: &Slam, lines: &[Vector2<f64>], stamp_ns: u64) -> LineScan {
 
 #[divan::bench(args = [50, 200], sample_count = 30)]
 fn slam_line_step(bencher: divan::Bencher, n: usize) {
-    let mut slam = Slam::new(Pose2::default(), &slam_cfg());
+    let mut slam = Slam::new(Pose2::default(), mjslam::estimator::params(&slam_cfg()));
     let all: Vec<Vector2<f64>> = (0..n).map(|k| world_line(k, n)).collect();
     for (t, chunk) in all.chunks(10).enumerate() {
         let scan = scan_of(&slam, chunk, t as u64 * 100_000_000);

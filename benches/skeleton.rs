@@ -9,9 +9,10 @@
 use std::path::PathBuf;
 
 use mjslam::geometry::Pose2;
-use mjslam::mission::{Mission, NoSink};
+use mjslam::mission::Mission;
 use mjslam::msg::WheelCommand;
 use mjslam::robot::RobotDescription;
+use mjslam::run::NoSink;
 use mjslam::scenario::LoadedScenario;
 use mjslam::sim::World;
 

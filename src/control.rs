@@ -4,11 +4,19 @@
 
 use crate::geometry::Pose2;
 use crate::msg::WheelCommand;
-use crate::robot::RobotDescription;
 use crate::scenario;
 
 /// Beyond this bearing to the look-ahead point the robot turns in place, rad.
 const TURN_IN_PLACE: f64 = std::f64::consts::FRAC_PI_3;
+
+/// The wheels the follower commands, as the robot is believed to be built (nominal URDF).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drive {
+    /// Left and right wheel radius, m.
+    pub wheel_radius: [f64; 2],
+    /// Distance between the wheels' contact points, m.
+    pub track: f64,
+}
 
 pub struct Follower {
     cfg: scenario::Control,
@@ -22,11 +30,11 @@ pub struct Follower {
 }
 
 impl Follower {
-    /// A follower for `route`, starting from `start`, commanding wheels of the nominal robot.
+    /// A follower for `route`, starting from `start`, commanding the wheels of `drive`.
     pub fn new(
         route: &scenario::Route,
         cfg: &scenario::Control,
-        robot: &RobotDescription,
+        drive: Drive,
         start: Pose2,
     ) -> Self {
         let mut path = vec![[start.x, start.y]];
@@ -37,8 +45,8 @@ impl Follower {
             cfg: cfg.clone(),
             path,
             target: 1,
-            radius: [robot.left_wheel.radius, robot.right_wheel.radius],
-            track: robot.track(),
+            radius: drive.wheel_radius,
+            track: drive.track,
             speed: 0.0,
         }
     }
@@ -111,5 +119,85 @@ impl Follower {
         let along = (((pose.x - a[0]) * ex + (pose.y - a[1]) * ey) / len).clamp(0.0, len);
         let s = (along + self.cfg.lookahead).min(len);
         [a[0] + ex * s / len, a[1] + ey * s / len]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DRIVE: Drive = Drive {
+        wheel_radius: [0.05, 0.05],
+        track: 0.3,
+    };
+
+    fn route(waypoints: &[[f64; 2]]) -> scenario::Route {
+        scenario::Route {
+            waypoints: waypoints.to_vec(),
+            laps: 1,
+        }
+    }
+
+    /// The pose after `dt` of the commanded wheel speeds (unicycle kinematics).
+    fn drive(p: Pose2, cmd: WheelCommand, dt: f64) -> Pose2 {
+        let (vl, vr) = (
+            cmd.left * DRIVE.wheel_radius[0],
+            cmd.right * DRIVE.wheel_radius[1],
+        );
+        let (v, w) = (0.5 * (vl + vr), (vr - vl) / DRIVE.track);
+        p.oplus(&Pose2::new(v * dt, 0.0, w * dt))
+    }
+
+    #[test]
+    fn reaches_every_waypoint_of_a_square() {
+        let cfg = scenario::Control::default();
+        let square = [[2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]];
+        let mut f = Follower::new(&route(&square), &cfg, DRIVE, Pose2::default());
+        let (mut p, dt) = (Pose2::default(), 1.0 / cfg.rate);
+        let mut closest = [f64::INFINITY; 4];
+        for _ in 0..2000 {
+            if f.done() {
+                break;
+            }
+            p = drive(p, f.command(p, dt), dt);
+            for (c, w) in closest.iter_mut().zip(&square) {
+                *c = c.min((p.x - w[0]).hypot(p.y - w[1]));
+            }
+        }
+        assert!(f.done(), "route not done after 100 s, at {p:?}");
+        assert_eq!(f.reached(), 4);
+        for (c, w) in closest.iter().zip(&square) {
+            assert!(*c < cfg.tolerance, "passed {w:?} at {c:.3} m");
+        }
+    }
+
+    #[test]
+    fn turns_in_place_towards_a_waypoint_behind() {
+        let cfg = scenario::Control::default();
+        let mut f = Follower::new(&route(&[[-2.0, 0.1]]), &cfg, DRIVE, Pose2::default());
+        let cmd = f.command(Pose2::default(), 0.05);
+        // No forward speed, turning left (the waypoint is a little to the left of behind).
+        assert!((cmd.left + cmd.right).abs() < 1e-12, "{cmd:?}");
+        assert!(cmd.right > 0.0, "{cmd:?}");
+        let omega = (cmd.right - cmd.left) * 0.05 / DRIVE.track;
+        assert!((omega - cfg.max_turn_rate).abs() < 1e-9, "ω = {omega}");
+    }
+
+    #[test]
+    fn speed_rises_no_faster_than_the_acceleration_limit() {
+        let cfg = scenario::Control::default();
+        let mut f = Follower::new(&route(&[[10.0, 0.0]]), &cfg, DRIVE, Pose2::default());
+        let dt = 0.05;
+        let mut last = 0.0;
+        for k in 0..20 {
+            let cmd = f.command(Pose2::new(0.01 * k as f64, 0.0, 0.0), dt);
+            let v = 0.5 * (cmd.left + cmd.right) * 0.05;
+            assert!(
+                v - last <= cfg.max_acceleration * dt + 1e-12,
+                "step {k}: {last} → {v}"
+            );
+            last = v;
+        }
+        assert!((last - cfg.speed).abs() < 1e-9, "cruise speed {last}");
     }
 }

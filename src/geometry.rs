@@ -1,12 +1,39 @@
-//! SE(2) geometry: poses, compounding ⊕, inversion ⊖ and angle wrapping.
+//! SE(2) geometry: poses, compounding ⊕, inversion ⊖ and angle wrapping; polar lines; the
+//! Gaussian helpers every stage shares (95% ellipse, σ of the major axis, covariance
+//! array ↔ matrix).
 //!
 //! Every function that the estimator linearizes returns its value and its Jacobians together,
 //! named as in the lab report (seed 001): `J1⊕` with respect to the first pose, `J2⊕` with
 //! respect to the second (Smith, Self & Cheeseman, "Estimating uncertain spatial relationships
 //! in robotics", 1990).
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix2, Matrix3, SymmetricEigen};
 use serde::{Deserialize, Serialize};
+
+/// The kinds of feature a map holds, each two numbers in the world frame. Scenario files may
+/// write them in the plural (`features = ["points", "lines"]`).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureKind {
+    /// A point mark (a pole) `(x, y)`, m, seen by range and bearing.
+    #[serde(alias = "points")]
+    Point,
+    /// An infinite line `(ρ, φ)`: distance from the origin (m, ≥ 0) and normal direction (rad).
+    #[serde(alias = "lines")]
+    Line,
+}
 
 /// A planar pose: position (m) and heading (rad) of a frame in its parent frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
@@ -17,6 +44,14 @@ pub struct Pose2 {
 }
 
 /// Wraps an angle to (-π, π].
+///
+/// ```
+/// use mjslam::geometry::wrap_angle;
+/// use std::f64::consts::PI;
+/// assert_eq!(wrap_angle(-PI), PI);
+/// assert!((wrap_angle(1.5 * PI) + 0.5 * PI).abs() < 1e-12);
+/// assert!((wrap_angle(7.0) - (7.0 - 2.0 * PI)).abs() < 1e-12);
+/// ```
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
     let w = a - two_pi * ((a + std::f64::consts::PI) / two_pi).floor();
@@ -35,6 +70,17 @@ impl Pose2 {
 
     /// Compounding `self ⊕ b`: the pose `b`, given in the frame `self`, expressed in the parent
     /// of `self`. Returns the result with `J1⊕ = ∂/∂self` and `J2⊕ = ∂/∂b`.
+    ///
+    /// ```
+    /// use mjslam::geometry::Pose2;
+    /// use std::f64::consts::FRAC_PI_2;
+    /// // A robot at (1, 0) facing +y; a point 2 m ahead of it is at (1, 2) in the world.
+    /// let (p, j1, _) = Pose2::new(1.0, 0.0, FRAC_PI_2).compose(&Pose2::new(2.0, 0.0, 0.0));
+    /// assert!((p.x - 1.0).abs() < 1e-12 && (p.y - 2.0).abs() < 1e-12);
+    /// assert!((p.theta - FRAC_PI_2).abs() < 1e-12);
+    /// // Turning the first pose swings the result sideways: ∂x/∂θ = −2.
+    /// assert!((j1[(0, 2)] + 2.0).abs() < 1e-12);
+    /// ```
     pub fn compose(&self, b: &Pose2) -> (Pose2, Matrix3<f64>, Matrix3<f64>) {
         let (s, c) = self.theta.sin_cos();
         let out = Pose2 {
@@ -86,10 +132,120 @@ impl Pose2 {
         [self.x + c * p[0] - s * p[1], self.y + s * p[0] + c * p[1]]
     }
 
+    /// A line `(ρ, α)` given in this frame, expressed in the parent frame, in canonical form
+    /// (the lab's inverse line transform: `φ = α + θ`, `ρ = ρ' + x cos φ + y sin φ`).
+    pub fn line_to_parent(&self, rho: f64, alpha: f64) -> (f64, f64) {
+        let phi = alpha + self.theta;
+        let (rho, phi, _) = normalize_line(rho + self.x * phi.cos() + self.y * phi.sin(), phi);
+        (rho, phi)
+    }
+
     /// Euclidean distance between the positions of two poses, m.
     pub fn distance(&self, other: &Pose2) -> f64 {
         (self.x - other.x).hypot(self.y - other.y)
     }
+}
+
+/// A polar line `(ρ, α)` in canonical form: ρ ≥ 0 and α wrapped, with `true` when the sign had
+/// to flip (`(ρ, α) → (−ρ, α + π)`, the same line; a Jacobian's ρ row flips sign with it).
+///
+/// ```
+/// use mjslam::geometry::normalize_line;
+/// use std::f64::consts::PI;
+/// let (rho, alpha, flipped) = normalize_line(-2.0, 0.25 * PI);
+/// assert!(flipped && rho == 2.0 && (alpha + 0.75 * PI).abs() < 1e-12);
+/// assert_eq!(normalize_line(1.0, 3.0 * PI), (1.0, PI, false));
+/// ```
+pub fn normalize_line(rho: f64, alpha: f64) -> (f64, f64, bool) {
+    if rho < 0.0 {
+        (-rho, wrap_angle(alpha + std::f64::consts::PI), true)
+    } else {
+        (rho, wrap_angle(alpha), false)
+    }
+}
+
+/// The direction along the line of normal direction `phi`: `(−sin φ, cos φ)`. Coordinates along
+/// a line (its extent) are measured in this direction from the foot of the normal.
+pub fn line_direction(phi: f64) -> [f64; 2] {
+    [-phi.sin(), phi.cos()]
+}
+
+/// Where the point `p` falls along the line of normal direction `phi` (see [`line_direction`]).
+pub fn line_coordinate(phi: f64, p: [f64; 2]) -> f64 {
+    let d = line_direction(phi);
+    p[0] * d[0] + p[1] * d[1]
+}
+
+/// The segment of the line `(ρ, φ)` between the coordinates `extent` along it.
+///
+/// ```
+/// use mjslam::geometry::line_segment;
+/// // The line x = 2 (normal along +x), from y = −1 to y = 3.
+/// let [a, b] = line_segment(2.0, 0.0, [-1.0, 3.0]);
+/// assert!((a[0] - 2.0).abs() < 1e-12 && (a[1] + 1.0).abs() < 1e-12);
+/// assert!((b[0] - 2.0).abs() < 1e-12 && (b[1] - 3.0).abs() < 1e-12);
+/// ```
+pub fn line_segment(rho: f64, phi: f64, extent: [f64; 2]) -> [[f64; 2]; 2] {
+    let (s, c) = phi.sin_cos();
+    extent.map(|t| [rho * c - t * s, rho * s + t * c])
+}
+
+/// A row-major 2×2 array as a matrix.
+pub fn mat2(a: &[[f64; 2]; 2]) -> Matrix2<f64> {
+    Matrix2::from_fn(|r, c| a[r][c])
+}
+
+/// A 2×2 matrix as a row-major array.
+pub fn arr2(m: &Matrix2<f64>) -> [[f64; 2]; 2] {
+    [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]]
+}
+
+/// A row-major 3×3 array as a matrix.
+pub fn mat3(a: &[[f64; 3]; 3]) -> Matrix3<f64> {
+    Matrix3::from_fn(|r, c| a[r][c])
+}
+
+/// A 3×3 matrix as a row-major array.
+pub fn arr3(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
+}
+
+/// The upper-left (x, y) block of a row-major 3×3 pose covariance.
+pub fn position_block(p: &[[f64; 3]; 3]) -> [[f64; 2]; 2] {
+    [[p[0][0], p[0][1]], [p[1][0], p[1][1]]]
+}
+
+/// The 1-σ semi-major axis of a 2×2 covariance: √ of its largest eigenvalue.
+///
+/// ```
+/// use mjslam::geometry::sigma_major;
+/// use nalgebra::Matrix2;
+/// assert!((sigma_major(&Matrix2::new(4.0, 0.0, 0.0, 1.0)) - 2.0).abs() < 1e-12);
+/// ```
+pub fn sigma_major(c: &Matrix2<f64>) -> f64 {
+    let (a, b, d) = (c[(0, 0)], 0.5 * (c[(0, 1)] + c[(1, 0)]), c[(1, 1)]);
+    let mid = 0.5 * (a + d);
+    let rad = (0.25 * (a - d).powi(2) + b * b).sqrt();
+    (mid + rad).max(0.0).sqrt()
+}
+
+/// The 95% ellipse of a 2×2 covariance around `centre`, as a closed polyline of 49 points.
+pub fn ellipse95(centre: [f64; 2], c: [[f64; 2]; 2]) -> Vec<(f64, f64)> {
+    // χ²₂ quantile at 0.95.
+    let k = 5.991_464_547_107_979_f64.sqrt();
+    let m = mat2(&c);
+    let eig = SymmetricEigen::new(0.5 * (m + m.transpose()));
+    (0..=48)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 48.0;
+            let u = nalgebra::Vector2::new(
+                k * eig.eigenvalues[0].max(0.0).sqrt() * a.cos(),
+                k * eig.eigenvalues[1].max(0.0).sqrt() * a.sin(),
+            );
+            let p = eig.eigenvectors * u;
+            (centre[0] + p.x, centre[1] + p.y)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -2,9 +2,24 @@
 //!
 //! A differential-drive robot ([`robot`]) drives through a MuJoCo world ([`sim`]); a simulated
 //! hardware layer ([`hw`]) turns the physics into the messages a real robot gives ([`msg`]);
-//! [`mission`] runs the loop a [`scenario`] describes.
+//! [`perception`] finds marks and lines in the scans; the EKF SLAM ([`slam`]) estimates pose and
+//! map from those messages alone, fed by the [`estimator`]; [`mission`] runs the loop a
+//! [`scenario`] describes, handing everything to the [`run`]'s sinks ([`log`]: MCAP, rerun);
+//! [`eval`] scores a run's [`run::Record`] against the simulator's [`truth`].
+//!
+//! A mission in a few lines (needs MuJoCo, as the tests do):
+//!
+//! ```no_run
+//! use mjslam::{LoadedScenario, Mission, NoSink};
+//! let scenario = LoadedScenario::load("scenarios/two_rows.toml".as_ref())?;
+//! let summary = Mission::new(scenario)?.run(&mut NoSink)?;
+//! let record = summary.slam.as_ref().expect("two_rows has a [slam] table");
+//! println!("SLAM ATE {:.3} m, odometry {:.3} m", record.slam_ate(), record.odometry_ate());
+//! # Ok::<(), anyhow::Error>(())
+//! ```
 
 pub mod control;
+pub mod estimate;
 pub mod estimator;
 pub mod eval;
 pub mod geometry;
@@ -12,8 +27,19 @@ pub mod hw;
 pub mod log;
 pub mod mission;
 pub mod msg;
+pub mod perception;
 pub mod plot;
 pub mod robot;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod slam;
+pub mod truth;
+
+pub use estimate::Step;
+pub use estimator::Estimator;
+pub use geometry::{FeatureKind, Pose2};
+pub use mission::Mission;
+pub use run::{NoSink, Record, RunEnd, RunStart, Sink, Summary, Tee};
+pub use scenario::{LoadedScenario, Scenario};
+pub use truth::{GroundTruth, ObservationTruth, TrueMap};

@@ -5,11 +5,13 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use mjslam::log::Tee;
+use mjslam::eval::sweep::{self, Cell};
+use mjslam::geometry::FeatureKind;
 use mjslam::log::mcap::McapSink;
 use mjslam::log::rrd::RrdSink;
-use mjslam::mission::{Mission, NoSink, Sink};
-use mjslam::scenario::{FeatureSet, Gate, LoadedScenario, SlamMode};
+use mjslam::mission::Mission;
+use mjslam::run::{NoSink, Sink, Tee};
+use mjslam::scenario::{Gate, LoadedScenario, SlamMode};
 
 #[derive(Parser)]
 #[command(name = "mjslam", version, about = "A MuJoCo testbed for EKF SLAM")]
@@ -150,7 +152,7 @@ fn run(args: RunArgs) -> Result<()> {
         };
         scenario.validate().context("--mode")?;
     }
-    let resolved = toml::to_string(&scenario.scenario).context("serializing the scenario")?;
+    let resolved = scenario.resolved_toml()?;
     let mut mission = Mission::new(scenario)?;
     // Log files only once the run can start: a bad scenario leaves no empty log behind.
     let mut sinks = args.logs.sinks()?;
@@ -158,7 +160,7 @@ fn run(args: RunArgs) -> Result<()> {
     ctrlc_stop(stop);
     // The logs are finished whatever happens, so nothing the run knew is lost.
     let result = mission.run(&mut sinks);
-    let finished = sinks.finish(result.as_ref().ok().map(|s| s.run_end()).as_ref());
+    let finished = sinks.finish(result.as_ref().ok().map(|s| &s.end));
     let summary = result?;
     finished?;
     println!("{summary}");
@@ -184,8 +186,8 @@ fn run(args: RunArgs) -> Result<()> {
             println!("wrote {}", out.join("slam.png").display());
         }
     }
-    if summary.interrupted {
-        anyhow::bail!("interrupted at t = {:.3} s", summary.sim_time);
+    if summary.end.interrupted {
+        anyhow::bail!("interrupted at t = {:.3} s", summary.end.sim_time);
     }
     Ok(())
 }
@@ -227,11 +229,11 @@ fn replay(args: ReplayArgs) -> Result<()> {
             "the estimate differs from the recorded one"
         }
     );
-    if r.summary.interrupted
+    if r.summary.end.interrupted
         && r.warning.is_none()
         && stop.load(std::sync::atomic::Ordering::Relaxed)
     {
-        anyhow::bail!("interrupted at t = {:.3} s", r.summary.sim_time);
+        anyhow::bail!("interrupted at t = {:.3} s", r.summary.end.sim_time);
     }
     Ok(())
 }
@@ -242,7 +244,7 @@ fn sweep(args: SweepArgs) -> Result<()> {
         .scenario
         .slam
         .as_ref()
-        .is_some_and(|s| s.features.contains(&FeatureSet::Lines) && s.mode == SlamMode::Slam);
+        .is_some_and(|s| s.features.contains(&FeatureKind::Line) && s.mode == SlamMode::Slam);
     if !uses_lines {
         anyhow::bail!(
             "{}: the sweep needs a [slam] table in `slam` mode with \"lines\" in slam.features",
@@ -288,7 +290,7 @@ fn sweep(args: SweepArgs) -> Result<()> {
         rayon::current_num_threads()
     );
     use rayon::prelude::*;
-    let records: Vec<mjslam::eval::SlamRecord> = scenarios
+    let records: Vec<_> = scenarios
         .into_par_iter()
         .map(|s| -> Result<_> {
             let mut m = Mission::new(s)?;
@@ -296,77 +298,33 @@ fn sweep(args: SweepArgs) -> Result<()> {
             Ok(summary.slam.expect("a SLAM scenario"))
         })
         .collect::<Result<_>>()?;
-    let mut table = String::from(
-        "gate,d2_threshold,min_observations,lines_mapped,bad_lines,walls_seen,walls_mapped_once,slam_ate_m,odometry_ate_m,mean_rho_error_m,mean_phi_error_deg\n",
-    );
-    println!(
-        "{:<18} {:>8} {:>6} {:>10} {:>13} {:>9} {:>9} {:>13}",
-        "gate",
-        "min_obs",
-        "lines",
-        "bad lines",
-        "walls mapped",
-        "SLAM ATE",
-        "odo ATE",
-        "line error"
-    );
-    for (&(gate, min_obs), rec) in cells.iter().zip(&records) {
-        let nearest = rec.nearest_true_lines();
-        let seen = rec.seen_lines(1.0, 20);
-        let once = seen
-            .iter()
-            .filter(|w| {
-                nearest
-                    .iter()
-                    .filter(|(_, n)| n.as_deref() == Some(w.name.as_str()))
-                    .count()
-                    == 1
-            })
-            .count();
-        let lines = nearest.len();
-        let errs = rec.line_errors();
-        let n = errs.len().max(1) as f64;
-        let (er, ep) = (
-            errs.iter().map(|e| e.1).sum::<f64>() / n,
-            (errs.iter().map(|e| e.2).sum::<f64>() / n).to_degrees(),
-        );
-        let label = match gate {
-            Gate::D2(v) => format!("D² < {v}"),
-            Gate::Probability(p) => format!("p = {p} (D² < {:.2})", gate.d2()),
-        };
-        println!(
-            "{label:<18} {min_obs:>8} {lines:>6} {:>10} {:>13} {:>8.3}m {:>8.3}m {:>6.3}m {:>4.2}°",
-            rec.spurious_lines(),
-            format!("{once}/{}", seen.len()),
-            rec.slam_ate(),
-            rec.odometry_ate(),
-            er,
-            ep
-        );
-        table.push_str(&format!(
-            "{label},{},{min_obs},{lines},{},{},{once},{:.4},{:.4},{er:.4},{ep:.3}\n",
-            gate.d2(),
-            rec.spurious_lines(),
-            seen.len(),
-            rec.slam_ate(),
-            rec.odometry_ate()
-        ));
-        let name = match gate {
-            Gate::D2(v) => format!("d2_{v}_min{min_obs}.png"),
-            Gate::Probability(p) => format!("p_{p}_min{min_obs}.png"),
-        };
+    let cells: Vec<Cell> = cells
+        .into_iter()
+        .zip(records)
+        .map(|((gate, min_observations), record)| Cell {
+            gate,
+            min_observations,
+            record,
+        })
+        .collect();
+    print!("{}", sweep::table(&cells));
+    let stem = args
+        .scenario
+        .file_stem()
+        .unwrap_or_default()
+        .to_string_lossy();
+    for c in &cells {
         let title = format!(
-            "{}: {label}, min_observations {min_obs}, {} bad lines",
-            args.scenario
-                .file_stem()
-                .unwrap_or_default()
-                .to_string_lossy(),
-            rec.spurious_lines()
+            "{stem}: {}, min_observations {}, {} bad lines",
+            c.label(),
+            c.min_observations,
+            c.record.spurious_lines()
         );
-        mjslam::plot::slam_figure(rec, &title, &args.out.join(&name))?;
+        mjslam::plot::slam_figure(&c.record, &title, &args.out.join(c.figure_name()))?;
     }
     let csv = args.out.join("sweep.csv");
-    std::fs::write(&csv, table).with_context(|| format!("writing {}", csv.display()))?;
+    std::fs::write(&csv, sweep::csv(&cells))
+        .with_context(|| format!("writing {}", csv.display()))?;
     println!(
         "wrote {} and one map per cell in {}",
         csv.display(),

@@ -2,9 +2,10 @@
 //!
 //! ```text
 //! every step:        world.step()
-//! encoder rate:      truth → encoders → WheelTicks → odometry → OdometryDelta
-//! lidar rate:        rays → lidar → LaserScan
-//! control rate:      follower(odometry pose) → wheel commands → world
+//! encoder rate:      truth → encoders → WheelTicks → odometry → OdometryDelta → estimator
+//! lidar rate:        rays → lidar → LaserScan → perception (marks, lines) → estimator
+//! control rate:      follower(pose of control.steer_by: odometry, SLAM or the truth)
+//!                    → wheel commands → world
 //! ```
 
 use std::sync::Arc;
@@ -12,207 +13,29 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Result, bail};
-use serde::{Deserialize, Serialize};
 
-use crate::control::Follower;
-use crate::estimator::{Estimator, ObservationTruth, StepLog, TrueMap};
-use crate::eval::{SlamRecord, TrueLine, group_faces};
-use crate::geometry::{Pose2, wrap_angle};
+use crate::control::{Drive, Follower};
+use crate::estimator::Estimator;
+use crate::geometry::{FeatureKind, Pose2};
 use crate::hw::encoders::Encoders;
 use crate::hw::lidar::Lidar;
-use crate::hw::lines::{LineExtractor, Segment};
-use crate::hw::marks::MarkDetector;
 use crate::hw::noise_rng;
 use crate::hw::odometry::Odometry;
-use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
+use crate::msg::{LineScan, PointScan};
+use crate::perception::lines::LineExtractor;
+use crate::perception::marks::MarkDetector;
 use crate::robot::RobotDescription;
-use crate::scenario::{Correspondence, FeatureSet, LoadedScenario, PoseSource};
-use crate::sim::{GroundTruth, RayHit, World};
+use crate::run::{RunEnd, RunStart, Sink, Summary};
+use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
+use crate::sim::{Labeller, World};
+use crate::truth::{GroundTruth, ObservationTruth};
 
 /// Noise streams, one per source (see [`noise_rng`]).
 const ENCODER_STREAM: u64 = 1;
 const LIDAR_STREAM: u64 = 2;
 
-/// Receives what the mission produces. Every method defaults to doing nothing, so a sink takes
-/// only what it needs.
-pub trait Sink {
-    /// Once, before the first step.
-    fn start(&mut self, _start: &RunStart) {}
-    fn truth(&mut self, _truth: &GroundTruth) {}
-    fn wheel_ticks(&mut self, _ticks: &WheelTicks) {}
-    /// Every encoder reading: the increment since the previous one (none at the first) and the
-    /// odometry-only pose after it.
-    fn odometry(&mut self, _stamp_ns: u64, _delta: Option<&OdometryDelta>, _pose: &Pose2) {}
-    /// A scan and the per-beam truth it was made from.
-    fn scan(&mut self, _scan: &LaserScan, _truth: &[RayHit]) {}
-    /// The marks found in a scan, as the estimator gets them.
-    fn marks(&mut self, _marks: &PointScan) {}
-    /// The lines extracted from a scan, as the estimator gets them.
-    fn lines(&mut self, _lines: &LineScan) {}
-    /// The true identities of the scan's marks and lines (for scoring only).
-    fn observation_truth(&mut self, _truth: &ObservationTruth) {}
-    /// The estimate after a scan's SLAM step.
-    fn slam_step(&mut self, _step: &StepLog) {}
-    /// Once, at the end, also after an interruption (`end` then says so) or an error (`end` is
-    /// `None`): a file sink finishes its file here.
-    fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
-        Ok(())
-    }
-    /// A line for the user about what the sink wrote (after `finish`).
-    fn report(&self) -> Option<String> {
-        None
-    }
-}
-
-/// What a sink learns before the run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunStart {
-    /// The resolved scenario (every default filled in), as TOML.
-    pub scenario_toml: String,
-    /// Where the scenario came from.
-    pub scenario_path: String,
-    pub start: Pose2,
-    /// The lidar in the robot frame.
-    pub sensor: Pose2,
-    /// The world's true marks and lines.
-    pub truth: TrueMap,
-}
-
-/// What a run ends with besides the estimator's record.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-pub struct RunEnd {
-    pub distance: f64,
-    pub sim_time: f64,
-    pub steps: u64,
-    pub waypoints_reached: usize,
-    pub route_done: bool,
-    pub final_truth: Pose2,
-    pub final_odometry: Pose2,
-    pub max_tilt: f64,
-    pub warnings: Vec<(String, i32)>,
-    pub interrupted: bool,
-}
-
-/// A sink that takes nothing.
-pub struct NoSink;
-impl Sink for NoSink {}
-
-/// What a mission reports at the end.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Summary {
-    /// Distance the robot truly drove, m.
-    pub distance: f64,
-    pub sim_time: f64,
-    pub wall_time: f64,
-    pub steps: u64,
-    pub waypoints_reached: usize,
-    pub route_done: bool,
-    pub final_truth: Pose2,
-    pub final_odometry: Pose2,
-    /// Largest chassis tilt seen, rad.
-    pub max_tilt: f64,
-    /// MuJoCo warnings raised, (kind, count).
-    pub warnings: Vec<(String, i32)>,
-    pub interrupted: bool,
-    /// The SLAM run's record, when the scenario has a `[slam]` table.
-    pub slam: Option<SlamRecord>,
-}
-
-impl Summary {
-    /// The part of the summary a log keeps (the rest is the estimator's, or the wall clock's).
-    pub fn run_end(&self) -> RunEnd {
-        RunEnd {
-            distance: self.distance,
-            sim_time: self.sim_time,
-            steps: self.steps,
-            waypoints_reached: self.waypoints_reached,
-            route_done: self.route_done,
-            final_truth: self.final_truth,
-            final_odometry: self.final_odometry,
-            max_tilt: self.max_tilt,
-            warnings: self.warnings.clone(),
-            interrupted: self.interrupted,
-        }
-    }
-
-    /// A summary from a log's end record and a (re-)run estimator's record.
-    pub fn from_end(end: &RunEnd, wall_time: f64, slam: Option<SlamRecord>) -> Self {
-        Self {
-            distance: end.distance,
-            sim_time: end.sim_time,
-            wall_time,
-            steps: end.steps,
-            waypoints_reached: end.waypoints_reached,
-            route_done: end.route_done,
-            final_truth: end.final_truth,
-            final_odometry: end.final_odometry,
-            max_tilt: end.max_tilt,
-            warnings: end.warnings.clone(),
-            interrupted: end.interrupted,
-            slam,
-        }
-    }
-
-    pub fn real_time_factor(&self) -> f64 {
-        self.sim_time / self.wall_time.max(1e-9)
-    }
-
-    /// Odometry's final position error, m.
-    pub fn odometry_position_error(&self) -> f64 {
-        self.final_odometry.distance(&self.final_truth)
-    }
-
-    /// Odometry's final heading error, rad.
-    pub fn odometry_heading_error(&self) -> f64 {
-        wrap_angle(self.final_odometry.theta - self.final_truth.theta)
-    }
-}
-
-impl std::fmt::Display for Summary {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "distance driven      {:.2} m", self.distance)?;
-        writeln!(
-            f,
-            "sim time             {:.1} s ({} steps)",
-            self.sim_time, self.steps
-        )?;
-        writeln!(f, "wall time            {:.2} s", self.wall_time)?;
-        writeln!(f, "real-time factor     {:.1}x", self.real_time_factor())?;
-        writeln!(
-            f,
-            "waypoints reached    {}{}",
-            self.waypoints_reached,
-            if self.route_done {
-                " (route done)"
-            } else {
-                " (route not finished)"
-            }
-        )?;
-        writeln!(
-            f,
-            "odometry final error {:.3} m, {:.2}°",
-            self.odometry_position_error(),
-            self.odometry_heading_error().to_degrees()
-        )?;
-        writeln!(f, "max chassis tilt     {:.2}°", self.max_tilt.to_degrees())?;
-        if self.warnings.is_empty() {
-            write!(f, "MuJoCo warnings      none")?;
-        } else {
-            let w: Vec<String> = self
-                .warnings
-                .iter()
-                .map(|(k, n)| format!("{k} ×{n}"))
-                .collect();
-            write!(f, "MuJoCo warnings      {}", w.join(", "))?;
-        }
-        if let Some(slam) = &self.slam {
-            write!(f, "\n{slam}")?;
-        }
-        Ok(())
-    }
-}
-
 /// Fires every `period_ns`, on the first physics step at or after each multiple.
+#[derive(Debug)]
 struct Schedule {
     period_ns: u64,
     next_ns: u64,
@@ -235,6 +58,13 @@ impl Schedule {
     }
 }
 
+/// What the loop accumulates about the true motion.
+struct Motion {
+    last: GroundTruth,
+    distance: f64,
+    max_tilt: f64,
+}
+
 /// A mission ready to run.
 pub struct Mission {
     pub scenario: LoadedScenario,
@@ -245,11 +75,12 @@ pub struct Mission {
     lidar: Lidar,
     detector: MarkDetector,
     extractor: LineExtractor,
-    /// The world's true lines (for scoring, and the map of localization).
-    true_lines: Vec<TrueLine>,
-    truth_map: TrueMap,
+    /// The world's true map, and the labels of detections (for scoring and logs only).
+    labeller: Labeller,
     estimator: Option<Estimator>,
     follower: Follower,
+    /// The lidar in the robot frame.
+    sensor: Pose2,
     stop: Arc<AtomicBool>,
 }
 
@@ -266,8 +97,7 @@ impl Mission {
             s.physics.timestep,
             start,
         )?;
-        let true_lines = group_faces(&world.wall_faces());
-        let truth_map = TrueMap::new(world.poles().into_iter().collect(), &true_lines);
+        let labeller = Labeller::new(&world);
         Ok(Self {
             encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, ENCODER_STREAM)),
             odometry: Odometry::new(&robot, &s.encoders, start),
@@ -277,10 +107,22 @@ impl Mission {
             estimator: s
                 .slam
                 .as_ref()
-                .map(|cfg| Estimator::new(start, cfg, &truth_map)),
-            truth_map,
-            true_lines,
-            follower: Follower::new(&s.route, &s.control, &robot, start),
+                .map(|cfg| Estimator::new(start, cfg, labeller.true_map())),
+            labeller,
+            follower: Follower::new(
+                &s.route,
+                &s.control,
+                Drive {
+                    wheel_radius: [robot.left_wheel.radius, robot.right_wheel.radius],
+                    track: robot.track(),
+                },
+                start,
+            ),
+            sensor: Pose2::new(
+                robot.lidar_position[0],
+                robot.lidar_position[1],
+                robot.lidar_yaw,
+            ),
             stop: Arc::new(AtomicBool::new(false)),
             world,
             robot,
@@ -297,128 +139,34 @@ impl Mission {
     pub fn run(&mut self, sink: &mut dyn Sink) -> Result<Summary> {
         let s = &self.scenario.scenario;
         let end_ns = (s.duration * 1e9).round() as u64;
-        let control_dt = 1.0 / s.control.rate;
         let mut encoder_due = Schedule::hz(s.encoders.rate);
         let mut lidar_due = Schedule::hz(s.lidar.rate);
         let mut control_due = Schedule::hz(s.control.rate);
+        let control_dt = 1.0 / s.control.rate;
         let started = Instant::now();
-        let mut last_truth = self.world.truth();
-        let mut distance = 0.0;
-        let mut max_tilt: f64 = 0.0;
-        let mut interrupted = false;
-        let sensor = Pose2::new(
-            self.robot.lidar_position[0],
-            self.robot.lidar_position[1],
-            self.robot.lidar_yaw,
-        );
         sink.start(&RunStart {
-            scenario_toml: toml::to_string(s).unwrap_or_default(),
+            scenario_toml: self.scenario.resolved_toml()?,
             scenario_path: self.scenario.path.display().to_string(),
             start: Pose2::new(s.start[0], s.start[1], s.start[2]),
-            sensor,
-            truth: self.truth_map.clone(),
+            sensor: self.sensor,
+            truth: self.labeller.true_map().clone(),
         });
-
+        let mut motion = Motion {
+            last: self.world.truth(),
+            distance: 0.0,
+            max_tilt: 0.0,
+        };
+        let mut interrupted = false;
         while self.world.time_ns() <= end_ns {
             let now = self.world.time_ns();
             if encoder_due.due(now) {
-                let truth = self.world.truth();
-                if self.world.diverged() {
-                    bail!(
-                        "{}: the physics diverged (NaN state) at t = {:.3} s",
-                        self.world.path().display(),
-                        now as f64 * 1e-9
-                    );
-                }
-                distance += truth.pose.distance(&last_truth.pose);
-                max_tilt = max_tilt.max(truth.tilt);
-                last_truth = truth;
-                sink.truth(&truth);
-                let ticks = self.encoders.read(&truth);
-                sink.wheel_ticks(&ticks);
-                let delta = self.odometry.update(&ticks);
-                sink.odometry(now, delta.as_ref(), &self.odometry.pose());
-                if let Some(est) = &mut self.estimator {
-                    if let Some(delta) = &delta {
-                        est.predict(delta);
-                    }
-                    est.sample(now, truth.pose, self.odometry.pose());
-                }
+                self.on_encoders(now, &mut motion, sink)?;
             }
             if lidar_due.due(now) {
-                let hits = self
-                    .world
-                    .cast_rays(self.lidar.bearings(), self.lidar.max_range());
-                let scan = self.lidar.scan(now, &hits);
-                sink.scan(&scan, &hits);
-                if let Some(est) = &mut self.estimator {
-                    let truth_pose = self.world.truth().pose;
-                    let mut truth = ObservationTruth {
-                        stamp_ns: now,
-                        ..ObservationTruth::default()
-                    };
-                    let marks = est.uses(FeatureSet::Points).then(|| {
-                        let detections = self.detector.detect(&scan);
-                        truth.marks = detections
-                            .iter()
-                            .map(|d| true_mark(&self.world, &hits, &d.beams))
-                            .collect();
-                        let known = est.config().correspondence == Correspondence::Known;
-                        PointScan {
-                            stamp_ns: now,
-                            sensor,
-                            marks: detections
-                                .into_iter()
-                                .zip(&truth.marks)
-                                .map(|(d, id)| {
-                                    let mut obs = d.obs;
-                                    // Distinguishable marks: the detector reads the mark's
-                                    // identity (the lecture's colour), the simulator's geom name.
-                                    obs.id = if known { id.clone() } else { None };
-                                    obs
-                                })
-                                .collect(),
-                        }
-                    });
-                    let lines = est.uses(FeatureSet::Lines).then(|| {
-                        let segments = self.extractor.extract(&scan);
-                        truth.lines = segments
-                            .iter()
-                            .map(|seg| {
-                                true_line(&self.true_lines, &hits, seg, &truth_pose, &sensor)
-                            })
-                            .collect();
-                        LineScan {
-                            stamp_ns: now,
-                            sensor,
-                            lines: segments.into_iter().map(|seg| seg.obs).collect(),
-                        }
-                    });
-                    if let Some(m) = &marks {
-                        sink.marks(m);
-                    }
-                    if let Some(l) = &lines {
-                        sink.lines(l);
-                    }
-                    sink.observation_truth(&truth);
-                    let step = est.step(now, marks.as_ref(), lines.as_ref(), &truth);
-                    sink.slam_step(&step);
-                }
+                self.on_scan(now, sink);
             }
-            if control_due.due(now) {
-                if self.follower.done() {
-                    break;
-                }
-                let pose = match s.control.steer_by {
-                    PoseSource::Odometry => self.odometry.pose(),
-                    PoseSource::GroundTruth => self.world.truth().pose,
-                    PoseSource::Slam => self
-                        .estimator
-                        .as_ref()
-                        .map_or_else(|| self.odometry.pose(), Estimator::pose),
-                };
-                let cmd = self.follower.command(pose, control_dt);
-                self.world.set_command(cmd);
+            if control_due.due(now) && !self.on_control(control_dt) {
+                break;
             }
             if self.stop.load(Ordering::Relaxed) {
                 interrupted = true;
@@ -427,76 +175,147 @@ impl Mission {
             self.world.step();
         }
         let final_truth = self.world.truth();
-        distance += final_truth.pose.distance(&last_truth.pose);
-        let record = self.estimator.take().map(Estimator::finish);
+        motion.distance += final_truth.pose.distance(&motion.last.pose);
         Ok(Summary {
-            distance,
-            sim_time: self.world.time_ns() as f64 * 1e-9,
+            end: RunEnd {
+                distance: motion.distance,
+                sim_time: self.world.time_ns() as f64 * 1e-9,
+                steps: self.world.time_ns() / self.world.timestep_ns(),
+                waypoints_reached: self.follower.reached(),
+                route_done: self.follower.done(),
+                final_truth: final_truth.pose,
+                final_odometry: self.odometry.pose(),
+                max_tilt: motion.max_tilt,
+                warnings: self.world.warnings(),
+                interrupted,
+            },
             wall_time: started.elapsed().as_secs_f64(),
-            steps: self.world.time_ns() / self.world.timestep_ns(),
-            waypoints_reached: self.follower.reached(),
-            route_done: self.follower.done(),
-            final_truth: final_truth.pose,
-            final_odometry: self.odometry.pose(),
-            max_tilt,
-            warnings: self.world.warnings(),
-            interrupted,
-            slam: record,
+            slam: self.estimator.take().map(Estimator::finish),
         })
     }
-}
 
-/// The geom most of `beams` truly hit, and how many of them hit it.
-fn majority_geom(hits: &[RayHit], beams: &[usize]) -> Option<(usize, usize)> {
-    let mut counts: Vec<(usize, usize)> = Vec::new();
-    for g in beams.iter().filter_map(|&b| hits.get(b)?.geom) {
-        match counts.iter_mut().find(|(id, _)| *id == g) {
-            Some((_, n)) => *n += 1,
-            None => counts.push((g, 1)),
+    /// An encoder reading: the truth, the ticks, the odometry and the estimator's prediction.
+    fn on_encoders(&mut self, now: u64, motion: &mut Motion, sink: &mut dyn Sink) -> Result<()> {
+        let truth = self.world.truth();
+        if self.world.diverged() {
+            bail!(
+                "{}: the physics diverged (NaN state) at t = {:.3} s",
+                self.world.path().display(),
+                now as f64 * 1e-9
+            );
         }
+        motion.distance += truth.pose.distance(&motion.last.pose);
+        motion.max_tilt = motion.max_tilt.max(truth.tilt);
+        motion.last = truth;
+        sink.truth(&truth);
+        let ticks = self.encoders.read(&truth);
+        sink.wheel_ticks(&ticks);
+        let delta = self.odometry.update(&ticks);
+        sink.odometry(now, delta.as_ref(), &self.odometry.pose());
+        if let Some(est) = &mut self.estimator {
+            est.on_odometry(now, delta.as_ref(), truth.pose, self.odometry.pose());
+        }
+        Ok(())
     }
-    counts.into_iter().max_by_key(|&(_, n)| n)
+
+    /// A lidar scan: the scan, perception of what the estimator uses (labelled with the truth)
+    /// and the estimator's step.
+    fn on_scan(&mut self, now: u64, sink: &mut dyn Sink) {
+        let hits = self
+            .world
+            .cast_rays(self.lidar.bearings(), self.lidar.max_range());
+        let scan = self.lidar.scan(now, &hits);
+        sink.scan(&scan, &hits);
+        let Some(est) = &mut self.estimator else {
+            return;
+        };
+        let truth_pose = self.world.truth().pose;
+        let mut truth = ObservationTruth {
+            stamp_ns: now,
+            ..ObservationTruth::default()
+        };
+        let marks = est.uses(FeatureKind::Point).then(|| {
+            let detections = self.detector.detect(&scan);
+            truth.marks = detections
+                .iter()
+                .map(|d| self.labeller.mark(&hits, &d.beams))
+                .collect();
+            let known = est.settings().correspondence == Correspondence::Known;
+            PointScan {
+                stamp_ns: now,
+                sensor: self.sensor,
+                marks: detections
+                    .into_iter()
+                    .zip(&truth.marks)
+                    .map(|(d, id)| {
+                        let mut obs = d.obs;
+                        // Distinguishable marks: the detector reads the mark's identity (the
+                        // lecture's colour), the simulator's geom name.
+                        obs.id = if known { id.clone() } else { None };
+                        obs
+                    })
+                    .collect(),
+            }
+        });
+        let lines = est.uses(FeatureKind::Line).then(|| {
+            let segments = self.extractor.extract(&scan);
+            truth.lines = segments
+                .iter()
+                .map(|seg| {
+                    self.labeller
+                        .line(&hits, &seg.beams, &seg.obs, &truth_pose, &self.sensor)
+                })
+                .collect();
+            LineScan {
+                stamp_ns: now,
+                sensor: self.sensor,
+                lines: segments.into_iter().map(|seg| seg.obs).collect(),
+            }
+        });
+        est.on_scan(now, marks, lines, truth, sink);
+    }
+
+    /// The follower's wheel commands; false once the route is done.
+    fn on_control(&mut self, dt: f64) -> bool {
+        if self.follower.done() {
+            return false;
+        }
+        let pose = match self.scenario.scenario.control.steer_by {
+            PoseSource::Odometry => self.odometry.pose(),
+            PoseSource::GroundTruth => self.world.truth().pose,
+            PoseSource::Slam => self
+                .estimator
+                .as_ref()
+                .map_or_else(|| self.odometry.pose(), Estimator::pose),
+        };
+        let cmd = self.follower.command(pose, dt);
+        self.world.set_command(cmd);
+        true
+    }
 }
 
-/// The geom most of a detection's beams truly hit, by name: the mark it came from.
-fn true_mark(world: &World, hits: &[RayHit], beams: &[usize]) -> Option<String> {
-    let (g, _) = majority_geom(hits, beams)?;
-    Some(
-        world
-            .geom_name(g)
-            .map_or_else(|| format!("geom_{g}"), str::to_owned),
-    )
-}
+#[cfg(test)]
+mod tests {
+    use super::Schedule;
 
-/// The true line a segment came from: among the faces of the geom most of its beams hit, the
-/// one nearest to the segment's line put in the world by the true pose.
-fn true_line(
-    lines: &[TrueLine],
-    hits: &[RayHit],
-    seg: &Segment,
-    truth: &Pose2,
-    sensor: &Pose2,
-) -> Option<String> {
-    let (g, n) = majority_geom(hits, &seg.beams)?;
-    // A segment mostly off one geom is a mixture, not a wall.
-    if n * 10 < seg.beams.len() * 8 {
-        return None;
+    #[test]
+    fn schedule_fires_on_the_first_step_at_or_after_each_period() {
+        // 30 Hz on 2 ms steps: the period 33.333 ms rounds to 33 333 333 ns, so the stage
+        // fires at 0, 34, 68, 100 ms (the first step at or after 0, 33.3, 66.7, 100 ms).
+        let mut s = Schedule::hz(30.0);
+        let fired: Vec<u64> = (0..=50u64)
+            .map(|k| k * 2_000_000)
+            .filter(|&t| s.due(t))
+            .collect();
+        assert_eq!(fired, vec![0, 34_000_000, 68_000_000, 100_000_000], "{s:?}");
     }
-    let z = nalgebra::Vector2::new(seg.obs.rho, seg.obs.alpha);
-    let (w, _, _) = crate::slam::line::invert(truth, sensor, &z);
-    let s = truth.oplus(sensor);
-    // Only the geom's faces that face the sensor can have been seen.
-    let visible = |f: &crate::sim::WallFace| {
-        f.geom == g && f.normal[0] * (s.x - f.start[0]) + f.normal[1] * (s.y - f.start[1]) > 0.0
-    };
-    lines
-        .iter()
-        .filter(|l| l.faces.iter().any(visible))
-        .map(|l| {
-            let d = (l.rho - w.x).abs() + wrap_angle(l.phi - w.y).abs();
-            (l, (l.rho - w.x).abs(), wrap_angle(l.phi - w.y).abs(), d)
-        })
-        .filter(|&(_, dr, dp, _)| dr < 0.15 && dp < 5f64.to_radians())
-        .min_by(|a, b| a.3.total_cmp(&b.3))
-        .map(|(l, ..)| l.name.clone())
+
+    #[test]
+    fn schedule_keeps_its_rate_when_steps_are_coarser() {
+        // 100 Hz on 4 ms steps cannot fire every 10 ms exactly; it fires at 0, 12, 20, 32, 40 …
+        // and so keeps 100 firings per simulated second on average.
+        let mut s = Schedule::hz(100.0);
+        let n = (0..250u64).filter(|&k| s.due(k * 4_000_000)).count();
+        assert_eq!(n, 100);
+    }
 }

@@ -94,3 +94,36 @@ pub struct LineScan {
     pub sensor: crate::geometry::Pose2,
     pub lines: Vec<LineObs>,
 }
+
+/// What the estimator made of one observation. `feature` is the feature's uid, a number that
+/// stays with a feature while others come and go.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case", tag = "decision")]
+pub enum Outcome {
+    /// Associated with the feature and used in an update with this NIS (νᵀS⁻¹ν).
+    Updated { feature: u64, nis: f64 },
+    /// Associated with a feature not yet confirmed (`min_observations`): counted, not used.
+    Counted { feature: u64 },
+    /// Started a new feature.
+    New { feature: u64 },
+    /// Associated with the feature, but the update was refused: its innovation covariance S was
+    /// not positive definite. Nothing changed.
+    Rejected { feature: u64 },
+    /// Points: between the association gate and the new-feature gate, or lost a contest for a
+    /// feature to a closer observation of the same scan. Lines: between the line gates.
+    /// Localization: matched no map line.
+    Dropped,
+}
+
+impl Outcome {
+    /// The uid of the feature the observation went to, if any.
+    pub fn feature(&self) -> Option<u64> {
+        match *self {
+            Outcome::Updated { feature, .. }
+            | Outcome::Counted { feature }
+            | Outcome::New { feature }
+            | Outcome::Rejected { feature } => Some(feature),
+            Outcome::Dropped => None,
+        }
+    }
+}

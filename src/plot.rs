@@ -5,11 +5,12 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Context, Result, anyhow};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::eval::SlamRecord;
-use crate::slam::FeatureKind;
+use crate::geometry::{FeatureKind, Pose2, ellipse95 as ellipse, line_segment};
+use crate::run::Record;
 
 static FONT: Once = Once::new();
 
@@ -24,25 +25,29 @@ fn register_font() {
     });
 }
 
-use crate::log::ellipse95 as ellipse;
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+const ESTIMATE: RGBColor = RGBColor(200, 20, 60);
+const ODOMETRY: RGBColor = RGBColor(230, 120, 20);
+const SLAM: RGBColor = RGBColor(30, 90, 220);
 
 /// Writes the figure of a SLAM run to `path`.
-pub fn slam_figure(rec: &SlamRecord, title: &str, path: &Path) -> Result<()> {
+pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
     register_font();
-    let xy = |p: &crate::geometry::Pose2| (p.x, p.y);
     let mut xs: Vec<f64> = Vec::new();
     let mut ys: Vec<f64> = Vec::new();
     for p in rec.truth.iter().chain(&rec.odometry).chain(&rec.slam) {
         xs.push(p.x);
         ys.push(p.y);
     }
-    for m in rec.true_marks.values() {
+    for m in rec.true_map.marks.values() {
         xs.push(m[0]);
         ys.push(m[1]);
     }
-    let has_lines = rec.final_map.iter().any(|f| f.kind == FeatureKind::Line);
+    let has_lines = rec.final_map().iter().any(|f| f.kind == FeatureKind::Line);
     if has_lines {
-        for f in rec.true_lines.iter().flat_map(|l| &l.faces) {
+        for f in rec.true_map.lines.iter().flat_map(|l| &l.faces) {
             xs.extend([f.start[0], f.end[0]]);
             ys.extend([f.start[1], f.end[1]]);
         }
@@ -75,145 +80,14 @@ pub fn slam_figure(rec: &SlamRecord, title: &str, path: &Path) -> Result<()> {
         .draw()
         .map_err(draw)?;
 
-    let est = RGBColor(200, 20, 60);
     if has_lines {
-        let grey = RGBColor(150, 150, 150);
-        let mut first = true;
-        for f in rec.true_lines.iter().flat_map(|l| &l.faces) {
-            let series = chart
-                .draw_series(LineSeries::new(
-                    [(f.start[0], f.start[1]), (f.end[0], f.end[1])],
-                    grey.stroke_width(5),
-                ))
-                .map_err(draw)?;
-            if first {
-                series.label("true walls").legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(5))
-                });
-                first = false;
-            }
-        }
-        let mut first = true;
-        for f in rec.final_map.iter().filter(|f| f.kind == FeatureKind::Line) {
-            let Some([t0, t1]) = f.extent else { continue };
-            let (rho, phi) = (f.mean[0], f.mean[1]);
-            let (n, d) = ([phi.cos(), phi.sin()], [-phi.sin(), phi.cos()]);
-            let at = |t: f64| (rho * n[0] + t * d[0], rho * n[1] + t * d[1]);
-            let series = chart
-                .draw_series(LineSeries::new([at(t0), at(t1)], est.stroke_width(2)))
-                .map_err(draw)?;
-            if first {
-                series
-                    .label("estimated lines (seen extent)")
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], est.stroke_width(2))
-                    });
-                first = false;
-            }
-        }
+        draw_lines(&mut chart, rec).map_err(draw)?;
     }
-    let odo_color = RGBColor(230, 120, 20);
-    let slam_color = RGBColor(30, 90, 220);
-    chart
-        .draw_series(LineSeries::new(
-            rec.truth.iter().map(xy),
-            BLACK.stroke_width(2),
-        ))
-        .map_err(draw)?
-        .label("true path")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
-    chart
-        .draw_series(LineSeries::new(
-            rec.odometry.iter().map(xy),
-            odo_color.stroke_width(2),
-        ))
-        .map_err(draw)?
-        .label("odometry only")
-        .legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 20, y)], odo_color.stroke_width(2))
-        });
-    chart
-        .draw_series(LineSeries::new(
-            rec.slam.iter().map(xy),
-            slam_color.stroke_width(2),
-        ))
-        .map_err(draw)?
-        .label("SLAM estimate")
-        .legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 20, y)], slam_color.stroke_width(2))
-        });
-
-    if rec.final_map.iter().any(|f| f.kind == FeatureKind::Point) {
-        chart
-            .draw_series(
-                rec.true_marks
-                    .values()
-                    .map(|m| Circle::new((m[0], m[1]), 6, BLACK.filled())),
-            )
-            .map_err(draw)?
-            .label("true marks")
-            .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
-        chart
-            .draw_series(
-                rec.final_map
-                    .iter()
-                    .filter(|f| f.kind == FeatureKind::Point)
-                    .map(|f| Cross::new((f.mean[0], f.mean[1]), 6, est.stroke_width(2))),
-            )
-            .map_err(draw)?
-            .label("estimated marks, 95% ellipses (×10)")
-            .legend(move |(x, y)| Cross::new((x + 10, y), 5, est.stroke_width(2)));
+    draw_paths(&mut chart, rec).map_err(draw)?;
+    if rec.final_map().iter().any(|f| f.kind == FeatureKind::Point) {
+        draw_marks(&mut chart, rec).map_err(draw)?;
     }
-    // The ellipses are centimetres across: drawn 10× enlarged to be visible at this scale.
-    let scaled = |c: [[f64; 2]; 2]| {
-        [
-            [100.0 * c[0][0], 100.0 * c[0][1]],
-            [100.0 * c[1][0], 100.0 * c[1][1]],
-        ]
-    };
-    for f in rec
-        .final_map
-        .iter()
-        .filter(|f| f.kind == FeatureKind::Point)
-    {
-        chart
-            .draw_series(LineSeries::new(
-                ellipse(f.mean, scaled(f.covariance)),
-                est.stroke_width(1),
-            ))
-            .map_err(draw)?;
-    }
-    // The robot's uncertainty along the way (every tenth of the run: a circle of its major
-    // 95% axis) and its final ellipse.
-    let every = rec.steps.len().div_ceil(10).max(1);
-    let mut first = true;
-    for s in rec.steps.iter().step_by(every) {
-        if let Some(i) = rec.stamps_ns.iter().position(|&t| t >= s.stamp_ns) {
-            let p = rec.slam[i];
-            let r = s.robot_sigma_after;
-            let c = [[r * r, 0.0], [0.0, r * r]];
-            let series = chart
-                .draw_series(LineSeries::new(
-                    ellipse([p.x, p.y], scaled(c)),
-                    slam_color.stroke_width(1),
-                ))
-                .map_err(draw)?;
-            if first {
-                series
-                    .label("robot 95% uncertainty (×10)")
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 6, slam_color.stroke_width(1)));
-                first = false;
-            }
-        }
-    }
-    if let Some(p) = rec.slam.last() {
-        chart
-            .draw_series(LineSeries::new(
-                ellipse([p.x, p.y], scaled(rec.final_pose_covariance)),
-                slam_color.stroke_width(2),
-            ))
-            .map_err(draw)?;
-    }
+    draw_robot_uncertainty(&mut chart, rec).map_err(draw)?;
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -224,6 +98,136 @@ pub fn slam_figure(rec: &SlamRecord, title: &str, path: &Path) -> Result<()> {
         .map_err(draw)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+type DrawResult = std::result::Result<
+    (),
+    DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>,
+>;
+
+/// The true walls and the mapped lines over their seen extent.
+fn draw_lines(chart: &mut Chart, rec: &Record) -> DrawResult {
+    let grey = RGBColor(150, 150, 150);
+    let mut first = true;
+    for f in rec.true_map.lines.iter().flat_map(|l| &l.faces) {
+        let series = chart.draw_series(LineSeries::new(
+            [(f.start[0], f.start[1]), (f.end[0], f.end[1])],
+            grey.stroke_width(5),
+        ))?;
+        if first {
+            series.label("true walls").legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(5))
+            });
+            first = false;
+        }
+    }
+    let mut first = true;
+    for f in rec
+        .final_map()
+        .iter()
+        .filter(|f| f.kind == FeatureKind::Line)
+    {
+        let Some(extent) = f.extent else { continue };
+        let [a, b] = line_segment(f.mean[0], f.mean[1], extent);
+        let series = chart.draw_series(LineSeries::new(
+            [(a[0], a[1]), (b[0], b[1])],
+            ESTIMATE.stroke_width(2),
+        ))?;
+        if first {
+            series
+                .label("estimated lines (seen extent)")
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], ESTIMATE.stroke_width(2))
+                });
+            first = false;
+        }
+    }
+    Ok(())
+}
+
+/// The true, odometry and SLAM paths.
+fn draw_paths(chart: &mut Chart, rec: &Record) -> DrawResult {
+    let xy = |p: &Pose2| (p.x, p.y);
+    for (path, color, label) in [
+        (&rec.truth, BLACK, "true path"),
+        (&rec.odometry, ODOMETRY, "odometry only"),
+        (&rec.slam, SLAM, "SLAM estimate"),
+    ] {
+        chart
+            .draw_series(LineSeries::new(path.iter().map(xy), color.stroke_width(2)))?
+            .label(label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+    }
+    Ok(())
+}
+
+/// Ellipses are centimetres across: drawn 10× enlarged to be visible at a room's scale.
+fn scaled(c: [[f64; 2]; 2]) -> [[f64; 2]; 2] {
+    c.map(|row| row.map(|v| 100.0 * v))
+}
+
+/// True marks, estimated marks and their 95% ellipses.
+fn draw_marks(chart: &mut Chart, rec: &Record) -> DrawResult {
+    let points = || {
+        rec.final_map()
+            .iter()
+            .filter(|f| f.kind == FeatureKind::Point)
+    };
+    chart
+        .draw_series(
+            rec.true_map
+                .marks
+                .values()
+                .map(|m| Circle::new((m[0], m[1]), 6, BLACK.filled())),
+        )?
+        .label("true marks")
+        .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
+    chart
+        .draw_series(
+            points().map(|f| Cross::new((f.mean[0], f.mean[1]), 6, ESTIMATE.stroke_width(2))),
+        )?
+        .label("estimated marks, 95% ellipses (×10)")
+        .legend(move |(x, y)| Cross::new((x + 10, y), 5, ESTIMATE.stroke_width(2)));
+    for f in points() {
+        chart.draw_series(LineSeries::new(
+            ellipse(f.mean, scaled(f.covariance)),
+            ESTIMATE.stroke_width(1),
+        ))?;
+    }
+    Ok(())
+}
+
+/// The robot's uncertainty along the way (every tenth of the run: a circle of its major 95%
+/// axis) and its final ellipse.
+fn draw_robot_uncertainty(chart: &mut Chart, rec: &Record) -> DrawResult {
+    let every = rec.steps.len().div_ceil(10).max(1);
+    let mut first = true;
+    for s in rec.steps.iter().step_by(every) {
+        if let Some(i) = rec.stamps_ns.iter().position(|&t| t >= s.stamp_ns) {
+            let p = rec.slam[i];
+            let r = s.metrics.robot_sigma;
+            let c = [[r * r, 0.0], [0.0, r * r]];
+            let series = chart.draw_series(LineSeries::new(
+                ellipse([p.x, p.y], scaled(c)),
+                SLAM.stroke_width(1),
+            ))?;
+            if first {
+                series
+                    .label("robot 95% uncertainty (×10)")
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 6, SLAM.stroke_width(1)));
+                first = false;
+            }
+        }
+    }
+    if let Some(p) = rec.slam.last() {
+        chart.draw_series(LineSeries::new(
+            ellipse([p.x, p.y], scaled(rec.final_pose_covariance)),
+            SLAM.stroke_width(2),
+        ))?;
+    }
     Ok(())
 }
 

@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::geometry::FeatureKind;
+
 #[derive(Debug, Error)]
 pub enum ScenarioError {
     #[error("{path}: cannot read the scenario: {cause}")]
@@ -25,6 +27,8 @@ pub enum ScenarioError {
         key: String,
         message: String,
     },
+    #[error("{path}: cannot write the resolved scenario as TOML: {message}")]
+    Serialize { path: PathBuf, message: String },
     #[error("{path}: {key}: expected {expected}, found {found}")]
     Invalid {
         path: PathBuf,
@@ -70,7 +74,7 @@ pub struct Scenario {
     pub lines: Lines,
     /// The EKF SLAM; without this table the mission runs on odometry alone.
     #[serde(default)]
-    pub slam: Option<Slam>,
+    pub slam: Option<SlamSettings>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -272,7 +276,7 @@ impl Default for Marks {
     }
 }
 
-/// Split-and-merge line extraction (see `hw::lines`).
+/// Split-and-merge line extraction (see `perception::lines`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Lines {
@@ -318,16 +322,6 @@ pub enum SlamMode {
     Localization,
 }
 
-/// The feature kinds the estimator uses.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, PartialOrd, Ord)]
-#[serde(rename_all = "snake_case")]
-pub enum FeatureSet {
-    /// Point marks (poles), by range and bearing.
-    Points,
-    /// Wall lines, in polar form.
-    Lines,
-}
-
 /// A χ² association threshold for lines, given either way the literature does.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -339,7 +333,15 @@ pub enum Gate {
 }
 
 impl Gate {
-    /// The threshold on D² = νᵀ S⁻¹ ν.
+    /// The threshold on D² = νᵀ S⁻¹ ν (for a probability: the χ² quantile with 2 degrees of
+    /// freedom, the dimension of a point's or a line's innovation).
+    ///
+    /// ```
+    /// use mjslam::scenario::Gate;
+    /// assert_eq!(Gate::D2(0.7).d2(), 0.7);
+    /// // χ²₂ has the closed form F⁻¹(p) = −2 ln(1 − p).
+    /// assert!((Gate::Probability(0.99).d2() - 9.2103).abs() < 1e-4);
+    /// ```
     pub fn d2(&self) -> f64 {
         match *self {
             Gate::D2(v) => v,
@@ -375,10 +377,10 @@ pub enum InitializationMode {
     LargeVariance,
 }
 
-/// The EKF SLAM's settings.
+/// The EKF SLAM's settings (the `[slam]` table).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct Slam {
+pub struct SlamSettings {
     /// `known` (default) or `unknown` data association.
     pub correspondence: Correspondence,
     /// Confidence of the χ² gate under which the nearest feature is accepted, 0–1 (default 0.99).
@@ -395,8 +397,8 @@ pub struct Slam {
     pub large_variance: f64,
     /// `slam` (default) or `localization`.
     pub mode: SlamMode,
-    /// The feature kinds used (default `["points"]`).
-    pub features: Vec<FeatureSet>,
+    /// The feature kinds used: `"points"` (marks), `"lines"` (walls) (default `["points"]`).
+    pub features: Vec<FeatureKind>,
     /// Lines: a map line is associated when its D² is the smallest and below this gate; an
     /// unmatched line starts a new feature (the lab). `{ probability = 0.99 }` (default) or
     /// `{ d2 = 0.7 }`.
@@ -412,7 +414,7 @@ pub struct Slam {
     pub unconfirmed_timeout: f64,
 }
 
-impl Default for Slam {
+impl Default for SlamSettings {
     fn default() -> Self {
         Self {
             correspondence: Correspondence::Known,
@@ -422,7 +424,7 @@ impl Default for Slam {
             initialization: InitializationMode::Jacobian,
             large_variance: 100.0,
             mode: SlamMode::Slam,
-            features: vec![FeatureSet::Points],
+            features: vec![FeatureKind::Point],
             line_gate: Gate::Probability(0.99),
             line_new_gate: None,
             line_min_observations: 5,
@@ -467,237 +469,306 @@ impl LoadedScenario {
         Ok(loaded)
     }
 
-    /// Checks the values serde cannot: ranges, and that the referenced files exist.
+    /// Checks the values serde cannot: ranges, and that the referenced files exist. One check
+    /// per table.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let s = &self.scenario;
-        let invalid = |key: &str, expected: &str, found: String| ScenarioError::Invalid {
-            path: self.path.clone(),
-            key: key.to_owned(),
-            expected: expected.to_owned(),
-            found,
-        };
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(invalid(key, "a positive number", v.to_string()))
-            }
-        };
-        let non_negative = |key: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(invalid(key, "a number ≥ 0", v.to_string()))
-            }
-        };
+        let c = Check { path: &self.path };
         for (key, file) in [("world", &self.world_path), ("robot", &self.robot_path)] {
             if !file.is_file() {
-                return Err(invalid(
-                    key,
-                    "an existing file",
-                    format!("`{}`", file.display()),
-                ));
+                return Err(c.invalid(key, "an existing file", format!("`{}`", file.display())));
             }
         }
-        positive("duration", s.duration)?;
+        c.positive("duration", s.duration)?;
         if s.start.iter().any(|v| !v.is_finite()) {
-            return Err(invalid(
+            return Err(c.invalid(
                 "start",
                 "three finite numbers [x, y, θ]",
                 format!("{:?}", s.start),
             ));
         }
-        positive("physics.timestep", s.physics.timestep)?;
-        if s.physics.timestep > 0.01 {
-            return Err(invalid(
-                "physics.timestep",
-                "at most 0.01 s (the robot's contacts need small steps)",
-                s.physics.timestep.to_string(),
-            ));
-        }
-        for (key, v) in [
-            (
-                "perturbation.left_wheel_radius_scale",
-                s.perturbation.left_wheel_radius_scale,
-            ),
-            (
-                "perturbation.right_wheel_radius_scale",
-                s.perturbation.right_wheel_radius_scale,
-            ),
-            ("perturbation.track_scale", s.perturbation.track_scale),
-        ] {
-            if !(v.is_finite() && (0.5..=1.5).contains(&v)) {
-                return Err(invalid(key, "a scale between 0.5 and 1.5", v.to_string()));
-            }
-        }
-        if s.route.waypoints.is_empty() {
-            return Err(invalid(
-                "route.waypoints",
-                "at least one [x, y] waypoint",
-                "none".into(),
-            ));
-        }
-        if let Some(i) = s
-            .route
-            .waypoints
-            .iter()
-            .position(|w| w.iter().any(|v| !v.is_finite()))
-        {
-            return Err(invalid(
-                &format!("route.waypoints[{i}]"),
-                "finite coordinates",
-                format!("{:?}", s.route.waypoints[i]),
-            ));
-        }
-        if s.route.laps == 0 {
-            return Err(invalid("route.laps", "at least 1", "0".into()));
-        }
-        let c = &s.control;
-        positive("control.rate", c.rate)?;
-        positive("control.speed", c.speed)?;
-        positive("control.lookahead", c.lookahead)?;
-        positive("control.max_turn_rate", c.max_turn_rate)?;
-        positive("control.max_acceleration", c.max_acceleration)?;
-        positive("control.tolerance", c.tolerance)?;
-        let e = &s.encoders;
-        positive("encoders.rate", e.rate)?;
-        non_negative("encoders.slip_std", e.slip_std)?;
-        non_negative("encoders.tick_noise_std", e.tick_noise_std)?;
-        let l = &s.lidar;
-        positive("lidar.rate", l.rate)?;
-        if l.beams < 2 || l.beams > 100_000 {
-            return Err(invalid(
-                "lidar.beams",
-                "between 2 and 100000",
-                l.beams.to_string(),
-            ));
-        }
-        if !(l.fov_deg.is_finite() && l.fov_deg > 0.0 && l.fov_deg <= 360.0) {
-            return Err(invalid(
-                "lidar.fov_deg",
-                "a field of view in (0, 360]",
-                l.fov_deg.to_string(),
-            ));
-        }
-        positive("lidar.max_range", l.max_range)?;
-        non_negative("lidar.min_range", l.min_range)?;
-        if l.min_range >= l.max_range {
-            return Err(invalid(
-                "lidar.min_range",
-                &format!("less than lidar.max_range ({})", l.max_range),
-                l.min_range.to_string(),
-            ));
-        }
-        non_negative("lidar.range_noise_std", l.range_noise_std)?;
-        if !(0.0..=1.0).contains(&l.dropout_probability) {
-            return Err(invalid(
-                "lidar.dropout_probability",
-                "a probability in [0, 1]",
-                l.dropout_probability.to_string(),
-            ));
-        }
-        let ln = &s.lines;
-        positive("lines.range_gap", ln.range_gap)?;
-        positive("lines.split_distance", ln.split_distance)?;
-        positive("lines.min_length", ln.min_length)?;
-        positive("lines.rho_std", ln.rho_std)?;
-        positive("lines.alpha_std", ln.alpha_std)?;
-        if ln.min_points < 3 {
-            return Err(invalid(
-                "lines.min_points",
-                "at least 3",
-                ln.min_points.to_string(),
-            ));
-        }
-        let m = &s.marks;
-        positive("marks.max_range", m.max_range)?;
-        positive("marks.radius", m.radius)?;
-        positive("marks.cluster_gap", m.cluster_gap)?;
-        positive("marks.max_width", m.max_width)?;
-        positive("marks.max_fit_residual", m.max_fit_residual)?;
-        if m.min_points < 2 {
-            return Err(invalid(
-                "marks.min_points",
-                "at least 2",
-                m.min_points.to_string(),
-            ));
-        }
-        positive("marks.bearing_std", m.bearing_std)?;
-        positive("marks.range_std", m.range_std)?;
-        if let Some(slam) = &s.slam {
-            for (key, v) in [
-                ("slam.association_confidence", slam.association_confidence),
-                ("slam.new_feature_confidence", slam.new_feature_confidence),
-            ] {
-                if !(v > 0.0 && v < 1.0) {
-                    return Err(invalid(key, "a probability in (0, 1)", v.to_string()));
-                }
-            }
-            if slam.new_feature_confidence < slam.association_confidence {
-                return Err(invalid(
-                    "slam.new_feature_confidence",
-                    &format!(
-                        "at least slam.association_confidence ({})",
-                        slam.association_confidence
-                    ),
-                    slam.new_feature_confidence.to_string(),
+        s.physics.validate(&c)?;
+        s.perturbation.validate(&c)?;
+        s.route.validate(&c)?;
+        s.control.validate(&c)?;
+        s.encoders.validate(&c)?;
+        s.lidar.validate(&c)?;
+        s.lines.validate(&c)?;
+        s.marks.validate(&c)?;
+        match &s.slam {
+            Some(slam) => slam.validate(&c)?,
+            None if s.control.steer_by == PoseSource::Slam => {
+                return Err(c.invalid(
+                    "control.steer_by",
+                    "`odometry` or `ground_truth` when the scenario has no [slam] table",
+                    "`slam`".into(),
                 ));
             }
-            if slam.min_observations == 0 {
-                return Err(invalid("slam.min_observations", "at least 1", "0".into()));
-            }
-            positive("slam.large_variance", slam.large_variance)?;
-            positive("slam.unconfirmed_timeout", slam.unconfirmed_timeout)?;
-            match slam.line_gate {
-                Gate::Probability(p) if !(p > 0.0 && p < 1.0) => {
-                    return Err(invalid(
-                        "slam.line_gate.probability",
-                        "a probability in (0, 1)",
-                        p.to_string(),
-                    ));
-                }
-                Gate::D2(v) if !(v.is_finite() && v > 0.0) => {
-                    return Err(invalid(
-                        "slam.line_gate.d2",
-                        "a positive number",
-                        v.to_string(),
-                    ));
-                }
-                _ => {}
-            }
-            if slam.features.is_empty() {
-                return Err(invalid(
-                    "slam.features",
-                    "at least one of \"points\", \"lines\"",
-                    "[]".into(),
-                ));
-            }
-            if slam.mode == SlamMode::Localization && !slam.features.contains(&FeatureSet::Lines) {
-                return Err(invalid(
-                    "slam.mode",
-                    "`slam` unless slam.features includes \"lines\" (localization uses the true wall lines)",
-                    "`localization`".into(),
-                ));
-            }
-        } else if c.steer_by == PoseSource::Slam {
-            return Err(invalid(
-                "control.steer_by",
-                "`odometry` or `ground_truth` when the scenario has no [slam] table",
-                "`slam`".into(),
-            ));
+            None => {}
         }
         for (key, rate) in [
-            ("encoders.rate", e.rate),
-            ("lidar.rate", l.rate),
-            ("control.rate", c.rate),
+            ("encoders.rate", s.encoders.rate),
+            ("lidar.rate", s.lidar.rate),
+            ("control.rate", s.control.rate),
         ] {
             if rate * s.physics.timestep > 1.0 {
-                return Err(invalid(
+                return Err(c.invalid(
                     key,
                     &format!("at most the physics rate ({} Hz)", 1.0 / s.physics.timestep),
                     rate.to_string(),
                 ));
             }
+        }
+        Ok(())
+    }
+
+    /// The resolved scenario (every default filled in) as TOML.
+    pub fn resolved_toml(&self) -> Result<String, ScenarioError> {
+        self.scenario.to_toml(&self.path)
+    }
+}
+
+impl Scenario {
+    /// This scenario as TOML; `path` names it in the error.
+    pub fn to_toml(&self, path: &Path) -> Result<String, ScenarioError> {
+        toml::to_string(self).map_err(|e| ScenarioError::Serialize {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })
+    }
+}
+
+/// The checks of [`LoadedScenario::validate`]: errors that name the file and the key.
+struct Check<'a> {
+    path: &'a Path,
+}
+
+impl Check<'_> {
+    fn invalid(&self, key: &str, expected: &str, found: String) -> ScenarioError {
+        ScenarioError::Invalid {
+            path: self.path.to_owned(),
+            key: key.to_owned(),
+            expected: expected.to_owned(),
+            found,
+        }
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.invalid(key, "a positive number", v.to_string()))
+        }
+    }
+
+    fn non_negative(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.invalid(key, "a number ≥ 0", v.to_string()))
+        }
+    }
+
+    fn at_least(&self, key: &str, v: u32, min: u32) -> Result<(), ScenarioError> {
+        if v >= min {
+            Ok(())
+        } else {
+            Err(self.invalid(key, &format!("at least {min}"), v.to_string()))
+        }
+    }
+
+    fn probability_open(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if v > 0.0 && v < 1.0 {
+            Ok(())
+        } else {
+            Err(self.invalid(key, "a probability in (0, 1)", v.to_string()))
+        }
+    }
+}
+
+impl Physics {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        c.positive("physics.timestep", self.timestep)?;
+        if self.timestep > 0.01 {
+            return Err(c.invalid(
+                "physics.timestep",
+                "at most 0.01 s (the robot's contacts need small steps)",
+                self.timestep.to_string(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Perturbation {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        for (key, v) in [
+            (
+                "perturbation.left_wheel_radius_scale",
+                self.left_wheel_radius_scale,
+            ),
+            (
+                "perturbation.right_wheel_radius_scale",
+                self.right_wheel_radius_scale,
+            ),
+            ("perturbation.track_scale", self.track_scale),
+        ] {
+            if !(v.is_finite() && (0.5..=1.5).contains(&v)) {
+                return Err(c.invalid(key, "a scale between 0.5 and 1.5", v.to_string()));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Route {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        if self.waypoints.is_empty() {
+            return Err(c.invalid(
+                "route.waypoints",
+                "at least one [x, y] waypoint",
+                "none".into(),
+            ));
+        }
+        if let Some(i) = self
+            .waypoints
+            .iter()
+            .position(|w| w.iter().any(|v| !v.is_finite()))
+        {
+            return Err(c.invalid(
+                &format!("route.waypoints[{i}]"),
+                "finite coordinates",
+                format!("{:?}", self.waypoints[i]),
+            ));
+        }
+        c.at_least("route.laps", self.laps, 1)
+    }
+}
+
+impl Control {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        c.positive("control.rate", self.rate)?;
+        c.positive("control.speed", self.speed)?;
+        c.positive("control.lookahead", self.lookahead)?;
+        c.positive("control.max_turn_rate", self.max_turn_rate)?;
+        c.positive("control.max_acceleration", self.max_acceleration)?;
+        c.positive("control.tolerance", self.tolerance)
+    }
+}
+
+impl Encoders {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        c.positive("encoders.rate", self.rate)?;
+        c.non_negative("encoders.slip_std", self.slip_std)?;
+        c.non_negative("encoders.tick_noise_std", self.tick_noise_std)
+    }
+}
+
+impl Lidar {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        c.positive("lidar.rate", self.rate)?;
+        if self.beams < 2 || self.beams > 100_000 {
+            return Err(c.invalid(
+                "lidar.beams",
+                "between 2 and 100000",
+                self.beams.to_string(),
+            ));
+        }
+        if !(self.fov_deg.is_finite() && self.fov_deg > 0.0 && self.fov_deg <= 360.0) {
+            return Err(c.invalid(
+                "lidar.fov_deg",
+                "a field of view in (0, 360]",
+                self.fov_deg.to_string(),
+            ));
+        }
+        c.positive("lidar.max_range", self.max_range)?;
+        c.non_negative("lidar.min_range", self.min_range)?;
+        if self.min_range >= self.max_range {
+            return Err(c.invalid(
+                "lidar.min_range",
+                &format!("less than lidar.max_range ({})", self.max_range),
+                self.min_range.to_string(),
+            ));
+        }
+        c.non_negative("lidar.range_noise_std", self.range_noise_std)?;
+        if !(0.0..=1.0).contains(&self.dropout_probability) {
+            return Err(c.invalid(
+                "lidar.dropout_probability",
+                "a probability in [0, 1]",
+                self.dropout_probability.to_string(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Lines {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        c.positive("lines.range_gap", self.range_gap)?;
+        c.positive("lines.split_distance", self.split_distance)?;
+        c.positive("lines.min_length", self.min_length)?;
+        c.positive("lines.rho_std", self.rho_std)?;
+        c.positive("lines.alpha_std", self.alpha_std)?;
+        c.at_least("lines.min_points", self.min_points, 3)
+    }
+}
+
+impl Marks {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        c.positive("marks.max_range", self.max_range)?;
+        c.positive("marks.radius", self.radius)?;
+        c.positive("marks.cluster_gap", self.cluster_gap)?;
+        c.positive("marks.max_width", self.max_width)?;
+        c.positive("marks.max_fit_residual", self.max_fit_residual)?;
+        c.at_least("marks.min_points", self.min_points, 2)?;
+        c.positive("marks.bearing_std", self.bearing_std)?;
+        c.positive("marks.range_std", self.range_std)
+    }
+}
+
+impl Gate {
+    fn validate(&self, c: &Check, key: &str) -> Result<(), ScenarioError> {
+        match *self {
+            Gate::Probability(p) => c.probability_open(&format!("{key}.probability"), p),
+            Gate::D2(v) => c.positive(&format!("{key}.d2"), v),
+        }
+    }
+}
+
+impl SlamSettings {
+    fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        c.probability_open("slam.association_confidence", self.association_confidence)?;
+        c.probability_open("slam.new_feature_confidence", self.new_feature_confidence)?;
+        if self.new_feature_confidence < self.association_confidence {
+            return Err(c.invalid(
+                "slam.new_feature_confidence",
+                &format!(
+                    "at least slam.association_confidence ({})",
+                    self.association_confidence
+                ),
+                self.new_feature_confidence.to_string(),
+            ));
+        }
+        c.at_least("slam.min_observations", self.min_observations, 1)?;
+        c.positive("slam.large_variance", self.large_variance)?;
+        c.positive("slam.unconfirmed_timeout", self.unconfirmed_timeout)?;
+        self.line_gate.validate(c, "slam.line_gate")?;
+        if let Some(g) = &self.line_new_gate {
+            g.validate(c, "slam.line_new_gate")?;
+        }
+        if self.features.is_empty() {
+            return Err(c.invalid(
+                "slam.features",
+                "at least one of \"points\", \"lines\"",
+                "[]".into(),
+            ));
+        }
+        if self.mode == SlamMode::Localization && !self.features.contains(&FeatureKind::Line) {
+            return Err(c.invalid(
+                "slam.mode",
+                "`slam` unless slam.features includes \"lines\" (localization uses the true wall lines)",
+                "`localization`".into(),
+            ));
         }
         Ok(())
     }

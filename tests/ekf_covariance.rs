@@ -77,8 +77,8 @@ fn long_random_sequence_keeps_covariance_symmetric_psd_and_equal_to_dense_formul
                 let r = random_cov2(&mut rng);
                 let z = Vector2::new(rng.random_range(0.5..4.0), rng.random_range(-3.1..3.1));
                 let inn = innovation(&ekf, i, z, r);
-                let h = dense_h(n, ekf.features()[i].index, &inn);
-                if ekf.update(i, &inn).is_some() {
+                let h = dense_h(n, ekf.feature_index(i), &inn);
+                if ekf.update(i, &inn).is_ok() {
                     // Dense: P − P Hᵀ (H P Hᵀ + R)⁻¹ H P.
                     let s = &h * &p_before * h.transpose() + r;
                     let k = &p_before * h.transpose() * s.try_inverse().unwrap();

@@ -6,11 +6,12 @@ mod common;
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::hw::lidar::Lidar;
-use mjslam::hw::lines::LineExtractor;
 use mjslam::hw::noise_rng;
 use mjslam::msg::{LaserScan, WheelCommand};
+use mjslam::perception::lines::LineExtractor;
 use mjslam::scenario::{self, Perturbation};
-use mjslam::sim::{WallFace, World};
+use mjslam::sim::World;
+use mjslam::truth::TrueFace;
 
 fn settle(world: &mut World) {
     world.set_command(WheelCommand::default());
@@ -32,10 +33,11 @@ fn sensor_pose(world: &World) -> Pose2 {
 /// A face in the sensor frame: (ρ, α) normalized, and its end points.
 type SensorFace = (f64, f64, [f64; 2], [f64; 2]);
 
-fn face_in_sensor(face: &WallFace, s: &Pose2) -> SensorFace {
-    let (sp, cp) = face.phi.sin_cos();
-    let rho = face.rho - (s.x * cp + s.y * sp);
-    let (rho, alpha, _) = mjslam::slam::line::normalize(rho, face.phi - s.theta);
+fn face_in_sensor(face: &TrueFace, s: &Pose2) -> SensorFace {
+    let (face_rho, face_phi) = face.line();
+    let (sp, cp) = face_phi.sin_cos();
+    let rho = face_rho - (s.x * cp + s.y * sp);
+    let (rho, alpha, _) = mjslam::geometry::normalize_line(rho, face_phi - s.theta);
     let (inv, _) = s.inverse();
     (
         rho,
@@ -81,10 +83,10 @@ fn office_walls_found_once_accurately_and_never_bridged() {
         let scan = lidar.scan(world.time_ns(), &hits);
         let segments = extractor.extract(&scan);
         let sp = sensor_pose(&world);
-        let faces: Vec<(WallFace, SensorFace)> = world
+        let faces: Vec<(TrueFace, SensorFace)> = world
             .wall_faces()
             .into_iter()
-            .map(|f| {
+            .map(|(_, f)| {
                 let fs = face_in_sensor(&f, &sp);
                 (f, fs)
             })

@@ -7,12 +7,15 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use mjslam::estimator::StepLog;
+use mjslam::estimate::Step as StepLog;
+use mjslam::log::OdometryRecord;
 use mjslam::log::mcap::{self as topics, McapSink};
 use mjslam::log::rrd::RrdSink;
-use mjslam::log::{OdometryRecord, Tee};
-use mjslam::mission::{Mission, Sink};
+use mjslam::mission::Mission;
+use mjslam::msg::Outcome;
 use mjslam::msg::{LineScan, OdometryDelta, PointScan};
+use mjslam::run::Sink;
+use mjslam::run::Tee;
 use serde_json::Value;
 
 fn venv_python() -> PathBuf {
@@ -111,11 +114,11 @@ fn run_logged(
     // The MCAP sink stays outside the Tee to read its counts afterwards.
     struct Both<'a>(&'a mut McapSink, &'a mut Tee);
     impl Sink for Both<'_> {
-        fn start(&mut self, s: &mjslam::mission::RunStart) {
+        fn start(&mut self, s: &mjslam::run::RunStart) {
             self.0.start(s);
             self.1.start(s);
         }
-        fn truth(&mut self, t: &mjslam::sim::GroundTruth) {
+        fn truth(&mut self, t: &mjslam::truth::GroundTruth) {
             self.0.truth(t);
             self.1.truth(t);
         }
@@ -127,7 +130,7 @@ fn run_logged(
             self.0.odometry(t, d, p);
             self.1.odometry(t, d, p);
         }
-        fn scan(&mut self, s: &mjslam::msg::LaserScan, h: &[mjslam::sim::RayHit]) {
+        fn scan(&mut self, s: &mjslam::msg::LaserScan, h: &[mjslam::truth::BeamTruth]) {
             self.0.scan(s, h);
             self.1.scan(s, h);
         }
@@ -139,7 +142,7 @@ fn run_logged(
             self.0.lines(l);
             self.1.lines(l);
         }
-        fn observation_truth(&mut self, t: &mjslam::estimator::ObservationTruth) {
+        fn observation_truth(&mut self, t: &mjslam::truth::ObservationTruth) {
             self.0.observation_truth(t);
             self.1.observation_truth(t);
         }
@@ -151,7 +154,7 @@ fn run_logged(
     let summary = mission
         .run(&mut Both(&mut sink, &mut tee))
         .expect("mission runs");
-    let end = summary.run_end();
+    let end = summary.end.clone();
     sink.finish(Some(&end)).expect("mcap finished");
     tee.finish(Some(&end)).expect("rrd finished");
     let counts = sink
@@ -284,12 +287,12 @@ fn mcap_round_trip_gives_identical_messages() {
     let all: Vec<_> = steps.iter().flat_map(|s| &s.associations).collect();
     assert!(
         all.iter()
-            .filter(|a| a.outcome == "updated")
+            .filter(|a| matches!(a.outcome, Outcome::Updated { .. }))
             .all(|a| a.d2.is_some())
     );
     assert!(
         all.iter()
-            .any(|a| a.outcome == "new" && a.d2.is_some_and(|d| d > 0.0))
+            .any(|a| matches!(a.outcome, Outcome::New { .. }) && a.d2.is_some_and(|d| d > 0.0))
     );
     // One step per scan, t = 0 to 20 s inclusive.
     assert!(!marks.is_empty() && !lines.is_empty() && steps.len() == 201);
@@ -369,7 +372,7 @@ fn assert_same_estimates(a: &[StepLog], b: &[StepLog]) {
 
 fn replay_steps(path: &Path) -> mjslam::log::replay::Replay {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    mjslam::log::replay::replay(path, None, &mut mjslam::mission::NoSink, &stop).expect("replays")
+    mjslam::log::replay::replay(path, None, &mut mjslam::run::NoSink, &stop).expect("replays")
 }
 
 #[test]
@@ -395,10 +398,11 @@ fn replay_with_other_settings_gives_the_alternative_run() {
     slam.line_new_gate = None;
     slam.line_min_observations = 0;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let alt = mjslam::log::replay::replay(&path, Some(&slam), &mut mjslam::mission::NoSink, &stop)
-        .unwrap();
+    let alt =
+        mjslam::log::replay::replay(&path, Some(&slam), &mut mjslam::run::NoSink, &stop).unwrap();
     let same = replay_steps(&path);
-    let lines = |r: &mjslam::log::replay::Replay| r.summary.slam.as_ref().unwrap().final_map.len();
+    let lines =
+        |r: &mjslam::log::replay::Replay| r.summary.slam.as_ref().unwrap().final_map().len();
     assert!(
         lines(&alt) > 3 * lines(&same),
         "{} vs {} lines",
@@ -422,7 +426,7 @@ fn truncated_logs_replay_up_to_the_last_complete_chunk() {
         let r = replay_steps(&part);
         let w = r.warning.as_deref().expect("a warning");
         assert!(w.contains("ends early") && w.contains("replayed"), "{w}");
-        assert!(r.summary.interrupted, "a cut log counts as interrupted");
+        assert!(r.summary.end.interrupted, "a cut log counts as interrupted");
         // What was recovered is exactly the start of the full run.
         assert!(!r.steps.is_empty() && r.steps.len() < full.steps.len());
         assert_same_estimates(&r.steps, &full.steps[..r.steps.len()]);
@@ -433,7 +437,7 @@ fn truncated_logs_replay_up_to_the_last_complete_chunk() {
     let garbage = dir.path().join("garbage.mcap");
     std::fs::write(&garbage, b"this is not an mcap file at all").unwrap();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let e = mjslam::log::replay::replay(&garbage, None, &mut mjslam::mission::NoSink, &stop)
+    let e = mjslam::log::replay::replay(&garbage, None, &mut mjslam::run::NoSink, &stop)
         .err()
         .expect("an error");
     let msg = format!("{e:#}");
@@ -495,7 +499,7 @@ fn sigint_finishes_the_logs_and_exits_non_zero() {
     );
     // The end record says it was interrupted, and replay agrees with the log.
     let replayed = replay_steps(&mcap);
-    assert!(replayed.summary.interrupted);
+    assert!(replayed.summary.end.interrupted);
     assert_same_estimates(&replayed.steps, &replayed.recorded_steps);
     let verify = Command::new(common::repo().join(".venv/bin/rerun"))
         .args(["rrd", "verify"])

@@ -8,7 +8,8 @@ use mjslam::hw::noise_rng;
 use mjslam::hw::odometry::Odometry;
 use mjslam::msg::WheelCommand;
 use mjslam::scenario::{self, Perturbation};
-use mjslam::sim::{GroundTruth, World};
+use mjslam::sim::World;
+use mjslam::truth::GroundTruth;
 
 const START: Pose2 = Pose2::new(-5.0, 0.0, 0.3);
 

@@ -4,8 +4,9 @@
 
 mod common;
 
-use mjslam::eval::SlamRecord;
-use mjslam::mission::{Mission, NoSink};
+use mjslam::mission::Mission;
+use mjslam::run::NoSink;
+use mjslam::run::Record as SlamRecord;
 use mjslam::scenario::{Gate, SlamMode};
 
 fn run(seed: u64, edit: impl FnOnce(&mut mjslam::scenario::Scenario)) -> SlamRecord {
@@ -16,7 +17,7 @@ fn run(seed: u64, edit: impl FnOnce(&mut mjslam::scenario::Scenario)) -> SlamRec
     let mut m = Mission::new(s).expect("mission loads");
     let summary = m.run(&mut NoSink).expect("mission runs");
     assert!(
-        !whole || summary.route_done,
+        !whole || summary.end.route_done,
         "seed {seed}: the route must be finished"
     );
     summary.slam.expect("a SLAM record")
@@ -42,7 +43,7 @@ fn office_line_slam_maps_every_seen_wall_once_and_beats_odometry() {
         );
         for wall in seen {
             let mapped: Vec<_> = rec
-                .final_map
+                .final_map()
                 .iter()
                 .zip(&nearest)
                 .filter(|(_, (_, n))| n.as_deref() == Some(wall.name.as_str()))
@@ -68,7 +69,7 @@ fn office_line_slam_maps_every_seen_wall_once_and_beats_odometry() {
         }
         assert_eq!(rec.spurious_lines(), 0, "seed {seed}: {nearest:?}");
         // Scored against the simulator's true faces: every association went to its own wall.
-        assert_eq!(rec.wrong_associations, 0, "seed {seed}");
+        assert_eq!(rec.wrong_associations(), 0, "seed {seed}");
     }
 }
 
@@ -89,7 +90,7 @@ fn localization_on_the_true_map_is_at_least_as_good_as_slam() {
             "seed {seed}"
         );
         // The map stays what it was given.
-        assert_eq!(loc.final_map.len(), loc.true_lines.len());
+        assert_eq!(loc.final_map().len(), loc.true_map.lines.len());
     }
 }
 
@@ -125,7 +126,7 @@ fn mixed_map_holds_poles_and_walls_in_one_state() {
         s.scenario.seed = seed;
         let mut m = Mission::new(s).expect("mission loads");
         let summary = m.run(&mut NoSink).expect("mission runs");
-        assert!(summary.route_done, "seed {seed}");
+        assert!(summary.end.route_done, "seed {seed}");
         let rec = summary.slam.expect("a SLAM record");
         let per_pole = rec.features_per_mark();
         assert_eq!(
@@ -139,7 +140,7 @@ fn mixed_map_holds_poles_and_walls_in_one_state() {
             "seed {seed}: {per_pole:?}"
         );
         let points = rec
-            .final_map
+            .final_map()
             .iter()
             .filter(|f| f.kind == mjslam::slam::FeatureKind::Point);
         assert_eq!(points.count(), 2, "seed {seed}: only the poles are marks");
@@ -150,7 +151,8 @@ fn mixed_map_holds_poles_and_walls_in_one_state() {
         );
         assert_eq!(rec.spurious_lines(), 0, "seed {seed}");
         assert_eq!(
-            rec.wrong_associations, 0,
+            rec.wrong_associations(),
+            0,
             "seed {seed}: poles and walls kept apart"
         );
         assert!(rec.seen_lines(1.0, 20).len() >= 8, "seed {seed}");

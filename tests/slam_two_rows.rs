@@ -6,10 +6,11 @@
 
 mod common;
 
-use mjslam::eval::SlamRecord;
-use mjslam::mission::{Mission, NoSink};
+use mjslam::mission::Mission;
+use mjslam::msg::Outcome;
+use mjslam::run::NoSink;
+use mjslam::run::Record as SlamRecord;
 use mjslam::scenario::Correspondence;
-use mjslam::slam::Outcome;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 const SEEDS: [u64; 3] = [1, 2, 3];
@@ -25,7 +26,7 @@ fn run(seed: u64, correspondence: Correspondence) -> SlamRecord {
     let mut m = Mission::new(s).expect("mission loads");
     let summary = m.run(&mut NoSink).expect("mission runs");
     assert!(
-        summary.route_done,
+        summary.end.route_done,
         "seed {seed}: the route must be finished"
     );
     summary.slam.expect("a SLAM record")
@@ -53,7 +54,7 @@ fn known_correspondence_beats_odometry_and_maps_every_mark_once() {
             per_mark.values().all(|&n| n == 1),
             "seed {seed}: each exactly once: {per_mark:?}"
         );
-        assert_eq!(rec.final_map.len(), 8);
+        assert_eq!(rec.final_map().len(), 8);
         let err = rec.mean_map_error();
         // Measured 0.006–0.016 m on these seeds.
         assert!(err <= 0.03, "seed {seed}: mean mark error {err:.3} m");
@@ -64,15 +65,13 @@ fn known_correspondence_beats_odometry_and_maps_every_mark_once() {
 fn loop_closure_on_mark_1_shrinks_every_uncertainty() {
     for seed in SEEDS {
         let rec = run(seed, Correspondence::Known);
-        let sees_mark_1 = |s: &mjslam::eval::SlamStep| {
-            s.outcomes.iter().any(|(o, t)| {
+        let sees_mark_1 = |k: usize| {
+            rec.outcomes(k).iter().any(|(o, t)| {
                 matches!(o, Outcome::Updated { .. }) && t.as_deref() == Some("mark_1")
             })
         };
         // The first sighting after the longest time without one.
-        let seen: Vec<usize> = (0..rec.steps.len())
-            .filter(|&i| sees_mark_1(&rec.steps[i]))
-            .collect();
+        let seen: Vec<usize> = (0..rec.steps.len()).filter(|&i| sees_mark_1(i)).collect();
         let (gap, k) = seen
             .windows(2)
             .map(|w| (rec.steps[w[1]].stamp_ns - rec.steps[w[0]].stamp_ns, w[1]))
@@ -83,21 +82,22 @@ fn loop_closure_on_mark_1_shrinks_every_uncertainty() {
             "seed {seed}: mark_1 must be out of sight for a while, gap {gap} ns"
         );
         let step = &rec.steps[k];
-        let (before, after) = (step.robot_sigma_before, step.robot_sigma_after);
+        let (before, after) = (step.metrics.robot_sigma_before, step.metrics.robot_sigma);
         assert!(
             after <= 0.5 * before,
             "seed {seed}: robot σ {before:.4} → {after:.4} m at the loop closure"
         );
-        for &(uid, b) in &step.feature_sigma_before {
-            let (_, a) = *step
-                .feature_sigma_after
+        for &(uid, b) in &step.metrics.feature_sigma_before {
+            let a = step
+                .features
                 .iter()
-                .find(|(u, _)| *u == uid)
-                .expect("no feature is dropped");
+                .find(|f| f.uid == uid)
+                .expect("no feature is dropped")
+                .sigma();
             assert!(a < b, "seed {seed}: feature {uid} σ {b:.4} → {a:.4} m");
         }
         assert_eq!(
-            step.feature_sigma_before.len(),
+            step.metrics.feature_sigma_before.len(),
             8,
             "all marks mapped by then"
         );
@@ -114,9 +114,9 @@ fn unknown_correspondence_has_no_duplicates_and_no_wrong_association() {
             "seed {seed}: {:?}",
             rec.features_per_mark()
         );
-        assert_eq!(rec.wrong_associations, 0, "seed {seed}");
-        assert_eq!(rec.final_map.len(), 8, "seed {seed}");
-        assert!(rec.right_associations > 1000, "seed {seed}");
+        assert_eq!(rec.wrong_associations(), 0, "seed {seed}");
+        assert_eq!(rec.final_map().len(), 8, "seed {seed}");
+        assert!(rec.right_associations() > 1000, "seed {seed}");
         assert!(rec.slam_ate() <= 0.3 * rec.odometry_ate(), "seed {seed}");
     }
 }
@@ -125,7 +125,7 @@ fn unknown_correspondence_has_no_duplicates_and_no_wrong_association() {
 fn innovation_statistics_are_honest() {
     for seed in SEEDS {
         let rec = run(seed, Correspondence::Known);
-        let n = rec.nis.len();
+        let n = rec.nis().len();
         assert!(n > 1000, "seed {seed}: {n} updates");
         // The sum of n NIS values of 2 dof each is χ² with 2n dof if the filter is consistent.
         let chi2 = ChiSquared::new(2.0 * n as f64).unwrap();

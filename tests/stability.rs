@@ -17,30 +17,30 @@ fn ten_minutes_of_office_route() {
     let mut rec = common::Recorder::default();
     let summary = mission.run(&mut rec).expect("the physics does not diverge");
     assert!(
-        summary.sim_time >= 600.0,
+        summary.end.sim_time >= 600.0,
         "stopped at {} s",
-        summary.sim_time
+        summary.end.sim_time
     );
     assert!(
-        summary.warnings.is_empty(),
+        summary.end.warnings.is_empty(),
         "MuJoCo warnings: {:?}",
-        summary.warnings
+        summary.end.warnings
     );
     assert!(
-        summary.max_tilt < 2f64.to_radians(),
+        summary.end.max_tilt < 2f64.to_radians(),
         "tilt {}°",
-        summary.max_tilt.to_degrees()
+        summary.end.max_tilt.to_degrees()
     );
     // It drove, and turned: several laps of a route with 90° and 180° turns.
     assert!(
-        summary.distance > 120.0,
+        summary.end.distance > 120.0,
         "drove only {} m",
-        summary.distance
+        summary.end.distance
     );
     assert!(
-        summary.waypoints_reached >= 30,
+        summary.end.waypoints_reached >= 30,
         "{} waypoints",
-        summary.waypoints_reached
+        summary.end.waypoints_reached
     );
     assert!(
         rec.truth

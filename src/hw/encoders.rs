@@ -8,7 +8,7 @@ use rand_distr::StandardNormal;
 use crate::msg::WheelTicks;
 use crate::robot::RobotDescription;
 use crate::scenario;
-use crate::sim::GroundTruth;
+use crate::truth::GroundTruth;
 
 pub struct Encoders {
     ticks_per_revolution: [f64; 2],

@@ -6,7 +6,7 @@ use rand_distr::StandardNormal;
 
 use crate::msg::LaserScan;
 use crate::scenario;
-use crate::sim::RayHit;
+use crate::truth::BeamTruth;
 
 pub struct Lidar {
     cfg: scenario::Lidar,
@@ -51,7 +51,7 @@ impl Lidar {
     }
 
     /// Turns one ray per beam into a scan stamped `stamp_ns`.
-    pub fn scan(&mut self, stamp_ns: u64, hits: &[RayHit]) -> LaserScan {
+    pub fn scan(&mut self, stamp_ns: u64, hits: &[BeamTruth]) -> LaserScan {
         debug_assert_eq!(hits.len(), self.bearings.len());
         let (min, max) = (self.cfg.min_range, self.cfg.max_range);
         let ranges = hits

@@ -4,8 +4,6 @@
 
 pub mod encoders;
 pub mod lidar;
-pub mod lines;
-pub mod marks;
 pub mod odometry;
 
 use rand::SeedableRng;

@@ -16,7 +16,7 @@
 //! | `/perception/marks` | json `PointScan` | marks: range, bearing, covariance |
 //! | `/perception/lines` | json `LineScan` | lines: ρ, α, covariance, end points |
 //! | `/slam/pose` | foxglove.PoseInFrame | the SLAM pose |
-//! | `/slam/step` | json `StepLog` | pose covariance, the map (features, covariance, uid, confirmation), association decisions with D², metrics |
+//! | `/slam/step` | json `Step` (schema `mjslam.StepLog`) | pose covariance, the map (features, covariance, uid, confirmation), association decisions with D², metrics |
 //! | `/tf` | foxglove.FrameTransforms | `world → base_link` (SLAM estimate), `base_link → lidar` |
 //! | `/scene` | foxglove.SceneUpdate | true walls and marks (entity `truth`), the map with 95% ellipses and the robot's (entity `slam`) |
 //! | `/run/end` | json `RunEnd` | how the run ended (written by `finish`, also after Ctrl-C) |
@@ -34,11 +34,11 @@ use foxglove::Encode;
 use foxglove::messages as fg;
 
 use super::OdometryRecord;
-use crate::estimator::{ObservationTruth, StepLog};
-use crate::geometry::Pose2;
-use crate::mission::{RunEnd, RunStart, Sink};
+use crate::estimate::Step;
+use crate::geometry::{FeatureKind, Pose2, ellipse95, line_segment, position_block};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
-use crate::sim::{GroundTruth, RayHit};
+use crate::run::{RunEnd, RunStart, Sink};
+use crate::truth::{BeamTruth, ObservationTruth};
 
 pub const RUN_START: &str = "/run/start";
 pub const TRUTH_POSE: &str = "/truth/pose";
@@ -138,7 +138,7 @@ impl McapSink {
             ),
             (MARKS, "mjslam.PointScan", schemars::schema_for!(PointScan)),
             (LINES, "mjslam.LineScan", schemars::schema_for!(LineScan)),
-            (SLAM_STEP, "mjslam.StepLog", schemars::schema_for!(StepLog)),
+            (SLAM_STEP, "mjslam.StepLog", schemars::schema_for!(Step)),
             (RUN_END, "mjslam.RunEnd", schemars::schema_for!(RunEnd)),
         ];
         for (topic, name, schema) in json_topics {
@@ -306,7 +306,8 @@ impl Sink for McapSink {
         // The true world, once.
         let mut truth = entity(0, "truth");
         for l in &start.truth.lines {
-            for (_, a, b) in &l.faces {
+            for f in &l.faces {
+                let (a, b) = (f.start, f.end);
                 truth.lines.push(line(
                     &[(a[0], a[1]), (b[0], b[1])],
                     (0.5, 0.5, 0.5, 1.0),
@@ -337,13 +338,9 @@ impl Sink for McapSink {
         );
     }
 
-    fn truth(&mut self, truth: &GroundTruth) {
-        self.last_truth_ns = truth.stamp_ns;
-        self.proto(
-            TRUTH_POSE,
-            truth.stamp_ns,
-            &pose_in_frame(truth.stamp_ns, &truth.pose),
-        );
+    fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
+        self.last_truth_ns = stamp_ns;
+        self.proto(TRUTH_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
     }
 
     fn wheel_ticks(&mut self, ticks: &WheelTicks) {
@@ -360,7 +357,7 @@ impl Sink for McapSink {
         self.proto(ODOMETRY_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
     }
 
-    fn scan(&mut self, scan: &LaserScan, _truth: &[RayHit]) {
+    fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         let n = scan.ranges.len();
         let msg = fg::LaserScan {
             timestamp: Some(timestamp(scan.stamp_ns)),
@@ -386,7 +383,7 @@ impl Sink for McapSink {
         self.json(TRUTH_OBSERVATIONS, truth.stamp_ns, truth);
     }
 
-    fn slam_step(&mut self, step: &StepLog) {
+    fn slam_step(&mut self, step: &Step) {
         let ns = step.stamp_ns;
         self.proto(SLAM_POSE, ns, &pose_in_frame(ns, &step.pose));
         self.json(SLAM_STEP, ns, step);
@@ -414,26 +411,23 @@ impl Sink for McapSink {
         let mut slam = entity(ns, "slam");
         let red = (0.8, 0.1, 0.25, 1.0);
         for f in &step.features {
-            if f.kind == "line" {
-                let (rho, phi) = (f.mean[0], f.mean[1]);
-                let [t0, t1] = f.extent.unwrap_or([-1.0, 1.0]);
-                let at = |t: f64| {
-                    (
-                        rho * phi.cos() - t * phi.sin(),
-                        rho * phi.sin() + t * phi.cos(),
-                    )
-                };
-                slam.lines.push(line(&[at(t0), at(t1)], red, 0.03));
-            } else {
-                slam.lines
-                    .push(line(&super::ellipse95(f.mean, f.covariance), red, 0.01));
+            match f.kind {
+                FeatureKind::Line => {
+                    let [a, b] =
+                        line_segment(f.mean[0], f.mean[1], f.extent.unwrap_or([-1.0, 1.0]));
+                    slam.lines
+                        .push(line(&[(a[0], a[1]), (b[0], b[1])], red, 0.03));
+                }
+                FeatureKind::Point => {
+                    slam.lines
+                        .push(line(&ellipse95(f.mean, f.covariance), red, 0.01));
+                }
             }
         }
-        let p = step.pose_covariance;
         slam.lines.push(line(
-            &super::ellipse95(
+            &ellipse95(
                 [step.pose.x, step.pose.y],
-                [[p[0][0], p[0][1]], [p[1][0], p[1][1]]],
+                position_block(&step.pose_covariance),
             ),
             (0.1, 0.35, 0.85, 1.0),
             0.01,

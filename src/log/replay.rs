@@ -18,20 +18,21 @@ use foxglove::messages as fg;
 
 use super::OdometryRecord;
 use super::mcap as topics;
-use crate::estimator::{Estimator, ObservationTruth, StepLog};
+use crate::estimate::Step;
+use crate::estimator::Estimator;
 use crate::geometry::{Pose2, wrap_angle};
-use crate::mission::{RunEnd, RunStart, Sink, Summary};
 use crate::msg::{LaserScan, LineScan, PointScan, WheelTicks};
-use crate::scenario::{self, Scenario};
-use crate::sim::GroundTruth;
+use crate::run::{RunEnd, RunStart, Sink, Summary};
+use crate::scenario::{Scenario, SlamSettings};
+use crate::truth::ObservationTruth;
 
 /// What a replay produced.
 pub struct Replay {
     pub summary: Summary,
     /// The replayed estimate, one per SLAM step.
-    pub steps: Vec<StepLog>,
+    pub steps: Vec<Step>,
     /// The estimate the log recorded, one per SLAM step.
-    pub recorded_steps: Vec<StepLog>,
+    pub recorded_steps: Vec<Step>,
     /// Set when the log ended early: what was recovered.
     pub warning: Option<String>,
     /// The run's resolved scenario as the log recorded it.
@@ -42,7 +43,7 @@ pub struct Replay {
 /// everything replayed is also handed to `sink`. `stop` ends it early (Ctrl-C).
 pub fn replay(
     path: &Path,
-    slam: Option<&scenario::Slam>,
+    slam: Option<&SlamSettings>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
 ) -> Result<Replay> {
@@ -58,7 +59,7 @@ pub fn replay(
 
 fn replay_into(
     path: &Path,
-    slam: Option<&scenario::Slam>,
+    slam: Option<&SlamSettings>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
 ) -> Result<Replay> {
@@ -128,12 +129,13 @@ fn replay_into(
                 est = Some(Estimator::new(start.start, &cfg, &start.truth));
                 truth_pose = start.start;
                 last_odometry = start.start;
+                let scenario_toml = Scenario {
+                    slam: Some(cfg),
+                    ..s.clone()
+                }
+                .to_toml(path)?;
                 sink.start(&RunStart {
-                    scenario_toml: toml::to_string(&Scenario {
-                        slam: Some(cfg),
-                        ..s.clone()
-                    })
-                    .unwrap_or_default(),
+                    scenario_toml,
                     ..start
                 });
                 scenario = Some(s);
@@ -153,13 +155,7 @@ fn replay_into(
                     distance += truth_pose.distance(&prev);
                 }
                 last_truth = Some(truth_pose);
-                sink.truth(&GroundTruth {
-                    stamp_ns: msg.log_time,
-                    pose: truth_pose,
-                    z: 0.0,
-                    tilt: 0.0,
-                    wheel_angles: [0.0, 0.0],
-                });
+                sink.true_pose(msg.log_time, &truth_pose);
             }
             topics::WHEEL_TICKS => {
                 let t: WheelTicks =
@@ -170,10 +166,7 @@ fn replay_into(
                 let o: OdometryRecord =
                     serde_json::from_slice(data).with_context(|| json_err(topic))?;
                 let e = est.as_mut().expect("checked above");
-                if let Some(d) = &o.delta {
-                    e.predict(d);
-                }
-                e.sample(o.stamp_ns, truth_pose, o.pose);
+                e.on_odometry(o.stamp_ns, o.delta.as_ref(), truth_pose, o.pose);
                 last_odometry = o.pose;
                 sink.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose);
             }
@@ -186,13 +179,15 @@ fn replay_into(
                 } else {
                     0.0
                 };
+                // Foxglove's LaserScan has no range limits: the recorded scenario's lidar does.
+                let lidar = &scenario.as_ref().expect("set with the estimator").lidar;
                 sink.scan(
                     &LaserScan {
                         stamp_ns: msg.log_time,
                         angle_min: s.start_angle,
                         angle_increment: inc,
-                        range_min: 0.0,
-                        range_max: f64::INFINITY,
+                        range_min: lidar.min_range,
+                        range_max: lidar.max_range,
                         ranges: s.ranges,
                     },
                     &[],
@@ -208,20 +203,7 @@ fn replay_into(
                 let t: ObservationTruth =
                     serde_json::from_slice(data).with_context(|| json_err(topic))?;
                 let e = est.as_mut().expect("checked above");
-                let (m, l) = (marks.take(), lines.take());
-                // Observations of kinds the (possibly changed) settings do not use are skipped.
-                let m = m.filter(|_| e.uses(scenario::FeatureSet::Points));
-                let l = l.filter(|_| e.uses(scenario::FeatureSet::Lines));
-                if let Some(m) = &m {
-                    sink.marks(m);
-                }
-                if let Some(l) = &l {
-                    sink.lines(l);
-                }
-                sink.observation_truth(&t);
-                let step = e.step(t.stamp_ns, m.as_ref(), l.as_ref(), &t);
-                sink.slam_step(&step);
-                steps.push(step);
+                steps.push(e.on_scan(t.stamp_ns, marks.take(), lines.take(), t, sink));
             }
             topics::SLAM_STEP => {
                 recorded_steps.push(serde_json::from_slice(data).with_context(|| json_err(topic))?);
@@ -259,8 +241,12 @@ fn replay_into(
         },
     };
     let record = est.finish();
-    let summary = Summary::from_end(&end, started.elapsed().as_secs_f64(), Some(record));
     sink.finish(Some(&end))?;
+    let summary = Summary {
+        end,
+        wall_time: started.elapsed().as_secs_f64(),
+        slam: Some(record),
+    };
     Ok(Replay {
         summary,
         steps,

@@ -8,26 +8,33 @@
 //! | `world/truth/robot`, `world/odometry/robot`, `world/slam/robot` | Points2D (every SLAM step) | where each thinks the robot is |
 //! | `world/slam/robot/ellipse` | LineStrips2D | the robot's 95% ellipse (Ellipses2D has no rotation) |
 //! | `world/slam/map/marks`, `world/slam/map/mark_ellipses`, `world/slam/map/lines` | Points2D, LineStrips2D | the map with 95% ellipses, lines as their seen extent |
-//! | `world/scan` | Points2D | the scan's returns placed by the SLAM pose (by the true pose without SLAM) |
-//! | `world/perception/marks`, `world/perception/lines` | Points2D, LineStrips2D | what the scan's detections were, placed by the SLAM pose |
+//! | `world/scan` | Transform3D + Points2D | the scan's returns in the lidar frame, the lidar placed by the SLAM pose (by the true pose without SLAM) |
+//! | `world/perception` | Transform3D | the lidar placed by the SLAM pose |
+//! | `world/perception/marks`, `world/perception/lines` | Points2D, LineStrips2D | the scan's detections, in the lidar frame |
 //! | `metrics/position_error`, `metrics/robot_sigma`, `metrics/nis`, `metrics/map_size` | Scalars | per step |
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use rerun::{LineStrips2D, Points2D, RecordingStream, Scalars};
+use rerun::{LineStrips2D, Points2D, RecordingStream, RecordingStreamResult, Scalars};
 
-use super::ellipse95;
-use crate::estimator::StepLog;
-use crate::geometry::Pose2;
-use crate::mission::{RunEnd, RunStart, Sink};
+use crate::estimate::{FeatureEstimate, Step};
+use crate::geometry::{FeatureKind, Pose2, ellipse95, line_segment, position_block};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan};
-use crate::sim::{GroundTruth, RayHit};
+use crate::run::{RunEnd, RunStart, Sink};
+use crate::truth::{BeamTruth, TrueMap};
 
 pub const TIMELINE: &str = "sim_time";
 
 /// Paths are re-logged whole this often (ns of sim time).
 const PATH_PERIOD_NS: u64 = 1_000_000_000;
+
+const TRUTH: u32 = 0x000000FF;
+const ODOMETRY: u32 = 0xE67814FF;
+const SLAM: u32 = 0x1E5ADCFF;
+const MAP: u32 = 0xC8143CFF;
+const SCAN: u32 = 0x2CA02CFF;
+const PERCEPTION: u32 = 0x9467BDFF;
 
 pub struct RrdSink {
     path: PathBuf,
@@ -48,6 +55,18 @@ pub struct RrdSink {
 
 fn pt(x: f64, y: f64) -> (f32, f32) {
     (x as f32, y as f32)
+}
+
+fn polyline(v: Vec<(f64, f64)>) -> Vec<(f32, f32)> {
+    v.into_iter().map(|(x, y)| pt(x, y)).collect()
+}
+
+/// The planar pose as a rerun transform (rotation about z, then translation).
+fn transform(p: &Pose2) -> rerun::Transform3D {
+    rerun::Transform3D::from_translation_rotation(
+        [p.x as f32, p.y as f32, 0.0],
+        rerun::RotationAxisAngle::new([0.0, 0.0, 1.0], rerun::Angle::from_radians(p.theta as f32)),
+    )
 }
 
 impl RrdSink {
@@ -73,7 +92,8 @@ impl RrdSink {
         })
     }
 
-    fn try_(&mut self, r: rerun::RecordingStreamResult<()>) {
+    /// Keeps the first error for `finish` (a sink cannot fail mid-step).
+    fn try_(&mut self, r: RecordingStreamResult<()>) {
         if self.error.is_none()
             && let Err(e) = r
         {
@@ -86,84 +106,175 @@ impl RrdSink {
         self.rec.set_duration_secs(TIMELINE, ns as f64 * 1e-9);
     }
 
-    fn log_paths(&mut self) {
-        let r = (|| {
-            self.rec.log(
-                "world/truth/path",
-                &LineStrips2D::new([self.truth_path.clone()]).with_colors([0x000000FF]),
+    /// The true walls and marks, static.
+    fn log_world(&self, truth: &TrueMap) -> RecordingStreamResult<()> {
+        let walls: Vec<Vec<(f32, f32)>> = truth
+            .lines
+            .iter()
+            .flat_map(|l| &l.faces)
+            .map(|f| vec![pt(f.start[0], f.start[1]), pt(f.end[0], f.end[1])])
+            .collect();
+        if !walls.is_empty() {
+            self.rec.log_static(
+                "world/truth/walls",
+                &LineStrips2D::new(walls)
+                    .with_colors([0x969696FF])
+                    .with_radii([0.03]),
             )?;
-            self.rec.log(
-                "world/odometry/path",
-                &LineStrips2D::new([self.odometry_path.clone()]).with_colors([0xE67814FF]),
+        }
+        if !truth.marks.is_empty() {
+            self.rec.log_static(
+                "world/truth/marks",
+                &Points2D::new(truth.marks.values().map(|m| pt(m[0], m[1])))
+                    .with_radii([0.08])
+                    .with_colors([TRUTH])
+                    .with_labels(truth.marks.keys().cloned()),
             )?;
-            if self.has_slam {
-                self.rec.log(
-                    "world/slam/path",
-                    &LineStrips2D::new([self.slam_path.clone()]).with_colors([0x1E5ADCFF]),
-                )?;
-            }
-            Ok(())
-        })();
-        self.try_(r);
+        }
+        Ok(())
     }
 
-    /// Points of a scan in the world, from the sensor pose `world_from_robot ⊕ sensor`.
-    fn scan_points(&self, scan: &LaserScan, world_from_robot: &Pose2) -> Vec<(f32, f32)> {
-        let s = world_from_robot.oplus(&self.sensor);
-        scan.ranges
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| r.is_finite())
-            .map(|(i, r)| {
-                let a = scan.angle(i);
-                let p = s.transform_point([r * a.cos(), r * a.sin()]);
-                pt(p[0], p[1])
-            })
-            .collect()
+    fn log_paths(&self) -> RecordingStreamResult<()> {
+        let strip = |p: &[(f32, f32)], c: u32| LineStrips2D::new([p.to_vec()]).with_colors([c]);
+        self.rec
+            .log("world/truth/path", &strip(&self.truth_path, TRUTH))?;
+        self.rec
+            .log("world/odometry/path", &strip(&self.odometry_path, ODOMETRY))?;
+        if self.has_slam {
+            self.rec
+                .log("world/slam/path", &strip(&self.slam_path, SLAM))?;
+        }
+        Ok(())
+    }
+
+    /// The scan's returns in the lidar frame, under the lidar's transform from `robot`.
+    fn log_scan(&self, scan: &LaserScan, robot: &Pose2) -> RecordingStreamResult<()> {
+        let points = (0..scan.ranges.len())
+            .filter(|&i| scan.ranges[i].is_finite())
+            .map(|i| {
+                let (r, a) = (scan.ranges[i], scan.angle(i));
+                pt(r * a.cos(), r * a.sin())
+            });
+        self.rec
+            .log("world/scan", &transform(&robot.oplus(&self.sensor)))?;
+        self.rec.log(
+            "world/scan",
+            &Points2D::new(points).with_radii([0.02]).with_colors([SCAN]),
+        )
+    }
+
+    /// Where each of truth, odometry and SLAM believes the robot is, with SLAM's 95% ellipse.
+    fn log_robots(&self, step: &Step) -> RecordingStreamResult<()> {
+        for (entity, p, c) in [
+            ("world/truth/robot", self.truth, TRUTH),
+            ("world/odometry/robot", self.odometry, ODOMETRY),
+            ("world/slam/robot", step.pose, SLAM),
+        ] {
+            self.rec.log(
+                entity,
+                &Points2D::new([pt(p.x, p.y)])
+                    .with_radii([0.05])
+                    .with_colors([c]),
+            )?;
+        }
+        let ellipse = ellipse95(
+            [step.pose.x, step.pose.y],
+            position_block(&step.pose_covariance),
+        );
+        self.rec.log(
+            "world/slam/robot/ellipse",
+            &LineStrips2D::new([polyline(ellipse)]).with_colors([SLAM]),
+        )
+    }
+
+    /// The map: marks with their 95% ellipses, lines over their seen extent.
+    fn log_map(&self, features: &[FeatureEstimate]) -> RecordingStreamResult<()> {
+        let (mut marks, mut ellipses, mut lines) = (Vec::new(), Vec::new(), Vec::new());
+        for f in features {
+            match f.kind {
+                FeatureKind::Line => {
+                    let [a, b] =
+                        line_segment(f.mean[0], f.mean[1], f.extent.unwrap_or([-1.0, 1.0]));
+                    lines.push(vec![pt(a[0], a[1]), pt(b[0], b[1])]);
+                }
+                FeatureKind::Point => {
+                    marks.push(pt(f.mean[0], f.mean[1]));
+                    ellipses.push(polyline(ellipse95(f.mean, f.covariance)));
+                }
+            }
+        }
+        self.rec.log(
+            "world/slam/map/marks",
+            &Points2D::new(marks).with_radii([0.04]).with_colors([MAP]),
+        )?;
+        self.rec.log(
+            "world/slam/map/mark_ellipses",
+            &LineStrips2D::new(ellipses).with_colors([MAP]),
+        )?;
+        self.rec.log(
+            "world/slam/map/lines",
+            &LineStrips2D::new(lines)
+                .with_colors([MAP])
+                .with_radii([0.02]),
+        )
+    }
+
+    /// The scan's detections in the lidar frame, under the lidar's transform from `robot`.
+    fn log_perception(
+        &self,
+        marks: Option<&PointScan>,
+        lines: Option<&LineScan>,
+        robot: &Pose2,
+    ) -> RecordingStreamResult<()> {
+        let marks = marks.map_or(&[][..], |m| &m.marks);
+        let lines = lines.map_or(&[][..], |l| &l.lines);
+        self.rec
+            .log("world/perception", &transform(&robot.oplus(&self.sensor)))?;
+        self.rec.log(
+            "world/perception/marks",
+            &Points2D::new(
+                marks
+                    .iter()
+                    .map(|o| pt(o.range * o.bearing.cos(), o.range * o.bearing.sin())),
+            )
+            .with_radii([0.06])
+            .with_colors([PERCEPTION]),
+        )?;
+        self.rec.log(
+            "world/perception/lines",
+            &LineStrips2D::new(
+                lines
+                    .iter()
+                    .map(|o| vec![pt(o.start[0], o.start[1]), pt(o.end[0], o.end[1])]),
+            )
+            .with_colors([PERCEPTION]),
+        )
+    }
+
+    fn log_metrics(&self, step: &Step) -> RecordingStreamResult<()> {
+        let m = &step.metrics;
+        self.rec
+            .log("metrics/position_error", &Scalars::single(m.position_error))?;
+        self.rec
+            .log("metrics/robot_sigma", &Scalars::single(m.robot_sigma))?;
+        if let Some(nis) = m.nis {
+            self.rec.log("metrics/nis", &Scalars::single(nis))?;
+        }
+        self.rec
+            .log("metrics/map_size", &Scalars::single(m.map_size as f64))
     }
 }
 
 impl Sink for RrdSink {
     fn start(&mut self, start: &RunStart) {
         self.sensor = start.sensor;
-        let walls: Vec<Vec<(f32, f32)>> = start
-            .truth
-            .lines
-            .iter()
-            .flat_map(|l| {
-                l.faces
-                    .iter()
-                    .map(|(_, a, b)| vec![pt(a[0], a[1]), pt(b[0], b[1])])
-            })
-            .collect();
-        let marks: Vec<(f32, f32)> = start.truth.marks.values().map(|m| pt(m[0], m[1])).collect();
-        let labels: Vec<String> = start.truth.marks.keys().cloned().collect();
-        let r = (|| {
-            if !walls.is_empty() {
-                self.rec.log_static(
-                    "world/truth/walls",
-                    &LineStrips2D::new(walls)
-                        .with_colors([0x969696FF])
-                        .with_radii([0.03]),
-                )?;
-            }
-            if !marks.is_empty() {
-                self.rec.log_static(
-                    "world/truth/marks",
-                    &Points2D::new(marks)
-                        .with_radii([0.08])
-                        .with_colors([0x000000FF])
-                        .with_labels(labels),
-                )?;
-            }
-            Ok(())
-        })();
+        let r = self.log_world(&start.truth);
         self.try_(r);
     }
 
-    fn truth(&mut self, truth: &GroundTruth) {
-        self.truth = truth.pose;
-        self.truth_path.push(pt(truth.pose.x, truth.pose.y));
+    fn true_pose(&mut self, _stamp_ns: u64, pose: &Pose2) {
+        self.truth = *pose;
+        self.truth_path.push(pt(pose.x, pose.y));
     }
 
     fn odometry(&mut self, stamp_ns: u64, _delta: Option<&OdometryDelta>, pose: &Pose2) {
@@ -172,22 +283,17 @@ impl Sink for RrdSink {
         if stamp_ns >= self.last_path_ns + PATH_PERIOD_NS {
             self.last_path_ns = stamp_ns;
             self.time(stamp_ns);
-            self.log_paths();
+            let r = self.log_paths();
+            self.try_(r);
         }
     }
 
-    fn scan(&mut self, scan: &LaserScan, _truth: &[RayHit]) {
+    fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         if self.has_slam {
             self.scan = Some(scan.clone());
         } else {
             self.time(scan.stamp_ns);
-            let points = self.scan_points(scan, &self.truth.clone());
-            let r = self.rec.log(
-                "world/scan",
-                &Points2D::new(points)
-                    .with_radii([0.02])
-                    .with_colors([0x2CA02CFF]),
-            );
+            let r = self.log_scan(scan, &self.truth);
             self.try_(r);
         }
     }
@@ -202,137 +308,19 @@ impl Sink for RrdSink {
         self.lines = Some(lines.clone());
     }
 
-    fn slam_step(&mut self, step: &StepLog) {
+    fn slam_step(&mut self, step: &Step) {
         self.has_slam = true;
         self.time(step.stamp_ns);
-        let pose = step.pose;
-        self.slam_path.push(pt(pose.x, pose.y));
-        let sensor_world = pose.oplus(&self.sensor);
-        let scan = self.scan.take().map(|s| self.scan_points(&s, &pose));
-        let seen_marks: Vec<(f32, f32)> = self
-            .marks
-            .take()
-            .map(|m| {
-                m.marks
-                    .iter()
-                    .map(|o| {
-                        let p = sensor_world.transform_point([
-                            o.range * o.bearing.cos(),
-                            o.range * o.bearing.sin(),
-                        ]);
-                        pt(p[0], p[1])
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        let seen_lines: Vec<Vec<(f32, f32)>> = self
-            .lines
-            .take()
-            .map(|l| {
-                l.lines
-                    .iter()
-                    .map(|o| {
-                        let (a, b) = (
-                            sensor_world.transform_point(o.start),
-                            sensor_world.transform_point(o.end),
-                        );
-                        vec![pt(a[0], a[1]), pt(b[0], b[1])]
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        let as_f32 = |v: Vec<(f64, f64)>| v.into_iter().map(|(x, y)| pt(x, y)).collect::<Vec<_>>();
-        let mut mark_points = Vec::new();
-        let mut mark_ellipses = Vec::new();
-        let mut map_lines = Vec::new();
-        for f in &step.features {
-            if f.kind == "line" {
-                let (rho, phi) = (f.mean[0], f.mean[1]);
-                let [t0, t1] = f.extent.unwrap_or([-1.0, 1.0]);
-                let at = |t: f64| {
-                    pt(
-                        rho * phi.cos() - t * phi.sin(),
-                        rho * phi.sin() + t * phi.cos(),
-                    )
-                };
-                map_lines.push(vec![at(t0), at(t1)]);
-            } else {
-                mark_points.push(pt(f.mean[0], f.mean[1]));
-                mark_ellipses.push(as_f32(ellipse95(f.mean, f.covariance)));
-            }
-        }
-        let p = step.pose_covariance;
-        let robot_ellipse = as_f32(ellipse95(
-            [pose.x, pose.y],
-            [[p[0][0], p[0][1]], [p[1][0], p[1][1]]],
-        ));
-        let (truth, odometry) = (self.truth, self.odometry);
-        let m = step.metrics.clone();
+        self.slam_path.push(pt(step.pose.x, step.pose.y));
+        let (scan, marks, lines) = (self.scan.take(), self.marks.take(), self.lines.take());
         let r = (|| {
-            let rec = &self.rec;
-            rec.log(
-                "world/truth/robot",
-                &Points2D::new([pt(truth.x, truth.y)])
-                    .with_radii([0.05])
-                    .with_colors([0x000000FF]),
-            )?;
-            rec.log(
-                "world/odometry/robot",
-                &Points2D::new([pt(odometry.x, odometry.y)])
-                    .with_radii([0.05])
-                    .with_colors([0xE67814FF]),
-            )?;
-            rec.log(
-                "world/slam/robot",
-                &Points2D::new([pt(pose.x, pose.y)])
-                    .with_radii([0.05])
-                    .with_colors([0x1E5ADCFF]),
-            )?;
-            rec.log(
-                "world/slam/robot/ellipse",
-                &LineStrips2D::new([robot_ellipse]).with_colors([0x1E5ADCFF]),
-            )?;
-            rec.log(
-                "world/slam/map/marks",
-                &Points2D::new(mark_points)
-                    .with_radii([0.04])
-                    .with_colors([0xC8143CFF]),
-            )?;
-            rec.log(
-                "world/slam/map/mark_ellipses",
-                &LineStrips2D::new(mark_ellipses).with_colors([0xC8143CFF]),
-            )?;
-            rec.log(
-                "world/slam/map/lines",
-                &LineStrips2D::new(map_lines)
-                    .with_colors([0xC8143CFF])
-                    .with_radii([0.02]),
-            )?;
-            if let Some(scan) = scan {
-                rec.log(
-                    "world/scan",
-                    &Points2D::new(scan)
-                        .with_radii([0.02])
-                        .with_colors([0x2CA02CFF]),
-                )?;
+            self.log_robots(step)?;
+            self.log_map(&step.features)?;
+            if let Some(scan) = &scan {
+                self.log_scan(scan, &step.pose)?;
             }
-            rec.log(
-                "world/perception/marks",
-                &Points2D::new(seen_marks)
-                    .with_radii([0.06])
-                    .with_colors([0x9467BDFF]),
-            )?;
-            rec.log(
-                "world/perception/lines",
-                &LineStrips2D::new(seen_lines).with_colors([0x9467BDFF]),
-            )?;
-            rec.log("metrics/position_error", &Scalars::single(m.position_error))?;
-            rec.log("metrics/robot_sigma", &Scalars::single(m.robot_sigma))?;
-            if let Some(nis) = m.nis {
-                rec.log("metrics/nis", &Scalars::single(nis))?;
-            }
-            rec.log("metrics/map_size", &Scalars::single(m.map_size as f64))?;
-            Ok(())
+            self.log_perception(marks.as_ref(), lines.as_ref(), &step.pose)?;
+            self.log_metrics(step)
         })();
         self.try_(r);
     }
@@ -342,7 +330,8 @@ impl Sink for RrdSink {
     }
 
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
-        self.log_paths();
+        let r = self.log_paths();
+        self.try_(r);
         if let Err(e) = self.rec.flush_blocking()
             && self.error.is_none()
         {

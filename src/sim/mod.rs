@@ -1,7 +1,9 @@
 //! The MuJoCo world: composes the world and the robot, steps physics, applies wheel commands,
-//! exposes ground truth and casts the lidar's rays.
+//! exposes ground truth, casts the lidar's rays and labels detections with the truth.
 
+pub mod label;
 pub mod mjcf;
 mod world;
 
-pub use world::{GroundTruth, RayHit, SimError, WallFace, World};
+pub use label::Labeller;
+pub use world::{SimError, World};

@@ -9,6 +9,7 @@ use crate::geometry::{Pose2, wrap_angle};
 use crate::msg::WheelCommand;
 use crate::robot::RobotDescription;
 use crate::scenario::Perturbation;
+use crate::truth::{BeamTruth, GroundTruth, TrueFace};
 
 #[derive(Debug, Error)]
 pub enum SimError {
@@ -21,50 +22,6 @@ pub enum SimError {
     Mujoco { path: PathBuf, message: String },
     #[error("{path}: {what}")]
     World { path: PathBuf, what: String },
-}
-
-/// The simulator's truth about the robot at one instant.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GroundTruth {
-    pub stamp_ns: u64,
-    /// Planar pose of the base (axle midpoint) in the world.
-    pub pose: Pose2,
-    /// Height of the base above the world origin, m.
-    pub z: f64,
-    /// Angle between the chassis's up axis and the world's, rad.
-    pub tilt: f64,
-    /// True wheel angles (left, right), rad, unwrapped.
-    pub wheel_angles: [f64; 2],
-}
-
-/// One side face of a box in the world, as a line (see [`World::wall_faces`]).
-#[derive(Debug, Clone, PartialEq)]
-pub struct WallFace {
-    pub geom: usize,
-    /// `geom.+x`, `geom.-y`, …: the geom's name and the face's outward axis.
-    pub name: String,
-    /// The line `(ρ, φ)`, ρ ≥ 0.
-    pub rho: f64,
-    pub phi: f64,
-    pub start: [f64; 2],
-    pub end: [f64; 2],
-    /// The outward normal: the face is seen only from this side.
-    pub normal: [f64; 2],
-}
-
-impl WallFace {
-    pub fn length(&self) -> f64 {
-        (self.end[0] - self.start[0]).hypot(self.end[1] - self.start[1])
-    }
-}
-
-/// One lidar ray's truth: what it hit and how far away.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RayHit {
-    /// Distance to the hit, m; +inf when nothing was hit within the cut-off.
-    pub distance: f64,
-    /// The geom hit, if any.
-    pub geom: Option<usize>,
 }
 
 /// A world with the robot in it, ready to step.
@@ -285,7 +242,7 @@ impl World {
     ///
     /// The world's geoms are static, so their poses are current; the robot's are excluded, so
     /// no kinematics pass is needed before casting.
-    pub fn cast_rays(&mut self, bearings: &[f64], max_range: f64) -> Vec<RayHit> {
+    pub fn cast_rays(&mut self, bearings: &[f64], max_range: f64) -> Vec<BeamTruth> {
         let (origin, r) = self.lidar_frame();
         let dirs: Vec<[f64; 3]> = bearings
             .iter()
@@ -307,11 +264,11 @@ impl World {
             .into_iter()
             .zip(dists)
             .map(|(geom, d)| match geom {
-                Some(g) if d >= 0.0 && d <= max_range => RayHit {
+                Some(g) if d >= 0.0 && d <= max_range => BeamTruth {
                     distance: d,
                     geom: Some(g),
                 },
-                _ => RayHit {
+                _ => BeamTruth {
                     distance: f64::INFINITY,
                     geom: None,
                 },
@@ -347,10 +304,9 @@ impl World {
             .collect()
     }
 
-    /// The side faces of every box of the world (walls, pillars) as lines in the plane: the
-    /// true map of line features. Each face is the line `{p : p · n = ρ}` with ρ ≥ 0, its end
-    /// points and the geom it belongs to.
-    pub fn wall_faces(&self) -> Vec<WallFace> {
+    /// The side faces of every box of the world (walls, pillars): the true map of line
+    /// features, each with the geom it belongs to.
+    pub fn wall_faces(&self) -> Vec<(usize, TrueFace)> {
         let model = self.model();
         let mut out = Vec::new();
         for g in 0..model.geom_type().len() {
@@ -373,17 +329,15 @@ impl World {
                 for sign in [1.0, -1.0] {
                     let n = [sign * axis[0], sign * axis[1]];
                     let q = [pos[0] + half * n[0], pos[1] + half * n[1]];
-                    let rho = q[0] * n[0] + q[1] * n[1];
-                    let (rho, phi, _) = crate::slam::line::normalize(rho, n[1].atan2(n[0]));
-                    out.push(WallFace {
-                        geom: g,
-                        name: format!("{name}.{}{tag}", if sign > 0.0 { '+' } else { '-' }),
-                        rho,
-                        phi,
-                        start: [q[0] - half_other * other[0], q[1] - half_other * other[1]],
-                        end: [q[0] + half_other * other[0], q[1] + half_other * other[1]],
-                        normal: n,
-                    });
+                    out.push((
+                        g,
+                        TrueFace {
+                            name: format!("{name}.{}{tag}", if sign > 0.0 { '+' } else { '-' }),
+                            start: [q[0] - half_other * other[0], q[1] - half_other * other[1]],
+                            end: [q[0] + half_other * other[0], q[1] + half_other * other[1]],
+                            normal: n,
+                        },
+                    ));
                 }
             }
         }

@@ -5,25 +5,29 @@
 //! this file only knows that every measurement touches the pose block and one feature block.
 
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, Vector2};
+use thiserror::Error;
 
-use crate::geometry::{Pose2, wrap_angle};
+pub use crate::geometry::FeatureKind;
+use crate::geometry::{Pose2, mat3, wrap_angle};
 use crate::msg::OdometryDelta;
 
-/// The kinds of feature the map can hold. Each is two numbers in the world frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FeatureKind {
-    /// A point mark `(x, y)`, m.
-    Point,
-    /// An infinite line `(ρ, φ)`: distance from the origin (m, ≥ 0) and normal direction (rad).
-    Line,
+/// Why an update was refused (the filter is left unchanged).
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum UpdateError {
+    /// The innovation covariance S = H P Hᵀ + R is not positive definite: P has lost its
+    /// positive definiteness, or R is degenerate.
+    #[error(
+        "the innovation covariance is not positive definite (S = [[{s00:e}, {s01:e}], [{s01:e}, {s11:e}]])"
+    )]
+    NotPositiveDefinite { s00: f64, s01: f64, s11: f64 },
 }
 
 /// What the filter knows about one feature besides its state block.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Feature {
     pub kind: FeatureKind,
-    /// Index of its first state component.
-    pub index: usize,
+    /// Index of its first state component (see [`Ekf::feature_index`]).
+    pub(crate) index: usize,
     /// How many times it has been observed, its first sighting included.
     pub observations: u32,
     /// The identity it was created with, when correspondences are known.
@@ -113,6 +117,11 @@ impl Ekf {
         &self.features
     }
 
+    /// The index in the state of feature `i`'s first component.
+    pub fn feature_index(&self, i: usize) -> usize {
+        self.features[i].index
+    }
+
     /// The state block of feature `i`.
     pub fn feature(&self, i: usize) -> Vector2<f64> {
         let j = self.features[i].index;
@@ -130,11 +139,12 @@ impl Ekf {
         self.p.fixed_view::<3, 3>(0, 0).into_owned()
     }
 
-    /// Prediction by compounding the odometry increment, `x⁺ = x ⊕ u` (lab eq. for the motion
-    /// model): `P_rr ← J1 P_rr J1ᵀ + J2 Q J2ᵀ`, `P_rm ← J1 P_rm`. O(n): the map is untouched.
+    /// Prediction by compounding the odometry increment, `x⁺ = x ⊕ u` (lab, seed 001, the
+    /// motion model: `x_k = x_{k−1} ⊕ u_k`, `P = J1⊕ P J1⊕ᵀ + J2⊕ Q J2⊕ᵀ` on the pose block):
+    /// `P_rr ← J1 P_rr J1ᵀ + J2 Q J2ᵀ`, `P_rm ← J1 P_rm`. O(n): the map is untouched.
     pub fn predict(&mut self, delta: &OdometryDelta) {
         let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
-        let q = Matrix3::from_fn(|r, c| delta.covariance[r][c]);
+        let q = mat3(&delta.covariance);
         self.predict_with(&u, &q);
     }
 
@@ -183,11 +193,19 @@ impl Ekf {
         Some((inn.nu.transpose() * s_inv * inn.nu)[(0, 0)])
     }
 
-    /// The EKF update with a measurement of feature `i`. H is zero but for the pose block and
-    /// feature `i`'s block, so `P Hᵀ` and `K` take O(n), and `P ← P − K S Kᵀ` is one O(n²) pass
-    /// over the upper triangle, mirrored. Returns the normalized innovation squared (NIS), or
-    /// `None` (and changes nothing) when S is not invertible.
-    pub fn update(&mut self, i: usize, inn: &Innovation) -> Option<f64> {
+    /// The EKF update with a measurement of feature `i` (lecture, seed 000, and lab, seed 001,
+    /// the update step):
+    ///
+    /// ```text
+    /// S = H P Hᵀ + R,   K = P Hᵀ S⁻¹,   x ← x + K ν,   P ← P − K S Kᵀ = P − K (P Hᵀ)ᵀ
+    /// ```
+    ///
+    /// H is zero but for the pose block `Hx` and feature `i`'s block `Hm`, so `P Hᵀ` and `K`
+    /// take O(n), and the covariance update is one O(n²) pass over the upper triangle,
+    /// mirrored; never the dense `(I − K H) P`, which is O(n³). Returns the normalized
+    /// innovation squared (NIS) `νᵀ S⁻¹ ν`, or an error (and changes nothing) when S is not
+    /// positive definite.
+    pub fn update(&mut self, i: usize, inn: &Innovation) -> Result<f64, UpdateError> {
         let j = self.features[i].index;
         let n = self.x.len();
         // P Hᵀ = P[:, pose] Hxᵀ + P[:, j..j+2] Hmᵀ  (n × 2).
@@ -196,7 +214,16 @@ impl Ekf {
         let s =
             inn.hx * pht.fixed_view::<3, 2>(0, 0) + inn.hm * pht.fixed_view::<2, 2>(j, 0) + inn.r;
         let s = 0.5 * (s + s.transpose());
-        let s_inv = s.try_inverse()?;
+        let not_pd = UpdateError::NotPositiveDefinite {
+            s00: s[(0, 0)],
+            s01: s[(0, 1)],
+            s11: s[(1, 1)],
+        };
+        // A symmetric 2×2 matrix is positive definite iff its leading minors are positive.
+        if !(s[(0, 0)] > 0.0 && s.determinant() > 0.0) {
+            return Err(not_pd);
+        }
+        let s_inv = s.try_inverse().ok_or(not_pd)?;
         let s_inv = 0.5 * (s_inv + s_inv.transpose());
         let nis = (inn.nu.transpose() * s_inv * inn.nu)[(0, 0)];
         let k = &pht * s_inv; // n × 2
@@ -211,11 +238,19 @@ impl Ekf {
         }
         self.p.fill_lower_triangle_with_upper_triangle();
         self.normalize_feature_blocks();
-        Some(nis)
+        Ok(nis)
     }
 
-    /// Adds a feature from the inverse observation model (see [`NewFeature`]). Returns its
-    /// index.
+    /// Adds a feature from the inverse observation model `m = g(x, z)` (see [`NewFeature`]):
+    /// the lab's augmentation (seed 001, "state augmentation"), the state growing from 3 + 2n
+    /// to 3 + 2n + 2 with
+    ///
+    /// ```text
+    /// P_mm = Gx P_rr Gxᵀ + Gz R Gzᵀ,   P_m· = Gx P_r·   (the new block's cross-covariance
+    ///                                                    with the pose and every feature)
+    /// ```
+    ///
+    /// for [`Initialization::Jacobian`]. Returns its index.
     pub fn augment(&mut self, new: NewFeature, init: Initialization) -> usize {
         let NewFeature {
             kind,
@@ -263,17 +298,17 @@ impl Ekf {
     }
 
     /// Counts one more observation of feature `i`.
-    pub fn count_observation(&mut self, i: usize) {
+    pub(crate) fn count_observation(&mut self, i: usize) {
         self.features[i].observations = self.features[i].observations.saturating_add(1);
     }
 
     /// Sets feature `i`'s observation count.
-    pub fn set_observations(&mut self, i: usize, n: u32) {
+    pub(crate) fn set_observations(&mut self, i: usize, n: u32) {
         self.features[i].observations = n;
     }
 
     /// Marks feature `i` as seen at `stamp_ns`, over `span` along it (lines).
-    pub fn touch(&mut self, i: usize, stamp_ns: u64, span: Option<[f64; 2]>) {
+    pub(crate) fn touch(&mut self, i: usize, stamp_ns: u64, span: Option<[f64; 2]>) {
         let f = &mut self.features[i];
         f.last_seen_ns = stamp_ns;
         if let Some([a, b]) = span {
@@ -372,7 +407,7 @@ impl Ekf {
 
     /// Removes feature `i` from the state (its rows and columns of P), renumbering the later
     /// ones. O(n²).
-    pub fn remove(&mut self, i: usize) {
+    pub(crate) fn remove(&mut self, i: usize) {
         let j = self.features[i].index;
         let x = std::mem::replace(&mut self.x, DVector::zeros(0));
         self.x = x.remove_rows(j, 2);

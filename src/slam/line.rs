@@ -14,16 +14,7 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Vector2};
 
-use crate::geometry::{Pose2, wrap_angle};
-
-/// `(ρ, α)` with ρ ≥ 0 and α wrapped; `true` if the sign had to flip.
-pub fn normalize(rho: f64, alpha: f64) -> (f64, f64, bool) {
-    if rho < 0.0 {
-        (-rho, wrap_angle(alpha + std::f64::consts::PI), true)
-    } else {
-        (rho, wrap_angle(alpha), false)
-    }
-}
+use crate::geometry::{Pose2, normalize_line as normalize, wrap_angle};
 
 /// The observation model: world line `l = (ρ, φ)` in the frame of the sensor at `sensor` on
 /// the robot at `x`, with `Hx = ∂h/∂x` (2×3) and `Hl = ∂h/∂l` (2×2).

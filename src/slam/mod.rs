@@ -1,44 +1,52 @@
 //! EKF SLAM: the filter ([`ekf`]), the feature models ([`point`], [`line`]) and data
 //! association.
 //!
-//! The estimator sees only messages ([`crate::msg`]): odometry increments to predict with, and
-//! observations of features to associate, update with and grow the map from.
+//! The estimator sees only messages ([`crate::msg`]) and its own [`Params`]: odometry
+//! increments to predict with, and observations of features to associate, update with and grow
+//! the map from. Correspondence is known exactly when an observation carries an id.
 
 pub mod ekf;
 pub mod line;
 pub mod point;
 
 use nalgebra::{Matrix2, Matrix3, Vector2};
-use statrs::distribution::{ChiSquared, ContinuousCDF};
 
-use crate::geometry::{Pose2, wrap_angle};
-use crate::msg::{LineScan, OdometryDelta, PointScan};
-use crate::scenario::{self, Correspondence, SlamMode};
-pub use ekf::{Ekf, Feature, FeatureKind, Initialization, Innovation, NewFeature};
+use crate::geometry::{Pose2, line_coordinate, mat2, wrap_angle};
+use crate::msg::{LineScan, OdometryDelta, Outcome, PointScan};
+pub use ekf::{Ekf, Feature, FeatureKind, Initialization, Innovation, NewFeature, UpdateError};
 
-/// What became of one observation. `feature` is the feature's uid ([`Feature::uid`]).
+/// How one kind of feature is associated and confirmed.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Outcome {
-    /// Associated with the feature and used in an update with this NIS.
-    Updated { feature: u64, nis: f64 },
-    /// Associated with a feature not yet confirmed (`min_observations`): counted, not used.
-    Counted { feature: u64 },
-    /// Started a new feature.
-    New { feature: u64 },
-    /// Points: between the association gate and the new-feature gate, or lost a contest for a
-    /// feature to a closer observation of the same scan. Localization: matched no map line.
-    /// Dropped.
-    Ambiguous,
+pub struct Gates {
+    /// The nearest feature is associated when its D² = νᵀS⁻¹ν is below this.
+    pub accept: f64,
+    /// An unmatched observation starts a new feature only when its least D² is above this;
+    /// between the two it is dropped as ambiguous (equal to `accept`: every unmatched
+    /// observation is new, the lab's rule).
+    pub new: f64,
+    /// Observations (the first sighting included) a feature needs before it takes part in
+    /// updates (the lab's min_observations; 0 and 1 both mean at once).
+    pub min_observations: u32,
 }
 
-impl Outcome {
-    /// The uid of the feature the observation went to, if any.
-    pub fn feature(&self) -> Option<u64> {
-        match *self {
-            Outcome::Updated { feature, .. }
-            | Outcome::Counted { feature }
-            | Outcome::New { feature } => Some(feature),
-            Outcome::Ambiguous => None,
+/// The estimator's settings, in its own terms (built from a scenario's `[slam]` table at the
+/// edge, in `estimator.rs`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    pub points: Gates,
+    pub lines: Gates,
+    /// How a new feature's covariance is initialized.
+    pub initialization: Initialization,
+    /// Features not yet confirmed that go unseen this long are dropped, ns.
+    pub unconfirmed_timeout_ns: u64,
+}
+
+impl Params {
+    /// The gates of one kind of feature.
+    pub fn gates(&self, kind: FeatureKind) -> &Gates {
+        match kind {
+            FeatureKind::Point => &self.points,
+            FeatureKind::Line => &self.lines,
         }
     }
 }
@@ -57,15 +65,9 @@ pub struct MapLine {
 #[derive(Debug, Clone)]
 pub struct Slam {
     ekf: Ekf,
-    cfg: scenario::Slam,
-    /// χ²₂ quantile at `association_confidence`: accept the nearest point below this.
-    gate_accept: f64,
-    /// χ²₂ quantile at `new_feature_confidence`: start a new point above this.
-    gate_new: f64,
-    /// The line gate on D².
-    line_gate: f64,
-    /// Above this D² an unmatched line is new; between the gates it is dropped.
-    line_new_gate: f64,
+    params: Params,
+    /// EKF localization: the map is fixed, never grown.
+    localization: bool,
     /// Uids of unconfirmed features dropped since the last [`Self::take_removed`].
     removed: Vec<u64>,
     /// `(fused, into)` uid pairs since the last [`Self::take_fused`].
@@ -77,15 +79,11 @@ pub struct Slam {
 
 impl Slam {
     /// A filter at `start`, known exactly (the map's frame is the start's frame).
-    pub fn new(start: Pose2, cfg: &scenario::Slam) -> Self {
-        let chi2 = ChiSquared::new(2.0).expect("2 degrees of freedom is a valid χ²");
+    pub fn new(start: Pose2, params: Params) -> Self {
         Self {
             ekf: Ekf::new(start, Matrix3::zeros()),
-            gate_accept: chi2.inverse_cdf(cfg.association_confidence),
-            gate_new: chi2.inverse_cdf(cfg.new_feature_confidence),
-            line_gate: cfg.line_gate.d2(),
-            line_new_gate: cfg.line_new_gate.unwrap_or(cfg.line_gate).d2(),
-            cfg: cfg.clone(),
+            params,
+            localization: false,
             removed: Vec::new(),
             fused: Vec::new(),
             last_d2: Vec::new(),
@@ -94,9 +92,9 @@ impl Slam {
 
     /// EKF localization: the same filter with the map fixed to `map` (zero covariance, never
     /// grown).
-    pub fn localization(start: Pose2, cfg: &scenario::Slam, map: &[MapLine]) -> Self {
-        let mut slam = Self::new(start, cfg);
-        slam.cfg.mode = SlamMode::Localization;
+    pub fn localization(start: Pose2, params: Params, map: &[MapLine]) -> Self {
+        let mut slam = Self::new(start, params);
+        slam.localization = true;
         for l in map {
             let i = slam.ekf.augment(
                 NewFeature {
@@ -113,6 +111,16 @@ impl Slam {
             slam.ekf.touch(i, 0, Some(l.extent));
         }
         slam
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// True if feature `i` has been seen often enough to take part in updates.
+    pub fn confirmed(&self, i: usize) -> bool {
+        let f = &self.ekf.features()[i];
+        f.observations >= self.params.gates(f.kind).min_observations.max(1)
     }
 
     pub fn ekf(&self) -> &Ekf {
@@ -151,22 +159,17 @@ impl Slam {
         let obs: Vec<(Vector2<f64>, Matrix2<f64>)> = scan
             .marks
             .iter()
-            .map(|m| {
-                (
-                    Vector2::new(m.range, m.bearing),
-                    Matrix2::from_fn(|r, c| m.covariance[r][c]),
-                )
-            })
+            .map(|m| (Vector2::new(m.range, m.bearing), mat2(&m.covariance)))
             .collect();
 
         let mut choice: Vec<Choice> = Vec::with_capacity(obs.len());
         self.last_d2.clear();
+        let gates = self.params.points;
         for (k, (z, r)) in obs.iter().enumerate() {
-            let c = match self.cfg.correspondence {
-                Correspondence::Known => {
-                    let id = scan.marks[k].id.as_deref();
+            let c = match scan.marks[k].id.as_deref() {
+                Some(id) => {
                     match self.ekf.features().iter().position(|f| {
-                        f.kind == FeatureKind::Point && id.is_some() && f.label.as_deref() == id
+                        f.kind == FeatureKind::Point && f.label.as_deref() == Some(id)
                     }) {
                         Some(i) => {
                             let inn = self.linearize(i, &scan.sensor, z, r);
@@ -179,12 +182,12 @@ impl Slam {
                         }
                     }
                 }
-                Correspondence::Unknown => {
+                None => {
                     let best = self.nearest(FeatureKind::Point, &scan.sensor, z, r);
                     self.last_d2.push(best.map(|b| b.1));
                     match best {
-                        Some((i, d2)) if d2 < self.gate_accept => Choice::Match(i, d2),
-                        Some((_, d2)) if d2 <= self.gate_new => Choice::Ambiguous,
+                        Some((i, d2)) if d2 < gates.accept => Choice::Match(i, d2),
+                        Some((_, d2)) if d2 <= gates.new => Choice::Ambiguous,
                         _ => Choice::New,
                     }
                 }
@@ -211,7 +214,7 @@ impl Slam {
                 _ => None,
             })
             .collect();
-        let mut out = vec![Outcome::Ambiguous; obs.len()];
+        let mut out = vec![Outcome::Dropped; obs.len()];
         for (k, (z, r)) in obs.iter().enumerate() {
             if let Some(uid) = uids[k] {
                 out[k] = self.use_match(
@@ -229,12 +232,8 @@ impl Slam {
         }
         for (k, (z, r)) in obs.iter().enumerate() {
             if choice[k] == Choice::New {
-                let label = match self.cfg.correspondence {
-                    Correspondence::Known => scan.marks[k].id.clone(),
-                    Correspondence::Unknown => None,
-                };
                 out[k] = self.add(
-                    label,
+                    scan.marks[k].id.clone(),
                     &Obs {
                         kind: FeatureKind::Point,
                         stamp_ns: scan.stamp_ns,
@@ -258,7 +257,7 @@ impl Slam {
         let mut out = Vec::with_capacity(scan.lines.len());
         for l in &scan.lines {
             let z = Vector2::new(l.rho, l.alpha);
-            let r = Matrix2::from_fn(|a, b| l.covariance[a][b]);
+            let r = mat2(&l.covariance);
             let obs = Obs {
                 kind: FeatureKind::Line,
                 stamp_ns: scan.stamp_ns,
@@ -269,13 +268,14 @@ impl Slam {
             };
             let best = self.nearest(FeatureKind::Line, &scan.sensor, &z, &r);
             self.last_d2.push(best.map(|b| b.1));
+            let gates = self.params.lines;
             let o = match best {
-                Some((i, d2)) if d2 < self.line_gate => {
+                Some((i, d2)) if d2 < gates.accept => {
                     let uid = self.ekf.features()[i].uid;
                     self.use_match(uid, &obs)
                 }
-                _ if self.cfg.mode == SlamMode::Localization => Outcome::Ambiguous,
-                Some((_, d2)) if d2 <= self.line_new_gate => Outcome::Ambiguous,
+                _ if self.localization => Outcome::Dropped,
+                Some((_, d2)) if d2 <= gates.new => Outcome::Dropped,
                 _ => self.add(None, &obs),
             };
             out.push(o);
@@ -289,13 +289,10 @@ impl Slam {
     /// is inside the association gate: two estimates of one landmark, which would otherwise
     /// share its observations and double their weight. The older keeps its uid.
     fn fuse_duplicates(&mut self, kind: FeatureKind, stamp_ns: u64) {
-        if self.cfg.mode == SlamMode::Localization {
+        if self.localization {
             return;
         }
-        let gate = match kind {
-            FeatureKind::Point => self.gate_accept,
-            FeatureKind::Line => self.line_gate,
-        };
+        let gate = self.params.gates(kind).accept;
         loop {
             let fs = self.ekf.features();
             let pair = (0..fs.len())
@@ -320,23 +317,16 @@ impl Slam {
         }
     }
 
-    fn min_observations(&self, kind: FeatureKind) -> u32 {
-        match kind {
-            FeatureKind::Point => self.cfg.min_observations,
-            FeatureKind::Line => self.cfg.line_min_observations,
-        }
-    }
-
     /// Counts the association, and updates if the feature is confirmed.
     fn use_match(&mut self, uid: u64, o: &Obs) -> Outcome {
         let i = self.ekf.index_of(uid).expect("matched features exist");
         let seen = self.ekf.features()[i].observations;
         self.ekf.count_observation(i);
-        let out = if seen >= self.min_observations(o.kind) {
+        let out = if seen >= self.params.gates(o.kind).min_observations {
             let inn = self.linearize(i, o.sensor, &o.z, &o.r);
             match self.ekf.update(i, &inn) {
-                Some(nis) => Outcome::Updated { feature: uid, nis },
-                None => Outcome::Ambiguous,
+                Ok(nis) => Outcome::Updated { feature: uid, nis },
+                Err(UpdateError::NotPositiveDefinite { .. }) => Outcome::Rejected { feature: uid },
             }
         } else {
             Outcome::Counted { feature: uid }
@@ -354,12 +344,6 @@ impl Slam {
             FeatureKind::Point => point::invert(&x, sensor, z),
             FeatureKind::Line => line::invert(&x, sensor, z),
         };
-        let init = match self.cfg.initialization {
-            scenario::InitializationMode::Jacobian => Initialization::Jacobian,
-            scenario::InitializationMode::LargeVariance => {
-                Initialization::LargeVariance(self.cfg.large_variance)
-            }
-        };
         let new = NewFeature {
             kind,
             label,
@@ -368,7 +352,7 @@ impl Slam {
             gz,
             r: o.r,
         };
-        let i = self.ekf.augment(new, init);
+        let i = self.ekf.augment(new, self.params.initialization);
         let span = o.ends.map(|e| self.span(i, sensor, e));
         self.ekf.touch(i, o.stamp_ns, span);
         Outcome::New {
@@ -379,11 +363,11 @@ impl Slam {
     /// Drops features of `kind` that never got confirmed and have not been seen for
     /// `unconfirmed_timeout`.
     fn drop_unconfirmed(&mut self, kind: FeatureKind, now_ns: u64) {
-        let min = self.min_observations(kind);
+        let min = self.params.gates(kind).min_observations;
         if min <= 1 {
             return;
         }
-        let timeout = (self.cfg.unconfirmed_timeout * 1e9) as u64;
+        let timeout = self.params.unconfirmed_timeout_ns;
         while let Some(i) = self.ekf.features().iter().position(|f| {
             f.kind == kind
                 && f.observations < min
@@ -448,11 +432,7 @@ impl Slam {
     fn span(&self, i: usize, sensor: &Pose2, ends: [[f64; 2]; 2]) -> [f64; 2] {
         let s = self.ekf.pose().oplus(sensor);
         let phi = self.ekf.feature(i).y;
-        let dir = [-phi.sin(), phi.cos()];
-        ends.map(|e| {
-            let w = s.transform_point(e);
-            w[0] * dir[0] + w[1] * dir[1]
-        })
+        ends.map(|e| line_coordinate(phi, s.transform_point(e)))
     }
 }
 
@@ -474,10 +454,165 @@ enum Choice {
     Ambiguous,
 }
 
-/// The 1-σ semi-major axis of a 2×2 covariance: √ of its largest eigenvalue.
-pub fn sigma_major(c: &Matrix2<f64>) -> f64 {
-    let (a, b, d) = (c[(0, 0)], 0.5 * (c[(0, 1)] + c[(1, 0)]), c[(1, 1)]);
-    let mid = 0.5 * (a + d);
-    let rad = (0.25 * (a - d).powi(2) + b * b).sqrt();
-    (mid + rad).max(0.0).sqrt()
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::{LineObs, PointObs};
+
+    /// χ²₂ quantiles: the lab's gates as the scenarios use them (0.99 and 0.9999).
+    const ACCEPT: f64 = 9.210_340_371_976_182;
+    const NEW: f64 = 18.420_680_743_952_367;
+    /// Range and bearing noise of the synthetic marks, m and rad.
+    const SR: f64 = 0.01;
+    const SB: f64 = 0.001;
+
+    fn params(min_observations: u32) -> Params {
+        let gates = Gates {
+            accept: ACCEPT,
+            new: NEW,
+            min_observations,
+        };
+        Params {
+            points: gates,
+            lines: gates,
+            initialization: Initialization::Jacobian,
+            unconfirmed_timeout_ns: 1_000_000_000,
+        }
+    }
+
+    fn mark(range: f64, bearing: f64) -> PointObs {
+        PointObs {
+            range,
+            bearing,
+            covariance: [[SR * SR, 0.0], [0.0, SB * SB]],
+            id: None,
+        }
+    }
+
+    fn scan(stamp_ns: u64, marks: Vec<PointObs>) -> PointScan {
+        PointScan {
+            stamp_ns,
+            sensor: Pose2::default(),
+            marks,
+        }
+    }
+
+    /// A filter at the origin (known exactly) that has mapped one mark 2 m ahead.
+    fn one_mark(min_observations: u32) -> Slam {
+        let mut slam = Slam::new(Pose2::default(), params(min_observations));
+        let out = slam.observe_points(&scan(0, vec![mark(2.0, 0.0)]));
+        assert_eq!(out, vec![Outcome::New { feature: 0 }]);
+        slam
+    }
+
+    #[test]
+    fn the_closer_of_two_observations_of_one_mark_wins_the_contest() {
+        // Both inside the gate: Δr = 3 cm gives D² = 0.03² / (2 · 0.01²) = 4.5 < 9.21.
+        for order in [[2.03, 2.0], [2.0, 2.03]] {
+            let mut slam = one_mark(1);
+            let out = slam.observe_points(&scan(1, order.iter().map(|&r| mark(r, 0.0)).collect()));
+            let closer = order.iter().position(|&r| r == 2.0).unwrap();
+            assert!(
+                matches!(out[closer], Outcome::Updated { feature: 0, .. }),
+                "{order:?}: {out:?}"
+            );
+            assert_eq!(out[1 - closer], Outcome::Dropped, "{order:?}: {out:?}");
+            let d2 = slam.last_d2();
+            assert!(
+                d2[1 - closer].unwrap() > 4.0 && d2[closer].unwrap() < 1e-9,
+                "{d2:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_two_gates_split_update_drop_and_new() {
+        // D² = Δr² / (2 σr²): 2 cm → 2 (update), 5 cm → 12.5 (between the gates: dropped),
+        // 20 cm → 200 (a new mark).
+        for (dr, expected) in [(0.02, "updated"), (0.05, "dropped"), (0.2, "new")] {
+            let mut slam = one_mark(1);
+            let out = slam.observe_points(&scan(1, vec![mark(2.0 + dr, 0.0)]));
+            let got = match out[0] {
+                Outcome::Updated { feature: 0, .. } => "updated",
+                Outcome::Dropped => "dropped",
+                Outcome::New { feature: 1 } => "new",
+                other => panic!("Δr {dr}: {other:?}"),
+            };
+            let d2 = slam.last_d2()[0].unwrap();
+            assert_eq!(got, expected, "Δr {dr} m, D² {d2:.2}");
+            assert!(
+                (d2 - dr * dr / (2.0 * SR * SR)).abs() < 1e-6 * d2.max(1.0),
+                "D² {d2}"
+            );
+        }
+    }
+
+    #[test]
+    fn unconfirmed_features_are_dropped_after_the_timeout_and_confirmed_ones_kept() {
+        // Seen once, needing three sightings: gone once unseen for more than a second.
+        let mut slam = one_mark(3);
+        slam.observe_points(&scan(500_000_000, vec![]));
+        assert_eq!(slam.ekf().features().len(), 1, "kept within the timeout");
+        slam.observe_points(&scan(1_500_000_000, vec![]));
+        assert!(slam.ekf().features().is_empty());
+        assert_eq!(slam.take_removed(), vec![0]);
+        // Seen three times (confirmed): kept however long it goes unseen.
+        let mut slam = one_mark(3);
+        for t in 1..=2 {
+            let out = slam.observe_points(&scan(t, vec![mark(2.0, 0.0)]));
+            assert_eq!(out, vec![Outcome::Counted { feature: 0 }]);
+        }
+        assert!(slam.confirmed(0));
+        slam.observe_points(&scan(10_000_000_000, vec![]));
+        assert_eq!(slam.ekf().features().len(), 1);
+        assert!(slam.take_removed().is_empty());
+    }
+
+    fn line_obs(rho: f64, alpha: f64) -> LineObs {
+        LineObs {
+            rho,
+            alpha,
+            covariance: [[1e-4, 0.0], [0.0, 1e-4]],
+            start: [rho, -1.0],
+            end: [rho, 1.0],
+        }
+    }
+
+    #[test]
+    fn duplicate_lines_are_fused_into_the_older_and_distinct_ones_kept() {
+        let mut slam = Slam::new(Pose2::default(), params(1));
+        let new = |slam: &mut Slam, rho: f64, stamp_ns: u64| {
+            let obs = Obs {
+                kind: FeatureKind::Line,
+                stamp_ns,
+                sensor: &Pose2::default(),
+                z: Vector2::new(rho, 0.0),
+                r: Matrix2::identity() * 1e-4,
+                ends: Some([[rho, -1.0], [rho, 1.0]]),
+            };
+            slam.add(None, &obs)
+        };
+        new(&mut slam, 2.0, 0); // uid 0
+        new(&mut slam, 4.0, 0); // uid 1: another wall, 2 m further
+        new(&mut slam, 2.01, 5); // uid 2: the first wall again, 1 cm off (D² = 0.5)
+        slam.fuse_duplicates(FeatureKind::Line, 5);
+        let uids: Vec<u64> = slam.ekf().features().iter().map(|f| f.uid).collect();
+        assert_eq!(uids, vec![0, 1]);
+        assert_eq!(slam.take_fused(), vec![(2, 0)]);
+        // The fused line lies between its two estimates, with a smaller variance than either.
+        let (m, c) = (slam.ekf().feature(0), slam.ekf().feature_covariance(0));
+        assert!((m.x - 2.005).abs() < 1e-9, "ρ = {}", m.x);
+        assert!(c[(0, 0)] < 0.6e-4, "σρ² = {}", c[(0, 0)]);
+        assert_eq!(slam.ekf().features()[0].observations, 2);
+        // A line observed against the map: the nearest (fused) feature takes it.
+        let out = slam.observe_lines(&LineScan {
+            stamp_ns: 6,
+            sensor: Pose2::default(),
+            lines: vec![line_obs(2.004, 0.0)],
+        });
+        assert!(
+            matches!(out[0], Outcome::Updated { feature: 0, .. }),
+            "{out:?}"
+        );
+    }
 }

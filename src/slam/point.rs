@@ -9,7 +9,12 @@ use nalgebra::{Matrix2, Matrix2x3, Vector2};
 use crate::geometry::{Pose2, wrap_angle};
 
 /// The observation model `z = h(x, m) = (range, bearing)` of a world point `m` seen from the
-/// robot at `x`, with `Hx = ∂h/∂x` (2×3) and `Hm = ∂h/∂m` (2×2).
+/// robot at `x`, with `Hx = ∂h/∂x` (2×3) and `Hm = ∂h/∂m` (2×2). The lecture's (seed 000,
+/// "observation model") range and bearing, from the sensor's world pose `s = x ⊕ sensor`:
+///
+/// ```text
+/// h(x, m) = ( √((mx − sx)² + (my − sy)²),  atan2(my − sy, mx − sx) − sθ )
+/// ```
 pub fn observe(
     x: &Pose2,
     sensor: &Pose2,

@@ -3,11 +3,11 @@
 
 use std::path::PathBuf;
 
-use mjslam::mission::Sink;
 use mjslam::msg::{LaserScan, OdometryDelta, WheelTicks};
 use mjslam::robot::RobotDescription;
+use mjslam::run::Sink;
 use mjslam::scenario::LoadedScenario;
-use mjslam::sim::{GroundTruth, RayHit};
+use mjslam::truth::{BeamTruth, GroundTruth};
 
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -37,7 +37,7 @@ pub struct Recorder {
     pub ticks: Vec<WheelTicks>,
     pub deltas: Vec<OdometryDelta>,
     pub scans: Vec<LaserScan>,
-    pub hits: Vec<Vec<RayHit>>,
+    pub hits: Vec<Vec<BeamTruth>>,
 }
 
 impl Sink for Recorder {
@@ -57,7 +57,7 @@ impl Sink for Recorder {
             self.deltas.push(*d);
         }
     }
-    fn scan(&mut self, scan: &LaserScan, truth: &[RayHit]) {
+    fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
         self.scans.push(scan.clone());
         self.hits.push(truth.to_vec());
     }

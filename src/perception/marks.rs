@@ -11,6 +11,8 @@
 
 use nalgebra::{Matrix2, Vector2};
 
+use super::{clusters, point};
+use crate::geometry::arr2;
 use crate::msg::{LaserScan, PointObs};
 use crate::scenario;
 
@@ -43,36 +45,8 @@ impl MarkDetector {
 
     pub fn detect(&self, scan: &LaserScan) -> Vec<Detection> {
         let n = scan.ranges.len();
-        let point = |i: usize| {
-            let (s, c) = scan.angle(i).sin_cos();
-            Vector2::new(scan.ranges[i] * c, scan.ranges[i] * s)
-        };
-        let finite: Vec<usize> = (0..n).filter(|&i| scan.ranges[i].is_finite()).collect();
-        if finite.is_empty() {
-            return Vec::new();
-        }
-        let joins = |a: usize, b: usize| {
-            let step = (b + n - a) % n;
-            (1..=2).contains(&step) && (point(a) - point(b)).norm() < self.cfg.cluster_gap
-        };
-        let mut clusters: Vec<Vec<usize>> = Vec::new();
-        for &i in &finite {
-            match clusters.last_mut() {
-                Some(c) if joins(*c.last().expect("clusters are never empty"), i) => c.push(i),
-                _ => clusters.push(vec![i]),
-            }
-        }
-        // A full circle: the last cluster may continue into the first.
-        let full = (scan.angle_increment * n as f64 - std::f64::consts::TAU).abs() < 1e-9;
-        if full && clusters.len() > 1 {
-            let last = *clusters.last().unwrap().last().unwrap();
-            if joins(last, clusters[0][0]) {
-                let mut tail = clusters.pop().unwrap();
-                tail.append(&mut clusters[0]);
-                clusters[0] = tail;
-            }
-        }
-        clusters
+        let point = |i: usize| point(scan, i);
+        clusters(scan, self.cfg.cluster_gap)
             .into_iter()
             .filter_map(|beams| {
                 let pts: Vec<Vector2<f64>> = beams.iter().map(|&i| point(i)).collect();
@@ -178,7 +152,7 @@ impl MarkDetector {
         Some(PointObs {
             range,
             bearing,
-            covariance: [[cov[(0, 0)], cov[(0, 1)]], [cov[(1, 0)], cov[(1, 1)]]],
+            covariance: arr2(&cov),
             id: None,
         })
     }

@@ -7,7 +7,7 @@
 //!    that distance exceeds `split_distance`.
 //! 3. Neighbouring segments of a run are merged while their joint fit stays within
 //!    `split_distance` of every point.
-//! 4. End points more than 3σ (at least 1 cm) off their segment's fit are trimmed (returns from
+//! 4. End points more than 2σ of the range noise (at least 1 cm) off their segment's fit are trimmed (returns from
 //!    round a corner); segments with fewer than `min_points` returns or shorter than
 //!    `min_length` are dropped; the rest are refitted by total least squares.
 //!
@@ -26,6 +26,8 @@
 
 use nalgebra::{Matrix2, Vector2};
 
+use super::{clusters, point};
+use crate::geometry::{arr2, normalize_line};
 use crate::msg::{LaserScan, LineObs};
 use crate::scenario;
 
@@ -51,46 +53,12 @@ impl LineExtractor {
     }
 
     pub fn extract(&self, scan: &LaserScan) -> Vec<Segment> {
-        let n = scan.ranges.len();
-        let beams: Vec<usize> = (0..n)
-            .filter(|&i| scan.ranges[i].is_finite() && scan.ranges[i] > 0.0)
-            .collect();
-        if beams.len() < 2 {
-            return Vec::new();
-        }
-        let point = |i: usize| {
-            let (s, c) = scan.angle(i).sin_cos();
-            Vector2::new(scan.ranges[i] * c, scan.ranges[i] * s)
-        };
-        let pts: Vec<Vector2<f64>> = beams.iter().map(|&i| point(i)).collect();
-        let near = |a: usize, b: usize| {
-            let step = (beams[b] + n - beams[a]) % n;
-            (1..=2).contains(&step) && (pts[a] - pts[b]).norm() <= self.cfg.range_gap
-        };
-        // Runs of indices into `beams`; on a full circle the last may continue into the first.
-        let mut runs: Vec<Vec<usize>> = Vec::new();
-        for k in 0..beams.len() {
-            match runs.last_mut() {
-                Some(r) if near(*r.last().expect("runs are never empty"), k) => r.push(k),
-                _ => runs.push(vec![k]),
-            }
-        }
-        let full = (scan.angle_increment * n as f64 - std::f64::consts::TAU).abs() < 1e-9;
-        if full && runs.len() > 1 {
-            let last = *runs.last().unwrap().last().unwrap();
-            if near(last, runs[0][0]) {
-                let mut tail = runs.pop().unwrap();
-                tail.append(&mut runs[0]);
-                runs[0] = tail;
-            }
-        }
-
         let mut out = Vec::new();
-        for run in runs {
+        for run in clusters(scan, self.cfg.range_gap) {
             if run.len() < self.cfg.min_points as usize {
                 continue;
             }
-            let run_pts: Vec<Vector2<f64>> = run.iter().map(|&k| pts[k]).collect();
+            let run_pts: Vec<Vector2<f64>> = run.iter().map(|&i| point(scan, i)).collect();
             let mut cuts = vec![0, run_pts.len()];
             self.split(&run_pts, 0, run_pts.len(), &mut cuts);
             cuts.sort_unstable();
@@ -121,14 +89,14 @@ impl LineExtractor {
                 }
                 out.push(Segment {
                     obs,
-                    beams: run[a..b].iter().map(|&k| beams[k]).collect(),
+                    beams: run[a..b].to_vec(),
                 });
             }
         }
         out
     }
 
-    /// Drops end points that sit off the segment's own fit by more than 3σ of the range noise
+    /// Drops end points that sit off the segment's own fit by more than 2σ of the range noise
     /// (at least 1 cm): returns from the neighbouring wall round a corner, which the split
     /// threshold is too coarse to cut off.
     fn trim(&self, pts: &[Vector2<f64>], mut a: usize, mut b: usize) -> (usize, usize) {
@@ -218,7 +186,7 @@ impl LineExtractor {
         Some(LineObs {
             rho,
             alpha,
-            covariance: [[cov[(0, 0)], cov[(0, 1)]], [cov[(1, 0)], cov[(1, 1)]]],
+            covariance: arr2(&cov),
             start: [start.x, start.y],
             end: [end.x, end.y],
         })
@@ -241,7 +209,7 @@ fn tls(pts: &[Vector2<f64>]) -> Option<(f64, f64, Vector2<f64>)> {
     // The normal is the direction of least spread: α = ½ atan2(−2 sxy, syy − sxx).
     let alpha = 0.5 * (-2.0 * sxy).atan2(syy - sxx);
     let rho = c.x * alpha.cos() + c.y * alpha.sin();
-    let (rho, alpha, _) = crate::slam::line::normalize(rho, alpha);
+    let (rho, alpha, _) = normalize_line(rho, alpha);
     rho.is_finite().then_some((alpha, rho, c))
 }
 

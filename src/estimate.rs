@@ -1,0 +1,82 @@
+//! The estimator's record of one SLAM step: the estimate after it (pose, covariance, the map),
+//! what became of each observation, and the step's metrics. It is what the logs carry on
+//! `/slam/step` and what a replay reproduces bit for bit.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{FeatureKind, Pose2, mat2, sigma_major};
+use crate::msg::Outcome;
+
+/// One SLAM step (one scan).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Step {
+    pub stamp_ns: u64,
+    pub pose: Pose2,
+    /// Row-major 3×3 (x, y, θ).
+    pub pose_covariance: [[f64; 3]; 3],
+    /// The map after the step, in order of creation.
+    pub features: Vec<FeatureEstimate>,
+    /// What became of each observation of the scan: marks first, then lines.
+    pub associations: Vec<Association>,
+    pub metrics: StepMetrics,
+}
+
+/// One feature of the map.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct FeatureEstimate {
+    pub uid: u64,
+    /// `point` (x, y) or `line` (ρ, φ).
+    pub kind: FeatureKind,
+    pub mean: [f64; 2],
+    pub covariance: [[f64; 2]; 2],
+    pub observations: u32,
+    /// Seen `min_observations` times: takes part in updates.
+    pub confirmed: bool,
+    /// The identity it was created with (known correspondence; in localization the true
+    /// line's name).
+    pub label: Option<String>,
+    /// Lines: the span seen along the line (coordinates along `(−sin φ, cos φ)`).
+    pub extent: Option<[f64; 2]>,
+}
+
+impl FeatureEstimate {
+    /// Its 1-σ uncertainty: for a point the position's (major axis), for a line the ρ's, m.
+    pub fn sigma(&self) -> f64 {
+        match self.kind {
+            FeatureKind::Point => sigma_major(&mat2(&self.covariance)),
+            FeatureKind::Line => self.covariance[0][0].max(0.0).sqrt(),
+        }
+    }
+}
+
+/// What became of one observation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Association {
+    /// The observation's kind: a mark (`point`) or a `line`.
+    pub kind: FeatureKind,
+    /// Index of the observation in its scan's list.
+    pub index: usize,
+    pub outcome: Outcome,
+    /// D² = νᵀS⁻¹ν at association time: to the feature it went to, or to the nearest feature
+    /// when it was dropped or started a new one (none: no feature to compare with). The update's
+    /// own NIS, at the estimate of the moment, is in the outcome.
+    pub d2: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct StepMetrics {
+    /// SLAM position error against the truth at this step, m.
+    pub position_error: f64,
+    /// SLAM heading error, rad.
+    pub heading_error: f64,
+    /// Robot position σ (major axis) after the step, m.
+    pub robot_sigma: f64,
+    /// Robot position σ before the step's updates (after prediction), m.
+    pub robot_sigma_before: f64,
+    /// Every feature's σ before the step's updates (features of earlier steps only), as
+    /// `(uid, σ)`; see [`FeatureEstimate::sigma`].
+    pub feature_sigma_before: Vec<(u64, f64)>,
+    /// Mean NIS of this step's updates (none: null).
+    pub nis: Option<f64>,
+    pub map_size: usize,
+}

@@ -1,0 +1,440 @@
+//! Scoring a run against the simulator's ground truth: trajectory error (ATE), map error,
+//! data association against the true identities, innovation statistics, and the uncertainties
+//! the lecture plots. Everything here reads a [`Record`] (a mission's or a replay's); nothing
+//! needs the simulator.
+
+pub mod sweep;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write as _;
+
+use crate::estimate::FeatureEstimate;
+use crate::geometry::{FeatureKind, Pose2, wrap_angle};
+use crate::msg::Outcome;
+use crate::run::{Record, Summary};
+use crate::truth::TrueLine;
+
+/// How a run's observations were associated, scored against their true identities.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AssociationScore {
+    /// Observations associated with the feature of their own true mark or line.
+    pub right: usize,
+    /// Observations associated with a feature created from another true mark or line.
+    pub wrong: usize,
+    /// Observations dropped (ambiguous, or an update refused).
+    pub dropped: usize,
+}
+
+/// Root-mean-square position error of `estimate` against `truth`, m. Both start in the same
+/// frame (the SLAM map's frame is the start pose), so no alignment is applied.
+pub fn ate_rmse(estimate: &[Pose2], truth: &[Pose2]) -> f64 {
+    assert_eq!(
+        estimate.len(),
+        truth.len(),
+        "paths must be sampled together"
+    );
+    if truth.is_empty() {
+        return 0.0;
+    }
+    let sum: f64 = estimate
+        .iter()
+        .zip(truth)
+        .map(|(e, t)| e.distance(t).powi(2))
+        .sum();
+    (sum / truth.len() as f64).sqrt()
+}
+
+impl Record {
+    /// Every observation of step `k` with what became of it and its true identity.
+    pub fn outcomes(&self, k: usize) -> Vec<(Outcome, Option<String>)> {
+        let truth = self.observation_truth.get(k);
+        self.steps[k]
+            .associations
+            .iter()
+            .map(|a| {
+                let t = truth.and_then(|t| match a.kind {
+                    FeatureKind::Point => t.marks.get(a.index),
+                    FeatureKind::Line => t.lines.get(a.index),
+                });
+                (a.outcome, t.cloned().flatten())
+            })
+            .collect()
+    }
+
+    /// The true identity of the observation that created each feature, by feature uid.
+    pub fn feature_truth(&self) -> BTreeMap<u64, Option<String>> {
+        let mut out = BTreeMap::new();
+        for k in 0..self.steps.len() {
+            for (o, t) in self.outcomes(k) {
+                if let Outcome::New { feature } = o {
+                    out.insert(feature, t);
+                }
+            }
+        }
+        out
+    }
+
+    /// The true mark or line a feature stands for: the truth of the observation that created
+    /// it, or, for localization's map lines, their own (true) label.
+    fn truth_of(
+        &self,
+        f: &FeatureEstimate,
+        created: &BTreeMap<u64, Option<String>>,
+    ) -> Option<String> {
+        match f.kind {
+            FeatureKind::Line if f.label.is_some() => f.label.clone(),
+            _ => created.get(&f.uid).cloned().flatten(),
+        }
+    }
+
+    /// Right, wrong and dropped associations: an observation used (or counted) for a feature
+    /// is right when the feature was created from an observation of the same true mark or
+    /// line, wrong when from another; unscorable when either truth is unknown (a segment
+    /// across several walls, a feature of unknown origin).
+    pub fn association_score(&self) -> AssociationScore {
+        let created = self.feature_truth();
+        let mut score = AssociationScore::default();
+        for k in 0..self.steps.len() {
+            for (o, t) in self.outcomes(k) {
+                match o {
+                    Outcome::Updated { feature, .. } | Outcome::Counted { feature } => {
+                        let expected = created.get(&feature).cloned().flatten();
+                        match (expected, t) {
+                            (Some(e), Some(t)) if e == t => score.right += 1,
+                            (Some(_), Some(_)) => score.wrong += 1,
+                            _ => {}
+                        }
+                    }
+                    Outcome::Dropped | Outcome::Rejected { .. } => score.dropped += 1,
+                    Outcome::New { .. } => {}
+                }
+            }
+        }
+        score
+    }
+
+    /// Observations associated with the feature of their own true mark or line.
+    pub fn right_associations(&self) -> usize {
+        self.association_score().right
+    }
+
+    /// Observations associated with a feature created from another true mark or line.
+    pub fn wrong_associations(&self) -> usize {
+        self.association_score().wrong
+    }
+
+    /// NIS of every observation used in an update (2 degrees of freedom each), in order.
+    pub fn nis(&self) -> Vec<f64> {
+        self.steps
+            .iter()
+            .flat_map(|s| &s.associations)
+            .filter_map(|a| match a.outcome {
+                Outcome::Updated { nis, .. } => Some(nis),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// How many line observations came from each true line.
+    pub fn line_sightings(&self) -> BTreeMap<String, usize> {
+        let mut out = BTreeMap::new();
+        for t in self
+            .observation_truth
+            .iter()
+            .flat_map(|t| t.lines.iter().flatten())
+        {
+            *out.entry(t.clone()).or_insert(0) += 1;
+        }
+        out
+    }
+
+    pub fn slam_ate(&self) -> f64 {
+        ate_rmse(&self.slam, &self.truth)
+    }
+
+    pub fn odometry_ate(&self) -> f64 {
+        ate_rmse(&self.odometry, &self.truth)
+    }
+
+    /// Final SLAM pose error: position (m) and heading (rad).
+    pub fn final_error(&self) -> (f64, f64) {
+        match (self.slam.last(), self.truth.last()) {
+            (Some(e), Some(t)) => (e.distance(t), wrap_angle(e.theta - t.theta)),
+            _ => (0.0, 0.0),
+        }
+    }
+
+    /// How many point features of the final map stand for each true mark.
+    pub fn features_per_mark(&self) -> BTreeMap<String, usize> {
+        self.features_per_truth(FeatureKind::Point)
+    }
+
+    /// How many features of `kind` in the final map stand for each true mark or line.
+    pub fn features_per_truth(&self, kind: FeatureKind) -> BTreeMap<String, usize> {
+        let created = self.feature_truth();
+        let mut out = BTreeMap::new();
+        for f in self.final_map().iter().filter(|f| f.kind == kind) {
+            if let Some(t) = self.truth_of(f, &created) {
+                *out.entry(t).or_insert(0) += 1;
+            }
+        }
+        out
+    }
+
+    /// True marks and lines mapped more than once.
+    pub fn duplicates(&self) -> usize {
+        let p = self.features_per_truth(FeatureKind::Point);
+        let l = self.features_per_truth(FeatureKind::Line);
+        p.values().chain(l.values()).filter(|&&n| n > 1).count()
+    }
+
+    /// Distance of each point feature from its true mark, m.
+    pub fn map_errors(&self) -> Vec<f64> {
+        let created = self.feature_truth();
+        self.final_map()
+            .iter()
+            .filter(|f| f.kind == FeatureKind::Point)
+            .filter_map(|f| {
+                let t = self.true_map.marks.get(&self.truth_of(f, &created)?)?;
+                Some((f.mean[0] - t[0]).hypot(f.mean[1] - t[1]))
+            })
+            .collect()
+    }
+
+    /// Each line feature with a true line: (true line, |Δρ| m, |Δφ| rad).
+    pub fn line_errors(&self) -> Vec<(String, f64, f64)> {
+        let created = self.feature_truth();
+        self.final_map()
+            .iter()
+            .filter(|f| f.kind == FeatureKind::Line)
+            .filter_map(|f| {
+                let name = self.truth_of(f, &created)?;
+                let t = self.true_map.lines.iter().find(|l| l.name == name)?;
+                Some((
+                    name,
+                    (f.mean[0] - t.rho).abs(),
+                    wrap_angle(f.mean[1] - t.phi).abs(),
+                ))
+            })
+            .collect()
+    }
+
+    /// The true line each line feature is nearest to within 10 cm and 3°, if any.
+    pub fn nearest_true_lines(&self) -> Vec<(u64, Option<String>)> {
+        self.final_map()
+            .iter()
+            .filter(|f| f.kind == FeatureKind::Line)
+            .map(|f| {
+                let best = self
+                    .true_map
+                    .lines
+                    .iter()
+                    .map(|t| {
+                        let dr = (f.mean[0] - t.rho).abs();
+                        let dp = wrap_angle(f.mean[1] - t.phi).abs();
+                        (t, dr, dp)
+                    })
+                    .filter(|&(_, dr, dp)| dr < 0.10 && dp < 3f64.to_radians())
+                    .min_by(|a, b| (a.1 + a.2).total_cmp(&(b.1 + b.2)));
+                (f.uid, best.map(|(t, ..)| t.name.clone()))
+            })
+            .collect()
+    }
+
+    /// The lab's "bad lines": line features that stand for no true line (none within 10 cm
+    /// and 3°), plus every feature beyond the first that stands for the same true line.
+    pub fn spurious_lines(&self) -> usize {
+        let mut seen = BTreeSet::new();
+        self.nearest_true_lines()
+            .into_iter()
+            .filter(|(_, t)| match t {
+                Some(name) => !seen.insert(name.clone()),
+                None => true,
+            })
+            .count()
+    }
+
+    /// True lines with a face longer than `min_length` seen at least `min_sightings` times.
+    pub fn seen_lines(&self, min_length: f64, min_sightings: usize) -> Vec<&TrueLine> {
+        let sightings = self.line_sightings();
+        self.true_map
+            .lines
+            .iter()
+            .filter(|l| l.longest_face() > min_length)
+            .filter(|l| sightings.get(&l.name).copied().unwrap_or(0) >= min_sightings)
+            .collect()
+    }
+
+    pub fn mean_map_error(&self) -> f64 {
+        let e = self.map_errors();
+        if e.is_empty() {
+            0.0
+        } else {
+            e.iter().sum::<f64>() / e.len() as f64
+        }
+    }
+
+    pub fn mean_nis(&self) -> f64 {
+        mean(&self.nis())
+    }
+
+    /// Mean pose NEES over the steps (3 dof: 3 expected of a consistent filter).
+    pub fn mean_nees(&self) -> f64 {
+        mean(&self.nees)
+    }
+
+    /// The per-step uncertainties as CSV: time, robot σ, then one column per feature of the
+    /// final map in order of creation (its label, true name, or `feature_<uid>`; points: position
+    /// σ, lines: ρ σ), empty before the feature exists.
+    pub fn sigma_csv(&self) -> String {
+        let created = self.feature_truth();
+        let map = self.final_map();
+        let mut out = String::from("t_s,robot_sigma_m");
+        for f in map {
+            let name = f
+                .label
+                .clone()
+                .or_else(|| self.truth_of(f, &created))
+                .unwrap_or_else(|| format!("feature_{}", f.uid));
+            let _ = write!(out, ",{name}_sigma_m");
+        }
+        out.push('\n');
+        for s in &self.steps {
+            let _ = write!(
+                out,
+                "{:.3},{:.6}",
+                s.stamp_ns as f64 * 1e-9,
+                s.metrics.robot_sigma
+            );
+            for f in map {
+                match s.features.iter().find(|g| g.uid == f.uid) {
+                    Some(g) => {
+                        let _ = write!(out, ",{:.6}", g.sigma());
+                    }
+                    None => out.push(','),
+                }
+            }
+            out.push('\n');
+        }
+        out
+    }
+}
+
+impl std::fmt::Display for Record {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (pos, head) = self.final_error();
+        let (slam_ate, odo_ate) = (self.slam_ate(), self.odometry_ate());
+        writeln!(
+            f,
+            "SLAM final error     {pos:.3} m, {:.2}°",
+            head.to_degrees()
+        )?;
+        writeln!(
+            f,
+            "ATE RMSE             SLAM {slam_ate:.3} m, odometry {odo_ate:.3} m (ratio {:.2})",
+            slam_ate / odo_ate.max(1e-12)
+        )?;
+        let count = |kind| self.final_map().iter().filter(|f| f.kind == kind).count();
+        let (points, lines) = (count(FeatureKind::Point), count(FeatureKind::Line));
+        if points > 0 {
+            writeln!(
+                f,
+                "marks mapped         {points} ({} true marks, {} mapped twice or more)",
+                self.true_map.marks.len(),
+                self.duplicates()
+            )?;
+            writeln!(f, "mean map error       {:.3} m", self.mean_map_error())?;
+        }
+        if lines > 0 {
+            let errs = self.line_errors();
+            let n = errs.len().max(1) as f64;
+            writeln!(
+                f,
+                "lines mapped         {lines} ({} spurious, {} true lines over 1 m seen)",
+                self.spurious_lines(),
+                self.seen_lines(1.0, 10).len()
+            )?;
+            writeln!(
+                f,
+                "mean line error      ρ {:.3} m, φ {:.2}°",
+                errs.iter().map(|e| e.1).sum::<f64>() / n,
+                (errs.iter().map(|e| e.2).sum::<f64>() / n).to_degrees()
+            )?;
+        }
+        let score = self.association_score();
+        writeln!(
+            f,
+            "associations         {} right, {} wrong, {} dropped",
+            score.right, score.wrong, score.dropped
+        )?;
+        writeln!(
+            f,
+            "mean NIS             {:.2} over {} updates (2 dof: expected 2)",
+            self.mean_nis(),
+            self.nis().len()
+        )?;
+        write!(
+            f,
+            "mean pose NEES       {:.2} over {} steps (3 dof: expected 3)",
+            self.mean_nees(),
+            self.nees.len()
+        )
+    }
+}
+
+impl std::fmt::Display for Summary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "distance driven      {:.2} m", self.end.distance)?;
+        writeln!(
+            f,
+            "sim time             {:.1} s ({} steps)",
+            self.end.sim_time, self.end.steps
+        )?;
+        writeln!(f, "wall time            {:.2} s", self.wall_time)?;
+        writeln!(f, "real-time factor     {:.1}x", self.real_time_factor())?;
+        writeln!(
+            f,
+            "waypoints reached    {}{}",
+            self.end.waypoints_reached,
+            if self.end.route_done {
+                " (route done)"
+            } else {
+                " (route not finished)"
+            }
+        )?;
+        writeln!(
+            f,
+            "odometry final error {:.3} m, {:.2}°",
+            self.odometry_position_error(),
+            self.odometry_heading_error().to_degrees()
+        )?;
+        writeln!(
+            f,
+            "max chassis tilt     {:.2}°",
+            self.end.max_tilt.to_degrees()
+        )?;
+        if self.end.warnings.is_empty() {
+            write!(f, "MuJoCo warnings      none")?;
+        } else {
+            let w: Vec<String> = self
+                .end
+                .warnings
+                .iter()
+                .map(|(k, n)| format!("{k} ×{n}"))
+                .collect();
+            write!(f, "MuJoCo warnings      {}", w.join(", "))?;
+        }
+        if let Some(slam) = &self.slam {
+            write!(f, "\n{slam}")?;
+        }
+        Ok(())
+    }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}

@@ -1,0 +1,204 @@
+//! The run contract: what a run (a mission, or a replay of its log) hands to its sinks, and
+//! what it ends with.
+//!
+//! Every log format is a [`Sink`]; [`Tee`] hands each message to all the enabled ones, so a run
+//! without logs pays nothing.
+
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+
+use crate::estimate::Step;
+use crate::geometry::{Pose2, wrap_angle};
+use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
+use crate::truth::{BeamTruth, GroundTruth, ObservationTruth, TrueMap};
+
+/// Receives what a run produces. Every method defaults to doing nothing, so a sink takes only
+/// what it needs.
+pub trait Sink {
+    /// Once, before the first step.
+    fn start(&mut self, _start: &RunStart) {}
+    /// The simulator's whole truth about the robot at an encoder reading (a mission only: a log
+    /// keeps only the pose). By default handed on as [`Sink::true_pose`].
+    fn truth(&mut self, truth: &GroundTruth) {
+        self.true_pose(truth.stamp_ns, &truth.pose);
+    }
+    /// The robot's true pose at an encoder reading (a mission, or a replay of its log).
+    fn true_pose(&mut self, _stamp_ns: u64, _pose: &Pose2) {}
+    fn wheel_ticks(&mut self, _ticks: &WheelTicks) {}
+    /// Every encoder reading: the increment since the previous one (none at the first) and the
+    /// odometry-only pose after it.
+    fn odometry(&mut self, _stamp_ns: u64, _delta: Option<&OdometryDelta>, _pose: &Pose2) {}
+    /// A scan and the per-beam truth it was made from (empty when unknown, as in a replay).
+    fn scan(&mut self, _scan: &LaserScan, _truth: &[BeamTruth]) {}
+    /// The marks found in a scan, as the estimator gets them.
+    fn marks(&mut self, _marks: &PointScan) {}
+    /// The lines extracted from a scan, as the estimator gets them.
+    fn lines(&mut self, _lines: &LineScan) {}
+    /// The true identities of the scan's marks and lines (for scoring only).
+    fn observation_truth(&mut self, _truth: &ObservationTruth) {}
+    /// The estimate after a scan's SLAM step.
+    fn slam_step(&mut self, _step: &Step) {}
+    /// Once, at the end, also after an interruption (`end` then says so) or an error (`end` is
+    /// `None`): a file sink finishes its file here.
+    fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
+        Ok(())
+    }
+    /// A line for the user about what the sink wrote (after `finish`).
+    fn report(&self) -> Option<String> {
+        None
+    }
+}
+
+/// A sink that takes nothing.
+pub struct NoSink;
+impl Sink for NoSink {}
+
+/// Hands everything to every sink it holds.
+#[derive(Default)]
+pub struct Tee {
+    pub sinks: Vec<Box<dyn Sink>>,
+}
+
+impl Sink for Tee {
+    fn start(&mut self, start: &RunStart) {
+        self.sinks.iter_mut().for_each(|s| s.start(start));
+    }
+    fn truth(&mut self, truth: &GroundTruth) {
+        self.sinks.iter_mut().for_each(|s| s.truth(truth));
+    }
+    fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
+        self.sinks
+            .iter_mut()
+            .for_each(|s| s.true_pose(stamp_ns, pose));
+    }
+    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
+        self.sinks.iter_mut().for_each(|s| s.wheel_ticks(ticks));
+    }
+    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
+        self.sinks
+            .iter_mut()
+            .for_each(|s| s.odometry(stamp_ns, delta, pose));
+    }
+    fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
+        self.sinks.iter_mut().for_each(|s| s.scan(scan, truth));
+    }
+    fn marks(&mut self, marks: &PointScan) {
+        self.sinks.iter_mut().for_each(|s| s.marks(marks));
+    }
+    fn lines(&mut self, lines: &LineScan) {
+        self.sinks.iter_mut().for_each(|s| s.lines(lines));
+    }
+    fn observation_truth(&mut self, truth: &ObservationTruth) {
+        self.sinks
+            .iter_mut()
+            .for_each(|s| s.observation_truth(truth));
+    }
+    fn slam_step(&mut self, step: &Step) {
+        self.sinks.iter_mut().for_each(|s| s.slam_step(step));
+    }
+    /// Finishes every sink, even when one fails; reports the first failure.
+    fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
+        let mut first = None;
+        for s in &mut self.sinks {
+            if let Err(e) = s.finish(end)
+                && first.is_none()
+            {
+                first = Some(e);
+            }
+        }
+        first.map_or(Ok(()), Err)
+    }
+    fn report(&self) -> Option<String> {
+        let lines: Vec<String> = self.sinks.iter().filter_map(|s| s.report()).collect();
+        (!lines.is_empty()).then(|| lines.join("\n"))
+    }
+}
+
+/// What a sink learns before the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunStart {
+    /// The resolved scenario (every default filled in), as TOML.
+    pub scenario_toml: String,
+    /// Where the scenario came from.
+    pub scenario_path: String,
+    pub start: Pose2,
+    /// The lidar in the robot frame.
+    pub sensor: Pose2,
+    /// The world's true marks and lines.
+    pub truth: TrueMap,
+}
+
+/// How a run ended (what a log keeps of it; the estimator's part is the [`Record`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct RunEnd {
+    /// Distance the robot truly drove, m.
+    pub distance: f64,
+    pub sim_time: f64,
+    pub steps: u64,
+    pub waypoints_reached: usize,
+    pub route_done: bool,
+    pub final_truth: Pose2,
+    pub final_odometry: Pose2,
+    /// Largest chassis tilt seen, rad.
+    pub max_tilt: f64,
+    /// MuJoCo warnings raised, (kind, count).
+    pub warnings: Vec<(String, i32)>,
+    pub interrupted: bool,
+}
+
+/// Everything a SLAM run records for scoring: the paths sampled at every encoder reading, every
+/// SLAM step, the true identities of every step's observations and the true map.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Record {
+    pub stamps_ns: Vec<u64>,
+    pub truth: Vec<Pose2>,
+    pub odometry: Vec<Pose2>,
+    pub slam: Vec<Pose2>,
+    /// One per scan, in order.
+    pub steps: Vec<Step>,
+    /// The true identities of each step's observations, one per step.
+    pub observation_truth: Vec<ObservationTruth>,
+    /// NEES of the pose against the truth after every SLAM step whose pose covariance is
+    /// invertible (3 degrees of freedom).
+    pub nees: Vec<f64>,
+    /// Uids of unconfirmed features the estimator dropped.
+    pub removed: Vec<u64>,
+    /// `(fused, into)` uids of duplicate features the estimator fused.
+    pub fused: Vec<(u64, u64)>,
+    /// The world's true marks and lines.
+    pub true_map: TrueMap,
+    /// The robot's final position covariance (x, y).
+    pub final_pose_covariance: [[f64; 2]; 2],
+}
+
+impl Record {
+    /// The map at the end: the last step's (predictions leave the map as it is).
+    pub fn final_map(&self) -> &[crate::estimate::FeatureEstimate] {
+        self.steps.last().map_or(&[], |s| &s.features)
+    }
+}
+
+/// What a run reports at the end.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    pub end: RunEnd,
+    pub wall_time: f64,
+    /// The SLAM run's record, when the scenario has a `[slam]` table.
+    pub slam: Option<Record>,
+}
+
+impl Summary {
+    pub fn real_time_factor(&self) -> f64 {
+        self.end.sim_time / self.wall_time.max(1e-9)
+    }
+
+    /// Odometry's final position error, m.
+    pub fn odometry_position_error(&self) -> f64 {
+        self.end.final_odometry.distance(&self.end.final_truth)
+    }
+
+    /// Odometry's final heading error, rad.
+    pub fn odometry_heading_error(&self) -> f64 {
+        wrap_angle(self.end.final_odometry.theta - self.end.final_truth.theta)
+    }
+}

@@ -1,0 +1,191 @@
+//! The import rules of the module diagram (DESIGN.md, "Where things live"): every `crate::…`
+//! path under `src/` is read, and a path into a module the importing module may not use fails
+//! the test, naming the file and the line.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What each module may import of the crate besides itself. `geometry` is the base every
+/// module may use. `eval` and `plot` read a run's [`Record`](mjslam::run::Record), which lives in
+/// `run` beside the other run-contract types.
+const ALLOWED: &[(&str, &[&str])] = &[
+    ("geometry", &[]),
+    ("msg", &["geometry"]),
+    ("truth", &["geometry"]),
+    ("estimate", &["geometry", "msg"]),
+    ("run", &["geometry", "msg", "truth", "estimate"]),
+    ("scenario", &["geometry"]),
+    ("robot", &["geometry", "scenario"]),
+    ("sim", &["geometry", "msg", "truth", "scenario", "robot"]),
+    ("hw", &["geometry", "msg", "truth", "scenario", "robot"]),
+    ("perception", &["geometry", "msg", "scenario"]),
+    ("slam", &["geometry", "msg"]),
+    (
+        "estimator",
+        &[
+            "geometry", "slam", "msg", "truth", "estimate", "run", "scenario",
+        ],
+    ),
+    (
+        "eval",
+        &["geometry", "msg", "truth", "estimate", "run", "scenario"],
+    ),
+    ("control", &["geometry", "msg", "scenario"]),
+    (
+        "mission",
+        &[
+            "geometry",
+            "msg",
+            "truth",
+            "estimate",
+            "run",
+            "scenario",
+            "robot",
+            "sim",
+            "hw",
+            "perception",
+            "estimator",
+            "control",
+        ],
+    ),
+    (
+        "log",
+        &[
+            "geometry",
+            "msg",
+            "truth",
+            "estimate",
+            "run",
+            "scenario",
+            "estimator",
+        ],
+    ),
+    ("plot", &["geometry", "truth", "estimate", "eval", "run"]),
+];
+
+/// The module a source file belongs to: `src/sim/world.rs` → `sim`, `src/run.rs` → `run`.
+fn module_of(src: &Path, file: &Path) -> String {
+    let rel = file.strip_prefix(src).expect("under src");
+    let first = rel.components().next().expect("a file").as_os_str();
+    first.to_string_lossy().trim_end_matches(".rs").to_owned()
+}
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).expect("readable src") {
+        let path = entry.expect("dir entry").path();
+        if path.is_dir() {
+            rust_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+/// The top-level crate modules a file refers to, with the line of each reference: every
+/// `crate::name` and every name at the top of a `crate::{…}` group, outside comments.
+fn crate_refs(text: &str) -> Vec<(usize, String)> {
+    // Comments blanked (line structure kept), so doc links are not imports.
+    let code: String = text
+        .lines()
+        .map(|l| match l.find("//") {
+            Some(i) => &l[..i],
+            None => l,
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let line_of = |offset: usize| code[..offset].matches('\n').count() + 1;
+    let mut out = Vec::new();
+    let mut from = 0;
+    while let Some(i) = code[from..].find("crate::") {
+        let start = from + i + "crate::".len();
+        from = start;
+        // `$crate::` and `mjslam_crate::` are not ours.
+        let before = code[..start - "crate::".len()].chars().next_back();
+        if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '$') {
+            continue;
+        }
+        let rest = &code[start..];
+        if let Some(group) = rest.strip_prefix('{') {
+            let mut depth = 0;
+            let mut item_start = true;
+            for (k, c) in group.char_indices() {
+                match c {
+                    '{' => depth += 1,
+                    '}' if depth == 0 => break,
+                    '}' => depth -= 1,
+                    ',' if depth == 0 => item_start = true,
+                    c if item_start && (c.is_alphanumeric() || c == '_') => {
+                        let name: String = group[k..]
+                            .chars()
+                            .take_while(|c| c.is_alphanumeric() || *c == '_')
+                            .collect();
+                        out.push((line_of(start + 1 + k), name));
+                        item_start = false;
+                    }
+                    _ => {}
+                }
+            }
+        } else {
+            let name: String = rest
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            out.push((line_of(start), name));
+        }
+    }
+    out
+}
+
+#[test]
+fn every_module_imports_only_what_the_diagram_allows() {
+    let src = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("src");
+    let allowed: BTreeMap<&str, &[&str]> = ALLOWED.iter().copied().collect();
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    files.sort();
+    let mut broken = Vec::new();
+    let mut checked = 0;
+    for file in &files {
+        let module = module_of(&src, file);
+        if module == "main" || module == "lib" {
+            continue; // the CLI and the crate root may use everything
+        }
+        let Some(ok) = allowed.get(module.as_str()) else {
+            broken.push(format!(
+                "{}: module `{module}` is not in the diagram",
+                file.display()
+            ));
+            continue;
+        };
+        let text = std::fs::read_to_string(file).expect("readable source");
+        for (line, name) in crate_refs(&text) {
+            checked += 1;
+            if name != module && !ok.contains(&name.as_str()) {
+                broken.push(format!(
+                    "{}:{line}: `{module}` imports `crate::{name}`, which it may not (allowed: {ok:?})",
+                    file.display()
+                ));
+            }
+        }
+    }
+    assert!(
+        checked > 100,
+        "only {checked} crate paths found: the scan is broken"
+    );
+    assert!(broken.is_empty(), "\n{}", broken.join("\n"));
+}
+
+#[test]
+fn the_scan_finds_grouped_and_inline_paths_and_skips_comments() {
+    let text = "use crate::{geometry::Pose2, sim::{World, label}};\n\
+                // crate::log is only mentioned here\n\
+                fn f() { crate::slam::line::observe(); }\n";
+    assert_eq!(
+        crate_refs(text),
+        vec![
+            (1, "geometry".to_owned()),
+            (1, "sim".to_owned()),
+            (3, "slam".to_owned())
+        ]
+    );
+}
