@@ -20,10 +20,15 @@ pub struct Drive {
 
 pub struct Follower {
     cfg: scenario::Control,
-    /// The route with laps unrolled, preceded by the start position.
-    path: Vec<[f64; 2]>,
-    /// Index into `path` of the waypoint being driven to.
-    target: usize,
+    /// The start position.
+    start: [f64; 2],
+    /// One lap's waypoints.
+    waypoints: Vec<[f64; 2]>,
+    /// Points on the route: the start, then every lap's waypoints (never unrolled: a route of
+    /// 4 294 967 295 laps costs what one lap does).
+    len: u64,
+    /// Index on the route of the waypoint being driven to.
+    target: u64,
     radius: [f64; 2],
     track: f64,
     speed: f64,
@@ -37,13 +42,11 @@ impl Follower {
         drive: Drive,
         start: Pose2,
     ) -> Self {
-        let mut path = vec![[start.x, start.y]];
-        for _ in 0..route.laps {
-            path.extend_from_slice(&route.waypoints);
-        }
         Self {
             cfg: cfg.clone(),
-            path,
+            start: [start.x, start.y],
+            waypoints: route.waypoints.clone(),
+            len: 1 + u64::from(route.laps) * route.waypoints.len() as u64,
             target: 1,
             radius: drive.wheel_radius,
             track: drive.track,
@@ -53,18 +56,26 @@ impl Follower {
 
     /// True once the last waypoint has been reached.
     pub fn done(&self) -> bool {
-        self.target >= self.path.len()
+        self.target >= self.len
     }
 
     /// Waypoints reached so far.
-    pub fn reached(&self) -> usize {
+    pub fn reached(&self) -> u64 {
         self.target - 1
+    }
+
+    /// The point `i` of the route (0: the start).
+    fn point(&self, i: u64) -> [f64; 2] {
+        match i {
+            0 => self.start,
+            i => self.waypoints[((i - 1) % self.waypoints.len() as u64) as usize],
+        }
     }
 
     /// Wheel commands for the robot believed to be at `pose`, `dt` seconds after the last call.
     pub fn command(&mut self, pose: Pose2, dt: f64) -> WheelCommand {
         let dist = |p: [f64; 2]| (p[0] - pose.x).hypot(p[1] - pose.y);
-        while !self.done() && dist(self.path[self.target]) < self.cfg.tolerance {
+        while !self.done() && dist(self.point(self.target)) < self.cfg.tolerance {
             self.target += 1;
         }
         if self.done() {
@@ -78,8 +89,8 @@ impl Follower {
             (0.0, self.cfg.max_turn_rate * bearing.signum())
         } else {
             // Slow down for the final waypoint so it is not overshot.
-            let to_end = dist(*self.path.last().expect("path has the start"));
-            let last_leg = self.target + 1 == self.path.len();
+            let to_end = dist(self.point(self.len - 1));
+            let last_leg = self.target + 1 == self.len;
             let v = if last_leg {
                 self.cfg.speed.min(0.1 + to_end)
             } else {
@@ -109,8 +120,8 @@ impl Follower {
     /// The point `lookahead` metres ahead of the robot's projection on the current leg, no
     /// further than the leg's end.
     fn lookahead_point(&self, pose: Pose2) -> [f64; 2] {
-        let a = self.path[self.target - 1];
-        let b = self.path[self.target];
+        let a = self.point(self.target - 1);
+        let b = self.point(self.target);
         let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
         let len = ex.hypot(ey);
         if len < 1e-9 {
@@ -169,6 +180,23 @@ mod tests {
         for (c, w) in closest.iter().zip(&square) {
             assert!(*c < cfg.tolerance, "passed {w:?} at {c:.3} m");
         }
+    }
+
+    #[test]
+    fn a_route_of_four_billion_laps_costs_what_one_does() {
+        let cfg = scenario::Control::default();
+        let laps = scenario::Route {
+            waypoints: vec![[1.0, 0.0], [0.0, 0.0]],
+            laps: u32::MAX,
+        };
+        let mut f = Follower::new(&laps, &cfg, DRIVE, Pose2::default());
+        assert!(!f.done());
+        // At the first waypoint: the next one is the second, then the first of lap two.
+        let cmd = f.command(Pose2::new(1.0, 0.0, std::f64::consts::PI), 0.05);
+        assert_eq!(f.reached(), 1);
+        assert!(cmd.left.is_finite() && cmd.right.is_finite());
+        assert_eq!(f.point(3), [1.0, 0.0]);
+        assert_eq!(f.point(2 * u64::from(u32::MAX)), [0.0, 0.0]);
     }
 
     #[test]

@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -153,16 +155,26 @@ fn run(args: RunArgs) -> Result<()> {
         scenario.validate().context("--mode")?;
     }
     let resolved = scenario.resolved_toml()?;
-    let mut mission = Mission::new(scenario)?;
+    // Signals are caught from here on: no log file exists yet.
+    let stop = stop_on_signals();
+    if let Some(out) = &args.out {
+        writable_folder(out)?;
+    }
+    let mut mission = Mission::new(scenario)?.with_stop(stop);
     // Log files only once the run can start: a bad scenario leaves no empty log behind.
     let mut sinks = args.logs.sinks()?;
-    let stop = mission.stop_flag();
-    ctrlc_stop(stop);
     // The logs are finished whatever happens, so nothing the run knew is lost.
     let result = mission.run(&mut sinks);
     let finished = sinks.finish(result.as_ref().ok().map(|s| &s.end));
     let summary = result?;
     finished?;
+    if let Some(what) = summary.non_finite() {
+        anyhow::bail!(
+            "{}: the run's {what} is not a finite number (NaN or infinite): a value of the \
+             scenario is outside what the models can take",
+            args.scenario.display()
+        );
+    }
     println!("{summary}");
     if let Some(report) = sinks.report() {
         println!("{report}");
@@ -205,11 +217,10 @@ fn replay(args: ReplayArgs) -> Result<()> {
         }
         None => None,
     };
+    let stop = stop_on_signals();
     let mut sinks = args.logs.sinks()?;
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    ctrlc_stop(stop.clone());
     let r = mjslam::log::replay::replay(&args.log, slam.as_ref(), &mut sinks, &stop)?;
-    if let Some(w) = &r.warning {
+    for w in r.warning.iter().chain(&r.notes) {
         eprintln!("warning: {w}");
     }
     println!("{}", r.summary);
@@ -229,10 +240,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
             "the estimate differs from the recorded one"
         }
     );
-    if r.summary.end.interrupted
-        && r.warning.is_none()
-        && stop.load(std::sync::atomic::Ordering::Relaxed)
-    {
+    if r.summary.end.interrupted && r.warning.is_none() && stop.load(Ordering::Relaxed) {
         anyhow::bail!("interrupted at t = {:.3} s", r.summary.end.sim_time);
     }
     Ok(())
@@ -333,13 +341,29 @@ fn sweep(args: SweepArgs) -> Result<()> {
     Ok(())
 }
 
-/// Ctrl-C ends the mission at the next step instead of killing the process.
-fn ctrlc_stop(stop: std::sync::Arc<std::sync::atomic::AtomicBool>) {
-    let _ = ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed));
+/// Ctrl-C (SIGINT), SIGTERM (what `timeout`, `kill`, systemd and docker send) and SIGHUP end
+/// the run at the next step instead of killing the process, so the logs are finished.
+fn stop_on_signals() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    // Fails only when a handler is already installed (never: once per process).
+    let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
+    stop
+}
+
+/// Creates `dir` and checks that a file can be written in it, before a long run.
+fn writable_folder(dir: &std::path::Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("--out: creating {}", dir.display()))?;
+    let probe = dir.join(".mjslam-write-test");
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("--out: {} is not writable", dir.display()))?;
+    let _ = std::fs::remove_file(probe);
+    Ok(())
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    mjslam::sim::route_mujoco_messages();
     let result = match cli.command {
         Command::Run(args) => run(args),
         Command::Sweep(args) => sweep(args),

@@ -58,8 +58,16 @@ impl Schedule {
     }
 }
 
+/// A chassis tilted further than this has tipped over (or climbed something it should not):
+/// the run ends with an error, rad.
+pub const MAX_TILT: f64 = 30.0 * std::f64::consts::PI / 180.0;
+/// A base that rose or sank further than this from its start height has left the floor (no
+/// floor, gravity pointing up, wheels of the wrong size): the run ends with an error, m.
+pub const MAX_HEIGHT_CHANGE: f64 = 0.2;
+
 /// What the loop accumulates about the true motion.
 struct Motion {
+    start_z: f64,
     last: GroundTruth,
     distance: f64,
     max_tilt: f64,
@@ -135,6 +143,13 @@ impl Mission {
         self.stop.clone()
     }
 
+    /// Ends the run at the next step once `stop` is set (a flag set by a signal handler that
+    /// was installed before the mission was built).
+    pub fn with_stop(mut self, stop: Arc<AtomicBool>) -> Self {
+        self.stop = stop;
+        self
+    }
+
     /// Runs until the route is done or the scenario's duration is reached.
     pub fn run(&mut self, sink: &mut dyn Sink) -> Result<Summary> {
         let s = &self.scenario.scenario;
@@ -152,6 +167,7 @@ impl Mission {
             truth: self.labeller.true_map().clone(),
         });
         let mut motion = Motion {
+            start_z: self.world.truth().z,
             last: self.world.truth(),
             distance: 0.0,
             max_tilt: 0.0,
@@ -202,6 +218,26 @@ impl Mission {
                 "{}: the physics diverged (NaN state) at t = {:.3} s",
                 self.world.path().display(),
                 now as f64 * 1e-9
+            );
+        }
+        let at = || format!("at t = {:.3} s", now as f64 * 1e-9);
+        if truth.tilt > MAX_TILT {
+            bail!(
+                "{}: the robot tipped over: chassis tilt {:.0}° {} (the limit is {:.0}°)",
+                self.world.path().display(),
+                truth.tilt.to_degrees(),
+                at(),
+                MAX_TILT.to_degrees()
+            );
+        }
+        if (truth.z - motion.start_z).abs() > MAX_HEIGHT_CHANGE {
+            bail!(
+                "{}: the robot left the floor: its base is at z = {:.3} m {}, {:.3} m at the \
+                 start (a floor missing, gravity pointing up, or wheels that do not fit?)",
+                self.world.path().display(),
+                truth.z,
+                at(),
+                motion.start_z
             );
         }
         motion.distance += truth.pose.distance(&motion.last.pose);

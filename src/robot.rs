@@ -118,11 +118,112 @@ impl RobotDescription {
         let ticks = read_encoders(text, path)?;
         let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Urdf {
             path: path.to_owned(),
-            message: e.to_string().replace('\n', " "),
+            message: crate::scenario::clip(&e.to_string()),
         })?;
-        Reader { urdf: &urdf, path }.description(ticks)
+        let robot = Reader { urdf: &urdf, path }.description(ticks)?;
+        robot.check_ranges()?;
+        Ok(robot)
+    }
+
+    /// Every length, position, mass and inertia finite and of a size a wheeled robot can have
+    /// (MuJoCo ends the process on some absurd values instead of reporting them).
+    fn check_ranges(&self) -> Result<(), RobotError> {
+        let err = |what: String| RobotError::Structure {
+            path: self.source.clone(),
+            what,
+        };
+        let within = |what: &str, v: f64, lo: f64, hi: f64, unit: &str| {
+            if v.is_finite() && v > lo && v <= hi {
+                Ok(())
+            } else {
+                Err(err(format!(
+                    "{what}: expected a number in ({lo}, {hi}]{unit}, found {v}"
+                )))
+            }
+        };
+        let position = |what: &str, p: &[f64; 3]| {
+            if p.iter().all(|v| v.abs() <= MAX_SIZE) {
+                Ok(())
+            } else {
+                Err(err(format!(
+                    "{what}: expected coordinates within ±{MAX_SIZE} m, found {p:?}"
+                )))
+            }
+        };
+        let inertial = |link: &str, i: &Inertial| {
+            position(&format!("link `{link}` centre of mass"), &i.com)?;
+            within(&format!("link `{link}` mass"), i.mass, 0.0, 1e4, " kg")?;
+            for d in i.diag_inertia {
+                within(&format!("link `{link}` inertia"), d, 0.0, 1e4, " kg·m²")?;
+            }
+            Ok(())
+        };
+        for (name, v) in self.chassis.size.iter().enumerate() {
+            within(
+                &format!("link `{BASE_LINK}` box size [{name}]"),
+                *v,
+                0.0,
+                MAX_SIZE,
+                " m",
+            )?;
+        }
+        position(
+            &format!("link `{BASE_LINK}` box origin"),
+            &self.chassis.center,
+        )?;
+        inertial(BASE_LINK, &self.chassis_inertial)?;
+        for w in [&self.left_wheel, &self.right_wheel] {
+            within(
+                &format!("joint `{}` wheel radius", w.joint),
+                w.radius,
+                0.0,
+                MAX_SIZE,
+                " m",
+            )?;
+            within(
+                &format!("joint `{}` wheel width", w.joint),
+                w.width,
+                0.0,
+                MAX_SIZE,
+                " m",
+            )?;
+            position(&format!("joint `{}` origin", w.joint), &w.position)?;
+            inertial(&w.joint, &w.inertial)?;
+        }
+        for c in &self.casters {
+            within(
+                &format!("link `{}` radius", c.name),
+                c.radius,
+                0.0,
+                MAX_SIZE,
+                " m",
+            )?;
+            position(&format!("link `{}` origin", c.name), &c.center)?;
+            inertial(&c.name, &c.inertial)?;
+        }
+        position(
+            &format!("joint `{LIDAR_JOINT}` origin"),
+            &self.lidar_position,
+        )?;
+        within(
+            &format!("joint `{LIDAR_JOINT}` yaw"),
+            self.lidar_yaw.abs(),
+            -1.0,
+            10.0,
+            " rad",
+        )?;
+        within("lidar radius", self.lidar_radius, 0.0, MAX_SIZE, " m")?;
+        within("lidar length", self.lidar_length, 0.0, MAX_SIZE, " m")?;
+        inertial("lidar", &self.lidar_inertial)
     }
 }
+
+/// The largest length or offset of a robot part, m.
+const MAX_SIZE: f64 = 10.0;
+
+/// Deepest element nesting read (a real URDF nests four or five deep): deeper input is refused
+/// before the URDF reader, whose recursion would overflow the stack.
+const MAX_DEPTH: usize = 64;
 
 struct Reader<'a> {
     urdf: &'a urdf_rs::Robot,
@@ -130,10 +231,11 @@ struct Reader<'a> {
 }
 
 impl Reader<'_> {
+    /// A structural error; names echoed from the file are kept to one line.
     fn err(&self, what: impl Into<String>) -> RobotError {
         RobotError::Structure {
             path: self.path.to_owned(),
-            what: what.into(),
+            what: crate::scenario::one_line(&what.into(), 600),
         }
     }
 
@@ -332,12 +434,69 @@ impl Reader<'_> {
     }
 }
 
+/// The line where the element nesting first goes deeper than [`MAX_DEPTH`], if it does: a scan
+/// of the tags alone (comments, CDATA, declarations and quoted attribute values skipped), before
+/// any XML reader recurses into the text.
+fn too_deep(text: &str) -> Option<usize> {
+    let b = text.as_bytes();
+    let (mut i, mut depth) = (0, 0usize);
+    let skip_to = |from: usize, end: &str| {
+        text[from..]
+            .find(end)
+            .map_or(b.len(), |k| from + k + end.len())
+    };
+    while let Some(k) = text[i..].find('<') {
+        i += k;
+        let rest = &text[i..];
+        if rest.starts_with("<!--") {
+            i = skip_to(i, "-->");
+        } else if rest.starts_with("<![CDATA[") {
+            i = skip_to(i, "]]>");
+        } else if rest.starts_with("<!") || rest.starts_with("<?") {
+            i = skip_to(i, ">");
+        } else if rest.starts_with("</") {
+            depth = depth.saturating_sub(1);
+            i = skip_to(i, ">");
+        } else {
+            // An opening tag: to its `>` outside quotes; `/>` closes it at once.
+            let mut j = i + 1;
+            let mut quote = None;
+            while j < b.len() {
+                match (quote, b[j]) {
+                    (None, q @ (b'"' | b'\'')) => quote = Some(q),
+                    (Some(q), c) if c == q => quote = None,
+                    (None, b'>') => break,
+                    _ => {}
+                }
+                j += 1;
+            }
+            if j > 0 && j < b.len() && b[j - 1] != b'/' {
+                depth += 1;
+                if depth > MAX_DEPTH {
+                    return Some(text[..i].matches('\n').count() + 1);
+                }
+            }
+            i = j + 1;
+        }
+        if i >= b.len() {
+            break;
+        }
+    }
+    None
+}
+
 /// Reads mjslam's `<encoder joint=".." ticks_per_revolution=".."/>` elements, which urdf-rs
 /// does not know.
 fn read_encoders(text: &str, path: &Path) -> Result<Vec<(String, u32)>, RobotError> {
+    if let Some(line) = too_deep(text) {
+        return Err(RobotError::Urdf {
+            path: path.to_owned(),
+            message: format!("line {line}: elements nested more than {MAX_DEPTH} deep"),
+        });
+    }
     let doc = roxmltree::Document::parse(text).map_err(|e| RobotError::Urdf {
         path: path.to_owned(),
-        message: e.to_string(),
+        message: crate::scenario::clip(&e.to_string()),
     })?;
     let root = doc.root_element();
     if !root.has_tag_name("robot") {
@@ -345,7 +504,7 @@ fn read_encoders(text: &str, path: &Path) -> Result<Vec<(String, u32)>, RobotErr
             path: path.to_owned(),
             message: format!(
                 "expected a <robot> root element, found <{}>",
-                root.tag_name().name()
+                crate::scenario::clip(root.tag_name().name())
             ),
         });
     }
@@ -354,7 +513,7 @@ fn read_encoders(text: &str, path: &Path) -> Result<Vec<(String, u32)>, RobotErr
         let line = doc.text_pos_at(node.range().start).row;
         let structure = |what: String| RobotError::Structure {
             path: path.to_owned(),
-            what: format!("line {line}: <encoder>: {what}"),
+            what: crate::scenario::one_line(&format!("line {line}: <encoder>: {what}"), 600),
         };
         let joint = node
             .attribute("joint")
@@ -370,4 +529,24 @@ fn read_encoders(text: &str, path: &Path) -> Result<Vec<(String, u32)>, RobotErr
         out.push((joint.to_owned(), ticks));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nesting_depth_is_measured_by_tags_alone() {
+        let nest = |n: usize| format!("{}{}", "<a>".repeat(n), "</a>".repeat(n));
+        assert_eq!(too_deep(&nest(MAX_DEPTH)), None);
+        assert_eq!(too_deep(&nest(MAX_DEPTH + 1)), Some(1));
+        // Self-closing tags, comments, CDATA and quoted `>` do not nest.
+        let flat = format!(
+            "<?xml version=\"1.0\"?>\n<r>{}<!-- <a><a> --><![CDATA[<a><a>]]><b x=\"a>b\"/></r>",
+            "<c/>".repeat(1000)
+        );
+        assert_eq!(too_deep(&flat), None);
+        let deep_line = format!("<r>\n\n{}", nest(100));
+        assert_eq!(too_deep(&deep_line), Some(3));
+    }
 }

@@ -135,7 +135,7 @@ pub struct RunEnd {
     pub distance: f64,
     pub sim_time: f64,
     pub steps: u64,
-    pub waypoints_reached: usize,
+    pub waypoints_reached: u64,
     pub route_done: bool,
     pub final_truth: Pose2,
     pub final_odometry: Pose2,
@@ -188,6 +188,28 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// The first number of the summary that is not finite, by name (a run must not report NaN
+    /// or infinity as a result).
+    pub fn non_finite(&self) -> Option<&'static str> {
+        let e = &self.end;
+        let pose = |p: &Pose2| [p.x, p.y, p.theta].iter().all(|v| v.is_finite());
+        let slam_ok = self.slam.as_ref().is_none_or(|r| {
+            r.slam.iter().all(pose)
+                && r.odometry.iter().all(pose)
+                && r.nees.iter().all(|v| v.is_finite())
+        });
+        [
+            ("distance", e.distance.is_finite()),
+            ("max tilt", e.max_tilt.is_finite()),
+            ("final true pose", pose(&e.final_truth)),
+            ("final odometry pose", pose(&e.final_odometry)),
+            ("SLAM estimate", slam_ok),
+        ]
+        .into_iter()
+        .find(|(_, ok)| !ok)
+        .map(|(name, _)| name)
+    }
+
     pub fn real_time_factor(&self) -> f64 {
         self.end.sim_time / self.wall_time.max(1e-9)
     }

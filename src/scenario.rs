@@ -4,6 +4,13 @@
 //! before anything reaches MuJoCo, so a mistake is a one-line message naming the file, the place
 //! and what was expected. Relative paths are resolved against the scenario file's folder. Every
 //! field documents its unit and default; a file only overrides what it needs.
+//!
+//! Every number has a physical range, and a value outside it is an error (the message gives the
+//! range): durations up to a simulated week ([`MAX_DURATION`]), physics steps of 10 µs to 10 ms,
+//! rates up to 100 kHz, coordinates within ±10 km, lidar ranges up to 1 km, noise figures up to
+//! 1 m/√m of slip, 10⁴ ticks, 10 m of range noise and π rad, D² gates up to 10¹². Numbers beyond
+//! these overflow the noise models (a slip of 1e150 m/√m squares to infinity) or the integer
+//! clock (a step under 0.5 ns rounds to none).
 
 use std::path::{Path, PathBuf};
 
@@ -472,18 +479,34 @@ impl LoadedScenario {
     /// Checks the values serde cannot: ranges, and that the referenced files exist. One check
     /// per table.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let s = &self.scenario;
         let c = Check { path: &self.path };
         for (key, file) in [("world", &self.world_path), ("robot", &self.robot_path)] {
             if !file.is_file() {
                 return Err(c.invalid(key, "an existing file", format!("`{}`", file.display())));
             }
         }
-        c.positive("duration", s.duration)?;
-        if s.start.iter().any(|v| !v.is_finite()) {
+        self.scenario.validate_values(&self.path)
+    }
+
+    /// The resolved scenario (every default filled in) as TOML.
+    pub fn resolved_toml(&self) -> Result<String, ScenarioError> {
+        self.scenario.to_toml(&self.path)
+    }
+}
+
+impl Scenario {
+    /// Checks every value against its range (all of [`LoadedScenario::validate`] but the
+    /// files: a log's recorded scenario is checked so); `path` names the source in errors.
+    pub fn validate_values(&self, path: &Path) -> Result<(), ScenarioError> {
+        let s = self;
+        let c = Check { path };
+        c.positive("duration", s.duration, MAX_DURATION, " s")?;
+        if !(s.start[..2].iter().all(|v| v.abs() <= MAX_COORDINATE)
+            && s.start[2].abs() <= std::f64::consts::TAU)
+        {
             return Err(c.invalid(
                 "start",
-                "three finite numbers [x, y, θ]",
+                &format!("[x, y, θ] with |x|, |y| ≤ {MAX_COORDINATE} m and |θ| ≤ 2π"),
                 format!("{:?}", s.start),
             ));
         }
@@ -522,13 +545,6 @@ impl LoadedScenario {
         Ok(())
     }
 
-    /// The resolved scenario (every default filled in) as TOML.
-    pub fn resolved_toml(&self) -> Result<String, ScenarioError> {
-        self.scenario.to_toml(&self.path)
-    }
-}
-
-impl Scenario {
     /// This scenario as TOML; `path` names it in the error.
     pub fn to_toml(&self, path: &Path) -> Result<String, ScenarioError> {
         toml::to_string(self).map_err(|e| ScenarioError::Serialize {
@@ -537,6 +553,15 @@ impl Scenario {
         })
     }
 }
+
+/// The longest mission, s (a simulated week).
+pub const MAX_DURATION: f64 = 604_800.0;
+/// The shortest physics step, s: time is kept in integer nanoseconds of steps.
+pub const MIN_TIMESTEP: f64 = 1e-5;
+/// The fastest stage rate, Hz.
+const MAX_RATE: f64 = 1e5;
+/// The largest world coordinate, m.
+const MAX_COORDINATE: f64 = 1e4;
 
 /// The checks of [`LoadedScenario::validate`]: errors that name the file and the key.
 struct Check<'a> {
@@ -549,23 +574,26 @@ impl Check<'_> {
             path: self.path.to_owned(),
             key: key.to_owned(),
             expected: expected.to_owned(),
-            found,
+            found: clip(&found),
         }
     }
 
-    fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v > 0.0 {
+    /// A number in (0, max]: every quantity has a physical range, and numbers beyond it
+    /// overflow the noise models (1e150 m/√m of slip squares to infinity).
+    fn positive(&self, key: &str, v: f64, max: f64, unit: &str) -> Result<(), ScenarioError> {
+        if v.is_finite() && v > 0.0 && v <= max {
             Ok(())
         } else {
-            Err(self.invalid(key, "a positive number", v.to_string()))
+            Err(self.invalid(key, &format!("a number in (0, {max}]{unit}"), v.to_string()))
         }
     }
 
-    fn non_negative(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v >= 0.0 {
+    /// A number in [0, max].
+    fn non_negative(&self, key: &str, v: f64, max: f64, unit: &str) -> Result<(), ScenarioError> {
+        if v.is_finite() && (0.0..=max).contains(&v) {
             Ok(())
         } else {
-            Err(self.invalid(key, "a number ≥ 0", v.to_string()))
+            Err(self.invalid(key, &format!("a number in [0, {max}]{unit}"), v.to_string()))
         }
     }
 
@@ -588,11 +616,11 @@ impl Check<'_> {
 
 impl Physics {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("physics.timestep", self.timestep)?;
-        if self.timestep > 0.01 {
+        c.positive("physics.timestep", self.timestep, 0.01, " s")?;
+        if self.timestep < MIN_TIMESTEP {
             return Err(c.invalid(
                 "physics.timestep",
-                "at most 0.01 s (the robot's contacts need small steps)",
+                &format!("at least {MIN_TIMESTEP} s (and at most 0.01 s: the robot's contacts need small steps)"),
                 self.timestep.to_string(),
             ));
         }
@@ -633,11 +661,11 @@ impl Route {
         if let Some(i) = self
             .waypoints
             .iter()
-            .position(|w| w.iter().any(|v| !v.is_finite()))
+            .position(|w| w.iter().any(|v| !v.is_finite() || v.abs() > MAX_COORDINATE))
         {
             return Err(c.invalid(
                 &format!("route.waypoints[{i}]"),
-                "finite coordinates",
+                &format!("coordinates within ±{MAX_COORDINATE} m"),
                 format!("{:?}", self.waypoints[i]),
             ));
         }
@@ -647,26 +675,36 @@ impl Route {
 
 impl Control {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("control.rate", self.rate)?;
-        c.positive("control.speed", self.speed)?;
-        c.positive("control.lookahead", self.lookahead)?;
-        c.positive("control.max_turn_rate", self.max_turn_rate)?;
-        c.positive("control.max_acceleration", self.max_acceleration)?;
-        c.positive("control.tolerance", self.tolerance)
+        c.positive("control.rate", self.rate, MAX_RATE, " Hz")?;
+        c.positive("control.speed", self.speed, 10.0, " m/s")?;
+        c.positive("control.lookahead", self.lookahead, 100.0, " m")?;
+        c.positive("control.max_turn_rate", self.max_turn_rate, 100.0, " rad/s")?;
+        c.positive(
+            "control.max_acceleration",
+            self.max_acceleration,
+            100.0,
+            " m/s²",
+        )?;
+        c.positive("control.tolerance", self.tolerance, 100.0, " m")
     }
 }
 
 impl Encoders {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("encoders.rate", self.rate)?;
-        c.non_negative("encoders.slip_std", self.slip_std)?;
-        c.non_negative("encoders.tick_noise_std", self.tick_noise_std)
+        c.positive("encoders.rate", self.rate, MAX_RATE, " Hz")?;
+        c.non_negative("encoders.slip_std", self.slip_std, 1.0, " m/√m")?;
+        c.non_negative(
+            "encoders.tick_noise_std",
+            self.tick_noise_std,
+            1e4,
+            " ticks",
+        )
     }
 }
 
 impl Lidar {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("lidar.rate", self.rate)?;
+        c.positive("lidar.rate", self.rate, MAX_RATE, " Hz")?;
         if self.beams < 2 || self.beams > 100_000 {
             return Err(c.invalid(
                 "lidar.beams",
@@ -681,8 +719,8 @@ impl Lidar {
                 self.fov_deg.to_string(),
             ));
         }
-        c.positive("lidar.max_range", self.max_range)?;
-        c.non_negative("lidar.min_range", self.min_range)?;
+        c.positive("lidar.max_range", self.max_range, 1000.0, " m")?;
+        c.non_negative("lidar.min_range", self.min_range, 1000.0, " m")?;
         if self.min_range >= self.max_range {
             return Err(c.invalid(
                 "lidar.min_range",
@@ -690,7 +728,7 @@ impl Lidar {
                 self.min_range.to_string(),
             ));
         }
-        c.non_negative("lidar.range_noise_std", self.range_noise_std)?;
+        c.non_negative("lidar.range_noise_std", self.range_noise_std, 10.0, " m")?;
         if !(0.0..=1.0).contains(&self.dropout_probability) {
             return Err(c.invalid(
                 "lidar.dropout_probability",
@@ -704,25 +742,35 @@ impl Lidar {
 
 impl Lines {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("lines.range_gap", self.range_gap)?;
-        c.positive("lines.split_distance", self.split_distance)?;
-        c.positive("lines.min_length", self.min_length)?;
-        c.positive("lines.rho_std", self.rho_std)?;
-        c.positive("lines.alpha_std", self.alpha_std)?;
+        c.positive("lines.range_gap", self.range_gap, 100.0, " m")?;
+        c.positive("lines.split_distance", self.split_distance, 10.0, " m")?;
+        c.positive("lines.min_length", self.min_length, 1000.0, " m")?;
+        c.positive("lines.rho_std", self.rho_std, 100.0, " m")?;
+        c.positive(
+            "lines.alpha_std",
+            self.alpha_std,
+            std::f64::consts::PI,
+            " rad",
+        )?;
         c.at_least("lines.min_points", self.min_points, 3)
     }
 }
 
 impl Marks {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("marks.max_range", self.max_range)?;
-        c.positive("marks.radius", self.radius)?;
-        c.positive("marks.cluster_gap", self.cluster_gap)?;
-        c.positive("marks.max_width", self.max_width)?;
-        c.positive("marks.max_fit_residual", self.max_fit_residual)?;
+        c.positive("marks.max_range", self.max_range, 1000.0, " m")?;
+        c.positive("marks.radius", self.radius, 100.0, " m")?;
+        c.positive("marks.cluster_gap", self.cluster_gap, 100.0, " m")?;
+        c.positive("marks.max_width", self.max_width, 1000.0, " m")?;
+        c.positive("marks.max_fit_residual", self.max_fit_residual, 100.0, " m")?;
         c.at_least("marks.min_points", self.min_points, 2)?;
-        c.positive("marks.bearing_std", self.bearing_std)?;
-        c.positive("marks.range_std", self.range_std)
+        c.positive(
+            "marks.bearing_std",
+            self.bearing_std,
+            std::f64::consts::PI,
+            " rad",
+        )?;
+        c.positive("marks.range_std", self.range_std, 100.0, " m")
     }
 }
 
@@ -730,7 +778,7 @@ impl Gate {
     fn validate(&self, c: &Check, key: &str) -> Result<(), ScenarioError> {
         match *self {
             Gate::Probability(p) => c.probability_open(&format!("{key}.probability"), p),
-            Gate::D2(v) => c.positive(&format!("{key}.d2"), v),
+            Gate::D2(v) => c.positive(&format!("{key}.d2"), v, 1e12, ""),
         }
     }
 }
@@ -750,8 +798,13 @@ impl SlamSettings {
             ));
         }
         c.at_least("slam.min_observations", self.min_observations, 1)?;
-        c.positive("slam.large_variance", self.large_variance)?;
-        c.positive("slam.unconfirmed_timeout", self.unconfirmed_timeout)?;
+        c.positive("slam.large_variance", self.large_variance, 1e12, " m²")?;
+        c.positive(
+            "slam.unconfirmed_timeout",
+            self.unconfirmed_timeout,
+            MAX_DURATION,
+            " s",
+        )?;
         self.line_gate.validate(c, "slam.line_gate")?;
         if let Some(g) = &self.line_new_gate {
             g.validate(c, "slam.line_new_gate")?;
@@ -774,6 +827,29 @@ impl SlamSettings {
     }
 }
 
+/// Input echoed in a message: control characters escaped (a message stays one line and cannot
+/// drive the terminal), cut to 120 characters.
+pub fn clip(text: &str) -> String {
+    one_line(text, 120)
+}
+
+/// `text` as one line: control characters escaped, cut to `max` characters.
+pub fn one_line(text: &str, max: usize) -> String {
+    let mut out = String::new();
+    for (n, c) in text.chars().enumerate() {
+        if n == max {
+            out.push_str(&format!("… ({} characters in all)", text.chars().count()));
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// Turns a toml error into one line: `file:line:col: table.key: message`.
 fn parse_error(text: &str, path: &Path, e: &toml::de::Error) -> ScenarioError {
     let offset = e.span().map(|s| s.start).unwrap_or(0).min(text.len());
@@ -785,9 +861,9 @@ fn parse_error(text: &str, path: &Path, e: &toml::de::Error) -> ScenarioError {
         line,
         column,
         key: key_at(text, line, e.message().starts_with("missing field"))
-            .map(|k| format!("{k}: "))
+            .map(|k| format!("{}: ", clip(&k)))
             .unwrap_or_default(),
-        message: e.message().replace('\n', " ").trim().to_owned(),
+        message: clip(e.message().replace('\n', " ").trim()),
     }
 }
 

@@ -55,8 +55,12 @@ pub const TF: &str = "/tf";
 pub const SCENE: &str = "/scene";
 pub const RUN_END: &str = "/run/end";
 
-/// Chunks of 256 KiB: a killed run loses at most the chunk being written.
+/// Chunks of at most 256 KiB, and one at least every simulated second ([`FLUSH_PERIOD_NS`]):
+/// a killed run (SIGKILL) loses at most the chunk being written.
 const CHUNK_SIZE: u64 = 256 * 1024;
+
+/// The open chunk is written out this often, ns of simulated time.
+const FLUSH_PERIOD_NS: u64 = 1_000_000_000;
 
 type McapWriter = mcap::Writer<BufWriter<File>>;
 
@@ -72,6 +76,7 @@ pub struct McapSink {
     error: Option<anyhow::Error>,
     sensor: Pose2,
     last_truth_ns: u64,
+    last_flush_ns: u64,
 }
 
 impl McapSink {
@@ -93,6 +98,7 @@ impl McapSink {
             error: None,
             sensor: Pose2::default(),
             last_truth_ns: 0,
+            last_flush_ns: 0,
         };
         sink.try_(|s| s.add_channels());
         Ok(sink)
@@ -340,6 +346,10 @@ impl Sink for McapSink {
 
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
         self.last_truth_ns = stamp_ns;
+        if stamp_ns >= self.last_flush_ns + FLUSH_PERIOD_NS {
+            self.last_flush_ns = stamp_ns;
+            self.try_(|s| Ok(s.writer.as_mut().expect("open until finish").flush()?));
+        }
         self.proto(TRUTH_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
     }
 

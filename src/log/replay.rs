@@ -20,7 +20,7 @@ use super::OdometryRecord;
 use super::mcap as topics;
 use crate::estimate::Step;
 use crate::estimator::Estimator;
-use crate::geometry::{Pose2, wrap_angle};
+use crate::geometry::{FeatureKind, Pose2, wrap_angle};
 use crate::msg::{LaserScan, LineScan, PointScan, WheelTicks};
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Scenario, SlamSettings};
@@ -33,8 +33,12 @@ pub struct Replay {
     pub steps: Vec<Step>,
     /// The estimate the log recorded, one per SLAM step.
     pub recorded_steps: Vec<Step>,
-    /// Set when the log ended early: what was recovered.
+    /// Set when the log ended early (cut short, or corrupt from some chunk on): what was
+    /// recovered.
     pub warning: Option<String>,
+    /// What else the user should know: messages missing or repeated inside the log (a dropped
+    /// or duplicated chunk), features the settings use that the log holds no observations of.
+    pub notes: Vec<String>,
     /// The run's resolved scenario as the log recorded it.
     pub scenario: Scenario,
 }
@@ -47,7 +51,14 @@ pub fn replay(
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
 ) -> Result<Replay> {
-    match replay_into(path, slam, sink, stop) {
+    let opened = std::fs::File::open(path).and_then(|f| Ok((f.metadata()?.len(), f)));
+    let result = match opened {
+        Ok((size, file)) => {
+            replay_into(std::io::BufReader::new(file), size, path, slam, sink, stop)
+        }
+        Err(e) => Err(anyhow::Error::new(e).context(format!("reading {}", path.display()))),
+    };
+    match result {
         Ok(r) => Ok(r),
         Err(e) => {
             // What was replayed so far still reaches the output logs.
@@ -57,34 +68,249 @@ pub fn replay(
     }
 }
 
+/// The replay's state between messages.
+struct Replayer<'a> {
+    path: &'a Path,
+    /// SLAM settings that replace the recorded ones.
+    slam: Option<&'a SlamSettings>,
+    est: Option<Estimator>,
+    scenario: Option<Scenario>,
+    truth_pose: Pose2,
+    last_truth: Option<Pose2>,
+    last_odometry: Pose2,
+    distance: f64,
+    last_ns: u64,
+    /// The current scan's observations, until its `/truth/observations` record arrives.
+    marks: Option<PointScan>,
+    lines: Option<LineScan>,
+    steps: Vec<Step>,
+    recorded_steps: Vec<Step>,
+    end: Option<RunEnd>,
+    /// Scans with marks and with lines in the log.
+    mark_scans: usize,
+    line_scans: usize,
+}
+
+impl Replayer<'_> {
+    fn ctx(&self, what: &str) -> String {
+        format!("{}: {what}", self.path.display())
+    }
+
+    fn json<T: serde::de::DeserializeOwned>(&self, topic: &str, ns: u64, data: &[u8]) -> Result<T> {
+        serde_json::from_slice(data)
+            .with_context(|| self.ctx(&format!("a {topic} message at t = {ns} ns")))
+    }
+
+    fn proto<T: Decode>(&self, topic: &str, ns: u64, data: &[u8]) -> Result<T> {
+        T::decode(data).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: {e}",
+                self.ctx(&format!("a {topic} message at t = {ns} ns"))
+            )
+        })
+    }
+
+    /// The run's start: the recorded scenario, and the estimator built from it (or from the
+    /// replacement settings).
+    fn start(&mut self, start: RunStart, sink: &mut dyn Sink) -> Result<()> {
+        let s: Scenario = toml::from_str(&start.scenario_toml)
+            .with_context(|| self.ctx("the recorded scenario"))?;
+        s.validate_values(self.path)
+            .context("the recorded scenario is out of range")?;
+        let cfg = match (self.slam, &s.slam) {
+            (Some(cfg), _) => cfg.clone(),
+            (None, Some(cfg)) => cfg.clone(),
+            (None, None) => bail!(
+                "{}: the run had no [slam] table, so its log holds no marks or lines to \
+                 replay; give SLAM settings (--scenario with a [slam] table) — the \
+                 perception is not in the log either",
+                self.path.display()
+            ),
+        };
+        self.est = Some(Estimator::new(start.start, &cfg, &start.truth));
+        self.truth_pose = start.start;
+        self.last_odometry = start.start;
+        let scenario_toml = Scenario {
+            slam: Some(cfg),
+            ..s.clone()
+        }
+        .to_toml(self.path)?;
+        sink.start(&RunStart {
+            scenario_toml,
+            ..start
+        });
+        self.scenario = Some(s);
+        Ok(())
+    }
+
+    /// One message after the start, in the order it was written.
+    fn message(&mut self, topic: &str, ns: u64, data: &[u8], sink: &mut dyn Sink) -> Result<()> {
+        let Some(scenario) = &self.scenario else {
+            bail!(
+                "{}: no {} record before the first message: not an mjslam log",
+                self.path.display(),
+                topics::RUN_START
+            );
+        };
+        match topic {
+            topics::TRUTH_POSE => {
+                let p: fg::PoseInFrame = self.proto(topic, ns, data)?;
+                self.truth_pose = pose_of(&p);
+                if let Some(prev) = self.last_truth {
+                    self.distance += self.truth_pose.distance(&prev);
+                }
+                self.last_truth = Some(self.truth_pose);
+                sink.true_pose(ns, &self.truth_pose);
+            }
+            topics::WHEEL_TICKS => {
+                let t: WheelTicks = self.json(topic, ns, data)?;
+                sink.wheel_ticks(&t);
+            }
+            topics::ODOMETRY => {
+                let o: OdometryRecord = self.json(topic, ns, data)?;
+                let est = self.est.as_mut().expect("built at the start");
+                est.on_odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose);
+                self.last_odometry = o.pose;
+                sink.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose);
+            }
+            topics::LIDAR_SCAN => {
+                let s: fg::LaserScan = self.proto(topic, ns, data)?;
+                let n = s.ranges.len();
+                let increment = if n > 1 {
+                    (s.end_angle - s.start_angle) / (n - 1) as f64
+                } else {
+                    0.0
+                };
+                // Foxglove's LaserScan has no range limits: the recorded scenario's lidar does.
+                let scan = LaserScan {
+                    stamp_ns: ns,
+                    angle_min: s.start_angle,
+                    angle_increment: increment,
+                    range_min: scenario.lidar.min_range,
+                    range_max: scenario.lidar.max_range,
+                    ranges: s.ranges,
+                };
+                sink.scan(&scan, &[]);
+            }
+            topics::MARKS => {
+                self.marks = Some(self.json(topic, ns, data)?);
+                self.mark_scans += 1;
+            }
+            topics::LINES => {
+                self.lines = Some(self.json(topic, ns, data)?);
+                self.line_scans += 1;
+            }
+            topics::TRUTH_OBSERVATIONS => {
+                let t: ObservationTruth = self.json(topic, ns, data)?;
+                let (marks, lines) = (self.marks.take(), self.lines.take());
+                let est = self.est.as_mut().expect("built at the start");
+                self.steps
+                    .push(est.on_scan(t.stamp_ns, marks, lines, t, sink));
+            }
+            topics::SLAM_STEP => {
+                let step = self.json(topic, ns, data)?;
+                self.recorded_steps.push(step);
+            }
+            topics::RUN_END => self.end = Some(self.json(topic, ns, data)?),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Feature kinds the settings use that the log has no observations of.
+    fn unused_features(&self) -> Vec<String> {
+        let Some(est) = &self.est else {
+            return Vec::new();
+        };
+        [
+            (FeatureKind::Point, self.mark_scans, topics::MARKS, "marks"),
+            (FeatureKind::Line, self.line_scans, topics::LINES, "lines"),
+        ]
+        .into_iter()
+        .filter(|&(kind, n, ..)| est.uses(kind) && n == 0)
+        .map(|(_, _, topic, what)| {
+            format!(
+                "{}: the settings use {what}, but the log has no {topic} messages (the run did \
+                 not extract them): the replayed SLAM saw none",
+                self.path.display()
+            )
+        })
+        .collect()
+    }
+
+    /// How the run ended: the recorded end, or, for a log cut short, what the log shows.
+    fn run_end(&self, interrupted: bool) -> RunEnd {
+        match &self.end {
+            Some(e) => RunEnd {
+                interrupted: e.interrupted || interrupted,
+                ..e.clone()
+            },
+            None => RunEnd {
+                distance: self.distance,
+                sim_time: self.last_ns as f64 * 1e-9,
+                steps: self.scenario.as_ref().map_or(0, |s| {
+                    (self.last_ns as f64 * 1e-9 / s.physics.timestep).round() as u64
+                }),
+                waypoints_reached: 0,
+                route_done: false,
+                final_truth: self.truth_pose,
+                final_odometry: self.last_odometry,
+                max_tilt: 0.0,
+                warnings: Vec::new(),
+                interrupted: true,
+            },
+        }
+    }
+}
+
+/// [`replay`] of a log held in memory; `path` names it in messages (for the fuzz harness).
+pub fn replay_bytes(
+    bytes: &[u8],
+    path: &Path,
+    slam: Option<&SlamSettings>,
+    sink: &mut dyn Sink,
+) -> Result<Replay> {
+    let stop = Arc::new(AtomicBool::new(false));
+    replay_into(bytes, bytes.len() as u64, path, slam, sink, &stop)
+}
+
 fn replay_into(
+    source: impl std::io::Read,
+    size: u64,
     path: &Path,
     slam: Option<&SlamSettings>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
 ) -> Result<Replay> {
     let started = Instant::now();
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut stream = mcap::MessageStream::new(&bytes)
-        .map_err(|e| anyhow::anyhow!("{}: not an MCAP file ({e})", path.display()))?;
-    let ctx = |what: &str| format!("{}: {what}", path.display());
-
-    let mut est: Option<Estimator> = None;
-    let mut scenario: Option<Scenario> = None;
-    let mut truth_pose = Pose2::default();
-    let mut last_truth: Option<Pose2> = None;
-    let mut last_odometry = Pose2::default();
-    let mut distance = 0.0;
-    let mut last_ns = 0u64;
-    let mut marks: Option<PointScan> = None;
-    let mut lines: Option<LineScan> = None;
-    let mut steps = Vec::new();
-    let mut recorded_steps = Vec::new();
-    let mut end: Option<RunEnd> = None;
-    let mut count = 0usize;
-    let mut warning = None;
-    let mut interrupted = false;
-
+    // Every chunk's CRC is checked before its records are used, and no record or chunk may
+    // claim more than this many bytes: a corrupt length cannot make the reader allocate
+    // beyond a bound set by the file's size (our chunks are 256 KiB before compression).
+    let limit = (size.saturating_mul(64)).clamp(1 << 20, 1 << 30) as usize;
+    let options = mcap::sans_io::LinearReaderOptions::default()
+        .with_prevalidate_chunk_crcs(true)
+        .with_record_length_limit(limit);
+    let mut stream = mcap::io::MessageReader::new_with_options(source, options);
+    let mut gaps = Gaps::default();
+    let mut r = Replayer {
+        path,
+        slam,
+        est: None,
+        scenario: None,
+        truth_pose: Pose2::default(),
+        last_truth: None,
+        last_odometry: Pose2::default(),
+        distance: 0.0,
+        last_ns: 0,
+        marks: None,
+        lines: None,
+        steps: Vec::new(),
+        recorded_steps: Vec::new(),
+        end: None,
+        mark_scans: 0,
+        line_scans: 0,
+    };
+    let (mut count, mut warning, mut interrupted) = (0usize, None, false);
     loop {
         if stop.load(Ordering::Relaxed) {
             interrupted = true;
@@ -98,162 +324,102 @@ fn replay_into(
                     bail!("{}: not a readable MCAP file ({e})", path.display());
                 }
                 warning = Some(format!(
-                    "{}: the log ends early ({e}); replayed the {count} messages up to t = {:.1} s",
+                    "{}: the log ends early (cut short, or corrupt from there on: {e}); \
+                     replayed the {count} messages up to t = {:.1} s",
                     path.display(),
-                    last_ns as f64 * 1e-9
+                    r.last_ns as f64 * 1e-9
                 ));
                 break;
             }
         };
+        if !gaps.take(msg.sequence, msg.log_time) {
+            continue;
+        }
         count += 1;
-        last_ns = last_ns.max(msg.log_time);
-        let data: &[u8] = &msg.data;
+        r.last_ns = r.last_ns.max(msg.log_time);
         let topic = msg.channel.topic.as_str();
-        let json_err = |what: &str| ctx(&format!("a {what} message at t = {} ns", msg.log_time));
-        match topic {
-            topics::RUN_START => {
-                let start: RunStart =
-                    serde_json::from_slice(data).with_context(|| json_err(topic))?;
-                let s: Scenario = toml::from_str(&start.scenario_toml)
-                    .with_context(|| ctx("the recorded scenario"))?;
-                let cfg = match (slam, &s.slam) {
-                    (Some(cfg), _) => cfg.clone(),
-                    (None, Some(cfg)) => cfg.clone(),
-                    (None, None) => bail!(
-                        "{}: the run had no [slam] table, so its log holds no marks or lines to \
-                         replay; give SLAM settings (--scenario with a [slam] table) — the \
-                         perception is not in the log either",
-                        path.display()
-                    ),
-                };
-                est = Some(Estimator::new(start.start, &cfg, &start.truth));
-                truth_pose = start.start;
-                last_odometry = start.start;
-                let scenario_toml = Scenario {
-                    slam: Some(cfg),
-                    ..s.clone()
-                }
-                .to_toml(path)?;
-                sink.start(&RunStart {
-                    scenario_toml,
-                    ..start
-                });
-                scenario = Some(s);
-            }
-            _ if est.is_none() => {
-                bail!(
-                    "{}: no {} record before the first message: not an mjslam log",
-                    path.display(),
-                    topics::RUN_START
-                )
-            }
-            topics::TRUTH_POSE => {
-                let p = fg::PoseInFrame::decode(data)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", json_err(topic)))?;
-                truth_pose = pose_of(&p);
-                if let Some(prev) = last_truth {
-                    distance += truth_pose.distance(&prev);
-                }
-                last_truth = Some(truth_pose);
-                sink.true_pose(msg.log_time, &truth_pose);
-            }
-            topics::WHEEL_TICKS => {
-                let t: WheelTicks =
-                    serde_json::from_slice(data).with_context(|| json_err(topic))?;
-                sink.wheel_ticks(&t);
-            }
-            topics::ODOMETRY => {
-                let o: OdometryRecord =
-                    serde_json::from_slice(data).with_context(|| json_err(topic))?;
-                let e = est.as_mut().expect("checked above");
-                e.on_odometry(o.stamp_ns, o.delta.as_ref(), truth_pose, o.pose);
-                last_odometry = o.pose;
-                sink.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose);
-            }
-            topics::LIDAR_SCAN => {
-                let s = fg::LaserScan::decode(data)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", json_err(topic)))?;
-                let n = s.ranges.len();
-                let inc = if n > 1 {
-                    (s.end_angle - s.start_angle) / (n - 1) as f64
-                } else {
-                    0.0
-                };
-                // Foxglove's LaserScan has no range limits: the recorded scenario's lidar does.
-                let lidar = &scenario.as_ref().expect("set with the estimator").lidar;
-                sink.scan(
-                    &LaserScan {
-                        stamp_ns: msg.log_time,
-                        angle_min: s.start_angle,
-                        angle_increment: inc,
-                        range_min: lidar.min_range,
-                        range_max: lidar.max_range,
-                        ranges: s.ranges,
-                    },
-                    &[],
-                );
-            }
-            topics::MARKS => {
-                marks = Some(serde_json::from_slice(data).with_context(|| json_err(topic))?);
-            }
-            topics::LINES => {
-                lines = Some(serde_json::from_slice(data).with_context(|| json_err(topic))?);
-            }
-            topics::TRUTH_OBSERVATIONS => {
-                let t: ObservationTruth =
-                    serde_json::from_slice(data).with_context(|| json_err(topic))?;
-                let e = est.as_mut().expect("checked above");
-                steps.push(e.on_scan(t.stamp_ns, marks.take(), lines.take(), t, sink));
-            }
-            topics::SLAM_STEP => {
-                recorded_steps.push(serde_json::from_slice(data).with_context(|| json_err(topic))?);
-            }
-            topics::RUN_END => {
-                end = Some(serde_json::from_slice(data).with_context(|| json_err(topic))?);
-            }
-            _ => {}
+        if topic == topics::RUN_START {
+            let start: RunStart = r.json(topic, msg.log_time, &msg.data)?;
+            r.start(start, sink)?;
+        } else {
+            r.message(topic, msg.log_time, &msg.data, sink)?;
         }
     }
-    let Some(est) = est else {
+    let end = r.run_end(interrupted);
+    let mut notes = gaps.report(path);
+    notes.extend(r.unused_features());
+    let (Some(est), Some(scenario)) = (r.est.take(), r.scenario.take()) else {
         bail!(
             "{}: no {} record: not an mjslam log",
             path.display(),
             topics::RUN_START
         );
     };
-    let scenario = scenario.expect("set with the estimator");
-    let end = match end {
-        Some(mut e) => {
-            e.interrupted |= interrupted;
-            e
-        }
-        None => RunEnd {
-            distance,
-            sim_time: last_ns as f64 * 1e-9,
-            steps: (last_ns as f64 * 1e-9 / scenario.physics.timestep).round() as u64,
-            waypoints_reached: 0,
-            route_done: false,
-            final_truth: truth_pose,
-            final_odometry: last_odometry,
-            max_tilt: 0.0,
-            warnings: Vec::new(),
-            interrupted: true,
-        },
-    };
-    let record = est.finish();
     sink.finish(Some(&end))?;
-    let summary = Summary {
-        end,
-        wall_time: started.elapsed().as_secs_f64(),
-        slam: Some(record),
-    };
     Ok(Replay {
-        summary,
-        steps,
-        recorded_steps,
+        notes,
+        summary: Summary {
+            end,
+            wall_time: started.elapsed().as_secs_f64(),
+            slam: Some(est.finish()),
+        },
+        steps: r.steps,
+        recorded_steps: r.recorded_steps,
         warning,
         scenario,
     })
+}
+
+/// Messages missing or repeated, found by their sequence numbers (the writer numbers every
+/// message from 1 on, in order).
+#[derive(Default)]
+struct Gaps {
+    last: u32,
+    /// (count, first and last log time around the gap) of each run of missing messages.
+    missing: Vec<(u64, u64, u64)>,
+    last_ns: u64,
+    repeated: u64,
+}
+
+impl Gaps {
+    /// True if the message is the next one (or comes after missing ones); false for a repeat.
+    fn take(&mut self, sequence: u32, log_time: u64) -> bool {
+        if sequence <= self.last {
+            self.repeated += 1;
+            return false;
+        }
+        if sequence > self.last + 1 {
+            self.missing
+                .push((u64::from(sequence - self.last - 1), self.last_ns, log_time));
+        }
+        self.last = sequence;
+        self.last_ns = log_time;
+        true
+    }
+
+    fn report(&self, path: &Path) -> Vec<String> {
+        let mut out: Vec<String> = self
+            .missing
+            .iter()
+            .map(|&(n, from, to)| {
+                format!(
+                    "{}: {n} messages are missing between t = {:.3} s and t = {:.3} s (a dropped \
+                     chunk?): the replay skipped over them",
+                    path.display(),
+                    from as f64 * 1e-9,
+                    to as f64 * 1e-9
+                )
+            })
+            .collect();
+        if self.repeated > 0 {
+            out.push(format!(
+                "{}: {} messages appear twice (a duplicated chunk?): each was replayed once",
+                path.display(),
+                self.repeated
+            ));
+        }
+        out
+    }
 }
 
 fn pose_of(p: &fg::PoseInFrame) -> Pose2 {

@@ -6,4 +6,4 @@ pub mod mjcf;
 mod world;
 
 pub use label::Labeller;
-pub use world::{SimError, World};
+pub use world::{SimError, World, route_mujoco_messages, take_mujoco_warnings};

@@ -1,4 +1,5 @@
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_auxiliary::MjVfs;
@@ -24,6 +25,63 @@ pub enum SimError {
     World { path: PathBuf, what: String },
 }
 
+/// The file MuJoCo is working on, for its messages (see [`route_mujoco_messages`]).
+static MUJOCO_CONTEXT: Mutex<Option<PathBuf>> = Mutex::new(None);
+/// MuJoCo's warnings since the last [`take_mujoco_warnings`], at most [`MAX_WARNINGS`].
+static MUJOCO_WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
+const MAX_WARNINGS: usize = 100;
+
+/// Routes MuJoCo's messages through mjslam's error path instead of MuJoCo's own handler, which
+/// prints several lines and writes `MUJOCO_LOG.TXT` into the current folder: an error becomes
+/// one line `error: FILE: MuJoCo: …` (MuJoCo then ends the process with status 1, as it must),
+/// a warning is kept for [`take_mujoco_warnings`].
+///
+/// Call it once at the start of the program, before any thread uses MuJoCo (the `mjslam` binary
+/// does).
+pub fn route_mujoco_messages() {
+    // SAFETY: called at program start, before any other thread exists or uses MuJoCo.
+    unsafe { mujoco_rs::logging::set_log_handler(on_mujoco_message) }
+}
+
+/// MuJoCo's warnings since the last call (with [`route_mujoco_messages`]).
+pub fn take_mujoco_warnings() -> Vec<String> {
+    std::mem::take(&mut *MUJOCO_WARNINGS.lock().unwrap_or_else(|e| e.into_inner()))
+}
+
+fn on_mujoco_message(m: &mujoco_rs::wrappers::mj_logging::MjLogMessage) {
+    use mujoco_rs::wrappers::mj_logging::MjtLogLevel;
+    let text = [
+        m.func().unwrap_or_default(),
+        m.subject(),
+        m.body().unwrap_or_default(),
+    ]
+    .iter()
+    .filter(|t| !t.is_empty())
+    .copied()
+    .collect::<Vec<_>>()
+    .join(": ")
+    .split_whitespace()
+    .collect::<Vec<_>>()
+    .join(" ");
+    match m.level() {
+        MjtLogLevel::mjLOG_ERROR => {
+            let context = MUJOCO_CONTEXT
+                .lock()
+                .ok()
+                .and_then(|c| c.as_ref().map(|p| format!("{}: ", p.display())))
+                .unwrap_or_default();
+            eprintln!("error: {context}MuJoCo: {text}");
+        }
+        MjtLogLevel::mjLOG_WARNING => {
+            let mut w = MUJOCO_WARNINGS.lock().unwrap_or_else(|e| e.into_inner());
+            if w.len() < MAX_WARNINGS {
+                w.push(text);
+            }
+        }
+        _ => {}
+    }
+}
+
 /// A world with the robot in it, ready to step.
 pub struct World {
     data: MjData<Box<MjModel>>,
@@ -38,12 +96,6 @@ pub struct World {
     path: PathBuf,
 }
 
-/// The name the composed model gives the world file inside MuJoCo's virtual file system.
-fn vfs_name(path: &Path) -> String {
-    path.file_name()
-        .map_or_else(|| "world.xml".into(), |n| n.to_string_lossy().into_owned())
-}
-
 impl World {
     /// Loads `world_path` (an MJCF file holding the environment) and puts the robot generated
     /// from `robot` into it, at `start`, with a physics step of `timestep` seconds.
@@ -54,16 +106,31 @@ impl World {
         timestep: f64,
         start: Pose2,
     ) -> Result<Self, SimError> {
+        if let Ok(mut c) = MUJOCO_CONTEXT.lock() {
+            *c = Some(world_path.to_owned());
+        }
         let world_xml = std::fs::read(world_path).map_err(|cause| SimError::Io {
             path: world_path.to_owned(),
             cause,
         })?;
         let robot_xml = mjcf::robot_mjcf(robot, perturbation);
-        let world_name = vfs_name(world_path);
+        // The composed model sits beside the world in MuJoCo's virtual file system, so the
+        // world's own includes, meshes and textures resolve against its folder, as when it is
+        // opened on its own.
+        let absolute = std::path::absolute(world_path).map_err(|cause| SimError::Io {
+            path: world_path.to_owned(),
+            cause,
+        })?;
+        let dir = absolute.parent().unwrap_or(Path::new("/"));
+        let world_name = absolute
+            .file_name()
+            .map_or_else(|| "world.xml".into(), |n| n.to_string_lossy().into_owned());
+        let beside = |name: &str| dir.join(name).to_string_lossy().into_owned();
+        let (main_name, robot_name) = (beside("mjslam.main.xml"), beside("mjslam.robot.xml"));
         let main_xml = format!(
             r#"<mujoco model="mjslam">
   <include file="{world_name}"/>
-  <include file="robot.generated.xml"/>
+  <include file="mjslam.robot.xml"/>
   <option timestep="{timestep}" integrator="implicitfast"/>
 </mujoco>"#
         );
@@ -79,14 +146,14 @@ impl World {
         })?;
         let mut vfs = MjVfs::new();
         for (name, bytes) in [
-            (world_name.as_str(), world_xml.as_slice()),
-            ("robot.generated.xml", robot_xml.as_bytes()),
-            ("mjslam.main.xml", main_xml.as_bytes()),
+            (beside(&world_name), world_xml.as_slice()),
+            (robot_name, robot_xml.as_bytes()),
+            (main_name.clone(), main_xml.as_bytes()),
         ] {
-            vfs.add_from_buffer(name, bytes)
+            vfs.add_from_buffer(&name, bytes)
                 .map_err(|e| refused(e.to_string()))?;
         }
-        let model = MjModel::from_xml_vfs("mjslam.main.xml", &vfs).map_err(|e| match e {
+        let model = MjModel::from_xml_vfs(&main_name, &vfs).map_err(|e| match e {
             MjModelError::LoadFailed(m) => refused(m),
             other => refused(other.to_string()),
         })?;

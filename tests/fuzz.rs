@@ -1,0 +1,330 @@
+//! Property tests of the three parsers of outside input: the scenario reader, the URDF reader
+//! and the MCAP replay reader. Every mutated input ends in a value that is in range, or in an
+//! error of one line; never a panic, an abort or NaN.
+//!
+//! The suite runs a few hundred cases of each (seeded, so a failure reproduces). `scripts/dev
+//! fuzz` runs the same properties with `MJSLAM_FUZZ_CASES` cases each, in the release build.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use mjslam::log::mcap::McapSink;
+use mjslam::mission::Mission;
+use mjslam::robot::RobotDescription;
+use mjslam::run::{NoSink, Sink};
+use mjslam::scenario::LoadedScenario;
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+/// Cases of a parser property: `MJSLAM_FUZZ_CASES`, or `quick` in the suite.
+fn cases(quick: u32) -> u32 {
+    from_env("MJSLAM_FUZZ_CASES", quick)
+}
+
+fn from_env(var: &str, default: u32) -> u32 {
+    std::env::var(var)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// A seeded runner of `cases` cases: the same cases on every run.
+fn runner(cases: u32) -> TestRunner {
+    let config = Config {
+        cases,
+        failure_persistence: None,
+        ..Config::default()
+    };
+    TestRunner::new_with_rng(config, TestRng::deterministic_rng(RngAlgorithm::ChaCha))
+}
+
+/// Values that broke parsers before: out of range, of the wrong type, huge, tiny, not a number.
+const HOSTILE: &[&str] = &[
+    "0",
+    "-1",
+    "1e308",
+    "-1e308",
+    "nan",
+    "inf",
+    "-inf",
+    "1e-320",
+    "4294967295",
+    "18446744073709551615",
+    "-9223372036854775808",
+    "\"x\"",
+    "true",
+    "[]",
+    "[1, 2]",
+    "{}",
+    "[nan, inf, 0]",
+    "{ probability = 1.5 }",
+    "{ d2 = -1 }",
+    "\"\u{1b}[31m\"",
+    "0.5",
+];
+
+/// A mutation of a text: a value replaced, a line deleted or repeated, bytes inserted.
+#[derive(Debug, Clone)]
+enum Edit {
+    Value(usize, usize),
+    Delete(usize),
+    Repeat(usize),
+    Insert(usize, String),
+}
+
+fn edits() -> impl Strategy<Value = Vec<Edit>> {
+    let edit = prop_oneof![
+        4 => (any::<usize>(), 0..HOSTILE.len()).prop_map(|(l, v)| Edit::Value(l, v)),
+        1 => any::<usize>().prop_map(Edit::Delete),
+        1 => any::<usize>().prop_map(Edit::Repeat),
+        1 => (any::<usize>(), "\\PC{0,8}|[=\\[\\]{}\"'#\n.]{1,4}").prop_map(|(p, s)| Edit::Insert(p, s)),
+    ];
+    prop::collection::vec(edit, 1..4)
+}
+
+/// Applies TOML-style edits (`key = value` lines); for XML the value is an attribute's.
+fn apply(text: &str, edits: &[Edit], xml: bool) -> String {
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    for e in edits {
+        let n = lines.len().max(1);
+        match e {
+            Edit::Value(l, v) => {
+                let line = &mut lines[l % n];
+                let hostile = HOSTILE[*v].trim_matches('"');
+                if xml {
+                    // The first attribute value of the line.
+                    if let Some(a) = line.find("=\"")
+                        && let Some(b) = line[a + 2..].find('"')
+                    {
+                        line.replace_range(a + 2..a + 2 + b, hostile);
+                    }
+                } else if let Some(eq) = line.find('=') {
+                    line.replace_range(eq + 1.., &format!(" {}", HOSTILE[*v]));
+                }
+            }
+            Edit::Delete(l) => {
+                if !lines.is_empty() {
+                    lines.remove(l % n);
+                }
+            }
+            Edit::Repeat(l) => {
+                let line = lines[l % n].clone();
+                lines.insert(l % n, line);
+            }
+            Edit::Insert(p, s) => {
+                let line = &mut lines[p % n];
+                let at = line
+                    .char_indices()
+                    .map(|(i, _)| i)
+                    .nth(p % (line.chars().count() + 1))
+                    .unwrap_or(line.len());
+                line.insert_str(at, s);
+            }
+        }
+    }
+    lines.join("\n")
+}
+
+/// The shipped scenarios with absolute model paths.
+fn scenarios() -> &'static Vec<(PathBuf, String)> {
+    static S: OnceLock<Vec<(PathBuf, String)>> = OnceLock::new();
+    S.get_or_init(|| {
+        let models = format!("{}/models/", common::repo().display());
+        ["two_rows.toml", "office.toml", "loop.toml", "mixed.toml"]
+            .iter()
+            .map(|name| {
+                let path = common::repo().join("scenarios").join(name);
+                let text = std::fs::read_to_string(&path)
+                    .unwrap()
+                    .replace("../models/", &models);
+                (path, text)
+            })
+            .collect()
+    })
+}
+
+/// One error line that names the file.
+fn assert_one_line(e: &dyn std::fmt::Display, file: &Path) {
+    let msg = e.to_string();
+    assert!(!msg.contains('\n'), "more than one line: {msg}");
+    assert!(
+        msg.contains(&file.display().to_string()),
+        "the file is not named: {msg}"
+    );
+    assert!(msg.len() < 2000, "{} characters", msg.len());
+}
+
+#[test]
+fn mutated_scenarios_parse_to_values_in_range_or_one_line_errors() {
+    let mut runner = runner(cases(400));
+    runner
+        .run(&(0..4usize, edits()), |(k, edits)| {
+            let (path, text) = &scenarios()[k];
+            let mutated = apply(text, &edits, false);
+            match LoadedScenario::parse(&mutated, path) {
+                Ok(s) => {
+                    // What is accepted builds the estimator's parameters, all finite.
+                    if let Some(slam) = &s.scenario.slam {
+                        let p = mjslam::estimator::params(slam);
+                        for g in [p.points, p.lines] {
+                            prop_assert!(g.accept.is_finite() && g.new.is_finite(), "{p:?}");
+                        }
+                    }
+                    let toml = s.resolved_toml().expect("an accepted scenario serializes");
+                    let again = LoadedScenario::parse(&toml, path).expect("and parses again");
+                    prop_assert_eq!(again.scenario, s.scenario);
+                }
+                Err(e) => assert_one_line(&e, path),
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn accepted_mutated_scenarios_run_to_a_finite_summary() {
+    // Fewer cases (`MJSLAM_FUZZ_RUNS`): each loads a world and runs a simulated second.
+    let runs = from_env("MJSLAM_FUZZ_RUNS", 24);
+    let mut runner = runner(runs);
+    let ran = std::cell::Cell::new(0);
+    runner
+        .run(&(0..4usize, edits()), |(k, edits)| {
+            let (path, text) = &scenarios()[k];
+            let Ok(mut s) = LoadedScenario::parse(&apply(text, &edits, false), path) else {
+                return Ok(());
+            };
+            s.scenario.duration = s.scenario.duration.min(1.0);
+            match Mission::new(s).and_then(|mut m| m.run(&mut NoSink)) {
+                Ok(summary) => {
+                    ran.set(ran.get() + 1);
+                    let text = format!("{summary}");
+                    prop_assert!(!text.contains("NaN") && !text.contains("inf"), "{}", text);
+                }
+                Err(e) => prop_assert!(!format!("{e:#}").contains('\n'), "{e:#}"),
+            }
+            Ok(())
+        })
+        .unwrap();
+    assert!(ran.get() > 0 || runs < 24, "no mutated scenario ran");
+}
+
+#[test]
+fn mutated_urdfs_parse_to_robots_in_range_or_one_line_errors() {
+    let path = common::repo().join("models/diffbot.urdf");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut runner = runner(cases(400));
+    runner
+        .run(&edits(), |edits| {
+            match RobotDescription::parse(&apply(&text, &edits, true), &path) {
+                Ok(r) => {
+                    prop_assert!(r.wheel_radius() > 0.0 && r.wheel_radius() <= 10.0);
+                    prop_assert!(r.track().is_finite() && r.chassis_inertial.mass > 0.0);
+                }
+                Err(e) => assert_one_line(&e, &path),
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+/// A small log: half a second of two_rows (five scans).
+fn small_log() -> &'static Vec<u8> {
+    static LOG: OnceLock<Vec<u8>> = OnceLock::new();
+    LOG.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("small.mcap");
+        let mut s = common::scenario("two_rows.toml");
+        s.scenario.duration = 0.5;
+        let mut sink = McapSink::create(&path).unwrap();
+        let summary = Mission::new(s).unwrap().run(&mut sink).unwrap();
+        sink.finish(Some(&summary.end)).unwrap();
+        std::fs::read(&path).unwrap()
+    })
+}
+
+/// A corruption of a log: cut, a bit flipped, a span dropped or repeated, a hostile length.
+#[derive(Debug, Clone)]
+enum Damage {
+    Truncate(usize),
+    Flip(usize, u8),
+    Drop(usize, usize),
+    Repeat(usize, usize),
+    Length(usize, u64),
+}
+
+fn damage() -> impl Strategy<Value = Vec<Damage>> {
+    let d = prop_oneof![
+        1 => any::<usize>().prop_map(Damage::Truncate),
+        3 => (any::<usize>(), 0..8u8).prop_map(|(p, b)| Damage::Flip(p, b)),
+        1 => (any::<usize>(), 1..4096usize).prop_map(|(p, n)| Damage::Drop(p, n)),
+        1 => (any::<usize>(), 1..4096usize).prop_map(|(p, n)| Damage::Repeat(p, n)),
+        1 => (any::<usize>(), prop_oneof![Just(u64::MAX), Just(1u64 << 40), any::<u64>()])
+            .prop_map(|(p, v)| Damage::Length(p, v)),
+    ];
+    prop::collection::vec(d, 1..3)
+}
+
+fn corrupt(bytes: &[u8], damage: &[Damage]) -> Vec<u8> {
+    let mut b = bytes.to_vec();
+    for d in damage {
+        let n = b.len().max(1);
+        match *d {
+            Damage::Truncate(p) => b.truncate(p % n),
+            Damage::Flip(p, bit) => {
+                if !b.is_empty() {
+                    b[p % n] ^= 1 << bit;
+                }
+            }
+            Damage::Drop(p, len) => {
+                let a = p % n;
+                b.drain(a..(a + len).min(b.len()));
+            }
+            Damage::Repeat(p, len) => {
+                let a = p % n;
+                let span = b[a..(a + len).min(b.len())].to_vec();
+                b.splice(a..a, span);
+            }
+            Damage::Length(p, v) => {
+                let a = p % n;
+                if a + 8 <= b.len() {
+                    b[a..a + 8].copy_from_slice(&v.to_le_bytes());
+                }
+            }
+        }
+    }
+    b
+}
+
+#[test]
+fn corrupt_logs_replay_to_finite_estimates_or_one_line_errors() {
+    let bytes = small_log();
+    let path = Path::new("fuzzed.mcap");
+    let mut runner = runner(cases(300));
+    runner
+        .run(&damage(), |damage| {
+            let data = corrupt(bytes, &damage);
+            let mut sink = NoSink;
+            match mjslam::log::replay::replay_bytes(&data, path, None, &mut sink) {
+                Ok(r) => {
+                    for s in &r.steps {
+                        prop_assert!(s.pose.x.is_finite() && s.pose.y.is_finite());
+                        prop_assert!(s.pose_covariance.iter().flatten().all(|v| v.is_finite()));
+                    }
+                    prop_assert!(r.summary.end.sim_time.is_finite());
+                }
+                Err(e) => {
+                    let msg = format!("{e:#}");
+                    prop_assert!(
+                        !msg.contains('\n') && msg.contains("fuzzed.mcap"),
+                        "{}",
+                        msg
+                    );
+                }
+            }
+            let _ = sink.finish(None);
+            Ok(())
+        })
+        .unwrap();
+}
