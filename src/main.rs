@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use mjslam::eval::sweep::{self, Cell};
+use mjslam::eval::sweep;
 use mjslam::geometry::FeatureKind;
 use mjslam::log::mcap::McapSink;
 use mjslam::log::rrd::RrdSink;
@@ -271,50 +271,18 @@ fn sweep(args: SweepArgs) -> Result<()> {
             "give the thresholds: --chi2 0.3,0.7,2,5.99 (D²) or --gate-probability 0.5,0.99"
         );
     };
-    let cells: Vec<(Gate, u32)> = gates
-        .iter()
-        .flat_map(|&g| args.min_obs.iter().map(move |&m| (g, m)))
-        .collect();
-    // Every cell is checked before any runs.
-    let scenarios: Vec<LoadedScenario> = cells
-        .iter()
-        .map(|&(gate, min_obs)| {
-            let mut s = base.clone();
-            let slam = s.scenario.slam.as_mut().expect("checked above");
-            slam.line_gate = gate;
-            // The lab's rule: every unmatched line is new.
-            slam.line_new_gate = None;
-            slam.line_min_observations = min_obs;
-            s.validate()
-                .with_context(|| format!("--chi2/--gate-probability {gate:?}"))?;
-            Ok(s)
-        })
-        .collect::<Result<_>>()?;
+    let plan = sweep::plan(&base, &gates, &args.min_obs).context("--chi2/--gate-probability")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     eprintln!(
         "sweep: {} runs on {} threads",
-        cells.len(),
+        plan.len(),
         rayon::current_num_threads()
     );
-    use rayon::prelude::*;
-    let records: Vec<_> = scenarios
-        .into_par_iter()
-        .map(|s| -> Result<_> {
-            let mut m = Mission::new(s)?;
-            let summary = m.run(&mut NoSink)?;
-            Ok(summary.slam.expect("a SLAM scenario"))
-        })
-        .collect::<Result<_>>()?;
-    let cells: Vec<Cell> = cells
-        .into_iter()
-        .zip(records)
-        .map(|((gate, min_observations), record)| Cell {
-            gate,
-            min_observations,
-            record,
-        })
-        .collect();
+    let cells = sweep::run(plan, |s| {
+        let summary = Mission::new(s)?.run(&mut NoSink)?;
+        Ok(summary.slam.expect("a SLAM scenario"))
+    })?;
     print!("{}", sweep::table(&cells));
     let stem = args
         .scenario

@@ -501,34 +501,6 @@ fn replaying_with_features_the_log_lacks_warns() {
     );
 }
 
-/// The office route for a long time, with both logs, in `dir`.
-fn long_run(dir: &Path) -> (PathBuf, PathBuf, std::process::Child) {
-    let text = std::fs::read_to_string(common::repo().join("scenarios/office.toml"))
-        .unwrap()
-        .replace(
-            "../models/",
-            &format!("{}/models/", common::repo().display()),
-        )
-        .replace("duration = 300.0", "duration = 100000.0")
-        .replace("[route]\n", "[route]\nlaps = 100\n");
-    let scenario = dir.join("long.toml");
-    std::fs::write(&scenario, text).unwrap();
-    let (mcap, rrd) = (dir.join("t.mcap"), dir.join("t.rrd"));
-    let child = Command::new(env!("CARGO_BIN_EXE_mjslam"))
-        .arg("run")
-        .arg(&scenario)
-        .arg("--mcap")
-        .arg(&mcap)
-        .arg("--rrd")
-        .arg(&rrd)
-        .current_dir(dir)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("starts");
-    (mcap, rrd, child)
-}
-
 fn venv(tool: &str) -> PathBuf {
     common::repo().join(".venv/bin").join(tool)
 }
@@ -538,7 +510,7 @@ fn sigterm_at_any_moment_leaves_complete_logs() {
     let mut finished = 0;
     for delay_ms in [0u64, 15, 40, 150, 1500] {
         let dir = tempfile::tempdir().unwrap();
-        let (mcap, rrd, child) = long_run(dir.path());
+        let (mcap, rrd, child) = common::long_logged_run(dir.path());
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
         let kill = Command::new("kill")
             .args(["-TERM", &child.id().to_string()])
@@ -596,7 +568,7 @@ fn sigterm_at_any_moment_leaves_complete_logs() {
 #[test]
 fn sighup_is_handled_as_ctrl_c() {
     let dir = tempfile::tempdir().unwrap();
-    let (mcap, _rrd, child) = long_run(dir.path());
+    let (mcap, _rrd, child) = common::long_logged_run(dir.path());
     let t0 = std::time::Instant::now();
     while std::fs::metadata(&mcap).map(|m| m.len()).unwrap_or(0) < 100_000 {
         assert!(t0.elapsed().as_secs() < 60, "the log never grew");

@@ -328,3 +328,80 @@ fn corrupt_logs_replay_to_finite_estimates_or_one_line_errors() {
         })
         .unwrap();
 }
+
+/// Runs `mjslam` with `args`, killing it after `limit` (a hang fails the property).
+fn run_bounded(args: &[&std::ffi::OsStr], limit: std::time::Duration) -> std::process::Output {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    let id = child.id();
+    let t0 = std::time::Instant::now();
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = done.clone();
+    let watchdog = std::thread::spawn(move || {
+        while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+            if t0.elapsed() > limit {
+                let _ = std::process::Command::new("kill")
+                    .args(["-KILL", &id.to_string()])
+                    .status();
+                return true;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        false
+    });
+    let out = child.wait_with_output().expect("waits");
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    assert!(!watchdog.join().unwrap(), "hung: killed after {limit:?}");
+    out
+}
+
+#[test]
+fn mutated_worlds_run_or_fail_with_one_line() {
+    // Each case is a process (MuJoCo may end one on a model it cannot hold): fewer cases.
+    let runs = from_env("MJSLAM_FUZZ_RUNS", 24);
+    let dir = tempfile::tempdir().unwrap();
+    let worlds: Vec<String> = ["two_rows.xml", "office.xml"]
+        .iter()
+        .map(|w| std::fs::read_to_string(common::repo().join("models/worlds").join(w)).unwrap())
+        .collect();
+    let robot = common::repo().join("models/diffbot.urdf");
+    let mut runner = runner(runs);
+    runner
+        .run(&(0..2usize, edits()), |(k, edits)| {
+            let world = dir.path().join("w.xml");
+            std::fs::write(&world, apply(&worlds[k], &edits, true)).unwrap();
+            let scenario = dir.path().join("w.toml");
+            std::fs::write(
+                &scenario,
+                format!(
+                    "world = \"{}\"\nrobot = \"{}\"\nduration = 0.5\n\n[route]\nwaypoints = [[1.0, 0.0]]\n",
+                    world.display(),
+                    robot.display()
+                ),
+            )
+            .unwrap();
+            let out = run_bounded(
+                &["run".as_ref(), scenario.as_os_str()],
+                std::time::Duration::from_secs(60),
+            );
+            let (stdout, stderr) = (
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr),
+            );
+            match out.status.code() {
+                Some(0) => prop_assert!(!stdout.contains("NaN"), "{}", stdout),
+                Some(1) => {
+                    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+                    prop_assert!(lines.len() == 1 && lines[0].starts_with("error: "), "{}", stderr);
+                    prop_assert!(!stderr.contains("panicked"), "{}", stderr);
+                }
+                other => prop_assert!(false, "exit {:?} (a signal?): {}", other, stderr),
+            }
+            Ok(())
+        })
+        .unwrap();
+}

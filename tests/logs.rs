@@ -448,28 +448,7 @@ fn truncated_logs_replay_up_to_the_last_complete_chunk() {
 fn sigint_finishes_the_logs_and_exits_non_zero() {
     let dir = tempfile::tempdir().unwrap();
     // A route of many laps, so the run is still going when the signal comes.
-    let text = std::fs::read_to_string(common::repo().join("scenarios/office.toml"))
-        .unwrap()
-        .replace(
-            "../models/",
-            &format!("{}/models/", common::repo().display()),
-        )
-        .replace("duration = 300.0", "duration = 100000.0")
-        .replace("[route]\n", "[route]\nlaps = 100\n");
-    let scenario = dir.path().join("long.toml");
-    std::fs::write(&scenario, text).unwrap();
-    let (mcap, rrd) = (dir.path().join("i.mcap"), dir.path().join("i.rrd"));
-    let child = Command::new(env!("CARGO_BIN_EXE_mjslam"))
-        .arg("run")
-        .arg(&scenario)
-        .arg("--mcap")
-        .arg(&mcap)
-        .arg("--rrd")
-        .arg(&rrd)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("starts");
+    let (mcap, rrd, child) = common::long_logged_run(dir.path());
     // Let it run until the log has some chunks.
     let t0 = std::time::Instant::now();
     while std::fs::metadata(&mcap).map(|m| m.len()).unwrap_or(0) < 1_000_000 {

@@ -3,6 +3,7 @@
 //! the lecture plots. Everything here reads a [`Record`] (a mission's or a replay's); nothing
 //! needs the simulator.
 
+pub mod consistency;
 pub mod sweep;
 
 use std::collections::{BTreeMap, BTreeSet};

@@ -4,8 +4,49 @@
 
 use std::fmt::Write as _;
 
+use rayon::prelude::*;
+
 use crate::run::Record;
-use crate::scenario::Gate;
+use crate::scenario::{Gate, LoadedScenario, ScenarioError};
+
+/// The study's cells, every gate with every min_observations, each a variant of `base` with the
+/// lab's rule that every unmatched line is new, all checked before any of them runs.
+pub fn plan(
+    base: &LoadedScenario,
+    gates: &[Gate],
+    min_observations: &[u32],
+) -> Result<Vec<(Gate, u32, LoadedScenario)>, ScenarioError> {
+    let mut out = Vec::new();
+    for &gate in gates {
+        for &min_obs in min_observations {
+            let mut s = base.clone();
+            if let Some(slam) = s.scenario.slam.as_mut() {
+                slam.line_gate = gate;
+                slam.line_new_gate = None;
+                slam.line_min_observations = min_obs;
+            }
+            s.validate()?;
+            out.push((gate, min_obs, s));
+        }
+    }
+    Ok(out)
+}
+
+/// Runs every cell of `plan` with `run` (a mission, in the CLI), in parallel, in order.
+pub fn run(
+    plan: Vec<(Gate, u32, LoadedScenario)>,
+    run: impl Fn(LoadedScenario) -> anyhow::Result<Record> + Sync,
+) -> anyhow::Result<Vec<Cell>> {
+    plan.into_par_iter()
+        .map(|(gate, min_observations, s)| {
+            Ok(Cell {
+                gate,
+                min_observations,
+                record: run(s)?,
+            })
+        })
+        .collect()
+}
 
 /// One cell of the study: its settings and its run.
 pub struct Cell {

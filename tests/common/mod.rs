@@ -62,3 +62,29 @@ impl Sink for Recorder {
         self.hits.push(truth.to_vec());
     }
 }
+
+/// Starts `mjslam run` on the office route for a long time (100 laps) with both logs, in `dir`;
+/// returns the MCAP and .rrd paths and the running process.
+pub fn long_logged_run(dir: &std::path::Path) -> (PathBuf, PathBuf, std::process::Child) {
+    let text = std::fs::read_to_string(repo().join("scenarios/office.toml"))
+        .expect("the shipped office scenario")
+        .replace("../models/", &format!("{}/models/", repo().display()))
+        .replace("duration = 300.0", "duration = 100000.0")
+        .replace("[route]\n", "[route]\nlaps = 100\n");
+    let scenario = dir.join("long.toml");
+    std::fs::write(&scenario, text).expect("write the scenario");
+    let (mcap, rrd) = (dir.join("run.mcap"), dir.join("run.rrd"));
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("run")
+        .arg(&scenario)
+        .arg("--mcap")
+        .arg(&mcap)
+        .arg("--rrd")
+        .arg(&rrd)
+        .current_dir(dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the binary starts");
+    (mcap, rrd, child)
+}
