@@ -32,6 +32,10 @@ enum Command {
     /// The lab's χ² study: run a scenario's line SLAM over a grid of association thresholds and
     /// min_observations, print a table and write one map per cell.
     Sweep(SweepArgs),
+    /// Score a trajectory (TUM: `t x y z qx qy qz qw`), written by any estimator, against the
+    /// ground truth of a run's MCAP log: ATE RMSE, each pose paired with the true pose nearest in
+    /// time.
+    Score(ScoreArgs),
 }
 
 #[derive(clap::Args)]
@@ -76,8 +80,24 @@ struct RunArgs {
     /// Override the scenario's slam.mode: `slam`, or `localization` on the true wall lines.
     #[arg(long, value_enum)]
     mode: Option<Mode>,
+    /// Write the true, odometry and SLAM paths to truth.tum, odometry.tum and slam.tum in this
+    /// folder (TUM format, one pose per encoder reading; needs a [slam] table).
+    #[arg(long)]
+    tum: Option<PathBuf>,
     #[command(flatten)]
     logs: LogArgs,
+}
+
+#[derive(clap::Args)]
+struct ScoreArgs {
+    /// The MCAP log of a run (`mjslam run … --mcap`): its `/truth/pose` is the reference.
+    log: PathBuf,
+    /// The trajectory to score, in TUM format.
+    #[arg(long)]
+    trajectory: PathBuf,
+    /// Largest time difference between an estimated and a true pose that pairs them, s.
+    #[arg(long, default_value_t = 0.01)]
+    max_dt: f64,
 }
 
 #[derive(clap::Args)]
@@ -155,10 +175,16 @@ fn run(args: RunArgs) -> Result<()> {
         scenario.validate().context("--mode")?;
     }
     let resolved = scenario.resolved_toml()?;
+    if args.tum.is_some() && scenario.scenario.slam.is_none() {
+        anyhow::bail!(
+            "--tum: {} has no [slam] table, so the run has no estimate to write",
+            args.scenario.display()
+        );
+    }
     // Signals are caught from here on: no log file exists yet.
     let stop = stop_on_signals();
-    if let Some(out) = &args.out {
-        writable_folder(out)?;
+    for dir in args.out.iter().chain(&args.tum) {
+        writable_folder(dir)?;
     }
     let mut mission = Mission::new(scenario)?.with_stop(stop);
     // Log files only once the run can start: a bad scenario leaves no empty log behind.
@@ -198,9 +224,53 @@ fn run(args: RunArgs) -> Result<()> {
             println!("wrote {}", out.join("slam.png").display());
         }
     }
+    if let (Some(dir), Some(rec)) = (&args.tum, &summary.slam) {
+        for (name, poses) in [
+            ("truth.tum", &rec.truth),
+            ("odometry.tum", &rec.odometry),
+            ("slam.tum", &rec.slam),
+        ] {
+            let path = dir.join(name);
+            std::fs::write(&path, mjslam::eval::tum::to_tum(&rec.stamps_ns, poses))
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        println!(
+            "wrote truth.tum, odometry.tum and slam.tum in {}",
+            dir.display()
+        );
+    }
     if summary.end.interrupted {
         anyhow::bail!("interrupted at t = {:.3} s", summary.end.sim_time);
     }
+    Ok(())
+}
+
+fn score(args: ScoreArgs) -> Result<()> {
+    use mjslam::eval::tum;
+    let estimate = tum::read_tum(&args.trajectory)?;
+    let truth = mjslam::log::replay::true_path(&args.log)?;
+    let pairs = tum::associate(&truth, &estimate, args.max_dt);
+    if pairs.is_empty() {
+        anyhow::bail!(
+            "{}: none of its {} poses is within {} s of a true pose of {} ({} of them, t = {:.3}–{:.3} s)",
+            args.trajectory.display(),
+            estimate.len(),
+            args.max_dt,
+            args.log.display(),
+            truth.len(),
+            truth.first().map_or(0.0, |t| t.0 as f64 * 1e-9),
+            truth.last().map_or(0.0, |t| t.0 as f64 * 1e-9)
+        );
+    }
+    let (est, tru): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
+    println!(
+        "ATE RMSE             {:.6} m over {} poses ({} of {} estimated poses paired within {} s; no alignment: the map frame is the start frame)",
+        mjslam::eval::ate_rmse(&est, &tru),
+        est.len(),
+        est.len(),
+        estimate.len(),
+        args.max_dt
+    );
     Ok(())
 }
 
@@ -336,6 +406,7 @@ fn main() -> ExitCode {
         Command::Run(args) => run(args),
         Command::Sweep(args) => sweep(args),
         Command::Replay(args) => replay(args),
+        Command::Score(args) => score(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

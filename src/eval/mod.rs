@@ -5,6 +5,7 @@
 
 pub mod consistency;
 pub mod sweep;
+pub mod tum;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;

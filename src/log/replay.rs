@@ -68,6 +68,56 @@ pub fn replay(
     }
 }
 
+/// A message reader that checks every chunk's CRC before its records are used and lets no
+/// record or chunk claim more bytes than a bound set by the file's `size` (our chunks are
+/// 256 KiB before compression): a corrupt length cannot make it allocate beyond that.
+fn checked_reader<R: std::io::Read>(source: R, size: u64) -> mcap::io::MessageReader<R> {
+    let limit = (size.saturating_mul(64)).clamp(1 << 20, 1 << 30) as usize;
+    let options = mcap::sans_io::LinearReaderOptions::default()
+        .with_prevalidate_chunk_crcs(true)
+        .with_record_length_limit(limit);
+    mcap::io::MessageReader::new_with_options(source, options)
+}
+
+/// The true path a log recorded on `/truth/pose`, in time order: the reference `score` compares
+/// a trajectory with. A log cut short gives the path up to its last good chunk.
+pub fn true_path(path: &Path) -> Result<Vec<(u64, Pose2)>> {
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let size = file
+        .metadata()
+        .with_context(|| format!("reading {}", path.display()))?
+        .len();
+    let mut out: Vec<(u64, Pose2)> = Vec::new();
+    for msg in checked_reader(std::io::BufReader::new(file), size) {
+        let msg = match msg {
+            Ok(m) => m,
+            Err(e) if out.is_empty() => bail!("{}: not a readable MCAP file ({e})", path.display()),
+            Err(_) => break,
+        };
+        if msg.channel.topic == topics::TRUTH_POSE {
+            let p = fg::PoseInFrame::decode(&msg.data[..]).map_err(|e| {
+                anyhow::anyhow!(
+                    "{}: a {} message at t = {} ns: {e}",
+                    path.display(),
+                    topics::TRUTH_POSE,
+                    msg.log_time
+                )
+            })?;
+            if out.last().is_none_or(|(t, _)| *t < msg.log_time) {
+                out.push((msg.log_time, pose_of(&p)));
+            }
+        }
+    }
+    if out.is_empty() {
+        bail!(
+            "{}: no {} messages: not the log of an mjslam run",
+            path.display(),
+            topics::TRUTH_POSE
+        );
+    }
+    Ok(out)
+}
+
 /// The replay's state between messages.
 struct Replayer<'a> {
     path: &'a Path,
@@ -283,14 +333,7 @@ fn replay_into(
     stop: &Arc<AtomicBool>,
 ) -> Result<Replay> {
     let started = Instant::now();
-    // Every chunk's CRC is checked before its records are used, and no record or chunk may
-    // claim more than this many bytes: a corrupt length cannot make the reader allocate
-    // beyond a bound set by the file's size (our chunks are 256 KiB before compression).
-    let limit = (size.saturating_mul(64)).clamp(1 << 20, 1 << 30) as usize;
-    let options = mcap::sans_io::LinearReaderOptions::default()
-        .with_prevalidate_chunk_crcs(true)
-        .with_record_length_limit(limit);
-    let mut stream = mcap::io::MessageReader::new_with_options(source, options);
+    let mut stream = checked_reader(source, size);
     let mut gaps = Gaps::default();
     let mut r = Replayer {
         path,
