@@ -79,4 +79,7 @@ pub struct StepMetrics {
     /// Mean NIS of this step's updates (none: null).
     pub nis: Option<f64>,
     pub map_size: usize,
+    /// NEES of the pose against the truth, `eᵀ P⁻¹ e` (3 dof; none while P is singular, at the
+    /// start).
+    pub nees: Option<f64>,
 }

@@ -178,11 +178,11 @@ impl Estimator {
             pose.y - self.last_truth.y,
             wrap_angle(pose.theta - self.last_truth.theta),
         );
-        if let Some(inv) = p.try_inverse()
-            && p.determinant() > 1e-30
-        {
-            self.rec.nees.push((e.transpose() * inv * e)[(0, 0)]);
-        }
+        let nees = p
+            .try_inverse()
+            .filter(|_| p.determinant() > 1e-30)
+            .map(|inv| (e.transpose() * inv * e)[(0, 0)]);
+        self.rec.nees.extend(nees);
         let features = self.features();
         Step {
             stamp_ns,
@@ -197,6 +197,7 @@ impl Estimator {
                 feature_sigma_before,
                 nis: (!nis.is_empty()).then(|| nis.iter().sum::<f64>() / nis.len() as f64),
                 map_size: features.len(),
+                nees,
             },
             features,
         }

@@ -32,6 +32,10 @@ enum Command {
     /// The lab's χ² study: run a scenario's line SLAM over a grid of association thresholds and
     /// min_observations, print a table and write one map per cell.
     Sweep(SweepArgs),
+    /// Monte Carlo evaluation: run each scenario N times (run i with the scenario's seed plus
+    /// i), score every run against the truth and the runs together (pose ANEES per step against
+    /// its 95% χ² band); writes report.json, report.md and one ANEES plot per scenario.
+    Eval(EvalArgs),
     /// Score a trajectory (TUM: `t x y z qx qy qz qw`), written by any estimator, against the
     /// ground truth of a run's MCAP log: ATE RMSE, each pose paired with the true pose nearest in
     /// time.
@@ -86,6 +90,25 @@ struct RunArgs {
     tum: Option<PathBuf>,
     #[command(flatten)]
     logs: LogArgs,
+}
+
+#[derive(clap::Args)]
+struct EvalArgs {
+    /// The scenario files (TOML), each with a [slam] table.
+    #[arg(required = true)]
+    scenarios: Vec<PathBuf>,
+    /// Runs per scenario.
+    #[arg(long, default_value_t = 20)]
+    runs: usize,
+    /// Runs at a time (default: one per core). The report does not depend on it.
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Folder for report.json, report.md and the plots.
+    #[arg(long, default_value = "out/eval")]
+    out: PathBuf,
+    /// Override each scenario's duration, s.
+    #[arg(long)]
+    duration: Option<f64>,
 }
 
 #[derive(clap::Args)]
@@ -242,6 +265,78 @@ fn run(args: RunArgs) -> Result<()> {
     if summary.end.interrupted {
         anyhow::bail!("interrupted at t = {:.3} s", summary.end.sim_time);
     }
+    Ok(())
+}
+
+fn eval(args: EvalArgs) -> Result<()> {
+    use mjslam::eval::monte_carlo;
+    if args.runs < 2 {
+        anyhow::bail!(
+            "--runs: expected at least 2 (a consistency band needs several runs), found {}",
+            args.runs
+        );
+    }
+    // Every scenario is checked before any runs.
+    let scenarios = args
+        .scenarios
+        .iter()
+        .map(|p| {
+            let s = load(p, None, args.duration)?;
+            if s.scenario.slam.is_none() {
+                anyhow::bail!(
+                    "{}: has no [slam] table, so there is no estimate to evaluate",
+                    p.display()
+                );
+            }
+            Ok(s)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    writable_folder(&args.out)?;
+    let jobs = args.jobs.unwrap_or_else(rayon::current_num_threads).max(1);
+    let mut reports = Vec::new();
+    for s in &scenarios {
+        let started = std::time::Instant::now();
+        let report = monte_carlo::evaluate(
+            s,
+            args.runs,
+            jobs,
+            |s| {
+                let summary = Mission::new(s)?.run(&mut NoSink)?;
+                Ok(summary.slam.expect("checked: a [slam] table"))
+            },
+            || {},
+        )?;
+        let stem = s
+            .path
+            .file_stem()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
+        mjslam::plot::anees_figure(&report, &args.out.join(format!("{stem}_anees.png")))?;
+        println!(
+            "eval: {}: {} runs in {:.1} s on {jobs} threads; ATE {:.3} m (max {:.3}); pose ANEES in its band at {:.0}% of steps (mean {:.2}, band [{:.2}, {:.2}])",
+            s.path.display(),
+            args.runs,
+            started.elapsed().as_secs_f64(),
+            report.metrics["ate"].mean,
+            report.metrics["ate"].max,
+            100.0 * report.anees_in_band,
+            report.anees_mean,
+            report.anees_band.0,
+            report.anees_band.1
+        );
+        reports.push(report);
+    }
+    let write = |name: &str, text: String| {
+        let path = args.out.join(name);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+    };
+    write("report.json", serde_json::to_string_pretty(&reports)?)?;
+    write("report.md", monte_carlo::markdown(&reports))?;
+    println!(
+        "wrote report.json, report.md and the ANEES plots in {}",
+        args.out.display()
+    );
     Ok(())
 }
 
@@ -407,6 +502,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep(args),
         Command::Replay(args) => replay(args),
         Command::Score(args) => score(args),
+        Command::Eval(args) => eval(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

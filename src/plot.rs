@@ -240,3 +240,76 @@ fn bounds(v: &[f64]) -> (f64, f64) {
         (-1.0, 1.0)
     }
 }
+
+/// The pose ANEES over time of a Monte Carlo evaluation with its 95% χ² band.
+pub fn anees_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path) -> Result<()> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 500)).into_drawing_area();
+    let draw = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {}: {e}", path.display());
+    root.fill(&WHITE).map_err(draw)?;
+    let t_end = report.anees.last().map_or(1.0, |a| a.0).max(1e-3);
+    let (lo, hi) = report.anees_band;
+    let top = report
+        .anees
+        .iter()
+        .map(|a| a.1)
+        .fold(hi, f64::max)
+        .min(10.0 * hi)
+        * 1.1;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "{}: pose ANEES over {} runs ({:.0}% of steps in the 95% band)",
+                report.scenario,
+                report.runs,
+                100.0 * report.anees_in_band
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(16)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, 0.0..top)
+        .map_err(draw)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("ANEES (3 dof)")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(draw)?;
+    let grey = RGBColor(120, 120, 120);
+    for (v, label) in [(lo, "95% band"), (hi, ""), (3.0, "expected (3)")] {
+        let style = if label.starts_with("expected") {
+            BLACK.stroke_width(1)
+        } else {
+            grey.stroke_width(2)
+        };
+        let s = chart
+            .draw_series(LineSeries::new([(0.0, v), (t_end, v)], style))
+            .map_err(draw)?;
+        if !label.is_empty() {
+            s.label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        }
+    }
+    chart
+        .draw_series(LineSeries::new(
+            report.anees.iter().map(|&(t, a)| (t, a.min(top))),
+            SLAM.stroke_width(2),
+        ))
+        .map_err(draw)?
+        .label("ANEES")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], SLAM.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(draw)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

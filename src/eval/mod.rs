@@ -4,6 +4,7 @@
 //! needs the simulator.
 
 pub mod consistency;
+pub mod monte_carlo;
 pub mod sweep;
 pub mod tum;
 

@@ -1,0 +1,210 @@
+//! Monte Carlo evaluation of a scenario: N runs that differ only in their seed, each scored
+//! against the truth, and the consistency of the N together (the average NEES per step and its
+//! χ² band, [`super::consistency`]).
+//!
+//! Run `i` (from 0) uses the seed `scenario.seed + i`; every noise source draws from its own
+//! stream of that seed (`hw::noise_rng`), so runs are independent and each is reproducible
+//! alone (`mjslam run … --seed S`). Results are gathered in run order, so a report does not
+//! depend on how many threads produced it.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::consistency::{average, band, fraction_inside};
+use crate::run::Record;
+use crate::scenario::LoadedScenario;
+
+/// The seed of run `i` of a scenario whose seed is `base`.
+pub fn seed_of(base: u64, i: usize) -> u64 {
+    base.wrapping_add(i as u64)
+}
+
+/// What one run measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMetrics {
+    pub seed: u64,
+    /// SLAM ATE RMSE (position, no alignment), m.
+    pub ate: f64,
+    /// Odometry's ATE RMSE, m.
+    pub odometry_ate: f64,
+    /// SLAM's final position error, m.
+    pub final_error: f64,
+    /// Mean distance of mapped marks from their true marks, m (0 without marks).
+    pub map_error: f64,
+    /// Mean NIS of the updates (2 dof).
+    pub mean_nis: f64,
+    pub right_associations: usize,
+    pub wrong_associations: usize,
+}
+
+/// Mean, standard deviation (N − 1) and largest value of a metric over the runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Spread {
+    pub mean: f64,
+    pub std: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    fn of(v: &[f64]) -> Self {
+        let n = v.len().max(1) as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+        Self {
+            mean,
+            std: var.sqrt(),
+            max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+/// The evaluation of one scenario over its runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioReport {
+    pub scenario: String,
+    pub runs: usize,
+    /// The 95% band of the pose ANEES over `runs` runs (3 dof).
+    pub anees_band: (f64, f64),
+    /// The fraction of steps whose ANEES is inside the band.
+    pub anees_in_band: f64,
+    /// Mean ANEES over the steps.
+    pub anees_mean: f64,
+    /// (time of the step in s, ANEES) at every step every run has a NEES for.
+    pub anees: Vec<(f64, f64)>,
+    /// Spread of each metric of [`RunMetrics`] over the runs, by name.
+    pub metrics: BTreeMap<String, Spread>,
+    pub per_run: Vec<RunMetrics>,
+}
+
+/// Runs `scenario` `runs` times with `run` (a mission, in the CLI) on `jobs` threads, calling
+/// `done` after each run, and scores them.
+pub fn evaluate(
+    scenario: &LoadedScenario,
+    runs: usize,
+    jobs: usize,
+    run: impl Fn(LoadedScenario) -> anyhow::Result<Record> + Sync,
+    done: impl Fn() + Sync,
+) -> anyhow::Result<ScenarioReport> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()?;
+    let records: Vec<Record> = pool.install(|| {
+        (0..runs)
+            .into_par_iter()
+            .map(|i| {
+                let mut s = scenario.clone();
+                s.scenario.seed = seed_of(scenario.scenario.seed, i);
+                let r = run(s);
+                done();
+                r
+            })
+            .collect::<anyhow::Result<_>>()
+    })?;
+    Ok(report(scenario, &records))
+}
+
+/// The report of a scenario's records (in run order).
+pub fn report(scenario: &LoadedScenario, records: &[Record]) -> ScenarioReport {
+    let per_run: Vec<RunMetrics> = records
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let score = r.association_score();
+            RunMetrics {
+                seed: seed_of(scenario.scenario.seed, i),
+                ate: r.slam_ate(),
+                odometry_ate: r.odometry_ate(),
+                final_error: r.final_error().0,
+                map_error: r.mean_map_error(),
+                mean_nis: r.mean_nis(),
+                right_associations: score.right,
+                wrong_associations: score.wrong,
+            }
+        })
+        .collect();
+    // NEES per step, aligned on the steps' times: those every run has.
+    let per_step: Vec<BTreeMap<u64, f64>> = records
+        .iter()
+        .map(|r| {
+            r.steps
+                .iter()
+                .filter_map(|s| Some((s.stamp_ns, s.metrics.nees?)))
+                .collect()
+        })
+        .collect();
+    let stamps: Vec<u64> = per_step.first().map_or_else(Vec::new, |first| {
+        first
+            .keys()
+            .copied()
+            .filter(|t| per_step.iter().all(|m| m.contains_key(t)))
+            .collect()
+    });
+    let columns: Vec<Vec<f64>> = per_step
+        .iter()
+        .map(|m| stamps.iter().map(|t| m[t]).collect())
+        .collect();
+    let anees = average(&columns);
+    let runs = records.len();
+    let anees_band = band(3, runs.max(1), 0.95);
+    let column = |f: fn(&RunMetrics) -> f64| per_run.iter().map(f).collect::<Vec<f64>>();
+    let metrics = BTreeMap::from([
+        ("ate".to_owned(), Spread::of(&column(|m| m.ate))),
+        (
+            "odometry_ate".to_owned(),
+            Spread::of(&column(|m| m.odometry_ate)),
+        ),
+        (
+            "final_error".to_owned(),
+            Spread::of(&column(|m| m.final_error)),
+        ),
+        ("map_error".to_owned(), Spread::of(&column(|m| m.map_error))),
+        ("mean_nis".to_owned(), Spread::of(&column(|m| m.mean_nis))),
+        (
+            "wrong_associations".to_owned(),
+            Spread::of(&column(|m| m.wrong_associations as f64)),
+        ),
+    ]);
+    ScenarioReport {
+        scenario: scenario.path.display().to_string(),
+        runs,
+        anees_band,
+        anees_in_band: fraction_inside(&anees, anees_band),
+        anees_mean: anees.iter().sum::<f64>() / anees.len().max(1) as f64,
+        anees: stamps
+            .iter()
+            .zip(&anees)
+            .map(|(&t, &a)| (t as f64 * 1e-9, a))
+            .collect(),
+        metrics,
+        per_run,
+    }
+}
+
+/// The reports as Markdown: a table per scenario.
+pub fn markdown(reports: &[ScenarioReport]) -> String {
+    let mut out = String::from("# mjslam eval\n");
+    for r in reports {
+        let _ = write!(
+            out,
+            "\n## {}\n\n{} runs. Pose ANEES (3 dof) inside its 95% band [{:.2}, {:.2}] at {:.0}% of \
+             the steps, mean {:.2}.\n\n| metric | mean | σ | max |\n|---|---|---|---|\n",
+            r.scenario,
+            r.runs,
+            r.anees_band.0,
+            r.anees_band.1,
+            100.0 * r.anees_in_band,
+            r.anees_mean
+        );
+        for (name, s) in &r.metrics {
+            let _ = writeln!(
+                out,
+                "| {name} | {:.4} | {:.4} | {:.4} |",
+                s.mean, s.std, s.max
+            );
+        }
+    }
+    out
+}
