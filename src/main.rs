@@ -109,6 +109,9 @@ struct EvalArgs {
     /// Override each scenario's duration, s.
     #[arg(long)]
     duration: Option<f64>,
+    /// Also write the scenarios' [expect] limits as JUnit XML (a test case per scenario × limit).
+    #[arg(long)]
+    junit: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -337,6 +340,23 @@ fn eval(args: EvalArgs) -> Result<()> {
         "wrote report.json, report.md and the ANEES plots in {}",
         args.out.display()
     );
+    if let Some(path) = &args.junit {
+        std::fs::write(path, monte_carlo::junit(&reports)?)
+            .with_context(|| format!("--junit: writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    let failed: Vec<String> = reports
+        .iter()
+        .flat_map(|r| {
+            r.limits
+                .iter()
+                .filter(|l| !l.passed)
+                .map(move |l| format!("{}: {}", r.scenario, l.describe()))
+        })
+        .collect();
+    if !failed.is_empty() {
+        anyhow::bail!("{} limit(s) not met: {}", failed.len(), failed.join("; "));
+    }
     Ok(())
 }
 

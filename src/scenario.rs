@@ -82,6 +82,27 @@ pub struct Scenario {
     /// The EKF SLAM; without this table the mission runs on odometry alone.
     #[serde(default)]
     pub slam: Option<SlamSettings>,
+    /// Accuracy limits `mjslam eval` holds the runs of this scenario to (none by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expect: Option<Expect>,
+}
+
+/// Accuracy limits for `mjslam eval` (each optional): the evaluation fails, naming the limit and
+/// the measured value, when one is not met. Limits on a run hold for every run (the worst one is
+/// compared).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Expect {
+    /// Largest SLAM ATE RMSE of a run, m.
+    pub ate_max: Option<f64>,
+    /// Largest ratio of a run's SLAM ATE to its odometry's.
+    pub ate_ratio_max: Option<f64>,
+    /// Largest mean distance of a run's mapped marks from their true marks, m.
+    pub map_error_max: Option<f64>,
+    /// Smallest fraction of steps whose pose ANEES over the runs is inside its 95% band, 0–1.
+    pub anees_in_band_min: Option<f64>,
+    /// Most observations associated with a feature of another true mark or line, in a run.
+    pub wrong_associations_max: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -518,6 +539,20 @@ impl Scenario {
         s.lidar.validate(&c)?;
         s.lines.validate(&c)?;
         s.marks.validate(&c)?;
+        if let Some(e) = &s.expect {
+            for (key, v) in [
+                ("expect.ate_max", e.ate_max),
+                ("expect.ate_ratio_max", e.ate_ratio_max),
+                ("expect.map_error_max", e.map_error_max),
+            ] {
+                if let Some(v) = v {
+                    c.non_negative(key, v, 1e6, "")?;
+                }
+            }
+            if let Some(v) = e.anees_in_band_min {
+                c.non_negative("expect.anees_in_band_min", v, 1.0, " (a fraction)")?;
+            }
+        }
         match &s.slam {
             Some(slam) => slam.validate(&c)?,
             None if s.control.steer_by == PoseSource::Slam => {

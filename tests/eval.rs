@@ -8,8 +8,19 @@ use std::process::Command;
 use mjslam::mission::Mission;
 use mjslam::run::NoSink;
 
-fn eval(out: &std::path::Path, jobs: &str) -> serde_json::Value {
-    let scenario = common::repo().join("scenarios/two_rows.toml");
+/// two_rows in `dir` with absolute model paths, its `[expect]` limits replaced by `expect`.
+fn two_rows(dir: &std::path::Path, expect: &str) -> std::path::PathBuf {
+    let repo = common::repo();
+    let text = std::fs::read_to_string(repo.join("scenarios/two_rows.toml"))
+        .unwrap()
+        .replace("../models/", &format!("{}/models/", repo.display()));
+    let text = format!("{}{expect}", text.split("[expect]").next().unwrap());
+    let path = dir.join("two_rows.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn eval(scenario: &std::path::Path, out: &std::path::Path, jobs: &str) -> serde_json::Value {
     let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
         .args([
             "eval",
@@ -33,14 +44,13 @@ fn eval(out: &std::path::Path, jobs: &str) -> serde_json::Value {
 #[test]
 fn the_report_is_the_same_on_one_thread_or_two_and_run_i_is_seed_plus_i() {
     let dir = tempfile::tempdir().unwrap();
+    // Short runs: the shipped limits are for the full mission, so none here.
+    let scenario = two_rows(dir.path(), "");
     let (a, b) = (dir.path().join("j1"), dir.path().join("j2"));
-    let one = eval(&a, "1");
-    eval(&b, "2");
-    assert_eq!(
-        std::fs::read(a.join("report.json")).unwrap(),
-        std::fs::read(b.join("report.json")).unwrap(),
-        "--jobs 1 and --jobs 2 differ"
-    );
+    let one = eval(&scenario, &a, "1");
+    eval(&scenario, &b, "2");
+    let read = |d: &std::path::Path| std::fs::read_to_string(d.join("report.json")).unwrap();
+    assert!(read(&a) == read(&b), "--jobs 1 and --jobs 2 differ");
     let r = &one[0];
     // The band is the χ² one for 4 runs of 3 dof: [χ²(0.025, 12), χ²(0.975, 12)] / 4.
     let band = r["anees_band"].as_array().unwrap();
@@ -82,4 +92,62 @@ fn eval_refuses_what_it_cannot_evaluate() {
         stderr.contains("--runs") && stderr.lines().count() == 1,
         "{stderr}"
     );
+}
+
+#[test]
+fn an_impossible_limit_fails_the_evaluation_and_its_junit_testcase() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = common::repo();
+    let scenario = two_rows(
+        dir.path(),
+        "[expect]\nate_max = 1e-6\nwrong_associations_max = 0\n",
+    );
+    let junit = dir.path().join("junit.xml");
+    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .args([
+            "eval",
+            scenario.to_str().unwrap(),
+            "--runs",
+            "3",
+            "--duration",
+            "10",
+            "--out",
+        ])
+        .arg(dir.path().join("out"))
+        .arg("--junit")
+        .arg(&junit)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("1 limit(s) not met") && stderr.contains("ate_max: measured 0.0"),
+        "{stderr}"
+    );
+    // A real JUnit reader sees the failing case with its measured value, and the passing one.
+    let out = Command::new(repo.join(".venv/bin/python"))
+        .arg(repo.join("tests/py/read_junit.py"))
+        .arg(&junit)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let cases: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cases = cases.as_array().unwrap();
+    assert_eq!(cases.len(), 2, "{cases:?}");
+    let ate = cases.iter().find(|c| c["name"] == "ate_max").unwrap();
+    assert_eq!(ate["passed"], false);
+    let msg = ate["messages"][0].as_str().unwrap();
+    assert!(
+        msg.contains("measured 0.") && msg.contains("limit 0.000001"),
+        "{msg}"
+    );
+    let wrong = cases
+        .iter()
+        .find(|c| c["name"] == "wrong_associations_max")
+        .unwrap();
+    assert_eq!(wrong["passed"], true);
 }

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::consistency::{average, band, fraction_inside};
 use crate::run::Record;
-use crate::scenario::LoadedScenario;
+use crate::scenario::{Expect, LoadedScenario};
 
 /// The seed of run `i` of a scenario whose seed is `base`.
 pub fn seed_of(base: u64, i: usize) -> u64 {
@@ -76,7 +76,100 @@ pub struct ScenarioReport {
     pub anees: Vec<(f64, f64)>,
     /// Spread of each metric of [`RunMetrics`] over the runs, by name.
     pub metrics: BTreeMap<String, Spread>,
+    /// The scenario's `[expect]` limits, each with what was measured.
+    pub limits: Vec<Limit>,
     pub per_run: Vec<RunMetrics>,
+}
+
+/// One accuracy limit and its outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Limit {
+    /// The key of `[expect]`, e.g. `ate_max`.
+    pub name: String,
+    pub limit: f64,
+    pub measured: f64,
+    pub passed: bool,
+}
+
+impl Limit {
+    /// The limit as a sentence: `ate_max: measured 0.071 > limit 1e-6`.
+    pub fn describe(&self) -> String {
+        let op = match (self.name.ends_with("_min"), self.passed) {
+            (true, true) => "≥",
+            (true, false) => "<",
+            (false, true) => "≤",
+            (false, false) => ">",
+        };
+        format!(
+            "{}: measured {} {op} limit {}",
+            self.name, self.measured, self.limit
+        )
+    }
+}
+
+/// Checks `expect` against the report's runs and consistency.
+fn check(expect: &Expect, per_run: &[RunMetrics], anees_in_band: f64) -> Vec<Limit> {
+    let worst = |f: fn(&RunMetrics) -> f64| per_run.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+    let max = |name: &str, limit: Option<f64>, measured: f64| {
+        limit.map(|limit| Limit {
+            name: name.to_owned(),
+            limit,
+            measured,
+            passed: measured <= limit,
+        })
+    };
+    [
+        max("ate_max", expect.ate_max, worst(|m| m.ate)),
+        max(
+            "ate_ratio_max",
+            expect.ate_ratio_max,
+            worst(|m| m.ate / m.odometry_ate.max(1e-12)),
+        ),
+        max(
+            "map_error_max",
+            expect.map_error_max,
+            worst(|m| m.map_error),
+        ),
+        max(
+            "wrong_associations_max",
+            expect.wrong_associations_max.map(|v| v as f64),
+            worst(|m| m.wrong_associations as f64),
+        ),
+        expect.anees_in_band_min.map(|limit| Limit {
+            name: "anees_in_band_min".into(),
+            limit,
+            measured: anees_in_band,
+            passed: anees_in_band >= limit,
+        }),
+    ]
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+/// The reports as JUnit XML: a test suite per scenario, a test case per limit (what CI services
+/// render).
+pub fn junit(reports: &[ScenarioReport]) -> anyhow::Result<String> {
+    use quick_junit::{NonSuccessKind, Report, TestCase, TestCaseStatus, TestSuite};
+    let mut report = Report::new("mjslam eval");
+    for r in reports {
+        let mut suite = TestSuite::new(r.scenario.as_str());
+        for l in &r.limits {
+            let status = if l.passed {
+                TestCaseStatus::success()
+            } else {
+                let mut s = TestCaseStatus::non_success(NonSuccessKind::Failure);
+                s.set_message(l.describe());
+                s
+            };
+            let mut case = TestCase::new(l.name.as_str(), status);
+            case.set_classname(r.scenario.as_str());
+            case.set_system_out(l.describe());
+            suite.add_test_case(case);
+        }
+        report.add_test_suite(suite);
+    }
+    Ok(report.to_string()?)
 }
 
 /// Runs `scenario` `runs` times with `run` (a mission, in the CLI) on `jobs` threads, calling
@@ -167,11 +260,17 @@ pub fn report(scenario: &LoadedScenario, records: &[Record]) -> ScenarioReport {
             Spread::of(&column(|m| m.wrong_associations as f64)),
         ),
     ]);
+    let anees_in_band = fraction_inside(&anees, anees_band);
     ScenarioReport {
         scenario: scenario.path.display().to_string(),
         runs,
         anees_band,
-        anees_in_band: fraction_inside(&anees, anees_band),
+        anees_in_band,
+        limits: scenario
+            .scenario
+            .expect
+            .as_ref()
+            .map_or_else(Vec::new, |e| check(e, &per_run, anees_in_band)),
         anees_mean: anees.iter().sum::<f64>() / anees.len().max(1) as f64,
         anees: stamps
             .iter()
