@@ -501,10 +501,6 @@ fn replaying_with_features_the_log_lacks_warns() {
     );
 }
 
-fn venv(tool: &str) -> PathBuf {
-    common::repo().join(".venv/bin").join(tool)
-}
-
 #[test]
 fn sigterm_at_any_moment_leaves_complete_logs() {
     let mut finished = 0;
@@ -530,7 +526,7 @@ fn sigterm_at_any_moment_leaves_complete_logs() {
             stderr.contains("interrupted at t ="),
             "{delay_ms} ms: {stderr}"
         );
-        let read = Command::new(venv("python"))
+        let read = Command::new(common::venv("python"))
             .arg(common::repo().join("tests/py/read_mcap.py"))
             .arg(&mcap)
             .output()
@@ -546,16 +542,7 @@ fn sigterm_at_any_moment_leaves_complete_logs() {
             "{delay_ms} ms: no summary"
         );
         assert_eq!(r["counts"]["/run/end"].as_u64(), Some(1), "{delay_ms} ms");
-        let verify = Command::new(venv("rerun"))
-            .args(["rrd", "verify"])
-            .arg(&rrd)
-            .output()
-            .unwrap();
-        assert!(
-            verify.status.success(),
-            "{delay_ms} ms: {}",
-            String::from_utf8_lossy(&verify.stderr)
-        );
+        common::assert_rrd_verifies(&rrd, &format!("{delay_ms} ms"));
         finished += 1;
     }
     // The later signals all came with the logs open.

@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use mjslam::estimate::Step as StepLog;
@@ -18,18 +18,8 @@ use mjslam::run::Sink;
 use mjslam::run::Tee;
 use serde_json::Value;
 
-fn venv_python() -> PathBuf {
-    let p = common::repo().join(".venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: the test command (scripts/dev test) installs it with scripts/setup.sh --test",
-        p.display()
-    );
-    p
-}
-
 fn python(script: &str, arg: &Path) -> Value {
-    let out = Command::new(venv_python())
+    let out = Command::new(common::venv("python"))
         .arg(common::repo().join("tests/py").join(script))
         .arg(arg)
         .output()
@@ -480,14 +470,5 @@ fn sigint_finishes_the_logs_and_exits_non_zero() {
     let replayed = replay_steps(&mcap);
     assert!(replayed.summary.end.interrupted);
     assert_same_estimates(&replayed.steps, &replayed.recorded_steps);
-    let verify = Command::new(common::repo().join(".venv/bin/rerun"))
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stderr)
-    );
+    common::assert_rrd_verifies(&rrd, "after SIGINT");
 }

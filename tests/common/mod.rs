@@ -88,3 +88,28 @@ pub fn long_logged_run(dir: &std::path::Path) -> (PathBuf, PathBuf, std::process
         .expect("the binary starts");
     (mcap, rrd, child)
 }
+
+/// A tool of the test venv (`scripts/setup.sh --test`).
+pub fn venv(tool: &str) -> PathBuf {
+    let p = repo().join(".venv/bin").join(tool);
+    assert!(
+        p.exists(),
+        "{} is missing: the test command (scripts/dev test) installs it with scripts/setup.sh --test",
+        p.display()
+    );
+    p
+}
+
+/// Asserts that rerun's own `rerun rrd verify` accepts the recording (`what` names the case).
+pub fn assert_rrd_verifies(rrd: &std::path::Path, what: &str) {
+    let verify = std::process::Command::new(venv("rerun"))
+        .args(["rrd", "verify"])
+        .arg(rrd)
+        .output()
+        .expect("rerun runs");
+    assert!(
+        verify.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&verify.stderr)
+    );
+}
