@@ -103,6 +103,8 @@ pub struct Expect {
     pub anees_in_band_min: Option<f64>,
     /// Most observations associated with a feature of another true mark or line, in a run.
     pub wrong_associations_max: Option<u64>,
+    /// Smallest association precision of a run (right over right + wrong), 0–1.
+    pub precision_min: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -549,8 +551,13 @@ impl Scenario {
                     c.non_negative(key, v, 1e6, "")?;
                 }
             }
-            if let Some(v) = e.anees_in_band_min {
-                c.non_negative("expect.anees_in_band_min", v, 1.0, " (a fraction)")?;
+            for (key, v) in [
+                ("expect.anees_in_band_min", e.anees_in_band_min),
+                ("expect.precision_min", e.precision_min),
+            ] {
+                if let Some(v) = v {
+                    c.non_negative(key, v, 1.0, " (a fraction)")?;
+                }
             }
         }
         match &s.slam {

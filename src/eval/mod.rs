@@ -26,6 +26,34 @@ pub struct AssociationScore {
     pub wrong: usize,
     /// Observations dropped (ambiguous, or an update refused).
     pub dropped: usize,
+    /// Dropped observations whose true mark or line had a confirmed feature at the time.
+    pub missed: usize,
+    /// Observations that started a new feature although their true mark or line had one.
+    pub duplicates: usize,
+}
+
+impl AssociationScore {
+    /// Of the observations associated with a feature, the fraction associated with their own
+    /// (1 when none were): `right / (right + wrong)`.
+    pub fn precision(&self) -> f64 {
+        let n = self.right + self.wrong;
+        if n == 0 {
+            1.0
+        } else {
+            self.right as f64 / n as f64
+        }
+    }
+
+    /// Of the observations whose true mark or line had a confirmed feature, the fraction
+    /// associated with it (1 when none had): `right / (right + wrong + missed)`.
+    pub fn recall(&self) -> f64 {
+        let n = self.right + self.wrong + self.missed;
+        if n == 0 {
+            1.0
+        } else {
+            self.right as f64 / n as f64
+        }
+    }
 }
 
 /// Root-mean-square position error of `estimate` against `truth`, m. Both start in the same
@@ -98,7 +126,26 @@ impl Record {
         let created = self.feature_truth();
         let mut score = AssociationScore::default();
         for k in 0..self.steps.len() {
+            // The map before this step's observations, by true identity: confirmed or not.
+            let before: BTreeMap<String, bool> = k
+                .checked_sub(1)
+                .map(|j| &self.steps[j].features[..])
+                .unwrap_or(&[])
+                .iter()
+                .filter_map(|f| Some((self.truth_of(f, &created)?, f.confirmed)))
+                .fold(BTreeMap::new(), |mut m, (t, c)| {
+                    *m.entry(t).or_insert(false) |= c;
+                    m
+                });
             for (o, t) in self.outcomes(k) {
+                let had = t.as_ref().and_then(|t| before.get(t).copied());
+                match o {
+                    Outcome::Dropped | Outcome::Rejected { .. } if had == Some(true) => {
+                        score.missed += 1;
+                    }
+                    Outcome::New { .. } if had.is_some() => score.duplicates += 1,
+                    _ => {}
+                }
                 match o {
                     Outcome::Updated { feature, .. } | Outcome::Counted { feature } => {
                         let expected = created.get(&feature).cloned().flatten();
@@ -114,6 +161,15 @@ impl Record {
             }
         }
         score
+    }
+
+    /// Features of the final map that stand for no true mark or line.
+    pub fn spurious_features(&self) -> usize {
+        let created = self.feature_truth();
+        self.final_map()
+            .iter()
+            .filter(|f| self.truth_of(f, &created).is_none())
+            .count()
     }
 
     /// Observations associated with the feature of their own true mark or line.

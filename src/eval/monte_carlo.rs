@@ -38,6 +38,16 @@ pub struct RunMetrics {
     pub mean_nis: f64,
     pub right_associations: usize,
     pub wrong_associations: usize,
+    /// Observations dropped although their true feature was mapped and confirmed.
+    pub missed: usize,
+    /// New features started although their true feature was mapped.
+    pub duplicates: usize,
+    /// Features of the final map with no true counterpart.
+    pub spurious_features: usize,
+    /// Association precision and recall against the true identities (see
+    /// [`super::AssociationScore`]).
+    pub precision: f64,
+    pub recall: f64,
 }
 
 /// Mean, standard deviation (N − 1) and largest value of a metric over the runs.
@@ -135,6 +145,18 @@ fn check(expect: &Expect, per_run: &[RunMetrics], anees_in_band: f64) -> Vec<Lim
             expect.wrong_associations_max.map(|v| v as f64),
             worst(|m| m.wrong_associations as f64),
         ),
+        expect.precision_min.map(|limit| {
+            let measured = per_run
+                .iter()
+                .map(|m| m.precision)
+                .fold(f64::INFINITY, f64::min);
+            Limit {
+                name: "precision_min".into(),
+                limit,
+                measured,
+                passed: measured >= limit,
+            }
+        }),
         expect.anees_in_band_min.map(|limit| Limit {
             name: "anees_in_band_min".into(),
             limit,
@@ -215,6 +237,11 @@ pub fn report(scenario: &LoadedScenario, records: &[Record]) -> ScenarioReport {
                 mean_nis: r.mean_nis(),
                 right_associations: score.right,
                 wrong_associations: score.wrong,
+                missed: score.missed,
+                duplicates: score.duplicates,
+                spurious_features: r.spurious_features(),
+                precision: score.precision(),
+                recall: score.recall(),
             }
         })
         .collect();
@@ -258,6 +285,16 @@ pub fn report(scenario: &LoadedScenario, records: &[Record]) -> ScenarioReport {
         (
             "wrong_associations".to_owned(),
             Spread::of(&column(|m| m.wrong_associations as f64)),
+        ),
+        ("precision".to_owned(), Spread::of(&column(|m| m.precision))),
+        ("recall".to_owned(), Spread::of(&column(|m| m.recall))),
+        (
+            "duplicates".to_owned(),
+            Spread::of(&column(|m| m.duplicates as f64)),
+        ),
+        (
+            "spurious_features".to_owned(),
+            Spread::of(&column(|m| m.spurious_features as f64)),
         ),
     ]);
     let anees_in_band = fraction_inside(&anees, anees_band);

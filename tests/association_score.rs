@@ -1,0 +1,92 @@
+//! Data-association scoring against the true identities: a forced wrong association counts as
+//! a false positive, a second feature for a mapped mark as a duplicate, a feature of nothing as
+//! spurious.
+
+use std::collections::BTreeMap;
+
+use mjslam::estimator::Estimator;
+use mjslam::geometry::Pose2;
+use mjslam::msg::{PointObs, PointScan};
+use mjslam::run::NoSink;
+use mjslam::scenario::SlamSettings;
+use mjslam::truth::{ObservationTruth, TrueMap};
+
+/// A mark seen from the origin, with the id the detector read.
+fn mark(range: f64, bearing: f64, id: &str) -> PointObs {
+    PointObs {
+        range,
+        bearing,
+        covariance: [[1e-4, 0.0], [0.0, 1e-6]],
+        id: Some(id.to_owned()),
+    }
+}
+
+#[test]
+fn swapped_ids_are_false_positives_and_a_second_feature_a_duplicate() {
+    let truth = TrueMap {
+        marks: BTreeMap::from([("A".into(), [2.0, 0.0]), ("B".into(), [0.0, 2.0])]),
+        lines: Vec::new(),
+    };
+    let mut est = Estimator::new(Pose2::default(), &SlamSettings::default(), &truth);
+    let a = (2.0, 0.0);
+    let b = (2.0, std::f64::consts::FRAC_PI_2);
+    let mut step = |k: u64, ids: [(&str, (f64, f64), Option<&str>); 2]| {
+        let stamp_ns = k * 100_000_000;
+        est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default());
+        let scan = PointScan {
+            stamp_ns,
+            sensor: Pose2::default(),
+            marks: ids.iter().map(|(id, (r, t), _)| mark(*r, *t, id)).collect(),
+        };
+        let obs_truth = ObservationTruth {
+            stamp_ns,
+            marks: ids.iter().map(|(.., t)| t.map(str::to_owned)).collect(),
+            lines: Vec::new(),
+        };
+        est.on_scan(stamp_ns, Some(scan), None, obs_truth, &mut NoSink);
+    };
+    step(0, [("A", a, Some("A")), ("B", b, Some("B"))]); // two new marks
+    step(1, [("B", a, Some("A")), ("A", b, Some("B"))]); // ids swapped: both wrong
+    step(2, [("A", a, Some("A")), ("B", b, Some("B"))]); // both right
+    step(3, [("C", a, Some("A")), ("D", (3.0, 0.5), None)]); // a copy of A, and a ghost
+    let rec = est.finish();
+    let s = rec.association_score();
+    assert_eq!((s.right, s.wrong), (2, 2), "{s:?}");
+    assert_eq!(s.duplicates, 1, "{s:?}");
+    assert!((s.precision() - 0.5).abs() < 1e-12, "{}", s.precision());
+    assert_eq!(rec.spurious_features(), 1);
+    assert_eq!(rec.final_map().len(), 4);
+}
+
+#[test]
+fn a_dropped_observation_of_a_mapped_mark_is_missed() {
+    let truth = TrueMap {
+        marks: BTreeMap::from([("A".into(), [2.0, 0.0])]),
+        lines: Vec::new(),
+    };
+    let cfg = SlamSettings {
+        correspondence: mjslam::scenario::Correspondence::Unknown,
+        ..SlamSettings::default()
+    };
+    let mut est = Estimator::new(Pose2::default(), &cfg, &truth);
+    // Seen at 2 m, then at 2.05 m: D² = 0.05² / (2 · 0.01²) = 12.5, between the gates
+    // (9.21 and 18.4): dropped, although A is mapped and confirmed.
+    for (k, range) in [(0u64, 2.0), (1, 2.0), (2, 2.05)] {
+        let stamp_ns = k * 100_000_000;
+        est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default());
+        let scan = PointScan {
+            stamp_ns,
+            sensor: Pose2::default(),
+            marks: vec![mark(range, 0.0, "A")],
+        };
+        let t = ObservationTruth {
+            stamp_ns,
+            marks: vec![Some("A".into())],
+            lines: Vec::new(),
+        };
+        est.on_scan(stamp_ns, Some(scan), None, t, &mut NoSink);
+    }
+    let s = est.finish().association_score();
+    assert_eq!((s.right, s.missed, s.dropped), (1, 1, 1), "{s:?}");
+    assert!((s.recall() - 0.5).abs() < 1e-12, "{}", s.recall());
+}
