@@ -93,10 +93,17 @@ struct RunArgs {
 }
 
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct EvalArgs {
+    #[command(subcommand)]
+    command: Option<EvalCommand>,
     /// The scenario files (TOML), each with a [slam] table.
     #[arg(required = true)]
     scenarios: Vec<PathBuf>,
+    /// Make only shard i of N (from 0): the runs whose index is i modulo N, written as
+    /// partial-i-of-N.json in --out for `mjslam eval merge`.
+    #[arg(long)]
+    shard: Option<String>,
     /// Runs per scenario.
     #[arg(long, default_value_t = 20)]
     runs: usize,
@@ -110,6 +117,25 @@ struct EvalArgs {
     #[arg(long)]
     duration: Option<f64>,
     /// Also write the scenarios' [expect] limits as JUnit XML (a test case per scenario × limit).
+    #[arg(long)]
+    junit: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum EvalCommand {
+    /// Merge the partial results of `eval --shard` into the report one process would write.
+    Merge(MergeArgs),
+}
+
+#[derive(clap::Args)]
+struct MergeArgs {
+    /// The partial-i-of-N.json files of every shard.
+    #[arg(required = true)]
+    parts: Vec<PathBuf>,
+    /// Folder for report.json, report.md and the plots.
+    #[arg(long, default_value = "out/eval")]
+    out: PathBuf,
+    /// Also write the limits as JUnit XML.
     #[arg(long)]
     junit: Option<PathBuf>,
 }
@@ -272,13 +298,31 @@ fn run(args: RunArgs) -> Result<()> {
 }
 
 fn eval(args: EvalArgs) -> Result<()> {
-    use mjslam::eval::monte_carlo;
+    use mjslam::eval::monte_carlo::{self, Partial};
+    if let Some(EvalCommand::Merge(m)) = &args.command {
+        let mut parts = Vec::new();
+        for p in &m.parts {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let part: Vec<Partial> = serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "{}: not a partial result of `mjslam eval --shard`",
+                    p.display()
+                )
+            })?;
+            parts.extend(part);
+        }
+        writable_folder(&m.out)?;
+        let reports = monte_carlo::merge(&parts)?;
+        return write_reports(&reports, &m.out, m.junit.as_deref());
+    }
     if args.runs < 2 {
         anyhow::bail!(
             "--runs: expected at least 2 (a consistency band needs several runs), found {}",
             args.runs
         );
     }
+    let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     // Every scenario is checked before any runs.
     let scenarios = args
         .scenarios
@@ -296,12 +340,14 @@ fn eval(args: EvalArgs) -> Result<()> {
         .collect::<Result<Vec<_>>>()?;
     writable_folder(&args.out)?;
     let jobs = args.jobs.unwrap_or_else(rayon::current_num_threads).max(1);
-    let mut reports = Vec::new();
+    let (i, n) = shard.unwrap_or((0, 1));
+    let mut parts = Vec::new();
     for s in &scenarios {
         let started = std::time::Instant::now();
-        let report = monte_carlo::evaluate(
+        let indices = monte_carlo::shard_indices(args.runs, i, n);
+        let results = monte_carlo::run_many(
             s,
-            args.runs,
+            &indices,
             jobs,
             |s| {
                 let summary = Mission::new(s)?.run(&mut NoSink)?;
@@ -309,39 +355,87 @@ fn eval(args: EvalArgs) -> Result<()> {
             },
             || {},
         )?;
-        let stem = s
-            .path
+        eprintln!(
+            "eval: {}: {} runs in {:.1} s on {jobs} threads",
+            s.path.display(),
+            indices.len(),
+            started.elapsed().as_secs_f64()
+        );
+        parts.push(Partial {
+            scenario: s.path.display().to_string(),
+            expect: s.scenario.expect.clone(),
+            runs: args.runs,
+            shard: (i, n),
+            results,
+        });
+    }
+    if shard.is_some() {
+        let path = args.out.join(format!("partial-{i}-of-{n}.json"));
+        std::fs::write(&path, serde_json::to_string(&parts)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!(
+            "wrote {} (merge the shards with `mjslam eval merge`)",
+            path.display()
+        );
+        return Ok(());
+    }
+    write_reports(
+        &monte_carlo::merge(&parts)?,
+        &args.out,
+        args.junit.as_deref(),
+    )
+}
+
+/// `--shard i/N` as (i, N), i from 0.
+fn parse_shard(text: &str) -> Result<(usize, usize)> {
+    let parsed = text
+        .split_once('/')
+        .and_then(|(i, n)| Some((i.parse::<usize>().ok()?, n.parse::<usize>().ok()?)));
+    match parsed {
+        Some((i, n)) if n > 0 && i < n => Ok((i, n)),
+        _ => anyhow::bail!("--shard: expected i/N with 0 ≤ i < N (e.g. 0/3), found `{text}`"),
+    }
+}
+
+/// Writes report.json, report.md, the ANEES plots and the JUnit file; fails naming every limit
+/// not met.
+fn write_reports(
+    reports: &[mjslam::eval::monte_carlo::ScenarioReport],
+    out: &std::path::Path,
+    junit: Option<&std::path::Path>,
+) -> Result<()> {
+    use mjslam::eval::monte_carlo;
+    for r in reports {
+        let stem = std::path::Path::new(&r.scenario)
             .file_stem()
             .unwrap_or_default()
             .to_string_lossy()
             .into_owned();
-        mjslam::plot::anees_figure(&report, &args.out.join(format!("{stem}_anees.png")))?;
+        mjslam::plot::anees_figure(r, &out.join(format!("{stem}_anees.png")))?;
         println!(
-            "eval: {}: {} runs in {:.1} s on {jobs} threads; ATE {:.3} m (max {:.3}); pose ANEES in its band at {:.0}% of steps (mean {:.2}, band [{:.2}, {:.2}])",
-            s.path.display(),
-            args.runs,
-            started.elapsed().as_secs_f64(),
-            report.metrics["ate"].mean,
-            report.metrics["ate"].max,
-            100.0 * report.anees_in_band,
-            report.anees_mean,
-            report.anees_band.0,
-            report.anees_band.1
+            "eval: {}: {} runs; ATE {:.3} m (max {:.3}); pose ANEES in its band at {:.0}% of steps (mean {:.2}, band [{:.2}, {:.2}])",
+            r.scenario,
+            r.runs,
+            r.metrics["ate"].mean,
+            r.metrics["ate"].max,
+            100.0 * r.anees_in_band,
+            r.anees_mean,
+            r.anees_band.0,
+            r.anees_band.1
         );
-        reports.push(report);
     }
     let write = |name: &str, text: String| {
-        let path = args.out.join(name);
+        let path = out.join(name);
         std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
     };
-    write("report.json", serde_json::to_string_pretty(&reports)?)?;
-    write("report.md", monte_carlo::markdown(&reports))?;
+    write("report.json", serde_json::to_string_pretty(reports)?)?;
+    write("report.md", monte_carlo::markdown(reports))?;
     println!(
         "wrote report.json, report.md and the ANEES plots in {}",
-        args.out.display()
+        out.display()
     );
-    if let Some(path) = &args.junit {
-        std::fs::write(path, monte_carlo::junit(&reports)?)
+    if let Some(path) = junit {
+        std::fs::write(path, monte_carlo::junit(reports)?)
             .with_context(|| format!("--junit: writing {}", path.display()))?;
         println!("wrote {}", path.display());
     }

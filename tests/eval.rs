@@ -51,6 +51,37 @@ fn the_report_is_the_same_on_one_thread_or_two_and_run_i_is_seed_plus_i() {
     eval(&scenario, &b, "2");
     let read = |d: &std::path::Path| std::fs::read_to_string(d.join("report.json")).unwrap();
     assert!(read(&a) == read(&b), "--jobs 1 and --jobs 2 differ");
+    // Three shards, merged, give the same report too.
+    let parts = dir.path().join("parts");
+    for i in 0..3 {
+        let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .args([
+                "eval",
+                scenario.to_str().unwrap(),
+                "--runs",
+                "4",
+                "--duration",
+                "15",
+            ])
+            .args(["--shard", &format!("{i}/3"), "--out"])
+            .arg(&parts)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let merged = dir.path().join("merged");
+    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .args(["eval", "merge"])
+        .args((0..3).map(|i| parts.join(format!("partial-{i}-of-3.json"))))
+        .arg("--out")
+        .arg(&merged)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        read(&a) == read(&merged),
+        "3 shards merged differ from one process"
+    );
     let r = &one[0];
     // The band is the χ² one for 4 runs of 3 dof: [χ²(0.025, 12), χ²(0.975, 12)] / 4.
     let band = r["anees_band"].as_array().unwrap();

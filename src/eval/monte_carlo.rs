@@ -194,42 +194,24 @@ pub fn junit(reports: &[ScenarioReport]) -> anyhow::Result<String> {
     Ok(report.to_string()?)
 }
 
-/// Runs `scenario` `runs` times with `run` (a mission, in the CLI) on `jobs` threads, calling
-/// `done` after each run, and scores them.
-pub fn evaluate(
-    scenario: &LoadedScenario,
-    runs: usize,
-    jobs: usize,
-    run: impl Fn(LoadedScenario) -> anyhow::Result<Record> + Sync,
-    done: impl Fn() + Sync,
-) -> anyhow::Result<ScenarioReport> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()?;
-    let records: Vec<Record> = pool.install(|| {
-        (0..runs)
-            .into_par_iter()
-            .map(|i| {
-                let mut s = scenario.clone();
-                s.scenario.seed = seed_of(scenario.scenario.seed, i);
-                let r = run(s);
-                done();
-                r
-            })
-            .collect::<anyhow::Result<_>>()
-    })?;
-    Ok(report(scenario, &records))
+/// What is kept of one run: its metrics and its NEES per step (time in ns, NEES) — all a report
+/// needs, so runs made apart (shards) make the same report as runs made together.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// The run's index (its seed is the scenario's plus this).
+    pub index: usize,
+    pub metrics: RunMetrics,
+    pub nees: Vec<(u64, f64)>,
 }
 
-/// The report of a scenario's records (in run order).
-pub fn report(scenario: &LoadedScenario, records: &[Record]) -> ScenarioReport {
-    let per_run: Vec<RunMetrics> = records
-        .iter()
-        .enumerate()
-        .map(|(i, r)| {
-            let score = r.association_score();
-            RunMetrics {
-                seed: seed_of(scenario.scenario.seed, i),
+impl RunResult {
+    /// Run `index` of a scenario whose seed is `base_seed`, from its record.
+    pub fn of(index: usize, base_seed: u64, r: &Record) -> Self {
+        let score = r.association_score();
+        Self {
+            index,
+            metrics: RunMetrics {
+                seed: seed_of(base_seed, index),
                 ate: r.slam_ate(),
                 odometry_ate: r.odometry_ate(),
                 final_error: r.final_error().0,
@@ -242,18 +224,115 @@ pub fn report(scenario: &LoadedScenario, records: &[Record]) -> ScenarioReport {
                 spurious_features: r.spurious_features(),
                 precision: score.precision(),
                 recall: score.recall(),
-            }
-        })
-        .collect();
-    // NEES per step, aligned on the steps' times: those every run has.
-    let per_step: Vec<BTreeMap<u64, f64>> = records
-        .iter()
-        .map(|r| {
-            r.steps
+            },
+            nees: r
+                .steps
                 .iter()
                 .filter_map(|s| Some((s.stamp_ns, s.metrics.nees?)))
-                .collect()
+                .collect(),
+        }
+    }
+}
+
+/// Runs `indices` of `scenario` with `run` (a mission, in the CLI) on `jobs` threads, calling
+/// `done` after each run; results in the order of `indices`.
+pub fn run_many(
+    scenario: &LoadedScenario,
+    indices: &[usize],
+    jobs: usize,
+    run: impl Fn(LoadedScenario) -> anyhow::Result<Record> + Sync,
+    done: impl Fn() + Sync,
+) -> anyhow::Result<Vec<RunResult>> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()?;
+    pool.install(|| {
+        indices
+            .par_iter()
+            .map(|&i| {
+                let mut s = scenario.clone();
+                s.scenario.seed = seed_of(scenario.scenario.seed, i);
+                let r = run(s).map(|rec| RunResult::of(i, scenario.scenario.seed, &rec));
+                done();
+                r
+            })
+            .collect()
+    })
+}
+
+/// Runs `scenario` `runs` times (see [`run_many`]) and reports on them.
+pub fn evaluate(
+    scenario: &LoadedScenario,
+    runs: usize,
+    jobs: usize,
+    run: impl Fn(LoadedScenario) -> anyhow::Result<Record> + Sync,
+    done: impl Fn() + Sync,
+) -> anyhow::Result<ScenarioReport> {
+    let indices: Vec<usize> = (0..runs).collect();
+    let results = run_many(scenario, &indices, jobs, run, done)?;
+    Ok(report(
+        &scenario.path.display().to_string(),
+        scenario.scenario.expect.as_ref(),
+        &results,
+    ))
+}
+
+/// The share of a scenario's runs that shard `i` of `n` makes: the runs whose index is `i`
+/// modulo `n` (from 0).
+pub fn shard_indices(runs: usize, i: usize, n: usize) -> Vec<usize> {
+    (0..runs).filter(|k| k % n == i).collect()
+}
+
+/// What one shard of an evaluation wrote: enough to merge the shards into the report one
+/// process would have written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Partial {
+    pub scenario: String,
+    pub expect: Option<Expect>,
+    /// Runs of the whole evaluation.
+    pub runs: usize,
+    /// `(i, n)`: shard i of n.
+    pub shard: (usize, usize),
+    pub results: Vec<RunResult>,
+}
+
+/// Merges shards into one report per scenario, in the order the scenarios first appear;
+/// errors when a run is missing or given twice.
+pub fn merge(parts: &[Partial]) -> anyhow::Result<Vec<ScenarioReport>> {
+    let mut order: Vec<&str> = Vec::new();
+    for p in parts {
+        if !order.contains(&p.scenario.as_str()) {
+            order.push(&p.scenario);
+        }
+    }
+    order
+        .iter()
+        .map(|name| {
+            let mine: Vec<&Partial> = parts.iter().filter(|p| p.scenario == *name).collect();
+            let runs = mine[0].runs;
+            let mut results: Vec<RunResult> = mine
+                .iter()
+                .flat_map(|p| p.results.iter().cloned())
+                .collect();
+            results.sort_by_key(|r| r.index);
+            let indices: Vec<usize> = results.iter().map(|r| r.index).collect();
+            if indices != (0..runs).collect::<Vec<_>>() || mine.iter().any(|p| p.runs != runs) {
+                anyhow::bail!(
+                    "{name}: the shards hold runs {indices:?}, expected each of 0..{runs} once"
+                );
+            }
+            Ok(report(name, mine[0].expect.as_ref(), &results))
         })
+        .collect()
+}
+
+/// The report of a scenario's runs (in run order).
+pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) -> ScenarioReport {
+    let per_run: Vec<RunMetrics> = results.iter().map(|r| r.metrics.clone()).collect();
+    // NEES per step, aligned on the steps' times: those every run has.
+    let per_step: Vec<BTreeMap<u64, f64>> = results
+        .iter()
+        .map(|r| r.nees.iter().copied().collect())
         .collect();
     let stamps: Vec<u64> = per_step.first().map_or_else(Vec::new, |first| {
         first
@@ -267,7 +346,7 @@ pub fn report(scenario: &LoadedScenario, records: &[Record]) -> ScenarioReport {
         .map(|m| stamps.iter().map(|t| m[t]).collect())
         .collect();
     let anees = average(&columns);
-    let runs = records.len();
+    let runs = results.len();
     let anees_band = band(3, runs.max(1), 0.95);
     let column = |f: fn(&RunMetrics) -> f64| per_run.iter().map(f).collect::<Vec<f64>>();
     let metrics = BTreeMap::from([
@@ -299,15 +378,11 @@ pub fn report(scenario: &LoadedScenario, records: &[Record]) -> ScenarioReport {
     ]);
     let anees_in_band = fraction_inside(&anees, anees_band);
     ScenarioReport {
-        scenario: scenario.path.display().to_string(),
+        scenario: scenario.to_owned(),
         runs,
         anees_band,
         anees_in_band,
-        limits: scenario
-            .scenario
-            .expect
-            .as_ref()
-            .map_or_else(Vec::new, |e| check(e, &per_run, anees_in_band)),
+        limits: expect.map_or_else(Vec::new, |e| check(e, &per_run, anees_in_band)),
         anees_mean: anees.iter().sum::<f64>() / anees.len().max(1) as f64,
         anees: stamps
             .iter()
