@@ -1,4 +1,4 @@
-//! EKF SLAM: the filter ([`ekf`]), the feature models ([`point`], [`line`]) and data
+//! EKF SLAM: the filter ([`ekf`]), the feature models ([`point`], [`line`](mod@line)) and data
 //! association.
 //!
 //! The estimator sees only messages ([`crate::msg`]) and its own [`Params`]: odometry
