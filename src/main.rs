@@ -345,6 +345,15 @@ fn eval(args: EvalArgs) -> Result<()> {
     for s in &scenarios {
         let started = std::time::Instant::now();
         let indices = monte_carlo::shard_indices(args.runs, i, n);
+        // A bar on a terminal (indicatif hides it otherwise); a line per scenario either way.
+        let bar = indicatif::ProgressBar::new(indices.len() as u64).with_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} runs, {eta} left",
+            )
+            .expect("a valid template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(s.path.display().to_string());
         let results = monte_carlo::run_many(
             s,
             &indices,
@@ -353,8 +362,9 @@ fn eval(args: EvalArgs) -> Result<()> {
                 let summary = Mission::new(s)?.run(&mut NoSink)?;
                 Ok(summary.slam.expect("checked: a [slam] table"))
             },
-            || {},
+            || bar.inc(1),
         )?;
+        bar.finish_and_clear();
         eprintln!(
             "eval: {}: {} runs in {:.1} s on {jobs} threads",
             s.path.display(),
