@@ -20,16 +20,20 @@ fn two_rows(dir: &std::path::Path, expect: &str) -> std::path::PathBuf {
     path
 }
 
+/// `mjslam eval SCENARIO --runs RUNS --duration DURATION`, for the caller to add to.
+fn eval_command(scenario: &std::path::Path, runs: usize, duration: u32) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_mjslam"));
+    c.arg("eval").arg(scenario).args([
+        "--runs",
+        &runs.to_string(),
+        "--duration",
+        &duration.to_string(),
+    ]);
+    c
+}
+
 fn eval(scenario: &std::path::Path, out: &std::path::Path, jobs: &str) -> serde_json::Value {
-    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
-        .args([
-            "eval",
-            scenario.to_str().unwrap(),
-            "--runs",
-            "4",
-            "--duration",
-            "15",
-        ])
+    let o = eval_command(&scenario, 4, 15)
         .args(["--jobs", jobs, "--out"])
         .arg(out)
         .output()
@@ -54,15 +58,7 @@ fn the_report_is_the_same_on_one_thread_or_two_and_run_i_is_seed_plus_i() {
     // Three shards, merged, give the same report too.
     let parts = dir.path().join("parts");
     for i in 0..3 {
-        let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
-            .args([
-                "eval",
-                scenario.to_str().unwrap(),
-                "--runs",
-                "4",
-                "--duration",
-                "15",
-            ])
+        let o = eval_command(&scenario, 4, 15)
             .args(["--shard", &format!("{i}/3"), "--out"])
             .arg(&parts)
             .output()
