@@ -33,7 +33,7 @@ fn eval_command(scenario: &std::path::Path, runs: usize, duration: u32) -> Comma
 }
 
 fn eval(scenario: &std::path::Path, out: &std::path::Path, jobs: &str) -> serde_json::Value {
-    let o = eval_command(&scenario, 4, 15)
+    let o = eval_command(scenario, 4, 15)
         .args(["--jobs", jobs, "--out"])
         .arg(out)
         .output()
