@@ -69,6 +69,10 @@ pub struct StepMetrics {
     pub position_error: f64,
     /// SLAM heading error, rad.
     pub heading_error: f64,
+    /// SLAM pose error against the truth: estimate − truth in x (m), y (m) and θ (rad, wrapped).
+    /// (Absent from logs written before it existed: read as zeros.)
+    #[serde(default)]
+    pub pose_error: [f64; 3],
     /// Robot position σ (major axis) after the step, m.
     pub robot_sigma: f64,
     /// Robot position σ before the step's updates (after prediction), m.

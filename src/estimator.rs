@@ -192,6 +192,7 @@ impl Estimator {
             metrics: StepMetrics {
                 position_error: pose.distance(&self.last_truth),
                 heading_error: wrap_angle(pose.theta - self.last_truth.theta),
+                pose_error: [e[0], e[1], e[2]],
                 robot_sigma: self.robot_sigma(),
                 robot_sigma_before,
                 feature_sigma_before,

@@ -35,6 +35,16 @@ pub enum FeatureKind {
     Line,
 }
 
+impl FeatureKind {
+    /// The kind's name as the files spell it: `point` or `line`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FeatureKind::Point => "point",
+            FeatureKind::Line => "line",
+        }
+    }
+}
+
 /// A planar pose: position (m) and heading (rad) of a frame in its parent frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Pose2 {

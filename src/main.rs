@@ -150,6 +150,9 @@ struct ScoreArgs {
     /// Largest time difference between an estimated and a true pose that pairs them, s.
     #[arg(long, default_value_t = 0.01)]
     max_dt: f64,
+    /// Path lengths of the RPE, m (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0, 5.0])]
+    delta: Vec<f64>,
 }
 
 #[derive(clap::Args)]
@@ -267,6 +270,10 @@ fn run(args: RunArgs) -> Result<()> {
         write("summary.txt", &format!("{summary}\n"))?;
         if let Some(slam) = &summary.slam {
             write("sigma.csv", &slam.sigma_csv())?;
+            let metrics =
+                mjslam::eval::monte_carlo::RunResult::of(0, mission.scenario.scenario.seed, slam)
+                    .metrics;
+            write("metrics.json", &serde_json::to_string_pretty(&metrics)?)?;
             let title = format!(
                 "{} (seed {})",
                 args.scenario.display(),
@@ -422,6 +429,11 @@ fn write_reports(
             .to_string_lossy()
             .into_owned();
         mjslam::plot::anees_figure(r, &out.join(format!("{stem}_anees.png")))?;
+        mjslam::plot::errors_figure(r, &out.join(format!("{stem}_errors.png")))?;
+        mjslam::plot::ate_figure(r, &out.join(format!("{stem}_ate.png")))?;
+        if !r.plot.nis.is_empty() {
+            mjslam::plot::nis_figure(r, &out.join(format!("{stem}_nis.png")))?;
+        }
         println!(
             "eval: {}: {} runs; ATE {:.3} m (max {:.3}); pose ANEES in its band at {:.0}% of steps (mean {:.2}, band [{:.2}, {:.2}])",
             r.scenario,
@@ -441,7 +453,7 @@ fn write_reports(
     write("report.json", serde_json::to_string_pretty(reports)?)?;
     write("report.md", monte_carlo::markdown(reports))?;
     println!(
-        "wrote report.json, report.md and the ANEES plots in {}",
+        "wrote report.json, report.md and the plots (ANEES, errors, NIS, ATE per scenario) in {}",
         out.display()
     );
     if let Some(path) = junit {
@@ -466,6 +478,9 @@ fn write_reports(
 
 fn score(args: ScoreArgs) -> Result<()> {
     use mjslam::eval::tum;
+    if let Some(bad) = args.delta.iter().find(|d| !(d.is_finite() && **d > 0.0)) {
+        anyhow::bail!("--delta: expected path lengths above 0 m, found {bad}");
+    }
     let estimate = tum::read_tum(&args.trajectory)?;
     let truth = mjslam::log::replay::true_path(&args.log)?;
     let pairs = tum::associate(&truth, &estimate, args.max_dt);
@@ -490,6 +505,17 @@ fn score(args: ScoreArgs) -> Result<()> {
         estimate.len(),
         args.max_dt
     );
+    for &delta in &args.delta {
+        match mjslam::eval::rpe(&est, &tru, delta) {
+            Some(e) => println!(
+                "RPE over {delta} m       translation {:.6} m, rotation {:.6} rad over {} pairs (evo_rpe --delta {delta} --delta_unit m --pairs_from_reference)",
+                e.translation, e.rotation, e.pairs
+            ),
+            None => {
+                println!("RPE over {delta} m       none: the true path is shorter than {delta} m")
+            }
+        }
+    }
     Ok(())
 }
 

@@ -313,3 +313,244 @@ pub fn anees_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Pa
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// The x, y and θ errors of every run against time (thin blue lines), each between its own
+/// ±2σ (thin red lines): a consistent filter keeps about 95% of the blue inside the red.
+pub fn errors_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path) -> Result<()> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
+    let draw = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {}: {e}", path.display());
+    root.fill(&WHITE).map_err(draw)?;
+    let (title, panels) = root.split_vertically(40);
+    title
+        .draw_text(
+            &format!(
+                "{}: pose errors of {} runs (blue) and their ±2σ (red)",
+                report.scenario, report.runs
+            ),
+            &("sans-serif", 20).into_text_style(&title),
+            (16, 10),
+        )
+        .map_err(draw)?;
+    let traces = &report.plot.traces;
+    let t_end = traces
+        .iter()
+        .filter_map(|t| t.last())
+        .map(|p| p.t)
+        .fold(1e-3, f64::max);
+    let names = ["x error (m)", "y error (m)", "θ error (°)"];
+    for (axis, area) in panels.split_evenly((3, 1)).iter().enumerate() {
+        let scale = if axis == 2 {
+            180.0 / std::f64::consts::PI
+        } else {
+            1.0
+        };
+        // The scale of the larger of the errors and the 2σ, ignoring the first steps' spikes.
+        let mut values: Vec<f64> = traces
+            .iter()
+            .flatten()
+            .flat_map(|p| [p.error[axis].abs(), 2.0 * p.sigma[axis]])
+            .map(|v| v * scale)
+            .filter(|v| v.is_finite())
+            .collect();
+        values.sort_by(f64::total_cmp);
+        let top = values
+            .get(values.len().saturating_sub(1) * 995 / 1000)
+            .copied()
+            .unwrap_or(1.0)
+            .max(1e-6)
+            * 1.15;
+        let mut chart = ChartBuilder::on(area)
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_end, -top..top)
+            .map_err(draw)?;
+        chart
+            .configure_mesh()
+            .x_desc("t (s)")
+            .y_desc(names[axis])
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(draw)?;
+        let clip = |v: f64| v.clamp(-top, top);
+        for trace in traces {
+            for sign in [-2.0, 2.0] {
+                chart
+                    .draw_series(LineSeries::new(
+                        trace
+                            .iter()
+                            .map(|p| (p.t, clip(sign * p.sigma[axis] * scale))),
+                        ESTIMATE.mix(0.35).stroke_width(1),
+                    ))
+                    .map_err(draw)?;
+            }
+            chart
+                .draw_series(LineSeries::new(
+                    trace.iter().map(|p| (p.t, clip(p.error[axis] * scale))),
+                    SLAM.mix(0.35).stroke_width(1),
+                ))
+                .map_err(draw)?;
+        }
+    }
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// The NIS of every update of every run, one histogram per observation kind (as a density),
+/// against the χ² density with 2 degrees of freedom a consistent filter's NIS follows.
+pub fn nis_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path) -> Result<()> {
+    use statrs::distribution::{ChiSquared, Continuous};
+    register_font();
+    let kinds: Vec<_> = report
+        .plot
+        .nis
+        .iter()
+        .filter(|(_, v)| !v.is_empty())
+        .collect();
+    let root =
+        BitMapBackend::new(path, (1000, 450 * kinds.len().max(1) as u32)).into_drawing_area();
+    let draw = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {}: {e}", path.display());
+    root.fill(&WHITE).map_err(draw)?;
+    let chi2 = ChiSquared::new(2.0).expect("2 dof");
+    // NIS above 12 (χ²(2) tail 0.25%) go to the last bin.
+    let (top, bins) = (12.0, 48);
+    let width = top / bins as f64;
+    for ((kind, values), area) in kinds.iter().zip(root.split_evenly((kinds.len().max(1), 1))) {
+        let mut counts = vec![0usize; bins];
+        for v in values.iter().filter(|v| v.is_finite()) {
+            counts[((v / width) as usize).min(bins - 1)] += 1;
+        }
+        let n = values.len() as f64;
+        let density: Vec<f64> = counts.iter().map(|&c| c as f64 / (n * width)).collect();
+        let y_top = density.iter().copied().fold(0.5, f64::max) * 1.1;
+        let stats = report.nis.get(kind);
+        let mut chart = ChartBuilder::on(&area)
+            .caption(
+                format!(
+                    "{}: NIS of {} {} updates over {} runs (mean {:.2}, band [{:.2}, {:.2}]; the last bin holds NIS ≥ {top})",
+                    report.scenario,
+                    values.len(),
+                    kind.name(),
+                    report.runs,
+                    stats.map_or(f64::NAN, |s| s.mean),
+                    stats.map_or(f64::NAN, |s| s.band.0),
+                    stats.map_or(f64::NAN, |s| s.band.1),
+                ),
+                ("sans-serif", 17),
+            )
+            .margin(14)
+            .x_label_area_size(40)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0.0..top, 0.0..y_top)
+            .map_err(draw)?;
+        chart
+            .configure_mesh()
+            .x_desc("NIS (2 dof)")
+            .y_desc("density")
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(draw)?;
+        chart
+            .draw_series(density.iter().enumerate().map(|(i, &d)| {
+                let x0 = i as f64 * width;
+                Rectangle::new(
+                    [(x0, 0.0), (x0 + width, d.min(y_top))],
+                    SLAM.mix(0.45).filled(),
+                )
+            }))
+            .map_err(draw)?
+            .label("observed")
+            .legend(|(x, y)| {
+                Rectangle::new([(x, y - 5), (x + 20, y + 5)], SLAM.mix(0.45).filled())
+            });
+        chart
+            .draw_series(LineSeries::new(
+                (0..=240).map(|i| {
+                    let x = top * i as f64 / 240.0;
+                    (x, chi2.pdf(x).min(y_top))
+                }),
+                BLACK.stroke_width(2),
+            ))
+            .map_err(draw)?
+            .label("χ² density, 2 dof")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(draw)?;
+    }
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// The ATE of every run (bars), with the odometry's ATE of the same run (orange marks).
+pub fn ate_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path) -> Result<()> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 450)).into_drawing_area();
+    let draw = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {}: {e}", path.display());
+    root.fill(&WHITE).map_err(draw)?;
+    let runs = &report.per_run;
+    let top = runs
+        .iter()
+        .flat_map(|m| [m.ate, m.odometry_ate])
+        .filter(|v| v.is_finite())
+        .fold(1e-3, f64::max)
+        * 1.15;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "{}: ATE RMSE per run (SLAM bars, odometry marks; mean SLAM {:.3} m)",
+                report.scenario,
+                report.metrics.get("ate").map_or(f64::NAN, |s| s.mean)
+            ),
+            ("sans-serif", 18),
+        )
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(-0.5..runs.len() as f64 - 0.5, 0.0..top)
+        .map_err(draw)?;
+    chart
+        .configure_mesh()
+        .x_desc("run (seed = scenario seed + run)")
+        .y_desc("ATE RMSE (m)")
+        .label_style(("sans-serif", 13))
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .draw()
+        .map_err(draw)?;
+    chart
+        .draw_series(runs.iter().enumerate().map(|(i, m)| {
+            let x = i as f64;
+            Rectangle::new([(x - 0.35, 0.0), (x + 0.35, m.ate.min(top))], SLAM.filled())
+        }))
+        .map_err(draw)?
+        .label("SLAM")
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], SLAM.filled()));
+    chart
+        .draw_series(
+            runs.iter().enumerate().map(|(i, m)| {
+                Circle::new((i as f64, m.odometry_ate.min(top)), 4, ODOMETRY.filled())
+            }),
+        )
+        .map_err(draw)?
+        .label("odometry")
+        .legend(|(x, y)| Circle::new((x + 10, y), 4, ODOMETRY.filled()));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(draw)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

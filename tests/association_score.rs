@@ -90,3 +90,71 @@ fn a_dropped_observation_of_a_mapped_mark_is_missed() {
     assert_eq!((s.right, s.missed, s.dropped), (1, 1, 1), "{s:?}");
     assert!((s.recall() - 0.5).abs() < 1e-12, "{}", s.recall());
 }
+
+/// Landmark ANEES at the end of `runs` runs: a robot standing at the origin sees three marks ten
+/// times, with range and bearing noise drawn from σ = (1 cm, 2 mrad) while the observations
+/// report `reported` times that covariance. Returns every final mark's NEES (2 dof each).
+fn landmark_nees(runs: u64, reported: f64) -> Vec<f64> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let marks = [("A", 2.0, 0.3), ("B", 3.0, -0.8), ("C", 1.5, 2.0)];
+    let truth = TrueMap {
+        marks: marks
+            .iter()
+            .map(|&(id, r, b): &(&str, f64, f64)| (id.to_owned(), [r * b.cos(), r * b.sin()]))
+            .collect(),
+        lines: Vec::new(),
+    };
+    let (sr, sb) = (0.01, 0.002);
+    let mut all = Vec::new();
+    for run in 0..runs {
+        // One independent stream per run, seeded by the run's index.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(run);
+        let (nr, nb) = (Normal::new(0.0, sr).unwrap(), Normal::new(0.0, sb).unwrap());
+        let mut est = Estimator::new(Pose2::default(), &SlamSettings::default(), &truth);
+        for k in 0..10u64 {
+            let stamp_ns = k * 100_000_000;
+            est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default());
+            let scan = PointScan {
+                stamp_ns,
+                sensor: Pose2::default(),
+                marks: marks
+                    .iter()
+                    .map(|&(id, r, b)| PointObs {
+                        range: r + nr.sample(&mut rng),
+                        bearing: b + nb.sample(&mut rng),
+                        covariance: [[reported * sr * sr, 0.0], [0.0, reported * sb * sb]],
+                        id: Some(id.to_owned()),
+                    })
+                    .collect(),
+            };
+            let t = ObservationTruth {
+                stamp_ns,
+                marks: marks.iter().map(|m| Some(m.0.to_owned())).collect(),
+                lines: Vec::new(),
+            };
+            est.on_scan(stamp_ns, Some(scan), None, t, &mut NoSink);
+        }
+        let nees = est
+            .finish()
+            .landmark_nees(mjslam::geometry::FeatureKind::Point);
+        assert_eq!(nees.len(), 3, "every mark is mapped and scored");
+        all.extend(nees);
+    }
+    all
+}
+
+#[test]
+fn landmark_anees_is_in_its_band_for_honest_noise_and_above_it_for_overconfident_noise() {
+    use mjslam::eval::monte_carlo::ChiSquareMean;
+    let honest = ChiSquareMean::of(2, &landmark_nees(50, 1.0)).unwrap();
+    assert_eq!(honest.count, 150);
+    assert!(honest.inside, "{honest:?}");
+    // Observations claiming a quarter of their true covariance: the NEES is about four times 2.
+    let overconfident = ChiSquareMean::of(2, &landmark_nees(50, 0.25)).unwrap();
+    eprintln!("honest {honest:?}\noverconfident {overconfident:?}");
+    assert!(
+        !overconfident.inside && overconfident.mean > overconfident.band.1 * 2.0,
+        "{overconfident:?}"
+    );
+}

@@ -39,7 +39,14 @@ fn eval(scenario: &std::path::Path, out: &std::path::Path, jobs: &str) -> serde_
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["report.json", "report.md", "two_rows_anees.png"] {
+    for f in [
+        "report.json",
+        "report.md",
+        "two_rows_anees.png",
+        "two_rows_errors.png",
+        "two_rows_nis.png",
+        "two_rows_ate.png",
+    ] {
         assert!(out.join(f).is_file(), "{f}");
     }
     serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap()
@@ -102,6 +109,28 @@ fn the_report_is_the_same_on_one_thread_or_two_and_run_i_is_seed_plus_i() {
     let run2 = &r["per_run"][2];
     assert_eq!(run2["ate"].as_f64().unwrap(), rec.slam_ate());
     assert!(!r["anees"].as_array().unwrap().is_empty());
+    // The χ² summaries: every mark update's NIS, pooled over the 4 runs, with its 2-dof band.
+    let nis = &r["nis"]["point"];
+    let updates: u64 = (0..4u64)
+        .map(|i| {
+            let mut s = common::scenario("two_rows.toml");
+            s.scenario.duration = 15.0;
+            s.scenario.seed += i;
+            let rec = Mission::new(s)
+                .unwrap()
+                .run(&mut NoSink)
+                .unwrap()
+                .slam
+                .unwrap();
+            rec.nis_of(mjslam::geometry::FeatureKind::Point).len() as u64
+        })
+        .sum();
+    assert_eq!(nis["count"].as_u64(), Some(updates), "{nis}");
+    let (lo, hi) = mjslam::eval::consistency::band(2, updates as usize, 0.95);
+    assert_eq!(nis["band"][0].as_f64(), Some(lo));
+    assert_eq!(nis["band"][1].as_f64(), Some(hi));
+    assert!(r["landmark_anees"]["point"]["count"].as_u64().unwrap() > 0);
+    assert!(r["metrics"]["rpe_translation_1m"]["mean"].as_f64().unwrap() > 0.0);
 }
 
 #[test]

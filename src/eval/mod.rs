@@ -16,6 +16,7 @@ use crate::geometry::{FeatureKind, Pose2, wrap_angle};
 use crate::msg::Outcome;
 use crate::run::{Record, Summary};
 use crate::truth::TrueLine;
+use serde::{Deserialize, Serialize};
 
 /// How a run's observations were associated, scored against their true identities.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -73,6 +74,81 @@ pub fn ate_rmse(estimate: &[Pose2], truth: &[Pose2]) -> f64 {
         .map(|(e, t)| e.distance(t).powi(2))
         .sum();
     (sum / truth.len() as f64).sqrt()
+}
+
+/// The relative pose error over a travelled distance, as `evo_rpe` computes it (evo 1.38.1,
+/// `evo_rpe tum truth.tum est.tum --delta Δ --delta_unit m --pairs_from_reference`, consecutive
+/// pairs).
+///
+/// Pairs: the first pose's index is kept; walking the true path from there, the distance
+/// travelled is summed pose to pose, and each time it reaches `Δ` the pose's index is kept and
+/// the sum restarts. Consecutive kept indices `(i, j)` make the pairs. For each pair, with `Q`
+/// the true and `P` the estimated poses,
+///
+/// ```text
+/// Eᵢ = (Qᵢ⁻¹ Qⱼ)⁻¹ (Pᵢ⁻¹ Pⱼ),   tᵢ = ‖trans(Eᵢ)‖,   rᵢ = |angle(Eᵢ)|
+/// ```
+///
+/// and the RPE is the RMSE of `tᵢ` (m) and of `rᵢ` (rad) over the pairs. None when the path is
+/// shorter than `Δ` (no pair).
+///
+/// ```
+/// use mjslam::{eval::rpe, geometry::Pose2};
+/// // 3 m straight ahead in 0.5 m steps; the estimate stretches every step by 10%.
+/// let truth: Vec<Pose2> = (0..7).map(|i| Pose2::new(0.5 * i as f64, 0.0, 0.0)).collect();
+/// let est: Vec<Pose2> = truth.iter().map(|p| Pose2::new(1.1 * p.x, 0.0, 0.0)).collect();
+/// let e = rpe(&est, &truth, 1.0).unwrap();
+/// assert_eq!(e.pairs, 3); // (0, 2), (2, 4), (4, 6)
+/// assert!((e.translation - 0.1).abs() < 1e-12 && e.rotation == 0.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Rpe {
+    /// Δ, m.
+    pub delta: f64,
+    pub pairs: usize,
+    /// RMSE of the relative translation error, m.
+    pub translation: f64,
+    /// RMSE of the relative rotation error, rad.
+    pub rotation: f64,
+}
+
+/// The RPE of `estimate` against `truth` (sampled together) over `delta` m of true path; see
+/// [`Rpe`].
+pub fn rpe(estimate: &[Pose2], truth: &[Pose2], delta: f64) -> Option<Rpe> {
+    assert_eq!(
+        estimate.len(),
+        truth.len(),
+        "paths must be sampled together"
+    );
+    let mut ids = vec![0];
+    let mut path = 0.0;
+    let mut previous = truth.first()?;
+    for (i, q) in truth.iter().enumerate().skip(1) {
+        path += q.distance(previous);
+        previous = q;
+        if path >= delta {
+            ids.push(i);
+            path = 0.0;
+        }
+    }
+    let relative = |a: &Pose2, b: &Pose2| a.inverse().0.oplus(b);
+    let (mut t2, mut r2) = (0.0, 0.0);
+    for w in ids.windows(2) {
+        let (i, j) = (w[0], w[1]);
+        let e = relative(
+            &relative(&truth[i], &truth[j]),
+            &relative(&estimate[i], &estimate[j]),
+        );
+        t2 += e.x * e.x + e.y * e.y;
+        r2 += e.theta * e.theta;
+    }
+    let pairs = ids.len().checked_sub(1).filter(|&n| n > 0)?;
+    Some(Rpe {
+        delta,
+        pairs,
+        translation: (t2 / pairs as f64).sqrt(),
+        rotation: (r2 / pairs as f64).sqrt(),
+    })
 }
 
 impl Record {
@@ -192,6 +268,64 @@ impl Record {
                 _ => None,
             })
             .collect()
+    }
+
+    /// NIS of every update with an observation of `kind` (2 degrees of freedom each), in order.
+    pub fn nis_of(&self, kind: FeatureKind) -> Vec<f64> {
+        self.steps
+            .iter()
+            .flat_map(|s| &s.associations)
+            .filter(|a| a.kind == kind)
+            .filter_map(|a| match a.outcome {
+                Outcome::Updated { nis, .. } => Some(nis),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// NEES of every confirmed feature of `kind` of the final map that has a true counterpart,
+    /// against it (2 degrees of freedom each): `eᵀ Σ⁻¹ e` with `e` the estimate minus the truth
+    /// (points: x, y; lines: ρ, φ wrapped) and `Σ` the feature's marginal covariance. Features
+    /// whose covariance is not positive definite are left out.
+    pub fn landmark_nees(&self, kind: FeatureKind) -> Vec<f64> {
+        let created = self.feature_truth();
+        self.final_map()
+            .iter()
+            .filter(|f| f.kind == kind && f.confirmed)
+            .filter_map(|f| {
+                let name = self.truth_of(f, &created)?;
+                let e = match kind {
+                    FeatureKind::Point => {
+                        let t = self.true_map.marks.get(&name)?;
+                        nalgebra::Vector2::new(f.mean[0] - t[0], f.mean[1] - t[1])
+                    }
+                    FeatureKind::Line => {
+                        let t = self.true_map.lines.iter().find(|l| l.name == name)?;
+                        nalgebra::Vector2::new(f.mean[0] - t.rho, wrap_angle(f.mean[1] - t.phi))
+                    }
+                };
+                let inv = crate::geometry::mat2(&f.covariance).cholesky()?.inverse();
+                Some((e.transpose() * inv * e)[(0, 0)])
+            })
+            .collect()
+    }
+
+    /// The SLAM path's RPE over `delta` m (see [`rpe`]).
+    pub fn slam_rpe(&self, delta: f64) -> Option<Rpe> {
+        rpe(&self.slam, &self.truth, delta)
+    }
+
+    /// Mean line error of the final map's line features with a true line: (|Δρ| m, |Δφ| rad);
+    /// none without such features.
+    pub fn mean_line_error(&self) -> Option<(f64, f64)> {
+        let errs = self.line_errors();
+        let n = errs.len() as f64;
+        (!errs.is_empty()).then(|| {
+            (
+                errs.iter().map(|e| e.1).sum::<f64>() / n,
+                errs.iter().map(|e| e.2).sum::<f64>() / n,
+            )
+        })
     }
 
     /// How many line observations came from each true line.
@@ -405,20 +539,31 @@ impl std::fmt::Display for Record {
             writeln!(f, "mean map error       {:.3} m", self.mean_map_error())?;
         }
         if lines > 0 {
-            let errs = self.line_errors();
-            let n = errs.len().max(1) as f64;
             writeln!(
                 f,
                 "lines mapped         {lines} ({} spurious, {} true lines over 1 m seen)",
                 self.spurious_lines(),
                 self.seen_lines(1.0, 10).len()
             )?;
-            writeln!(
-                f,
-                "mean line error      ρ {:.3} m, φ {:.2}°",
-                errs.iter().map(|e| e.1).sum::<f64>() / n,
-                (errs.iter().map(|e| e.2).sum::<f64>() / n).to_degrees()
-            )?;
+            match self.mean_line_error() {
+                Some((rho, phi)) => writeln!(
+                    f,
+                    "mean line error      ρ {rho:.3} m, φ {:.2}°",
+                    phi.to_degrees()
+                )?,
+                None => writeln!(f, "mean line error      none of the lines has a true line")?,
+            }
+        }
+        for delta in [1.0, 5.0] {
+            if let Some(e) = self.slam_rpe(delta) {
+                writeln!(
+                    f,
+                    "RPE over {delta} m       {:.4} m, {:.3}° ({} pairs)",
+                    e.translation,
+                    e.rotation.to_degrees(),
+                    e.pairs
+                )?;
+            }
         }
         let score = self.association_score();
         writeln!(

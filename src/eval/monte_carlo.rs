@@ -14,6 +14,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::consistency::{average, band, fraction_inside};
+use crate::geometry::FeatureKind;
 use crate::run::Record;
 use crate::scenario::{Expect, LoadedScenario};
 
@@ -34,6 +35,16 @@ pub struct RunMetrics {
     pub final_error: f64,
     /// Mean distance of mapped marks from their true marks, m (0 without marks).
     pub map_error: f64,
+    /// SLAM RPE (see [`super::Rpe`]) over 1 m and 5 m of true path: translation RMSE (m) and
+    /// rotation RMSE (rad); none when the path is too short for a pair.
+    pub rpe_translation_1m: Option<f64>,
+    pub rpe_rotation_1m: Option<f64>,
+    pub rpe_translation_5m: Option<f64>,
+    pub rpe_rotation_5m: Option<f64>,
+    /// Mean |Δρ| (m) and |Δφ| (rad) of the line features from their true lines (none without
+    /// line features).
+    pub line_rho_error: Option<f64>,
+    pub line_phi_error: Option<f64>,
     /// Mean NIS of the updates (2 dof).
     pub mean_nis: f64,
     pub right_associations: usize,
@@ -86,9 +97,24 @@ pub struct ScenarioReport {
     pub anees: Vec<(f64, f64)>,
     /// Spread of each metric of [`RunMetrics`] over the runs, by name.
     pub metrics: BTreeMap<String, Spread>,
+    /// Landmark ANEES at the end of the runs, by kind (`point`, `line`): the mean NEES of every
+    /// confirmed, truly identified feature of every run's final map (2 dof).
+    pub landmark_anees: BTreeMap<FeatureKind, ChiSquareMean>,
+    /// Mean NIS of the updates of all runs, by the observation's kind (2 dof).
+    pub nis: BTreeMap<FeatureKind, ChiSquareMean>,
     /// The scenario's `[expect]` limits, each with what was measured.
     pub limits: Vec<Limit>,
     pub per_run: Vec<RunMetrics>,
+    /// What the plots draw beyond the above (not in report.json).
+    #[serde(skip)]
+    pub plot: PlotData,
+}
+
+/// The samples a report's plots draw: every run's error trace and every update's NIS.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlotData {
+    pub traces: Vec<Vec<TracePoint>>,
+    pub nis: BTreeMap<FeatureKind, Vec<f64>>,
 }
 
 /// One accuracy limit and its outcome.
@@ -194,20 +220,80 @@ pub fn junit(reports: &[ScenarioReport]) -> anyhow::Result<String> {
     Ok(report.to_string()?)
 }
 
-/// What is kept of one run: its metrics and its NEES per step (time in ns, NEES) — all a report
-/// needs, so runs made apart (shards) make the same report as runs made together.
+/// What is kept of one run: its metrics, its NEES per step (time in ns, NEES), the χ² samples
+/// (NIS per update, landmark NEES at the end) and its error trace — all a report and its plots
+/// need, so runs made apart (shards) make the same report as runs made together.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunResult {
     /// The run's index (its seed is the scenario's plus this).
     pub index: usize,
     pub metrics: RunMetrics,
     pub nees: Vec<(u64, f64)>,
+    /// NIS of every update, by the observation's kind (2 dof each).
+    pub nis: BTreeMap<FeatureKind, Vec<f64>>,
+    /// NEES of each confirmed, truly identified feature of the final map, by kind (2 dof each;
+    /// [`Record::landmark_nees`]).
+    pub landmark_nees: BTreeMap<FeatureKind, Vec<f64>>,
+    /// The pose error and its σ at every SLAM step.
+    pub trace: Vec<TracePoint>,
+}
+
+/// The pose error of one SLAM step and the σ the filter claims for it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TracePoint {
+    /// Time of the step, s.
+    pub t: f64,
+    /// Estimate − truth: x (m), y (m), θ (rad).
+    pub error: [f64; 3],
+    /// √ of the covariance's diagonal: σx (m), σy (m), σθ (rad).
+    pub sigma: [f64; 3],
+}
+
+/// The mean of `count` χ² values with `dof` degrees of freedom each, and the two-sided 95% band
+/// the mean of a consistent filter's values lies in (`[χ²(0.025, count·dof), χ²(0.975, count·dof)]
+/// / count`; [`band`]). The band treats the values as independent; values of one run share its
+/// pose error, so it is a summary rather than an exact test.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ChiSquareMean {
+    pub dof: u32,
+    pub count: usize,
+    pub mean: f64,
+    pub band: (f64, f64),
+    pub inside: bool,
+}
+
+impl ChiSquareMean {
+    /// The mean of `values` against its band; none without values.
+    pub fn of(dof: u32, values: &[f64]) -> Option<Self> {
+        if values.is_empty() {
+            return None;
+        }
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        let band = band(dof, values.len(), 0.95);
+        Some(Self {
+            dof,
+            count: values.len(),
+            mean,
+            band,
+            inside: (band.0..=band.1).contains(&mean),
+        })
+    }
 }
 
 impl RunResult {
     /// Run `index` of a scenario whose seed is `base_seed`, from its record.
     pub fn of(index: usize, base_seed: u64, r: &Record) -> Self {
         let score = r.association_score();
+        let (rpe1, rpe5) = (r.slam_rpe(1.0), r.slam_rpe(5.0));
+        let line_error = r.mean_line_error();
+        let kinds = [FeatureKind::Point, FeatureKind::Line];
+        let by_kind = |f: &dyn Fn(FeatureKind) -> Vec<f64>| {
+            kinds
+                .iter()
+                .map(|&k| (k, f(k)))
+                .filter(|(_, v)| !v.is_empty())
+                .collect::<BTreeMap<_, _>>()
+        };
         Self {
             index,
             metrics: RunMetrics {
@@ -216,6 +302,12 @@ impl RunResult {
                 odometry_ate: r.odometry_ate(),
                 final_error: r.final_error().0,
                 map_error: r.mean_map_error(),
+                rpe_translation_1m: rpe1.map(|e| e.translation),
+                rpe_rotation_1m: rpe1.map(|e| e.rotation),
+                rpe_translation_5m: rpe5.map(|e| e.translation),
+                rpe_rotation_5m: rpe5.map(|e| e.rotation),
+                line_rho_error: line_error.map(|e| e.0),
+                line_phi_error: line_error.map(|e| e.1),
                 mean_nis: r.mean_nis(),
                 right_associations: score.right,
                 wrong_associations: score.wrong,
@@ -229,6 +321,17 @@ impl RunResult {
                 .steps
                 .iter()
                 .filter_map(|s| Some((s.stamp_ns, s.metrics.nees?)))
+                .collect(),
+            nis: by_kind(&|k| r.nis_of(k)),
+            landmark_nees: by_kind(&|k| r.landmark_nees(k)),
+            trace: r
+                .steps
+                .iter()
+                .map(|s| TracePoint {
+                    t: s.stamp_ns as f64 * 1e-9,
+                    error: s.metrics.pose_error,
+                    sigma: [0, 1, 2].map(|i| s.pose_covariance[i][i].max(0.0).sqrt()),
+                })
                 .collect(),
         }
     }
@@ -349,7 +452,24 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
     let runs = results.len();
     let anees_band = band(3, runs.max(1), 0.95);
     let column = |f: fn(&RunMetrics) -> f64| per_run.iter().map(f).collect::<Vec<f64>>();
-    let metrics = BTreeMap::from([
+    let some =
+        |f: fn(&RunMetrics) -> Option<f64>| per_run.iter().filter_map(f).collect::<Vec<f64>>();
+    let pooled = |f: fn(&RunResult) -> &BTreeMap<FeatureKind, Vec<f64>>| {
+        let mut out: BTreeMap<FeatureKind, Vec<f64>> = BTreeMap::new();
+        for r in results {
+            for (k, v) in f(r) {
+                out.entry(*k).or_default().extend(v);
+            }
+        }
+        out
+    };
+    let chi2 = |m: &BTreeMap<FeatureKind, Vec<f64>>| {
+        m.iter()
+            .filter_map(|(k, v)| Some((*k, ChiSquareMean::of(2, v)?)))
+            .collect::<BTreeMap<_, _>>()
+    };
+    let (nis, landmark_nees) = (pooled(|r| &r.nis), pooled(|r| &r.landmark_nees));
+    let mut metrics = BTreeMap::from([
         ("ate".to_owned(), Spread::of(&column(|m| m.ate))),
         (
             "odometry_ate".to_owned(),
@@ -376,6 +496,20 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
             Spread::of(&column(|m| m.spurious_features as f64)),
         ),
     ]);
+    let optional: [(&str, fn(&RunMetrics) -> Option<f64>); 6] = [
+        ("line_rho_error", |m| m.line_rho_error),
+        ("line_phi_error", |m| m.line_phi_error),
+        ("rpe_translation_1m", |m| m.rpe_translation_1m),
+        ("rpe_rotation_1m", |m| m.rpe_rotation_1m),
+        ("rpe_translation_5m", |m| m.rpe_translation_5m),
+        ("rpe_rotation_5m", |m| m.rpe_rotation_5m),
+    ];
+    for (name, f) in optional {
+        let v = some(f);
+        if !v.is_empty() {
+            metrics.insert(name.to_owned(), Spread::of(&v));
+        }
+    }
     let anees_in_band = fraction_inside(&anees, anees_band);
     ScenarioReport {
         scenario: scenario.to_owned(),
@@ -390,7 +524,13 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
             .map(|(&t, &a)| (t as f64 * 1e-9, a))
             .collect(),
         metrics,
+        landmark_anees: chi2(&landmark_nees),
+        nis: chi2(&nis),
         per_run,
+        plot: PlotData {
+            traces: results.iter().map(|r| r.trace.clone()).collect(),
+            nis,
+        },
     }
 }
 
@@ -415,6 +555,40 @@ pub fn markdown(reports: &[ScenarioReport]) -> String {
                 "| {name} | {:.4} | {:.4} | {:.4} |",
                 s.mean, s.std, s.max
             );
+        }
+        let chi2 = [("landmark ANEES", &r.landmark_anees), ("mean NIS", &r.nis)];
+        if chi2.iter().any(|(_, m)| !m.is_empty()) {
+            out.push_str(
+                "\n| χ² statistic (2 dof) | kind | values | mean | 95% band | inside |\n\
+                 |---|---|---|---|---|---|\n",
+            );
+            for (what, m) in chi2 {
+                for (kind, c) in m {
+                    let _ = writeln!(
+                        out,
+                        "| {what} | {} | {} | {:.3} | [{:.3}, {:.3}] | {} |",
+                        kind.name(),
+                        c.count,
+                        c.mean,
+                        c.band.0,
+                        c.band.1,
+                        if c.inside { "yes" } else { "no" }
+                    );
+                }
+            }
+        }
+        if !r.limits.is_empty() {
+            out.push_str("\n| limit | measured | limit | result |\n|---|---|---|---|\n");
+            for l in &r.limits {
+                let _ = writeln!(
+                    out,
+                    "| {} | {:.4} | {} | {} |",
+                    l.name,
+                    l.measured,
+                    l.limit,
+                    if l.passed { "pass" } else { "**FAIL**" }
+                );
+            }
         }
     }
     out
