@@ -496,7 +496,8 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
             Spread::of(&column(|m| m.spurious_features as f64)),
         ),
     ]);
-    let optional: [(&str, fn(&RunMetrics) -> Option<f64>); 6] = [
+    type Optional = (&'static str, fn(&RunMetrics) -> Option<f64>);
+    let optional: [Optional; 6] = [
         ("line_rho_error", |m| m.line_rho_error),
         ("line_phi_error", |m| m.line_phi_error),
         ("rpe_translation_1m", |m| m.rpe_translation_1m),
