@@ -163,17 +163,33 @@ struct LogArgs {
     /// Write the run to this rerun recording (.rrd, rerun 0.36).
     #[arg(long)]
     rrd: Option<PathBuf>,
+    /// Stream the run to a running rerun viewer (gRPC; default rerun+http://127.0.0.1:9876/proxy,
+    /// where `rerun` listens).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = mjslam::log::rrd::DEFAULT_URL)]
+    connect: Option<String>,
+    /// Start the rerun viewer found on PATH and stream the run to it.
+    #[arg(long)]
+    spawn: bool,
 }
 
 impl LogArgs {
     /// The sinks asked for; files are created now, so a bad path fails before the run.
-    fn sinks(&self) -> Result<Tee> {
+    fn sinks(&self, role: &'static str) -> Result<Tee> {
         let mut tee = Tee::default();
         if let Some(p) = &self.mcap {
             tee.sinks.push(Box::new(McapSink::create(p)?));
         }
+        use mjslam::log::rrd::Target;
         if let Some(p) = &self.rrd {
-            tee.sinks.push(Box::new(RrdSink::create(p)?));
+            tee.sinks
+                .push(Box::new(RrdSink::new(Target::File(p.clone()), role)?));
+        }
+        if let Some(url) = &self.connect {
+            tee.sinks
+                .push(Box::new(RrdSink::new(Target::Connect(url.clone()), role)?));
+        }
+        if self.spawn {
+            tee.sinks.push(Box::new(RrdSink::new(Target::Spawn, role)?));
         }
         Ok(tee)
     }
@@ -243,7 +259,7 @@ fn run(args: RunArgs) -> Result<()> {
     }
     let mut mission = Mission::new(scenario)?.with_stop(stop);
     // Log files only once the run can start: a bad scenario leaves no empty log behind.
-    let mut sinks = args.logs.sinks()?;
+    let mut sinks = args.logs.sinks("run")?;
     // The logs are finished whatever happens, so nothing the run knew is lost.
     let result = mission.run(&mut sinks);
     let finished = sinks.finish(result.as_ref().ok().map(|s| &s.end));
@@ -533,7 +549,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
         None => None,
     };
     let stop = stop_on_signals();
-    let mut sinks = args.logs.sinks()?;
+    let mut sinks = args.logs.sinks("replay")?;
     let r = mjslam::log::replay::replay(&args.log, slam.as_ref(), &mut sinks, &stop)?;
     for w in r.warning.iter().chain(&r.notes) {
         eprintln!("warning: {w}");

@@ -160,7 +160,7 @@ fn run_logged(
     (capture, counts)
 }
 
-const ALL_TOPICS: [&str; 14] = [
+const ALL_TOPICS: [&str; 15] = [
     topics::RUN_START,
     topics::TRUTH_POSE,
     topics::TRUTH_OBSERVATIONS,
@@ -173,7 +173,8 @@ const ALL_TOPICS: [&str; 14] = [
     topics::SLAM_POSE,
     topics::SLAM_STEP,
     topics::TF,
-    topics::SCENE,
+    topics::SCENE_WORLD,
+    topics::SCENE_MAP,
     topics::RUN_END,
 ];
 
@@ -204,7 +205,8 @@ fn mcap_is_read_by_the_python_reader_with_every_channel_decoded() {
         (topics::TRUTH_POSE, "foxglove.PoseInFrame"),
         (topics::SLAM_POSE, "foxglove.PoseInFrame"),
         (topics::TF, "foxglove.FrameTransforms"),
-        (topics::SCENE, "foxglove.SceneUpdate"),
+        (topics::SCENE_WORLD, "foxglove.SceneUpdate"),
+        (topics::SCENE_MAP, "foxglove.SceneUpdate"),
         (topics::SLAM_STEP, "mjslam.StepLog"),
     ] {
         assert_eq!(r["schemas"][topic], schema, "{topic}");
@@ -308,33 +310,218 @@ fn rrd_is_loaded_by_rerun_sdk_with_every_entity() {
     assert_eq!(steps, 201);
     for e in [
         "/world/slam/robot",
-        "/world/slam/robot/ellipse",
+        "/world/slam/robot_ellipse",
         "/world/truth/robot",
         "/world/odometry/robot",
-        "/world/slam/map/marks",
-        "/world/slam/map/mark_ellipses",
         "/world/slam/map/lines",
+        "/world/slam/map/line_bands",
         "/world/scan",
-        "/world/perception/marks",
-        "/world/perception/lines",
-        "/metrics/position_error",
+        "/metrics/position/error",
+        "/metrics/position/two_sigma",
         "/metrics/robot_sigma",
         "/metrics/map_size",
     ] {
         assert_eq!(r[e]["times"].as_u64(), Some(steps), "{e}: {}", r[e]);
     }
+    // Detections and mapped marks: at the steps that have some, and once when there are none
+    // (an empty entity is not logged again and again).
     for e in [
-        "/world/truth/path",
-        "/world/odometry/path",
-        "/world/slam/path",
+        "/world/perception/marks",
+        "/world/perception/lines",
+        "/world/slam/map/marks",
+        "/world/slam/map/mark_ellipses",
     ] {
-        // Once a second of sim time, and once at the end.
         let t = r[e]["times"].as_u64().unwrap();
-        assert!((20..=22).contains(&t), "{e}: {t} time points");
+        assert!(t >= 1 && t <= steps, "{e}: {t} of {steps}");
     }
-    for e in ["/world/truth/walls", "/world/truth/marks"] {
+    assert!(r["/world/perception/lines"]["times"].as_u64().unwrap() > steps / 2);
+    for e in ["/world/truth/walls", "/world/truth/marks", "/world"] {
         assert_eq!(r[e]["static"], true, "{e}: {}", r[e]);
     }
+}
+
+/// Relative luminance (sRGB, 0–1) of an RGBA colour given as 0xRRGGBBAA.
+fn luminance(rgba: u64) -> f64 {
+    let c = |shift: u32| {
+        let v = ((rgba >> shift) & 0xFF) as f64 / 255.0;
+        if v <= 0.04045 {
+            v / 12.92
+        } else {
+            ((v + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    0.2126 * c(24) + 0.7152 * c(16) + 0.0722 * c(8)
+}
+
+#[test]
+fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_blueprint() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, rrd) = (dir.path().join("r.mcap"), dir.path().join("r.rrd"));
+    let (capture, counts) = run_logged("two_rows.toml", 20.0, &mcap, Some(&rrd));
+    let v = python("read_rrd_view.py", &rrd);
+    // A layout: the world in a 2D view, four time series, on the sim_time timeline.
+    let b = &v["blueprint"];
+    assert_eq!(b["present"], true, "{b}");
+    let views: Vec<&str> = b["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|x| x.as_str())
+        .collect();
+    assert_eq!(views.iter().filter(|&&c| c == "2D").count(), 1, "{views:?}");
+    assert_eq!(
+        views.iter().filter(|&&c| c == "TimeSeries").count(),
+        4,
+        "{views:?}"
+    );
+    assert_eq!(b["timeline"], "sim_time");
+    // Upright: rerun's 2D views put +y down, and /world mirrors y, so mark_1 (y = +1.25 in the
+    // world) has the smaller view y, i.e. is drawn above mark_5 (y = −1.25).
+    let scale_y = v["world_scale"][1].as_f64().unwrap();
+    let view_y = |m: &str| scale_y * v["true_marks"][m][1].as_f64().unwrap();
+    assert!((v["true_marks"]["mark_1"][1].as_f64().unwrap() - 1.25).abs() < 1e-6);
+    assert!(view_y("mark_1") < view_y("mark_5"), "{}", v["true_marks"]);
+    // Colours that read on rerun's dark background (luminance ≥ 0.15, the background's is
+    // about 0.005) and tell truth, odometry and SLAM apart.
+    let color = |e: &str| {
+        v["color"][e]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{e}: no colour in {}", v["color"]))
+    };
+    let (truth, odo, slam, map) = (
+        color("/world/truth/robot"),
+        color("/world/odometry/robot"),
+        color("/world/slam/robot"),
+        color("/world/slam/map/marks"),
+    );
+    for (what, c) in [
+        ("truth", truth),
+        ("odometry", odo),
+        ("slam", slam),
+        ("map", map),
+        ("true path", color("/world/truth/path/00000")),
+    ] {
+        assert!(luminance(c) >= 0.15, "{what}: {c:#010x}");
+    }
+    let rgb = |c: u64| c >> 8;
+    assert!(
+        rgb(truth) != rgb(slam)
+            && rgb(truth) != rgb(map)
+            && rgb(slam) != rgb(map)
+            && rgb(odo) != rgb(slam),
+        "colours must differ"
+    );
+    // Estimates above the truth.
+    let order = |e: &str| v["draw_order"][e].as_f64().unwrap_or_else(|| panic!("{e}"));
+    let truth_top = [
+        "/world/truth/marks",
+        "/world/truth/robot",
+        "/world/truth/path/00000",
+    ]
+    .map(order)
+    .into_iter()
+    .fold(f64::MIN, f64::max);
+    for e in [
+        "/world/slam/robot",
+        "/world/slam/robot_ellipse",
+        "/world/slam/map/marks",
+        "/world/slam/map/mark_ellipses",
+        "/world/slam/path/00000",
+    ] {
+        assert!(order(e) > truth_top, "{e}: {} ≤ {truth_top}", order(e));
+    }
+    // Ellipses and estimated marks sized in screen points (negative radii), so a 5 mm ellipse
+    // stays visible when zoomed in.
+    for e in [
+        "/world/slam/robot_ellipse",
+        "/world/slam/map/mark_ellipses",
+        "/world/slam/map/marks",
+    ] {
+        assert!(
+            v["radius"][e].as_f64().unwrap() < 0.0,
+            "{e}: {}",
+            v["radius"][e]
+        );
+    }
+    // Every pose sample is on the paths (not one a second).
+    let truth_samples = counts[topics::TRUTH_POSE];
+    assert_eq!(
+        v["path_samples"]["truth"].as_u64(),
+        Some(truth_samples),
+        "{v}"
+    );
+    assert_eq!(
+        v["path_samples"]["odometry"].as_u64(),
+        Some(capture.odometry.len() as u64)
+    );
+    assert_eq!(
+        v["path_samples"]["slam"].as_u64(),
+        Some(capture.steps.len() as u64)
+    );
+    assert_eq!(
+        v["path_pieces"]["truth"].as_u64(),
+        Some(21),
+        "one piece a second"
+    );
+}
+
+#[test]
+fn same_seed_same_rrd_content_and_another_seed_differs() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = common::repo().join("scenarios/two_rows.toml");
+    let run = |name: &str, seed: &str| {
+        let rrd = dir.path().join(name);
+        let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .args([
+                "run",
+                scenario.to_str().unwrap(),
+                "--duration",
+                "15",
+                "--seed",
+                seed,
+            ])
+            .arg("--rrd")
+            .arg(&rrd)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        rrd
+    };
+    let (a, b, c) = (run("a.rrd", "7"), run("b.rrd", "7"), run("c.rrd", "8"));
+    let compare = |x: &Path, y: &Path| {
+        Command::new(common::venv("rerun"))
+            .args(["rrd", "compare", "--unordered"])
+            .args([x, y])
+            .output()
+            .unwrap()
+    };
+    let same = compare(&a, &b);
+    assert!(
+        same.status.success(),
+        "{}",
+        String::from_utf8_lossy(&same.stderr)
+            .chars()
+            .take(2000)
+            .collect::<String>()
+    );
+    assert!(
+        !compare(&a, &c).status.success(),
+        "another seed must differ"
+    );
+    // The recording id comes from the scenario and seed.
+    let ids = |p: &Path| {
+        let o = Command::new(common::venv("python"))
+            .arg("-c")
+            .arg("import sys, rerun.experimental as r; print(r.RrdReader(sys.argv[1]).recordings()[0].recording_id)")
+            .arg(p)
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&o.stdout).trim().to_owned()
+    };
+    let (ia, ib, ic) = (ids(&a), ids(&b), ids(&c));
+    assert!(!ia.is_empty());
+    assert_eq!(ia, ib);
+    assert_ne!(ia, ic);
 }
 
 /// Bit for bit: f64 equality of every pose and covariance entry, of the map and of every
@@ -471,4 +658,150 @@ fn sigint_finishes_the_logs_and_exits_non_zero() {
     assert!(replayed.summary.end.interrupted);
     assert_same_estimates(&replayed.steps, &replayed.recorded_steps);
     common::assert_rrd_verifies(&rrd, "after SIGINT");
+}
+
+#[test]
+fn mcap_scene_keeps_the_world_on_its_own_topic_and_tf_without_slam() {
+    let dir = tempfile::tempdir().unwrap();
+    // Two rows of poles, without [slam]: /tf must still place the lidar.
+    let path = dir.path().join("noslam.mcap");
+    let mut s = common::scenario("two_rows.toml");
+    s.scenario.duration = 12.0;
+    s.scenario.slam = None;
+    let mut sink = McapSink::create(&path).unwrap();
+    let summary = Mission::new(s).unwrap().run(&mut sink).unwrap();
+    sink.finish(Some(&summary.end)).unwrap();
+    let scans = sink.counts()[topics::LIDAR_SCAN];
+    let r = python("read_scene.py", &path);
+    // The world at t = 0 and again every 5 s, so a seek that restores only the latest message
+    // of each topic keeps it.
+    let times: Vec<u64> = r["world_times"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_u64().unwrap())
+        .collect();
+    assert_eq!(times.first(), Some(&0), "{r}");
+    assert_eq!(times.len(), 3, "t = 0, 5, 10 s: {times:?}");
+    assert!(
+        times
+            .windows(2)
+            .all(|w| w[1] - w[0] <= 5_000_000_000 + 10_000_000)
+    );
+    // The eight poles stand on the floor.
+    let cylinders = r["cylinders"].as_array().unwrap();
+    assert_eq!(cylinders.len(), 8, "{r}");
+    for c in cylinders {
+        assert!(c[0].as_f64().unwrap().abs() < 1e-9, "base at z = {}", c[0]);
+        assert!(c[1].as_f64().unwrap() > 0.5, "height {}", c[1]);
+    }
+    assert_eq!(r["map_messages"], 0, "no SLAM, no map");
+    assert_eq!(r["tf_messages"].as_u64(), Some(scans), "a /tf per scan");
+    assert_eq!(
+        r["tf_frames"],
+        serde_json::json!([["base_link", "lidar"], ["world", "base_link"]])
+    );
+    // With SLAM, the walls of the office come on /scene/world and the map on /scene/map.
+    let office = dir.path().join("office.mcap");
+    let (capture, _) = run_logged("office.toml", 6.0, &office, None);
+    let r = python("read_scene.py", &office);
+    assert!(r["world_lines"].as_u64().unwrap() >= 4, "{r}");
+    assert_eq!(r["map_messages"].as_u64(), Some(capture.steps.len() as u64));
+}
+
+/// A port nothing listens on (bound and released).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Waits for `child` at most `secs` s; kills it and fails if it is still running.
+fn wait_at_most(
+    child: &mut std::process::Child,
+    secs: u64,
+    what: &str,
+) -> std::process::ExitStatus {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("{what}: still running after {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn connect_streams_the_run_to_a_rerun_server_and_fails_fast_without_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = common::repo().join("scenarios/two_rows.toml");
+    let mjslam = |url: &str| {
+        Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .args(["run", scenario.to_str().unwrap(), "--duration", "10"])
+            .args(["--connect", url])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    // Nothing listening: a clear one-line error, exit 1, at once.
+    let url = format!("rerun+http://127.0.0.1:{}/proxy", free_port());
+    let mut child = mjslam(&url);
+    let status = wait_at_most(&mut child, 20, "--connect to nothing");
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&url) && stderr.contains("no rerun viewer is listening"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    // A rerun gRPC server (the rerun CLI saving what it receives) gets the run's entities.
+    let port = free_port();
+    let received = dir.path().join("received.rrd");
+    let mut server = Command::new(common::venv("rerun"))
+        .args(["--port", &port.to_string(), "--save"])
+        .arg(&received)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the rerun server did not start"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let mut child = mjslam(&format!("rerun+http://127.0.0.1:{port}/proxy"));
+    let status = wait_at_most(&mut child, 60, "--connect to a server");
+    assert!(status.success());
+    // Let the server write what it got, then stop it as Ctrl-C would.
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    unsafe_sigint(server.id());
+    wait_at_most(&mut server, 20, "the rerun server");
+    let r = python("read_rrd.py", &received);
+    assert_eq!(
+        r["/world/slam/robot"]["times"].as_u64(),
+        Some(101),
+        "scans at 0, 0.1, …, 10 s: {r}"
+    );
+    assert_eq!(r["/world/truth/marks"]["static"], true, "{r}");
+}
+
+/// Sends SIGINT to `pid` (the `kill` command: no libc binding needed).
+fn unsafe_sigint(pid: u32) {
+    let ok = Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -INT {pid}");
 }

@@ -17,8 +17,9 @@
 //! | `/perception/lines` | json `LineScan` | lines: ρ, α, covariance, end points |
 //! | `/slam/pose` | foxglove.PoseInFrame | the SLAM pose |
 //! | `/slam/step` | json `Step` (schema `mjslam.StepLog`) | pose covariance, the map (features, covariance, uid, confirmation), association decisions with D², metrics |
-//! | `/tf` | foxglove.FrameTransforms | `world → base_link` (SLAM estimate), `base_link → lidar` |
-//! | `/scene` | foxglove.SceneUpdate | true walls and marks (entity `truth`), the map with 95% ellipses and the robot's (entity `slam`) |
+//! | `/tf` | foxglove.FrameTransforms | `world → base_link` and `base_link → lidar` at every scan: the SLAM estimate, or the true pose in a run without `[slam]` |
+//! | `/scene/world` | foxglove.SceneUpdate | the true walls and marks (entity `truth`; poles standing on the floor), at t = 0 and again every 5 s of simulated time, so a player that restores only each topic's latest message after a seek still has the world |
+//! | `/scene/map` | foxglove.SceneUpdate | the map with 95% ellipses and the robot's (entity `slam`), every SLAM step |
 //! | `/run/end` | json `RunEnd` | how the run ended (written by `finish`, also after Ctrl-C) |
 //!
 //! The resolved scenario is also a metadata record `mjslam` and an attachment
@@ -52,7 +53,11 @@ pub const LINES: &str = "/perception/lines";
 pub const SLAM_POSE: &str = "/slam/pose";
 pub const SLAM_STEP: &str = "/slam/step";
 pub const TF: &str = "/tf";
-pub const SCENE: &str = "/scene";
+pub const SCENE_WORLD: &str = "/scene/world";
+pub const SCENE_MAP: &str = "/scene/map";
+
+/// The world is re-sent this often, ns of simulated time.
+const WORLD_PERIOD_NS: u64 = 5_000_000_000;
 pub const RUN_END: &str = "/run/end";
 
 /// Chunks of at most 256 KiB, and one at least every simulated second ([`FLUSH_PERIOD_NS`]):
@@ -77,6 +82,12 @@ pub struct McapSink {
     sensor: Pose2,
     last_truth_ns: u64,
     last_flush_ns: u64,
+    /// The true world's scene, re-sent every [`WORLD_PERIOD_NS`].
+    world: Option<fg::SceneUpdate>,
+    last_world_ns: u64,
+    /// The run has a `[slam]` table: `/tf` comes from its steps, else from the truth at scans.
+    has_slam: bool,
+    last_truth: Pose2,
 }
 
 impl McapSink {
@@ -99,6 +110,10 @@ impl McapSink {
             sensor: Pose2::default(),
             last_truth_ns: 0,
             last_flush_ns: 0,
+            world: None,
+            last_world_ns: 0,
+            has_slam: false,
+            last_truth: Pose2::default(),
         };
         sink.try_(|s| s.add_channels());
         Ok(sink)
@@ -165,9 +180,32 @@ impl McapSink {
         self.channels
             .insert(TF, w.add_channel(tf, TF, "protobuf", &none)?);
         let scene = fox(w, fg::SceneUpdate::get_schema())?;
-        self.channels
-            .insert(SCENE, w.add_channel(scene, SCENE, "protobuf", &none)?);
+        for topic in [SCENE_WORLD, SCENE_MAP] {
+            self.channels
+                .insert(topic, w.add_channel(scene, topic, "protobuf", &none)?);
+        }
         Ok(())
+    }
+
+    /// `world → base_link` (`robot`) and `base_link → lidar` at `ns`.
+    fn tf(&mut self, ns: u64, robot: &Pose2) {
+        let tf = |parent: &str, child: &str, p: &Pose2| {
+            let fp = fg_pose(p);
+            fg::FrameTransform {
+                timestamp: Some(timestamp(ns)),
+                parent_frame_id: parent.into(),
+                child_frame_id: child.into(),
+                translation: fp.position,
+                rotation: fp.orientation,
+            }
+        };
+        let msg = fg::FrameTransforms {
+            transforms: vec![
+                tf("world", "base_link", robot),
+                tf("base_link", "lidar", &self.sensor),
+            ],
+        };
+        self.proto(TF, ns, &msg);
     }
 
     fn try_(&mut self, f: impl FnOnce(&mut Self) -> Result<()>) {
@@ -322,8 +360,13 @@ impl Sink for McapSink {
             }
         }
         for m in start.truth.marks.values() {
+            // A pole 1.2 m tall standing on the floor: the cylinder's centre at half its height.
+            let mut pose = fg_pose(&Pose2::new(m[0], m[1], 0.0));
+            if let Some(p) = pose.position.as_mut() {
+                p.z = 0.6;
+            }
             truth.cylinders.push(fg::CylinderPrimitive {
-                pose: Some(fg_pose(&Pose2::new(m[0], m[1], 0.0))),
+                pose: Some(pose),
                 size: Some(fg::Vector3 {
                     x: 0.16,
                     y: 0.16,
@@ -334,14 +377,14 @@ impl Sink for McapSink {
                 color: color(0.1, 0.1, 0.1, 1.0),
             });
         }
-        self.proto(
-            SCENE,
-            0,
-            &fg::SceneUpdate {
-                deletions: Vec::new(),
-                entities: vec![truth],
-            },
-        );
+        let world = fg::SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![truth],
+        };
+        self.proto(SCENE_WORLD, 0, &world);
+        self.world = Some(world);
+        self.has_slam = toml::from_str::<toml::Table>(&start.scenario_toml)
+            .is_ok_and(|t| t.contains_key("slam"));
     }
 
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
@@ -351,6 +394,17 @@ impl Sink for McapSink {
             self.try_(|s| Ok(s.writer.as_mut().expect("open until finish").flush()?));
         }
         self.proto(TRUTH_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
+        self.last_truth = *pose;
+        if stamp_ns >= self.last_world_ns + WORLD_PERIOD_NS
+            && let Some(mut world) = self.world.take()
+        {
+            self.last_world_ns = stamp_ns;
+            for e in &mut world.entities {
+                e.timestamp = Some(timestamp(stamp_ns));
+            }
+            self.proto(SCENE_WORLD, stamp_ns, &world);
+            self.world = Some(world);
+        }
     }
 
     fn wheel_ticks(&mut self, ticks: &WheelTicks) {
@@ -379,6 +433,10 @@ impl Sink for McapSink {
             intensities: Vec::new(),
         };
         self.proto(LIDAR_SCAN, scan.stamp_ns, &msg);
+        if !self.has_slam {
+            let truth = self.last_truth;
+            self.tf(scan.stamp_ns, &truth);
+        }
     }
 
     fn marks(&mut self, marks: &PointScan) {
@@ -397,27 +455,7 @@ impl Sink for McapSink {
         let ns = step.stamp_ns;
         self.proto(SLAM_POSE, ns, &pose_in_frame(ns, &step.pose));
         self.json(SLAM_STEP, ns, step);
-        let s = self.sensor;
-        let tf = |parent: &str, child: &str, p: &Pose2| {
-            let fp = fg_pose(p);
-            fg::FrameTransform {
-                timestamp: Some(timestamp(ns)),
-                parent_frame_id: parent.into(),
-                child_frame_id: child.into(),
-                translation: fp.position,
-                rotation: fp.orientation,
-            }
-        };
-        self.proto(
-            TF,
-            ns,
-            &fg::FrameTransforms {
-                transforms: vec![
-                    tf("world", "base_link", &step.pose),
-                    tf("base_link", "lidar", &s),
-                ],
-            },
-        );
+        self.tf(ns, &step.pose);
         let mut slam = entity(ns, "slam");
         let red = (0.8, 0.1, 0.25, 1.0);
         for f in &step.features {
@@ -443,7 +481,7 @@ impl Sink for McapSink {
             0.01,
         ));
         self.proto(
-            SCENE,
+            SCENE_MAP,
             ns,
             &fg::SceneUpdate {
                 deletions: Vec::new(),

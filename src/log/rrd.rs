@@ -1,22 +1,52 @@
 //! The rerun recording (.rrd, rerun 0.36): the lecture's figure playing out on the `sim_time`
-//! timeline.
+//! timeline, with a default layout (blueprint) so the file makes sense when opened.
+//!
+//! **Orientation.** Rerun's 2D views put +y down. Everything of the world is logged in world
+//! coordinates (x, y as in `slam.png`, values as the simulator has them) under the entity `world`,
+//! whose static transform mirrors y (`scale = (1, −1, 1)`), and the 2D view's origin is the root:
+//! the view shows the world as `slam.png` does, +x right, +y up.
+//!
+//! **Drawing.** Colours are `slam.png`'s, made light enough for rerun's dark background (the
+//! truth, black on `slam.png`, is near-white here). Estimates are drawn above the truth (draw
+//! order), and everything but the true marks has its size in screen points, so a 5 mm ellipse
+//! stays visible when zoomed in and a dot never covers its ellipse when zoomed out.
 //!
 //! | entity | archetype | what |
 //! |---|---|---|
+//! | `world` | Transform3D (static) | the y mirror |
 //! | `world/truth/walls`, `world/truth/marks` | LineStrips2D, Points2D (static) | the true world |
-//! | `world/truth/path`, `world/odometry/path`, `world/slam/path` | LineStrips2D (every second, and at the end) | the three paths |
-//! | `world/truth/robot`, `world/odometry/robot`, `world/slam/robot` | Points2D (every SLAM step) | where each thinks the robot is |
-//! | `world/slam/robot/ellipse` | LineStrips2D | the robot's 95% ellipse (Ellipses2D has no rotation) |
-//! | `world/slam/map/marks`, `world/slam/map/mark_ellipses`, `world/slam/map/lines` | Points2D, LineStrips2D | the map with 95% ellipses, lines as their seen extent |
+//! | `world/{truth,odometry,slam}/path/NNNNN` | LineStrips2D | the paths, one entity per simulated second (NNNNN), every pose sample, sent every 0.1 s |
+//! | `world/{truth,odometry,slam}/robot` | Points2D | where each thinks the robot is |
+//! | `world/slam/robot_ellipse` | LineStrips2D | the robot's 95% position ellipse |
+//! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses |
+//! | `world/slam/map/lines`, `…/line_bands` | LineStrips2D | mapped lines over their seen extent, and the lines at ρ ± 2σ_ρ |
 //! | `world/scan` | Transform3D + Points2D | the scan's returns in the lidar frame, the lidar placed by the SLAM pose (by the true pose without SLAM) |
 //! | `world/perception` | Transform3D | the lidar placed by the SLAM pose |
 //! | `world/perception/marks`, `world/perception/lines` | Points2D, LineStrips2D | the scan's detections, in the lidar frame |
-//! | `metrics/position_error`, `metrics/robot_sigma`, `metrics/nis`, `metrics/map_size` | Scalars | per step |
+//! | `metrics/position/error`, `metrics/position/two_sigma` | Scalars | SLAM position error and 2σ (major axis) |
+//! | `metrics/robot_sigma`, `metrics/map_size` | Scalars | per step |
+//! | `metrics/nis/mean`, `metrics/nis/band_low`, `metrics/nis/band_high` | Scalars | the step's mean NIS and the 95% χ² band of a mean of that many 2-dof values |
+//!
+//! **Timelines.** `sim_time` (simulated time) and `scan` (how many scans so far: step through a
+//! run scan by scan). Rerun's wall-clock `log_time` is off.
+//!
+//! **Determinism.** The recording id is derived from the resolved scenario (seed included) and
+//! the sink's role (`run`, `replay`), both timelines come from the simulation, and the stream is cut into chunks at every simulated second rather than
+//! on a wall-clock timer; so two runs of a scenario with one seed write the same content
+//! (`rerun rrd compare --unordered`), and a crash loses at most the last simulated second.
 
+use std::net::ToSocketAddrs;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
-use anyhow::{Context, Result};
-use rerun::{LineStrips2D, Points2D, RecordingStream, RecordingStreamResult, Scalars};
+use anyhow::{Context, Result, bail};
+use rerun::blueprint::components::PanelState;
+use rerun::blueprint::{Blueprint, BlueprintActivation, Horizontal, Spatial2DView, TimePanel};
+use rerun::blueprint::{BlueprintPanel, SelectionPanel, TimeSeriesView, Vertical};
+use rerun::{
+    LineStrips2D, Points2D, Radius, RecordingStream, RecordingStreamBuilder, RecordingStreamResult,
+    Scalars,
+};
 
 use crate::estimate::{FeatureEstimate, Step};
 use crate::geometry::{FeatureKind, Pose2, ellipse95, line_segment, position_block};
@@ -25,25 +55,162 @@ use crate::run::{RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, TrueMap};
 
 pub const TIMELINE: &str = "sim_time";
+/// A second timeline: how many scans the run has had (step through a run scan by scan).
+pub const SCAN_TIMELINE: &str = "scan";
 
-/// Paths are re-logged whole this often (ns of sim time).
-const PATH_PERIOD_NS: u64 = 1_000_000_000;
+/// Paths are sent this often (ns of sim time), each second's piece as its own entity.
+const PATH_SEND_NS: u64 = 100_000_000;
+const PIECE_NS: u64 = 1_000_000_000;
 
-const TRUTH: u32 = 0x000000FF;
-const ODOMETRY: u32 = 0xE67814FF;
-const SLAM: u32 = 0x1E5ADCFF;
-const MAP: u32 = 0xC8143CFF;
-const SCAN: u32 = 0x2CA02CFF;
-const PERCEPTION: u32 = 0x9467BDFF;
+/// Colours (RGBA): `slam.png`'s, lightened for a dark background.
+pub const TRUTH: u32 = 0xF0F0F0FF;
+pub const WALLS: u32 = 0x9A9A9AFF;
+pub const ODOMETRY: u32 = 0xF58C28FF;
+pub const SLAM: u32 = 0x4A90FFFF;
+pub const MAP: u32 = 0xFF4D6AFF;
+pub const SCAN: u32 = 0x3CC83CFF;
+pub const PERCEPTION: u32 = 0xB48CFFFF;
+
+/// Draw orders: truth below, estimates above.
+pub mod order {
+    pub const WALLS: f32 = 10.0;
+    pub const TRUE_MARKS: f32 = 11.0;
+    pub const TRUTH_PATH: f32 = 12.0;
+    pub const TRUTH_ROBOT: f32 = 13.0;
+    pub const SCAN: f32 = 20.0;
+    pub const ODOMETRY_PATH: f32 = 22.0;
+    pub const ODOMETRY_ROBOT: f32 = 23.0;
+    pub const PERCEPTION: f32 = 25.0;
+    pub const MAP_LINES: f32 = 30.0;
+    pub const MAP_ELLIPSES: f32 = 31.0;
+    pub const MAP_MARKS: f32 = 32.0;
+    pub const SLAM_PATH: f32 = 40.0;
+    pub const SLAM_ELLIPSE: f32 = 41.0;
+    pub const SLAM_ROBOT: f32 = 42.0;
+}
+
+/// Where the recording goes.
+#[derive(Debug, Clone)]
+pub enum Target {
+    /// An .rrd file.
+    File(PathBuf),
+    /// A running viewer (or gRPC server) at this URL, e.g. `rerun+http://127.0.0.1:9876/proxy`.
+    Connect(String),
+    /// A `rerun` viewer started from PATH.
+    Spawn,
+}
+
+/// Rerun's default gRPC address (what `rerun` listens on).
+pub const DEFAULT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+impl Target {
+    fn describe(&self) -> String {
+        match self {
+            Target::File(p) => p.display().to_string(),
+            Target::Connect(url) => format!("the rerun viewer at {url}"),
+            Target::Spawn => "the spawned rerun viewer".into(),
+        }
+    }
+}
+
+/// The `host:port` of a `rerun+http://host:port/proxy` URL.
+fn address_of(url: &str) -> Result<String> {
+    let rest = url
+        .strip_prefix("rerun+http://")
+        .or_else(|| url.strip_prefix("rerun+https://"))
+        .or_else(|| url.strip_prefix("rerun://"));
+    match rest
+        .and_then(|r| r.split('/').next())
+        .filter(|a| !a.is_empty())
+    {
+        Some(a) => Ok(a.to_owned()),
+        None => bail!("--connect: expected a rerun gRPC URL like {DEFAULT_URL}, found `{url}`"),
+    }
+}
+
+/// Fails, naming the URL, unless something accepts a TCP connection at its address within 2 s.
+fn check_listening(url: &str) -> Result<()> {
+    let address = address_of(url)?;
+    let addrs: Vec<_> = address
+        .to_socket_addrs()
+        .with_context(|| format!("--connect {url}: cannot resolve {address}"))?
+        .collect();
+    for a in &addrs {
+        if std::net::TcpStream::connect_timeout(a, Duration::from_secs(2)).is_ok() {
+            return Ok(());
+        }
+    }
+    bail!(
+        "--connect {url}: no rerun viewer is listening at {address} (start one with `rerun`, or use --spawn)"
+    )
+}
+
+/// One path, sent in pieces of a simulated second: each piece is its own entity, so a piece
+/// once complete stays on screen and the file grows linearly with the run.
+struct PathPieces {
+    entity: &'static str,
+    color: u32,
+    order: f32,
+    piece: u64,
+    points: Vec<(f32, f32)>,
+    unsent: bool,
+}
+
+impl PathPieces {
+    fn new(entity: &'static str, color: u32, order: f32) -> Self {
+        Self {
+            entity,
+            color,
+            order,
+            piece: 0,
+            points: Vec::new(),
+            unsent: false,
+        }
+    }
+
+    /// Adds a pose sample at `stamp_ns`; a new second starts a new piece (sending the last one
+    /// complete), which begins where the last one ended.
+    fn push(
+        &mut self,
+        rec: &RecordingStream,
+        stamp_ns: u64,
+        p: (f32, f32),
+    ) -> RecordingStreamResult<()> {
+        let piece = stamp_ns / PIECE_NS;
+        if piece != self.piece {
+            self.send(rec)?;
+            self.points = self.points.last().copied().into_iter().collect();
+            self.piece = piece;
+        }
+        self.points.push(p);
+        self.unsent = true;
+        Ok(())
+    }
+
+    fn send(&mut self, rec: &RecordingStream) -> RecordingStreamResult<()> {
+        if !self.unsent {
+            return Ok(());
+        }
+        self.unsent = false;
+        rec.log(
+            format!("{}/{:05}", self.entity, self.piece),
+            &LineStrips2D::new([self.points.clone()])
+                .with_colors([self.color])
+                .with_radii([Radius::new_ui_points(1.25)])
+                .with_draw_order(self.order),
+        )
+    }
+}
 
 pub struct RrdSink {
-    path: PathBuf,
-    rec: RecordingStream,
+    target: Target,
+    role: &'static str,
+    rec: Option<RecordingStream>,
     sensor: Pose2,
-    truth_path: Vec<(f32, f32)>,
-    odometry_path: Vec<(f32, f32)>,
-    slam_path: Vec<(f32, f32)>,
-    last_path_ns: u64,
+    paths: [PathPieces; 3],
+    last_sent_ns: Option<u64>,
+    last_flush_s: u64,
+    scans: u64,
     truth: Pose2,
     odometry: Pose2,
     scan: Option<LaserScan>,
@@ -51,6 +218,8 @@ pub struct RrdSink {
     lines: Option<LineScan>,
     error: Option<anyhow::Error>,
     has_slam: bool,
+    /// Entities last logged empty (not logged again until they have something).
+    empty: std::collections::BTreeSet<&'static str>,
 }
 
 fn pt(x: f64, y: f64) -> (f32, f32) {
@@ -69,19 +238,85 @@ fn transform(p: &Pose2) -> rerun::Transform3D {
     )
 }
 
+/// The recording's layout: the world large on the left, a column of time series on the right,
+/// the `sim_time` timeline following the data (a finished file opens at its end).
+pub fn blueprint() -> Blueprint {
+    let series = |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin);
+    Blueprint::new(
+        Horizontal::new([
+            Spatial2DView::new("world (+x right, +y up)")
+                .with_origin("/")
+                .with_contents(["+ /world/**"])
+                .into(),
+            Vertical::new([
+                series("position error and its 2σ (m)", "/metrics/position").into(),
+                series("robot σ (m)", "/metrics/robot_sigma").into(),
+                series("mean NIS and its 95% χ² band", "/metrics/nis").into(),
+                series("map size", "/metrics/map_size").into(),
+            ])
+            .into(),
+        ])
+        .with_column_shares([3.0, 1.0]),
+    )
+    .with_auto_views(false)
+    .with_auto_layout(false)
+    .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+    .with_time_panel(
+        TimePanel::new()
+            .with_timeline(TIMELINE)
+            .with_play_state(rerun::blueprint::components::PlayState::Following),
+    )
+}
+
 impl RrdSink {
+    /// A sink writing the .rrd file `path` (created now, so a bad path fails before the run).
     pub fn create(path: &Path) -> Result<Self> {
-        let rec = rerun::RecordingStreamBuilder::new("mjslam")
-            .save(path)
-            .with_context(|| format!("creating the rerun recording {}", path.display()))?;
+        Self::new(Target::File(path.to_owned()), "run")
+    }
+
+    /// A sink for `target`; `role` (`run`, `replay`) goes into the recording id, so a run and
+    /// its replay open side by side in one viewer. A file is created now, a viewer to connect to
+    /// must be listening now: either fails before the run.
+    pub fn new(target: Target, role: &'static str) -> Result<Self> {
+        match &target {
+            Target::File(path) => {
+                std::fs::File::create(path)
+                    .with_context(|| format!("creating the rerun recording {}", path.display()))?;
+            }
+            Target::Connect(url) => check_listening(url)?,
+            Target::Spawn => {
+                // Start the viewer now (so a missing `rerun` fails before the run), then stream
+                // to it like --connect.
+                let info = rerun::spawn(&rerun::SpawnOptions::default()).map_err(|e| {
+                    let first = e.to_string();
+                    let first = first.lines().next().unwrap_or_default().to_owned();
+                    anyhow::anyhow!(
+                        "--spawn: could not start the rerun viewer: {first} (install it with `pip install rerun-sdk==0.36.3`)"
+                    )
+                })?;
+                let url = format!("rerun+http://127.0.0.1:{}/proxy", info.port);
+                // The viewer takes a moment to listen.
+                let deadline = std::time::Instant::now() + Duration::from_secs(20);
+                while check_listening(&url).is_err() && std::time::Instant::now() < deadline {
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+                return Self::new(Target::Connect(url), role);
+            }
+        }
         Ok(Self {
-            path: path.to_owned(),
-            rec,
+            target,
+            role,
+            rec: None,
             sensor: Pose2::default(),
-            truth_path: Vec::new(),
-            odometry_path: Vec::new(),
-            slam_path: Vec::new(),
-            last_path_ns: 0,
+            paths: [
+                PathPieces::new("world/truth/path", TRUTH, order::TRUTH_PATH),
+                PathPieces::new("world/odometry/path", ODOMETRY, order::ODOMETRY_PATH),
+                PathPieces::new("world/slam/path", SLAM, order::SLAM_PATH),
+            ],
+            last_sent_ns: None,
+            last_flush_s: 0,
+            scans: 0,
             truth: Pose2::default(),
             odometry: Pose2::default(),
             scan: None,
@@ -89,7 +324,38 @@ impl RrdSink {
             lines: None,
             error: None,
             has_slam: false,
+            empty: Default::default(),
         })
+    }
+
+    /// Opens the stream: the id from the scenario and role, no wall-clock timeline, chunks cut
+    /// at simulated seconds (see the module's doc).
+    fn open(&mut self, start: &RunStart) -> Result<RecordingStream> {
+        let id = uuid::Uuid::new_v5(
+            &uuid::Uuid::NAMESPACE_OID,
+            format!("mjslam {}\n{}", self.role, start.scenario_toml).as_bytes(),
+        );
+        let builder = RecordingStreamBuilder::new("mjslam")
+            .recording_id(id.to_string())
+            .batcher_config(rerun::log::ChunkBatcherConfig {
+                // No wall-clock cut: `flush` cuts at every simulated second.
+                flush_tick: Duration::from_secs(365 * 24 * 3600),
+                ..rerun::log::ChunkBatcherConfig::DEFAULT
+            });
+        let what = self.target.describe();
+        let rec = match &self.target {
+            Target::File(path) => builder.save(path),
+            Target::Connect(url) => builder.connect_grpc_opts(url.clone()),
+            Target::Spawn => builder.spawn(),
+        }
+        .with_context(|| format!("opening {what}"))?;
+        rec.set_log_time_enabled(false);
+        let stem = Path::new(&start.scenario_path)
+            .file_stem()
+            .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+        rec.send_recording_name(format!("{stem} ({})", self.role))?;
+        blueprint().send(&rec, BlueprintActivation::default())?;
+        Ok(rec)
     }
 
     /// Keeps the first error for `finish` (a sink cannot fail mid-step).
@@ -98,16 +364,71 @@ impl RrdSink {
             && let Err(e) = r
         {
             self.error =
-                Some(anyhow::Error::new(e).context(format!("writing {}", self.path.display())));
+                Some(anyhow::Error::new(e).context(format!("writing {}", self.target.describe())));
         }
     }
 
-    fn time(&self, ns: u64) {
-        self.rec.set_duration_secs(TIMELINE, ns as f64 * 1e-9);
+    /// Sets the time; at each new simulated second, cuts the chunks and writes them out.
+    fn time(&mut self, ns: u64) {
+        let Some(rec) = &self.rec else { return };
+        let second = ns / 1_000_000_000;
+        if second > self.last_flush_s {
+            self.last_flush_s = second;
+            let r = match self.target {
+                Target::File(_) => rec.flush_blocking(),
+                _ => rec.flush_with_timeout(Duration::from_secs(5)),
+            };
+            if let Err(e) = r
+                && self.error.is_none()
+            {
+                self.error = Some(anyhow::anyhow!("writing {}: {e}", self.target.describe()));
+            }
+        }
+        rec.set_duration_secs(TIMELINE, ns as f64 * 1e-9);
+        rec.set_time_sequence(SCAN_TIMELINE, self.scans as i64);
     }
 
-    /// The true walls and marks, static.
-    fn log_world(&self, truth: &TrueMap) -> RecordingStreamResult<()> {
+    /// Logs `archetype` at `entity` unless it is empty (`count == 0`) and was already logged
+    /// empty: an entity emptied once stays clear without being logged every step.
+    fn log_unless_still_empty(
+        &mut self,
+        entity: &'static str,
+        count: usize,
+        archetype: &dyn rerun::AsComponents,
+    ) -> RecordingStreamResult<()> {
+        if count == 0 && !self.empty.insert(entity) {
+            return Ok(());
+        }
+        if count > 0 {
+            self.empty.remove(entity);
+        }
+        match &self.rec {
+            Some(rec) => rec.log(entity, archetype),
+            None => Ok(()),
+        }
+    }
+
+    /// The mirror and the true walls and marks, static.
+    fn log_world(rec: &RecordingStream, truth: &TrueMap) -> RecordingStreamResult<()> {
+        rec.log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))?;
+        // The time series' names, colours and widths.
+        for (entity, name, color, width) in [
+            ("metrics/position/error", "SLAM position error", SLAM, 2.0),
+            ("metrics/position/two_sigma", "2σ (major axis)", WALLS, 1.5),
+            ("metrics/robot_sigma", "robot σ", SLAM, 2.0),
+            ("metrics/nis/mean", "mean NIS of the step", PERCEPTION, 1.0),
+            ("metrics/nis/band_low", "95% band", WALLS, 1.5),
+            ("metrics/nis/band_high", "95% band", WALLS, 1.5),
+            ("metrics/map_size", "features", MAP, 2.0),
+        ] {
+            rec.log_static(
+                entity,
+                &rerun::SeriesLines::new()
+                    .with_names([name])
+                    .with_colors([color])
+                    .with_widths([width]),
+            )?;
+        }
         let walls: Vec<Vec<(f32, f32)>> = truth
             .lines
             .iter()
@@ -115,87 +436,103 @@ impl RrdSink {
             .map(|f| vec![pt(f.start[0], f.start[1]), pt(f.end[0], f.end[1])])
             .collect();
         if !walls.is_empty() {
-            self.rec.log_static(
+            rec.log_static(
                 "world/truth/walls",
                 &LineStrips2D::new(walls)
-                    .with_colors([0x969696FF])
-                    .with_radii([0.03]),
+                    .with_colors([WALLS])
+                    .with_radii([Radius::new_ui_points(1.0)])
+                    .with_draw_order(order::WALLS),
             )?;
         }
         if !truth.marks.is_empty() {
-            self.rec.log_static(
+            rec.log_static(
                 "world/truth/marks",
                 &Points2D::new(truth.marks.values().map(|m| pt(m[0], m[1])))
-                    .with_radii([0.08])
-                    .with_colors([TRUTH])
-                    .with_labels(truth.marks.keys().cloned()),
+                    .with_radii([Radius::new_scene_units(0.04)])
+                    .with_colors([0xF0F0F060])
+                    .with_labels(truth.marks.keys().cloned())
+                    .with_draw_order(order::TRUE_MARKS),
             )?;
         }
         Ok(())
     }
 
-    fn log_paths(&self) -> RecordingStreamResult<()> {
-        let strip = |p: &[(f32, f32)], c: u32| LineStrips2D::new([p.to_vec()]).with_colors([c]);
-        self.rec
-            .log("world/truth/path", &strip(&self.truth_path, TRUTH))?;
-        self.rec
-            .log("world/odometry/path", &strip(&self.odometry_path, ODOMETRY))?;
-        if self.has_slam {
-            self.rec
-                .log("world/slam/path", &strip(&self.slam_path, SLAM))?;
+    fn send_paths(&mut self) {
+        let Some(rec) = self.rec.clone() else { return };
+        for i in 0..3 {
+            let r = self.paths[i].send(&rec);
+            self.try_(r);
         }
-        Ok(())
     }
 
     /// The scan's returns in the lidar frame, under the lidar's transform from `robot`.
     fn log_scan(&self, scan: &LaserScan, robot: &Pose2) -> RecordingStreamResult<()> {
+        let Some(rec) = &self.rec else { return Ok(()) };
         let points = (0..scan.ranges.len())
             .filter(|&i| scan.ranges[i].is_finite())
             .map(|i| {
                 let (r, a) = (scan.ranges[i], scan.angle(i));
                 pt(r * a.cos(), r * a.sin())
             });
-        self.rec
-            .log("world/scan", &transform(&robot.oplus(&self.sensor)))?;
-        self.rec.log(
+        rec.log("world/scan", &transform(&robot.oplus(&self.sensor)))?;
+        rec.log(
             "world/scan",
-            &Points2D::new(points).with_radii([0.02]).with_colors([SCAN]),
+            &Points2D::new(points)
+                .with_radii([Radius::new_ui_points(1.5)])
+                .with_colors([SCAN])
+                .with_draw_order(order::SCAN),
         )
     }
 
     /// Where each of truth, odometry and SLAM believes the robot is, with SLAM's 95% ellipse.
     fn log_robots(&self, step: &Step) -> RecordingStreamResult<()> {
-        for (entity, p, c) in [
-            ("world/truth/robot", self.truth, TRUTH),
-            ("world/odometry/robot", self.odometry, ODOMETRY),
-            ("world/slam/robot", step.pose, SLAM),
+        let Some(rec) = &self.rec else { return Ok(()) };
+        for (entity, p, c, o) in [
+            ("world/truth/robot", self.truth, TRUTH, order::TRUTH_ROBOT),
+            (
+                "world/odometry/robot",
+                self.odometry,
+                ODOMETRY,
+                order::ODOMETRY_ROBOT,
+            ),
+            ("world/slam/robot", step.pose, SLAM, order::SLAM_ROBOT),
         ] {
-            self.rec.log(
+            rec.log(
                 entity,
                 &Points2D::new([pt(p.x, p.y)])
-                    .with_radii([0.05])
-                    .with_colors([c]),
+                    .with_radii([Radius::new_ui_points(3.0)])
+                    .with_colors([c])
+                    .with_draw_order(o),
             )?;
         }
         let ellipse = ellipse95(
             [step.pose.x, step.pose.y],
             position_block(&step.pose_covariance),
         );
-        self.rec.log(
-            "world/slam/robot/ellipse",
-            &LineStrips2D::new([polyline(ellipse)]).with_colors([SLAM]),
+        rec.log(
+            "world/slam/robot_ellipse",
+            &LineStrips2D::new([polyline(ellipse)])
+                .with_colors([SLAM])
+                .with_radii([Radius::new_ui_points(1.0)])
+                .with_draw_order(order::SLAM_ELLIPSE),
         )
     }
 
-    /// The map: marks with their 95% ellipses, lines over their seen extent.
-    fn log_map(&self, features: &[FeatureEstimate]) -> RecordingStreamResult<()> {
-        let (mut marks, mut ellipses, mut lines) = (Vec::new(), Vec::new(), Vec::new());
+    /// The map: marks with their 95% ellipses, lines over their seen extent with their ρ ± 2σ.
+    fn log_map(&mut self, features: &[FeatureEstimate]) -> RecordingStreamResult<()> {
+        let (mut marks, mut ellipses, mut lines, mut bands) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for f in features {
             match f.kind {
                 FeatureKind::Line => {
-                    let [a, b] =
-                        line_segment(f.mean[0], f.mean[1], f.extent.unwrap_or([-1.0, 1.0]));
+                    let extent = f.extent.unwrap_or([-1.0, 1.0]);
+                    let [a, b] = line_segment(f.mean[0], f.mean[1], extent);
                     lines.push(vec![pt(a[0], a[1]), pt(b[0], b[1])]);
+                    let two_sigma = 2.0 * f.covariance[0][0].max(0.0).sqrt();
+                    for rho in [f.mean[0] - two_sigma, f.mean[0] + two_sigma] {
+                        let [a, b] = line_segment(rho, f.mean[1], extent);
+                        bands.push(vec![pt(a[0], a[1]), pt(b[0], b[1])]);
+                    }
                 }
                 FeatureKind::Point => {
                     marks.push(pt(f.mean[0], f.mean[1]));
@@ -203,92 +540,150 @@ impl RrdSink {
                 }
             }
         }
-        self.rec.log(
+        let n = (marks.len(), lines.len());
+        self.log_unless_still_empty(
             "world/slam/map/marks",
-            &Points2D::new(marks).with_radii([0.04]).with_colors([MAP]),
+            n.0,
+            &Points2D::new(marks)
+                .with_radii([Radius::new_ui_points(2.5)])
+                .with_colors([MAP])
+                .with_draw_order(order::MAP_MARKS),
         )?;
-        self.rec.log(
+        self.log_unless_still_empty(
             "world/slam/map/mark_ellipses",
-            &LineStrips2D::new(ellipses).with_colors([MAP]),
+            n.0,
+            &LineStrips2D::new(ellipses)
+                .with_colors([MAP])
+                .with_radii([Radius::new_ui_points(1.0)])
+                .with_draw_order(order::MAP_ELLIPSES),
         )?;
-        self.rec.log(
+        self.log_unless_still_empty(
             "world/slam/map/lines",
+            n.1,
             &LineStrips2D::new(lines)
                 .with_colors([MAP])
-                .with_radii([0.02]),
+                .with_radii([Radius::new_ui_points(2.0)])
+                .with_draw_order(order::MAP_LINES),
+        )?;
+        self.log_unless_still_empty(
+            "world/slam/map/line_bands",
+            n.1,
+            &LineStrips2D::new(bands)
+                .with_colors([0xFF4D6A80])
+                .with_radii([Radius::new_ui_points(0.5)])
+                .with_draw_order(order::MAP_ELLIPSES),
         )
     }
 
     /// The scan's detections in the lidar frame, under the lidar's transform from `robot`.
     fn log_perception(
-        &self,
+        &mut self,
         marks: Option<&PointScan>,
         lines: Option<&LineScan>,
         robot: &Pose2,
     ) -> RecordingStreamResult<()> {
         let marks = marks.map_or(&[][..], |m| &m.marks);
         let lines = lines.map_or(&[][..], |l| &l.lines);
-        self.rec
-            .log("world/perception", &transform(&robot.oplus(&self.sensor)))?;
-        self.rec.log(
+        if let Some(rec) = &self.rec {
+            rec.log("world/perception", &transform(&robot.oplus(&self.sensor)))?;
+        }
+        self.log_unless_still_empty(
             "world/perception/marks",
+            marks.len(),
             &Points2D::new(
                 marks
                     .iter()
                     .map(|o| pt(o.range * o.bearing.cos(), o.range * o.bearing.sin())),
             )
-            .with_radii([0.06])
-            .with_colors([PERCEPTION]),
+            .with_radii([Radius::new_ui_points(4.0)])
+            .with_colors([PERCEPTION])
+            .with_draw_order(order::PERCEPTION),
         )?;
-        self.rec.log(
+        self.log_unless_still_empty(
             "world/perception/lines",
+            lines.len(),
             &LineStrips2D::new(
                 lines
                     .iter()
                     .map(|o| vec![pt(o.start[0], o.start[1]), pt(o.end[0], o.end[1])]),
             )
-            .with_colors([PERCEPTION]),
+            .with_colors([PERCEPTION])
+            .with_radii([Radius::new_ui_points(1.5)])
+            .with_draw_order(order::PERCEPTION),
         )
     }
 
     fn log_metrics(&self, step: &Step) -> RecordingStreamResult<()> {
+        let Some(rec) = &self.rec else { return Ok(()) };
         let m = &step.metrics;
-        self.rec
-            .log("metrics/position_error", &Scalars::single(m.position_error))?;
-        self.rec
-            .log("metrics/robot_sigma", &Scalars::single(m.robot_sigma))?;
+        rec.log("metrics/position/error", &Scalars::single(m.position_error))?;
+        rec.log(
+            "metrics/position/two_sigma",
+            &Scalars::single(2.0 * m.robot_sigma),
+        )?;
+        rec.log("metrics/robot_sigma", &Scalars::single(m.robot_sigma))?;
+        let updates = step
+            .associations
+            .iter()
+            .filter(|a| matches!(a.outcome, crate::msg::Outcome::Updated { .. }))
+            .count();
         if let Some(nis) = m.nis {
-            self.rec.log("metrics/nis", &Scalars::single(nis))?;
+            // The 95% band of a mean of `updates` 2-dof χ² values (as eval's; log may not
+            // import eval): [χ²(0.025, 2k), χ²(0.975, 2k)] / k.
+            use statrs::distribution::{ChiSquared, ContinuousCDF};
+            let k = updates.max(1) as f64;
+            let chi2 = ChiSquared::new(2.0 * k).expect("positive degrees of freedom");
+            let (lo, hi) = (chi2.inverse_cdf(0.025) / k, chi2.inverse_cdf(0.975) / k);
+            rec.log("metrics/nis/mean", &Scalars::single(nis))?;
+            rec.log("metrics/nis/band_low", &Scalars::single(lo))?;
+            rec.log("metrics/nis/band_high", &Scalars::single(hi))?;
         }
-        self.rec
-            .log("metrics/map_size", &Scalars::single(m.map_size as f64))
+        rec.log("metrics/map_size", &Scalars::single(m.map_size as f64))
     }
 }
 
 impl Sink for RrdSink {
     fn start(&mut self, start: &RunStart) {
         self.sensor = start.sensor;
-        let r = self.log_world(&start.truth);
-        self.try_(r);
+        match self.open(start) {
+            Ok(rec) => {
+                let r = Self::log_world(&rec, &start.truth);
+                self.rec = Some(rec);
+                self.try_(r);
+            }
+            Err(e) => {
+                if self.error.is_none() {
+                    self.error = Some(e);
+                }
+            }
+        }
     }
 
-    fn true_pose(&mut self, _stamp_ns: u64, pose: &Pose2) {
+    fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
         self.truth = *pose;
-        self.truth_path.push(pt(pose.x, pose.y));
-    }
-
-    fn odometry(&mut self, stamp_ns: u64, _delta: Option<&OdometryDelta>, pose: &Pose2) {
-        self.odometry = *pose;
-        self.odometry_path.push(pt(pose.x, pose.y));
-        if stamp_ns >= self.last_path_ns + PATH_PERIOD_NS {
-            self.last_path_ns = stamp_ns;
-            self.time(stamp_ns);
-            let r = self.log_paths();
+        if let Some(rec) = self.rec.clone() {
+            let r = self.paths[0].push(&rec, stamp_ns, pt(pose.x, pose.y));
             self.try_(r);
         }
     }
 
+    fn odometry(&mut self, stamp_ns: u64, _delta: Option<&OdometryDelta>, pose: &Pose2) {
+        self.odometry = *pose;
+        let Some(rec) = self.rec.clone() else { return };
+        self.time(stamp_ns);
+        let r = self.paths[1].push(&rec, stamp_ns, pt(pose.x, pose.y));
+        self.try_(r);
+        if self
+            .last_sent_ns
+            .is_none_or(|t| stamp_ns >= t + PATH_SEND_NS)
+        {
+            self.last_sent_ns = Some(stamp_ns);
+            self.send_paths();
+        }
+    }
+
     fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
+        self.scans += 1;
         if self.has_slam {
             self.scan = Some(scan.clone());
         } else {
@@ -310,8 +705,10 @@ impl Sink for RrdSink {
 
     fn slam_step(&mut self, step: &Step) {
         self.has_slam = true;
+        let Some(rec) = self.rec.clone() else { return };
         self.time(step.stamp_ns);
-        self.slam_path.push(pt(step.pose.x, step.pose.y));
+        let r = self.paths[2].push(&rec, step.stamp_ns, pt(step.pose.x, step.pose.y));
+        self.try_(r);
         let (scan, marks, lines) = (self.scan.take(), self.marks.take(), self.lines.take());
         let r = (|| {
             self.log_robots(step)?;
@@ -326,16 +723,24 @@ impl Sink for RrdSink {
     }
 
     fn report(&self) -> Option<String> {
-        Some(format!("wrote {}", self.path.display()))
+        Some(match &self.target {
+            Target::File(p) => format!("wrote {}", p.display()),
+            other => format!("streamed the run to {}", other.describe()),
+        })
     }
 
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
-        let r = self.log_paths();
-        self.try_(r);
-        if let Err(e) = self.rec.flush_blocking()
-            && self.error.is_none()
-        {
-            self.error = Some(anyhow::anyhow!("flushing {}: {e}", self.path.display()));
+        self.send_paths();
+        if let Some(rec) = &self.rec {
+            let r = match self.target {
+                Target::File(_) => rec.flush_blocking(),
+                _ => rec.flush_with_timeout(Duration::from_secs(10)),
+            };
+            if let Err(e) = r
+                && self.error.is_none()
+            {
+                self.error = Some(anyhow::anyhow!("flushing {}: {e}", self.target.describe()));
+            }
         }
         match self.error.take() {
             Some(e) => Err(e),
