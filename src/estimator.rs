@@ -13,7 +13,7 @@ use crate::geometry::{FeatureKind, Pose2, arr2, arr3, position_block, sigma_majo
 use crate::msg::{LineScan, OdometryDelta, Outcome, PointScan};
 use crate::run::{Record, Sink};
 use crate::scenario::{self, Correspondence, Gate, InitializationMode, SlamMode};
-use crate::slam::{Gates, Initialization, MapLine, Params, Slam};
+use crate::slam::{Gates, Initialization, Linearization, MapLine, Params, Slam};
 use crate::truth::{ObservationTruth, TrueMap};
 
 /// The filter's parameters from a scenario's `[slam]` table: the gates' probabilities turned
@@ -35,6 +35,11 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
             InitializationMode::LargeVariance => Initialization::LargeVariance(cfg.large_variance),
         },
         unconfirmed_timeout_ns: (cfg.unconfirmed_timeout * 1e9) as u64,
+        linearization: match cfg.linearization {
+            scenario::LinearizationMode::Standard => Linearization::Standard,
+            scenario::LinearizationMode::Fej => Linearization::Fej,
+            scenario::LinearizationMode::Oc => Linearization::Oc,
+        },
     }
 }
 

@@ -407,6 +407,19 @@ pub enum InitializationMode {
     LargeVariance,
 }
 
+/// Where the EKF's Jacobians are evaluated (see `slam::Linearization`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LinearizationMode {
+    /// At the latest estimate (the lecture's and the lab's EKF).
+    #[default]
+    Standard,
+    /// First-estimates Jacobians (FEJ-EKF, Huang et al. 2008).
+    Fej,
+    /// Observability-constrained (OC-EKF, Huang et al. 2010).
+    Oc,
+}
+
 /// The EKF SLAM's settings (the `[slam]` table).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -423,6 +436,8 @@ pub struct SlamSettings {
     pub min_observations: u32,
     /// `jacobian` (default) or `large_variance`.
     pub initialization: InitializationMode,
+    /// Where the Jacobians are evaluated: `standard` (default), `fej` or `oc`.
+    pub linearization: LinearizationMode,
     /// The variance of `large_variance` initialization, m² (default 100).
     pub large_variance: f64,
     /// `slam` (default) or `localization`.
@@ -452,6 +467,7 @@ impl Default for SlamSettings {
             new_feature_confidence: 0.9999,
             min_observations: 1,
             initialization: InitializationMode::Jacobian,
+            linearization: LinearizationMode::Standard,
             large_variance: 100.0,
             mode: SlamMode::Slam,
             features: vec![FeatureKind::Point],

@@ -158,3 +158,41 @@ fn landmark_anees_is_in_its_band_for_honest_noise_and_above_it_for_overconfident
         "{overconfident:?}"
     );
 }
+
+#[test]
+fn a_new_id_seen_twice_in_one_scan_makes_one_feature_that_later_scans_update() {
+    let truth = TrueMap {
+        marks: BTreeMap::from([("A".into(), [2.0, 0.0])]),
+        lines: Vec::new(),
+    };
+    let mut est = Estimator::new(Pose2::default(), &SlamSettings::default(), &truth);
+    for k in 0..3u64 {
+        let stamp_ns = k * 100_000_000;
+        est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default());
+        // Two detections carry the id A (a mark read twice); both are of mark A.
+        let scan = PointScan {
+            stamp_ns,
+            sensor: Pose2::default(),
+            marks: vec![mark(2.0, 0.0, "A"), mark(2.01, 0.001, "A")],
+        };
+        let t = ObservationTruth {
+            stamp_ns,
+            marks: vec![Some("A".into()); 2],
+            lines: Vec::new(),
+        };
+        est.on_scan(stamp_ns, Some(scan), None, t, &mut NoSink);
+    }
+    let rec = est.finish();
+    assert_eq!(rec.final_map().len(), 1, "{:?}", rec.final_map());
+    let f = &rec.final_map()[0];
+    assert_eq!(f.label.as_deref(), Some("A"));
+    // Created at the first scan, then updated once per later scan.
+    assert_eq!(f.observations, 3, "{f:?}");
+    let updates = rec
+        .steps
+        .iter()
+        .flat_map(|s| &s.associations)
+        .filter(|a| matches!(a.outcome, mjslam::msg::Outcome::Updated { .. }))
+        .count();
+    assert_eq!(updates, 2);
+}

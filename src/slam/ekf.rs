@@ -22,6 +22,45 @@ pub enum UpdateError {
     NotPositiveDefinite { s00: f64, s01: f64, s11: f64 },
 }
 
+/// Where the filter's Jacobians are evaluated (Huang, Mourikis & Roumeliotis: "Analysis and
+/// improvement of the consistency of extended Kalman filter based SLAM", ICRA 2008, for FEJ;
+/// "Observability-based rules for designing consistent EKF SLAM estimators", IJRR 29(5) 2010,
+/// for OC). The estimate itself is the usual EKF estimate in all three; only the Jacobians
+/// differ.
+///
+/// Planar SLAM has three unobservable directions, a global translation and rotation of robot
+/// and map together: with the robot at `p = (x, y)`, a point at `m`, a line at `(ρ, φ)`, the
+/// columns of
+///
+/// ```text
+/// N_R = [I₂  J p; 0 1],   N_point = [I₂  J m],   N_line = [[cos φ, sin φ, 0], [0, 0, 1]],
+/// J = [[0, −1], [1, 0]]
+/// ```
+///
+/// ([`Ekf::null_space`]). A consistent linearization keeps them unobservable: `Φ_k N_k = N_{k+1}`
+/// and `H_k N_k = 0`. The standard EKF evaluates Φ at the updated pose and H at the propagated
+/// pose and the current feature estimate, so neither holds, and the filter gains information
+/// along the rotation it cannot have: it turns overconfident over long missions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Linearization {
+    /// Every Jacobian at the latest estimate (the lecture's and the lab's EKF).
+    #[default]
+    Standard,
+    /// First-estimates Jacobians: the motion Jacobian's heading column from the propagated
+    /// positions, `J (p̂_{k+1|k} − p̂_{k|k−1})` instead of `J (p̂_{k+1|k} − p̂_{k|k})`; the
+    /// measurement Jacobians at the robot's propagated pose `x̂_{k|k−1}` and at each feature's
+    /// first estimate (kept beside it); a new feature's pose Jacobian at the propagated pose.
+    /// Then `Φ_k N_k = N_{k+1}` and `H_k N_k = 0` with N at the propagated robot positions and
+    /// the features' first estimates.
+    Fej,
+    /// Observability-constrained: Φ as in FEJ, and each measurement Jacobian `H = [Hx Hm]` taken
+    /// at the latest estimate and replaced by the closest one (Frobenius norm) with `H N = 0`,
+    /// `H* = H (I − N (Nᵀ N)⁻¹ Nᵀ)`, N built as for FEJ. The projection form of the IJRR
+    /// paper's rule (as in Hesch et al., "Consistency analysis and improvement of vision-aided
+    /// inertial navigation", T-RO 2014), which keeps H nearer the latest estimate than FEJ does.
+    Oc,
+}
+
 /// What the filter knows about one feature besides its state block.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Feature {
@@ -39,6 +78,9 @@ pub struct Feature {
     /// For lines: the span seen along the line, as coordinates along its direction
     /// `(−sin φ, cos φ)`, m (for display).
     pub extent: Option<[f64; 2]>,
+    /// Its first estimate, where [`Linearization::Fej`] evaluates its Jacobians (re-expressed
+    /// when a line's state flips to keep ρ ≥ 0).
+    pub first: Vector2<f64>,
 }
 
 /// How a new feature's covariance is initialized.
@@ -86,6 +128,9 @@ pub struct Ekf {
     p: DMatrix<f64>,
     features: Vec<Feature>,
     next_uid: u64,
+    linearization: Linearization,
+    /// The pose after the latest prediction, before any update: `x̂_{k|k−1}`.
+    propagated: Pose2,
 }
 
 impl Ekf {
@@ -98,7 +143,53 @@ impl Ekf {
             p,
             features: Vec::new(),
             next_uid: 0,
+            linearization: Linearization::Standard,
+            propagated: pose,
         }
+    }
+
+    /// Chooses where the Jacobians are evaluated (before the first prediction).
+    pub fn set_linearization(&mut self, l: Linearization) {
+        self.linearization = l;
+    }
+
+    pub fn linearization(&self) -> Linearization {
+        self.linearization
+    }
+
+    /// The pose after the latest prediction, before the updates that followed: `x̂_{k|k−1}`.
+    pub fn propagated_pose(&self) -> Pose2 {
+        self.propagated
+    }
+
+    /// The unobservable directions as the FEJ and OC Jacobians see them (see
+    /// [`Linearization`]): `N_R` at the propagated robot position and `N_m` of feature `i` at
+    /// its first estimate.
+    pub fn null_space(&self, i: usize) -> (Matrix3<f64>, Matrix2x3<f64>) {
+        let p = self.propagated;
+        #[rustfmt::skip]
+        let nr = Matrix3::new(
+            1.0, 0.0, -p.y,
+            0.0, 1.0,  p.x,
+            0.0, 0.0,  1.0,
+        );
+        let f = &self.features[i];
+        let m = f.first;
+        #[rustfmt::skip]
+        let nm = match f.kind {
+            FeatureKind::Point => Matrix2x3::new(
+                1.0, 0.0, -m.y,
+                0.0, 1.0,  m.x,
+            ),
+            FeatureKind::Line => {
+                let (s, c) = m.y.sin_cos();
+                Matrix2x3::new(
+                    c,   s,   0.0,
+                    0.0, 0.0, 1.0,
+                )
+            }
+        };
+        (nr, nm)
     }
 
     pub fn pose(&self) -> Pose2 {
@@ -148,9 +239,22 @@ impl Ekf {
         self.predict_with(&u, &q);
     }
 
+    /// The prediction `x ⊕ u` with the pose Jacobian Φ_R the filter's [`Linearization`] uses
+    /// and the increment's `J2⊕`.
+    pub fn motion_jacobians(&self, u: &Pose2) -> (Pose2, Matrix3<f64>, Matrix3<f64>) {
+        let (next, mut j1, j2) = self.pose().compose(u);
+        if self.linearization != Linearization::Standard {
+            // Φ's heading column J (p̂_{k+1|k} − p̂_{k|k−1}): from the propagated positions.
+            j1[(0, 2)] = -(next.y - self.propagated.y);
+            j1[(1, 2)] = next.x - self.propagated.x;
+        }
+        (next, j1, j2)
+    }
+
     /// [`Self::predict`] with the increment and its covariance given directly.
     pub fn predict_with(&mut self, u: &Pose2, q: &Matrix3<f64>) {
-        let (next, j1, j2) = self.pose().compose(u);
+        let (next, j1, j2) = self.motion_jacobians(u);
+        self.propagated = next;
         self.x[0] = next.x;
         self.x[1] = next.y;
         self.x[2] = next.theta;
@@ -292,6 +396,7 @@ impl Ekf {
             uid: self.next_uid,
             last_seen_ns: 0,
             extent: None,
+            first: m,
         });
         self.next_uid += 1;
         self.features.len() - 1
@@ -328,7 +433,7 @@ impl Ekf {
     /// Keeps every line in canonical form after an update: ρ ≥ 0 (a flip `(ρ, φ) → (−ρ, φ + π)`
     /// has Jacobian diag(−1, 1), so ρ's row and column of P change sign) and φ wrapped.
     fn normalize_feature_blocks(&mut self) {
-        for f in &self.features {
+        for f in &mut self.features {
             if f.kind != FeatureKind::Line {
                 continue;
             }
@@ -338,6 +443,8 @@ impl Ekf {
                 self.x[j + 1] += std::f64::consts::PI;
                 self.p.row_mut(j).neg_mut();
                 self.p.column_mut(j).neg_mut();
+                // The first estimate in the same chart.
+                f.first = Vector2::new(-f.first.x, wrap_angle(f.first.y + std::f64::consts::PI));
             }
             self.x[j + 1] = wrap_angle(self.x[j + 1]);
         }

@@ -13,7 +13,9 @@ use nalgebra::{Matrix2, Matrix3, Vector2};
 
 use crate::geometry::{Pose2, line_coordinate, mat2, wrap_angle};
 use crate::msg::{LineScan, OdometryDelta, Outcome, PointScan};
-pub use ekf::{Ekf, Feature, FeatureKind, Initialization, Innovation, NewFeature, UpdateError};
+pub use ekf::{
+    Ekf, Feature, FeatureKind, Initialization, Innovation, Linearization, NewFeature, UpdateError,
+};
 
 /// How one kind of feature is associated and confirmed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,6 +41,8 @@ pub struct Params {
     pub initialization: Initialization,
     /// Features not yet confirmed that go unseen this long are dropped, ns.
     pub unconfirmed_timeout_ns: u64,
+    /// Where the Jacobians are evaluated.
+    pub linearization: Linearization,
 }
 
 impl Params {
@@ -80,8 +84,10 @@ pub struct Slam {
 impl Slam {
     /// A filter at `start`, known exactly (the map's frame is the start's frame).
     pub fn new(start: Pose2, params: Params) -> Self {
+        let mut ekf = Ekf::new(start, Matrix3::zeros());
+        ekf.set_linearization(params.linearization);
         Self {
-            ekf: Ekf::new(start, Matrix3::zeros()),
+            ekf,
             params,
             localization: false,
             removed: Vec::new(),
@@ -175,6 +181,12 @@ impl Slam {
                             let inn = self.linearize(i, &scan.sensor, z, r);
                             self.last_d2.push(self.ekf.mahalanobis2(i, &inn));
                             Choice::Match(i, 0.0)
+                        }
+                        // A second sighting of a new id in one scan: one observation per mark
+                        // per scan, as for mapped marks (the first starts the feature).
+                        None if scan.marks[..k].iter().any(|m| m.id.as_deref() == Some(id)) => {
+                            self.last_d2.push(None);
+                            Choice::Ambiguous
                         }
                         None => {
                             self.last_d2.push(None);
@@ -340,10 +352,24 @@ impl Slam {
     fn add(&mut self, label: Option<String>, o: &Obs) -> Outcome {
         let (kind, sensor, z) = (o.kind, o.sensor, &o.z);
         let x = self.ekf.pose();
-        let (value, gx, gz) = match kind {
+        let (value, mut gx, gz) = match kind {
             FeatureKind::Point => point::invert(&x, sensor, z),
             FeatureKind::Line => line::invert(&x, sensor, z),
         };
+        if self.ekf.linearization() != Linearization::Standard {
+            // The pose Jacobian at the propagated position p, so that Gx N_R(p) = N_m(m): the
+            // new feature enters with the unobservable directions the rest of the state has.
+            let p = self.ekf.propagated_pose();
+            gx = match kind {
+                FeatureKind::Point => {
+                    nalgebra::Matrix2x3::new(1.0, 0.0, -(value.y - p.y), 0.0, 1.0, value.x - p.x)
+                }
+                FeatureKind::Line => {
+                    let (sp, cp) = value.y.sin_cos();
+                    nalgebra::Matrix2x3::new(cp, sp, p.y * cp - p.x * sp, 0.0, 0.0, 1.0)
+                }
+            };
+        }
         let new = NewFeature {
             kind,
             label,
@@ -395,8 +421,68 @@ impl Slam {
             .min_by(|a, b| a.1.total_cmp(&b.1))
     }
 
+    /// The linearized measurement `z` of feature `i`: the innovation at the current estimate,
+    /// the Jacobians where the filter's [`Linearization`] puts them.
+    pub fn linearize(
+        &self,
+        i: usize,
+        sensor: &Pose2,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+    ) -> Innovation {
+        let mut inn = self.linearize_standard(i, sensor, z, r);
+        match self.ekf.linearization() {
+            Linearization::Standard => {}
+            Linearization::Fej => {
+                // Jacobians at the propagated pose and the feature's first estimate, in the
+                // representation of the current prediction (a line seen from the other side of
+                // its normal flips ρ's row).
+                let x = self.ekf.propagated_pose();
+                let f = &self.ekf.features()[i];
+                let (hx, hm, flip) = match f.kind {
+                    FeatureKind::Point => {
+                        let (_, hx, hm) = point::observe(&x, sensor, &f.first);
+                        (hx, hm, false)
+                    }
+                    FeatureKind::Line => {
+                        let (h_first, hx, hm) = line::observe(&x, sensor, &f.first);
+                        let (h_now, ..) =
+                            line::observe(&self.ekf.pose(), sensor, &self.ekf.feature(i));
+                        let (_, flip_now) = line::innovation(z, &h_now);
+                        let other_side =
+                            wrap_angle(h_first.y - h_now.y).abs() > std::f64::consts::FRAC_PI_2;
+                        (hx, hm, flip_now != other_side)
+                    }
+                };
+                inn.hx = hx;
+                inn.hm = hm;
+                if flip {
+                    inn.hx.row_mut(0).neg_mut();
+                    inn.hm.row_mut(0).neg_mut();
+                }
+            }
+            Linearization::Oc => {
+                // H* = H (I − N (NᵀN)⁻¹ Nᵀ) over the pose and feature blocks.
+                let (nr, nm) = self.ekf.null_space(i);
+                let mut n = nalgebra::SMatrix::<f64, 5, 3>::zeros();
+                n.fixed_view_mut::<3, 3>(0, 0).copy_from(&nr);
+                n.fixed_view_mut::<2, 3>(3, 0).copy_from(&nm);
+                let mut h = nalgebra::SMatrix::<f64, 2, 5>::zeros();
+                h.fixed_view_mut::<2, 3>(0, 0).copy_from(&inn.hx);
+                h.fixed_view_mut::<2, 2>(0, 3).copy_from(&inn.hm);
+                let ntn = n.transpose() * n;
+                if let Some(inv) = ntn.try_inverse() {
+                    let h = h - h * n * inv * n.transpose();
+                    inn.hx = h.fixed_view::<2, 3>(0, 0).into_owned();
+                    inn.hm = h.fixed_view::<2, 2>(0, 3).into_owned();
+                }
+            }
+        }
+        inn
+    }
+
     /// The linearized measurement `z` of feature `i` at the current estimate.
-    fn linearize(
+    fn linearize_standard(
         &self,
         i: usize,
         sensor: &Pose2,
@@ -477,6 +563,7 @@ mod tests {
             lines: gates,
             initialization: Initialization::Jacobian,
             unconfirmed_timeout_ns: 1_000_000_000,
+            linearization: Linearization::Standard,
         }
     }
 

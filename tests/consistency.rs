@@ -1,0 +1,327 @@
+//! The linearization variants (standard, FEJ, OC): the unobservable directions stay
+//! unobservable (`H N = 0`, `Φ N_k = N_{k+1}`) for FEJ and OC and not for the standard EKF; FEJ's
+//! Jacobians are the models' at the first estimates (against finite differences); and the
+//! literature's circle experiment (Huang et al.; rpng/ocekf-slam) as a Monte Carlo positive
+//! control: the standard EKF's pose ANEES leaves its χ² band, FEJ's and OC's stay inside.
+
+use mjslam::eval::consistency::{average, band, fraction_inside};
+use mjslam::geometry::{Pose2, wrap_angle};
+use mjslam::msg::{LineObs, LineScan, OdometryDelta, PointObs, PointScan};
+use mjslam::slam::{Gates, Initialization, Linearization, Params, Slam, line, point};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector2, Vector3};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+fn params(linearization: Linearization) -> Params {
+    let gates = Gates {
+        accept: 9.21,
+        new: 9.21,
+        min_observations: 1,
+    };
+    Params {
+        points: gates,
+        lines: gates,
+        initialization: Initialization::Jacobian,
+        unconfirmed_timeout_ns: 1_000_000_000,
+        linearization,
+    }
+}
+
+fn odometry(k: u64, u: &Pose2, q: &Matrix3<f64>) -> OdometryDelta {
+    OdometryDelta {
+        start_ns: k * 1_000_000_000,
+        stamp_ns: (k + 1) * 1_000_000_000,
+        dx: u.x,
+        dy: u.y,
+        dtheta: u.theta,
+        covariance: [
+            [q[(0, 0)], q[(0, 1)], q[(0, 2)]],
+            [q[(1, 0)], q[(1, 1)], q[(1, 2)]],
+            [q[(2, 0)], q[(2, 1)], q[(2, 2)]],
+        ],
+    }
+}
+
+/// A filter after a few steps with two marks and two walls, the sensor off the robot's centre.
+fn exercised(linearization: Linearization) -> (Slam, Pose2) {
+    let sensor = Pose2::new(0.1, 0.02, 0.05);
+    let mut slam = Slam::new(Pose2::new(0.3, -0.2, 0.4), params(linearization));
+    let q = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-5, 1e-4));
+    let marks = [Vector2::new(3.0, 1.0), Vector2::new(1.0, 4.0)];
+    let walls = [Vector2::new(5.0, 0.1), Vector2::new(3.0, 1.7)];
+    let mut truth = Pose2::new(0.3, -0.2, 0.4);
+    for k in 0..6u64 {
+        let u = Pose2::new(0.2, 0.01, 0.08);
+        truth = truth.oplus(&u);
+        // A biased increment so the estimate moves at every update.
+        slam.predict(&odometry(k, &Pose2::new(0.21, 0.0, 0.09), &q));
+        let s = truth.oplus(&sensor);
+        let obs = marks
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let (z, ..) = point::observe(&truth, &sensor, m);
+                PointObs {
+                    range: z.x + 0.01 * (k as f64 - 2.5),
+                    bearing: z.y - 0.003 * (i as f64 + 1.0),
+                    covariance: [[1e-3, 0.0], [0.0, 1e-4]],
+                    id: Some(format!("m{i}")),
+                }
+            })
+            .collect();
+        slam.observe_points(&PointScan {
+            stamp_ns: k,
+            sensor,
+            marks: obs,
+        });
+        let lines = walls
+            .iter()
+            .map(|l| {
+                let (z, ..) = line::observe(&truth, &sensor, l);
+                LineObs {
+                    rho: z.x + 0.005,
+                    alpha: z.y - 0.002,
+                    covariance: [[1e-3, 0.0], [0.0, 1e-4]],
+                    start: [s.x, s.y],
+                    end: [s.x + 1.0, s.y],
+                }
+            })
+            .collect();
+        slam.observe_lines(&LineScan {
+            stamp_ns: k,
+            sensor,
+            lines,
+        });
+    }
+    (slam, sensor)
+}
+
+/// `|[Hx Hm] [N_R; N_m]|` for every feature of the filter, largest.
+fn worst_h_n(slam: &Slam, sensor: &Pose2) -> f64 {
+    let ekf = slam.ekf();
+    let mut worst: f64 = 0.0;
+    for i in 0..ekf.features().len() {
+        let f = ekf.feature(i);
+        // Any measurement near the prediction: the Jacobians do not depend on z.
+        let z = match ekf.features()[i].kind {
+            mjslam::geometry::FeatureKind::Point => point::observe(&ekf.pose(), sensor, &f).0,
+            mjslam::geometry::FeatureKind::Line => line::observe(&ekf.pose(), sensor, &f).0,
+        };
+        let inn = slam.linearize(i, sensor, &z, &nalgebra::Matrix2::identity());
+        let (nr, nm) = ekf.null_space(i);
+        let hn = inn.hx * nr + inn.hm * nm;
+        worst = worst.max(hn.abs().max());
+    }
+    worst
+}
+
+#[test]
+fn fej_and_oc_keep_the_unobservable_directions_and_the_standard_ekf_does_not() {
+    for lin in [Linearization::Fej, Linearization::Oc] {
+        let (slam, sensor) = exercised(lin);
+        assert_eq!(slam.ekf().features().len(), 4);
+        let hn = worst_h_n(&slam, &sensor);
+        assert!(hn < 1e-9, "{lin:?}: |H N| = {hn:e}");
+    }
+    let (slam, sensor) = exercised(Linearization::Standard);
+    let hn = worst_h_n(&slam, &sensor);
+    assert!(
+        hn > 1e-4,
+        "standard: |H N| = {hn:e} (expected to break the null space)"
+    );
+}
+
+#[test]
+fn fej_motion_jacobian_maps_the_null_space_along_the_propagated_path() {
+    // Φ_k N_R(p̂_{k|k−1}) = N_R(p̂_{k+1|k}) for FEJ and OC (Φ from the propagated positions).
+    let nr = |p: &Pose2| Matrix3::new(1.0, 0.0, -p.y, 0.0, 1.0, p.x, 0.0, 0.0, 1.0);
+    for (lin, holds) in [
+        (Linearization::Standard, false),
+        (Linearization::Fej, true),
+        (Linearization::Oc, true),
+    ] {
+        let (slam, _) = exercised(lin);
+        let before = slam.ekf().propagated_pose();
+        let moved = slam.pose();
+        assert!(before.distance(&moved) > 1e-4, "the update moved the pose");
+        let u = Pose2::new(0.3, 0.05, 0.2);
+        let (after, phi, _) = slam.ekf().motion_jacobians(&u);
+        let mapped = phi * nr(&before);
+        let err = (mapped - nr(&after)).abs().max();
+        if holds {
+            assert!(err < 1e-12, "{lin:?}: |Φ N_k − N_k+1| = {err:e}");
+        } else {
+            assert!(err > 1e-4, "{lin:?}: |Φ N_k − N_k+1| = {err:e}");
+        }
+    }
+}
+
+#[test]
+fn fej_jacobians_are_the_models_at_the_first_estimates() {
+    let (slam, sensor) = exercised(Linearization::Fej);
+    let ekf = slam.ekf();
+    let x = ekf.propagated_pose();
+    for i in 0..ekf.features().len() {
+        let f = &ekf.features()[i];
+        let now = ekf.feature(i);
+        assert!(
+            (now - f.first).norm() > 1e-5,
+            "the feature moved since its first estimate"
+        );
+        let kind = f.kind;
+        let h = |v: &DVector<f64>| -> DVector<f64> {
+            let (p, m) = (Pose2::new(v[0], v[1], v[2]), Vector2::new(v[3], v[4]));
+            let z = match kind {
+                mjslam::geometry::FeatureKind::Point => point::observe(&p, &sensor, &m).0,
+                mjslam::geometry::FeatureKind::Line => line::observe(&p, &sensor, &m).0,
+            };
+            DVector::from_vec(vec![z.x, z.y])
+        };
+        let at = DVector::from_vec(vec![x.x, x.y, x.theta, f.first.x, f.first.y]);
+        let step = 1e-6;
+        let mut numeric = DMatrix::zeros(2, 5);
+        for c in 0..5 {
+            let (mut a, mut b) = (at.clone(), at.clone());
+            a[c] += step;
+            b[c] -= step;
+            let mut d = h(&a) - h(&b);
+            d[1] = wrap_angle(d[1]);
+            numeric.set_column(c, &(d / (2.0 * step)));
+        }
+        let z = h(&DVector::from_vec(vec![
+            ekf.pose().x,
+            ekf.pose().y,
+            ekf.pose().theta,
+            now.x,
+            now.y,
+        ]));
+        let inn = slam.linearize(
+            i,
+            &sensor,
+            &Vector2::new(z[0], z[1]),
+            &nalgebra::Matrix2::identity(),
+        );
+        for r in 0..2 {
+            for c in 0..5 {
+                let a = if c < 3 {
+                    inn.hx[(r, c)]
+                } else {
+                    inn.hm[(r, c - 3)]
+                };
+                let n = numeric[(r, c)];
+                assert!(
+                    (a - n).abs() <= 1e-6 * n.abs().max(1.0),
+                    "feature {i} ({kind:?}) H[{r},{c}]: FEJ {a} vs finite differences {n}"
+                );
+            }
+        }
+    }
+}
+
+/// One run of the circle experiment of rpng/ocekf-slam (Huang et al.): 20 marks on two rings
+/// about a circle of radius 10 m that the robot drives for `steps` steps of 1 s (v = 0.25 m/s,
+/// ω = 0.025 rad/s: a lap in 251 s), with odometry noise σ_v = 0.0088 m/s and σ_ω = 0.035 rad/s
+/// (rpng's: 5% of v, and 2√2 times that for ω), marks seen within 5 m by range and bearing
+/// (σ 0.1 m, 2°) with known ids. Returns the pose NEES per step. Run `seed` draws the motion
+/// and the measurement noise from two streams of its own (`2 seed + 1`, `2 seed + 2`).
+fn circle_run(linearization: Linearization, seed: u64, steps: u64) -> Vec<f64> {
+    let (v, w) = (0.25, 0.025);
+    let sigma = 0.05 * v;
+    let (sv, sw) = (sigma / 2f64.sqrt(), 2.0 * 2f64.sqrt() * sigma);
+    let (sr, sb) = (0.1, 2f64.to_radians());
+    let marks: Vec<Vector2<f64>> = (0..20)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 20.0;
+            let r = if i % 2 == 0 { 8.0 } else { 12.0 };
+            Vector2::new(r * a.cos(), r * a.sin())
+        })
+        .collect();
+    let start = Pose2::new(10.0, 0.0, std::f64::consts::FRAC_PI_2);
+    let mut rng_motion = rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(2) + 1);
+    let mut rng_sense = rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(2) + 2);
+    let n = Normal::new(0.0, 1.0).unwrap();
+    let mut slam = Slam::new(start, params(linearization));
+    let q = Matrix3::from_diagonal(&Vector3::new(sv * sv, 1e-8, sw * sw));
+    let mut truth = start;
+    let mut nees = Vec::new();
+    for k in 0..steps {
+        let u_true = Pose2::new(v, 0.0, w);
+        truth = truth.oplus(&u_true);
+        let u = Pose2::new(
+            v + sv * n.sample(&mut rng_motion),
+            1e-4 * n.sample(&mut rng_motion),
+            w + sw * n.sample(&mut rng_motion),
+        );
+        slam.predict(&odometry(k, &u, &q));
+        let obs: Vec<PointObs> = marks
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| (m.x - truth.x).hypot(m.y - truth.y) < 5.0)
+            .map(|(i, m)| {
+                let (z, ..) = point::observe(&truth, &Pose2::default(), m);
+                PointObs {
+                    range: z.x + sr * n.sample(&mut rng_sense),
+                    bearing: wrap_angle(z.y + sb * n.sample(&mut rng_sense)),
+                    covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
+                    id: Some(format!("m{i}")),
+                }
+            })
+            .collect();
+        slam.observe_points(&PointScan {
+            stamp_ns: k,
+            sensor: Pose2::default(),
+            marks: obs,
+        });
+        let p = slam.ekf().pose_covariance();
+        let e = Vector3::new(
+            slam.pose().x - truth.x,
+            slam.pose().y - truth.y,
+            wrap_angle(slam.pose().theta - truth.theta),
+        );
+        nees.push((e.transpose() * p.try_inverse().unwrap() * e)[(0, 0)]);
+    }
+    nees
+}
+
+#[test]
+fn circle_monte_carlo_standard_leaves_the_band_fej_and_oc_stay_inside() {
+    let (runs, steps) = (50, 1000);
+    let band50 = band(3, runs, 0.95);
+    let mut inside = Vec::new();
+    for lin in [
+        Linearization::Standard,
+        Linearization::Fej,
+        Linearization::Oc,
+    ] {
+        let nees: Vec<Vec<f64>> = (0..runs as u64)
+            .map(|s| circle_run(lin, s, steps))
+            .collect();
+        let anees = average(&nees);
+        let frac = fraction_inside(&anees, band50);
+        let late = anees[anees.len() - 100..].iter().sum::<f64>() / 100.0;
+        eprintln!(
+            "{lin:?}: ANEES in band {band50:.2?} at {:.0}% of steps, mean of the last 100 steps {late:.2}",
+            100.0 * frac
+        );
+        inside.push((lin, frac, late));
+    }
+    let (_, std_frac, std_late) = inside[0];
+    assert!(
+        std_frac < 0.5 && std_late > band50.1,
+        "the standard EKF should turn overconfident: {inside:?}"
+    );
+    // Measured (50 runs, 1000 steps): standard 33% of steps in the band, its ANEES 6.3 over the
+    // last 100 steps; FEJ and OC 89%, 2.8. The steps outside come in blocks (the 50-run mean
+    // is correlated in time), mildly on both sides; with 100 runs FEJ and OC are at 85%.
+    for &(lin, frac, late) in &inside[1..] {
+        assert!(
+            frac >= 0.85,
+            "{lin:?}: in band at only {:.0}% of steps",
+            100.0 * frac
+        );
+        assert!(
+            (band50.0..=band50.1).contains(&late),
+            "{lin:?}: late ANEES {late}"
+        );
+    }
+}
