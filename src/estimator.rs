@@ -88,6 +88,11 @@ impl Estimator {
         &self.cfg
     }
 
+    /// The filter itself (for checks of its covariance).
+    pub fn slam(&self) -> &Slam {
+        &self.slam
+    }
+
     pub fn pose(&self) -> Pose2 {
         self.slam.pose()
     }

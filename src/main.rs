@@ -198,13 +198,32 @@ impl LogArgs {
 #[derive(clap::Args)]
 struct ReplayArgs {
     /// The MCAP log of a run (`mjslam run … --mcap`).
-    log: PathBuf,
+    #[arg(required_unless_present = "dataset", conflicts_with = "dataset")]
+    log: Option<PathBuf>,
+    /// Run the estimator on a recorded dataset instead: GTSAM's planar text format (e.g.
+    /// Victoria Park: ODOMETRY / LANDMARK / BR lines) or mjslam's (ODOM / RB lines); see
+    /// `src/log/dataset.rs`. Writes the map, the trajectories (TUM) and a PNG to --out.
+    #[arg(long, value_name = "FILE")]
+    dataset: Option<PathBuf>,
+    /// Where a dataset's results go (default out/<dataset name>).
+    #[arg(long, requires = "dataset")]
+    out: Option<PathBuf>,
+    /// The EKF's linearization for a dataset: standard (default), fej or oc.
+    #[arg(long, requires = "dataset", value_enum)]
+    linearization: Option<LinearizationArg>,
     /// Re-run with this scenario's [slam] settings instead of the recorded ones (the sensor
     /// data stay the recorded ones).
     #[arg(long)]
     scenario: Option<PathBuf>,
     #[command(flatten)]
     logs: LogArgs,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum LinearizationArg {
+    Standard,
+    Fej,
+    Oc,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -535,6 +554,128 @@ fn score(args: ScoreArgs) -> Result<()> {
     Ok(())
 }
 
+/// `replay --dataset`: the estimator on a recorded dataset.
+fn replay_dataset(
+    args: &ReplayArgs,
+    path: &std::path::Path,
+    slam: Option<mjslam::scenario::SlamSettings>,
+) -> Result<()> {
+    use mjslam::eval::tum::to_tum;
+    use mjslam::log::dataset::{self, Event};
+    use mjslam::truth::{ObservationTruth, TrueMap};
+    let data = dataset::read(path)?;
+    let mut cfg = slam.unwrap_or_default();
+    cfg.features = vec![FeatureKind::Point];
+    if let Some(l) = args.linearization {
+        use mjslam::scenario::LinearizationMode as M;
+        cfg.linearization = match l {
+            LinearizationArg::Standard => M::Standard,
+            LinearizationArg::Fej => M::Fej,
+            LinearizationArg::Oc => M::Oc,
+        };
+    }
+    let stem = path
+        .file_stem()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .into_owned();
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&stem));
+    writable_folder(&out)?;
+    let mut est = mjslam::Estimator::new(
+        mjslam::geometry::Pose2::default(),
+        &cfg,
+        &TrueMap::default(),
+    );
+    let mut odometry = mjslam::geometry::Pose2::default();
+    // A dataset has no truth: the odometry stands in where the estimator wants one, and the
+    // record's truth is dropped before anything is written.
+    est.on_odometry(0, None, odometry, odometry);
+    let started = std::time::Instant::now();
+    let (mut predictions, mut sightings) = (0usize, 0usize);
+    for e in &data.events {
+        match e {
+            Event::Odometry(d) => {
+                odometry = odometry.oplus(&mjslam::geometry::Pose2::new(d.dx, d.dy, d.dtheta));
+                est.on_odometry(d.stamp_ns, Some(d), odometry, odometry);
+                predictions += 1;
+            }
+            Event::Scan(scan) => {
+                sightings += scan.marks.len();
+                let truth = ObservationTruth {
+                    stamp_ns: scan.stamp_ns,
+                    marks: vec![None; scan.marks.len()],
+                    lines: Vec::new(),
+                };
+                est.on_scan(scan.stamp_ns, Some(scan.clone()), None, truth, &mut NoSink);
+            }
+        }
+    }
+    let filter_time = started.elapsed().as_secs_f64();
+    let p = est.slam().ekf().covariance().clone();
+    let asymmetry = (&p - p.transpose()).abs().max();
+    let least_eigenvalue = p.clone().symmetric_eigenvalues().min();
+    let mut rec = est.finish();
+    let map = rec.final_map().to_vec();
+    let mut labels: std::collections::BTreeMap<&str, usize> = Default::default();
+    for f in &map {
+        *labels.entry(f.label.as_deref().unwrap_or("")).or_default() += 1;
+    }
+    let write = |name: &str, text: &str| {
+        let p = out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+    };
+    write("slam.tum", &to_tum(&rec.stamps_ns, &rec.slam))?;
+    write("odometry.tum", &to_tum(&rec.stamps_ns, &rec.odometry))?;
+    let mut csv = String::from("id,x_m,y_m,cov_xx,cov_xy,cov_yy,observations\n");
+    for f in &map {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{}\n",
+            f.label.as_deref().unwrap_or(""),
+            f.mean[0],
+            f.mean[1],
+            f.covariance[0][0],
+            f.covariance[0][1],
+            f.covariance[1][1],
+            f.observations
+        ));
+    }
+    write("map.csv", &csv)?;
+    rec.truth.clear();
+    rec.nees.clear();
+    mjslam::plot::slam_figure(
+        &rec,
+        &format!("{stem}: EKF SLAM ({} landmarks)", map.len()),
+        &out.join("slam.png"),
+    )?;
+    println!(
+        "dataset {}: {} odometry increments, {predictions} predictions, {sightings} sightings of {} landmarks",
+        path.display(),
+        data.events
+            .iter()
+            .filter(|e| matches!(e, Event::Odometry(_)))
+            .count(),
+        data.landmarks.len()
+    );
+    println!(
+        "map                  {} features ({} landmarks mapped more than once)",
+        map.len(),
+        labels.values().filter(|&&n| n > 1).count()
+    );
+    println!("filter time          {filter_time:.3} s");
+    println!(
+        "covariance           {n}×{n}, asymmetry {asymmetry:.1e}, least eigenvalue {least_eigenvalue:.2e}",
+        n = p.nrows()
+    );
+    println!(
+        "wrote slam.tum, odometry.tum, map.csv and slam.png in {}",
+        out.display()
+    );
+    Ok(())
+}
+
 fn replay(args: ReplayArgs) -> Result<()> {
     let slam = match &args.scenario {
         Some(path) => {
@@ -548,9 +689,14 @@ fn replay(args: ReplayArgs) -> Result<()> {
         }
         None => None,
     };
+    let log = match (&args.log, &args.dataset) {
+        (_, Some(dataset)) => return replay_dataset(&args, dataset, slam),
+        (Some(log), None) => log.clone(),
+        (None, None) => anyhow::bail!("replay: expected an MCAP log or --dataset FILE"),
+    };
     let stop = stop_on_signals();
     let mut sinks = args.logs.sinks("replay")?;
-    let r = mjslam::log::replay::replay(&args.log, slam.as_ref(), &mut sinks, &stop)?;
+    let r = mjslam::log::replay::replay(&log, slam.as_ref(), &mut sinks, &stop)?;
     for w in r.warning.iter().chain(&r.notes) {
         eprintln!("warning: {w}");
     }

@@ -58,6 +58,8 @@ pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
     let span = (x1 - x0).max(y1 - y0) + 1.0;
     let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
     let (w, h) = (1000u32, 1000u32);
+    // Ellipses centimetres across are enlarged to be seen at a room's scale; at a park's, not.
+    let enlarge = if span < 50.0 { 10.0 } else { 1.0 };
 
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     let draw = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {}: {e}", path.display());
@@ -85,9 +87,9 @@ pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
     }
     draw_paths(&mut chart, rec).map_err(draw)?;
     if rec.final_map().iter().any(|f| f.kind == FeatureKind::Point) {
-        draw_marks(&mut chart, rec).map_err(draw)?;
+        draw_marks(&mut chart, rec, enlarge).map_err(draw)?;
     }
-    draw_robot_uncertainty(&mut chart, rec).map_err(draw)?;
+    draw_robot_uncertainty(&mut chart, rec, enlarge).map_err(draw)?;
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -154,6 +156,9 @@ fn draw_paths(chart: &mut Chart, rec: &Record) -> DrawResult {
         (&rec.odometry, ODOMETRY, "odometry only"),
         (&rec.slam, SLAM, "SLAM estimate"),
     ] {
+        if path.is_empty() {
+            continue;
+        }
         chart
             .draw_series(LineSeries::new(path.iter().map(xy), color.stroke_width(2)))?
             .label(label)
@@ -164,36 +169,47 @@ fn draw_paths(chart: &mut Chart, rec: &Record) -> DrawResult {
     Ok(())
 }
 
-/// Ellipses are centimetres across: drawn 10× enlarged to be visible at a room's scale.
-fn scaled(c: [[f64; 2]; 2]) -> [[f64; 2]; 2] {
-    c.map(|row| row.map(|v| 100.0 * v))
+/// A covariance whose ellipse is `k` times larger.
+fn scaled(c: [[f64; 2]; 2], k: f64) -> [[f64; 2]; 2] {
+    c.map(|row| row.map(|v| k * k * v))
+}
+
+/// " (×k)" for enlarged ellipses.
+fn times(k: f64) -> String {
+    if k == 1.0 {
+        String::new()
+    } else {
+        format!(" (×{k})")
+    }
 }
 
 /// True marks, estimated marks and their 95% ellipses.
-fn draw_marks(chart: &mut Chart, rec: &Record) -> DrawResult {
+fn draw_marks(chart: &mut Chart, rec: &Record, k: f64) -> DrawResult {
     let points = || {
         rec.final_map()
             .iter()
             .filter(|f| f.kind == FeatureKind::Point)
     };
-    chart
-        .draw_series(
-            rec.true_map
-                .marks
-                .values()
-                .map(|m| Circle::new((m[0], m[1]), 6, BLACK.filled())),
-        )?
-        .label("true marks")
-        .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
+    if !rec.true_map.marks.is_empty() {
+        chart
+            .draw_series(
+                rec.true_map
+                    .marks
+                    .values()
+                    .map(|m| Circle::new((m[0], m[1]), 6, BLACK.filled())),
+            )?
+            .label("true marks")
+            .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
+    }
     chart
         .draw_series(
             points().map(|f| Cross::new((f.mean[0], f.mean[1]), 6, ESTIMATE.stroke_width(2))),
         )?
-        .label("estimated marks, 95% ellipses (×10)")
+        .label(format!("estimated marks, 95% ellipses{}", times(k)))
         .legend(move |(x, y)| Cross::new((x + 10, y), 5, ESTIMATE.stroke_width(2)));
     for f in points() {
         chart.draw_series(LineSeries::new(
-            ellipse(f.mean, scaled(f.covariance)),
+            ellipse(f.mean, scaled(f.covariance, k)),
             ESTIMATE.stroke_width(1),
         ))?;
     }
@@ -202,7 +218,7 @@ fn draw_marks(chart: &mut Chart, rec: &Record) -> DrawResult {
 
 /// The robot's uncertainty along the way (every tenth of the run: a circle of its major 95%
 /// axis) and its final ellipse.
-fn draw_robot_uncertainty(chart: &mut Chart, rec: &Record) -> DrawResult {
+fn draw_robot_uncertainty(chart: &mut Chart, rec: &Record, k: f64) -> DrawResult {
     let every = rec.steps.len().div_ceil(10).max(1);
     let mut first = true;
     for s in rec.steps.iter().step_by(every) {
@@ -211,12 +227,12 @@ fn draw_robot_uncertainty(chart: &mut Chart, rec: &Record) -> DrawResult {
             let r = s.metrics.robot_sigma;
             let c = [[r * r, 0.0], [0.0, r * r]];
             let series = chart.draw_series(LineSeries::new(
-                ellipse([p.x, p.y], scaled(c)),
+                ellipse([p.x, p.y], scaled(c, k)),
                 SLAM.stroke_width(1),
             ))?;
             if first {
                 series
-                    .label("robot 95% uncertainty (×10)")
+                    .label(format!("robot 95% uncertainty{}", times(k)))
                     .legend(move |(x, y)| Circle::new((x + 10, y), 6, SLAM.stroke_width(1)));
                 first = false;
             }
@@ -224,7 +240,7 @@ fn draw_robot_uncertainty(chart: &mut Chart, rec: &Record) -> DrawResult {
     }
     if let Some(p) = rec.slam.last() {
         chart.draw_series(LineSeries::new(
-            ellipse([p.x, p.y], scaled(rec.final_pose_covariance)),
+            ellipse([p.x, p.y], scaled(rec.final_pose_covariance, k)),
             SLAM.stroke_width(2),
         ))?;
     }

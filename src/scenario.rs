@@ -803,8 +803,8 @@ impl Lines {
         c.positive("lines.range_gap", self.range_gap, 100.0, " m")?;
         c.positive("lines.split_distance", self.split_distance, 10.0, " m")?;
         c.positive("lines.min_length", self.min_length, 1000.0, " m")?;
-        c.positive("lines.rho_std", self.rho_std, 100.0, " m")?;
-        c.positive(
+        c.non_negative("lines.rho_std", self.rho_std, 100.0, " m")?;
+        c.non_negative(
             "lines.alpha_std",
             self.alpha_std,
             std::f64::consts::PI,

@@ -1,9 +1,11 @@
 //! Run logs: MCAP ([`mcap`]) for Foxglove and for replay, rerun recordings ([`rrd`]), and
-//! [`replay`], which re-runs the estimator from an MCAP's sensor channels alone.
+//! [`replay`], which re-runs the estimator from an MCAP's sensor channels alone; [`dataset`]
+//! reads recorded datasets (GTSAM's planar format, and a plain one of ours) as messages.
 //!
 //! Every format is a [`crate::run::Sink`]; [`crate::run::Tee`] hands each message to all the
 //! enabled ones, so a run without `--mcap` / `--rrd` pays nothing.
 
+pub mod dataset;
 pub mod mcap;
 pub mod replay;
 pub mod rrd;

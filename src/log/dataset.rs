@@ -1,0 +1,334 @@
+//! Recorded datasets as the estimator's messages: odometry increments and range–bearing
+//! sightings of identified point landmarks, read from one of two plain text formats.
+//!
+//! **GTSAM's planar format** (`gtsam/slam/dataset.cpp`, `load2D`; e.g. the Victoria Park file
+//! GTSAM ships), one record a line:
+//!
+//! ```text
+//! ODOMETRY i j dx dy dθ  v0 v1 v2 v3 v4 v5     pose j = pose i ⊕ (dx, dy, dθ)
+//! LANDMARK i l x y  v1 v2 v3                  landmark l seen from pose i at (x, y) in its frame
+//! BR i l bearing range  σ_bearing σ_range      the same as bearing and range
+//! ```
+//!
+//! The odometry's six numbers are read as GTSAM's automatic guess does: `v0 0 0 v3 0 v5` (what
+//! Victoria Park has) is a covariance `[v0 v1 v2; v1 v3 v4; v2 v4 v5]` ("COV"), `v0 0 v2 v3 0 0`
+//! is TORO's order `[v0 v1 v4; v1 v2 v5; v4 v5 v3]` as a covariance ("GRAPH"); anything else is
+//! refused, as GTSAM refuses it. A `LANDMARK` is turned into bearing and range as GTSAM does:
+//! its `x y` covariance is taken to describe the uncertainty at 10 m, so with `v1 ≈ v3` the
+//! bearing σ is `√(v1 / 10)` and the range σ `√v1` (GTSAM's choice; other covariances get GTSAM's
+//! fallback of 1 and 1). Poses form a chain (ids increase; landmarks share the id space); a
+//! pose's sightings form one scan, at `t = k` s for the k-th pose (the file has no times).
+//!
+//! **mjslam's format**, for bringing one's own data (`# mjslam dataset 1` on the first line):
+//!
+//! ```text
+//! ODOM t dx dy dθ  cxx cxy cxθ cyy cyθ cθθ     an increment ending at t (s), its covariance
+//! RB t range bearing  crr crb cbb [id]         a sighting at t: range (m), bearing (rad), its
+//!                                              covariance, and the landmark's id if known
+//! ```
+//!
+//! Times never decrease; sightings with the same `t` form one scan, taken after the odometry up
+//! to `t`. `#` starts a comment.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+
+use crate::geometry::Pose2;
+use crate::msg::{OdometryDelta, PointObs, PointScan};
+
+/// One message of a dataset, in file order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    Odometry(OdometryDelta),
+    Scan(PointScan),
+}
+
+/// A dataset read from a file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    pub events: Vec<Event>,
+    /// The distinct landmark ids sighted.
+    pub landmarks: std::collections::BTreeSet<String>,
+}
+
+/// Reads a dataset, telling the format by its first record (see the module's doc).
+pub fn read(path: &Path) -> Result<Dataset> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the dataset {}", path.display()))?;
+    parse(&text, path)
+}
+
+/// Parses a dataset's text (`path` names it in errors).
+pub fn parse(text: &str, path: &Path) -> Result<Dataset> {
+    let mjslam = text
+        .lines()
+        .next()
+        .is_some_and(|l| l.trim_start().starts_with("# mjslam dataset"));
+    let mut b = Builder::default();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or_default().trim();
+        if line.is_empty() {
+            continue;
+        }
+        let at = || format!("{}:{}", path.display(), n + 1);
+        let r = if mjslam {
+            b.mjslam_line(line)
+        } else {
+            b.gtsam_line(line)
+        };
+        r.with_context(|| format!("{}: `{}`", at(), clip(line)))?;
+    }
+    b.flush_scan();
+    if b.events.is_empty() {
+        bail!(
+            "{}: no ODOMETRY/LANDMARK/BR (GTSAM) or ODOM/RB (mjslam) records",
+            path.display()
+        );
+    }
+    Ok(Dataset {
+        events: b.events,
+        landmarks: b.landmarks,
+    })
+}
+
+fn clip(s: &str) -> String {
+    if s.chars().count() > 60 {
+        format!("{}…", s.chars().take(60).collect::<String>())
+    } else {
+        s.to_owned()
+    }
+}
+
+#[derive(Default)]
+struct Builder {
+    events: Vec<Event>,
+    landmarks: std::collections::BTreeSet<String>,
+    /// GTSAM: the latest pose's id, and how many odometry records led to it.
+    pose: usize,
+    steps: u64,
+    /// The scan being collected: its time (ns) and sightings.
+    scan: Option<(u64, Vec<PointObs>)>,
+    last_ns: u64,
+}
+
+/// `count` finite numbers from `fields`, or an error naming what was expected.
+fn numbers(fields: &[&str], count: usize, what: &str) -> Result<Vec<f64>> {
+    if fields.len() < count {
+        bail!("expected {what} ({count} numbers), found {}", fields.len());
+    }
+    fields[..count]
+        .iter()
+        .map(|f| match f.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => bail!("expected {what}: `{f}` is not a finite number"),
+        })
+        .collect()
+}
+
+fn index(field: Option<&&str>, what: &str) -> Result<usize> {
+    field
+        .and_then(|f| f.parse::<usize>().ok())
+        .with_context(|| format!("expected {what} (a non-negative integer)"))
+}
+
+fn seconds_to_ns(t: f64) -> Result<u64> {
+    if !(0.0..1e9).contains(&t) {
+        bail!("expected a time in [0, 1e9) s, found {t}");
+    }
+    Ok((t * 1e9).round() as u64)
+}
+
+/// A 2×2 or 3×3 covariance must be symmetric positive semi-definite with a positive diagonal.
+fn check_covariance(c: &[f64], n: usize) -> Result<()> {
+    let m = nalgebra::DMatrix::from_row_slice(n, n, c);
+    if (0..n).any(|i| m[(i, i)] <= 0.0) {
+        bail!("expected a covariance with a positive diagonal");
+    }
+    let e = m.symmetric_eigenvalues();
+    if e.iter().any(|v| *v < -1e-12 * m.norm()) {
+        bail!("expected a positive semi-definite covariance (eigenvalues {e:?})");
+    }
+    Ok(())
+}
+
+impl Builder {
+    fn flush_scan(&mut self) {
+        if let Some((stamp_ns, marks)) = self.scan.take() {
+            self.events.push(Event::Scan(PointScan {
+                stamp_ns,
+                sensor: Pose2::default(),
+                marks,
+            }));
+        }
+    }
+
+    fn odometry(&mut self, start_ns: u64, stamp_ns: u64, u: [f64; 3], c: [[f64; 3]; 3]) {
+        self.flush_scan();
+        self.events.push(Event::Odometry(OdometryDelta {
+            start_ns,
+            stamp_ns,
+            dx: u[0],
+            dy: u[1],
+            dtheta: u[2],
+            covariance: c,
+        }));
+        self.last_ns = stamp_ns;
+    }
+
+    fn sighting(&mut self, stamp_ns: u64, obs: PointObs) {
+        if let Some(id) = &obs.id {
+            self.landmarks.insert(id.clone());
+        }
+        if self.scan.as_ref().is_some_and(|(t, _)| *t != stamp_ns) {
+            self.flush_scan();
+        }
+        self.scan
+            .get_or_insert_with(|| (stamp_ns, Vec::new()))
+            .1
+            .push(obs);
+    }
+
+    fn gtsam_line(&mut self, line: &str) -> Result<()> {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        match f[0] {
+            "ODOMETRY" | "EDGE2" | "EDGE_SE2" | "EDGE" => {
+                let (i, j) = (
+                    index(f.get(1), "a pose index")?,
+                    index(f.get(2), "a pose index")?,
+                );
+                // Poses and landmarks share one id space (Victoria Park's pose 4 is followed by
+                // pose 6, landmark 5 between): a chain of poses, each new id after the last.
+                if i != self.pose || j <= i {
+                    bail!(
+                        "expected the odometry from the latest pose {} to a later one, found {i} → {j}",
+                        self.pose
+                    );
+                }
+                let v = numbers(&f[3..], 9, "dx dy dθ and six covariance entries")?;
+                // GTSAM's automatic guess of the layout (NoiseFormatAUTO).
+                let w = &v[3..9];
+                let c = if w[0] != 0.0
+                    && w[1] == 0.0
+                    && w[2] != 0.0
+                    && w[3] != 0.0
+                    && w[4] == 0.0
+                    && w[5] == 0.0
+                {
+                    // GRAPH (TORO's order): xx xy yy θθ xθ yθ, a covariance.
+                    [[w[0], w[1], w[4]], [w[1], w[2], w[5]], [w[4], w[5], w[3]]]
+                } else if w[0] != 0.0
+                    && w[1] == 0.0
+                    && w[2] == 0.0
+                    && w[3] != 0.0
+                    && w[4] == 0.0
+                    && w[5] != 0.0
+                {
+                    // COV: the upper triangle row by row.
+                    [[w[0], w[1], w[2]], [w[1], w[3], w[4]], [w[2], w[4], w[5]]]
+                } else {
+                    bail!(
+                        "unrecognized covariance layout (GTSAM reads `v0 0 0 v3 0 v5` as a covariance, `v0 0 v2 v3 0 0` in TORO's order)"
+                    );
+                };
+                check_covariance(&c.concat(), 3)?;
+                let k = self.steps;
+                self.odometry(
+                    k * 1_000_000_000,
+                    (k + 1) * 1_000_000_000,
+                    [v[0], v[1], v[2]],
+                    c,
+                );
+                self.pose = j;
+                self.steps += 1;
+            }
+            tag @ ("LANDMARK" | "BR") => {
+                let i = index(f.get(1), "a pose index")?;
+                let l = index(f.get(2), "a landmark id")?;
+                if i != self.pose {
+                    bail!(
+                        "expected a sighting from the latest pose {}, found pose {i}",
+                        self.pose
+                    );
+                }
+                let (range, bearing, sr, sb) = if tag == "LANDMARK" {
+                    let v = numbers(&f[3..], 5, "x y and three covariance entries")?;
+                    let (sb, sr) = if (v[2] - v[4]).abs() < 1e-4 {
+                        ((v[2] / 10.0).sqrt(), v[2].sqrt())
+                    } else {
+                        (1.0, 1.0)
+                    };
+                    (v[0].hypot(v[1]), v[1].atan2(v[0]), sr, sb)
+                } else {
+                    let v = numbers(&f[3..], 4, "bearing range σ_bearing σ_range")?;
+                    (v[1], v[0], v[3], v[2])
+                };
+                if !(range > 0.0 && sr > 0.0 && sb > 0.0) {
+                    bail!("expected a positive range and σs");
+                }
+                self.sighting(
+                    self.steps * 1_000_000_000,
+                    PointObs {
+                        range,
+                        bearing,
+                        covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
+                        id: Some(l.to_string()),
+                    },
+                );
+            }
+            // Initial values are not measurements.
+            "VERTEX2" | "VERTEX_SE2" | "VERTEX" | "VERTEX_XY" => {}
+            other => bail!("expected ODOMETRY, LANDMARK or BR, found `{other}`"),
+        }
+        Ok(())
+    }
+
+    fn mjslam_line(&mut self, line: &str) -> Result<()> {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        match f[0] {
+            "ODOM" => {
+                let v = numbers(&f[1..], 10, "t dx dy dθ and six covariance entries")?;
+                let t = seconds_to_ns(v[0])?;
+                if t < self.last_ns {
+                    bail!(
+                        "expected times that do not decrease, found {} s after {} s",
+                        v[0],
+                        self.last_ns as f64 * 1e-9
+                    );
+                }
+                let c = [[v[4], v[5], v[6]], [v[5], v[7], v[8]], [v[6], v[8], v[9]]];
+                check_covariance(&c.concat(), 3)?;
+                let start = self.last_ns;
+                self.odometry(start, t, [v[1], v[2], v[3]], c);
+            }
+            "RB" => {
+                let v = numbers(&f[1..], 6, "t range bearing and three covariance entries")?;
+                let t = seconds_to_ns(v[0])?;
+                if t < self.last_ns {
+                    bail!(
+                        "expected times that do not decrease, found {} s after {} s",
+                        v[0],
+                        self.last_ns as f64 * 1e-9
+                    );
+                }
+                if v[1] <= 0.0 {
+                    bail!("expected a positive range, found {}", v[1]);
+                }
+                let c = [[v[3], v[4]], [v[4], v[5]]];
+                check_covariance(&c.concat(), 2)?;
+                self.last_ns = t;
+                self.sighting(
+                    t,
+                    PointObs {
+                        range: v[1],
+                        bearing: v[2],
+                        covariance: c,
+                        id: f.get(7).map(|s| (*s).to_owned()),
+                    },
+                );
+            }
+            other => bail!("expected ODOM or RB, found `{other}`"),
+        }
+        Ok(())
+    }
+}
