@@ -40,6 +40,10 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
             scenario::LinearizationMode::Fej => Linearization::Fej,
             scenario::LinearizationMode::Oc => Linearization::Oc,
         },
+        association: match cfg.association {
+            scenario::AssociationMode::Nn => crate::slam::Association::NearestNeighbour,
+            scenario::AssociationMode::Jcbb => crate::slam::Association::Jcbb,
+        },
     }
 }
 

@@ -420,6 +420,17 @@ pub enum LinearizationMode {
     Oc,
 }
 
+/// How marks without ids are associated (see `slam::Association`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AssociationMode {
+    /// Nearest neighbour under the gates.
+    #[default]
+    Nn,
+    /// Joint compatibility branch and bound (Neira & Tardós 2001).
+    Jcbb,
+}
+
 /// The EKF SLAM's settings (the `[slam]` table).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -438,6 +449,9 @@ pub struct SlamSettings {
     pub initialization: InitializationMode,
     /// Where the Jacobians are evaluated: `standard` (default), `fej` or `oc`.
     pub linearization: LinearizationMode,
+    /// How marks are associated under unknown correspondence: `nn` (default, nearest
+    /// neighbour) or `jcbb`.
+    pub association: AssociationMode,
     /// The variance of `large_variance` initialization, m² (default 100).
     pub large_variance: f64,
     /// `slam` (default) or `localization`.
@@ -468,6 +482,7 @@ impl Default for SlamSettings {
             min_observations: 1,
             initialization: InitializationMode::Jacobian,
             linearization: LinearizationMode::Standard,
+            association: AssociationMode::Nn,
             large_variance: 100.0,
             mode: SlamMode::Slam,
             features: vec![FeatureKind::Point],

@@ -24,6 +24,7 @@ fn params(linearization: Linearization) -> Params {
         initialization: Initialization::Jacobian,
         unconfirmed_timeout_ns: 1_000_000_000,
         linearization,
+        association: mjslam::slam::Association::NearestNeighbour,
     }
 }
 
@@ -324,4 +325,63 @@ fn circle_monte_carlo_standard_leaves_the_band_fej_and_oc_stay_inside() {
             "{lin:?}: late ANEES {late}"
         );
     }
+}
+
+/// A scan whose marks, seen with an unmodelled heading error, sit next to their neighbours'
+/// predictions: four marks 0.6 m apart at 2 m and one near mark at 0.7 m. Returns, per
+/// observation, the uid of the feature it was used for (None: not used), with `association`.
+fn heading_error_scan(association: mjslam::slam::Association) -> Vec<Option<u64>> {
+    let marks = [
+        Vector2::new(2.0, -0.9),
+        Vector2::new(2.0, -0.3),
+        Vector2::new(2.0, 0.3),
+        Vector2::new(2.0, 0.9),
+        Vector2::new(0.7, 0.0),
+    ];
+    let mut p = params(Linearization::Standard);
+    p.association = association;
+    let mut slam = Slam::new(Pose2::default(), p);
+    let obs = |from: &Pose2, ids: bool| PointScan {
+        stamp_ns: 0,
+        sensor: Pose2::default(),
+        marks: marks
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let (z, ..) = point::observe(from, &Pose2::default(), m);
+                PointObs {
+                    range: z.x,
+                    bearing: z.y,
+                    covariance: [[1e-4, 0.0], [0.0, 1e-5]],
+                    id: ids.then(|| format!("m{i}")),
+                }
+            })
+            .collect(),
+    };
+    // Mapped from the start (known ids), then the heading becomes uncertain (σ 0.2 rad) and is
+    // in truth off by 0.25 rad.
+    slam.observe_points(&obs(&Pose2::default(), true));
+    let q = Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 0.04));
+    slam.predict(&odometry(0, &Pose2::default(), &q));
+    slam.observe_points(&obs(&Pose2::new(0.0, 0.0, 0.25), false))
+        .into_iter()
+        .map(|o| match o {
+            mjslam::msg::Outcome::Updated { feature, .. } => Some(feature),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn jcbb_pairs_a_rotated_scan_correctly_where_nearest_neighbour_pairs_it_off_by_one() {
+    use mjslam::slam::Association;
+    let nn = heading_error_scan(Association::NearestNeighbour);
+    let wrong = nn
+        .iter()
+        .enumerate()
+        .filter(|(i, f)| f.is_some_and(|f| f != *i as u64))
+        .count();
+    assert!(wrong >= 1, "nearest neighbour: {nn:?}");
+    let jcbb = heading_error_scan(Association::Jcbb);
+    assert_eq!(jcbb, (0..5).map(Some).collect::<Vec<_>>(), "JCBB");
 }

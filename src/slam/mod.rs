@@ -6,6 +6,7 @@
 //! the map from. Correspondence is known exactly when an observation carries an id.
 
 pub mod ekf;
+pub mod jcbb;
 pub mod line;
 pub mod point;
 
@@ -43,6 +44,19 @@ pub struct Params {
     pub unconfirmed_timeout_ns: u64,
     /// Where the Jacobians are evaluated.
     pub linearization: Linearization,
+    /// How marks without ids are associated.
+    pub association: Association,
+}
+
+/// How observations without ids are paired with features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Association {
+    /// Each observation with its individually nearest feature under the gates (the lab's rule).
+    #[default]
+    NearestNeighbour,
+    /// Joint compatibility branch and bound over a scan's marks ([`jcbb`]); lines stay nearest
+    /// neighbour.
+    Jcbb,
 }
 
 impl Params {
@@ -79,6 +93,8 @@ pub struct Slam {
     /// Per observation of the last `observe_*` call: D² to the feature it was associated with,
     /// or to the nearest one when it was not.
     last_d2: Vec<Option<f64>>,
+    /// JCBB's search nodes so far.
+    jcbb_nodes: std::cell::Cell<u64>,
 }
 
 impl Slam {
@@ -93,6 +109,7 @@ impl Slam {
             removed: Vec::new(),
             fused: Vec::new(),
             last_d2: Vec::new(),
+            jcbb_nodes: std::cell::Cell::new(0),
         }
     }
 
@@ -171,6 +188,9 @@ impl Slam {
         let mut choice: Vec<Choice> = Vec::with_capacity(obs.len());
         self.last_d2.clear();
         let gates = self.params.points;
+        let joint = (self.params.association == Association::Jcbb
+            && scan.marks.iter().all(|m| m.id.is_none()))
+        .then(|| self.jcbb_points(scan, &obs));
         for (k, (z, r)) in obs.iter().enumerate() {
             let c = match scan.marks[k].id.as_deref() {
                 Some(id) => {
@@ -196,11 +216,31 @@ impl Slam {
                 }
                 None => {
                     let best = self.nearest(FeatureKind::Point, &scan.sensor, z, r);
-                    self.last_d2.push(best.map(|b| b.1));
-                    match best {
-                        Some((i, d2)) if d2 < gates.accept => Choice::Match(i, d2),
-                        Some((_, d2)) if d2 <= gates.new => Choice::Ambiguous,
-                        _ => Choice::New,
+                    match (&joint, best) {
+                        (Some(h), _) if h.pairs[k].is_some() => {
+                            let i = h.pairs[k].expect("checked");
+                            let inn = self.linearize(i, &scan.sensor, z, r);
+                            let d2 = self.ekf.mahalanobis2(i, &inn).unwrap_or(0.0);
+                            self.last_d2.push(Some(d2));
+                            Choice::Match(i, d2)
+                        }
+                        // Compatible alone but not with the rest of the scan: dropped.
+                        (Some(_), Some((_, d2))) if d2 <= gates.new => {
+                            self.last_d2.push(Some(d2));
+                            Choice::Ambiguous
+                        }
+                        (Some(_), _) => {
+                            self.last_d2.push(best.map(|b| b.1));
+                            Choice::New
+                        }
+                        (None, _) => {
+                            self.last_d2.push(best.map(|b| b.1));
+                            match best {
+                                Some((i, d2)) if d2 < gates.accept => Choice::Match(i, d2),
+                                Some((_, d2)) if d2 <= gates.new => Choice::Ambiguous,
+                                _ => Choice::New,
+                            }
+                        }
                     }
                 }
             };
@@ -404,6 +444,50 @@ impl Slam {
         }
     }
 
+    /// JCBB over a scan's marks: every point feature individually inside the accept gate is a
+    /// candidate; the joint test uses the gate's probability.
+    fn jcbb_points(
+        &self,
+        scan: &PointScan,
+        obs: &[(Vector2<f64>, Matrix2<f64>)],
+    ) -> jcbb::Hypothesis {
+        let accept = self.params.points.accept;
+        let candidates: Vec<Vec<jcbb::Candidate>> = obs
+            .iter()
+            .enumerate()
+            .map(|(k, (z, r))| {
+                let mut c: Vec<(f64, jcbb::Candidate)> = (0..self.ekf.features().len())
+                    .filter(|&i| self.ekf.features()[i].kind == FeatureKind::Point)
+                    .filter_map(|i| {
+                        let inn = self.linearize(i, &scan.sensor, z, r);
+                        let d2 = self.ekf.mahalanobis2(i, &inn)?;
+                        (d2 < accept).then_some((
+                            d2,
+                            jcbb::Candidate {
+                                obs: k,
+                                feature: i,
+                                inn,
+                            },
+                        ))
+                    })
+                    .collect();
+                // Nearest first: the search finds good sets early and cuts more.
+                c.sort_by(|a, b| a.0.total_cmp(&b.0));
+                c.into_iter().map(|(_, c)| c).collect()
+            })
+            .collect();
+        use statrs::distribution::{ChiSquared, ContinuousCDF};
+        let p = ChiSquared::new(2.0).expect("2 dof").cdf(accept);
+        let h = jcbb::associate(&self.ekf, &candidates, p);
+        self.jcbb_nodes.set(self.jcbb_nodes.get() + h.nodes as u64);
+        h
+    }
+
+    /// Search nodes JCBB has visited so far (its cost).
+    pub fn jcbb_nodes(&self) -> u64 {
+        self.jcbb_nodes.get()
+    }
+
     /// The feature of `kind` with the least D² to observation `z`, and that D².
     fn nearest(
         &self,
@@ -564,6 +648,7 @@ mod tests {
             initialization: Initialization::Jacobian,
             unconfirmed_timeout_ns: 1_000_000_000,
             linearization: Linearization::Standard,
+            association: Association::NearestNeighbour,
         }
     }
 
