@@ -391,15 +391,24 @@ fn jcbb_pairs_a_rotated_scan_correctly_where_nearest_neighbour_pairs_it_off_by_o
 #[test]
 fn the_long_and_cluttered_scenarios_load_and_run() {
     // Each for 20 s of its hours: the scenario files are valid and the missions start as meant.
-    for (name, marks) in [("circle.toml", true), ("office_long.toml", false), ("orchard.toml", true)] {
+    for (name, marks) in [
+        ("circle.toml", true),
+        ("office_long.toml", false),
+        ("orchard.toml", true),
+    ] {
         let mut s = common::scenario(name);
         s.scenario.duration = 20.0;
-        let summary = mjslam::Mission::new(s).unwrap().run(&mut mjslam::NoSink).unwrap();
+        let summary = mjslam::Mission::new(s)
+            .unwrap()
+            .run(&mut mjslam::NoSink)
+            .unwrap();
         let rec = summary.slam.unwrap();
         assert!(!rec.final_map().is_empty(), "{name}: nothing mapped");
         assert!(rec.slam_ate() < 0.1, "{name}: ATE {}", rec.slam_ate());
         assert_eq!(
-            rec.final_map().iter().all(|f| f.kind == mjslam::geometry::FeatureKind::Point),
+            rec.final_map()
+                .iter()
+                .all(|f| f.kind == mjslam::geometry::FeatureKind::Point),
             marks,
             "{name}"
         );
