@@ -325,6 +325,9 @@ pub struct Lines {
     pub rho_std: f64,
     /// An α noise floor added to the propagated covariance, rad (default 0.002).
     pub alpha_std: f64,
+    /// Segments whose residuals fail a χ²(N − 2) test at this probability are dropped (bent
+    /// round a corner or a door edge); 0 (default) keeps them.
+    pub residual_confidence: f64,
 }
 
 impl Default for Lines {
@@ -336,6 +339,7 @@ impl Default for Lines {
             min_length: 0.8,
             rho_std: 0.002,
             alpha_std: 0.002,
+            residual_confidence: 0.0,
         }
     }
 }
@@ -825,6 +829,13 @@ impl Lines {
             std::f64::consts::PI,
             " rad",
         )?;
+        if !(0.0..1.0).contains(&self.residual_confidence) {
+            return Err(c.invalid(
+                "lines.residual_confidence",
+                "a probability in [0, 1)",
+                self.residual_confidence.to_string(),
+            ));
+        }
         c.at_least("lines.min_points", self.min_points, 3)
     }
 }

@@ -261,3 +261,65 @@ fn extraction_covariance_matches_the_scatter_of_500_scans() {
         );
     }
 }
+
+#[test]
+fn the_residual_test_keeps_straight_walls_and_drops_bent_ones() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let lidar = scenario::Lidar {
+        range_noise_std: 0.01,
+        ..scenario::Lidar::default()
+    };
+    let tested = scenario::Lines {
+        residual_confidence: 0.99,
+        ..scenario::Lines::default()
+    };
+    let (with, without) = (
+        LineExtractor::new(&tested, &lidar),
+        LineExtractor::new(&scenario::Lines::default(), &lidar),
+    );
+    // Beams over ±30° at a wall x = 2 + bow·|y| (a 4 cm bow over ±1.15 m stays under the 6 cm
+    // split distance, so it comes out as one segment), 1 cm range noise, 200 seeded scans each.
+    let scans = |bow: f64, seed: u64| -> Vec<LaserScan> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        (0..200)
+            .map(|_| {
+                let n = 360;
+                let inc = std::f64::consts::TAU / n as f64;
+                let ranges = (0..n)
+                    .map(|i| {
+                        let a = -std::f64::consts::PI + i as f64 * inc;
+                        if a.abs() > 30f64.to_radians() {
+                            return f64::INFINITY;
+                        }
+                        // Intersect the beam with x = 2 + bow |y| (y = x tan a).
+                        let t = a.tan().abs();
+                        let x = 2.0 / (1.0 - bow * t);
+                        x / a.cos() + noise.sample(&mut rng)
+                    })
+                    .collect();
+                LaserScan {
+                    stamp_ns: 0,
+                    angle_min: -std::f64::consts::PI,
+                    angle_increment: inc,
+                    range_min: 0.05,
+                    range_max: 8.0,
+                    ranges,
+                }
+            })
+            .collect()
+    };
+    let kept = |x: &LineExtractor, scans: &[LaserScan]| {
+        scans.iter().filter(|s| x.extract(s).len() == 1).count()
+    };
+    let straight = scans(0.0, 1);
+    let bent = scans(0.035, 2);
+    assert_eq!(kept(&without, &straight), 200);
+    assert_eq!(kept(&without, &bent), 200, "the bow is under the split distance");
+    // At 99% a straight wall fails 1% of the time: keep at least 96% (binomial, p ≈ 1e-3).
+    let k = kept(&with, &straight);
+    assert!(k >= 192, "straight walls kept {k}/200");
+    let b = kept(&with, &bent);
+    assert!(b <= 20, "bent walls kept {b}/200");
+}

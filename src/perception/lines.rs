@@ -173,6 +173,27 @@ impl LineExtractor {
             cov += j * j.transpose();
         }
         cov *= self.range_noise_std.powi(2);
+        // A straight wall's residuals are the range noise seen along the normal: their
+        // normalized sum of squares is χ²(N − 2). A segment bent round a corner or a door edge
+        // fails the test (`residual_confidence`; 0 turns it off).
+        if self.cfg.residual_confidence > 0.0 && pts.len() > 2 {
+            let sigma = self.range_noise_std.max(1e-9);
+            let chi2: f64 = pts
+                .iter()
+                .map(|p| {
+                    let e = nrm.dot(p) - rho;
+                    let along = nrm.dot(&p.normalize()).abs().max(0.05);
+                    (e / (sigma * along)).powi(2)
+                })
+                .sum();
+            use statrs::distribution::{ChiSquared, ContinuousCDF};
+            let limit = ChiSquared::new((pts.len() - 2) as f64)
+                .expect("positive degrees of freedom")
+                .inverse_cdf(self.cfg.residual_confidence);
+            if chi2 > limit {
+                return None;
+            }
+        }
         let floor = Matrix2::new(
             self.cfg.rho_std.powi(2),
             0.0,
