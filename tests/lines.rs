@@ -316,7 +316,11 @@ fn the_residual_test_keeps_straight_walls_and_drops_bent_ones() {
     let straight = scans(0.0, 1);
     let bent = scans(0.035, 2);
     assert_eq!(kept(&without, &straight), 200);
-    assert_eq!(kept(&without, &bent), 200, "the bow is under the split distance");
+    assert_eq!(
+        kept(&without, &bent),
+        200,
+        "the bow is under the split distance"
+    );
     // At 99% a straight wall fails 1% of the time: keep at least 96% (binomial, p ≈ 1e-3).
     let k = kept(&with, &straight);
     assert!(k >= 192, "straight walls kept {k}/200");
