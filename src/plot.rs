@@ -247,6 +247,19 @@ fn draw_robot_uncertainty(chart: &mut Chart, rec: &Record, k: f64) -> DrawResult
     Ok(())
 }
 
+/// The series' legend, upper right, as every figure here draws it.
+fn legend<'a, 'b: 'a>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+}
+
 fn bounds(v: &[f64]) -> (f64, f64) {
     let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -317,14 +330,7 @@ pub fn anees_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Pa
         .map_err(draw)?
         .label("ANEES")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], SLAM.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(draw)?;
+    legend(&mut chart).map_err(draw)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
@@ -492,14 +498,7 @@ pub fn nis_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path
             .map_err(draw)?
             .label("χ² density, 2 dof")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(draw)?;
+        legend(&mut chart).map_err(draw)?;
     }
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
@@ -558,14 +557,7 @@ pub fn ate_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path
         .map_err(draw)?
         .label("odometry")
         .legend(|(x, y)| Circle::new((x + 10, y), 4, ODOMETRY.filled()));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(draw)?;
+    legend(&mut chart).map_err(draw)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())

@@ -283,19 +283,24 @@ impl Builder {
         Ok(())
     }
 
+    /// A record's time `t` (s) in ns, which must not go back.
+    fn time(&self, t: f64) -> Result<u64> {
+        let ns = seconds_to_ns(t)?;
+        if ns < self.last_ns {
+            bail!(
+                "expected times that do not decrease, found {t} s after {} s",
+                self.last_ns as f64 * 1e-9
+            );
+        }
+        Ok(ns)
+    }
+
     fn mjslam_line(&mut self, line: &str) -> Result<()> {
         let f: Vec<&str> = line.split_whitespace().collect();
         match f[0] {
             "ODOM" => {
                 let v = numbers(&f[1..], 10, "t dx dy dθ and six covariance entries")?;
-                let t = seconds_to_ns(v[0])?;
-                if t < self.last_ns {
-                    bail!(
-                        "expected times that do not decrease, found {} s after {} s",
-                        v[0],
-                        self.last_ns as f64 * 1e-9
-                    );
-                }
+                let t = self.time(v[0])?;
                 let c = [[v[4], v[5], v[6]], [v[5], v[7], v[8]], [v[6], v[8], v[9]]];
                 check_covariance(&c.concat(), 3)?;
                 let start = self.last_ns;
@@ -303,14 +308,7 @@ impl Builder {
             }
             "RB" => {
                 let v = numbers(&f[1..], 6, "t range bearing and three covariance entries")?;
-                let t = seconds_to_ns(v[0])?;
-                if t < self.last_ns {
-                    bail!(
-                        "expected times that do not decrease, found {} s after {} s",
-                        v[0],
-                        self.last_ns as f64 * 1e-9
-                    );
-                }
+                let t = self.time(v[0])?;
                 if v[1] <= 0.0 {
                     bail!("expected a positive range, found {}", v[1]);
                 }
