@@ -805,3 +805,28 @@ fn unsafe_sigint(pid: u32) {
         .success();
     assert!(ok, "kill -INT {pid}");
 }
+
+#[test]
+fn rrd_grows_linearly_with_the_mission() {
+    // The paths are sent in per-second pieces, never re-sent whole: twice the mission, at most
+    // 2.2 times the file (it was 4.07× when the paths were re-logged every second).
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = common::repo().join("scenarios/loop.toml");
+    let size = |secs: &str| {
+        let rrd = dir.path().join(format!("loop_{secs}.rrd"));
+        let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .args(["run", scenario.to_str().unwrap(), "--duration", secs])
+            .arg("--rrd")
+            .arg(&rrd)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::metadata(&rrd).unwrap().len() as f64
+    };
+    let (t, t2) = (size("60"), size("120"));
+    assert!(t2 <= 2.2 * t, "60 s: {t} B, 120 s: {t2} B ({:.2}×)", t2 / t);
+    assert!(
+        t2 > 1.2 * t,
+        "the longer run must hold more: {t} B vs {t2} B"
+    );
+}
