@@ -202,3 +202,119 @@ fn an_update_that_flips_a_lines_sign_flips_its_covariance_too() {
     assert!(wrap_angle(ekf.state()[4] - x_dense[4] - std::f64::consts::PI).abs() < 1e-12);
     check_symmetric_psd(ekf.covariance(), 0);
 }
+
+/// A filter with `n` random point marks and a random covariance history.
+fn random_filter(rng: &mut ChaCha8Rng, n: usize) -> Ekf {
+    let mut ekf = Ekf::new(Pose2::new(0.2, 0.1, 0.3), random_cov3(rng));
+    for _ in 0..n {
+        let r = random_cov2(rng);
+        let z = Vector2::new(rng.random_range(0.5..4.0), rng.random_range(-3.1..3.1));
+        let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
+        ekf.augment(
+            NewFeature {
+                kind: FeatureKind::Point,
+                label: None,
+                value: m,
+                gx,
+                gz,
+                r,
+            },
+            Initialization::Jacobian,
+        );
+        ekf.predict_with(&Pose2::new(0.05, 0.0, 0.02), &random_cov3(rng));
+    }
+    ekf
+}
+
+/// k distinct features' linearized measurements at the current estimate.
+fn random_innovations(rng: &mut ChaCha8Rng, ekf: &Ekf, k: usize) -> Vec<(usize, Innovation)> {
+    let n = ekf.features().len();
+    let mut chosen: Vec<usize> = Vec::new();
+    while chosen.len() < k {
+        let i = rng.random_range(0..n);
+        if !chosen.contains(&i) {
+            chosen.push(i);
+        }
+    }
+    chosen
+        .into_iter()
+        .map(|i| {
+            let (h, ..) = point::observe(&ekf.pose(), &Pose2::default(), &ekf.feature(i));
+            let z = h + Vector2::new(rng.random_range(-0.05..0.05), rng.random_range(-0.02..0.02));
+            (i, innovation(ekf, i, z, random_cov2(rng)))
+        })
+        .collect()
+}
+
+#[test]
+fn batched_update_equals_the_dense_formula_and_sequential_updates_of_fixed_jacobians() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for (n, k) in [(5, 1), (20, 4), (60, 8), (200, 12)] {
+        let ekf = random_filter(&mut rng, n);
+        let obs = random_innovations(&mut rng, &ekf, k);
+        // Dense: stacked H, S = H P Hᵀ + R, K = P Hᵀ S⁻¹.
+        let dim = ekf.state().len();
+        let mut h = DMatrix::zeros(2 * k, dim);
+        let mut r = DMatrix::zeros(2 * k, 2 * k);
+        let mut nu = nalgebra::DVector::zeros(2 * k);
+        for (a, (i, inn)) in obs.iter().enumerate() {
+            h.view_mut((2 * a, 0), (2, dim))
+                .copy_from(&dense_h(dim, ekf.feature_index(*i), inn));
+            r.view_mut((2 * a, 2 * a), (2, 2)).copy_from(&inn.r);
+            nu.rows_mut(2 * a, 2).copy_from(&inn.nu);
+        }
+        let p = ekf.covariance().clone();
+        let s = &h * &p * h.transpose() + &r;
+        let kg = &p * h.transpose() * s.try_inverse().unwrap();
+        let p_dense = &p - &kg * &h * &p;
+        let x_dense = ekf.state() + &kg * &nu;
+        let mut batched = ekf.clone();
+        batched.update_batch(&obs).unwrap();
+        let dp = (batched.covariance() - &p_dense).abs().max();
+        let mut dx = batched.state() - &x_dense;
+        dx[2] = wrap_angle(dx[2]);
+        assert!(
+            dp < 1e-9 && dx.abs().max() < 1e-9,
+            "n {n}, k {k}: |ΔP| {dp:e}, |Δx| {:e}",
+            dx.abs().max()
+        );
+        check_symmetric_psd(batched.covariance(), n);
+        // Sequential updates with the same (fixed) Jacobians and innovations corrected for the
+        // earlier updates (a linear model: ν_b − H_b Δx) give the same.
+        let mut seq = ekf.clone();
+        for (i, inn) in &obs {
+            let dxs = seq.state() - ekf.state();
+            let hb = dense_h(dim, ekf.feature_index(*i), inn);
+            let shift = &hb * &dxs;
+            let corrected = Innovation {
+                nu: inn.nu - Vector2::new(shift[0], shift[1]),
+                ..*inn
+            };
+            seq.update(*i, &corrected).unwrap();
+        }
+        let dp = (batched.covariance() - seq.covariance()).abs().max();
+        let mut dx = batched.state() - seq.state();
+        dx[2] = wrap_angle(dx[2]);
+        assert!(
+            dp < 1e-9 && dx.abs().max() < 1e-9,
+            "n {n}, k {k}: batched vs sequential |ΔP| {dp:e}, |Δx| {:e}",
+            dx.abs().max()
+        );
+    }
+}
+
+#[test]
+fn batched_updates_keep_the_covariance_symmetric_psd_over_a_long_sequence() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut ekf = random_filter(&mut rng, 30);
+    for step in 0..300 {
+        ekf.predict_with(
+            &Pose2::new(rng.random_range(0.0..0.2), 0.0, rng.random_range(-0.1..0.1)),
+            &random_cov3(&mut rng),
+        );
+        let k = rng.random_range(1..8);
+        let obs = random_innovations(&mut rng, &ekf, k);
+        ekf.update_batch(&obs).unwrap();
+        check_symmetric_psd(ekf.covariance(), step);
+    }
+}

@@ -345,6 +345,79 @@ impl Ekf {
         Ok(nis)
     }
 
+    /// The EKF update with several measurements at once (features `obs[a].0`, each measured
+    /// once): the stacked `H` (2k × n, zero but for each row pair's pose and feature blocks),
+    ///
+    /// ```text
+    /// S = H P Hᵀ + R (2k × 2k),   K = P Hᵀ S⁻¹,   x ← x + K ν,   P ← P − K (P Hᵀ)ᵀ
+    /// ```
+    ///
+    /// with `P Hᵀ` built block by block in O(n k) and the covariance update one pass over the
+    /// upper triangle of P, mirrored. It equals the sequential updates of the same linearized
+    /// measurements; it differs from [`Self::update`] applied one after the other only through
+    /// the relinearization between them. Returns each measurement's NIS against its own block
+    /// of S (as the sequential update reports it before its own update), or an error (and
+    /// changes nothing) when S is not positive definite.
+    pub fn update_batch(&mut self, obs: &[(usize, Innovation)]) -> Result<Vec<f64>, UpdateError> {
+        let k = obs.len();
+        let n = self.x.len();
+        if k == 0 {
+            return Ok(Vec::new());
+        }
+        let mut pht = DMatrix::zeros(n, 2 * k);
+        for (a, (i, inn)) in obs.iter().enumerate() {
+            let j = self.features[*i].index;
+            let block = self.p.columns(0, 3) * inn.hx.transpose()
+                + self.p.columns(j, 2) * inn.hm.transpose();
+            pht.columns_mut(2 * a, 2).copy_from(&block);
+        }
+        let mut s = DMatrix::zeros(2 * k, 2 * k);
+        let mut nu = DVector::zeros(2 * k);
+        for (a, (i, inn)) in obs.iter().enumerate() {
+            let j = self.features[*i].index;
+            nu.fixed_rows_mut::<2>(2 * a).copy_from(&inn.nu);
+            for b in 0..k {
+                let col = pht.columns(2 * b, 2);
+                let mut sab = inn.hx * col.fixed_rows::<3>(0) + inn.hm * col.fixed_rows::<2>(j);
+                if a == b {
+                    sab += inn.r;
+                }
+                s.fixed_view_mut::<2, 2>(2 * a, 2 * b).copy_from(&sab);
+            }
+        }
+        let s = 0.5 * (&s + s.transpose());
+        let not_pd = UpdateError::NotPositiveDefinite {
+            s00: s[(0, 0)],
+            s01: s[(0, 1)],
+            s11: s[(1, 1)],
+        };
+        let chol = s.clone().cholesky().ok_or(not_pd)?;
+        let nis = (0..k)
+            .map(|a| {
+                let saa = s.fixed_view::<2, 2>(2 * a, 2 * a).into_owned();
+                let v = nu.fixed_rows::<2>(2 * a).into_owned();
+                saa.try_inverse()
+                    .map_or(f64::INFINITY, |inv| (v.transpose() * inv * v)[(0, 0)])
+            })
+            .collect();
+        // K = P Hᵀ S⁻¹, from S Kᵀ = (P Hᵀ)ᵀ.
+        let k_gain = chol.solve(&pht.transpose()).transpose(); // n × 2k
+        self.x += &k_gain * &nu;
+        self.x[2] = wrap_angle(self.x[2]);
+        for c in 0..n {
+            for r in 0..=c {
+                let mut d = 0.0;
+                for q in 0..2 * k {
+                    d += k_gain[(r, q)] * pht[(c, q)];
+                }
+                self.p[(r, c)] -= d;
+            }
+        }
+        self.p.fill_lower_triangle_with_upper_triangle();
+        self.normalize_feature_blocks();
+        Ok(nis)
+    }
+
     /// Adds a feature from the inverse observation model `m = g(x, z)` (see [`NewFeature`]):
     /// the lab's augmentation (seed 001, "state augmentation"), the state growing from 3 + 2n
     /// to 3 + 2n + 2 with
