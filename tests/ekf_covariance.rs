@@ -4,7 +4,7 @@
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, NewFeature, point};
-use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2};
+use nalgebra::{DMatrix, Matrix2, Matrix2x3, Matrix3, Vector2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -34,6 +34,29 @@ fn innovation(ekf: &Ekf, i: usize, z: Vector2<f64>, r: Matrix2<f64>) -> Innovati
         hm,
         r,
     }
+}
+
+/// Adds a mark seen at a random range and bearing with a random noise; returns the
+/// augmentation's Jacobians and that noise.
+fn add_random_mark(
+    rng: &mut ChaCha8Rng,
+    ekf: &mut Ekf,
+) -> (Matrix2x3<f64>, Matrix2<f64>, Matrix2<f64>) {
+    let r = random_cov2(rng);
+    let z = Vector2::new(rng.random_range(0.5..4.0), rng.random_range(-3.1..3.1));
+    let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
+    ekf.augment(
+        NewFeature {
+            kind: FeatureKind::Point,
+            label: None,
+            value: m,
+            gx,
+            gz,
+            r,
+        },
+        Initialization::Jacobian,
+    );
+    (gx, gz, r)
 }
 
 fn check_symmetric_psd(p: &DMatrix<f64>, step: usize) {
@@ -87,20 +110,7 @@ fn long_random_sequence_keeps_covariance_symmetric_psd_and_equal_to_dense_formul
                 }
             }
             _ => {
-                let r = random_cov2(&mut rng);
-                let z = Vector2::new(rng.random_range(0.5..4.0), rng.random_range(-3.1..3.1));
-                let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
-                ekf.augment(
-                    NewFeature {
-                        kind: FeatureKind::Point,
-                        label: None,
-                        value: m,
-                        gx,
-                        gz,
-                        r,
-                    },
-                    Initialization::Jacobian,
-                );
+                let (gx, gz, r) = add_random_mark(&mut rng, &mut ekf);
                 // Dense: P⁺ = Y blkdiag(P, R) Yᵀ with Y = [I 0; Gx 0… Gz].
                 let mut y = DMatrix::zeros(n + 2, n + 2);
                 y.view_mut((0, 0), (n, n)).fill_with_identity();
@@ -207,20 +217,7 @@ fn an_update_that_flips_a_lines_sign_flips_its_covariance_too() {
 fn random_filter(rng: &mut ChaCha8Rng, n: usize) -> Ekf {
     let mut ekf = Ekf::new(Pose2::new(0.2, 0.1, 0.3), random_cov3(rng));
     for _ in 0..n {
-        let r = random_cov2(rng);
-        let z = Vector2::new(rng.random_range(0.5..4.0), rng.random_range(-3.1..3.1));
-        let (m, gx, gz) = point::invert(&ekf.pose(), &Pose2::default(), &z);
-        ekf.augment(
-            NewFeature {
-                kind: FeatureKind::Point,
-                label: None,
-                value: m,
-                gx,
-                gz,
-                r,
-            },
-            Initialization::Jacobian,
-        );
+        add_random_mark(rng, &mut ekf);
         ekf.predict_with(&Pose2::new(0.05, 0.0, 0.02), &random_cov3(rng));
     }
     ekf

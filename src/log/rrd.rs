@@ -368,22 +368,31 @@ impl RrdSink {
         }
     }
 
+    /// Writes out what is batched (a viewer gets `timeout` to take it); keeps the first error.
+    fn flush(&mut self, timeout: Duration) {
+        let Some(rec) = &self.rec else { return };
+        let r = match self.target {
+            Target::File(_) => rec.flush_blocking(),
+            _ => rec.flush_with_timeout(timeout),
+        };
+        if let Err(e) = r
+            && self.error.is_none()
+        {
+            self.error = Some(anyhow::anyhow!("writing {}: {e}", self.target.describe()));
+        }
+    }
+
     /// Sets the time; at each new simulated second, cuts the chunks and writes them out.
     fn time(&mut self, ns: u64) {
-        let Some(rec) = &self.rec else { return };
+        if self.rec.is_none() {
+            return;
+        }
         let second = ns / 1_000_000_000;
         if second > self.last_flush_s {
             self.last_flush_s = second;
-            let r = match self.target {
-                Target::File(_) => rec.flush_blocking(),
-                _ => rec.flush_with_timeout(Duration::from_secs(5)),
-            };
-            if let Err(e) = r
-                && self.error.is_none()
-            {
-                self.error = Some(anyhow::anyhow!("writing {}: {e}", self.target.describe()));
-            }
+            self.flush(Duration::from_secs(5));
         }
+        let Some(rec) = &self.rec else { return };
         rec.set_duration_secs(TIMELINE, ns as f64 * 1e-9);
         rec.set_time_sequence(SCAN_TIMELINE, self.scans as i64);
     }
@@ -731,17 +740,7 @@ impl Sink for RrdSink {
 
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
         self.send_paths();
-        if let Some(rec) = &self.rec {
-            let r = match self.target {
-                Target::File(_) => rec.flush_blocking(),
-                _ => rec.flush_with_timeout(Duration::from_secs(10)),
-            };
-            if let Err(e) = r
-                && self.error.is_none()
-            {
-                self.error = Some(anyhow::anyhow!("flushing {}: {e}", self.target.describe()));
-            }
-        }
+        self.flush(Duration::from_secs(10));
         match self.error.take() {
             Some(e) => Err(e),
             None => Ok(()),
