@@ -44,6 +44,10 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
             scenario::AssociationMode::Nn => crate::slam::Association::NearestNeighbour,
             scenario::AssociationMode::Jcbb => crate::slam::Association::Jcbb,
         },
+        update: match cfg.update {
+            scenario::UpdateMode::Batch => crate::slam::Update::Batch,
+            scenario::UpdateMode::Sequential => crate::slam::Update::Sequential,
+        },
     }
 }
 

@@ -424,6 +424,17 @@ pub enum LinearizationMode {
     Oc,
 }
 
+/// How a scan's observations update the filter (see `slam::Update`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum UpdateMode {
+    /// All of a scan's accepted observations in one update.
+    #[default]
+    Batch,
+    /// One update per observation.
+    Sequential,
+}
+
 /// How marks without ids are associated (see `slam::Association`).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
@@ -456,6 +467,9 @@ pub struct SlamSettings {
     /// How marks are associated under unknown correspondence: `nn` (default, nearest
     /// neighbour) or `jcbb`.
     pub association: AssociationMode,
+    /// How a scan's accepted observations update the filter: `batch` (default, one update per
+    /// scan) or `sequential` (one per observation, the lab's loop).
+    pub update: UpdateMode,
     /// The variance of `large_variance` initialization, m² (default 100).
     pub large_variance: f64,
     /// `slam` (default) or `localization`.
@@ -487,6 +501,7 @@ impl Default for SlamSettings {
             initialization: InitializationMode::Jacobian,
             linearization: LinearizationMode::Standard,
             association: AssociationMode::Nn,
+            update: UpdateMode::Batch,
             large_variance: 100.0,
             mode: SlamMode::Slam,
             features: vec![FeatureKind::Point],

@@ -27,6 +27,7 @@ fn params(linearization: Linearization) -> Params {
         unconfirmed_timeout_ns: 1_000_000_000,
         linearization,
         association: mjslam::slam::Association::NearestNeighbour,
+        update: mjslam::slam::Update::Batch,
     }
 }
 

@@ -313,5 +313,9 @@ fn batched_updates_keep_the_covariance_symmetric_psd_over_a_long_sequence() {
         let obs = random_innovations(&mut rng, &ekf, k);
         ekf.update_batch(&obs).unwrap();
         check_symmetric_psd(ekf.covariance(), step);
+        // The downdate is one product W Wᵀ whose every entry sums the same terms in the same
+        // order as its mirror: P stays exactly symmetric, with no mirroring pass.
+        let p = ekf.covariance();
+        assert_eq!((p - p.transpose()).abs().max(), 0.0, "step {step}, k {k}");
     }
 }

@@ -400,20 +400,17 @@ impl Ekf {
                     .map_or(f64::INFINITY, |inv| (v.transpose() * inv * v)[(0, 0)])
             })
             .collect();
-        // K = P Hᵀ S⁻¹, from S Kᵀ = (P Hᵀ)ᵀ.
-        let k_gain = chol.solve(&pht.transpose()).transpose(); // n × 2k
-        self.x += &k_gain * &nu;
+        // With S = L Lᵀ and W = P Hᵀ L⁻ᵀ (n × 2k): K ν = W (L⁻¹ ν) and K S Kᵀ = W Wᵀ, a
+        // symmetric rank-2k downdate done as one matrix product over P (matrixmultiply's
+        // kernel: every entry sums the same products in the same order as its mirror, so P
+        // stays exactly symmetric and needs no mirroring pass).
+        let l = chol.l();
+        let wt = l.solve_lower_triangular(&pht.transpose()).ok_or(not_pd)?; // 2k × n
+        let lnu = l.solve_lower_triangular(&nu).ok_or(not_pd)?;
+        self.x += wt.tr_mul(&lnu);
         self.x[2] = wrap_angle(self.x[2]);
-        for c in 0..n {
-            for r in 0..=c {
-                let mut d = 0.0;
-                for q in 0..2 * k {
-                    d += k_gain[(r, q)] * pht[(c, q)];
-                }
-                self.p[(r, c)] -= d;
-            }
-        }
-        self.p.fill_lower_triangle_with_upper_triangle();
+        let w = wt.transpose();
+        self.p.gemm(-1.0, &w, &wt, 1.0);
         self.normalize_feature_blocks();
         Ok(nis)
     }

@@ -46,6 +46,25 @@ pub struct Params {
     pub linearization: Linearization,
     /// How marks without ids are associated.
     pub association: Association,
+    /// How a scan's accepted observations update the filter.
+    pub update: Update,
+}
+
+/// How the accepted observations of one scan update the filter.
+///
+/// Association decides per observation in both; in [`Update::Batch`] every decision is taken
+/// against the state before the scan's update, then all of them go into one
+/// [`Ekf::update_batch`] (stacked H, one pass over P), and new features are added after it.
+/// The two differ only through relinearization: the sequential update evaluates each
+/// observation's Jacobians (and, for lines, its association) at the state the previous
+/// observations of the scan left; for linear models they are equal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Update {
+    /// One update per scan (default).
+    #[default]
+    Batch,
+    /// One update per observation, in the scan's order (the lecture's and the lab's loop).
+    Sequential,
 }
 
 /// How observations without ids are paired with features.
@@ -267,6 +286,8 @@ impl Slam {
             })
             .collect();
         let mut out = vec![Outcome::Dropped; obs.len()];
+        let batched = self.params.update == Update::Batch;
+        let mut pending = Vec::new();
         for (k, (z, r)) in obs.iter().enumerate() {
             if let Some(uid) = uids[k] {
                 out[k] = self.use_match(
@@ -279,9 +300,11 @@ impl Slam {
                         r: *r,
                         ends: None,
                     },
+                    batched.then_some((&mut pending, k)),
                 );
             }
         }
+        self.run_batch(&pending, &mut out);
         for (k, (z, r)) in obs.iter().enumerate() {
             if choice[k] == Choice::New {
                 out[k] = self.add(
@@ -306,8 +329,11 @@ impl Slam {
     /// a new feature (SLAM) or is dropped (localization).
     pub fn observe_lines(&mut self, scan: &LineScan) -> Vec<Outcome> {
         self.last_d2.clear();
+        let batched = self.params.update == Update::Batch;
+        let mut pending = Vec::new();
+        let mut new = Vec::new();
         let mut out = Vec::with_capacity(scan.lines.len());
-        for l in &scan.lines {
+        for (slot, l) in scan.lines.iter().enumerate() {
             let z = Vector2::new(l.rho, l.alpha);
             let r = mat2(&l.covariance);
             let obs = Obs {
@@ -324,13 +350,22 @@ impl Slam {
             let o = match best {
                 Some((i, d2)) if d2 < gates.accept => {
                     let uid = self.ekf.features()[i].uid;
-                    self.use_match(uid, &obs)
+                    self.use_match(uid, &obs, batched.then_some((&mut pending, slot)))
                 }
                 _ if self.localization => Outcome::Dropped,
                 Some((_, d2)) if d2 <= gates.new => Outcome::Dropped,
+                // Added after the batch, so that feature indices stay put until then.
+                _ if batched => {
+                    new.push((slot, obs));
+                    Outcome::Dropped
+                }
                 _ => self.add(None, &obs),
             };
             out.push(o);
+        }
+        self.run_batch(&pending, &mut out);
+        for (slot, obs) in new {
+            out[slot] = self.add(None, &obs);
         }
         self.fuse_duplicates(FeatureKind::Line, scan.stamp_ns);
         self.drop_unconfirmed(FeatureKind::Line, scan.stamp_ns);
@@ -369,16 +404,34 @@ impl Slam {
         }
     }
 
-    /// Counts the association, and updates if the feature is confirmed.
-    fn use_match(&mut self, uid: u64, o: &Obs) -> Outcome {
+    /// Counts the association, and updates if the feature is confirmed; with `batch`, the
+    /// update is deferred: its linearization joins `batch` (with `slot`, the observation's place
+    /// in the scan) and the outcome says `Updated` with a NaN NIS until [`Self::run_batch`].
+    fn use_match(
+        &mut self,
+        uid: u64,
+        o: &Obs,
+        batch: Option<(&mut Vec<(usize, usize, Innovation)>, usize)>,
+    ) -> Outcome {
         let i = self.ekf.index_of(uid).expect("matched features exist");
         let seen = self.ekf.features()[i].observations;
         self.ekf.count_observation(i);
         let out = if seen >= self.params.gates(o.kind).min_observations {
             let inn = self.linearize(i, o.sensor, &o.z, &o.r);
-            match self.ekf.update(i, &inn) {
-                Ok(nis) => Outcome::Updated { feature: uid, nis },
-                Err(UpdateError::NotPositiveDefinite { .. }) => Outcome::Rejected { feature: uid },
+            match batch {
+                Some((pending, slot)) => {
+                    pending.push((slot, i, inn));
+                    Outcome::Updated {
+                        feature: uid,
+                        nis: f64::NAN,
+                    }
+                }
+                None => match self.ekf.update(i, &inn) {
+                    Ok(nis) => Outcome::Updated { feature: uid, nis },
+                    Err(UpdateError::NotPositiveDefinite { .. }) => {
+                        Outcome::Rejected { feature: uid }
+                    }
+                },
             }
         } else {
             Outcome::Counted { feature: uid }
@@ -386,6 +439,31 @@ impl Slam {
         let span = o.ends.map(|e| self.span(i, o.sensor, e));
         self.ekf.touch(i, o.stamp_ns, span);
         out
+    }
+
+    /// The scan's deferred updates in one [`Ekf::update_batch`], their NIS written into `out`;
+    /// if S is not positive definite, nothing changes and all of them are `Rejected`.
+    fn run_batch(&mut self, pending: &[(usize, usize, Innovation)], out: &mut [Outcome]) {
+        if pending.is_empty() {
+            return;
+        }
+        let obs: Vec<(usize, Innovation)> = pending.iter().map(|&(_, i, inn)| (i, inn)).collect();
+        match self.ekf.update_batch(&obs) {
+            Ok(nis) => {
+                for (&(slot, _, _), v) in pending.iter().zip(nis) {
+                    if let Outcome::Updated { nis, .. } = &mut out[slot] {
+                        *nis = v;
+                    }
+                }
+            }
+            Err(UpdateError::NotPositiveDefinite { .. }) => {
+                for &(slot, _, _) in pending {
+                    if let Outcome::Updated { feature, .. } = out[slot] {
+                        out[slot] = Outcome::Rejected { feature };
+                    }
+                }
+            }
+        }
     }
 
     /// Augments the state with a new feature from the observation.
@@ -649,6 +727,7 @@ mod tests {
             unconfirmed_timeout_ns: 1_000_000_000,
             linearization: Linearization::Standard,
             association: Association::NearestNeighbour,
+            update: Update::Batch,
         }
     }
 
