@@ -275,6 +275,9 @@ pub struct Marks {
     pub max_range: f64,
     /// Radius of the poles, m (default 0.08): the detector fits a circle of this radius.
     pub radius: f64,
+    /// Poles of varied radius (tree trunks): when set, the detector fits the radius too,
+    /// within [`radius`, `radius_max`] m (default: unset, every pole has `radius`).
+    pub radius_max: Option<f64>,
     /// Adjacent returns further apart than this belong to different clusters, m (default 0.15).
     pub cluster_gap: f64,
     /// A cluster wider than this is not a pole (a wall, say), m (default 0.3).
@@ -296,6 +299,7 @@ impl Default for Marks {
         Self {
             max_range: 2.5,
             radius: 0.08,
+            radius_max: None,
             cluster_gap: 0.15,
             max_width: 0.3,
             min_points: 3,
@@ -859,6 +863,16 @@ impl Marks {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
         c.positive("marks.max_range", self.max_range, 1000.0, " m")?;
         c.positive("marks.radius", self.radius, 100.0, " m")?;
+        if let Some(r) = self.radius_max {
+            c.positive("marks.radius_max", r, 100.0, " m")?;
+            if r < self.radius {
+                return Err(c.invalid(
+                    "marks.radius_max",
+                    &format!("at least marks.radius ({} m)", self.radius),
+                    r.to_string(),
+                ));
+            }
+        }
         c.positive("marks.cluster_gap", self.cluster_gap, 100.0, " m")?;
         c.positive("marks.max_width", self.max_width, 1000.0, " m")?;
         c.positive("marks.max_fit_residual", self.max_fit_residual, 100.0, " m")?;

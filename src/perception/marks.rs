@@ -8,6 +8,12 @@
 //! (plus twice the range noise); its centre is the least-squares fit of a circle of the known `radius` to its points
 //! (Gauss–Newton on Σ(|pᵢ − c| − radius)²), and the fit's covariance `σ² (JᵀJ)⁻¹`, turned to
 //! range/bearing and floored by `range_std`, `bearing_std`, is the observation's.
+//!
+//! Poles of varied radius (`radius_max` set: tree trunks) fit the radius too: Gauss–Newton on
+//! Σ(|pᵢ − c| − r)² over (c, r), r kept in [`radius`, `radius_max`], the centre's covariance
+//! the (c, c) block of `σ² (JᵀJ)⁻¹` of the three-parameter fit (so it carries the radius'
+//! uncertainty); clusters of fewer than 4 returns fit the mid radius, and their range variance
+//! gets the radius' spread, `(radius_max − radius)² / 12`.
 
 use nalgebra::{Matrix2, Vector2};
 
@@ -65,12 +71,12 @@ impl MarkDetector {
                 if !beside((first + n - 1) % n) || !beside((last + 1) % n) {
                     return None;
                 }
-                let obs = self.fit(&pts, scan.angle_increment)?;
+                let (obs, radius) = self.fit(&pts, scan.angle_increment)?;
                 // And its returns lie on a circle of the pole's radius.
                 let c = Vector2::new(obs.range * obs.bearing.cos(), obs.range * obs.bearing.sin());
                 let rms = (pts
                     .iter()
-                    .map(|p| ((p - c).norm() - self.cfg.radius).powi(2))
+                    .map(|p| ((p - c).norm() - radius).powi(2))
                     .sum::<f64>()
                     / pts.len() as f64)
                     .sqrt();
@@ -85,17 +91,25 @@ impl MarkDetector {
     /// Fits a circle of the known radius to `pts` (sensor frame), each point's range noise
     /// weighted by how much it moves the point off the circle: a residual `|pᵢ − c| − radius`
     /// changes with the range by `|jᵢ · uᵢ|`, `jᵢ` the circle's normal and `uᵢ` the beam.
-    fn fit(&self, pts: &[Vector2<f64>], increment: f64) -> Option<PointObs> {
-        let radius = self.cfg.radius;
+    fn fit(&self, pts: &[Vector2<f64>], increment: f64) -> Option<(PointObs, f64)> {
+        let (lo, hi) = (
+            self.cfg.radius,
+            self.cfg.radius_max.unwrap_or(self.cfg.radius),
+        );
+        let free = hi > lo && pts.len() >= 4;
+        let mut radius = 0.5 * (lo + hi);
+        let radius_var = (hi - lo).powi(2) / 12.0;
+        let sigma2 = self.range_noise_std.powi(2);
         let mean = pts.iter().sum::<Vector2<f64>>() / pts.len() as f64;
         // Start behind the returns' mean, seen from the sensor.
         let mut c = mean + radius * mean.normalize();
-        // Jᵀ W J with W in units of 1/σ² (σ applied below).
+        // Jᵀ W J with W in units of 1/σ² (σ applied below); over (c, r) when the radius is
+        // free, of which the (c, c) block's inverse is the centre's.
         let mut jtwj = Matrix2::zeros();
         if pts.len() >= 2 {
             for _ in 0..10 {
-                let mut jtwr = Vector2::zeros();
-                jtwj = Matrix2::zeros();
+                let mut a = nalgebra::Matrix3::zeros();
+                let mut b = nalgebra::Vector3::zeros();
                 for p in pts {
                     let d = c - p;
                     let dist = d.norm();
@@ -105,12 +119,31 @@ impl MarkDetector {
                     let j = d / dist; // ∂|p − c|/∂c
                     let cos = j.dot(&p.normalize()).abs().max(MIN_INCIDENCE);
                     let w = 1.0 / (cos * cos);
-                    jtwj += w * j * j.transpose();
-                    jtwr += w * j * (dist - radius);
+                    let jj = nalgebra::Vector3::new(j.x, j.y, -1.0); // ∂(|p − c| − r)/∂(c, r)
+                    a += w * jj * jj.transpose();
+                    b += w * jj * (dist - radius);
                 }
-                let Some(inv) = jtwj.try_inverse() else { break };
-                let step = inv * jtwr;
-                c -= step;
+                let step = if free {
+                    // The radius' prior, uniform over [lo, hi] taken as a Gaussian of its
+                    // mean and variance (in units of the range noise, as `a` and `b`).
+                    let prior = sigma2 / radius_var;
+                    a[(2, 2)] += prior;
+                    b.z += prior * (radius - 0.5 * (lo + hi));
+                    let Some(inv) = a.try_inverse() else { break };
+                    jtwj = inv
+                        .fixed_view::<2, 2>(0, 0)
+                        .into_owned()
+                        .try_inverse()
+                        .unwrap_or_else(Matrix2::zeros);
+                    inv * b
+                } else {
+                    jtwj = a.fixed_view::<2, 2>(0, 0).into_owned();
+                    let Some(inv) = jtwj.try_inverse() else { break };
+                    let s = inv * b.fixed_rows::<2>(0);
+                    nalgebra::Vector3::new(s.x, s.y, 0.0)
+                };
+                c -= step.fixed_rows::<2>(0);
+                radius = (radius - step.z).clamp(lo, hi);
                 if step.norm() < 1e-9 {
                     break;
                 }
@@ -123,7 +156,6 @@ impl MarkDetector {
         }
         let bearing = c.y.atan2(c.x);
         // The fit's covariance in the sensor's Cartesian frame, turned to (range, bearing).
-        let sigma2 = self.range_noise_std.powi(2);
         let polar = Matrix2::new(
             c.x / range,
             c.y / range,
@@ -141,19 +173,25 @@ impl MarkDetector {
                 increment * increment / 12.0,
             ),
         };
+        // Too few returns to fit a varied radius: the mid radius was assumed, and the centre's
+        // range carries the radius' own spread (uniform over [lo, hi]).
+        let radius_var = if free { 0.0 } else { radius_var };
         let cov = fit_cov
             + Matrix2::new(
-                self.cfg.range_std.powi(2),
+                self.cfg.range_std.powi(2) + radius_var,
                 0.0,
                 0.0,
                 self.cfg.bearing_std.powi(2),
             );
         let cov = 0.5 * (cov + cov.transpose());
-        Some(PointObs {
-            range,
-            bearing,
-            covariance: arr2(&cov),
-            id: None,
-        })
+        Some((
+            PointObs {
+                range,
+                bearing,
+                covariance: arr2(&cov),
+                id: None,
+            },
+            radius,
+        ))
     }
 }

@@ -320,6 +320,11 @@ impl Slam {
                 );
             }
         }
+        // Unidentified marks: a mark mapped twice (a sighting beyond the new-feature gate of
+        // its own feature) is fused as lines are.
+        if scan.marks.iter().all(|m| m.id.is_none()) {
+            self.fuse_duplicates(FeatureKind::Point, scan.stamp_ns);
+        }
         self.drop_unconfirmed(FeatureKind::Point, scan.stamp_ns);
         out
     }
