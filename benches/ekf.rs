@@ -2,7 +2,9 @@
 //! to stream the covariance once (read and write every entry) at the same n.
 //!
 //! `cargo bench --bench ekf`. The update is O(n²) (one pass over P, plus O(n) for S and K), so
-//! its ratio to one streaming pass of P should stay roughly constant as n grows.
+//! its ratio to one streaming pass of P should stay roughly constant as n grows. A scan of k
+//! observations costs one pass batched (`scan_update_batched`, the default) and k passes
+//! sequential (`scan_update_sequential`).
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, NewFeature, point};
@@ -68,6 +70,59 @@ fn stream_covariance_once(bencher: divan::Bencher, n: usize) {
         .bench_local_refs(|p| {
             for v in p.iter_mut() {
                 *v *= 1.000_000_1;
+            }
+        });
+}
+
+/// `k` innovations of distinct marks of `ekf` (the first k after n/2).
+fn innovations(ekf: &Ekf, k: usize) -> Vec<(usize, Innovation)> {
+    let n = ekf.features().len();
+    let r = Matrix2::new(1e-4, 0.0, 0.0, 1e-5);
+    (0..k)
+        .map(|a| {
+            let i = (n / 2 + a) % n;
+            let (_, hx, hm) = point::observe(&ekf.pose(), &Pose2::default(), &ekf.feature(i));
+            let nu = Vector2::new(0.01, 0.002) * (1.0 + a as f64 * 0.1);
+            (i, Innovation { nu, hx, hm, r })
+        })
+        .collect()
+}
+
+const SCAN_SIZES: [(usize, usize); 12] = [
+    (25, 1),
+    (25, 5),
+    (25, 10),
+    (100, 1),
+    (100, 5),
+    (100, 10),
+    (400, 1),
+    (400, 5),
+    (400, 10),
+    (1000, 1),
+    (1000, 5),
+    (1000, 10),
+];
+
+/// A scan of k observations as the default batched update: one pass over P.
+#[divan::bench(args = SCAN_SIZES, sample_count = 20)]
+fn scan_update_batched(bencher: divan::Bencher, (n, k): (usize, usize)) {
+    let base = filter(n);
+    let obs = innovations(&base, k);
+    bencher
+        .with_inputs(|| base.clone())
+        .bench_local_refs(|ekf| ekf.update_batch(&obs));
+}
+
+/// The same scan as k sequential updates (`[slam] update = "sequential"`): k passes.
+#[divan::bench(args = SCAN_SIZES, sample_count = 20)]
+fn scan_update_sequential(bencher: divan::Bencher, (n, k): (usize, usize)) {
+    let base = filter(n);
+    let obs = innovations(&base, k);
+    bencher
+        .with_inputs(|| base.clone())
+        .bench_local_refs(|ekf| {
+            for (i, inn) in &obs {
+                let _ = ekf.update(*i, inn);
             }
         });
 }

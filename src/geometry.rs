@@ -241,13 +241,18 @@ pub fn sigma_major(c: &Matrix2<f64>) -> f64 {
 
 /// The 95% ellipse of a 2×2 covariance around `centre`, as a closed polyline of 49 points.
 pub fn ellipse95(centre: [f64; 2], c: [[f64; 2]; 2]) -> Vec<(f64, f64)> {
+    ellipse95_with(centre, c, 48)
+}
+
+/// [`ellipse95`] as a closed polyline of `segments` segments.
+pub fn ellipse95_with(centre: [f64; 2], c: [[f64; 2]; 2], segments: usize) -> Vec<(f64, f64)> {
     // χ²₂ quantile at 0.95.
     let k = 5.991_464_547_107_979_f64.sqrt();
     let m = mat2(&c);
     let eig = SymmetricEigen::new(0.5 * (m + m.transpose()));
-    (0..=48)
+    (0..=segments)
         .map(|i| {
-            let a = i as f64 * std::f64::consts::TAU / 48.0;
+            let a = i as f64 * std::f64::consts::TAU / segments as f64;
             let u = nalgebra::Vector2::new(
                 k * eig.eigenvalues[0].max(0.0).sqrt() * a.cos(),
                 k * eig.eigenvalues[1].max(0.0).sqrt() * a.sin(),

@@ -408,14 +408,16 @@ fn corrupt_logs_never_replay_garbage() {
             }
         }
     };
-    // One flipped byte in the middle of the fourth chunk: its CRC fails, the replay stops there.
+    // One flipped byte in the middle of the fourth chunk: it no longer decompresses (or, if it
+    // still did, its CRC would fail), the replay stops there.
     let (off, len) = chunks[3];
     let mut flipped = bytes.clone();
     flipped[off + len / 2] ^= 0x20;
     let r = check("flip.mcap", &flipped).expect("the first chunks replay");
     let w = r.warning.expect("a warning");
     assert!(
-        w.contains("ends early") && w.to_lowercase().contains("crc"),
+        w.contains("ends early")
+            && (w.contains("does not decompress") || w.to_lowercase().contains("crc")),
         "{w}"
     );
     assert!(r.steps.len() < full.steps.len());

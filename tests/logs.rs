@@ -230,7 +230,7 @@ fn mcap_is_read_by_the_python_reader_with_every_channel_decoded() {
         "chunked: {}",
         r["chunks"]
     );
-    assert_eq!(r["compression"], serde_json::json!(["zstd"]));
+    assert_eq!(r["compression"], serde_json::json!(["lz4"]));
     assert_eq!(r["metadata"], serde_json::json!(["mjslam"]));
     assert_eq!(
         r["attachments"],
@@ -313,8 +313,6 @@ fn rrd_is_loaded_by_rerun_sdk_with_every_entity() {
         "/world/slam/robot_ellipse",
         "/world/truth/robot",
         "/world/odometry/robot",
-        "/world/slam/map/lines",
-        "/world/slam/map/line_bands",
         "/world/scan",
         "/metrics/position/error",
         "/metrics/position/two_sigma",
@@ -322,6 +320,12 @@ fn rrd_is_loaded_by_rerun_sdk_with_every_entity() {
         "/metrics/map_size",
     ] {
         assert_eq!(r[e]["times"].as_u64(), Some(steps), "{e}: {}", r[e]);
+    }
+    // The map: every 0.5 s of the 20 s at least (41 times), and at the steps where features
+    // came or went, so not at every step.
+    for e in ["/world/slam/map/lines", "/world/slam/map/line_bands"] {
+        let t = r[e]["times"].as_u64().unwrap();
+        assert!((41..steps).contains(&t), "{e}: {t} of {steps}");
     }
     // Detections and mapped marks: at the steps that have some, and once when there are none
     // (an empty entity is not logged again and again).
@@ -706,7 +710,13 @@ fn mcap_scene_keeps_the_world_on_its_own_topic_and_tf_without_slam() {
     let (capture, _) = run_logged("office.toml", 6.0, &office, None);
     let r = python("read_scene.py", &office);
     assert!(r["world_lines"].as_u64().unwrap() >= 4, "{r}");
-    assert_eq!(r["map_messages"].as_u64(), Some(capture.steps.len() as u64));
+    let steps = capture.steps.len() as u64;
+    assert_eq!(r["map_messages"].as_u64(), Some(steps));
+    // The robot's ellipse at every step, the map every 0.5 s (13 times in 6 s) and when
+    // features came or went, not at every step.
+    assert_eq!(r["map_entities"]["slam_robot"].as_u64(), Some(steps), "{r}");
+    let maps = r["map_entities"]["slam"].as_u64().unwrap();
+    assert!((13..steps).contains(&maps), "{maps} maps of {steps} steps");
 }
 
 /// A port nothing listens on (bound and released).

@@ -1,4 +1,4 @@
-//! The MCAP log: one chunked, zstd-compressed file with summary and indexes; log time (and
+//! The MCAP log: one chunked, LZ4-compressed file with summary and indexes; log time (and
 //! publish time) is simulated time in ns.
 //!
 //! Topics, a stable interface (`json` = JSON with a published JSON Schema; `foxglove.*` =
@@ -19,7 +19,7 @@
 //! | `/slam/step` | json `Step` (schema `mjslam.StepLog`) | pose covariance, the map (features, covariance, uid, confirmation), association decisions with D², metrics |
 //! | `/tf` | foxglove.FrameTransforms | `world → base_link` and `base_link → lidar` at every scan: the SLAM estimate, or the true pose in a run without `[slam]` |
 //! | `/scene/world` | foxglove.SceneUpdate | the true walls and marks (entity `truth`; poles standing on the floor), at t = 0 and again every 5 s of simulated time, so a player that restores only each topic's latest message after a seek still has the world |
-//! | `/scene/map` | foxglove.SceneUpdate | the map with 95% ellipses and the robot's (entity `slam`), every SLAM step |
+//! | `/scene/map` | foxglove.SceneUpdate | every SLAM step the robot's 95% ellipse (entity `slam_robot`); the map with 95% ellipses (entity `slam`, kept until replaced) every 0.5 s and at every step whose features came or went |
 //! | `/run/end` | json `RunEnd` | how the run ended (written by `finish`, also after Ctrl-C) |
 //!
 //! The resolved scenario is also a metadata record `mjslam` and an attachment
@@ -56,6 +56,10 @@ pub const TF: &str = "/tf";
 pub const SCENE_WORLD: &str = "/scene/world";
 pub const SCENE_MAP: &str = "/scene/map";
 
+/// The map is put on `/scene/map` at least this often, ns of simulated time (and whenever
+/// features come or go).
+const MAP_PERIOD_NS: u64 = 500_000_000;
+
 /// The world is re-sent this often, ns of simulated time.
 const WORLD_PERIOD_NS: u64 = 5_000_000_000;
 pub const RUN_END: &str = "/run/end";
@@ -88,13 +92,16 @@ pub struct McapSink {
     /// The run has a `[slam]` table: `/tf` comes from its steps, else from the truth at scans.
     has_slam: bool,
     last_truth: Pose2,
+    /// When the map was last put on `/scene/map`, and its uids then.
+    last_map: Option<(u64, Vec<u64>)>,
 }
 
 impl McapSink {
     pub fn create(path: &Path) -> Result<Self> {
         let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
         let writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
+            // LZ4: zstd (even at level 1) was the largest single cost of logging.
+            .compression(Some(mcap::Compression::Lz4))
             .chunk_size(Some(CHUNK_SIZE))
             .profile("")
             .library(format!("mjslam {}", env!("CARGO_PKG_VERSION")))
@@ -112,6 +119,7 @@ impl McapSink {
             last_flush_ns: 0,
             world: None,
             last_world_ns: 0,
+            last_map: None,
             has_slam: false,
             last_truth: Pose2::default(),
         };
@@ -315,6 +323,26 @@ fn line(points: &[(f64, f64)], rgba: (f64, f64, f64, f64), thickness: f64) -> fg
     }
 }
 
+/// The map as a scene entity: lines over their seen extent, marks as 95% ellipses.
+fn map_entity(step: &Step) -> fg::SceneEntity {
+    let mut slam = entity(step.stamp_ns, "slam");
+    let red = (0.8, 0.1, 0.25, 1.0);
+    for f in &step.features {
+        match f.kind {
+            FeatureKind::Line => {
+                let [a, b] = line_segment(f.mean[0], f.mean[1], f.extent.unwrap_or([-1.0, 1.0]));
+                slam.lines
+                    .push(line(&[(a[0], a[1]), (b[0], b[1])], red, 0.03));
+            }
+            FeatureKind::Point => {
+                slam.lines
+                    .push(line(&ellipse95(f.mean, f.covariance), red, 0.01));
+            }
+        }
+    }
+    slam
+}
+
 fn entity(ns: u64, id: &str) -> fg::SceneEntity {
     fg::SceneEntity {
         timestamp: Some(timestamp(ns)),
@@ -456,23 +484,10 @@ impl Sink for McapSink {
         self.proto(SLAM_POSE, ns, &pose_in_frame(ns, &step.pose));
         self.json(SLAM_STEP, ns, step);
         self.tf(ns, &step.pose);
-        let mut slam = entity(ns, "slam");
-        let red = (0.8, 0.1, 0.25, 1.0);
-        for f in &step.features {
-            match f.kind {
-                FeatureKind::Line => {
-                    let [a, b] =
-                        line_segment(f.mean[0], f.mean[1], f.extent.unwrap_or([-1.0, 1.0]));
-                    slam.lines
-                        .push(line(&[(a[0], a[1]), (b[0], b[1])], red, 0.03));
-                }
-                FeatureKind::Point => {
-                    slam.lines
-                        .push(line(&ellipse95(f.mean, f.covariance), red, 0.01));
-                }
-            }
-        }
-        slam.lines.push(line(
+        // The robot's ellipse at every step; the map (entity `slam`, which stays until replaced)
+        // every MAP_PERIOD_NS and whenever features come or go.
+        let mut robot = entity(ns, "slam_robot");
+        robot.lines.push(line(
             &ellipse95(
                 [step.pose.x, step.pose.y],
                 position_block(&step.pose_covariance),
@@ -480,12 +495,22 @@ impl Sink for McapSink {
             (0.1, 0.35, 0.85, 1.0),
             0.01,
         ));
+        let mut entities = vec![robot];
+        let uids: Vec<u64> = step.features.iter().map(|f| f.uid).collect();
+        if self
+            .last_map
+            .as_ref()
+            .is_none_or(|(t, was)| ns >= t + MAP_PERIOD_NS || *was != uids)
+        {
+            self.last_map = Some((ns, uids));
+            entities.push(map_entity(step));
+        }
         self.proto(
             SCENE_MAP,
             ns,
             &fg::SceneUpdate {
                 deletions: Vec::new(),
-                entities: vec![slam],
+                entities,
             },
         );
     }

@@ -366,6 +366,14 @@ fn replay_into(
                 if count == 0 {
                     bail!("{}: not a readable MCAP file ({e})", path.display());
                 }
+                // The reader's own words for a chunk whose compressed bytes are damaged (the
+                // LZ4 or zstd decoder fails before the chunk's CRC can be checked).
+                let e = match e {
+                    mcap::McapError::Io(_) => {
+                        "a chunk's compressed data is corrupt and does not decompress".to_owned()
+                    }
+                    e => e.to_string(),
+                };
                 warning = Some(format!(
                     "{}: the log ends early (cut short, or corrupt from there on: {e}); \
                      replayed the {count} messages up to t = {:.1} s",

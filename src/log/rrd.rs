@@ -15,10 +15,10 @@
 //! |---|---|---|
 //! | `world` | Transform3D (static) | the y mirror |
 //! | `world/truth/walls`, `world/truth/marks` | LineStrips2D, Points2D (static) | the true world |
-//! | `world/{truth,odometry,slam}/path/NNNNN` | LineStrips2D | the paths, one entity per simulated second (NNNNN), every pose sample, sent every 0.1 s |
+//! | `world/{truth,odometry,slam}/path/NNNNN` | LineStrips2D | the paths, one entity per simulated second (NNNNN), every pose sample, a row every 0.1 s |
 //! | `world/{truth,odometry,slam}/robot` | Points2D | where each thinks the robot is |
 //! | `world/slam/robot_ellipse` | LineStrips2D | the robot's 95% position ellipse |
-//! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses |
+//! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses (the map: every 0.5 s of sim time, and at every step whose features came or went) |
 //! | `world/slam/map/lines`, `…/line_bands` | LineStrips2D | mapped lines over their seen extent, and the lines at ρ ± 2σ_ρ |
 //! | `world/scan` | Transform3D + Points2D | the scan's returns in the lidar frame, the lidar placed by the SLAM pose (by the true pose without SLAM) |
 //! | `world/perception` | Transform3D | the lidar placed by the SLAM pose |
@@ -30,10 +30,17 @@
 //! **Timelines.** `sim_time` (simulated time) and `scan` (how many scans so far: step through a
 //! run scan by scan). Rerun's wall-clock `log_time` is off.
 //!
+//! **Cost.** Rows are not logged one by one: every [`CUT_S`] simulated seconds, each entity's
+//! rows are sent as one chunk (`send_columns`), and every entity's style (colour, radius, draw
+//! order) is static, logged once; so the logging calls and chunks are per entity and cut, not
+//! per step (per-chunk work in the SDK was most of what logging cost). The map is logged every
+//! 0.5 s and whenever features come or go; ellipses have 24 segments.
+//!
 //! **Determinism.** The recording id is derived from the resolved scenario (seed included) and
-//! the sink's role (`run`, `replay`), both timelines come from the simulation, and the stream is cut into chunks at every simulated second rather than
+//! the sink's role (`run`, `replay`), both timelines come from the simulation, and the stream is cut into chunks every [`CUT_S`] simulated seconds rather than
 //! on a wall-clock timer; so two runs of a scenario with one seed write the same content
-//! (`rerun rrd compare --unordered`), and a crash loses at most the last simulated second.
+//! (`rerun rrd compare --unordered`), and a crash loses at most the last [`CUT_S`] simulated
+//! seconds.
 
 use std::net::ToSocketAddrs;
 use std::path::{Path, PathBuf};
@@ -49,7 +56,7 @@ use rerun::{
 };
 
 use crate::estimate::{FeatureEstimate, Step};
-use crate::geometry::{FeatureKind, Pose2, ellipse95, line_segment, position_block};
+use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment, position_block};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan};
 use crate::run::{RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, TrueMap};
@@ -57,6 +64,19 @@ use crate::truth::{BeamTruth, TrueMap};
 pub const TIMELINE: &str = "sim_time";
 /// A second timeline: how many scans the run has had (step through a run scan by scan).
 pub const SCAN_TIMELINE: &str = "scan";
+
+/// The stream is cut into chunks (and written out) every this many simulated seconds.
+pub const CUT_S: u64 = 5;
+
+/// Ellipses are drawn with this many segments (on screen they are small).
+const ELLIPSE_SEGMENTS: usize = 24;
+
+fn ellipse(centre: [f64; 2], c: [[f64; 2]; 2]) -> Vec<(f64, f64)> {
+    ellipse95_with(centre, c, ELLIPSE_SEGMENTS)
+}
+
+/// The map is logged at least this often (ns of sim time), and whenever features come or go.
+const MAP_EVERY_NS: u64 = 500_000_000;
 
 /// Paths are sent this often (ns of sim time), each second's piece as its own entity.
 const PATH_SEND_NS: u64 = 100_000_000;
@@ -170,35 +190,144 @@ impl PathPieces {
 
     /// Adds a pose sample at `stamp_ns`; a new second starts a new piece (sending the last one
     /// complete), which begins where the last one ended.
-    fn push(
-        &mut self,
-        rec: &RecordingStream,
-        stamp_ns: u64,
-        p: (f32, f32),
-    ) -> RecordingStreamResult<()> {
+    fn push(&mut self, batch: &mut Batch, stamp_ns: u64, p: (f32, f32)) {
         let piece = stamp_ns / PIECE_NS;
         if piece != self.piece {
-            self.send(rec)?;
+            self.send(batch);
             self.points = self.points.last().copied().into_iter().collect();
             self.piece = piece;
         }
         self.points.push(p);
         self.unsent = true;
-        Ok(())
     }
 
-    fn send(&mut self, rec: &RecordingStream) -> RecordingStreamResult<()> {
+    /// The piece so far, as a row of its entity.
+    fn send(&mut self, batch: &mut Batch) {
         if !self.unsent {
-            return Ok(());
+            return;
         }
         self.unsent = false;
-        rec.log(
-            format!("{}/{:05}", self.entity, self.piece),
-            &LineStrips2D::new([self.points.clone()])
+        let entity = format!("{}/{:05}", self.entity, self.piece);
+        batch.style(
+            &entity,
+            &LineStrips2D::update_fields()
                 .with_colors([self.color])
                 .with_radii([Radius::new_ui_points(1.25)])
                 .with_draw_order(self.order),
-        )
+        );
+        batch.strips(&entity, vec![self.points.clone()]);
+    }
+}
+
+/// What a row holds, by archetype.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Kind {
+    Points,
+    Strips,
+    Scalar,
+    Pose,
+}
+
+/// One entity's rows since the last cut.
+#[derive(Default)]
+struct Rows {
+    times: Vec<f64>,
+    scans: Vec<i64>,
+    /// Instances per row (points, strips; 1 for scalars and poses).
+    lengths: Vec<usize>,
+    points: Vec<(f32, f32)>,
+    strips: Vec<Vec<(f32, f32)>>,
+    values: Vec<f64>,
+    poses: Vec<Pose2>,
+}
+
+/// The rows since the last cut, every entity's sent as one chunk at the next
+/// (`send_columns`): one call per entity and cut instead of one per entity and step. Each
+/// entity's style (colour, radius, draw order) is static, logged once.
+#[derive(Default)]
+struct Batch {
+    now_s: f64,
+    scan: i64,
+    rows: std::collections::BTreeMap<(String, Kind), Rows>,
+    styled: std::collections::BTreeSet<String>,
+    /// Static logs waiting to be written (they go first, at the next send).
+    statics: Vec<(String, Vec<rerun::SerializedComponentBatch>)>,
+}
+
+impl Batch {
+    fn row(&mut self, entity: &str, kind: Kind, len: usize) -> &mut Rows {
+        let rows = self.rows.entry((entity.to_owned(), kind)).or_default();
+        rows.times.push(self.now_s);
+        rows.scans.push(self.scan);
+        rows.lengths.push(len);
+        rows
+    }
+
+    fn points(&mut self, entity: &str, points: Vec<(f32, f32)>) {
+        self.row(entity, Kind::Points, points.len())
+            .points
+            .extend(points);
+    }
+
+    fn strips(&mut self, entity: &str, strips: Vec<Vec<(f32, f32)>>) {
+        self.row(entity, Kind::Strips, strips.len())
+            .strips
+            .extend(strips);
+    }
+
+    fn scalar(&mut self, entity: &str, v: f64) {
+        self.row(entity, Kind::Scalar, 1).values.push(v);
+    }
+
+    fn pose(&mut self, entity: &str, p: Pose2) {
+        self.row(entity, Kind::Pose, 1).poses.push(p);
+    }
+
+    /// Logs `style` as `entity`'s static components, the first time only.
+    fn style(&mut self, entity: &str, style: &dyn rerun::AsComponents) {
+        if self.styled.insert(entity.to_owned()) {
+            self.statics
+                .push((entity.to_owned(), style.as_serialized_batches()));
+        }
+    }
+
+    /// Sends everything batched: the static styles, then each entity's rows as one chunk.
+    fn send(&mut self, rec: &RecordingStream) -> RecordingStreamResult<()> {
+        for (entity, batches) in std::mem::take(&mut self.statics) {
+            rec.log_serialized_batches(entity, true, batches)?;
+        }
+        for ((entity, kind), r) in std::mem::take(&mut self.rows) {
+            let index = [
+                rerun::log::TimeColumn::new_duration_secs(TIMELINE, r.times),
+                rerun::log::TimeColumn::new_sequence(SCAN_TIMELINE, r.scans),
+            ];
+            let columns: Vec<rerun::SerializedComponentColumn> = match kind {
+                Kind::Points => Points2D::update_fields()
+                    .with_positions(r.points)
+                    .columns(r.lengths)?
+                    .collect(),
+                Kind::Strips => LineStrips2D::update_fields()
+                    .with_strips(r.strips)
+                    .columns(r.lengths)?
+                    .collect(),
+                Kind::Scalar => Scalars::update_fields()
+                    .with_scalars(r.values)
+                    .columns_of_unit_batches()?
+                    .collect(),
+                Kind::Pose => rerun::Transform3D::update_fields()
+                    .with_many_translation(r.poses.iter().map(|p| [p.x as f32, p.y as f32, 0.0]))
+                    .with_many_rotation_axis_angle(r.poses.iter().map(|p| {
+                        rerun::RotationAxisAngle::new(
+                            [0.0, 0.0, 1.0],
+                            rerun::Angle::from_radians(p.theta as f32),
+                        )
+                    }))
+                    .columns_of_unit_batches()?
+                    .collect(),
+            };
+            rec.send_columns(entity, index, columns)?;
+        }
+        Ok(())
     }
 }
 
@@ -208,6 +337,9 @@ pub struct RrdSink {
     rec: Option<RecordingStream>,
     sensor: Pose2,
     paths: [PathPieces; 3],
+    batch: Batch,
+    /// When the map was last logged, and its uids then.
+    last_map: Option<(u64, Vec<u64>)>,
     last_sent_ns: Option<u64>,
     last_flush_s: u64,
     scans: u64,
@@ -228,14 +360,6 @@ fn pt(x: f64, y: f64) -> (f32, f32) {
 
 fn polyline(v: Vec<(f64, f64)>) -> Vec<(f32, f32)> {
     v.into_iter().map(|(x, y)| pt(x, y)).collect()
-}
-
-/// The planar pose as a rerun transform (rotation about z, then translation).
-fn transform(p: &Pose2) -> rerun::Transform3D {
-    rerun::Transform3D::from_translation_rotation(
-        [p.x as f32, p.y as f32, 0.0],
-        rerun::RotationAxisAngle::new([0.0, 0.0, 1.0], rerun::Angle::from_radians(p.theta as f32)),
-    )
 }
 
 /// The recording's layout: the world large on the left, a column of time series on the right,
@@ -314,6 +438,8 @@ impl RrdSink {
                 PathPieces::new("world/odometry/path", ODOMETRY, order::ODOMETRY_PATH),
                 PathPieces::new("world/slam/path", SLAM, order::SLAM_PATH),
             ],
+            batch: Batch::default(),
+            last_map: None,
             last_sent_ns: None,
             last_flush_s: 0,
             scans: 0,
@@ -329,7 +455,7 @@ impl RrdSink {
     }
 
     /// Opens the stream: the id from the scenario and role, no wall-clock timeline, chunks cut
-    /// at simulated seconds (see the module's doc).
+    /// every [`CUT_S`] simulated seconds (see the module's doc).
     fn open(&mut self, start: &RunStart) -> Result<RecordingStream> {
         let id = uuid::Uuid::new_v5(
             &uuid::Uuid::NAMESPACE_OID,
@@ -338,7 +464,7 @@ impl RrdSink {
         let builder = RecordingStreamBuilder::new("mjslam")
             .recording_id(id.to_string())
             .batcher_config(rerun::log::ChunkBatcherConfig {
-                // No wall-clock cut: `flush` cuts at every simulated second.
+                // No wall-clock cut: `time` cuts every CUT_S simulated seconds.
                 flush_tick: Duration::from_secs(365 * 24 * 3600),
                 ..rerun::log::ChunkBatcherConfig::DEFAULT
             });
@@ -370,7 +496,9 @@ impl RrdSink {
 
     /// Writes out what is batched (a viewer gets `timeout` to take it); keeps the first error.
     fn flush(&mut self, timeout: Duration) {
-        let Some(rec) = &self.rec else { return };
+        let Some(rec) = self.rec.clone() else { return };
+        let r = self.batch.send(&rec);
+        self.try_(r);
         let r = match self.target {
             Target::File(_) => rec.flush_blocking(),
             _ => rec.flush_with_timeout(timeout),
@@ -382,39 +510,28 @@ impl RrdSink {
         }
     }
 
-    /// Sets the time; at each new simulated second, cuts the chunks and writes them out.
+    /// Sets the time; every [`CUT_S`] simulated seconds, cuts the chunks and writes them out.
     fn time(&mut self, ns: u64) {
         if self.rec.is_none() {
             return;
         }
         let second = ns / 1_000_000_000;
-        if second > self.last_flush_s {
+        if second >= self.last_flush_s + CUT_S {
             self.last_flush_s = second;
             self.flush(Duration::from_secs(5));
         }
-        let Some(rec) = &self.rec else { return };
-        rec.set_duration_secs(TIMELINE, ns as f64 * 1e-9);
-        rec.set_time_sequence(SCAN_TIMELINE, self.scans as i64);
+        self.batch.now_s = ns as f64 * 1e-9;
+        self.batch.scan = self.scans as i64;
     }
 
-    /// Logs `archetype` at `entity` unless it is empty (`count == 0`) and was already logged
-    /// empty: an entity emptied once stays clear without being logged every step.
-    fn log_unless_still_empty(
-        &mut self,
-        entity: &'static str,
-        count: usize,
-        archetype: &dyn rerun::AsComponents,
-    ) -> RecordingStreamResult<()> {
-        if count == 0 && !self.empty.insert(entity) {
-            return Ok(());
+    /// Whether to log `entity` with `count` instances: not when it is empty and was already
+    /// logged empty (an entity emptied once stays clear without being logged every step).
+    fn still_empty(&mut self, entity: &'static str, count: usize) -> bool {
+        if count == 0 {
+            return !self.empty.insert(entity);
         }
-        if count > 0 {
-            self.empty.remove(entity);
-        }
-        match &self.rec {
-            Some(rec) => rec.log(entity, archetype),
-            None => Ok(()),
-        }
+        self.empty.remove(entity);
+        false
     }
 
     /// The mirror and the true walls and marks, static.
@@ -467,35 +584,35 @@ impl RrdSink {
     }
 
     fn send_paths(&mut self) {
-        let Some(rec) = self.rec.clone() else { return };
         for i in 0..3 {
-            let r = self.paths[i].send(&rec);
-            self.try_(r);
+            self.paths[i].send(&mut self.batch);
         }
     }
 
     /// The scan's returns in the lidar frame, under the lidar's transform from `robot`.
-    fn log_scan(&self, scan: &LaserScan, robot: &Pose2) -> RecordingStreamResult<()> {
-        let Some(rec) = &self.rec else { return Ok(()) };
+    fn log_scan(&mut self, scan: &LaserScan, robot: &Pose2) {
         let points = (0..scan.ranges.len())
             .filter(|&i| scan.ranges[i].is_finite())
             .map(|i| {
                 let (r, a) = (scan.ranges[i], scan.angle(i));
                 pt(r * a.cos(), r * a.sin())
-            });
-        rec.log("world/scan", &transform(&robot.oplus(&self.sensor)))?;
-        rec.log(
+            })
+            .collect();
+        let b = &mut self.batch;
+        b.pose("world/scan", robot.oplus(&self.sensor));
+        b.style(
             "world/scan",
-            &Points2D::new(points)
+            &Points2D::update_fields()
                 .with_radii([Radius::new_ui_points(1.5)])
                 .with_colors([SCAN])
                 .with_draw_order(order::SCAN),
-        )
+        );
+        b.points("world/scan", points);
     }
 
     /// Where each of truth, odometry and SLAM believes the robot is, with SLAM's 95% ellipse.
-    fn log_robots(&self, step: &Step) -> RecordingStreamResult<()> {
-        let Some(rec) = &self.rec else { return Ok(()) };
+    fn log_robots(&mut self, step: &Step) {
+        let b = &mut self.batch;
         for (entity, p, c, o) in [
             ("world/truth/robot", self.truth, TRUTH, order::TRUTH_ROBOT),
             (
@@ -506,29 +623,31 @@ impl RrdSink {
             ),
             ("world/slam/robot", step.pose, SLAM, order::SLAM_ROBOT),
         ] {
-            rec.log(
+            b.style(
                 entity,
-                &Points2D::new([pt(p.x, p.y)])
+                &Points2D::update_fields()
                     .with_radii([Radius::new_ui_points(3.0)])
                     .with_colors([c])
                     .with_draw_order(o),
-            )?;
+            );
+            b.points(entity, vec![pt(p.x, p.y)]);
         }
-        let ellipse = ellipse95(
+        let ellipse = ellipse(
             [step.pose.x, step.pose.y],
             position_block(&step.pose_covariance),
         );
-        rec.log(
+        b.style(
             "world/slam/robot_ellipse",
-            &LineStrips2D::new([polyline(ellipse)])
+            &LineStrips2D::update_fields()
                 .with_colors([SLAM])
                 .with_radii([Radius::new_ui_points(1.0)])
                 .with_draw_order(order::SLAM_ELLIPSE),
-        )
+        );
+        b.strips("world/slam/robot_ellipse", vec![polyline(ellipse)]);
     }
 
     /// The map: marks with their 95% ellipses, lines over their seen extent with their ρ ± 2σ.
-    fn log_map(&mut self, features: &[FeatureEstimate]) -> RecordingStreamResult<()> {
+    fn log_map(&mut self, features: &[FeatureEstimate]) {
         let (mut marks, mut ellipses, mut lines, mut bands) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for f in features {
@@ -545,43 +664,48 @@ impl RrdSink {
                 }
                 FeatureKind::Point => {
                     marks.push(pt(f.mean[0], f.mean[1]));
-                    ellipses.push(polyline(ellipse95(f.mean, f.covariance)));
+                    ellipses.push(polyline(ellipse(f.mean, f.covariance)));
                 }
             }
         }
-        let n = (marks.len(), lines.len());
-        self.log_unless_still_empty(
-            "world/slam/map/marks",
-            n.0,
-            &Points2D::new(marks)
-                .with_radii([Radius::new_ui_points(2.5)])
-                .with_colors([MAP])
-                .with_draw_order(order::MAP_MARKS),
-        )?;
-        self.log_unless_still_empty(
-            "world/slam/map/mark_ellipses",
-            n.0,
-            &LineStrips2D::new(ellipses)
-                .with_colors([MAP])
-                .with_radii([Radius::new_ui_points(1.0)])
-                .with_draw_order(order::MAP_ELLIPSES),
-        )?;
-        self.log_unless_still_empty(
-            "world/slam/map/lines",
-            n.1,
-            &LineStrips2D::new(lines)
-                .with_colors([MAP])
-                .with_radii([Radius::new_ui_points(2.0)])
-                .with_draw_order(order::MAP_LINES),
-        )?;
-        self.log_unless_still_empty(
-            "world/slam/map/line_bands",
-            n.1,
-            &LineStrips2D::new(bands)
-                .with_colors([0xFF4D6A80])
-                .with_radii([Radius::new_ui_points(0.5)])
-                .with_draw_order(order::MAP_ELLIPSES),
-        )
+        if !self.still_empty("world/slam/map/marks", marks.len()) {
+            let b = &mut self.batch;
+            b.style(
+                "world/slam/map/marks",
+                &Points2D::update_fields()
+                    .with_radii([Radius::new_ui_points(2.5)])
+                    .with_colors([MAP])
+                    .with_draw_order(order::MAP_MARKS),
+            );
+            b.points("world/slam/map/marks", marks);
+            b.style(
+                "world/slam/map/mark_ellipses",
+                &LineStrips2D::update_fields()
+                    .with_colors([MAP])
+                    .with_radii([Radius::new_ui_points(1.0)])
+                    .with_draw_order(order::MAP_ELLIPSES),
+            );
+            b.strips("world/slam/map/mark_ellipses", ellipses);
+        }
+        if !self.still_empty("world/slam/map/lines", lines.len()) {
+            let b = &mut self.batch;
+            b.style(
+                "world/slam/map/lines",
+                &LineStrips2D::update_fields()
+                    .with_colors([MAP])
+                    .with_radii([Radius::new_ui_points(2.0)])
+                    .with_draw_order(order::MAP_LINES),
+            );
+            b.strips("world/slam/map/lines", lines);
+            b.style(
+                "world/slam/map/line_bands",
+                &LineStrips2D::update_fields()
+                    .with_colors([0xFF4D6A80])
+                    .with_radii([Radius::new_ui_points(0.5)])
+                    .with_draw_order(order::MAP_ELLIPSES),
+            );
+            b.strips("world/slam/map/line_bands", bands);
+        }
     }
 
     /// The scan's detections in the lidar frame, under the lidar's transform from `robot`.
@@ -590,47 +714,53 @@ impl RrdSink {
         marks: Option<&PointScan>,
         lines: Option<&LineScan>,
         robot: &Pose2,
-    ) -> RecordingStreamResult<()> {
+    ) {
         let marks = marks.map_or(&[][..], |m| &m.marks);
         let lines = lines.map_or(&[][..], |l| &l.lines);
-        if let Some(rec) = &self.rec {
-            rec.log("world/perception", &transform(&robot.oplus(&self.sensor)))?;
-        }
-        self.log_unless_still_empty(
-            "world/perception/marks",
-            marks.len(),
-            &Points2D::new(
+        self.batch
+            .pose("world/perception", robot.oplus(&self.sensor));
+        if !self.still_empty("world/perception/marks", marks.len()) {
+            let b = &mut self.batch;
+            b.style(
+                "world/perception/marks",
+                &Points2D::update_fields()
+                    .with_radii([Radius::new_ui_points(4.0)])
+                    .with_colors([PERCEPTION])
+                    .with_draw_order(order::PERCEPTION),
+            );
+            b.points(
+                "world/perception/marks",
                 marks
                     .iter()
-                    .map(|o| pt(o.range * o.bearing.cos(), o.range * o.bearing.sin())),
-            )
-            .with_radii([Radius::new_ui_points(4.0)])
-            .with_colors([PERCEPTION])
-            .with_draw_order(order::PERCEPTION),
-        )?;
-        self.log_unless_still_empty(
-            "world/perception/lines",
-            lines.len(),
-            &LineStrips2D::new(
+                    .map(|o| pt(o.range * o.bearing.cos(), o.range * o.bearing.sin()))
+                    .collect(),
+            );
+        }
+        if !self.still_empty("world/perception/lines", lines.len()) {
+            let b = &mut self.batch;
+            b.style(
+                "world/perception/lines",
+                &LineStrips2D::update_fields()
+                    .with_colors([PERCEPTION])
+                    .with_radii([Radius::new_ui_points(1.5)])
+                    .with_draw_order(order::PERCEPTION),
+            );
+            b.strips(
+                "world/perception/lines",
                 lines
                     .iter()
-                    .map(|o| vec![pt(o.start[0], o.start[1]), pt(o.end[0], o.end[1])]),
-            )
-            .with_colors([PERCEPTION])
-            .with_radii([Radius::new_ui_points(1.5)])
-            .with_draw_order(order::PERCEPTION),
-        )
+                    .map(|o| vec![pt(o.start[0], o.start[1]), pt(o.end[0], o.end[1])])
+                    .collect(),
+            );
+        }
     }
 
-    fn log_metrics(&self, step: &Step) -> RecordingStreamResult<()> {
-        let Some(rec) = &self.rec else { return Ok(()) };
+    fn log_metrics(&mut self, step: &Step) {
         let m = &step.metrics;
-        rec.log("metrics/position/error", &Scalars::single(m.position_error))?;
-        rec.log(
-            "metrics/position/two_sigma",
-            &Scalars::single(2.0 * m.robot_sigma),
-        )?;
-        rec.log("metrics/robot_sigma", &Scalars::single(m.robot_sigma))?;
+        let b = &mut self.batch;
+        b.scalar("metrics/position/error", m.position_error);
+        b.scalar("metrics/position/two_sigma", 2.0 * m.robot_sigma);
+        b.scalar("metrics/robot_sigma", m.robot_sigma);
         let updates = step
             .associations
             .iter()
@@ -643,11 +773,11 @@ impl RrdSink {
             let k = updates.max(1) as f64;
             let chi2 = ChiSquared::new(2.0 * k).expect("positive degrees of freedom");
             let (lo, hi) = (chi2.inverse_cdf(0.025) / k, chi2.inverse_cdf(0.975) / k);
-            rec.log("metrics/nis/mean", &Scalars::single(nis))?;
-            rec.log("metrics/nis/band_low", &Scalars::single(lo))?;
-            rec.log("metrics/nis/band_high", &Scalars::single(hi))?;
+            b.scalar("metrics/nis/mean", nis);
+            b.scalar("metrics/nis/band_low", lo);
+            b.scalar("metrics/nis/band_high", hi);
         }
-        rec.log("metrics/map_size", &Scalars::single(m.map_size as f64))
+        b.scalar("metrics/map_size", m.map_size as f64);
     }
 }
 
@@ -670,18 +800,18 @@ impl Sink for RrdSink {
 
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
         self.truth = *pose;
-        if let Some(rec) = self.rec.clone() {
-            let r = self.paths[0].push(&rec, stamp_ns, pt(pose.x, pose.y));
-            self.try_(r);
+        if self.rec.is_some() {
+            self.paths[0].push(&mut self.batch, stamp_ns, pt(pose.x, pose.y));
         }
     }
 
     fn odometry(&mut self, stamp_ns: u64, _delta: Option<&OdometryDelta>, pose: &Pose2) {
         self.odometry = *pose;
-        let Some(rec) = self.rec.clone() else { return };
+        if self.rec.is_none() {
+            return;
+        }
         self.time(stamp_ns);
-        let r = self.paths[1].push(&rec, stamp_ns, pt(pose.x, pose.y));
-        self.try_(r);
+        self.paths[1].push(&mut self.batch, stamp_ns, pt(pose.x, pose.y));
         if self
             .last_sent_ns
             .is_none_or(|t| stamp_ns >= t + PATH_SEND_NS)
@@ -696,9 +826,11 @@ impl Sink for RrdSink {
         if self.has_slam {
             self.scan = Some(scan.clone());
         } else {
-            self.time(scan.stamp_ns);
-            let r = self.log_scan(scan, &self.truth);
-            self.try_(r);
+            if self.rec.is_some() {
+                self.time(scan.stamp_ns);
+                let truth = self.truth;
+                self.log_scan(scan, &truth);
+            }
         }
     }
 
@@ -714,21 +846,27 @@ impl Sink for RrdSink {
 
     fn slam_step(&mut self, step: &Step) {
         self.has_slam = true;
-        let Some(rec) = self.rec.clone() else { return };
+        if self.rec.is_none() {
+            return;
+        }
         self.time(step.stamp_ns);
-        let r = self.paths[2].push(&rec, step.stamp_ns, pt(step.pose.x, step.pose.y));
-        self.try_(r);
+        self.paths[2].push(&mut self.batch, step.stamp_ns, pt(step.pose.x, step.pose.y));
         let (scan, marks, lines) = (self.scan.take(), self.marks.take(), self.lines.take());
-        let r = (|| {
-            self.log_robots(step)?;
-            self.log_map(&step.features)?;
-            if let Some(scan) = &scan {
-                self.log_scan(scan, &step.pose)?;
-            }
-            self.log_perception(marks.as_ref(), lines.as_ref(), &step.pose)?;
-            self.log_metrics(step)
-        })();
-        self.try_(r);
+        self.log_robots(step);
+        let uids: Vec<u64> = step.features.iter().map(|f| f.uid).collect();
+        if self
+            .last_map
+            .as_ref()
+            .is_none_or(|(t, was)| step.stamp_ns >= t + MAP_EVERY_NS || *was != uids)
+        {
+            self.log_map(&step.features);
+            self.last_map = Some((step.stamp_ns, uids));
+        }
+        if let Some(scan) = &scan {
+            self.log_scan(scan, &step.pose);
+        }
+        self.log_perception(marks.as_ref(), lines.as_ref(), &step.pose);
+        self.log_metrics(step);
     }
 
     fn report(&self) -> Option<String> {

@@ -1,7 +1,9 @@
 """Reads the Foxglove scene and transforms of an MCAP with the PyPI `mcap` reader and
 `mcap-protobuf-support`, and prints JSON: for /scene/world the log times and, of its first
 message, the number of wall lines and each cylinder's base height (centre z − height / 2) and
-height; the number of /scene/map messages; /tf's message count and the (parent, child) pairs."""
+height; the number of /scene/map messages and how many of them carry the robot's ellipse
+(entity `slam_robot`) and the map (entity `slam`); /tf's message count and the (parent, child)
+pairs."""
 import json
 import sys
 
@@ -9,6 +11,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 out = {"world_times": [], "world_lines": None, "cylinders": [], "map_messages": 0,
+       "map_entities": {},
        "tf_messages": 0, "tf_frames": []}
 frames = set()
 with open(sys.argv[1], "rb") as f:
@@ -22,6 +25,8 @@ with open(sys.argv[1], "rb") as f:
                 out["cylinders"] = [[c.pose.position.z - c.size.z / 2, c.size.z] for c in e.cylinders]
         elif channel.topic == "/scene/map":
             out["map_messages"] += 1
+            for e in proto.entities:
+                out["map_entities"][e.id] = out["map_entities"].get(e.id, 0) + 1
         else:
             out["tf_messages"] += 1
             frames.update((t.parent_frame_id, t.child_frame_id) for t in proto.transforms)

@@ -1,0 +1,108 @@
+//! One SLAM step of the forest (scenarios/forest.toml) at n mapped trunks: the odometry of one
+//! lidar period (10 predictions at 100 Hz) and a scan of 8 unidentified marks, associated by
+//! nearest neighbour against all n and used in one batched update.
+//!
+//! `cargo bench --bench slam_step`.
+
+use mjslam::geometry::Pose2;
+use mjslam::msg::{OdometryDelta, PointObs, PointScan};
+use mjslam::slam::{Association, Gates, Initialization, Linearization, Params, Slam, Update};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn main() {
+    divan::main();
+}
+
+const R: [[f64; 2]; 2] = [[1e-4, 0.0], [0.0, 1e-5]];
+
+fn params() -> Params {
+    let gates = Gates {
+        accept: 9.21,
+        new: 27.6,
+        min_observations: 1,
+    };
+    Params {
+        points: gates,
+        lines: gates,
+        initialization: Initialization::Jacobian,
+        unconfirmed_timeout_ns: 1_000_000_000,
+        linearization: Linearization::Standard,
+        association: Association::NearestNeighbour,
+        update: Update::Batch,
+    }
+}
+
+/// Marks on a 2 m grid round the origin, n of them, as seen from there.
+fn marks(n: usize) -> Vec<[f64; 2]> {
+    let side = (n as f64).sqrt().ceil() as usize;
+    (0..n)
+        .map(|i| {
+            let (a, b) = ((i % side) as f64, (i / side) as f64);
+            [
+                2.0 * (a - side as f64 / 2.0) + 0.5,
+                2.0 * (b - side as f64 / 2.0) + 0.5,
+            ]
+        })
+        .collect()
+}
+
+fn scan(stamp_ns: u64, pose: &Pose2, of: &[[f64; 2]], rng: &mut ChaCha8Rng) -> PointScan {
+    PointScan {
+        stamp_ns,
+        sensor: Pose2::default(),
+        marks: of
+            .iter()
+            .map(|m| {
+                let (dx, dy) = (m[0] - pose.x, m[1] - pose.y);
+                PointObs {
+                    range: dx.hypot(dy) + rng.random_range(-0.005..0.005),
+                    bearing: dy.atan2(dx) - pose.theta + rng.random_range(-0.001..0.001),
+                    covariance: R,
+                    id: None,
+                }
+            })
+            .collect(),
+    }
+}
+
+/// A filter that has mapped `n` marks (all seen once from the origin, then once more).
+fn filter(n: usize) -> (Slam, Vec<[f64; 2]>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+    let all = marks(n);
+    let mut slam = Slam::new(Pose2::default(), params());
+    for (t, chunk) in all.chunks(8).enumerate() {
+        slam.observe_points(&scan(t as u64, &Pose2::default(), chunk, &mut rng));
+    }
+    (slam, all)
+}
+
+fn odometry(k: u64) -> OdometryDelta {
+    OdometryDelta {
+        start_ns: k * 10_000_000,
+        stamp_ns: (k + 1) * 10_000_000,
+        dx: 0.005,
+        dy: 0.0,
+        dtheta: 0.0,
+        covariance: [[1e-8, 0.0, 0.0], [0.0, 1e-8, 0.0], [0.0, 0.0, 1e-8]],
+    }
+}
+
+#[divan::bench(args = [100, 500, 1000], sample_count = 20)]
+fn slam_step(bencher: divan::Bencher, n: usize) {
+    let (base, all) = filter(n);
+    // The 8 marks nearest the robot.
+    let mut near = all.clone();
+    near.sort_by(|a, b| a[0].hypot(a[1]).total_cmp(&b[0].hypot(b[1])));
+    near.truncate(8);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    bencher
+        .with_inputs(|| base.clone())
+        .bench_local_refs(|slam| {
+            for k in 0..10 {
+                slam.predict(&odometry(k));
+            }
+            let pose = Pose2::new(0.05, 0.0, 0.0);
+            slam.observe_points(&scan(1_000_000_000, &pose, &near, &mut rng))
+        });
+}
