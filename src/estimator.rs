@@ -39,6 +39,7 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
             scenario::LinearizationMode::Standard => Linearization::Standard,
             scenario::LinearizationMode::Fej => Linearization::Fej,
             scenario::LinearizationMode::Oc => Linearization::Oc,
+            scenario::LinearizationMode::Ideal => Linearization::Ideal,
         },
         association: match cfg.association {
             scenario::AssociationMode::Nn => crate::slam::Association::NearestNeighbour,
@@ -57,6 +58,8 @@ pub struct Estimator {
     cfg: scenario::SlamSettings,
     rec: Record,
     last_truth: Pose2,
+    /// Steps and their wall time by map size / 100.
+    timing: std::collections::BTreeMap<usize, (u64, f64)>,
 }
 
 impl Estimator {
@@ -77,6 +80,18 @@ impl Estimator {
                 Slam::localization(start, params(cfg), &map)
             }
         };
+        let mut slam = slam;
+        if cfg.linearization == scenario::LinearizationMode::Ideal {
+            // The reference linearization: the simulator's truth (the marks by name, which
+            // are the ids of known correspondence; the pose at each reading, below).
+            slam.set_truth(
+                start,
+                truth
+                    .marks
+                    .iter()
+                    .map(|(k, m)| (k.clone(), nalgebra::Vector2::new(m[0], m[1]))),
+            );
+        }
         Self {
             slam,
             cfg: cfg.clone(),
@@ -85,6 +100,7 @@ impl Estimator {
                 ..Record::default()
             },
             last_truth: start,
+            timing: Default::default(),
         }
     }
 
@@ -115,6 +131,9 @@ impl Estimator {
         odometry: Pose2,
     ) {
         if let Some(delta) = delta {
+            if self.cfg.linearization == scenario::LinearizationMode::Ideal {
+                self.slam.set_truth(truth, []);
+            }
             self.slam.predict(delta);
         }
         self.rec.stamps_ns.push(stamp_ns);
@@ -149,7 +168,12 @@ impl Estimator {
             sink.lines(l);
         }
         sink.observation_truth(&truth);
+        let n = self.slam.ekf().features().len();
+        let started = std::time::Instant::now();
         let step = self.step(stamp_ns, marks.as_ref(), lines.as_ref());
+        let t = self.timing.entry(n / 100).or_default();
+        t.0 += 1;
+        t.1 += started.elapsed().as_secs_f64();
         sink.slam_step(&step);
         self.rec.steps.push(step.clone());
         self.rec.observation_truth.push(truth);
@@ -250,6 +274,18 @@ impl Estimator {
     }
 
     /// Ends the run: its record.
+    /// The steps' wall time so far by map size.
+    pub fn step_time(&self) -> Vec<crate::run::StepTime> {
+        self.timing
+            .iter()
+            .map(|(&k, &(steps, seconds))| crate::run::StepTime {
+                from: 100 * k,
+                steps,
+                seconds,
+            })
+            .collect()
+    }
+
     pub fn finish(mut self) -> Record {
         let p = arr3(&self.slam.ekf().pose_covariance());
         self.rec.final_pose_covariance = position_block(&p);

@@ -206,6 +206,10 @@ impl Mission {
                 interrupted,
             },
             wall_time: started.elapsed().as_secs_f64(),
+            step_time: self
+                .estimator
+                .as_ref()
+                .map_or_else(Vec::new, Estimator::step_time),
             slam: self.estimator.take().map(Estimator::finish),
         })
     }

@@ -185,6 +185,17 @@ pub struct Summary {
     pub wall_time: f64,
     /// The SLAM run's record, when the scenario has a `[slam]` table.
     pub slam: Option<Record>,
+    /// Wall time of the SLAM steps by map size (see [`StepTime`]).
+    pub step_time: Vec<StepTime>,
+}
+
+/// The SLAM steps taken while the map had `from` to `from + 99` features: how many, and their
+/// total wall time (association, updates, augmentation; not perception), s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepTime {
+    pub from: usize,
+    pub steps: u64,
+    pub seconds: f64,
 }
 
 impl Summary {

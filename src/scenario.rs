@@ -426,6 +426,9 @@ pub enum LinearizationMode {
     Fej,
     /// Observability-constrained (OC-EKF, Huang et al. 2010).
     Oc,
+    /// The papers' reference: Jacobians at the simulator's true state (the true pose, and the
+    /// true marks for known correspondence); a yardstick, not an estimator.
+    Ideal,
 }
 
 /// How a scan's observations update the filter (see `slam::Update`).
@@ -466,7 +469,8 @@ pub struct SlamSettings {
     pub min_observations: u32,
     /// `jacobian` (default) or `large_variance`.
     pub initialization: InitializationMode,
-    /// Where the Jacobians are evaluated: `standard` (default), `fej` or `oc`.
+    /// Where the Jacobians are evaluated: `standard` (default), `fej`, `oc`, or `ideal` (at
+    /// the simulator's true state: the literature's reference, simulation only).
     pub linearization: LinearizationMode,
     /// How marks are associated under unknown correspondence: `nn` (default, nearest
     /// neighbour) or `jcbb`.

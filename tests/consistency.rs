@@ -245,6 +245,12 @@ fn circle_run(linearization: Linearization, seed: u64, steps: u64) -> Vec<f64> {
     let mut rng_sense = rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(2) + 2);
     let n = Normal::new(0.0, 1.0).unwrap();
     let mut slam = Slam::new(start, params(linearization));
+    if linearization == Linearization::Ideal {
+        slam.set_truth(
+            start,
+            marks.iter().enumerate().map(|(i, m)| (format!("m{i}"), *m)),
+        );
+    }
     let q = Matrix3::from_diagonal(&Vector3::new(sv * sv, 1e-8, sw * sw));
     let mut truth = start;
     let mut nees = Vec::new();
@@ -256,6 +262,9 @@ fn circle_run(linearization: Linearization, seed: u64, steps: u64) -> Vec<f64> {
             1e-4 * n.sample(&mut rng_motion),
             w + sw * n.sample(&mut rng_motion),
         );
+        if linearization == Linearization::Ideal {
+            slam.set_truth(truth, []);
+        }
         slam.predict(&odometry(k, &u, &q));
         let obs: Vec<PointObs> = marks
             .iter()
@@ -288,7 +297,7 @@ fn circle_run(linearization: Linearization, seed: u64, steps: u64) -> Vec<f64> {
 }
 
 #[test]
-fn circle_monte_carlo_standard_leaves_the_band_fej_and_oc_stay_inside() {
+fn circle_monte_carlo_standard_leaves_the_band_fej_oc_and_ideal_stay_inside() {
     let (runs, steps) = (50, 1000);
     let band50 = band(3, runs, 0.95);
     let mut inside = Vec::new();
@@ -296,6 +305,7 @@ fn circle_monte_carlo_standard_leaves_the_band_fej_and_oc_stay_inside() {
         Linearization::Standard,
         Linearization::Fej,
         Linearization::Oc,
+        Linearization::Ideal,
     ] {
         let nees: Vec<Vec<f64>> = (0..runs as u64)
             .map(|s| circle_run(lin, s, steps))
@@ -314,8 +324,9 @@ fn circle_monte_carlo_standard_leaves_the_band_fej_and_oc_stay_inside() {
         std_frac < 0.5 && std_late > band50.1,
         "the standard EKF should turn overconfident: {inside:?}"
     );
-    // Measured (50 runs, 1000 steps): standard 33% of steps in the band, its ANEES 6.3 over the
-    // last 100 steps; FEJ and OC 89%, 2.8. The steps outside come in blocks (the 50-run mean
+    // Measured (50 runs, 1000 steps, batched updates): standard 34% of steps in the band, its
+    // ANEES 6.1 over the last 100 steps; FEJ and OC 89%, 2.8; the ideal EKF (Jacobians at the
+    // true state) 89%, 2.7. The steps outside come in blocks (the 50-run mean
     // is correlated in time), mildly on both sides; with 100 runs FEJ and OC are at 85%.
     for &(lin, frac, late) in &inside[1..] {
         assert!(

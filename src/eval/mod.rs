@@ -630,6 +630,21 @@ impl std::fmt::Display for Summary {
         }
         if let Some(slam) = &self.slam {
             write!(f, "\n{slam}")?;
+            if !self.step_time.is_empty() {
+                let per: Vec<String> = self
+                    .step_time
+                    .iter()
+                    .map(|t| {
+                        format!(
+                            "{}–{}: {:.3} ms",
+                            t.from,
+                            t.from + 99,
+                            1e3 * t.seconds / t.steps.max(1) as f64
+                        )
+                    })
+                    .collect();
+                write!(f, "\nSLAM step time       by map size: {}", per.join(", "))?;
+            }
         }
         Ok(())
     }

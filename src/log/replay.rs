@@ -412,6 +412,7 @@ fn replay_into(
         summary: Summary {
             end,
             wall_time: started.elapsed().as_secs_f64(),
+            step_time: est.step_time(),
             slam: Some(est.finish()),
         },
         steps: r.steps,

@@ -59,6 +59,13 @@ pub enum Linearization {
     /// paper's rule (as in Hesch et al., "Consistency analysis and improvement of vision-aided
     /// inertial navigation", T-RO 2014), which keeps H nearer the latest estimate than FEJ does.
     Oc,
+    /// The papers' "ideal EKF" reference, for simulation only: every Jacobian at the true
+    /// state, the estimate itself the usual one. FEJ's equations with the true poses in place
+    /// of the propagated ones (`Φ`'s heading column `J (p_{k+1} − p_k)` and `J2⊕` at the true
+    /// poses, `H` and `G` at the true pose) and the true landmark in place of a feature's first
+    /// estimate, where the filter is told it ([`Ekf::set_true_pose`], the feature's `first`);
+    /// features whose truth is unknown keep their first estimate.
+    Ideal,
 }
 
 /// What the filter knows about one feature besides its state block.
@@ -129,8 +136,11 @@ pub struct Ekf {
     features: Vec<Feature>,
     next_uid: u64,
     linearization: Linearization,
-    /// The pose after the latest prediction, before any update: `x̂_{k|k−1}`.
+    /// The pose after the latest prediction, before any update: `x̂_{k|k−1}` (the true pose
+    /// for [`Linearization::Ideal`]).
     propagated: Pose2,
+    /// [`Linearization::Ideal`]: the true pose at the end of the coming prediction.
+    true_pose: Option<Pose2>,
 }
 
 impl Ekf {
@@ -145,6 +155,7 @@ impl Ekf {
             next_uid: 0,
             linearization: Linearization::Standard,
             propagated: pose,
+            true_pose: None,
         }
     }
 
@@ -157,9 +168,21 @@ impl Ekf {
         self.linearization
     }
 
-    /// The pose after the latest prediction, before the updates that followed: `x̂_{k|k−1}`.
+    /// The pose after the latest prediction, before the updates that followed: `x̂_{k|k−1}`
+    /// (for [`Linearization::Ideal`], the true pose then).
     pub fn propagated_pose(&self) -> Pose2 {
         self.propagated
+    }
+
+    /// [`Linearization::Ideal`]: the true pose at the end of the next prediction (simulation
+    /// only; ignored by the other linearizations).
+    pub fn set_true_pose(&mut self, pose: Pose2) {
+        self.true_pose = Some(pose);
+    }
+
+    /// Sets feature `i`'s linearization point: its true value for [`Linearization::Ideal`].
+    pub fn set_first(&mut self, i: usize, value: Vector2<f64>) {
+        self.features[i].first = value;
     }
 
     /// The unobservable directions as the FEJ and OC Jacobians see them (see
@@ -242,8 +265,17 @@ impl Ekf {
     /// The prediction `x ⊕ u` with the pose Jacobian Φ_R the filter's [`Linearization`] uses
     /// and the increment's `J2⊕`.
     pub fn motion_jacobians(&self, u: &Pose2) -> (Pose2, Matrix3<f64>, Matrix3<f64>) {
-        let (next, mut j1, j2) = self.pose().compose(u);
-        if self.linearization != Linearization::Standard {
+        let (next, mut j1, mut j2) = self.pose().compose(u);
+        if self.linearization == Linearization::Ideal
+            && let Some(truth) = self.true_pose
+        {
+            // From the true pose before (the last propagated one, which Ideal keeps true) to
+            // the true pose after.
+            let (_, _, true_j2) = self.propagated.compose(u);
+            j2 = true_j2;
+            j1[(0, 2)] = -(truth.y - self.propagated.y);
+            j1[(1, 2)] = truth.x - self.propagated.x;
+        } else if self.linearization != Linearization::Standard {
             // Φ's heading column J (p̂_{k+1|k} − p̂_{k|k−1}): from the propagated positions.
             j1[(0, 2)] = -(next.y - self.propagated.y);
             j1[(1, 2)] = next.x - self.propagated.x;
@@ -254,7 +286,10 @@ impl Ekf {
     /// [`Self::predict`] with the increment and its covariance given directly.
     pub fn predict_with(&mut self, u: &Pose2, q: &Matrix3<f64>) {
         let (next, j1, j2) = self.motion_jacobians(u);
-        self.propagated = next;
+        self.propagated = match (self.linearization, self.true_pose) {
+            (Linearization::Ideal, Some(truth)) => truth,
+            _ => next,
+        };
         self.x[0] = next.x;
         self.x[1] = next.y;
         self.x[2] = next.theta;

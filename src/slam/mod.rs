@@ -50,6 +50,10 @@ pub struct Params {
     pub update: Update,
 }
 
+/// A scan's deferred updates: (the observation's place in the scan, feature index, its
+/// linearization).
+type Pending = Vec<(usize, usize, Innovation)>;
+
 /// How the accepted observations of one scan update the filter.
 ///
 /// Association decides per observation in both; in [`Update::Batch`] every decision is taken
@@ -114,6 +118,8 @@ pub struct Slam {
     last_d2: Vec<Option<f64>>,
     /// JCBB's search nodes so far.
     jcbb_nodes: std::cell::Cell<u64>,
+    /// [`Linearization::Ideal`]: the true marks by label (simulation only).
+    true_marks: std::collections::BTreeMap<String, Vector2<f64>>,
 }
 
 impl Slam {
@@ -129,6 +135,7 @@ impl Slam {
             fused: Vec::new(),
             last_d2: Vec::new(),
             jcbb_nodes: std::cell::Cell::new(0),
+            true_marks: Default::default(),
         }
     }
 
@@ -171,6 +178,17 @@ impl Slam {
 
     pub fn pose(&self) -> Pose2 {
         self.ekf.pose()
+    }
+
+    /// [`Linearization::Ideal`] (simulation only): the true pose at the end of the next
+    /// prediction, and the true marks by label; the Jacobians are evaluated there.
+    pub fn set_truth(
+        &mut self,
+        pose: Pose2,
+        marks: impl IntoIterator<Item = (String, Vector2<f64>)>,
+    ) {
+        self.ekf.set_true_pose(pose);
+        self.true_marks.extend(marks);
     }
 
     pub fn predict(&mut self, delta: &OdometryDelta) {
@@ -412,12 +430,7 @@ impl Slam {
     /// Counts the association, and updates if the feature is confirmed; with `batch`, the
     /// update is deferred: its linearization joins `batch` (with `slot`, the observation's place
     /// in the scan) and the outcome says `Updated` with a NaN NIS until [`Self::run_batch`].
-    fn use_match(
-        &mut self,
-        uid: u64,
-        o: &Obs,
-        batch: Option<(&mut Vec<(usize, usize, Innovation)>, usize)>,
-    ) -> Outcome {
+    fn use_match(&mut self, uid: u64, o: &Obs, batch: Option<(&mut Pending, usize)>) -> Outcome {
         let i = self.ekf.index_of(uid).expect("matched features exist");
         let seen = self.ekf.features()[i].observations;
         self.ekf.count_observation(i);
@@ -448,7 +461,7 @@ impl Slam {
 
     /// The scan's deferred updates in one [`Ekf::update_batch`], their NIS written into `out`;
     /// if S is not positive definite, nothing changes and all of them are `Rejected`.
-    fn run_batch(&mut self, pending: &[(usize, usize, Innovation)], out: &mut [Outcome]) {
+    fn run_batch(&mut self, pending: &Pending, out: &mut [Outcome]) {
         if pending.is_empty() {
             return;
         }
@@ -475,14 +488,25 @@ impl Slam {
     fn add(&mut self, label: Option<String>, o: &Obs) -> Outcome {
         let (kind, sensor, z) = (o.kind, o.sensor, &o.z);
         let x = self.ekf.pose();
-        let (value, mut gx, gz) = match kind {
+        let (value, mut gx, mut gz) = match kind {
             FeatureKind::Point => point::invert(&x, sensor, z),
             FeatureKind::Line => line::invert(&x, sensor, z),
         };
+        // Ideal: the true mark, where it is known, is the feature's linearization point.
+        let truth = match (self.ekf.linearization(), &label) {
+            (Linearization::Ideal, Some(l)) if kind == FeatureKind::Point => {
+                self.true_marks.get(l).copied()
+            }
+            _ => None,
+        };
+        if truth.is_some() {
+            gz = point::invert(&self.ekf.propagated_pose(), sensor, z).2;
+        }
         if self.ekf.linearization() != Linearization::Standard {
             // The pose Jacobian at the propagated position p, so that Gx N_R(p) = N_m(m): the
             // new feature enters with the unobservable directions the rest of the state has.
             let p = self.ekf.propagated_pose();
+            let value = truth.unwrap_or(value);
             gx = match kind {
                 FeatureKind::Point => {
                     nalgebra::Matrix2x3::new(1.0, 0.0, -(value.y - p.y), 0.0, 1.0, value.x - p.x)
@@ -502,6 +526,9 @@ impl Slam {
             r: o.r,
         };
         let i = self.ekf.augment(new, self.params.initialization);
+        if let Some(m) = truth {
+            self.ekf.set_first(i, m);
+        }
         let span = o.ends.map(|e| self.span(i, sensor, e));
         self.ekf.touch(i, o.stamp_ns, span);
         Outcome::New {
@@ -600,7 +627,7 @@ impl Slam {
         let mut inn = self.linearize_standard(i, sensor, z, r);
         match self.ekf.linearization() {
             Linearization::Standard => {}
-            Linearization::Fej => {
+            Linearization::Fej | Linearization::Ideal => {
                 // Jacobians at the propagated pose and the feature's first estimate, in the
                 // representation of the current prediction (a line seen from the other side of
                 // its normal flips ρ's row).
