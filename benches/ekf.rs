@@ -66,7 +66,7 @@ fn update_one_observation(bencher: divan::Bencher, n: usize) {
 fn stream_covariance_once(bencher: divan::Bencher, n: usize) {
     let base = filter(n);
     bencher
-        .with_inputs(|| base.covariance().clone())
+        .with_inputs(|| base.covariance().clone_owned())
         .bench_local_refs(|p| {
             for v in p.iter_mut() {
                 *v *= 1.000_000_1;

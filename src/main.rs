@@ -614,7 +614,7 @@ fn replay_dataset(
         }
     }
     let filter_time = started.elapsed().as_secs_f64();
-    let p = est.slam().ekf().covariance().clone();
+    let p = est.slam().ekf().covariance().clone_owned();
     let asymmetry = (&p - p.transpose()).abs().max();
     let least_eigenvalue = p.clone().symmetric_eigenvalues().min();
     let mut rec = est.finish();

@@ -66,7 +66,7 @@ fn victoria_park_maps_every_tree_once_with_a_symmetric_psd_covariance() {
         (6968, 3640, 151)
     );
     let est = run(&data);
-    let p = est.slam().ekf().covariance().clone();
+    let p = est.slam().ekf().covariance().clone_owned();
     assert_eq!(p.nrows(), 3 + 2 * 151);
     assert!(p.iter().all(|v| v.is_finite()));
     assert_eq!((&p - p.transpose()).abs().max(), 0.0, "P is symmetric");

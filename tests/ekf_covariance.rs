@@ -59,10 +59,10 @@ fn add_random_mark(
     (gx, gz, r)
 }
 
-fn check_symmetric_psd(p: &DMatrix<f64>, step: usize) {
+fn check_symmetric_psd(p: nalgebra::DMatrixView<f64>, step: usize) {
     let asym = (p - p.transpose()).abs().max();
     assert!(asym <= 1e-12, "step {step}: asymmetry {asym:e}");
-    let min_eig = p.clone().symmetric_eigen().eigenvalues.min();
+    let min_eig = p.clone_owned().symmetric_eigen().eigenvalues.min();
     assert!(
         min_eig >= -1e-12,
         "step {step}: smallest eigenvalue {min_eig:e}"
@@ -75,7 +75,7 @@ fn long_random_sequence_keeps_covariance_symmetric_psd_and_equal_to_dense_formul
     let mut ekf = Ekf::new(Pose2::new(0.3, -0.2, 3.1), random_cov3(&mut rng));
     let mut worst_dense_diff: f64 = 0.0;
     for step in 0..800 {
-        let p_before = ekf.covariance().clone();
+        let p_before = ekf.covariance().clone_owned();
         let n = ekf.state().len();
         match rng.random_range(0..10) {
             0..=3 => {
@@ -178,7 +178,7 @@ fn an_update_that_flips_a_lines_sign_flips_its_covariance_too() {
         },
         Initialization::Jacobian,
     );
-    let p0 = ekf.covariance().clone();
+    let p0 = ekf.covariance().clone_owned();
     let x0 = ekf.state().clone();
     let (_, hx, hm) = line::observe(&ekf.pose(), &Pose2::default(), &ekf.feature(0));
     // An innovation that drags the line's ρ well below zero.
@@ -260,7 +260,7 @@ fn batched_update_equals_the_dense_formula_and_sequential_updates_of_fixed_jacob
             r.view_mut((2 * a, 2 * a), (2, 2)).copy_from(&inn.r);
             nu.rows_mut(2 * a, 2).copy_from(&inn.nu);
         }
-        let p = ekf.covariance().clone();
+        let p = ekf.covariance().clone_owned();
         let s = &h * &p * h.transpose() + &r;
         let kg = &p * h.transpose() * s.try_inverse().unwrap();
         let p_dense = &p - &kg * &h * &p;

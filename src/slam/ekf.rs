@@ -4,7 +4,7 @@
 //! The model-specific parts (what h is, how a feature is created) live in the feature modules;
 //! this file only knows that every measurement touches the pose block and one feature block.
 
-use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, Vector2};
+use nalgebra::{DMatrix, DMatrixView, DVector, Matrix2, Matrix2x3, Matrix3, Vector2};
 use thiserror::Error;
 
 pub use crate::geometry::FeatureKind;
@@ -132,6 +132,8 @@ pub struct NewFeature {
 #[derive(Debug, Clone)]
 pub struct Ekf {
     x: DVector<f64>,
+    /// The covariance P is the leading n × n block (n = `x.len()`) of this buffer, which grows
+    /// by doubling its capacity: a new feature does not reallocate and copy P each time.
     p: DMatrix<f64>,
     features: Vec<Feature>,
     next_uid: u64,
@@ -223,8 +225,15 @@ impl Ekf {
         &self.x
     }
 
-    pub fn covariance(&self) -> &DMatrix<f64> {
-        &self.p
+    /// The covariance P (n × n, a view of the filter's buffer).
+    pub fn covariance(&self) -> DMatrixView<'_, f64> {
+        let n = self.x.len();
+        self.p.view((0, 0), (n, n))
+    }
+
+    /// How many state components P's buffer holds without growing.
+    pub fn capacity(&self) -> usize {
+        self.p.nrows()
     }
 
     pub fn features(&self) -> &[Feature] {
@@ -348,8 +357,8 @@ impl Ekf {
         let j = self.features[i].index;
         let n = self.x.len();
         // P Hᵀ = P[:, pose] Hxᵀ + P[:, j..j+2] Hmᵀ  (n × 2).
-        let pht =
-            self.p.columns(0, 3) * inn.hx.transpose() + self.p.columns(j, 2) * inn.hm.transpose();
+        let pht = self.p.view((0, 0), (n, 3)) * inn.hx.transpose()
+            + self.p.view((0, j), (n, 2)) * inn.hm.transpose();
         let s =
             inn.hx * pht.fixed_view::<3, 2>(0, 0) + inn.hm * pht.fixed_view::<2, 2>(j, 0) + inn.r;
         let s = 0.5 * (s + s.transpose());
@@ -375,7 +384,9 @@ impl Ekf {
                 self.p[(r, c)] -= k[(r, 0)] * a0 + k[(r, 1)] * a1;
             }
         }
-        self.p.fill_lower_triangle_with_upper_triangle();
+        self.p
+            .view_mut((0, 0), (n, n))
+            .fill_lower_triangle_with_upper_triangle();
         self.normalize_feature_blocks();
         Ok(nis)
     }
@@ -402,8 +413,8 @@ impl Ekf {
         let mut pht = DMatrix::zeros(n, 2 * k);
         for (a, (i, inn)) in obs.iter().enumerate() {
             let j = self.features[*i].index;
-            let block = self.p.columns(0, 3) * inn.hx.transpose()
-                + self.p.columns(j, 2) * inn.hm.transpose();
+            let block = self.p.view((0, 0), (n, 3)) * inn.hx.transpose()
+                + self.p.view((0, j), (n, 2)) * inn.hm.transpose();
             pht.columns_mut(2 * a, 2).copy_from(&block);
         }
         let mut s = DMatrix::zeros(2 * k, 2 * k);
@@ -445,7 +456,7 @@ impl Ekf {
         self.x += wt.tr_mul(&lnu);
         self.x[2] = wrap_angle(self.x[2]);
         let w = wt.transpose();
-        self.p.gemm(-1.0, &w, &wt, 1.0);
+        self.p.view_mut((0, 0), (n, n)).gemm(-1.0, &w, &wt, 1.0);
         self.normalize_feature_blocks();
         Ok(nis)
     }
@@ -474,8 +485,19 @@ impl Ekf {
         x[n] = m.x;
         x[n + 1] = m.y;
         self.x = x;
-        let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        let mut p = p.resize(n + 2, n + 2, 0.0);
+        if n + 2 > self.p.nrows() {
+            // Double the buffer (amortized O(1) copies of P per feature).
+            let cap = (2 * self.p.nrows()).max(n + 2).max(16);
+            let mut grown = DMatrix::zeros(cap, cap);
+            grown
+                .view_mut((0, 0), (n, n))
+                .copy_from(&self.p.view((0, 0), (n, n)));
+            self.p = grown;
+        }
+        let p = &mut self.p;
+        // The new rows and columns (the buffer may hold a removed feature's there).
+        p.view_mut((n, 0), (2, n + 2)).fill(0.0);
+        p.view_mut((0, n), (n + 2, 2)).fill(0.0);
         match init {
             Initialization::Jacobian => {
                 let prr = p.fixed_view::<3, 3>(0, 0).into_owned();
@@ -492,7 +514,6 @@ impl Ekf {
             }
             Initialization::Fixed => {}
         }
-        self.p = p;
         self.features.push(Feature {
             kind,
             index: n,
@@ -546,8 +567,9 @@ impl Ekf {
             if self.x[j] < 0.0 {
                 self.x[j] = -self.x[j];
                 self.x[j + 1] += std::f64::consts::PI;
-                self.p.row_mut(j).neg_mut();
-                self.p.column_mut(j).neg_mut();
+                let n = self.x.len();
+                self.p.view_mut((j, 0), (1, n)).neg_mut();
+                self.p.view_mut((0, j), (n, 1)).neg_mut();
                 // The first estimate in the same chart.
                 f.first = Vector2::new(-f.first.x, wrap_angle(f.first.y + std::f64::consts::PI));
             }
@@ -588,7 +610,7 @@ impl Ekf {
         };
         let (a, b) = (self.features[i].index, self.features[j].index);
         let n = self.x.len();
-        let pht = self.p.columns(a, 2) - self.p.columns(b, 2); // n × 2
+        let pht = self.p.view((0, a), (n, 2)) - self.p.view((0, b), (n, 2)); // n × 2
         let k = &pht * s_inv;
         self.x -= &k * d;
         self.x[2] = wrap_angle(self.x[2]);
@@ -598,7 +620,9 @@ impl Ekf {
                 self.p[(row, col)] -= k[(row, 0)] * a0 + k[(row, 1)] * a1;
             }
         }
-        self.p.fill_lower_triangle_with_upper_triangle();
+        self.p
+            .view_mut((0, 0), (n, n))
+            .fill_lower_triangle_with_upper_triangle();
         let (obs, seen, extent) = {
             let fj = &self.features[j];
             (fj.observations, fj.last_seen_ns, fj.extent)
@@ -623,8 +647,14 @@ impl Ekf {
         let j = self.features[i].index;
         let x = std::mem::replace(&mut self.x, DVector::zeros(0));
         self.x = x.remove_rows(j, 2);
-        let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.remove_rows(j, 2).remove_columns(j, 2);
+        // Shift the later columns, then the later rows, two places up in the buffer.
+        let n = self.x.len() + 2;
+        let cap = self.p.nrows();
+        let buf = self.p.as_mut_slice();
+        buf.copy_within((j + 2) * cap..n * cap, j * cap);
+        for c in 0..n - 2 {
+            buf.copy_within(c * cap + j + 2..c * cap + n, c * cap + j);
+        }
         self.features.remove(i);
         for f in &mut self.features[i..] {
             f.index -= 2;
@@ -634,4 +664,61 @@ impl Ekf {
 
 fn symmetrize3(m: &Matrix3<f64>) -> Matrix3<f64> {
     0.5 * (m + m.transpose())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mark(ekf: &mut Ekf, k: usize) {
+        let (s, c) = (k as f64 * 0.7).sin_cos();
+        ekf.augment(
+            NewFeature {
+                kind: FeatureKind::Point,
+                label: None,
+                value: Vector2::new(3.0 * c, 3.0 * s),
+                gx: Matrix2x3::new(1.0, 0.0, -3.0 * s, 0.0, 1.0, 3.0 * c),
+                gz: Matrix2::new(c, -3.0 * s, s, 3.0 * c),
+                r: Matrix2::new(1e-3, 0.0, 0.0, 1e-4),
+            },
+            Initialization::Jacobian,
+        );
+        ekf.predict_with(
+            &Pose2::new(0.1, 0.0, 0.05),
+            &Matrix3::from_diagonal_element(1e-4),
+        );
+    }
+
+    #[test]
+    fn the_covariance_buffer_grows_by_doubling_and_removal_equals_dropping_rows_and_columns() {
+        let mut ekf = Ekf::new(Pose2::default(), Matrix3::from_diagonal_element(1e-3));
+        let mut capacities = vec![ekf.capacity()];
+        for k in 0..100 {
+            mark(&mut ekf, k);
+            if ekf.capacity() != *capacities.last().unwrap() {
+                capacities.push(ekf.capacity());
+            }
+        }
+        // 203 components in buffers of 3, 16, 32, …, 256: five growths for 100 features.
+        assert_eq!(capacities, vec![3, 16, 32, 64, 128, 256]);
+        let n = ekf.state().len();
+        assert_eq!(ekf.covariance().shape(), (n, n));
+        // Removing feature 40 is dropping its rows and columns, exactly; then a new feature
+        // written over the freed space starts from zeros, not from what was there.
+        let before = ekf.covariance().clone_owned();
+        let j = ekf.feature_index(40);
+        ekf.remove(40);
+        let expected = before.remove_rows(j, 2).remove_columns(j, 2);
+        assert_eq!(ekf.covariance().clone_owned(), expected);
+        let mut fresh = Ekf::new(Pose2::default(), Matrix3::zeros());
+        fresh.x = ekf.x.clone();
+        fresh.p = expected;
+        fresh.features = ekf.features.clone();
+        mark(&mut ekf, 7);
+        mark(&mut fresh, 7);
+        assert_eq!(
+            ekf.covariance().clone_owned(),
+            fresh.covariance().clone_owned()
+        );
+    }
 }
