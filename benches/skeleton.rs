@@ -86,3 +86,27 @@ fn closed_loop_with_slam(bencher: divan::Bencher) {
             m
         });
 }
+
+/// The closed loop with both logs on (MCAP and .rrd, to a temporary folder), as
+/// `run --mcap --rrd` writes them: against `closed_loop_with_slam`, what logging costs.
+#[divan::bench(sample_count = 10)]
+fn closed_loop_with_slam_and_both_logs(bencher: divan::Bencher) {
+    let s = scenario();
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    bencher
+        .with_inputs(|| {
+            let sinks: Vec<Box<dyn mjslam::run::Sink>> = vec![
+                Box::new(mjslam::log::mcap::McapSink::create(&dir.path().join("b.mcap")).unwrap()),
+                Box::new(mjslam::log::rrd::RrdSink::create(&dir.path().join("b.rrd")).unwrap()),
+            ];
+            (
+                Mission::new(s.clone()).expect("mission"),
+                mjslam::run::Tee { sinks },
+            )
+        })
+        .bench_local_values(|(mut m, mut tee)| {
+            m.run(&mut tee).expect("run");
+            mjslam::run::Sink::finish(&mut tee, None).expect("logs finish");
+            m
+        });
+}
