@@ -37,13 +37,27 @@ pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
     register_font();
     let mut xs: Vec<f64> = Vec::new();
     let mut ys: Vec<f64> = Vec::new();
-    for p in rec.truth.iter().chain(&rec.odometry).chain(&rec.slam) {
+    for p in rec.truth.iter().chain(&rec.slam) {
         xs.push(p.x);
         ys.push(p.y);
     }
     for m in rec.true_map.marks.values() {
         xs.push(m[0]);
         ys.push(m[1]);
+    }
+    // Odometry widens the view only while it stays near the rest: one that wanders off (the
+    // forest's, tens of metres) would shrink the map to a corner, so it is cut at the frame.
+    let (ox, oy) = (bounds(&xs), bounds(&ys));
+    let near = |(lo, hi): (f64, f64), v: f64| {
+        let margin = 0.25 * (hi - lo).max(1.0);
+        (lo - margin..=hi + margin).contains(&v)
+    };
+    let odometry_clipped = !rec.odometry.iter().all(|p| near(ox, p.x) && near(oy, p.y));
+    if !odometry_clipped {
+        for p in &rec.odometry {
+            xs.push(p.x);
+            ys.push(p.y);
+        }
     }
     let has_lines = rec.final_map().iter().any(|f| f.kind == FeatureKind::Line);
     if has_lines {
@@ -85,7 +99,7 @@ pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
     if has_lines {
         draw_lines(&mut chart, rec).map_err(draw)?;
     }
-    draw_paths(&mut chart, rec).map_err(draw)?;
+    draw_paths(&mut chart, rec, odometry_clipped).map_err(draw)?;
     if rec.final_map().iter().any(|f| f.kind == FeatureKind::Point) {
         draw_marks(&mut chart, rec, enlarge).map_err(draw)?;
     }
@@ -149,11 +163,16 @@ fn draw_lines(chart: &mut Chart, rec: &Record) -> DrawResult {
 }
 
 /// The true, odometry and SLAM paths.
-fn draw_paths(chart: &mut Chart, rec: &Record) -> DrawResult {
+fn draw_paths(chart: &mut Chart, rec: &Record, odometry_clipped: bool) -> DrawResult {
     let xy = |p: &Pose2| (p.x, p.y);
+    let odometry = if odometry_clipped {
+        "odometry only (leaves the frame)"
+    } else {
+        "odometry only"
+    };
     for (path, color, label) in [
         (&rec.truth, BLACK, "true path"),
-        (&rec.odometry, ODOMETRY, "odometry only"),
+        (&rec.odometry, ODOMETRY, odometry),
         (&rec.slam, SLAM, "SLAM estimate"),
     ] {
         if path.is_empty() {
@@ -190,21 +209,31 @@ fn draw_marks(chart: &mut Chart, rec: &Record, k: f64) -> DrawResult {
             .iter()
             .filter(|f| f.kind == FeatureKind::Point)
     };
+    // Hundreds of marks (the forest) get small symbols, or they merge into one blot.
+    let (dot, cross) = if rec.true_map.marks.len() > 200 {
+        (2, 3)
+    } else {
+        (6, 6)
+    };
     if !rec.true_map.marks.is_empty() {
         chart
             .draw_series(
                 rec.true_map
                     .marks
                     .values()
-                    .map(|m| Circle::new((m[0], m[1]), 6, BLACK.filled())),
+                    .map(|m| Circle::new((m[0], m[1]), dot, BLACK.filled())),
             )?
             .label("true marks")
             .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
     }
     chart
-        .draw_series(
-            points().map(|f| Cross::new((f.mean[0], f.mean[1]), 6, ESTIMATE.stroke_width(2))),
-        )?
+        .draw_series(points().map(|f| {
+            Cross::new(
+                (f.mean[0], f.mean[1]),
+                cross,
+                ESTIMATE.stroke_width(if cross > 3 { 2 } else { 1 }),
+            )
+        }))?
         .label(format!("estimated marks, 95% ellipses{}", times(k)))
         .legend(move |(x, y)| Cross::new((x + 10, y), 5, ESTIMATE.stroke_width(2)));
     for f in points() {
