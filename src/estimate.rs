@@ -14,7 +14,9 @@ pub struct Step {
     pub pose: Pose2,
     /// Row-major 3×3 (x, y, θ).
     pub pose_covariance: [[f64; 3]; 3],
-    /// The map after the step, in order of creation.
+    /// The map after the step, in order of creation. (On `/slam/step` only on the map's
+    /// schedule, `log::MapSchedule`: absent in between.)
+    #[serde(default)]
     pub features: Vec<FeatureEstimate>,
     /// What became of each observation of the scan: marks first, then lines.
     pub associations: Vec<Association>,
@@ -78,7 +80,8 @@ pub struct StepMetrics {
     /// Robot position σ before the step's updates (after prediction), m.
     pub robot_sigma_before: f64,
     /// Every feature's σ before the step's updates (features of earlier steps only), as
-    /// `(uid, σ)`; see [`FeatureEstimate::sigma`].
+    /// `(uid, σ)`; see [`FeatureEstimate::sigma`]. (On `/slam/step` with the map only.)
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub feature_sigma_before: Vec<(u64, f64)>,
     /// Mean NIS of this step's updates (none: null).
     pub nis: Option<f64>,

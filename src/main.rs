@@ -706,7 +706,10 @@ fn replay(args: ReplayArgs) -> Result<()> {
     }
     let same = r.steps.len() == r.recorded_steps.len()
         && r.steps.iter().zip(&r.recorded_steps).all(|(a, b)| {
-            a.pose == b.pose && a.pose_covariance == b.pose_covariance && a.features == b.features
+            // The map is compared where the log has it (every 0.5 s and when it changed).
+            a.pose == b.pose
+                && a.pose_covariance == b.pose_covariance
+                && (b.features.is_empty() || a.features == b.features)
         });
     println!(
         "replayed {} SLAM steps: {}",

@@ -274,7 +274,14 @@ fn mcap_round_trip_gives_identical_messages() {
     assert_eq!(odo, capture.odometry);
     assert_eq!(marks, capture.marks);
     assert_eq!(lines, capture.lines);
-    assert_eq!(steps, capture.steps);
+    assert_eq!(steps, as_logged(&capture.steps));
+    // The map is on the log every 0.5 s (41 times in 20 s, the first at t = 0 while empty).
+    let maps = steps.iter().filter(|s| !s.features.is_empty()).count();
+    assert!(
+        (40..=41).contains(&maps),
+        "{maps} maps in {} steps",
+        steps.len()
+    );
     // Every association decision carries its D² once there is a feature to compare with.
     let all: Vec<_> = steps.iter().flat_map(|s| &s.associations).collect();
     assert!(
@@ -321,11 +328,10 @@ fn rrd_is_loaded_by_rerun_sdk_with_every_entity() {
     ] {
         assert_eq!(r[e]["times"].as_u64(), Some(steps), "{e}: {}", r[e]);
     }
-    // The map: every 0.5 s of the 20 s at least (41 times), and at the steps where features
-    // came or went, so not at every step.
+    // The map: every 0.5 s of the 20 s (41 times), not at every step.
     for e in ["/world/slam/map/lines", "/world/slam/map/line_bands"] {
         let t = r[e]["times"].as_u64().unwrap();
-        assert!((41..steps).contains(&t), "{e}: {t} of {steps}");
+        assert!((40..=41).contains(&t), "{e}: {t} of {steps}");
     }
     // Detections and mapped marks: at the steps that have some, and once when there are none
     // (an empty entity is not logged again and again).
@@ -531,6 +537,26 @@ fn same_seed_same_rrd_content_and_another_seed_differs() {
 /// Bit for bit: f64 equality of every pose and covariance entry, of the map and of every
 /// association decision. (The metrics' heading error is left out: it compares with the true
 /// heading, which the log keeps as a quaternion.)
+/// The steps as the log records them: the map and its σ only every 0.5 s of simulated time
+/// (these maps have fewer than 100 features; larger ones are written less often).
+fn as_logged(steps: &[StepLog]) -> Vec<StepLog> {
+    let mut last: Option<u64> = None;
+    steps
+        .iter()
+        .map(|s| {
+            assert!(s.features.len() <= 100);
+            let mut s = s.clone();
+            if last.is_none_or(|t| s.stamp_ns >= t + 500_000_000) {
+                last = Some(s.stamp_ns);
+            } else {
+                s.features.clear();
+                s.metrics.feature_sigma_before.clear();
+            }
+            s
+        })
+        .collect()
+}
+
 fn assert_same_estimates(a: &[StepLog], b: &[StepLog]) {
     assert_eq!(a.len(), b.len(), "step counts");
     for (x, y) in a.iter().zip(b) {
@@ -565,7 +591,7 @@ fn replay_reproduces_the_online_estimate_bit_for_bit() {
         let r = replay_steps(&path);
         assert!(r.warning.is_none());
         assert_same_estimates(&r.steps, &capture.steps);
-        assert_same_estimates(&r.recorded_steps, &capture.steps);
+        assert_same_estimates(&r.recorded_steps, &as_logged(&capture.steps));
     }
 }
 
@@ -660,7 +686,7 @@ fn sigint_finishes_the_logs_and_exits_non_zero() {
     // The end record says it was interrupted, and replay agrees with the log.
     let replayed = replay_steps(&mcap);
     assert!(replayed.summary.end.interrupted);
-    assert_same_estimates(&replayed.steps, &replayed.recorded_steps);
+    assert_same_estimates(&as_logged(&replayed.steps), &replayed.recorded_steps);
     common::assert_rrd_verifies(&rrd, "after SIGINT");
 }
 
@@ -712,11 +738,9 @@ fn mcap_scene_keeps_the_world_on_its_own_topic_and_tf_without_slam() {
     assert!(r["world_lines"].as_u64().unwrap() >= 4, "{r}");
     let steps = capture.steps.len() as u64;
     assert_eq!(r["map_messages"].as_u64(), Some(steps));
-    // The robot's ellipse at every step, the map every 0.5 s (13 times in 6 s) and when
-    // features came or went, not at every step.
+    // The robot's ellipse at every step, the map every 0.5 s (13 times in 6 s).
     assert_eq!(r["map_entities"]["slam_robot"].as_u64(), Some(steps), "{r}");
-    let maps = r["map_entities"]["slam"].as_u64().unwrap();
-    assert!((13..steps).contains(&maps), "{maps} maps of {steps} steps");
+    assert_eq!(r["map_entities"]["slam"].as_u64(), Some(13), "{r}");
 }
 
 /// A port nothing listens on (bound and released).

@@ -19,8 +19,12 @@
 //! | `/slam/step` | json `Step` (schema `mjslam.StepLog`) | pose covariance, the map (features, covariance, uid, confirmation), association decisions with D², metrics |
 //! | `/tf` | foxglove.FrameTransforms | `world → base_link` and `base_link → lidar` at every scan: the SLAM estimate, or the true pose in a run without `[slam]` |
 //! | `/scene/world` | foxglove.SceneUpdate | the true walls and marks (entity `truth`; poles standing on the floor), at t = 0 and again every 5 s of simulated time, so a player that restores only each topic's latest message after a seek still has the world |
-//! | `/scene/map` | foxglove.SceneUpdate | every SLAM step the robot's 95% ellipse (entity `slam_robot`); the map with 95% ellipses (entity `slam`, kept until replaced) every 0.5 s and at every step whose features came or went |
+//! | `/scene/map` | foxglove.SceneUpdate | every SLAM step the robot's 95% ellipse (entity `slam_robot`); the map with 95% ellipses (entity `slam`, kept until replaced) on the map's schedule (below) |
 //! | `/run/end` | json `RunEnd` | how the run ended (written by `finish`, also after Ctrl-C) |
+//!
+//! (`/slam/step` carries the map and its σ, and `/scene/map` the map, every 0.5 s of simulated
+//! time, less often for maps of over 100 features (`MapSchedule`); between them the map's keys
+//! are absent from `/slam/step`.)
 //!
 //! The resolved scenario is also a metadata record `mjslam` and an attachment
 //! `scenario.resolved.toml`.
@@ -36,7 +40,9 @@ use foxglove::messages as fg;
 
 use super::OdometryRecord;
 use crate::estimate::Step;
-use crate::geometry::{FeatureKind, Pose2, ellipse95, line_segment, position_block};
+use crate::geometry::{
+    FeatureKind, Pose2, ellipse95, ellipse95_with, line_segment, position_block,
+};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
 use crate::run::{RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
@@ -55,10 +61,6 @@ pub const SLAM_STEP: &str = "/slam/step";
 pub const TF: &str = "/tf";
 pub const SCENE_WORLD: &str = "/scene/world";
 pub const SCENE_MAP: &str = "/scene/map";
-
-/// The map is put on `/scene/map` at least this often, ns of simulated time (and whenever
-/// features come or go).
-const MAP_PERIOD_NS: u64 = 500_000_000;
 
 /// The world is re-sent this often, ns of simulated time.
 const WORLD_PERIOD_NS: u64 = 5_000_000_000;
@@ -92,8 +94,8 @@ pub struct McapSink {
     /// The run has a `[slam]` table: `/tf` comes from its steps, else from the truth at scans.
     has_slam: bool,
     last_truth: Pose2,
-    /// When the map was last put on `/scene/map`, and its uids then.
-    last_map: Option<(u64, Vec<u64>)>,
+    /// When the map is written (on `/slam/step` and `/scene/map`).
+    map: super::MapSchedule,
 }
 
 impl McapSink {
@@ -119,7 +121,7 @@ impl McapSink {
             last_flush_ns: 0,
             world: None,
             last_world_ns: 0,
-            last_map: None,
+            map: super::MapSchedule::default(),
             has_slam: false,
             last_truth: Pose2::default(),
         };
@@ -323,6 +325,37 @@ fn line(points: &[(f64, f64)], rgba: (f64, f64, f64, f64), thickness: f64) -> fg
     }
 }
 
+/// `/slam/step` between map records: the step without the map and the map's σ.
+#[derive(serde::Serialize)]
+struct LeanStep<'a> {
+    stamp_ns: u64,
+    pose: &'a Pose2,
+    pose_covariance: &'a [[f64; 3]; 3],
+    associations: &'a [crate::estimate::Association],
+    metrics: crate::estimate::StepMetrics,
+}
+
+fn lean(step: &Step) -> LeanStep<'_> {
+    let m = &step.metrics;
+    LeanStep {
+        stamp_ns: step.stamp_ns,
+        pose: &step.pose,
+        pose_covariance: &step.pose_covariance,
+        associations: &step.associations,
+        metrics: crate::estimate::StepMetrics {
+            position_error: m.position_error,
+            heading_error: m.heading_error,
+            pose_error: m.pose_error,
+            robot_sigma: m.robot_sigma,
+            robot_sigma_before: m.robot_sigma_before,
+            feature_sigma_before: Vec::new(),
+            nis: m.nis,
+            map_size: m.map_size,
+            nees: m.nees,
+        },
+    }
+}
+
 /// The map as a scene entity: lines over their seen extent, marks as 95% ellipses.
 fn map_entity(step: &Step) -> fg::SceneEntity {
     let mut slam = entity(step.stamp_ns, "slam");
@@ -336,7 +369,7 @@ fn map_entity(step: &Step) -> fg::SceneEntity {
             }
             FeatureKind::Point => {
                 slam.lines
-                    .push(line(&ellipse95(f.mean, f.covariance), red, 0.01));
+                    .push(line(&ellipse95_with(f.mean, f.covariance, 24), red, 0.01));
             }
         }
     }
@@ -482,10 +515,17 @@ impl Sink for McapSink {
     fn slam_step(&mut self, step: &Step) {
         let ns = step.stamp_ns;
         self.proto(SLAM_POSE, ns, &pose_in_frame(ns, &step.pose));
-        self.json(SLAM_STEP, ns, step);
+        // The map (and its σ) on its schedule (`MapSchedule`); the pose, its covariance, the
+        // associations and the metrics at every step.
+        let map_due = self.map.due(ns, step.features.len());
+        if map_due {
+            self.json(SLAM_STEP, ns, step);
+        } else {
+            self.json(SLAM_STEP, ns, &lean(step));
+        }
         self.tf(ns, &step.pose);
-        // The robot's ellipse at every step; the map (entity `slam`, which stays until replaced)
-        // every MAP_PERIOD_NS and whenever features come or go.
+        // The robot's ellipse at every step; the map (entity `slam`, which stays until
+        // replaced) with `/slam/step`'s.
         let mut robot = entity(ns, "slam_robot");
         robot.lines.push(line(
             &ellipse95(
@@ -496,13 +536,7 @@ impl Sink for McapSink {
             0.01,
         ));
         let mut entities = vec![robot];
-        let uids: Vec<u64> = step.features.iter().map(|f| f.uid).collect();
-        if self
-            .last_map
-            .as_ref()
-            .is_none_or(|(t, was)| ns >= t + MAP_PERIOD_NS || *was != uids)
-        {
-            self.last_map = Some((ns, uids));
+        if map_due {
             entities.push(map_entity(step));
         }
         self.proto(

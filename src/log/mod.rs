@@ -23,3 +23,52 @@ pub struct OdometryRecord {
     pub delta: Option<OdometryDelta>,
     pub pose: Pose2,
 }
+
+/// When a log writes the whole map again: every 0.5 s of simulated time while the map has up
+/// to 100 features, and every `0.5 s × n / 100` beyond, so that the map's share of a log stays
+/// about constant in bytes per simulated second as the map grows (1000 features: every 5 s).
+/// The pose and its covariance are written at every step regardless.
+#[derive(Debug, Clone, Default)]
+pub struct MapSchedule {
+    last_ns: Option<u64>,
+}
+
+impl MapSchedule {
+    /// The period for a map of `n` features, ns.
+    pub fn period_ns(n: usize) -> u64 {
+        500_000_000 * (n as u64).div_ceil(100).max(1)
+    }
+
+    /// Whether the map of `n` features is due at `ns` (and, if so, marks it written).
+    pub fn due(&mut self, ns: u64, n: usize) -> bool {
+        let due = self
+            .last_ns
+            .is_none_or(|t| ns >= t.saturating_add(Self::period_ns(n)));
+        if due {
+            self.last_ns = Some(ns);
+        }
+        due
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MapSchedule;
+
+    #[test]
+    fn the_map_is_due_every_half_second_up_to_100_features_and_less_often_beyond() {
+        let due_times = |n: usize| {
+            let mut m = MapSchedule::default();
+            (0..=100u64)
+                .map(|k| k * 100_000_000)
+                .filter(|&ns| m.due(ns, n))
+                .count()
+        };
+        // 10 s at 10 Hz: 21 maps (t = 0, 0.5, …, 10 s) up to 100 features, 5 at 450 (every
+        // 2.5 s), 3 at 1000 (every 5 s).
+        assert_eq!(due_times(0), 21);
+        assert_eq!(due_times(100), 21);
+        assert_eq!(due_times(450), 5);
+        assert_eq!(due_times(1000), 3);
+    }
+}

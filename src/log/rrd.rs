@@ -18,7 +18,7 @@
 //! | `world/{truth,odometry,slam}/path/NNNNN` | LineStrips2D | the paths, one entity per simulated second (NNNNN), every pose sample, a row every 0.1 s |
 //! | `world/{truth,odometry,slam}/robot` | Points2D | where each thinks the robot is |
 //! | `world/slam/robot_ellipse` | LineStrips2D | the robot's 95% position ellipse |
-//! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses (the map: every 0.5 s of sim time, and at every step whose features came or went) |
+//! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses (the map: every 0.5 s of sim time, less often beyond 100 features: `log::MapSchedule`) |
 //! | `world/slam/map/lines`, `…/line_bands` | LineStrips2D | mapped lines over their seen extent, and the lines at ρ ± 2σ_ρ |
 //! | `world/scan` | Transform3D + Points2D | the scan's returns in the lidar frame, the lidar placed by the SLAM pose (by the true pose without SLAM) |
 //! | `world/perception` | Transform3D | the lidar placed by the SLAM pose |
@@ -33,8 +33,8 @@
 //! **Cost.** Rows are not logged one by one: every [`CUT_S`] simulated seconds, each entity's
 //! rows are sent as one chunk (`send_columns`), and every entity's style (colour, radius, draw
 //! order) is static, logged once; so the logging calls and chunks are per entity and cut, not
-//! per step (per-chunk work in the SDK was most of what logging cost). The map is logged every
-//! 0.5 s and whenever features come or go; ellipses have 24 segments.
+//! per step (per-chunk work in the SDK was most of what logging cost). The map is logged on
+//! `log::MapSchedule` (every 0.5 s up to 100 features); ellipses have 24 segments.
 //!
 //! **Determinism.** The recording id is derived from the resolved scenario (seed included) and
 //! the sink's role (`run`, `replay`), both timelines come from the simulation, and the stream is cut into chunks every [`CUT_S`] simulated seconds rather than
@@ -74,9 +74,6 @@ const ELLIPSE_SEGMENTS: usize = 24;
 fn ellipse(centre: [f64; 2], c: [[f64; 2]; 2]) -> Vec<(f64, f64)> {
     ellipse95_with(centre, c, ELLIPSE_SEGMENTS)
 }
-
-/// The map is logged at least this often (ns of sim time), and whenever features come or go.
-const MAP_EVERY_NS: u64 = 500_000_000;
 
 /// Paths are sent this often (ns of sim time), each second's piece as its own entity.
 const PATH_SEND_NS: u64 = 100_000_000;
@@ -338,8 +335,8 @@ pub struct RrdSink {
     sensor: Pose2,
     paths: [PathPieces; 3],
     batch: Batch,
-    /// When the map was last logged, and its uids then.
-    last_map: Option<(u64, Vec<u64>)>,
+    /// When the map is logged.
+    map: super::MapSchedule,
     last_sent_ns: Option<u64>,
     last_flush_s: u64,
     scans: u64,
@@ -439,7 +436,7 @@ impl RrdSink {
                 PathPieces::new("world/slam/path", SLAM, order::SLAM_PATH),
             ],
             batch: Batch::default(),
-            last_map: None,
+            map: super::MapSchedule::default(),
             last_sent_ns: None,
             last_flush_s: 0,
             scans: 0,
@@ -853,14 +850,8 @@ impl Sink for RrdSink {
         self.paths[2].push(&mut self.batch, step.stamp_ns, pt(step.pose.x, step.pose.y));
         let (scan, marks, lines) = (self.scan.take(), self.marks.take(), self.lines.take());
         self.log_robots(step);
-        let uids: Vec<u64> = step.features.iter().map(|f| f.uid).collect();
-        if self
-            .last_map
-            .as_ref()
-            .is_none_or(|(t, was)| step.stamp_ns >= t + MAP_EVERY_NS || *was != uids)
-        {
+        if self.map.due(step.stamp_ns, step.features.len()) {
             self.log_map(&step.features);
-            self.last_map = Some((step.stamp_ns, uids));
         }
         if let Some(scan) = &scan {
             self.log_scan(scan, &step.pose);
