@@ -175,7 +175,7 @@ impl Estimator {
         t.0 += 1;
         t.1 += started.elapsed().as_secs_f64();
         sink.slam_step(&step);
-        self.rec.steps.push(step.clone());
+        self.rec.push_step(&step);
         self.rec.observation_truth.push(truth);
         step
     }

@@ -154,8 +154,22 @@ pub struct Record {
     pub truth: Vec<Pose2>,
     pub odometry: Vec<Pose2>,
     pub slam: Vec<Pose2>,
-    /// One per scan, in order.
+    /// One per scan, in order, without the map: each step's `features` and
+    /// `metrics.feature_sigma_before` are empty here (the logs and sinks get them whole). What
+    /// the scoring needs of the maps is kept compactly: [`Self::final_map`], [`Self::sigmas`],
+    /// [`Self::memberships`] and [`Self::feature_kinds`], so a long run or a big map does not
+    /// keep a copy of the map per step.
     pub steps: Vec<Step>,
+    /// The map after the last step.
+    pub final_map: Vec<crate::estimate::FeatureEstimate>,
+    /// Per step, every feature's σ after it ([`crate::estimate::FeatureEstimate::sigma`]), as
+    /// `(uid, σ)` in the map's order.
+    pub sigmas: Vec<Vec<(u64, f32)>>,
+    /// `(k, features)`: after step k the map held these features `(uid, confirmed)`; an entry is
+    /// added only when this differs from the one before.
+    pub memberships: Vec<(usize, Vec<(u64, bool)>)>,
+    /// Every feature's kind and label (the label is set at creation and does not change).
+    pub feature_kinds: std::collections::BTreeMap<u64, (crate::geometry::FeatureKind, Option<String>)>,
     /// The true identities of each step's observations, one per step.
     pub observation_truth: Vec<ObservationTruth>,
     /// NEES of the pose against the truth after every SLAM step whose pose covariance is
@@ -174,7 +188,42 @@ pub struct Record {
 impl Record {
     /// The map at the end: the last step's (predictions leave the map as it is).
     pub fn final_map(&self) -> &[crate::estimate::FeatureEstimate] {
-        self.steps.last().map_or(&[], |s| &s.features)
+        &self.final_map
+    }
+
+    /// Keeps `step` (as [`Self::steps`] keeps it: without its map, which goes into the compact
+    /// records).
+    pub fn push_step(&mut self, step: &Step) {
+        let members: Vec<(u64, bool)> = step.features.iter().map(|f| (f.uid, f.confirmed)).collect();
+        if self.memberships.last().is_none_or(|(_, m)| *m != members) {
+            self.memberships.push((self.steps.len(), members));
+        }
+        for f in &step.features {
+            self.feature_kinds
+                .entry(f.uid)
+                .or_insert_with(|| (f.kind, f.label.clone()));
+        }
+        self.sigmas
+            .push(step.features.iter().map(|f| (f.uid, f.sigma() as f32)).collect());
+        self.final_map.clone_from(&step.features);
+        self.steps.push(Step {
+            stamp_ns: step.stamp_ns,
+            pose: step.pose,
+            pose_covariance: step.pose_covariance,
+            features: Vec::new(),
+            associations: step.associations.clone(),
+            metrics: crate::estimate::StepMetrics {
+                position_error: step.metrics.position_error,
+                heading_error: step.metrics.heading_error,
+                pose_error: step.metrics.pose_error,
+                robot_sigma: step.metrics.robot_sigma,
+                robot_sigma_before: step.metrics.robot_sigma_before,
+                feature_sigma_before: Vec::new(),
+                nis: step.metrics.nis,
+                map_size: step.metrics.map_size,
+                nees: step.metrics.nees,
+            },
+        });
     }
 }
 

@@ -8,7 +8,7 @@ mod common;
 
 use mjslam::mission::Mission;
 use mjslam::msg::Outcome;
-use mjslam::run::NoSink;
+use mjslam::run::{NoSink, Sink};
 use mjslam::run::Record as SlamRecord;
 use mjslam::scenario::Correspondence;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
@@ -16,6 +16,10 @@ use statrs::distribution::{ChiSquared, ContinuousCDF};
 const SEEDS: [u64; 3] = [1, 2, 3];
 
 fn run(seed: u64, correspondence: Correspondence) -> SlamRecord {
+    run_with(seed, correspondence, &mut NoSink)
+}
+
+fn run_with(seed: u64, correspondence: Correspondence, sink: &mut dyn Sink) -> SlamRecord {
     let mut s = common::scenario("two_rows.toml");
     s.scenario.seed = seed;
     s.scenario
@@ -24,12 +28,22 @@ fn run(seed: u64, correspondence: Correspondence) -> SlamRecord {
         .expect("two_rows has SLAM")
         .correspondence = correspondence;
     let mut m = Mission::new(s).expect("mission loads");
-    let summary = m.run(&mut NoSink).expect("mission runs");
+    let summary = m.run(sink).expect("mission runs");
     assert!(
         summary.end.route_done,
         "seed {seed}: the route must be finished"
     );
     summary.slam.expect("a SLAM record")
+}
+
+/// The steps whole, maps included, as the logs get them (the record keeps them without).
+#[derive(Default)]
+struct Steps(Vec<mjslam::estimate::Step>);
+
+impl Sink for Steps {
+    fn slam_step(&mut self, s: &mjslam::estimate::Step) {
+        self.0.push(s.clone());
+    }
 }
 
 #[test]
@@ -64,7 +78,9 @@ fn known_correspondence_beats_odometry_and_maps_every_mark_once() {
 #[test]
 fn loop_closure_on_mark_1_shrinks_every_uncertainty() {
     for seed in SEEDS {
-        let rec = run(seed, Correspondence::Known);
+        let mut steps = Steps::default();
+        let rec = run_with(seed, Correspondence::Known, &mut steps);
+        assert_eq!(steps.0.len(), rec.steps.len());
         let sees_mark_1 = |k: usize| {
             rec.outcomes(k).iter().any(|(o, t)| {
                 matches!(o, Outcome::Updated { .. }) && t.as_deref() == Some("mark_1")
@@ -81,7 +97,7 @@ fn loop_closure_on_mark_1_shrinks_every_uncertainty() {
             gap > 30_000_000_000,
             "seed {seed}: mark_1 must be out of sight for a while, gap {gap} ns"
         );
-        let step = &rec.steps[k];
+        let step = &steps.0[k];
         let (before, after) = (step.metrics.robot_sigma_before, step.metrics.robot_sigma);
         assert!(
             after <= 0.5 * before,

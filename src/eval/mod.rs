@@ -188,9 +188,14 @@ impl Record {
         f: &FeatureEstimate,
         created: &BTreeMap<u64, Option<String>>,
     ) -> Option<String> {
-        match f.kind {
-            FeatureKind::Line if f.label.is_some() => f.label.clone(),
-            _ => created.get(&f.uid).cloned().flatten(),
+        self.truth_of_uid(f.uid, created)
+    }
+
+    /// [`Self::truth_of`] by uid (the feature's kind and label from the record).
+    fn truth_of_uid(&self, uid: u64, created: &BTreeMap<u64, Option<String>>) -> Option<String> {
+        match self.feature_kinds.get(&uid) {
+            Some((FeatureKind::Line, Some(label))) => Some(label.clone()),
+            _ => created.get(&uid).cloned().flatten(),
         }
     }
 
@@ -201,14 +206,21 @@ impl Record {
     pub fn association_score(&self) -> AssociationScore {
         let created = self.feature_truth();
         let mut score = AssociationScore::default();
+        let mut membership = 0usize;
         for k in 0..self.steps.len() {
-            // The map before this step's observations, by true identity: confirmed or not.
-            let before: BTreeMap<String, bool> = k
-                .checked_sub(1)
-                .map(|j| &self.steps[j].features[..])
-                .unwrap_or(&[])
+            // The map before this step's observations (after step k − 1), by true identity:
+            // confirmed or not.
+            while membership + 1 < self.memberships.len() && self.memberships[membership + 1].0 < k
+            {
+                membership += 1;
+            }
+            let members: &[(u64, bool)] = match self.memberships.get(membership) {
+                Some((j, m)) if *j < k => m,
+                _ => &[],
+            };
+            let before: BTreeMap<String, bool> = members
                 .iter()
-                .filter_map(|f| Some((self.truth_of(f, &created)?, f.confirmed)))
+                .filter_map(|&(uid, c)| Some((self.truth_of_uid(uid, &created)?, c)))
                 .fold(BTreeMap::new(), |mut m, (t, c)| {
                     *m.entry(t).or_insert(false) |= c;
                     m
@@ -492,7 +504,7 @@ impl Record {
             let _ = write!(out, ",{name}_sigma_m");
         }
         out.push('\n');
-        for s in &self.steps {
+        for (s, sigmas) in self.steps.iter().zip(&self.sigmas) {
             let _ = write!(
                 out,
                 "{:.3},{:.6}",
@@ -500,9 +512,9 @@ impl Record {
                 s.metrics.robot_sigma
             );
             for f in map {
-                match s.features.iter().find(|g| g.uid == f.uid) {
+                match sigmas.iter().find(|g| g.0 == f.uid) {
                     Some(g) => {
-                        let _ = write!(out, ",{:.6}", g.sigma());
+                        let _ = write!(out, ",{:.6}", g.1);
                     }
                     None => out.push(','),
                 }
