@@ -169,7 +169,8 @@ pub struct Record {
     /// added only when this differs from the one before.
     pub memberships: Vec<(usize, Vec<(u64, bool)>)>,
     /// Every feature's kind and label (the label is set at creation and does not change).
-    pub feature_kinds: std::collections::BTreeMap<u64, (crate::geometry::FeatureKind, Option<String>)>,
+    pub feature_kinds:
+        std::collections::BTreeMap<u64, (crate::geometry::FeatureKind, Option<String>)>,
     /// The true identities of each step's observations, one per step.
     pub observation_truth: Vec<ObservationTruth>,
     /// NEES of the pose against the truth after every SLAM step whose pose covariance is
@@ -194,7 +195,8 @@ impl Record {
     /// Keeps `step` (as [`Self::steps`] keeps it: without its map, which goes into the compact
     /// records).
     pub fn push_step(&mut self, step: &Step) {
-        let members: Vec<(u64, bool)> = step.features.iter().map(|f| (f.uid, f.confirmed)).collect();
+        let members: Vec<(u64, bool)> =
+            step.features.iter().map(|f| (f.uid, f.confirmed)).collect();
         if self.memberships.last().is_none_or(|(_, m)| *m != members) {
             self.memberships.push((self.steps.len(), members));
         }
@@ -203,8 +205,12 @@ impl Record {
                 .entry(f.uid)
                 .or_insert_with(|| (f.kind, f.label.clone()));
         }
-        self.sigmas
-            .push(step.features.iter().map(|f| (f.uid, f.sigma() as f32)).collect());
+        self.sigmas.push(
+            step.features
+                .iter()
+                .map(|f| (f.uid, f.sigma() as f32))
+                .collect(),
+        );
         self.final_map.clone_from(&step.features);
         self.steps.push(Step {
             stamp_ns: step.stamp_ns,

@@ -8,8 +8,8 @@ mod common;
 
 use mjslam::mission::Mission;
 use mjslam::msg::Outcome;
-use mjslam::run::{NoSink, Sink};
 use mjslam::run::Record as SlamRecord;
+use mjslam::run::{NoSink, Sink};
 use mjslam::scenario::Correspondence;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
