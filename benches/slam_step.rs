@@ -106,3 +106,58 @@ fn slam_step(bencher: divan::Bencher, n: usize) {
             slam.observe_points(&scan(1_000_000_000, &pose, &near, &mut rng))
         });
 }
+
+/// JCBB's bad case: 16 unidentified marks on a 0.3 m grid seen with a pose uncertain by
+/// ~0.5 m, each 0.12 m off in its own direction, so every observation is individually
+/// compatible with several features but few sets are jointly compatible and the search runs
+/// long (at most `slam::jcbb::MAX_NODES` nodes, then the best set found). Reports the node
+/// count once, then times the whole step.
+#[divan::bench(sample_count = 10)]
+fn jcbb_worst_case_step(bencher: divan::Bencher) {
+    let grid: Vec<[f64; 2]> = (0..36)
+        .map(|i| [1.0 + 0.3 * (i % 6) as f64, -0.75 + 0.3 * (i / 6) as f64])
+        .collect();
+    let mut params = params();
+    params.association = Association::Jcbb;
+    params.points.new = 1e9;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut base = Slam::new(Pose2::default(), params);
+    for chunk in grid.chunks(6) {
+        base.observe_points(&scan(0, &Pose2::default(), chunk, &mut rng));
+    }
+    // A wide pose uncertainty, as after a long unobserved turn.
+    let wide = OdometryDelta {
+        covariance: [[0.25, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 0.05]],
+        ..odometry(0)
+    };
+    base.predict(&wide);
+    // Each seen 0.1 m off its mark in its own direction: individually compatible with its mark
+    // and its neighbours, jointly with few, so the bound cuts little.
+    let seen: Vec<[f64; 2]> = grid
+        .iter()
+        .step_by(2)
+        .take(16)
+        .enumerate()
+        .map(|(i, m)| {
+            let a = i as f64 * 2.4;
+            [m[0] + 0.12 * a.cos(), m[1] + 0.12 * a.sin()]
+        })
+        .collect();
+    let mut probe = base.clone();
+    probe.observe_points(&scan(1, &Pose2::new(0.005, 0.0, 0.0), &seen, &mut rng));
+    eprintln!(
+        "jcbb worst case: {} nodes for one scan of {} marks",
+        probe.jcbb_nodes(),
+        seen.len()
+    );
+    bencher
+        .with_inputs(|| base.clone())
+        .bench_local_refs(|slam| {
+            slam.observe_points(&scan(
+                1,
+                &Pose2::new(0.005, 0.0, 0.0),
+                &seen,
+                &mut rng.clone(),
+            ))
+        });
+}
