@@ -90,3 +90,21 @@ pub struct StepMetrics {
     /// start).
     pub nees: Option<f64>,
 }
+
+impl StepMetrics {
+    /// The same metrics without the per-feature σ (which is O(n)): what the record and the
+    /// log's steps between map records keep.
+    pub fn without_feature_sigma(&self) -> Self {
+        Self {
+            position_error: self.position_error,
+            heading_error: self.heading_error,
+            pose_error: self.pose_error,
+            robot_sigma: self.robot_sigma,
+            robot_sigma_before: self.robot_sigma_before,
+            feature_sigma_before: Vec::new(),
+            nis: self.nis,
+            map_size: self.map_size,
+            nees: self.nees,
+        }
+    }
+}

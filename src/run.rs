@@ -218,17 +218,7 @@ impl Record {
             pose_covariance: step.pose_covariance,
             features: Vec::new(),
             associations: step.associations.clone(),
-            metrics: crate::estimate::StepMetrics {
-                position_error: step.metrics.position_error,
-                heading_error: step.metrics.heading_error,
-                pose_error: step.metrics.pose_error,
-                robot_sigma: step.metrics.robot_sigma,
-                robot_sigma_before: step.metrics.robot_sigma_before,
-                feature_sigma_before: Vec::new(),
-                nis: step.metrics.nis,
-                map_size: step.metrics.map_size,
-                nees: step.metrics.nees,
-            },
+            metrics: step.metrics.without_feature_sigma(),
         });
     }
 }

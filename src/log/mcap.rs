@@ -336,23 +336,12 @@ struct LeanStep<'a> {
 }
 
 fn lean(step: &Step) -> LeanStep<'_> {
-    let m = &step.metrics;
     LeanStep {
         stamp_ns: step.stamp_ns,
         pose: &step.pose,
         pose_covariance: &step.pose_covariance,
         associations: &step.associations,
-        metrics: crate::estimate::StepMetrics {
-            position_error: m.position_error,
-            heading_error: m.heading_error,
-            pose_error: m.pose_error,
-            robot_sigma: m.robot_sigma,
-            robot_sigma_before: m.robot_sigma_before,
-            feature_sigma_before: Vec::new(),
-            nis: m.nis,
-            map_size: m.map_size,
-            nees: m.nees,
-        },
+        metrics: step.metrics.without_feature_sigma(),
     }
 }
 
