@@ -197,10 +197,24 @@ impl Estimator {
         };
         if let Some(marks) = marks {
             let o = self.slam.observe_points(marks);
+            // An identified mark is updated whatever its D²; an unidentified one only under
+            // the gate, so its NIS is χ² truncated there (eval::consistency::gated_moments).
+            let gated = o
+                .iter()
+                .zip(&marks.marks)
+                .any(|(o, m)| matches!(o, Outcome::Updated { .. }) && m.id.is_none());
+            if gated {
+                let gate = self.slam.params().points.accept;
+                self.rec.nis_gates.insert(FeatureKind::Point, gate);
+            }
             observe(FeatureKind::Point, o, self.slam.last_d2());
         }
         if let Some(lines) = lines {
             let o = self.slam.observe_lines(lines);
+            if o.iter().any(|o| matches!(o, Outcome::Updated { .. })) {
+                let gate = self.slam.params().lines.accept;
+                self.rec.nis_gates.insert(FeatureKind::Line, gate);
+            }
             observe(FeatureKind::Line, o, self.slam.last_d2());
         }
         self.rec.removed.extend(self.slam.take_removed());

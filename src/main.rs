@@ -211,6 +211,11 @@ struct ReplayArgs {
     /// The EKF's linearization for a dataset: standard (default), fej or oc.
     #[arg(long, requires = "dataset", value_enum)]
     linearization: Option<LinearizationArg>,
+    /// Also solve the dataset by batch least squares (Gauss–Newton over every pose and
+    /// landmark; needs landmark ids) and compare the filter's final map with it; writes
+    /// batch_map.csv and batch.tum.
+    #[arg(long, requires = "dataset")]
+    batch: bool,
     /// Re-run with this scenario's [slam] settings instead of the recorded ones (the sensor
     /// data stay the recorded ones).
     #[arg(long)]
@@ -669,10 +674,67 @@ fn replay_dataset(
         "covariance           {n}×{n}, asymmetry {asymmetry:.1e}, least eigenvalue {least_eigenvalue:.2e}",
         n = p.nrows()
     );
-    println!(
-        "wrote slam.tum, odometry.tum, map.csv and slam.png in {}",
-        out.display()
-    );
+    let mut wrote = "slam.tum, odometry.tum, map.csv and slam.png".to_owned();
+    if args.batch {
+        use mjslam::slam::batch::{self, Input};
+        let inputs: Vec<Input> = data
+            .events
+            .iter()
+            .map(|e| match e {
+                Event::Odometry(d) => Input::Odometry(d),
+                Event::Scan(s) => Input::Scan(s),
+            })
+            .collect();
+        let started = std::time::Instant::now();
+        let sol = batch::solve(mjslam::geometry::Pose2::default(), &inputs)
+            .map_err(|e| anyhow::anyhow!("{}: batch least squares: {e}", path.display()))?;
+        let batch_time = started.elapsed().as_secs_f64();
+        let reference: std::collections::BTreeMap<String, ([f64; 2], [[f64; 2]; 2])> = sol
+            .landmarks
+            .iter()
+            .map(|(id, (m, c))| {
+                (
+                    id.clone(),
+                    ([m.x, m.y], [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]),
+                )
+            })
+            .collect();
+        let mut csv = String::from("id,x_m,y_m,cov_xx,cov_xy,cov_yy\n");
+        for (id, (m, c)) in &reference {
+            csv.push_str(&format!(
+                "{id},{},{},{},{},{}\n",
+                m[0], m[1], c[0][0], c[0][1], c[1][1]
+            ));
+        }
+        write("batch_map.csv", &csv)?;
+        let stamps: Vec<u64> = std::iter::once(0)
+            .chain(data.events.iter().filter_map(|e| match e {
+                Event::Odometry(d) => Some(d.stamp_ns),
+                Event::Scan(_) => None,
+            }))
+            .collect();
+        write("batch.tum", &to_tum(&stamps, &sol.poses))?;
+        wrote.push_str(", batch_map.csv, batch.tum");
+        println!(
+            "batch least squares  {} iterations in {batch_time:.2} s; cost {:.1} over {} dof (χ² mean {:.3})",
+            sol.iterations,
+            sol.cost,
+            sol.dof,
+            sol.cost / sol.dof.max(1) as f64
+        );
+        match mjslam::eval::maps::compare(&map, &reference) {
+            Some(c) => println!(
+                "EKF map vs batch     {} landmarks: RMS {:.3} m, max {:.3} m; batch inside the EKF's 95% ellipse {:.0}%, inside both ellipses combined {:.0}%",
+                c.common,
+                c.rms,
+                c.max,
+                100.0 * c.inside_filter_95,
+                100.0 * c.inside_combined_95
+            ),
+            None => println!("EKF map vs batch     no landmark in common"),
+        }
+    }
+    println!("wrote {wrote} in {}", out.display());
     Ok(())
 }
 

@@ -452,7 +452,7 @@ pub fn errors_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &P
 /// The NIS of every update of every run, one histogram per observation kind (as a density),
 /// against the χ² density with 2 degrees of freedom a consistent filter's NIS follows.
 pub fn nis_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path) -> Result<()> {
-    use statrs::distribution::{ChiSquared, Continuous};
+    use statrs::distribution::{ChiSquared, Continuous, ContinuousCDF};
     register_font();
     let kinds: Vec<_> = report
         .plot
@@ -480,12 +480,13 @@ pub fn nis_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path
         let mut chart = ChartBuilder::on(&area)
             .caption(
                 format!(
-                    "{}: NIS of {} {} updates over {} runs (mean {:.2}, band [{:.2}, {:.2}]; the last bin holds NIS ≥ {top})",
+                    "{}: NIS of {} {} updates, {} runs: mean {:.2}, expected {:.2}, band [{:.2}, {:.2}] (last bin: ≥ {top})",
                     report.scenario,
                     values.len(),
                     kind.name(),
                     report.runs,
                     stats.map_or(f64::NAN, |s| s.mean),
+                    stats.map_or(f64::NAN, |s| s.expected),
                     stats.map_or(f64::NAN, |s| s.band.0),
                     stats.map_or(f64::NAN, |s| s.band.1),
                 ),
@@ -516,16 +517,28 @@ pub fn nis_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path
             .legend(|(x, y)| {
                 Rectangle::new([(x, y - 5), (x + 20, y + 5)], SLAM.mix(0.45).filled())
             });
+        // Gated updates: the χ² density truncated at the gate (zero above it, scaled by 1/F(g)).
+        let gate = stats.and_then(|s| s.gate).unwrap_or(f64::INFINITY);
+        let kept = if gate.is_finite() {
+            chi2.cdf(gate)
+        } else {
+            1.0
+        };
         chart
             .draw_series(LineSeries::new(
                 (0..=240).map(|i| {
                     let x = top * i as f64 / 240.0;
-                    (x, chi2.pdf(x).min(y_top))
+                    let d = if x < gate { chi2.pdf(x) / kept } else { 0.0 };
+                    (x, d.min(y_top))
                 }),
                 BLACK.stroke_width(2),
             ))
             .map_err(draw)?
-            .label("χ² density, 2 dof")
+            .label(if gate.is_finite() {
+                format!("χ² density, 2 dof, below the gate D² = {gate:.2}")
+            } else {
+                "χ² density, 2 dof".to_owned()
+            })
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
         legend(&mut chart).map_err(draw)?;
     }

@@ -182,6 +182,11 @@ pub struct Record {
     pub fused: Vec<(u64, u64)>,
     /// The world's true marks and lines.
     pub true_map: TrueMap,
+    /// The D² gate each kind's updates had to pass, for the kinds whose updates were gated
+    /// (lines always; marks without ids): their NIS is χ² truncated at the gate. A kind absent
+    /// here was updated whatever its D² (identified marks). A run whose marks are identified
+    /// only in part is judged as gated.
+    pub nis_gates: std::collections::BTreeMap<crate::geometry::FeatureKind, f64>,
     /// The robot's final position covariance (x, y).
     pub final_pose_covariance: [[f64; 2]; 2],
 }

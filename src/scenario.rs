@@ -219,6 +219,12 @@ pub struct Encoders {
     pub slip_std: f64,
     /// Gaussian read-out noise added to each tick count, ticks (default 0: none).
     pub tick_noise_std: f64,
+    /// Lateral skid, in the odometry's covariance model only (the physics makes the skid): the
+    /// robot slides sideways, out of a turn, in proportion to its centripetal acceleration
+    /// a = v·ω, which wheel encoders cannot see. Modelled as a lateral random walk whose
+    /// standard deviation after 1 s at a = 1 m/s² is this many metres, s^(3/2)
+    /// (default 0: none). See `hw::odometry::Odometry::delta`.
+    pub lateral_slip_std: f64,
 }
 
 impl Default for Encoders {
@@ -227,6 +233,7 @@ impl Default for Encoders {
             rate: 100.0,
             slip_std: 0.0,
             tick_noise_std: 0.0,
+            lateral_slip_std: 0.0,
         }
     }
 }
@@ -798,6 +805,12 @@ impl Encoders {
             self.tick_noise_std,
             1e4,
             " ticks",
+        )?;
+        c.non_negative(
+            "encoders.lateral_slip_std",
+            self.lateral_slip_std,
+            1.0,
+            " s^(3/2)",
         )
     }
 }

@@ -106,7 +106,7 @@ fn replay_dataset_writes_map_trajectories_and_figure() {
         .arg(victoria_park())
         .arg("--out")
         .arg(&out)
-        .args(["--linearization", "fej"])
+        .args(["--linearization", "fej", "--batch"])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -115,6 +115,15 @@ fn replay_dataset_writes_map_trajectories_and_figure() {
         stdout.contains("151 features (0 landmarks mapped more than once)"),
         "{stdout}"
     );
+    // The batch solution of the same data: every tree, and the whole trajectory.
+    assert!(
+        stdout.contains("EKF map vs batch     151 landmarks"),
+        "{stdout}"
+    );
+    let batch = std::fs::read_to_string(out.join("batch_map.csv")).unwrap();
+    assert_eq!(batch.lines().count(), 1 + 151);
+    let batch_tum = mjslam::eval::tum::read_tum(&out.join("batch.tum")).unwrap();
+    assert_eq!(batch_tum.len(), 6969);
     let map = std::fs::read_to_string(out.join("map.csv")).unwrap();
     assert_eq!(map.lines().count(), 1 + 151);
     let tum = mjslam::eval::tum::read_tum(&out.join("slam.tum")).unwrap();
@@ -182,4 +191,95 @@ fn malformed_datasets_are_one_line_errors_naming_file_and_line() {
         );
         assert_eq!(msg.lines().count(), 1, "{msg}");
     }
+}
+
+/// The batch least squares on data drawn from its own noise model: a robot on a 20 m circle
+/// (400 increments of 0.3 m) past 12 landmarks, sighted within 8 m. Over 20 seeded datasets the
+/// cost at the solution is χ² with its degrees of freedom (mean of cost/dof within 3% of 1), and
+/// the solved landmarks lie within their own covariance of the truth (landmark ANEES inside its
+/// 95% band for 240 values of 2 dof).
+#[test]
+fn batch_least_squares_is_consistent_on_its_own_noise_model() {
+    use mjslam::msg::{OdometryDelta, PointObs, PointScan};
+    use mjslam::slam::batch::{Input, solve};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let marks: Vec<(f64, f64)> = (0..12)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 12.0;
+            let r = if i % 2 == 0 { 16.0 } else { 24.0 };
+            (r * a.cos(), r * a.sin())
+        })
+        .collect();
+    let (sx, sy, st, sr, sb) = (0.02, 0.01, 0.005, 0.1, 0.01);
+    let (mut cost_ratio, mut nees, mut count) = (0.0, 0.0, 0usize);
+    for seed in 0..20u64 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let n01 = Normal::new(0.0, 1.0).unwrap();
+        let step = Pose2::new(0.3, 0.0, 0.3 / 20.0);
+        let mut truth = Pose2::new(20.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let start = truth;
+        let (mut odo, mut scans) = (Vec::new(), Vec::new());
+        for k in 0..400u64 {
+            truth = truth.oplus(&step);
+            odo.push(OdometryDelta {
+                start_ns: k,
+                stamp_ns: k + 1,
+                dx: step.x + sx * n01.sample(&mut rng),
+                dy: step.y + sy * n01.sample(&mut rng),
+                dtheta: step.theta + st * n01.sample(&mut rng),
+                covariance: [
+                    [sx * sx, 0.0, 0.0],
+                    [0.0, sy * sy, 0.0],
+                    [0.0, 0.0, st * st],
+                ],
+            });
+            let mut obs = Vec::new();
+            for (j, m) in marks.iter().enumerate() {
+                let (dx, dy) = (m.0 - truth.x, m.1 - truth.y);
+                let range = dx.hypot(dy);
+                if range < 8.0 {
+                    obs.push(PointObs {
+                        range: range + sr * n01.sample(&mut rng),
+                        bearing: mjslam::geometry::wrap_angle(
+                            dy.atan2(dx) - truth.theta + sb * n01.sample(&mut rng),
+                        ),
+                        covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
+                        id: Some(format!("l{j}")),
+                    });
+                }
+            }
+            scans.push(PointScan {
+                stamp_ns: k + 1,
+                sensor: Pose2::default(),
+                marks: obs,
+            });
+        }
+        let inputs: Vec<Input> = odo
+            .iter()
+            .zip(&scans)
+            .flat_map(|(o, s)| [Input::Odometry(o), Input::Scan(s)])
+            .collect();
+        let sol = solve(start, &inputs).expect("solvable");
+        assert!(
+            sol.iterations < 20,
+            "seed {seed}: {} iterations",
+            sol.iterations
+        );
+        cost_ratio += sol.cost / sol.dof as f64 / 20.0;
+        for (id, (m, c)) in &sol.landmarks {
+            let j: usize = id[1..].parse().unwrap();
+            let e = nalgebra::Vector2::new(m.x - marks[j].0, m.y - marks[j].1);
+            nees += (e.transpose() * c.try_inverse().unwrap() * e)[(0, 0)];
+            count += 1;
+        }
+    }
+    // Measured (2026-12-15): cost/dof 0.993, landmark ANEES 1.95 over 240; 4–5 iterations.
+    assert!((cost_ratio - 1.0).abs() < 0.03, "cost / dof {cost_ratio}");
+    let anees = nees / count as f64;
+    let (lo, hi) = mjslam::eval::consistency::band(2, count, 0.95);
+    assert!(
+        (lo..=hi).contains(&anees),
+        "landmark ANEES {anees} outside [{lo}, {hi}]"
+    );
 }

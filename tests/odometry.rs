@@ -143,6 +143,7 @@ fn odometry_covariance_matches_monte_carlo() {
         rate: 100.0,
         slip_std: 0.01,
         tick_noise_std: 0.3,
+        lateral_slip_std: 0.0,
     };
     let r = robot.left_wheel.radius;
     // An arc: the left wheel travels 0.30 m, the right 0.36 m, in one increment.
@@ -186,4 +187,114 @@ fn odometry_covariance_matches_monte_carlo() {
             predicted[i][i]
         );
     }
+}
+
+/// The physics skids sideways out of a turn, and `lateral_slip_std` covers it. The robot drives
+/// a steady arc in MuJoCo (v = 0.3 m/s, ω = 1.2 rad/s, centripetal 0.36 m/s²) with noise-free
+/// encoders; over windows of 0.2 s of the arc the odometry's lateral error against the truth is
+/// measured, and judged against the lateral σ each model propagates: the two-wheel model alone
+/// (which claims only the ticks' quantization) is far off, the one with the skid term is not.
+#[test]
+fn lateral_skid_in_a_turn_is_real_and_covered() {
+    use nalgebra::Matrix3;
+    let robot = common::robot();
+    let plain = scenario::Encoders::default();
+    let skid = scenario::Encoders {
+        lateral_slip_std: 0.0075,
+        ..plain.clone()
+    };
+    let mut world = World::load(
+        &common::repo().join("models/worlds/office.xml"),
+        &robot,
+        &Perturbation::default(),
+        0.002,
+        Pose2::new(-5.0, -2.5, 0.0),
+    )
+    .unwrap();
+    let mut encoders = Encoders::new(&robot, &plain, noise_rng(0, 1));
+    let mut models = [
+        Odometry::new(&robot, &plain, Pose2::default()),
+        Odometry::new(&robot, &skid, Pose2::default()),
+    ];
+    // Wheel speeds for v = 0.3 m/s, ω = 1.2 rad/s: (ωr ± ωl) r = 2v and (ωr − ωl) r = ω b.
+    let (r, b) = (robot.left_wheel.radius, robot.track());
+    let (sum, diff) = (2.0 * 0.3 / r, 1.2 * b / r);
+    let cmd = WheelCommand {
+        left: 0.5 * (sum - diff),
+        right: 0.5 * (sum + diff),
+    };
+    // Per window: the true relative motion, and each model's composed motion and covariance.
+    type Window = (Pose2, [(Pose2, Matrix3<f64>); 2]);
+    let mut windows: Vec<Window> = Vec::new();
+    let mut current: Option<Window> = None;
+    for step in 0..2500u64 {
+        // Ramp up over 0.5 s, then the steady arc; windows from 1.5 s on.
+        let scale = (step as f64 / 250.0).min(1.0);
+        world.set_command(WheelCommand {
+            left: cmd.left * scale,
+            right: cmd.right * scale,
+        });
+        if step.is_multiple_of(5) {
+            let truth = world.truth();
+            let ticks = encoders.read(&truth);
+            let deltas = models.each_mut().map(|m| m.update(&ticks));
+            if step >= 750 {
+                if let (Some(c), [Some(_), Some(_)]) = (&mut current, &deltas) {
+                    for (k, d) in deltas.iter().enumerate() {
+                        let d = d.as_ref().unwrap();
+                        let (p, cov) = &mut c.1[k];
+                        let (s, co) = p.theta.sin_cos();
+                        #[rustfmt::skip]
+                        let j1 = Matrix3::new(
+                            1.0, 0.0, -s * d.dx - co * d.dy,
+                            0.0, 1.0, co * d.dx - s * d.dy,
+                            0.0, 0.0, 1.0,
+                        );
+                        let j2 = Matrix3::new(co, -s, 0.0, s, co, 0.0, 0.0, 0.0, 1.0);
+                        let q = Matrix3::from_fn(|i, j| d.covariance[i][j]);
+                        *cov = j1 * *cov * j1.transpose() + j2 * q * j2.transpose();
+                        *p = p.oplus(&Pose2::new(d.dx, d.dy, d.dtheta));
+                    }
+                }
+                if (step - 750).is_multiple_of(100) {
+                    if let Some((start, m)) = current.take() {
+                        windows.push((start.inverse().0.oplus(&truth.pose), m));
+                    }
+                    current = Some((truth.pose, [(Pose2::default(), Matrix3::zeros()); 2]));
+                }
+            }
+        }
+        world.step();
+    }
+    assert!(windows.len() >= 8, "{} windows", windows.len());
+    let mut skid_rate = 0.0;
+    let mut worst = [0.0f64; 2];
+    for (truth, m) in &windows {
+        for (k, (p, cov)) in m.iter().enumerate() {
+            // The lateral error in the window's start frame, positive into the turn.
+            let e = p.y - truth.y;
+            let sigma = cov[(1, 1)].sqrt();
+            worst[k] = worst[k].max(e.abs() / sigma);
+            if k == 0 {
+                skid_rate += e / (0.2 * 0.36) / windows.len() as f64;
+            }
+        }
+    }
+    // The odometry places the robot further into the turn than it went: k = e / (a T), m/s per
+    // m/s² (README "Odometry": ~6 mm/s per m/s²).
+    assert!(
+        (0.002..0.015).contains(&skid_rate),
+        "skid {skid_rate} m/s per m/s²"
+    );
+    // Measured (2026-12-15): k = 5.9 mm/s per m/s²; worst |e|/σ 8.6 without, 0.38 with.
+    assert!(
+        worst[0] > 5.0,
+        "without the skid term: worst |e|/σ {}",
+        worst[0]
+    );
+    assert!(
+        worst[1] < 2.0,
+        "with the skid term: worst |e|/σ {}",
+        worst[1]
+    );
 }

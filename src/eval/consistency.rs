@@ -33,6 +33,56 @@ pub fn band(dof: u32, runs: usize, confidence: f64) -> (f64, f64) {
     )
 }
 
+/// Mean and variance of a χ² value with `dof` degrees of freedom given that it is below `gate`:
+/// the NIS of updates that had to pass an association gate (the values above it were not
+/// updates). From E[x^m · 1(x < g)] = E[x^m] · F_{k+2m}(g) for χ²_k (its density times x^m is
+/// the χ²_{k+2m} density times k(k+2)…(k+2m−2)):
+///
+/// ```text
+/// E[x | x < g]  = k · F_{k+2}(g) / F_k(g)
+/// E[x² | x < g] = k (k+2) · F_{k+4}(g) / F_k(g)
+/// ```
+///
+/// with F_k the χ²_k distribution function. A gate at the 99% quantile of χ²₂ (9.21) gives a mean
+/// of 1.907, not 2.
+///
+/// ```
+/// use mjslam::eval::consistency::gated_moments;
+/// let (mean, var) = gated_moments(2, f64::INFINITY);
+/// assert!((mean - 2.0).abs() < 1e-12 && (var - 4.0).abs() < 1e-9);
+/// ```
+pub fn gated_moments(dof: u32, gate: f64) -> (f64, f64) {
+    let k = f64::from(dof);
+    let f = |d: f64| {
+        if gate.is_finite() {
+            ChiSquared::new(d)
+                .expect("positive degrees of freedom")
+                .cdf(gate)
+        } else {
+            1.0
+        }
+    };
+    let below = f(k);
+    let mean = k * f(k + 2.0) / below;
+    let square = k * (k + 2.0) * f(k + 4.0) / below;
+    (mean, square - mean * mean)
+}
+
+/// The two-sided band of the mean of `count` independent χ² values with `dof` degrees of
+/// freedom each, every one of them below `gate` ([`gated_moments`]), with probability
+/// `confidence`: the normal approximation `μ ± z σ/√count` (the exact [`band`] when there is no
+/// gate). Meant for the thousands of updates of an evaluation, where the normal approximation is
+/// good.
+pub fn gated_band(dof: u32, count: usize, gate: Option<f64>, confidence: f64) -> (f64, f64) {
+    let Some(gate) = gate else {
+        return band(dof, count, confidence);
+    };
+    let (mean, var) = gated_moments(dof, gate);
+    let z = statrs::distribution::Normal::standard().inverse_cdf(0.5 + 0.5 * confidence);
+    let half = z * (var / count.max(1) as f64).sqrt();
+    (mean - half, mean + half)
+}
+
 /// The average over runs at every step: `runs[i][k]` is run i's value at step k; steps beyond the
 /// shortest run are left out (every average is over all N runs).
 pub fn average(runs: &[Vec<f64>]) -> Vec<f64> {
@@ -53,6 +103,47 @@ pub fn fraction_inside(values: &[f64], (lo, hi): (f64, f64)) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// For 2 dof χ² is exponential with mean 2, whose truncated moments have closed forms:
+    /// E[x | x < g] = 2 − g e^(−g/2) / (1 − e^(−g/2)), and E[x² | x < g] by parts.
+    #[test]
+    fn gated_moments_match_the_truncated_exponential() {
+        for p in [0.5, 0.9, 0.99, 0.9999] {
+            let g = -2.0 * (1.0f64 - p).ln();
+            let q = (-g / 2.0).exp();
+            let mean = 2.0 - g * q / (1.0 - q);
+            let square = (8.0 - (g * g + 4.0 * g + 8.0) * q) / (1.0 - q);
+            let (m, v) = gated_moments(2, g);
+            assert!((m - mean).abs() < 1e-9, "p = {p}: mean {m} vs {mean}");
+            assert!(
+                (v - (square - mean * mean)).abs() < 1e-9,
+                "p = {p}: variance {v}"
+            );
+        }
+        let (m, _) = gated_moments(2, 9.2103);
+        assert!((m - 1.9070).abs() < 5e-4, "the 99% gate's mean {m}");
+    }
+
+    /// 200 000 draws of χ²₂ kept below the 99% gate: their mean lies in the gated band, and not
+    /// in the ungated one.
+    #[test]
+    fn gated_band_holds_a_gated_sample() {
+        let gate = ChiSquared::new(2.0).expect("2 dof").inverse_cdf(0.99);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let chi2 = rand_distr::ChiSquared::new(2.0).expect("2 dof");
+        let kept: Vec<f64> = (0..200_000)
+            .map(|_| chi2.sample(&mut rng))
+            .filter(|x| *x < gate)
+            .collect();
+        let mean = kept.iter().sum::<f64>() / kept.len() as f64;
+        let (lo, hi) = gated_band(2, kept.len(), Some(gate), 0.95);
+        assert!((lo..=hi).contains(&mean), "{mean} outside [{lo}, {hi}]");
+        let (lo, hi) = gated_band(2, kept.len(), None, 0.95);
+        assert!(
+            !(lo..=hi).contains(&mean),
+            "{mean} inside the ungated [{lo}, {hi}]"
+        );
+    }
     use nalgebra::{Matrix3, Vector3};
     use rand::SeedableRng;
     use rand_distr::{Distribution, StandardNormal};

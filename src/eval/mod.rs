@@ -4,6 +4,7 @@
 //! needs the simulator.
 
 pub mod consistency;
+pub mod maps;
 pub mod monte_carlo;
 pub mod sweep;
 pub mod tum;
@@ -483,6 +484,26 @@ impl Record {
         mean(&self.nis())
     }
 
+    /// The mean NIS a consistent filter gives over this run's updates when some kind's updates
+    /// were gated ([`Record::nis_gates`]; the gated kinds' truncated χ² means weighted by their
+    /// update counts); none when no update was gated.
+    pub fn expected_nis(&self) -> Option<f64> {
+        if self.nis_gates.is_empty() {
+            return None;
+        }
+        let (mut sum, mut n) = (0.0, 0usize);
+        for kind in [FeatureKind::Point, FeatureKind::Line] {
+            let count = self.nis_of(kind).len();
+            let expected = self
+                .nis_gates
+                .get(&kind)
+                .map_or(2.0, |&g| consistency::gated_moments(2, g).0);
+            sum += expected * count as f64;
+            n += count;
+        }
+        (n > 0).then(|| sum / n as f64)
+    }
+
     /// Mean pose NEES over the steps (3 dof: 3 expected of a consistent filter).
     pub fn mean_nees(&self) -> f64 {
         mean(&self.nees)
@@ -585,9 +606,11 @@ impl std::fmt::Display for Record {
         )?;
         writeln!(
             f,
-            "mean NIS             {:.2} over {} updates (2 dof: expected 2)",
+            "mean NIS             {:.2} over {} updates (2 dof: expected {})",
             self.mean_nis(),
-            self.nis().len()
+            self.nis().len(),
+            self.expected_nis()
+                .map_or("2".to_owned(), |e| format!("{e:.2} under the gates")),
         )?;
         write!(
             f,

@@ -13,7 +13,7 @@ use std::fmt::Write as _;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::consistency::{average, band, fraction_inside};
+use super::consistency::{self, average, band, fraction_inside};
 use crate::geometry::FeatureKind;
 use crate::run::Record;
 use crate::scenario::{Expect, LoadedScenario};
@@ -231,6 +231,9 @@ pub struct RunResult {
     pub nees: Vec<(u64, f64)>,
     /// NIS of every update, by the observation's kind (2 dof each).
     pub nis: BTreeMap<FeatureKind, Vec<f64>>,
+    /// The D² gate the updates of each gated kind had to pass ([`Record::nis_gates`]).
+    #[serde(default)]
+    pub nis_gates: BTreeMap<FeatureKind, f64>,
     /// NEES of each confirmed, truly identified feature of the final map, by kind (2 dof each;
     /// [`Record::landmark_nees`]).
     pub landmark_nees: BTreeMap<FeatureKind, Vec<f64>>,
@@ -251,13 +254,21 @@ pub struct TracePoint {
 
 /// The mean of `count` χ² values with `dof` degrees of freedom each, and the two-sided 95% band
 /// the mean of a consistent filter's values lies in (`[χ²(0.025, count·dof), χ²(0.975, count·dof)]
-/// / count`; [`band`]). The band treats the values as independent; values of one run share its
-/// pose error, so it is a summary rather than an exact test.
+/// / count`; [`band`]). Values that had to pass a gate to be counted (the NIS of gated updates)
+/// are χ² truncated at it: their `expected` mean is below `dof` and the band is
+/// [`consistency::gated_band`]'s. The band treats the values as independent; values of one run
+/// share its pose error, so it is a summary rather than an exact test.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ChiSquareMean {
     pub dof: u32,
     pub count: usize,
     pub mean: f64,
+    /// The D² every value was below, if any.
+    #[serde(default)]
+    pub gate: Option<f64>,
+    /// The mean of a consistent filter's values: `dof`, or the truncated mean under `gate`.
+    #[serde(default)]
+    pub expected: f64,
     pub band: (f64, f64),
     pub inside: bool,
 }
@@ -265,15 +276,23 @@ pub struct ChiSquareMean {
 impl ChiSquareMean {
     /// The mean of `values` against its band; none without values.
     pub fn of(dof: u32, values: &[f64]) -> Option<Self> {
+        Self::gated(dof, values, None)
+    }
+
+    /// The mean of `values`, each of which had to be below `gate` (if any), against its band;
+    /// none without values.
+    pub fn gated(dof: u32, values: &[f64], gate: Option<f64>) -> Option<Self> {
         if values.is_empty() {
             return None;
         }
         let mean = values.iter().sum::<f64>() / values.len() as f64;
-        let band = band(dof, values.len(), 0.95);
+        let band = consistency::gated_band(dof, values.len(), gate, 0.95);
         Some(Self {
             dof,
             count: values.len(),
             mean,
+            gate,
+            expected: gate.map_or(f64::from(dof), |g| consistency::gated_moments(dof, g).0),
             band,
             inside: (band.0..=band.1).contains(&mean),
         })
@@ -323,6 +342,7 @@ impl RunResult {
                 .filter_map(|s| Some((s.stamp_ns, s.metrics.nees?)))
                 .collect(),
             nis: by_kind(&|k| r.nis_of(k)),
+            nis_gates: r.nis_gates.clone(),
             landmark_nees: by_kind(&|k| r.landmark_nees(k)),
             trace: r
                 .steps
@@ -463,12 +483,17 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
         }
         out
     };
-    let chi2 = |m: &BTreeMap<FeatureKind, Vec<f64>>| {
+    let chi2 = |m: &BTreeMap<FeatureKind, Vec<f64>>, gates: &BTreeMap<FeatureKind, f64>| {
         m.iter()
-            .filter_map(|(k, v)| Some((*k, ChiSquareMean::of(2, v)?)))
+            .filter_map(|(k, v)| Some((*k, ChiSquareMean::gated(2, v, gates.get(k).copied())?)))
             .collect::<BTreeMap<_, _>>()
     };
     let (nis, landmark_nees) = (pooled(|r| &r.nis), pooled(|r| &r.landmark_nees));
+    // The runs of one scenario share their gates; a kind gated in any run is judged as gated.
+    let nis_gates: BTreeMap<FeatureKind, f64> = results
+        .iter()
+        .flat_map(|r| r.nis_gates.iter().map(|(k, g)| (*k, *g)))
+        .collect();
     let mut metrics = BTreeMap::from([
         ("ate".to_owned(), Spread::of(&column(|m| m.ate))),
         (
@@ -525,8 +550,8 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
             .map(|(&t, &a)| (t as f64 * 1e-9, a))
             .collect(),
         metrics,
-        landmark_anees: chi2(&landmark_nees),
-        nis: chi2(&nis),
+        landmark_anees: chi2(&landmark_nees, &BTreeMap::new()),
+        nis: chi2(&nis, &nis_gates),
         per_run,
         plot: PlotData {
             traces: results.iter().map(|r| r.trace.clone()).collect(),
@@ -560,17 +585,19 @@ pub fn markdown(reports: &[ScenarioReport]) -> String {
         let chi2 = [("landmark ANEES", &r.landmark_anees), ("mean NIS", &r.nis)];
         if chi2.iter().any(|(_, m)| !m.is_empty()) {
             out.push_str(
-                "\n| χ² statistic (2 dof) | kind | values | mean | 95% band | inside |\n\
-                 |---|---|---|---|---|---|\n",
+                "\n| χ² statistic (2 dof) | kind | values | mean | expected | 95% band | inside |\n\
+                 |---|---|---|---|---|---|---|\n",
             );
             for (what, m) in chi2 {
                 for (kind, c) in m {
                     let _ = writeln!(
                         out,
-                        "| {what} | {} | {} | {:.3} | [{:.3}, {:.3}] | {} |",
+                        "| {what} | {} | {} | {:.3} | {:.3}{} | [{:.3}, {:.3}] | {} |",
                         kind.name(),
                         c.count,
                         c.mean,
+                        c.expected,
+                        c.gate.map_or(String::new(), |g| format!(" (D² < {g:.2})")),
                         c.band.0,
                         c.band.1,
                         if c.inside { "yes" } else { "no" }

@@ -13,6 +13,7 @@ pub struct Odometry {
     track: f64,
     slip_var_per_metre: f64,
     tick_noise_var: f64,
+    lateral_slip_var: f64,
     last: Option<WheelTicks>,
     pose: Pose2,
 }
@@ -29,6 +30,7 @@ impl Odometry {
             track: robot.track(),
             slip_var_per_metre: cfg.slip_std * cfg.slip_std,
             tick_noise_var: cfg.tick_noise_std * cfg.tick_noise_std,
+            lateral_slip_var: cfg.lateral_slip_std * cfg.lateral_slip_std,
             last: None,
             pose: start,
         }
@@ -62,6 +64,19 @@ impl Odometry {
     /// the start frame (θ = 0). k is the slip variance per metre; q² is the read-out variance of
     /// one increment: quantization, (tick)²/6 as the difference of two readings each uniform over
     /// a tick, plus twice the tick read-out noise.
+    ///
+    ///
+    /// Lateral skid: the contacts creep under the force that turns the robot, so a robot that
+    /// turns while it drives slides sideways, out of the turn, by about k·a per second at
+    /// centripetal acceleration a = v·ω, which the encoders cannot see and the two-wheel model
+    /// above leaves out (measured in MuJoCo for the diffbot on the office floor: k ≈ 6 mm/s per
+    /// m/s², so ~2 mm over one corner of the office route). It is modelled as a random walk of
+    /// the lateral position with variance q²·a²·Δt per increment (q = `lateral_slip_std`), added
+    /// to Σ_Δ's Δy term; with a = Δs·Δθ/Δt², q²·a²·Δt = q²·(Δs·Δθ)²/Δt³. A corner of duration T
+    /// then gets σ = q·a·√T beside the skid's k·a·T. The same creep along the path when the
+    /// robot speeds up or brakes (the same k: ~2 mm short over the start from rest) is not
+    /// modelled: an acceleration estimated from the ticks (0.15 mm each) is too noisy, and the
+    /// term it gave made every run pessimistic (two_rows: 51% of steps in band instead of 97%).
     pub fn delta(&self, d_l: f64, d_r: f64, start_ns: u64, stamp_ns: u64) -> OdometryDelta {
         let b = self.track;
         let ds = 0.5 * (d_r + d_l);
@@ -80,7 +95,11 @@ impl Odometry {
             0.0,
             self.slip_var_per_metre * d_r.abs() + read_var(self.metres_per_tick[1]),
         );
-        let cov: Matrix3<f64> = f * sigma_lr * f.transpose();
+        let mut cov: Matrix3<f64> = f * sigma_lr * f.transpose();
+        let dt = stamp_ns.saturating_sub(start_ns) as f64 * 1e-9;
+        if self.lateral_slip_var > 0.0 && dt > 0.0 {
+            cov[(1, 1)] += self.lateral_slip_var * (ds * dth).powi(2) / dt.powi(3);
+        }
         OdometryDelta {
             start_ns,
             stamp_ns,

@@ -5,6 +5,7 @@
 //! increments to predict with, and observations of features to associate, update with and grow
 //! the map from. Correspondence is known exactly when an observation carries an id.
 
+pub mod batch;
 pub mod ekf;
 pub mod jcbb;
 pub mod line;
