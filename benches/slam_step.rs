@@ -30,6 +30,7 @@ fn params() -> Params {
         linearization: Linearization::Standard,
         association: Association::NearestNeighbour,
         update: Update::Batch,
+        identified_gate: None,
     }
 }
 

@@ -49,6 +49,7 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
             scenario::UpdateMode::Batch => crate::slam::Update::Batch,
             scenario::UpdateMode::Sequential => crate::slam::Update::Sequential,
         },
+        identified_gate: cfg.identified_gate.map(|g| g.d2()),
     }
 }
 

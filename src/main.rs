@@ -216,6 +216,10 @@ struct ReplayArgs {
     /// batch_map.csv and batch.tum.
     #[arg(long, requires = "dataset")]
     batch: bool,
+    /// For a dataset: drop an identified sighting whose D² is above the χ²₂ quantile at this
+    /// probability as an outlier (e.g. 0.9999) instead of updating with it (default: use all).
+    #[arg(long, requires = "dataset", value_name = "PROBABILITY")]
+    outlier_gate: Option<f64>,
     /// Re-run with this scenario's [slam] settings instead of the recorded ones (the sensor
     /// data stay the recorded ones).
     #[arg(long)]
@@ -571,6 +575,12 @@ fn replay_dataset(
     let data = dataset::read(path)?;
     let mut cfg = slam.unwrap_or_default();
     cfg.features = vec![FeatureKind::Point];
+    if let Some(p) = args.outlier_gate {
+        if !(p > 0.0 && p < 1.0) {
+            anyhow::bail!("--outlier-gate {p}: expected a probability strictly between 0 and 1");
+        }
+        cfg.identified_gate = Some(mjslam::scenario::Gate::Probability(p));
+    }
     if let Some(l) = args.linearization {
         use mjslam::scenario::LinearizationMode as M;
         cfg.linearization = match l {

@@ -504,6 +504,11 @@ pub struct SlamSettings {
     pub line_min_observations: u32,
     /// Features not yet confirmed that go unseen this long are dropped, s (default 1).
     pub unconfirmed_timeout: f64,
+    /// Marks with ids (known correspondence): an identified sighting whose D² is above this
+    /// gate is dropped as an outlier (a wrong id, a gross error) instead of updating the filter
+    /// (default: unset, every identified sighting is used, as in simulation). For real data,
+    /// e.g. `{ probability = 0.9999 }`.
+    pub identified_gate: Option<Gate>,
 }
 
 impl Default for SlamSettings {
@@ -524,6 +529,7 @@ impl Default for SlamSettings {
             line_new_gate: None,
             line_min_observations: 5,
             unconfirmed_timeout: 1.0,
+            identified_gate: None,
         }
     }
 }
@@ -938,6 +944,9 @@ impl SlamSettings {
         self.line_gate.validate(c, "slam.line_gate")?;
         if let Some(g) = &self.line_new_gate {
             g.validate(c, "slam.line_new_gate")?;
+        }
+        if let Some(g) = &self.identified_gate {
+            g.validate(c, "slam.identified_gate")?;
         }
         if self.features.is_empty() {
             return Err(c.invalid(

@@ -241,3 +241,24 @@ fn unwritable_log_and_unreadable_replay_are_named() {
     assert_has(&err, &[&garbage.display().to_string(), "not"]);
     assert_eq!(err.lines().count(), 1, "{err}");
 }
+
+#[test]
+fn dataset_options_are_checked() {
+    let vp = common::repo().join("../shared/data/victoria_park.txt");
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .args(["replay", "--dataset"])
+        .arg(&vp)
+        .arg("--out")
+        .arg(dir.path())
+        .args(["--outlier-gate", "1.5"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_has(
+        &err,
+        &["--outlier-gate 1.5", "probability strictly between 0 and 1"],
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+}

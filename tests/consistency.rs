@@ -28,6 +28,7 @@ fn params(linearization: Linearization) -> Params {
         linearization,
         association: mjslam::slam::Association::NearestNeighbour,
         update: mjslam::slam::Update::Batch,
+        identified_gate: None,
     }
 }
 

@@ -49,6 +49,8 @@ pub struct Params {
     pub association: Association,
     /// How a scan's accepted observations update the filter.
     pub update: Update,
+    /// Identified marks whose D² is above this are dropped as outliers (None: all are used).
+    pub identified_gate: Option<f64>,
 }
 
 /// A scan's deferred updates: (the observation's place in the scan, feature index, its
@@ -237,8 +239,13 @@ impl Slam {
                     }) {
                         Some(i) => {
                             let inn = self.linearize(i, &scan.sensor, z, r);
-                            self.last_d2.push(self.ekf.mahalanobis2(i, &inn));
-                            Choice::Match(i, 0.0)
+                            let d2 = self.ekf.mahalanobis2(i, &inn);
+                            self.last_d2.push(d2);
+                            match (self.params.identified_gate, d2) {
+                                // An outlier: a wrong id or a gross error.
+                                (Some(g), Some(d2)) if d2 > g => Choice::Ambiguous,
+                                _ => Choice::Match(i, 0.0),
+                            }
                         }
                         // A second sighting of a new id in one scan: one observation per mark
                         // per scan, as for mapped marks (the first starts the feature).
@@ -761,6 +768,7 @@ mod tests {
             linearization: Linearization::Standard,
             association: Association::NearestNeighbour,
             update: Update::Batch,
+            identified_gate: None,
         }
     }
 
@@ -828,6 +836,41 @@ mod tests {
                 (d2 - dr * dr / (2.0 * SR * SR)).abs() < 1e-6 * d2.max(1.0),
                 "D² {d2}"
             );
+        }
+    }
+
+    /// Identified marks are updated whatever their D²; with `identified_gate` one beyond it is
+    /// dropped as an outlier (D² = Δr² / (2 σr²): 5 cm → 12.5, 20 cm → 200; the gate 18.4 is
+    /// χ²₂ at 0.9999).
+    #[test]
+    fn the_identified_gate_drops_outliers_of_known_marks() {
+        let id = |r: f64| PointObs {
+            id: Some("m".to_owned()),
+            ..mark(r, 0.0)
+        };
+        for (gate, dr, expected) in [
+            (None, 0.2, "updated"),
+            (Some(18.42), 0.05, "updated"),
+            (Some(18.42), 0.2, "dropped"),
+        ] {
+            let mut slam = Slam::new(
+                Pose2::default(),
+                Params {
+                    identified_gate: gate,
+                    ..params(1)
+                },
+            );
+            assert_eq!(
+                slam.observe_points(&scan(0, vec![id(2.0)])),
+                vec![Outcome::New { feature: 0 }]
+            );
+            let out = slam.observe_points(&scan(1, vec![id(2.0 + dr)]));
+            let got = match out[0] {
+                Outcome::Updated { feature: 0, .. } => "updated",
+                Outcome::Dropped => "dropped",
+                other => panic!("{other:?}"),
+            };
+            assert_eq!(got, expected, "gate {gate:?}, Δr {dr}");
         }
     }
 
