@@ -216,6 +216,10 @@ struct ReplayArgs {
     /// batch_map.csv and batch.tum.
     #[arg(long, requires = "dataset")]
     batch: bool,
+    /// With --batch: a Huber cost instead of least squares, linear beyond this many standard
+    /// deviations (Mahalanobis length of a residual; e.g. 3), so gross outliers weigh less.
+    #[arg(long, requires = "batch", value_name = "K")]
+    huber: Option<f64>,
     /// For a dataset: drop an identified sighting whose D² is above the χ²₂ quantile at this
     /// probability as an outlier (e.g. 0.9999) instead of updating with it (default: use all).
     #[arg(long, requires = "dataset", value_name = "PROBABILITY")]
@@ -696,7 +700,12 @@ fn replay_dataset(
             })
             .collect();
         let started = std::time::Instant::now();
-        let sol = batch::solve(mjslam::geometry::Pose2::default(), &inputs)
+        if let Some(k) = args.huber
+            && !(k.is_finite() && k > 0.0)
+        {
+            anyhow::bail!("--huber {k}: expected a positive number of standard deviations");
+        }
+        let sol = batch::solve_robust(mjslam::geometry::Pose2::default(), &inputs, args.huber)
             .map_err(|e| anyhow::anyhow!("{}: batch least squares: {e}", path.display()))?;
         let batch_time = started.elapsed().as_secs_f64();
         let reference: std::collections::BTreeMap<String, ([f64; 2], [[f64; 2]; 2])> = sol
@@ -726,7 +735,12 @@ fn replay_dataset(
         write("batch.tum", &to_tum(&stamps, &sol.poses))?;
         wrote.push_str(", batch_map.csv, batch.tum");
         println!(
-            "batch least squares  {} iterations in {batch_time:.2} s; cost {:.1} over {} dof (χ² mean {:.3})",
+            "batch {}  {} iterations in {batch_time:.2} s; cost {:.1} over {} dof (mean {:.3})",
+            if args.huber.is_some() {
+                "(Huber)      "
+            } else {
+                "least squares"
+            },
             sol.iterations,
             sol.cost,
             sol.dof,

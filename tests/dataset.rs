@@ -106,7 +106,7 @@ fn replay_dataset_writes_map_trajectories_and_figure() {
         .arg(victoria_park())
         .arg("--out")
         .arg(&out)
-        .args(["--linearization", "fej", "--batch"])
+        .args(["--linearization", "fej", "--batch", "--huber", "3"])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -193,74 +193,106 @@ fn malformed_datasets_are_one_line_errors_naming_file_and_line() {
     }
 }
 
-/// The batch least squares on data drawn from its own noise model: a robot on a 20 m circle
-/// (400 increments of 0.3 m) past 12 landmarks, sighted within 8 m. Over 20 seeded datasets the
-/// cost at the solution is χ² with its degrees of freedom (mean of cost/dof within 3% of 1), and
-/// the solved landmarks lie within their own covariance of the truth (landmark ANEES inside its
-/// 95% band for 240 values of 2 dof).
-#[test]
-fn batch_least_squares_is_consistent_on_its_own_noise_model() {
-    use mjslam::msg::{OdometryDelta, PointObs, PointScan};
-    use mjslam::slam::batch::{Input, solve};
-    use rand::SeedableRng;
-    use rand_distr::{Distribution, Normal};
-    let marks: Vec<(f64, f64)> = (0..12)
+/// Landmarks of the synthetic datasets below: 12 round the origin at 16 and 24 m.
+fn circle_marks() -> Vec<(f64, f64)> {
+    (0..12)
         .map(|i| {
             let a = i as f64 * std::f64::consts::TAU / 12.0;
             let r = if i % 2 == 0 { 16.0 } else { 24.0 };
             (r * a.cos(), r * a.sin())
         })
-        .collect();
+        .collect()
+}
+
+/// A robot on a 20 m circle (400 increments of 0.3 m) past [`circle_marks`], sighted within
+/// 8 m, drawn from the stated noise (seeded); with `outliers`, every 50th sighting is 5 m off
+/// in range (50 σ). Returns the start, the increments and the scans.
+fn circle_dataset(
+    seed: u64,
+    outliers: bool,
+) -> (
+    Pose2,
+    Vec<mjslam::msg::OdometryDelta>,
+    Vec<mjslam::msg::PointScan>,
+) {
+    use mjslam::msg::{OdometryDelta, PointObs, PointScan};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let marks = circle_marks();
     let (sx, sy, st, sr, sb) = (0.02, 0.01, 0.005, 0.1, 0.01);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let n01 = Normal::new(0.0, 1.0).unwrap();
+    let step = Pose2::new(0.3, 0.0, 0.3 / 20.0);
+    let mut truth = Pose2::new(20.0, 0.0, std::f64::consts::FRAC_PI_2);
+    let start = truth;
+    let (mut odo, mut scans) = (Vec::new(), Vec::new());
+    let mut sightings = 0usize;
+    for k in 0..400u64 {
+        truth = truth.oplus(&step);
+        odo.push(OdometryDelta {
+            start_ns: k,
+            stamp_ns: k + 1,
+            dx: step.x + sx * n01.sample(&mut rng),
+            dy: step.y + sy * n01.sample(&mut rng),
+            dtheta: step.theta + st * n01.sample(&mut rng),
+            covariance: [
+                [sx * sx, 0.0, 0.0],
+                [0.0, sy * sy, 0.0],
+                [0.0, 0.0, st * st],
+            ],
+        });
+        let mut obs = Vec::new();
+        for (j, m) in marks.iter().enumerate() {
+            let (dx, dy) = (m.0 - truth.x, m.1 - truth.y);
+            let range = dx.hypot(dy);
+            if range < 8.0 {
+                sightings += 1;
+                let gross = if outliers && sightings.is_multiple_of(50) {
+                    5.0
+                } else {
+                    0.0
+                };
+                obs.push(PointObs {
+                    range: range + gross + sr * n01.sample(&mut rng),
+                    bearing: mjslam::geometry::wrap_angle(
+                        dy.atan2(dx) - truth.theta + sb * n01.sample(&mut rng),
+                    ),
+                    covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
+                    id: Some(format!("l{j}")),
+                });
+            }
+        }
+        scans.push(PointScan {
+            stamp_ns: k + 1,
+            sensor: Pose2::default(),
+            marks: obs,
+        });
+    }
+    (start, odo, scans)
+}
+
+fn inputs<'a>(
+    odo: &'a [mjslam::msg::OdometryDelta],
+    scans: &'a [mjslam::msg::PointScan],
+) -> Vec<mjslam::slam::batch::Input<'a>> {
+    use mjslam::slam::batch::Input;
+    odo.iter()
+        .zip(scans)
+        .flat_map(|(o, s)| [Input::Odometry(o), Input::Scan(s)])
+        .collect()
+}
+
+/// The batch least squares on data drawn from its own noise model ([`circle_dataset`]). Over 20
+/// seeded datasets the cost at the solution is χ² with its degrees of freedom (mean of cost/dof
+/// within 3% of 1), and the solved landmarks lie within their own covariance of the truth
+/// (landmark ANEES inside its 95% band for 240 values of 2 dof).
+#[test]
+fn batch_least_squares_is_consistent_on_its_own_noise_model() {
+    let marks = circle_marks();
     let (mut cost_ratio, mut nees, mut count) = (0.0, 0.0, 0usize);
     for seed in 0..20u64 {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let n01 = Normal::new(0.0, 1.0).unwrap();
-        let step = Pose2::new(0.3, 0.0, 0.3 / 20.0);
-        let mut truth = Pose2::new(20.0, 0.0, std::f64::consts::FRAC_PI_2);
-        let start = truth;
-        let (mut odo, mut scans) = (Vec::new(), Vec::new());
-        for k in 0..400u64 {
-            truth = truth.oplus(&step);
-            odo.push(OdometryDelta {
-                start_ns: k,
-                stamp_ns: k + 1,
-                dx: step.x + sx * n01.sample(&mut rng),
-                dy: step.y + sy * n01.sample(&mut rng),
-                dtheta: step.theta + st * n01.sample(&mut rng),
-                covariance: [
-                    [sx * sx, 0.0, 0.0],
-                    [0.0, sy * sy, 0.0],
-                    [0.0, 0.0, st * st],
-                ],
-            });
-            let mut obs = Vec::new();
-            for (j, m) in marks.iter().enumerate() {
-                let (dx, dy) = (m.0 - truth.x, m.1 - truth.y);
-                let range = dx.hypot(dy);
-                if range < 8.0 {
-                    obs.push(PointObs {
-                        range: range + sr * n01.sample(&mut rng),
-                        bearing: mjslam::geometry::wrap_angle(
-                            dy.atan2(dx) - truth.theta + sb * n01.sample(&mut rng),
-                        ),
-                        covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
-                        id: Some(format!("l{j}")),
-                    });
-                }
-            }
-            scans.push(PointScan {
-                stamp_ns: k + 1,
-                sensor: Pose2::default(),
-                marks: obs,
-            });
-        }
-        let inputs: Vec<Input> = odo
-            .iter()
-            .zip(&scans)
-            .flat_map(|(o, s)| [Input::Odometry(o), Input::Scan(s)])
-            .collect();
-        let sol = solve(start, &inputs).expect("solvable");
+        let (start, odo, scans) = circle_dataset(seed, false);
+        let sol = mjslam::slam::batch::solve(start, &inputs(&odo, &scans)).expect("solvable");
         assert!(
             sol.iterations < 20,
             "seed {seed}: {} iterations",
@@ -281,5 +313,39 @@ fn batch_least_squares_is_consistent_on_its_own_noise_model() {
     assert!(
         (lo..=hi).contains(&anees),
         "landmark ANEES {anees} outside [{lo}, {hi}]"
+    );
+}
+
+/// With gross outliers (every 50th sighting 5 m off in range, the noise otherwise the same
+/// draws), the Huber cost keeps the map where the clean data put it, while plain least squares
+/// is pulled off: over 10 seeded datasets, the RMS distance of the landmarks from the clean
+/// solution's is under a third of least squares' with Huber (k = 3).
+#[test]
+fn huber_batch_resists_gross_outliers() {
+    use mjslam::slam::batch::{Solution, solve, solve_robust};
+    let apart = |a: &Solution, b: &Solution| {
+        let s: f64 = a
+            .landmarks
+            .iter()
+            .map(|(id, (m, _))| (m - b.landmarks[id].0).norm_squared())
+            .sum();
+        (s / a.landmarks.len() as f64).sqrt()
+    };
+    let (mut plain, mut robust) = (0.0, 0.0);
+    for seed in 0..10u64 {
+        let (start, odo, scans) = circle_dataset(seed, false);
+        let clean = solve(start, &inputs(&odo, &scans)).expect("solvable");
+        let (start, odo, scans) = circle_dataset(seed, true);
+        let input = inputs(&odo, &scans);
+        plain += apart(&solve(start, &input).expect("solvable"), &clean) / 10.0;
+        robust += apart(
+            &solve_robust(start, &input, Some(3.0)).expect("solvable"),
+            &clean,
+        ) / 10.0;
+    }
+    // Measured (2026-12-15): 0.084 m with Huber, 0.943 m with least squares.
+    assert!(
+        robust < plain / 3.0,
+        "Huber {robust} m vs least squares {plain} m"
     );
 }

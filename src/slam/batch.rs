@@ -114,6 +114,18 @@ fn retract(p: &Pose2, d: &Vector3<f64>) -> Pose2 {
 /// Solves the recording by batch least squares from the odometry's dead reckoning (and each
 /// landmark's first sighting) as the starting point, with `start` as x₀.
 pub fn solve(start: Pose2, inputs: &[Input<'_>]) -> Result<Solution, BatchError> {
+    solve_robust(start, inputs, None)
+}
+
+/// [`solve`] with a Huber cost when `huber` is given: a residual whose Mahalanobis length
+/// e = √(rᵀ Ω r) exceeds k = `huber` costs 2k·e − k² instead of e² (linear, not quadratic, in
+/// its size), by iteratively reweighted least squares (its Ω scaled by k/e at each iteration;
+/// Huber 1964, e.g. Hartley & Zisserman §A6.8). `cost` is then the Huber cost.
+pub fn solve_robust(
+    start: Pose2,
+    inputs: &[Input<'_>],
+    huber: Option<f64>,
+) -> Result<Solution, BatchError> {
     let mut odo = Vec::new();
     let mut sightings = Vec::new();
     let mut ids: BTreeMap<String, usize> = BTreeMap::new();
@@ -160,12 +172,12 @@ pub fn solve(start: Pose2, inputs: &[Input<'_>]) -> Result<Solution, BatchError>
         return Err(BatchError::NoOdometry);
     }
     let (n, m) = (poses.len() - 1, landmarks.len());
-    let mut cost = total_cost(&poses, &landmarks, &odo, &sightings);
+    let mut cost = total_cost(&poses, &landmarks, &odo, &sightings, huber);
     let mut iterations = 0;
     let mut s_matrix = DMatrix::zeros(2 * m, 2 * m);
     for _ in 0..MAX_ITERATIONS {
         iterations += 1;
-        let (dx, dl, s) = step(&poses, &landmarks, &odo, &sightings)?;
+        let (dx, dl, s) = step(&poses, &landmarks, &odo, &sightings, huber)?;
         s_matrix = s;
         let mut scale = 1.0;
         let mut accepted = false;
@@ -176,7 +188,7 @@ pub fn solve(start: Pose2, inputs: &[Input<'_>]) -> Result<Solution, BatchError>
             let trial_landmarks: Vec<Vector2<f64>> = (0..m)
                 .map(|j| landmarks[j] + dl.fixed_rows::<2>(2 * j) * scale)
                 .collect();
-            let c = total_cost(&trial_poses, &trial_landmarks, &odo, &sightings);
+            let c = total_cost(&trial_poses, &trial_landmarks, &odo, &sightings, huber);
             if c <= cost {
                 poses = trial_poses;
                 landmarks = trial_landmarks;
@@ -231,25 +243,42 @@ fn sighting_residual(
     (r, hx, hl)
 }
 
+/// The cost of a residual of squared Mahalanobis length q: q, or Huber's above k².
+fn rho(q: f64, huber: Option<f64>) -> f64 {
+    match huber {
+        Some(k) if q > k * k => 2.0 * k * q.sqrt() - k * k,
+        _ => q,
+    }
+}
+
+/// The IRLS weight of a residual of squared Mahalanobis length q: 1, or k/e above k.
+fn weight(q: f64, huber: Option<f64>) -> f64 {
+    match huber {
+        Some(k) if q > k * k => k / q.sqrt(),
+        _ => 1.0,
+    }
+}
+
 fn total_cost(
     poses: &[Pose2],
     landmarks: &[Vector2<f64>],
     odo: &[Odo],
     sightings: &[Sighting],
+    huber: Option<f64>,
 ) -> f64 {
     let a: f64 = odo
         .iter()
         .enumerate()
         .map(|(k, o)| {
             let r = odo_residual(&poses[k], &poses[k + 1], o).0;
-            (r.transpose() * o.info * r)[(0, 0)]
+            rho((r.transpose() * o.info * r)[(0, 0)], huber)
         })
         .sum();
     let b: f64 = sightings
         .iter()
         .map(|s| {
             let r = sighting_residual(&poses[s.pose], &landmarks[s.landmark], s).0;
-            (r.transpose() * s.info * r)[(0, 0)]
+            rho((r.transpose() * s.info * r)[(0, 0)], huber)
         })
         .sum();
     a + b
@@ -265,6 +294,7 @@ fn step(
     landmarks: &[Vector2<f64>],
     odo: &[Odo],
     sightings: &[Sighting],
+    huber: Option<f64>,
 ) -> Result<(Vec<Vector3<f64>>, DVector<f64>, DMatrix<f64>), BatchError> {
     let (n, m) = (poses.len() - 1, landmarks.len());
     // Normal equations, pose k ↦ unknown k − 1 (x₀ is fixed). diag[k], upper[k] = A_{k,k+1}.
@@ -277,6 +307,8 @@ fn step(
     let mut b: Vec<BTreeMap<usize, SMatrix<f64, 3, 2>>> = vec![BTreeMap::new(); n];
     for (k, o) in odo.iter().enumerate() {
         let (r, ja, jb) = odo_residual(&poses[k], &poses[k + 1], o);
+        let info = o.info * weight((r.transpose() * o.info * r)[(0, 0)], huber);
+        let o = Odo { u: o.u, info };
         // Unknowns k − 1 (pose k, absent for k = 0) and k (pose k + 1).
         if k > 0 {
             diag[k - 1] += ja.transpose() * o.info * ja;
@@ -288,6 +320,14 @@ fn step(
     }
     for s in sightings {
         let (r, hx, hl) = sighting_residual(&poses[s.pose], &landmarks[s.landmark], s);
+        let w = weight((r.transpose() * s.info * r)[(0, 0)], huber);
+        let s = Sighting {
+            info: s.info * w,
+            sensor: s.sensor,
+            z: s.z,
+            pose: s.pose,
+            landmark: s.landmark,
+        };
         let j = s.landmark;
         c[j] += hl.transpose() * s.info * hl;
         gl[j] -= hl.transpose() * s.info * r;
