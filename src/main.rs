@@ -577,6 +577,11 @@ fn replay_dataset(
     use mjslam::log::dataset::{self, Event};
     use mjslam::truth::{ObservationTruth, TrueMap};
     let data = dataset::read(path)?;
+    if let Some(k) = args.huber
+        && !(k.is_finite() && k > 0.0)
+    {
+        anyhow::bail!("--huber {k}: expected a positive number of standard deviations");
+    }
     let mut cfg = slam.unwrap_or_default();
     cfg.features = vec![FeatureKind::Point];
     if let Some(p) = args.outlier_gate {
@@ -700,11 +705,6 @@ fn replay_dataset(
             })
             .collect();
         let started = std::time::Instant::now();
-        if let Some(k) = args.huber
-            && !(k.is_finite() && k > 0.0)
-        {
-            anyhow::bail!("--huber {k}: expected a positive number of standard deviations");
-        }
         let sol = batch::solve_robust(mjslam::geometry::Pose2::default(), &inputs, args.huber)
             .map_err(|e| anyhow::anyhow!("{}: batch least squares: {e}", path.display()))?;
         let batch_time = started.elapsed().as_secs_f64();
