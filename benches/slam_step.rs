@@ -6,7 +6,7 @@
 
 use mjslam::geometry::Pose2;
 use mjslam::msg::{OdometryDelta, PointObs, PointScan};
-use mjslam::slam::{Association, Gates, Initialization, Linearization, Params, Slam, Update};
+use mjslam::slam::{Association, Gates, Params, Slam};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -22,15 +22,12 @@ fn params() -> Params {
         new: 27.6,
         min_observations: 1,
     };
+    // The defaults (Jacobian initialization, 1 s timeout, standard linearization, nearest
+    // neighbour, batched update) with these gates.
     Params {
         points: gates,
         lines: gates,
-        initialization: Initialization::Jacobian,
-        unconfirmed_timeout_ns: 1_000_000_000,
-        linearization: Linearization::Standard,
-        association: Association::NearestNeighbour,
-        update: Update::Batch,
-        identified_gate: None,
+        ..mjslam::estimator::params(&Default::default())
     }
 }
 

@@ -9,7 +9,7 @@ mod common;
 use mjslam::eval::consistency::{average, band, fraction_inside};
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::msg::{LineObs, LineScan, OdometryDelta, PointObs, PointScan};
-use mjslam::slam::{Gates, Initialization, Linearization, Params, Slam, line, point};
+use mjslam::slam::{Gates, Linearization, Params, Slam, line, point};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -20,15 +20,13 @@ fn params(linearization: Linearization) -> Params {
         new: 9.21,
         min_observations: 1,
     };
+    // The defaults (Jacobian initialization, 1 s timeout, nearest neighbour, batched update)
+    // with these gates.
     Params {
         points: gates,
         lines: gates,
-        initialization: Initialization::Jacobian,
-        unconfirmed_timeout_ns: 1_000_000_000,
         linearization,
-        association: mjslam::slam::Association::NearestNeighbour,
-        update: mjslam::slam::Update::Batch,
-        identified_gate: None,
+        ..mjslam::estimator::params(&Default::default())
     }
 }
 
