@@ -198,14 +198,21 @@ impl Estimator {
         };
         if let Some(marks) = marks {
             let o = self.slam.observe_points(marks);
-            // An identified mark is updated whatever its D²; an unidentified one only under
-            // the gate, so its NIS is χ² truncated there (eval::consistency::gated_moments).
-            let gated = o
-                .iter()
-                .zip(&marks.marks)
-                .any(|(o, m)| matches!(o, Outcome::Updated { .. }) && m.id.is_none());
-            if gated {
-                let gate = self.slam.params().points.accept;
+            // An unidentified mark is updated only under the association gate, an identified one
+            // under `identified_gate` if set (else whatever its D²): the NIS of gated updates is
+            // χ² truncated at the gate (eval::consistency::gated_moments).
+            let updated = |with_id: bool| {
+                o.iter()
+                    .zip(&marks.marks)
+                    .any(|(o, m)| matches!(o, Outcome::Updated { .. }) && m.id.is_some() == with_id)
+            };
+            let params = self.slam.params();
+            let gate = if updated(false) {
+                Some(params.points.accept)
+            } else {
+                params.identified_gate.filter(|_| updated(true))
+            };
+            if let Some(gate) = gate {
                 self.rec.nis_gates.insert(FeatureKind::Point, gate);
             }
             observe(FeatureKind::Point, o, self.slam.last_d2());
