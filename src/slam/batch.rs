@@ -307,35 +307,28 @@ fn step(
     let mut b: Vec<BTreeMap<usize, SMatrix<f64, 3, 2>>> = vec![BTreeMap::new(); n];
     for (k, o) in odo.iter().enumerate() {
         let (r, ja, jb) = odo_residual(&poses[k], &poses[k + 1], o);
+        // Huber's IRLS weight scales the residual's information (1 without Huber).
         let info = o.info * weight((r.transpose() * o.info * r)[(0, 0)], huber);
-        let o = Odo { u: o.u, info };
         // Unknowns k − 1 (pose k, absent for k = 0) and k (pose k + 1).
         if k > 0 {
-            diag[k - 1] += ja.transpose() * o.info * ja;
-            upper[k - 1] += ja.transpose() * o.info * jb;
-            gx[k - 1] -= ja.transpose() * o.info * r;
+            diag[k - 1] += ja.transpose() * info * ja;
+            upper[k - 1] += ja.transpose() * info * jb;
+            gx[k - 1] -= ja.transpose() * info * r;
         }
-        diag[k] += jb.transpose() * o.info * jb;
-        gx[k] -= jb.transpose() * o.info * r;
+        diag[k] += jb.transpose() * info * jb;
+        gx[k] -= jb.transpose() * info * r;
     }
     for s in sightings {
         let (r, hx, hl) = sighting_residual(&poses[s.pose], &landmarks[s.landmark], s);
-        let w = weight((r.transpose() * s.info * r)[(0, 0)], huber);
-        let s = Sighting {
-            info: s.info * w,
-            sensor: s.sensor,
-            z: s.z,
-            pose: s.pose,
-            landmark: s.landmark,
-        };
+        let info = s.info * weight((r.transpose() * s.info * r)[(0, 0)], huber);
         let j = s.landmark;
-        c[j] += hl.transpose() * s.info * hl;
-        gl[j] -= hl.transpose() * s.info * r;
+        c[j] += hl.transpose() * info * hl;
+        gl[j] -= hl.transpose() * info * r;
         if s.pose > 0 {
             let k = s.pose - 1;
-            diag[k] += hx.transpose() * s.info * hx;
-            gx[k] -= hx.transpose() * s.info * r;
-            *b[k].entry(j).or_insert_with(SMatrix::zeros) += hx.transpose() * s.info * hl;
+            diag[k] += hx.transpose() * info * hx;
+            gx[k] -= hx.transpose() * info * r;
+            *b[k].entry(j).or_insert_with(SMatrix::zeros) += hx.transpose() * info * hl;
         }
     }
     // Block-tridiagonal Cholesky of A: L_k L_kᵀ = diag_k − W_{k−1}ᵀ W_{k−1}, with
@@ -425,25 +418,26 @@ mod tests {
         let (a, b) = (Pose2::new(0.3, -1.2, 0.7), Pose2::new(2.1, 0.4, -2.5));
         let (_, ja, jb) = between(&a, &b);
         let h = 1e-6;
+        // Central differences of `between` as one argument is perturbed along e.
+        let diff = |f: &dyn Fn(&Vector3<f64>) -> Vector3<f64>, e: Vector3<f64>| {
+            let (p, q) = (f(&e), f(&(-e)));
+            let mut d = (p - q) / (2.0 * h);
+            d.z = wrap_angle(p.z - q.z) / (2.0 * h);
+            d
+        };
         for i in 0..3 {
             let mut e = Vector3::zeros();
             e[i] = h;
-            let (p, _, _) = between(&retract(&a, &e), &b);
-            let (q, _, _) = between(&retract(&a, &(-e)), &b);
-            let mut d = (p - q) / (2.0 * h);
-            d.z = wrap_angle(p.z - q.z) / (2.0 * h);
+            let da = diff(&|e| between(&retract(&a, e), &b).0, e);
+            let db = diff(&|e| between(&a, &retract(&b, e)).0, e);
             assert!(
-                (d - ja.column(i)).norm() < 1e-7,
-                "∂/∂a_{i}: {d} vs {}",
+                (da - ja.column(i)).norm() < 1e-7,
+                "∂/∂a_{i}: {da} vs {}",
                 ja.column(i)
             );
-            let (p, _, _) = between(&a, &retract(&b, &e));
-            let (q, _, _) = between(&a, &retract(&b, &(-e)));
-            let mut d = (p - q) / (2.0 * h);
-            d.z = wrap_angle(p.z - q.z) / (2.0 * h);
             assert!(
-                (d - jb.column(i)).norm() < 1e-7,
-                "∂/∂b_{i}: {d} vs {}",
+                (db - jb.column(i)).norm() < 1e-7,
+                "∂/∂b_{i}: {db} vs {}",
                 jb.column(i)
             );
         }
