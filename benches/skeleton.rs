@@ -88,16 +88,20 @@ fn closed_loop_with_slam(bencher: divan::Bencher) {
 }
 
 /// The closed loop with both logs on (MCAP and .rrd, to a temporary folder), as
-/// `run --mcap --rrd` writes them: against `closed_loop_with_slam`, what logging costs.
+/// `run --mcap --rrd` writes them (each on its own thread, `log::background`): against
+/// `closed_loop_with_slam`, what logging costs the simulation.
 #[divan::bench(sample_count = 10)]
 fn closed_loop_with_slam_and_both_logs(bencher: divan::Bencher) {
     let s = scenario();
     let dir = tempfile::tempdir().expect("a temporary folder");
     bencher
         .with_inputs(|| {
+            use mjslam::log::background::Background;
+            let mcap = mjslam::log::mcap::McapSink::create(&dir.path().join("b.mcap")).unwrap();
+            let rrd = mjslam::log::rrd::RrdSink::create(&dir.path().join("b.rrd")).unwrap();
             let sinks: Vec<Box<dyn mjslam::run::Sink>> = vec![
-                Box::new(mjslam::log::mcap::McapSink::create(&dir.path().join("b.mcap")).unwrap()),
-                Box::new(mjslam::log::rrd::RrdSink::create(&dir.path().join("b.rrd")).unwrap()),
+                Box::new(Background::spawn("b.mcap", mcap).unwrap()),
+                Box::new(Background::spawn("b.rrd", rrd).unwrap()),
             ];
             (
                 Mission::new(s.clone()).expect("mission"),

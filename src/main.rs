@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use mjslam::eval::sweep;
 use mjslam::geometry::FeatureKind;
+use mjslam::log::background::Background;
 use mjslam::log::mcap::McapSink;
 use mjslam::log::rrd::RrdSink;
 use mjslam::mission::Mission;
@@ -175,21 +176,27 @@ struct LogArgs {
 impl LogArgs {
     /// The sinks asked for; files are created now, so a bad path fails before the run.
     fn sinks(&self, role: &'static str) -> Result<Tee> {
+        // Each on its own thread, beside the simulation (log::background).
         let mut tee = Tee::default();
         if let Some(p) = &self.mcap {
-            tee.sinks.push(Box::new(McapSink::create(p)?));
+            let name = p.display().to_string();
+            tee.sinks
+                .push(Box::new(Background::spawn(&name, McapSink::create(p)?)?));
         }
         use mjslam::log::rrd::Target;
+        let mut rrd = |target: Target, name: String| -> Result<()> {
+            let sink = RrdSink::new(target, role)?;
+            tee.sinks.push(Box::new(Background::spawn(&name, sink)?));
+            Ok(())
+        };
         if let Some(p) = &self.rrd {
-            tee.sinks
-                .push(Box::new(RrdSink::new(Target::File(p.clone()), role)?));
+            rrd(Target::File(p.clone()), p.display().to_string())?;
         }
         if let Some(url) = &self.connect {
-            tee.sinks
-                .push(Box::new(RrdSink::new(Target::Connect(url.clone()), role)?));
+            rrd(Target::Connect(url.clone()), url.clone())?;
         }
         if self.spawn {
-            tee.sinks.push(Box::new(RrdSink::new(Target::Spawn, role)?));
+            rrd(Target::Spawn, "the spawned viewer".into())?;
         }
         Ok(tee)
     }

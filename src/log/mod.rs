@@ -3,8 +3,10 @@
 //! reads recorded datasets (GTSAM's planar format, and a plain one of ours) as messages.
 //!
 //! Every format is a [`crate::run::Sink`]; [`crate::run::Tee`] hands each message to all the
-//! enabled ones, so a run without `--mcap` / `--rrd` pays nothing.
+//! enabled ones, so a run without `--mcap` / `--rrd` pays nothing. The CLI runs each file
+//! sink on a thread of its own ([`background::Background`]), beside the simulation.
 
+pub mod background;
 pub mod dataset;
 pub mod mcap;
 pub mod replay;

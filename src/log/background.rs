@@ -1,0 +1,254 @@
+//! A log sink on its own thread: the simulation hands each message over (a copy, through a
+//! bounded queue) and the sink's serialization, compression and writing run beside it.
+//!
+//! Messages go over in batches of [`BATCH`] (a thread hand-over per message would cost more than
+//! the writing it saves). The queue holds at most [`QUEUE`] batches; when the writer falls that
+//! far behind, the simulation waits for it (back-pressure), so no message is ever dropped. A
+//! killed run (SIGKILL) loses what was still queued besides what the sink itself loses. `finish` waits for
+//! the writer to write everything queued, finish its file and report; an error the sink met
+//! (e.g. a full disk) is returned there, as from the sink itself. A writer that panics is
+//! reported at `finish` as an error naming the sink, and the run goes on without it.
+//!
+//! Order is kept: one queue per sink, read by one thread, in the order the run sent.
+
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+use anyhow::{Result, anyhow};
+
+use crate::estimate::Step;
+use crate::geometry::Pose2;
+use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
+use crate::run::{RunEnd, RunStart, Sink};
+use crate::truth::{BeamTruth, GroundTruth, ObservationTruth};
+
+/// Messages handed over at a time.
+pub const BATCH: usize = 128;
+
+/// Batches the queue holds before the simulation waits for the writer (4096 messages: about
+/// 9 simulated seconds of two_rows, whose 100 Hz topics make ~450 messages a second).
+pub const QUEUE: usize = 32;
+
+enum Event {
+    Start(Box<RunStart>),
+    Truth(GroundTruth),
+    TruePose(u64, Pose2),
+    WheelTicks(WheelTicks),
+    Odometry(u64, Option<OdometryDelta>, Pose2),
+    Scan(Box<(LaserScan, Vec<BeamTruth>)>),
+    Marks(Box<PointScan>),
+    Lines(Box<LineScan>),
+    ObservationTruth(Box<ObservationTruth>),
+    SlamStep(Box<Step>),
+    Finish(Option<Box<RunEnd>>),
+}
+
+/// `S` on a thread of its own (see the module's documentation).
+pub struct Background<S: Sink + Send + 'static> {
+    name: String,
+    queue: Option<SyncSender<Vec<Event>>>,
+    batch: Vec<Event>,
+    worker: Option<JoinHandle<(S, Result<()>)>>,
+    /// The sink back from its thread, after `finish` (for its report).
+    done: Option<S>,
+}
+
+impl<S: Sink + Send + 'static> Background<S> {
+    /// Moves `sink` to a new thread named after `name` (e.g. the file it writes).
+    pub fn spawn(name: &str, sink: S) -> Result<Self> {
+        let (tx, rx) = sync_channel(QUEUE);
+        let worker = std::thread::Builder::new()
+            .name(format!("log {name}"))
+            .spawn(move || work(sink, rx))
+            .map_err(|e| anyhow!("starting the writer thread of {name}: {e}"))?;
+        Ok(Self {
+            name: name.to_owned(),
+            queue: Some(tx),
+            batch: Vec::with_capacity(BATCH),
+            worker: Some(worker),
+            done: None,
+        })
+    }
+
+    fn send(&mut self, event: Event) {
+        self.batch.push(event);
+        if self.batch.len() >= BATCH {
+            self.hand_over();
+        }
+    }
+
+    fn hand_over(&mut self) {
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+        // A closed queue means the writer is gone (it panicked): `finish` reports it.
+        if let Some(q) = &self.queue
+            && q.send(batch).is_err()
+        {
+            self.queue = None;
+        }
+    }
+}
+
+fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Event>>) -> (S, Result<()>) {
+    for event in rx.iter().flatten() {
+        match event {
+            Event::Start(s) => sink.start(&s),
+            Event::Truth(t) => sink.truth(&t),
+            Event::TruePose(ns, p) => sink.true_pose(ns, &p),
+            Event::WheelTicks(t) => sink.wheel_ticks(&t),
+            Event::Odometry(ns, d, p) => sink.odometry(ns, d.as_ref(), &p),
+            Event::Scan(s) => sink.scan(&s.0, &s.1),
+            Event::Marks(m) => sink.marks(&m),
+            Event::Lines(l) => sink.lines(&l),
+            Event::ObservationTruth(t) => sink.observation_truth(&t),
+            Event::SlamStep(s) => sink.slam_step(&s),
+            Event::Finish(end) => {
+                let result = sink.finish(end.as_deref());
+                return (sink, result);
+            }
+        }
+    }
+    // The run side went away without finishing (it is being dropped): finish as interrupted
+    // by an error, so the file is still complete and readable.
+    let result = sink.finish(None);
+    (sink, result)
+}
+
+impl<S: Sink + Send + 'static> Sink for Background<S> {
+    fn start(&mut self, start: &RunStart) {
+        self.send(Event::Start(Box::new(start.clone())));
+    }
+    fn truth(&mut self, truth: &GroundTruth) {
+        self.send(Event::Truth(*truth));
+    }
+    fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
+        self.send(Event::TruePose(stamp_ns, *pose));
+    }
+    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
+        self.send(Event::WheelTicks(*ticks));
+    }
+    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
+        self.send(Event::Odometry(stamp_ns, delta.copied(), *pose));
+    }
+    fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
+        self.send(Event::Scan(Box::new((scan.clone(), truth.to_vec()))));
+    }
+    fn marks(&mut self, marks: &PointScan) {
+        self.send(Event::Marks(Box::new(marks.clone())));
+    }
+    fn lines(&mut self, lines: &LineScan) {
+        self.send(Event::Lines(Box::new(lines.clone())));
+    }
+    fn observation_truth(&mut self, truth: &ObservationTruth) {
+        self.send(Event::ObservationTruth(Box::new(truth.clone())));
+    }
+    fn slam_step(&mut self, step: &Step) {
+        self.send(Event::SlamStep(Box::new(step.clone())));
+    }
+    fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
+        self.send(Event::Finish(end.map(|e| Box::new(e.clone()))));
+        self.hand_over();
+        self.queue = None;
+        let Some(worker) = self.worker.take() else {
+            return Ok(());
+        };
+        match worker.join() {
+            Ok((sink, result)) => {
+                self.done = Some(sink);
+                result
+            }
+            Err(panic) => {
+                let why = panic
+                    .downcast_ref::<String>()
+                    .map(String::as_str)
+                    .or_else(|| panic.downcast_ref::<&str>().copied())
+                    .unwrap_or("no message");
+                Err(anyhow!("the log writer of {} stopped: {why}", self.name))
+            }
+        }
+    }
+    fn report(&self) -> Option<String> {
+        self.done.as_ref().and_then(Sink::report)
+    }
+}
+
+impl<S: Sink + Send + 'static> Drop for Background<S> {
+    fn drop(&mut self) {
+        // Not finished (an early return on an error): let the writer write what it was given
+        // and finish its file.
+        self.hand_over();
+        self.queue = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Records what it gets, and fails its finish when told to.
+    #[derive(Default)]
+    struct Probe {
+        poses: Vec<(u64, Pose2)>,
+        finished: Option<Option<f64>>,
+        fail: bool,
+    }
+
+    impl Sink for Probe {
+        fn true_pose(&mut self, ns: u64, p: &Pose2) {
+            self.poses.push((ns, *p));
+        }
+        fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
+            self.finished = Some(end.map(|e| e.sim_time));
+            if self.fail {
+                Err(anyhow!("disk full"))
+            } else {
+                Ok(())
+            }
+        }
+        fn report(&self) -> Option<String> {
+            Some(format!("{} poses", self.poses.len()))
+        }
+    }
+
+    #[test]
+    fn every_message_arrives_in_order_past_a_full_queue_and_finish_waits_for_them() {
+        let mut b = Background::spawn("probe", Probe::default()).unwrap();
+        let n = 3 * (QUEUE * BATCH) as u64 + 7;
+        for k in 0..n {
+            b.true_pose(k, &Pose2::new(k as f64, 0.0, 0.0));
+        }
+        let end = RunEnd {
+            distance: 0.0,
+            sim_time: 12.5,
+            steps: 0,
+            waypoints_reached: 0,
+            route_done: false,
+            final_truth: Pose2::default(),
+            final_odometry: Pose2::default(),
+            max_tilt: 0.0,
+            warnings: Vec::new(),
+            interrupted: false,
+        };
+        b.finish(Some(&end)).unwrap();
+        let p = b.done.as_ref().unwrap();
+        assert_eq!(p.poses.len() as u64, n);
+        assert!(p.poses.iter().enumerate().all(|(k, (ns, q))| *ns == k as u64
+            && q.x == k as f64));
+        assert_eq!(p.finished, Some(Some(12.5)));
+        assert_eq!(b.report().as_deref(), Some(&*format!("{n} poses")));
+    }
+
+    #[test]
+    fn the_sinks_error_comes_back_from_finish() {
+        let probe = Probe {
+            fail: true,
+            ..Probe::default()
+        };
+        let mut b = Background::spawn("probe", probe).unwrap();
+        b.true_pose(1, &Pose2::default());
+        let e = b.finish(None).unwrap_err();
+        assert_eq!(e.to_string(), "disk full");
+    }
+}
