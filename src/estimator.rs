@@ -105,6 +105,12 @@ impl Estimator {
         }
     }
 
+    /// Whether the record keeps the run's history besides its tallies ([`Record::history`]; on
+    /// by default). Set it before the first reading.
+    pub fn keep_history(&mut self, keep: bool) {
+        self.rec.history = keep;
+    }
+
     pub fn uses(&self, kind: FeatureKind) -> bool {
         self.cfg.features.contains(&kind)
     }
@@ -137,10 +143,8 @@ impl Estimator {
             }
             self.slam.predict(delta);
         }
-        self.rec.stamps_ns.push(stamp_ns);
-        self.rec.truth.push(truth);
-        self.rec.odometry.push(odometry);
-        self.rec.slam.push(self.slam.pose());
+        self.rec
+            .push_sample(stamp_ns, truth, odometry, self.slam.pose());
         self.last_truth = truth;
     }
 
@@ -176,8 +180,7 @@ impl Estimator {
         t.0 += 1;
         t.1 += started.elapsed().as_secs_f64();
         sink.slam_step(&step);
-        self.rec.push_step(&step);
-        self.rec.observation_truth.push(truth);
+        self.rec.push_step(&step, truth);
         step
     }
 
@@ -246,7 +249,6 @@ impl Estimator {
             .try_inverse()
             .filter(|_| p.determinant() > 1e-30)
             .map(|inv| (e.transpose() * inv * e)[(0, 0)]);
-        self.rec.nees.extend(nees);
         let features = self.features();
         Step {
             stamp_ns,

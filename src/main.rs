@@ -296,7 +296,11 @@ fn run(args: RunArgs) -> Result<()> {
     for dir in args.out.iter().chain(&args.tum) {
         writable_folder(dir)?;
     }
-    let mut mission = Mission::new(scenario)?.with_stop(stop);
+    // The history (every sample of the paths and every step) only for the TUM files: without
+    // it, a run's memory does not grow with its length.
+    let mut mission = Mission::new(scenario)?
+        .with_stop(stop)
+        .with_history(args.tum.is_some());
     // Log files only once the run can start: a bad scenario leaves no empty log behind.
     let mut sinks = args.logs.sinks("run")?;
     // The logs are finished whatever happens, so nothing the run knew is lost.
@@ -311,7 +315,8 @@ fn run(args: RunArgs) -> Result<()> {
             args.scenario.display()
         );
     }
-    println!("{summary}");
+    let summary_text = with_peak_memory(&summary);
+    println!("{summary_text}");
     if let Some(report) = sinks.report() {
         println!("{report}");
     }
@@ -322,7 +327,7 @@ fn run(args: RunArgs) -> Result<()> {
             std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
         };
         write("scenario.resolved.toml", &resolved)?;
-        write("summary.txt", &format!("{summary}\n"))?;
+        write("summary.txt", &format!("{summary_text}\n"))?;
         if let Some(slam) = &summary.slam {
             write("sigma.csv", &slam.sigma_csv())?;
             let metrics =
@@ -793,7 +798,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
     for w in r.warning.iter().chain(&r.notes) {
         eprintln!("warning: {w}");
     }
-    println!("{}", r.summary);
+    println!("{}", with_peak_memory(&r.summary));
     if let Some(report) = sinks.report() {
         println!("{report}");
     }
@@ -919,4 +924,23 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The summary, and the peak memory the process has used so far (where the system says).
+fn with_peak_memory(summary: &mjslam::run::Summary) -> String {
+    match peak_memory() {
+        Some(bytes) => format!(
+            "{summary}\npeak memory (RSS)    {:.1} MB",
+            bytes as f64 / 1e6
+        ),
+        None => summary.to_string(),
+    }
+}
+
+/// The process's peak resident memory so far (Linux: `VmHWM` in /proc/self/status), bytes.
+fn peak_memory() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }

@@ -138,6 +138,16 @@ impl Mission {
         })
     }
 
+    /// Whether the SLAM record keeps the run's history besides its scores
+    /// ([`crate::run::Record::history`]; on by default). Without it the run's memory stays flat
+    /// however long it runs.
+    pub fn with_history(mut self, keep: bool) -> Self {
+        if let Some(e) = &mut self.estimator {
+            e.keep_history(keep);
+        }
+        self
+    }
+
     /// A flag that, once set, ends the run at the next step (for Ctrl-C).
     pub fn stop_flag(&self) -> Arc<AtomicBool> {
         self.stop.clone()

@@ -37,7 +37,8 @@ pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
     register_font();
     let mut xs: Vec<f64> = Vec::new();
     let mut ys: Vec<f64> = Vec::new();
-    for p in rec.truth.iter().chain(&rec.slam) {
+    let paths = rec.path_sample.items();
+    for p in paths.iter().flat_map(|[t, _, s]| [t, s]) {
         xs.push(p.x);
         ys.push(p.y);
     }
@@ -52,9 +53,9 @@ pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
         let margin = 0.25 * (hi - lo).max(1.0);
         (lo - margin..=hi + margin).contains(&v)
     };
-    let odometry_clipped = !rec.odometry.iter().all(|p| near(ox, p.x) && near(oy, p.y));
+    let odometry_clipped = !paths.iter().all(|[_, p, _]| near(ox, p.x) && near(oy, p.y));
     if !odometry_clipped {
-        for p in &rec.odometry {
+        for [_, p, _] in paths {
             xs.push(p.x);
             ys.push(p.y);
         }
@@ -170,16 +171,18 @@ fn draw_paths(chart: &mut Chart, rec: &Record, odometry_clipped: bool) -> DrawRe
     } else {
         "odometry only"
     };
-    for (path, color, label) in [
-        (&rec.truth, BLACK, "true path"),
-        (&rec.odometry, ODOMETRY, odometry),
-        (&rec.slam, SLAM, "SLAM estimate"),
+    let paths = rec.path_sample.items();
+    for (i, color, label) in [
+        (0, BLACK, "true path"),
+        (1, ODOMETRY, odometry),
+        (2, SLAM, "SLAM estimate"),
     ] {
-        if path.is_empty() {
+        if paths.is_empty() {
             continue;
         }
+        let path = paths.iter().map(|p| xy(&p[i]));
         chart
-            .draw_series(LineSeries::new(path.iter().map(xy), color.stroke_width(2)))?
+            .draw_series(LineSeries::new(path, color.stroke_width(2)))?
             .label(label)
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
@@ -248,26 +251,23 @@ fn draw_marks(chart: &mut Chart, rec: &Record, k: f64) -> DrawResult {
 /// The robot's uncertainty along the way (every tenth of the run: a circle of its major 95%
 /// axis) and its final ellipse.
 fn draw_robot_uncertainty(chart: &mut Chart, rec: &Record, k: f64) -> DrawResult {
-    let every = rec.steps.len().div_ceil(10).max(1);
+    let steps = rec.pose_sample.items();
+    let every = steps.len().div_ceil(10).max(1);
     let mut first = true;
-    for s in rec.steps.iter().step_by(every) {
-        if let Some(i) = rec.stamps_ns.iter().position(|&t| t >= s.stamp_ns) {
-            let p = rec.slam[i];
-            let r = s.metrics.robot_sigma;
-            let c = [[r * r, 0.0], [0.0, r * r]];
-            let series = chart.draw_series(LineSeries::new(
-                ellipse([p.x, p.y], scaled(c, k)),
-                SLAM.stroke_width(1),
-            ))?;
-            if first {
-                series
-                    .label(format!("robot 95% uncertainty{}", times(k)))
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 6, SLAM.stroke_width(1)));
-                first = false;
-            }
+    for (p, r) in steps.iter().step_by(every) {
+        let c = [[r * r, 0.0], [0.0, r * r]];
+        let series = chart.draw_series(LineSeries::new(
+            ellipse([p.x, p.y], scaled(c, k)),
+            SLAM.stroke_width(1),
+        ))?;
+        if first {
+            series
+                .label(format!("robot 95% uncertainty{}", times(k)))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 6, SLAM.stroke_width(1)));
+            first = false;
         }
     }
-    if let Some(p) = rec.slam.last() {
+    if let Some([_, _, p]) = rec.last {
         chart.draw_series(LineSeries::new(
             ellipse([p.x, p.y], scaled(rec.final_pose_covariance, k)),
             SLAM.stroke_width(2),

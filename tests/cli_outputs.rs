@@ -162,12 +162,12 @@ fn replay_prints_the_runs_summary_from_its_log() {
         offline.contains("the estimate is the recorded one, bit for bit"),
         "{offline}"
     );
-    // Every line of the summary but the wall clock's (wall time, real-time factor, step time) is
-    // the same.
+    // Every line of the summary but the wall clock's (wall time, real-time factor, step time)
+    // and the process's memory is the same.
     let keep = |s: &str| -> Vec<String> {
         s.lines()
             .filter(|l| !l.starts_with("wall time") && !l.starts_with("real-time factor"))
-            .filter(|l| !l.starts_with("SLAM step time"))
+            .filter(|l| !l.starts_with("SLAM step time") && !l.starts_with("peak memory"))
             .filter(|l| !l.starts_with("replayed") && !l.starts_with("wrote"))
             .map(str::to_owned)
             .collect()

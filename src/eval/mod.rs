@@ -15,48 +15,12 @@ use std::fmt::Write as _;
 use crate::estimate::FeatureEstimate;
 use crate::geometry::{FeatureKind, Pose2, wrap_angle};
 use crate::msg::Outcome;
+use crate::run::tally::{PathErrors, RelativeErrors};
 use crate::run::{Record, Summary};
 use crate::truth::TrueLine;
 use serde::{Deserialize, Serialize};
 
-/// How a run's observations were associated, scored against their true identities.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct AssociationScore {
-    /// Observations associated with the feature of their own true mark or line.
-    pub right: usize,
-    /// Observations associated with a feature created from another true mark or line.
-    pub wrong: usize,
-    /// Observations dropped (ambiguous, or an update refused).
-    pub dropped: usize,
-    /// Dropped observations whose true mark or line had a confirmed feature at the time.
-    pub missed: usize,
-    /// Observations that started a new feature although their true mark or line had one.
-    pub duplicates: usize,
-}
-
-impl AssociationScore {
-    /// Of the observations associated with a feature, the fraction associated with their own
-    /// (1 when none were): `right / (right + wrong)`.
-    pub fn precision(&self) -> f64 {
-        let n = self.right + self.wrong;
-        if n == 0 {
-            1.0
-        } else {
-            self.right as f64 / n as f64
-        }
-    }
-
-    /// Of the observations whose true mark or line had a confirmed feature, the fraction
-    /// associated with it (1 when none had): `right / (right + wrong + missed)`.
-    pub fn recall(&self) -> f64 {
-        let n = self.right + self.wrong + self.missed;
-        if n == 0 {
-            1.0
-        } else {
-            self.right as f64 / n as f64
-        }
-    }
-}
+pub use crate::run::tally::AssociationScore;
 
 /// Root-mean-square position error of `estimate` against `truth`, m. Both start in the same
 /// frame (the SLAM map's frame is the start pose), so no alignment is applied.
@@ -66,15 +30,11 @@ pub fn ate_rmse(estimate: &[Pose2], truth: &[Pose2]) -> f64 {
         truth.len(),
         "paths must be sampled together"
     );
-    if truth.is_empty() {
-        return 0.0;
+    let mut errors = PathErrors::default();
+    for (e, t) in estimate.iter().zip(truth) {
+        errors.push(e, t);
     }
-    let sum: f64 = estimate
-        .iter()
-        .zip(truth)
-        .map(|(e, t)| e.distance(t).powi(2))
-        .sum();
-    (sum / truth.len() as f64).sqrt()
+    errors.rmse()
 }
 
 /// The relative pose error over a travelled distance, as `evo_rpe` computes it (evo 1.38.1,
@@ -121,39 +81,27 @@ pub fn rpe(estimate: &[Pose2], truth: &[Pose2], delta: f64) -> Option<Rpe> {
         truth.len(),
         "paths must be sampled together"
     );
-    let mut ids = vec![0];
-    let mut path = 0.0;
-    let mut previous = truth.first()?;
-    for (i, q) in truth.iter().enumerate().skip(1) {
-        path += q.distance(previous);
-        previous = q;
-        if path >= delta {
-            ids.push(i);
-            path = 0.0;
-        }
+    let mut errors = RelativeErrors::new(delta);
+    for (e, t) in estimate.iter().zip(truth) {
+        errors.push(e, t);
     }
-    let relative = |a: &Pose2, b: &Pose2| a.inverse().0.oplus(b);
-    let (mut t2, mut r2) = (0.0, 0.0);
-    for w in ids.windows(2) {
-        let (i, j) = (w[0], w[1]);
-        let e = relative(
-            &relative(&truth[i], &truth[j]),
-            &relative(&estimate[i], &estimate[j]),
-        );
-        t2 += e.x * e.x + e.y * e.y;
-        r2 += e.theta * e.theta;
+    Rpe::of(&errors)
+}
+
+impl Rpe {
+    /// The RPE a running tally has reached; none before its first pair.
+    pub fn of(errors: &RelativeErrors) -> Option<Rpe> {
+        errors.result().map(|(pairs, translation, rotation)| Rpe {
+            delta: errors.delta(),
+            pairs,
+            translation,
+            rotation,
+        })
     }
-    let pairs = ids.len().checked_sub(1).filter(|&n| n > 0)?;
-    Some(Rpe {
-        delta,
-        pairs,
-        translation: (t2 / pairs as f64).sqrt(),
-        rotation: (r2 / pairs as f64).sqrt(),
-    })
 }
 
 impl Record {
-    /// Every observation of step `k` with what became of it and its true identity.
+    /// History: every observation of step `k` with what became of it and its true identity.
     pub fn outcomes(&self, k: usize) -> Vec<(Outcome, Option<String>)> {
         let truth = self.observation_truth.get(k);
         self.steps[k]
@@ -170,94 +118,27 @@ impl Record {
     }
 
     /// The true identity of the observation that created each feature, by feature uid.
-    pub fn feature_truth(&self) -> BTreeMap<u64, Option<String>> {
-        let mut out = BTreeMap::new();
-        for k in 0..self.steps.len() {
-            for (o, t) in self.outcomes(k) {
-                if let Outcome::New { feature } = o {
-                    out.insert(feature, t);
-                }
-            }
-        }
-        out
+    pub fn feature_truth(&self) -> &BTreeMap<u64, Option<String>> {
+        &self.associations.created
     }
 
     /// The true mark or line a feature stands for: the truth of the observation that created
     /// it, or, for localization's map lines, their own (true) label.
-    fn truth_of(
-        &self,
-        f: &FeatureEstimate,
-        created: &BTreeMap<u64, Option<String>>,
-    ) -> Option<String> {
-        self.truth_of_uid(f.uid, created)
+    fn truth_of(&self, f: &FeatureEstimate) -> Option<String> {
+        self.associations.truth_of(f.uid, f.label.as_ref(), f.kind)
     }
 
-    /// [`Self::truth_of`] by uid (the feature's kind and label from the record).
-    fn truth_of_uid(&self, uid: u64, created: &BTreeMap<u64, Option<String>>) -> Option<String> {
-        match self.feature_kinds.get(&uid) {
-            Some((FeatureKind::Line, Some(label))) => Some(label.clone()),
-            _ => created.get(&uid).cloned().flatten(),
-        }
-    }
-
-    /// Right, wrong and dropped associations: an observation used (or counted) for a feature
-    /// is right when the feature was created from an observation of the same true mark or
-    /// line, wrong when from another; unscorable when either truth is unknown (a segment
-    /// across several walls, a feature of unknown origin).
+    /// Right, wrong and dropped associations, scored step by step against the truth (see
+    /// [`crate::run::tally::AssociationTally::step`]).
     pub fn association_score(&self) -> AssociationScore {
-        let created = self.feature_truth();
-        let mut score = AssociationScore::default();
-        let mut membership = 0usize;
-        for k in 0..self.steps.len() {
-            // The map before this step's observations (after step k − 1), by true identity:
-            // confirmed or not.
-            while membership + 1 < self.memberships.len() && self.memberships[membership + 1].0 < k
-            {
-                membership += 1;
-            }
-            let members: &[(u64, bool)] = match self.memberships.get(membership) {
-                Some((j, m)) if *j < k => m,
-                _ => &[],
-            };
-            let before: BTreeMap<String, bool> = members
-                .iter()
-                .filter_map(|&(uid, c)| Some((self.truth_of_uid(uid, &created)?, c)))
-                .fold(BTreeMap::new(), |mut m, (t, c)| {
-                    *m.entry(t).or_insert(false) |= c;
-                    m
-                });
-            for (o, t) in self.outcomes(k) {
-                let had = t.as_ref().and_then(|t| before.get(t).copied());
-                match o {
-                    Outcome::Dropped | Outcome::Rejected { .. } if had == Some(true) => {
-                        score.missed += 1;
-                    }
-                    Outcome::New { .. } if had.is_some() => score.duplicates += 1,
-                    _ => {}
-                }
-                match o {
-                    Outcome::Updated { feature, .. } | Outcome::Counted { feature } => {
-                        let expected = created.get(&feature).cloned().flatten();
-                        match (expected, t) {
-                            (Some(e), Some(t)) if e == t => score.right += 1,
-                            (Some(_), Some(_)) => score.wrong += 1,
-                            _ => {}
-                        }
-                    }
-                    Outcome::Dropped | Outcome::Rejected { .. } => score.dropped += 1,
-                    Outcome::New { .. } => {}
-                }
-            }
-        }
-        score
+        self.associations.score
     }
 
     /// Features of the final map that stand for no true mark or line.
     pub fn spurious_features(&self) -> usize {
-        let created = self.feature_truth();
         self.final_map()
             .iter()
-            .filter(|f| self.truth_of(f, &created).is_none())
+            .filter(|f| self.truth_of(f).is_none())
             .count()
     }
 
@@ -271,7 +152,8 @@ impl Record {
         self.association_score().wrong
     }
 
-    /// NIS of every observation used in an update (2 degrees of freedom each), in order.
+    /// History: NIS of every observation used in an update (2 degrees of freedom each), in
+    /// order.
     pub fn nis(&self) -> Vec<f64> {
         self.steps
             .iter()
@@ -283,7 +165,8 @@ impl Record {
             .collect()
     }
 
-    /// NIS of every update with an observation of `kind` (2 degrees of freedom each), in order.
+    /// History: NIS of every update with an observation of `kind` (2 degrees of freedom each),
+    /// in order.
     pub fn nis_of(&self, kind: FeatureKind) -> Vec<f64> {
         self.steps
             .iter()
@@ -301,12 +184,11 @@ impl Record {
     /// (points: x, y; lines: ρ, φ wrapped) and `Σ` the feature's marginal covariance. Features
     /// whose covariance is not positive definite are left out.
     pub fn landmark_nees(&self, kind: FeatureKind) -> Vec<f64> {
-        let created = self.feature_truth();
         self.final_map()
             .iter()
             .filter(|f| f.kind == kind && f.confirmed)
             .filter_map(|f| {
-                let name = self.truth_of(f, &created)?;
+                let name = self.truth_of(f)?;
                 let e = match kind {
                     FeatureKind::Point => {
                         let t = self.true_map.marks.get(&name)?;
@@ -323,9 +205,13 @@ impl Record {
             .collect()
     }
 
-    /// The SLAM path's RPE over `delta` m (see [`rpe`]).
+    /// The SLAM path's RPE over `delta` m (see [`rpe`]): 1 and 5 m are tallied as the run
+    /// goes; other lengths need the history (none without it).
     pub fn slam_rpe(&self, delta: f64) -> Option<Rpe> {
-        rpe(&self.slam, &self.truth, delta)
+        match self.rpe.iter().find(|r| r.delta() == delta) {
+            Some(r) => Rpe::of(r),
+            None => rpe(&self.slam, &self.truth, delta),
+        }
     }
 
     /// Mean line error of the final map's line features with a true line: (|Δρ| m, |Δφ| rad);
@@ -342,31 +228,24 @@ impl Record {
     }
 
     /// How many line observations came from each true line.
-    pub fn line_sightings(&self) -> BTreeMap<String, usize> {
-        let mut out = BTreeMap::new();
-        for t in self
-            .observation_truth
-            .iter()
-            .flat_map(|t| t.lines.iter().flatten())
-        {
-            *out.entry(t.clone()).or_insert(0) += 1;
-        }
-        out
+    pub fn line_sightings(&self) -> &BTreeMap<String, usize> {
+        &self.associations.line_sightings
     }
 
+    /// The SLAM path's ATE over every encoder reading (see [`ate_rmse`]).
     pub fn slam_ate(&self) -> f64 {
-        ate_rmse(&self.slam, &self.truth)
+        self.slam_errors.rmse()
     }
 
     pub fn odometry_ate(&self) -> f64 {
-        ate_rmse(&self.odometry, &self.truth)
+        self.odometry_errors.rmse()
     }
 
     /// Final SLAM pose error: position (m) and heading (rad).
     pub fn final_error(&self) -> (f64, f64) {
-        match (self.slam.last(), self.truth.last()) {
-            (Some(e), Some(t)) => (e.distance(t), wrap_angle(e.theta - t.theta)),
-            _ => (0.0, 0.0),
+        match self.last {
+            Some([t, _, e]) => (e.distance(&t), wrap_angle(e.theta - t.theta)),
+            None => (0.0, 0.0),
         }
     }
 
@@ -377,10 +256,9 @@ impl Record {
 
     /// How many features of `kind` in the final map stand for each true mark or line.
     pub fn features_per_truth(&self, kind: FeatureKind) -> BTreeMap<String, usize> {
-        let created = self.feature_truth();
         let mut out = BTreeMap::new();
         for f in self.final_map().iter().filter(|f| f.kind == kind) {
-            if let Some(t) = self.truth_of(f, &created) {
+            if let Some(t) = self.truth_of(f) {
                 *out.entry(t).or_insert(0) += 1;
             }
         }
@@ -396,12 +274,11 @@ impl Record {
 
     /// Distance of each point feature from its true mark, m.
     pub fn map_errors(&self) -> Vec<f64> {
-        let created = self.feature_truth();
         self.final_map()
             .iter()
             .filter(|f| f.kind == FeatureKind::Point)
             .filter_map(|f| {
-                let t = self.true_map.marks.get(&self.truth_of(f, &created)?)?;
+                let t = self.true_map.marks.get(&self.truth_of(f)?)?;
                 Some((f.mean[0] - t[0]).hypot(f.mean[1] - t[1]))
             })
             .collect()
@@ -409,12 +286,11 @@ impl Record {
 
     /// Each line feature with a true line: (true line, |Δρ| m, |Δφ| rad).
     pub fn line_errors(&self) -> Vec<(String, f64, f64)> {
-        let created = self.feature_truth();
         self.final_map()
             .iter()
             .filter(|f| f.kind == FeatureKind::Line)
             .filter_map(|f| {
-                let name = self.truth_of(f, &created)?;
+                let name = self.truth_of(f)?;
                 let t = self.true_map.lines.iter().find(|l| l.name == name)?;
                 Some((
                     name,
@@ -480,8 +356,18 @@ impl Record {
         }
     }
 
+    /// Mean NIS of the updates (2 dof each).
     pub fn mean_nis(&self) -> f64 {
-        mean(&self.nis())
+        let (sum, n) = self
+            .nis_tally
+            .values()
+            .fold((0.0, 0), |(s, n), m| (s + m.sum, n + m.count));
+        if n == 0 { 0.0 } else { sum / n as f64 }
+    }
+
+    /// How many updates there were.
+    pub fn updates(&self) -> u64 {
+        self.nis_tally.values().map(|m| m.count).sum()
     }
 
     /// The mean NIS a consistent filter gives over this run's updates when some kind's updates
@@ -491,9 +377,9 @@ impl Record {
         if self.nis_gates.is_empty() {
             return None;
         }
-        let (mut sum, mut n) = (0.0, 0usize);
+        let (mut sum, mut n) = (0.0, 0u64);
         for kind in [FeatureKind::Point, FeatureKind::Line] {
-            let count = self.nis_of(kind).len();
+            let count = self.nis_tally.get(&kind).map_or(0, |m| m.count);
             let expected = self
                 .nis_gates
                 .get(&kind)
@@ -506,32 +392,28 @@ impl Record {
 
     /// Mean pose NEES over the steps (3 dof: 3 expected of a consistent filter).
     pub fn mean_nees(&self) -> f64 {
-        mean(&self.nees)
+        self.nees_tally.mean()
     }
 
     /// The per-step uncertainties as CSV: time, robot σ, then one column per feature of the
     /// final map in order of creation (its label, true name, or `feature_<uid>`; points: position
-    /// σ, lines: ρ σ), empty before the feature exists.
+    /// σ, lines: ρ σ), empty before the feature exists. Every step of a run of up to
+    /// [`crate::run::SIGMA_ROWS`] steps (and [`crate::run::SIGMA_ENTRIES`] values); of a longer
+    /// one, every second, fourth… step, evenly.
     pub fn sigma_csv(&self) -> String {
-        let created = self.feature_truth();
         let map = self.final_map();
         let mut out = String::from("t_s,robot_sigma_m");
         for f in map {
             let name = f
                 .label
                 .clone()
-                .or_else(|| self.truth_of(f, &created))
+                .or_else(|| self.truth_of(f))
                 .unwrap_or_else(|| format!("feature_{}", f.uid));
             let _ = write!(out, ",{name}_sigma_m");
         }
         out.push('\n');
-        for (s, sigmas) in self.steps.iter().zip(&self.sigmas) {
-            let _ = write!(
-                out,
-                "{:.3},{:.6}",
-                s.stamp_ns as f64 * 1e-9,
-                s.metrics.robot_sigma
-            );
+        for (stamp_ns, robot_sigma, sigmas) in self.sigma_sample.items() {
+            let _ = write!(out, "{:.3},{robot_sigma:.6}", *stamp_ns as f64 * 1e-9);
             for f in map {
                 match sigmas.iter().find(|g| g.0 == f.uid) {
                     Some(g) => {
@@ -608,7 +490,7 @@ impl std::fmt::Display for Record {
             f,
             "mean NIS             {:.2} over {} updates (2 dof: expected {})",
             self.mean_nis(),
-            self.nis().len(),
+            self.updates(),
             self.expected_nis()
                 .map_or("2".to_owned(), |e| format!("{e:.2} under the gates")),
         )?;
@@ -616,7 +498,7 @@ impl std::fmt::Display for Record {
             f,
             "mean pose NEES       {:.2} over {} steps (3 dof: expected 3)",
             self.mean_nees(),
-            self.nees.len()
+            self.nees_tally.count
         )
     }
 }
@@ -682,13 +564,5 @@ impl std::fmt::Display for Summary {
             }
         }
         Ok(())
-    }
-}
-
-fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        0.0
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
     }
 }

@@ -234,8 +234,12 @@ mod tests {
         b.finish(Some(&end)).unwrap();
         let p = b.done.as_ref().unwrap();
         assert_eq!(p.poses.len() as u64, n);
-        assert!(p.poses.iter().enumerate().all(|(k, (ns, q))| *ns == k as u64
-            && q.x == k as f64));
+        assert!(
+            p.poses
+                .iter()
+                .enumerate()
+                .all(|(k, (ns, q))| *ns == k as u64 && q.x == k as f64)
+        );
         assert_eq!(p.finished, Some(Some(12.5)));
         assert_eq!(b.report().as_deref(), Some(&*format!("{n} poses")));
     }

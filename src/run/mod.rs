@@ -4,6 +4,8 @@
 //! Every log format is a [`Sink`]; [`Tee`] hands each message to all the enabled ones, so a run
 //! without logs pays nothing.
 
+pub mod tally;
+
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
@@ -146,36 +148,36 @@ pub struct RunEnd {
     pub interrupted: bool,
 }
 
-/// Everything a SLAM run records for scoring: the paths sampled at every encoder reading, every
-/// SLAM step, the true identities of every step's observations and the true map.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// Everything a SLAM run records for scoring.
+///
+/// The scores are running tallies ([`tally`]), updated at every encoder reading and SLAM step,
+/// and what the figures draw is a bounded, evenly thinned sample, so a run's memory does not
+/// grow with its length once its map is complete. The *history* (every sample of the three
+/// paths, every step, every observation's truth) is kept only when [`Record::history`] is set:
+/// the library's default, and what the Monte Carlo evaluation (per-step NEES) and the TUM files
+/// need; `mjslam run` keeps none unless `--tum` asks for the paths.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Record {
+    /// Whether the history fields (`stamps_ns` … `nees`) are filled.
+    pub history: bool,
+    /// History: the encoder readings' stamps and the three paths at each.
     pub stamps_ns: Vec<u64>,
     pub truth: Vec<Pose2>,
     pub odometry: Vec<Pose2>,
     pub slam: Vec<Pose2>,
-    /// One per scan, in order, without the map: each step's `features` and
-    /// `metrics.feature_sigma_before` are empty here (the logs and sinks get them whole). What
-    /// the scoring needs of the maps is kept compactly: [`Self::final_map`], [`Self::sigmas`],
-    /// [`Self::memberships`] and [`Self::feature_kinds`], so a long run or a big map does not
-    /// keep a copy of the map per step.
+    /// History: one per scan, in order, without the map: each step's `features` and
+    /// `metrics.feature_sigma_before` are empty here (the logs and sinks get them whole).
     pub steps: Vec<Step>,
+    /// History: the true identities of each step's observations, one per step.
+    pub observation_truth: Vec<ObservationTruth>,
+    /// History: NEES of the pose against the truth after every SLAM step whose pose covariance
+    /// is invertible (3 degrees of freedom).
+    pub nees: Vec<f64>,
     /// The map after the last step.
     pub final_map: Vec<crate::estimate::FeatureEstimate>,
-    /// Per step, every feature's σ after it ([`crate::estimate::FeatureEstimate::sigma`]), as
-    /// `(uid, σ)` in the map's order.
-    pub sigmas: Vec<Vec<(u64, f32)>>,
-    /// `(k, features)`: after step k the map held these features `(uid, confirmed)`; an entry is
-    /// added only when this differs from the one before.
-    pub memberships: Vec<(usize, Vec<(u64, bool)>)>,
     /// Every feature's kind and label (the label is set at creation and does not change).
     pub feature_kinds:
         std::collections::BTreeMap<u64, (crate::geometry::FeatureKind, Option<String>)>,
-    /// The true identities of each step's observations, one per step.
-    pub observation_truth: Vec<ObservationTruth>,
-    /// NEES of the pose against the truth after every SLAM step whose pose covariance is
-    /// invertible (3 degrees of freedom).
-    pub nees: Vec<f64>,
     /// Uids of unconfirmed features the estimator dropped.
     pub removed: Vec<u64>,
     /// `(fused, into)` uids of duplicate features the estimator fused.
@@ -189,6 +191,72 @@ pub struct Record {
     pub nis_gates: std::collections::BTreeMap<crate::geometry::FeatureKind, f64>,
     /// The robot's final position covariance (x, y).
     pub final_pose_covariance: [[f64; 2]; 2],
+    /// The last encoder reading's poses: (truth, odometry, SLAM).
+    pub last: Option<[Pose2; 3]>,
+    /// ATE of the SLAM and the odometry paths, over every encoder reading.
+    pub slam_errors: tally::PathErrors,
+    pub odometry_errors: tally::PathErrors,
+    /// The SLAM path's RPE over 1 m and 5 m of true path.
+    pub rpe: [tally::RelativeErrors; 2],
+    /// The associations scored against the truth, step by step.
+    pub associations: tally::AssociationTally,
+    /// NIS of the updates, by kind.
+    pub nis_tally: std::collections::BTreeMap<crate::geometry::FeatureKind, tally::Mean>,
+    /// Pose NEES of the steps.
+    pub nees_tally: tally::Mean,
+    /// The paths for the figure: (truth, odometry, SLAM) at the encoder readings, thinned.
+    pub path_sample: tally::Thinned<[Pose2; 3]>,
+    /// Steps for the figure's uncertainty circles: the pose and its position σ (major axis,
+    /// m), thinned.
+    pub pose_sample: tally::Thinned<(Pose2, f64)>,
+    /// The uncertainties over time (`sigma.csv`): (stamp, robot σ, every feature's
+    /// `(uid, σ)`), thinned to at most [`SIGMA_ROWS`] rows and [`SIGMA_ENTRIES`] values.
+    pub sigma_sample: tally::Thinned<SigmaRow>,
+}
+
+/// One step's uncertainties: stamp (ns), the robot's position σ (m), every feature's `(uid, σ)`.
+pub type SigmaRow = (u64, f64, Vec<(u64, f32)>);
+
+/// Figure paths: at most this many readings (two_rows's 9 650 are all kept).
+pub const PATH_SAMPLES: usize = 20_000;
+/// `sigma.csv`: at most this many rows…
+pub const SIGMA_ROWS: usize = 8192;
+/// …and this many values in all (a 1000-feature map: ~1000 rows).
+pub const SIGMA_ENTRIES: usize = 1 << 20;
+
+impl Default for Record {
+    fn default() -> Self {
+        Self {
+            history: true,
+            stamps_ns: Vec::new(),
+            truth: Vec::new(),
+            odometry: Vec::new(),
+            slam: Vec::new(),
+            steps: Vec::new(),
+            observation_truth: Vec::new(),
+            nees: Vec::new(),
+            final_map: Vec::new(),
+            feature_kinds: Default::default(),
+            removed: Vec::new(),
+            fused: Vec::new(),
+            true_map: TrueMap::default(),
+            nis_gates: Default::default(),
+            final_pose_covariance: [[0.0; 2]; 2],
+            last: None,
+            slam_errors: Default::default(),
+            odometry_errors: Default::default(),
+            rpe: [
+                tally::RelativeErrors::new(1.0),
+                tally::RelativeErrors::new(5.0),
+            ],
+            associations: Default::default(),
+            nis_tally: Default::default(),
+            nees_tally: Default::default(),
+            path_sample: tally::Thinned::new(PATH_SAMPLES),
+            pose_sample: tally::Thinned::new(1024),
+            sigma_sample: tally::Thinned::weighted(SIGMA_ROWS, SIGMA_ENTRIES),
+        }
+    }
 }
 
 impl Record {
@@ -197,34 +265,80 @@ impl Record {
         &self.final_map
     }
 
-    /// Keeps `step` (as [`Self::steps`] keeps it: without its map, which goes into the compact
-    /// records).
-    pub fn push_step(&mut self, step: &Step) {
-        let members: Vec<(u64, bool)> =
-            step.features.iter().map(|f| (f.uid, f.confirmed)).collect();
-        if self.memberships.last().is_none_or(|(_, m)| *m != members) {
-            self.memberships.push((self.steps.len(), members));
+    /// An encoder reading: the true, odometry-only and SLAM poses.
+    pub fn push_sample(&mut self, stamp_ns: u64, truth: Pose2, odometry: Pose2, slam: Pose2) {
+        self.slam_errors.push(&slam, &truth);
+        self.odometry_errors.push(&odometry, &truth);
+        for r in &mut self.rpe {
+            r.push(&slam, &truth);
         }
+        self.path_sample.push([truth, odometry, slam]);
+        self.last = Some([truth, odometry, slam]);
+        if self.history {
+            self.stamps_ns.push(stamp_ns);
+            self.truth.push(truth);
+            self.odometry.push(odometry);
+            self.slam.push(slam);
+        }
+    }
+
+    /// Keeps `step` and its observations' truth: in the tallies, and in the history (without
+    /// its map, as [`Self::steps`] keeps it) when that is kept.
+    pub fn push_step(&mut self, step: &Step, truth: ObservationTruth) {
+        use crate::geometry::FeatureKind;
         for f in &step.features {
             self.feature_kinds
                 .entry(f.uid)
                 .or_insert_with(|| (f.kind, f.label.clone()));
         }
-        self.sigmas.push(
-            step.features
-                .iter()
-                .map(|f| (f.uid, f.sigma() as f32))
-                .collect(),
+        for a in &step.associations {
+            if let crate::msg::Outcome::Updated { nis, .. } = a.outcome {
+                self.nis_tally.entry(a.kind).or_default().push(nis);
+            }
+        }
+        if let Some(nees) = step.metrics.nees {
+            self.nees_tally.push(nees);
+            if self.history {
+                self.nees.push(nees);
+            }
+        }
+        self.associations.step(
+            &step.associations,
+            |kind, i| {
+                match kind {
+                    FeatureKind::Point => truth.marks.get(i),
+                    FeatureKind::Line => truth.lines.get(i),
+                }
+                .and_then(Option::as_ref)
+            },
+            step.features.iter().map(|f| {
+                let own = (f.kind == FeatureKind::Line)
+                    .then_some(f.label.as_ref())
+                    .flatten();
+                (f.uid, f.confirmed, own)
+            }),
         );
+        self.pose_sample.push((step.pose, step.metrics.robot_sigma));
+        let sigmas: Vec<(u64, f32)> = step
+            .features
+            .iter()
+            .map(|f| (f.uid, f.sigma() as f32))
+            .collect();
+        let n = sigmas.len() + 1;
+        self.sigma_sample
+            .push_weighted((step.stamp_ns, step.metrics.robot_sigma, sigmas), n);
         self.final_map.clone_from(&step.features);
-        self.steps.push(Step {
-            stamp_ns: step.stamp_ns,
-            pose: step.pose,
-            pose_covariance: step.pose_covariance,
-            features: Vec::new(),
-            associations: step.associations.clone(),
-            metrics: step.metrics.without_feature_sigma(),
-        });
+        if self.history {
+            self.steps.push(Step {
+                stamp_ns: step.stamp_ns,
+                pose: step.pose,
+                pose_covariance: step.pose_covariance,
+                features: Vec::new(),
+                associations: step.associations.clone(),
+                metrics: step.metrics.without_feature_sigma(),
+            });
+            self.observation_truth.push(truth);
+        }
     }
 }
 
@@ -255,9 +369,10 @@ impl Summary {
         let e = &self.end;
         let pose = |p: &Pose2| [p.x, p.y, p.theta].iter().all(|v| v.is_finite());
         let slam_ok = self.slam.as_ref().is_none_or(|r| {
-            r.slam.iter().all(pose)
-                && r.odometry.iter().all(pose)
-                && r.nees.iter().all(|v| v.is_finite())
+            r.last.iter().flatten().all(pose)
+                && r.slam_errors.rmse().is_finite()
+                && r.odometry_errors.rmse().is_finite()
+                && r.nees_tally.mean().is_finite()
         });
         [
             ("distance", e.distance.is_finite()),
