@@ -16,7 +16,7 @@ use mjslam::run::NoSink;
 use mjslam::scenario::LoadedScenario;
 use mjslam::sim::World;
 
-const SIM_SECONDS: f64 = 10.0;
+const SIM_SECONDS: f64 = 60.0;
 
 fn main() {
     divan::main();
