@@ -128,6 +128,11 @@ impl Estimator {
         self.slam.pose()
     }
 
+    /// The pose's covariance (x, y, θ).
+    pub fn pose_covariance(&self) -> [[f64; 3]; 3] {
+        arr3(&self.slam.ekf().pose_covariance())
+    }
+
     /// An encoder reading: predicts with its increment (none at the first reading) and records
     /// the three paths.
     pub fn on_odometry(

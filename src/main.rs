@@ -161,6 +161,11 @@ struct LogArgs {
     /// Write the run to this MCAP file (for Foxglove, and for `mjslam replay`).
     #[arg(long)]
     mcap: Option<PathBuf>,
+    /// What the MCAP holds: `foxglove` (Foxglove's protobuf schemas and our JSON records; what
+    /// `mjslam replay` reads) or `ros2` (a ROS 2 bag: CDR messages of the ROS 2 types, for
+    /// `ros2 bag play`, rosbags and evo; see src/log/ros2/mod.rs).
+    #[arg(long, value_enum, default_value = "foxglove", requires = "mcap")]
+    mcap_profile: McapProfile,
     /// Write the run to this rerun recording (.rrd, rerun 0.36).
     #[arg(long)]
     rrd: Option<PathBuf>,
@@ -173,6 +178,13 @@ struct LogArgs {
     spawn: bool,
 }
 
+/// The MCAP's profile (`--mcap-profile`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum McapProfile {
+    Foxglove,
+    Ros2,
+}
+
 impl LogArgs {
     /// The sinks asked for; files are created now, so a bad path fails before the run.
     fn sinks(&self, role: &'static str) -> Result<Tee> {
@@ -180,8 +192,14 @@ impl LogArgs {
         let mut tee = Tee::default();
         if let Some(p) = &self.mcap {
             let name = p.display().to_string();
-            tee.sinks
-                .push(Box::new(Background::spawn(&name, McapSink::create(p)?)?));
+            let sink: Box<dyn mjslam::run::Sink> = match self.mcap_profile {
+                McapProfile::Foxglove => Box::new(Background::spawn(&name, McapSink::create(p)?)?),
+                McapProfile::Ros2 => Box::new(Background::spawn(
+                    &name,
+                    mjslam::log::ros2::Ros2Sink::create(p)?,
+                )?),
+            };
+            tee.sinks.push(sink);
         }
         use mjslam::log::rrd::Target;
         let mut rrd = |target: Target, name: String| -> Result<()> {

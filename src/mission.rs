@@ -175,6 +175,9 @@ impl Mission {
             start: Pose2::new(s.start[0], s.start[1], s.start[2]),
             sensor: self.sensor,
             truth: self.labeller.true_map().clone(),
+            encoders: [&self.robot.left_wheel, &self.robot.right_wheel]
+                .map(|w| (w.joint.clone(), w.ticks_per_revolution))
+                .to_vec(),
         });
         let mut motion = Motion {
             start_z: self.world.truth().z,
@@ -264,6 +267,7 @@ impl Mission {
         sink.odometry(now, delta.as_ref(), &self.odometry.pose());
         if let Some(est) = &mut self.estimator {
             est.on_odometry(now, delta.as_ref(), truth.pose, self.odometry.pose());
+            sink.slam_pose(now, &est.pose(), &est.pose_covariance());
         }
         Ok(())
     }

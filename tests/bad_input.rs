@@ -471,6 +471,7 @@ fn a_recorded_scenario_out_of_range_is_an_error_on_replay() {
         start: Default::default(),
         sensor: Default::default(),
         truth: Default::default(),
+        encoders: Vec::new(),
     });
     sink.finish(None).unwrap();
     let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));

@@ -35,6 +35,7 @@ enum Event {
     TruePose(u64, Pose2),
     WheelTicks(WheelTicks),
     Odometry(u64, Option<OdometryDelta>, Pose2),
+    SlamPose(u64, Pose2, [[f64; 3]; 3]),
     Scan(Box<(LaserScan, Vec<BeamTruth>)>),
     Marks(Box<PointScan>),
     Lines(Box<LineScan>),
@@ -96,6 +97,7 @@ fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Event>>) -> (S, Result<()>) {
             Event::TruePose(ns, p) => sink.true_pose(ns, &p),
             Event::WheelTicks(t) => sink.wheel_ticks(&t),
             Event::Odometry(ns, d, p) => sink.odometry(ns, d.as_ref(), &p),
+            Event::SlamPose(ns, p, c) => sink.slam_pose(ns, &p, &c),
             Event::Scan(s) => sink.scan(&s.0, &s.1),
             Event::Marks(m) => sink.marks(&m),
             Event::Lines(l) => sink.lines(&l),
@@ -128,6 +130,9 @@ impl<S: Sink + Send + 'static> Sink for Background<S> {
     }
     fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
         self.send(Event::Odometry(stamp_ns, delta.copied(), *pose));
+    }
+    fn slam_pose(&mut self, stamp_ns: u64, pose: &Pose2, covariance: &[[f64; 3]; 3]) {
+        self.send(Event::SlamPose(stamp_ns, *pose, *covariance));
     }
     fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
         self.send(Event::Scan(Box::new((scan.clone(), truth.to_vec()))));

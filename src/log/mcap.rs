@@ -327,7 +327,7 @@ fn line(points: &[(f64, f64)], rgba: (f64, f64, f64, f64), thickness: f64) -> fg
 
 /// `/slam/step` between map records: the step without the map and the map's σ.
 #[derive(serde::Serialize)]
-struct LeanStep<'a> {
+pub(super) struct LeanStep<'a> {
     stamp_ns: u64,
     pose: &'a Pose2,
     pose_covariance: &'a [[f64; 3]; 3],
@@ -335,7 +335,7 @@ struct LeanStep<'a> {
     metrics: crate::estimate::StepMetrics,
 }
 
-fn lean(step: &Step) -> LeanStep<'_> {
+pub(super) fn lean(step: &Step) -> LeanStep<'_> {
     LeanStep {
         stamp_ns: step.stamp_ns,
         pose: &step.pose,

@@ -10,6 +10,7 @@ pub mod background;
 pub mod dataset;
 pub mod mcap;
 pub mod replay;
+pub mod ros2;
 pub mod rrd;
 
 use serde::{Deserialize, Serialize};

@@ -222,6 +222,7 @@ impl Replayer<'_> {
                 est.on_odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose);
                 self.last_odometry = o.pose;
                 sink.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose);
+                sink.slam_pose(o.stamp_ns, &est.pose(), &est.pose_covariance());
             }
             topics::LIDAR_SCAN => {
                 let s: fg::LaserScan = self.proto(topic, ns, data)?;

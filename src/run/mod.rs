@@ -30,6 +30,9 @@ pub trait Sink {
     /// Every encoder reading: the increment since the previous one (none at the first) and the
     /// odometry-only pose after it.
     fn odometry(&mut self, _stamp_ns: u64, _delta: Option<&OdometryDelta>, _pose: &Pose2) {}
+    /// The SLAM estimate after every encoder reading's prediction: the pose and its
+    /// covariance (x, y, θ).
+    fn slam_pose(&mut self, _stamp_ns: u64, _pose: &Pose2, _covariance: &[[f64; 3]; 3]) {}
     /// A scan and the per-beam truth it was made from (empty when unknown, as in a replay).
     fn scan(&mut self, _scan: &LaserScan, _truth: &[BeamTruth]) {}
     /// The marks found in a scan, as the estimator gets them.
@@ -75,6 +78,11 @@ impl Sink for Tee {
     }
     fn wheel_ticks(&mut self, ticks: &WheelTicks) {
         self.sinks.iter_mut().for_each(|s| s.wheel_ticks(ticks));
+    }
+    fn slam_pose(&mut self, stamp_ns: u64, pose: &Pose2, covariance: &[[f64; 3]; 3]) {
+        self.sinks
+            .iter_mut()
+            .for_each(|s| s.slam_pose(stamp_ns, pose, covariance));
     }
     fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
         self.sinks
@@ -128,6 +136,10 @@ pub struct RunStart {
     pub sensor: Pose2,
     /// The world's true marks and lines.
     pub truth: TrueMap,
+    /// The wheel encoders: (joint name, ticks per revolution), left then right (for ROS 2's
+    /// `/joint_states`; empty in logs written before it was recorded).
+    #[serde(default)]
+    pub encoders: Vec<(String, u32)>,
 }
 
 /// How a run ended (what a log keeps of it; the estimator's part is the [`Record`]).

@@ -1,0 +1,533 @@
+//! The run as a ROS 2 bag: an MCAP file of profile `ros2` (`run --mcap-profile ros2`), with
+//! `ros2msg` schemas (`msgs/`) and CDR-encoded messages, which `ros2 bag play`, `rosbags` and
+//! evo read as any rosbag2 recording, beside the ground truth.
+//!
+//! | topic | type | what |
+//! |---|---|---|
+//! | `/scan` | `sensor_msgs/msg/LaserScan` | the scan, frame `laser` (+inf: no return, NaN: dropout); all beams at one instant (`time_increment` 0) |
+//! | `/odom` | `nav_msgs/msg/Odometry` | every encoder reading: the odometry-only pose in `odom` with its covariance (the increments' covariances propagated), the twist in `base_link` (the increment over its interval) with its covariance |
+//! | `/joint_states` | `sensor_msgs/msg/JointState` | the wheels' angles from the encoder ticks, and their rates |
+//! | `/tf` | `tf2_msgs/msg/TFMessage` | `odom → base_link` (odometry) at every encoder reading; `map → odom` (the SLAM correction, so that `map → base_link` is the SLAM pose) at every SLAM step, identity at every scan without `[slam]` |
+//! | `/tf_static` | `tf2_msgs/msg/TFMessage` | `base_link → laser`, once (QoS transient local) |
+//! | `/ground_truth/pose` | `geometry_msgs/msg/PoseWithCovarianceStamped` | the true pose in `map` at every encoder reading (zero covariance) |
+//! | `/slam/pose` | `geometry_msgs/msg/PoseWithCovarianceStamped` | the SLAM pose in `map` with its covariance at every encoder reading (the prediction; updated at each scan) |
+//! | `/slam/map` | `visualization_msgs/msg/MarkerArray` | the map on its schedule (`MapSchedule`): lines over their seen extent, marks as 95% ellipses |
+//! | `/ground_truth/map` | `visualization_msgs/msg/MarkerArray` | the true walls and poles, once (transient local) |
+//! | `/mjslam/run_start`, `/mjslam/observation_truth`, `/mjslam/marks`, `/mjslam/lines`, `/mjslam/slam_step`, `/mjslam/run_end` | `mjslam_msgs/msg/Record` | our own records, each as the JSON of the foxglove profile's channel (`/run/start` …) |
+//!
+//! The map frame is the simulator's world frame (the SLAM map starts at the true start pose).
+//! Covariances are over (x, y, z, roll, pitch, yaw); z, roll and pitch, which a planar robot
+//! does not estimate, get a variance of 1e6 on the diagonal, as ROS 2's planar drivers do.
+
+pub mod msgs;
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use nalgebra::Matrix3;
+
+use crate::estimate::Step;
+use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment};
+use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
+use crate::run::{RunEnd, RunStart, Sink};
+use crate::truth::{BeamTruth, ObservationTruth};
+use msgs::*;
+
+pub const SCAN: &str = "/scan";
+pub const ODOM: &str = "/odom";
+pub const JOINT_STATES: &str = "/joint_states";
+pub const TF: &str = "/tf";
+pub const TF_STATIC: &str = "/tf_static";
+pub const GROUND_TRUTH_POSE: &str = "/ground_truth/pose";
+pub const SLAM_POSE: &str = "/slam/pose";
+pub const SLAM_MAP: &str = "/slam/map";
+pub const GROUND_TRUTH_MAP: &str = "/ground_truth/map";
+pub const RUN_START: &str = "/mjslam/run_start";
+pub const OBSERVATION_TRUTH: &str = "/mjslam/observation_truth";
+pub const MARKS: &str = "/mjslam/marks";
+pub const LINES: &str = "/mjslam/lines";
+pub const SLAM_STEP: &str = "/mjslam/slam_step";
+pub const RUN_END: &str = "/mjslam/run_end";
+
+/// Variance for the dimensions a planar robot does not estimate (z, roll, pitch).
+const UNKNOWN_VARIANCE: f64 = 1e6;
+
+/// rosbag2's QoS for latched topics (`/tf_static`, maps sent once): transient local.
+const LATCHED_QOS: &str = "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
+
+/// As the foxglove MCAP: chunks of at most 256 KiB, and one at least every simulated second.
+const CHUNK_SIZE: u64 = 256 * 1024;
+const FLUSH_PERIOD_NS: u64 = 1_000_000_000;
+
+type McapWriter = mcap::Writer<BufWriter<File>>;
+
+/// Writes a run as a ROS 2 bag (see the module's documentation).
+pub struct Ros2Sink {
+    path: PathBuf,
+    writer: Option<McapWriter>,
+    /// Channel of each topic.
+    channels: BTreeMap<&'static str, u16>,
+    counts: BTreeMap<&'static str, u64>,
+    sequence: u32,
+    error: Option<anyhow::Error>,
+    last_flush_ns: u64,
+    last_ns: u64,
+    has_slam: bool,
+    scan_time: f32,
+    encoders: Vec<(String, u32)>,
+    last_ticks: Option<WheelTicks>,
+    /// The odometry-only pose's covariance, propagated through the increments.
+    odometry_covariance: Matrix3<f64>,
+    odometry: Pose2,
+    map: super::MapSchedule,
+}
+
+impl Ros2Sink {
+    pub fn create(path: &Path) -> Result<Self> {
+        let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Lz4))
+            .chunk_size(Some(CHUNK_SIZE))
+            .profile("ros2")
+            .library(format!("mjslam {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .with_context(|| format!("starting the MCAP file {}", path.display()))?;
+        let mut sink = Self {
+            path: path.to_owned(),
+            writer: Some(writer),
+            channels: BTreeMap::new(),
+            counts: BTreeMap::new(),
+            sequence: 0,
+            error: None,
+            last_flush_ns: 0,
+            last_ns: 0,
+            has_slam: false,
+            scan_time: 0.0,
+            encoders: Vec::new(),
+            last_ticks: None,
+            odometry_covariance: Matrix3::zeros(),
+            odometry: Pose2::default(),
+            map: super::MapSchedule::default(),
+        };
+        sink.try_(|s| s.add_channels());
+        Ok(sink)
+    }
+
+    /// Messages written so far, per topic.
+    pub fn counts(&self) -> &BTreeMap<&'static str, u64> {
+        &self.counts
+    }
+
+    fn add_channels(&mut self) -> Result<()> {
+        let w = self.writer.as_mut().expect("open until finish");
+        let mut schemas: BTreeMap<&'static str, u16> = BTreeMap::new();
+        let mut schema = |w: &mut McapWriter, name: &'static str, text: &str| -> Result<u16> {
+            if let Some(&id) = schemas.get(name) {
+                return Ok(id);
+            }
+            let id = w.add_schema(name, "ros2msg", text.as_bytes())?;
+            schemas.insert(name, id);
+            Ok(id)
+        };
+        fn of<T: Ros2Message>() -> (&'static str, &'static str) {
+            (T::NAME, T::DEFINITION)
+        }
+        let topics: [(&'static str, (&'static str, &'static str), bool); 15] = [
+            (SCAN, of::<msgs::LaserScan>(), false),
+            (ODOM, of::<Odometry>(), false),
+            (JOINT_STATES, of::<JointState>(), false),
+            (TF, of::<TfMessage>(), false),
+            (TF_STATIC, of::<TfMessage>(), true),
+            (GROUND_TRUTH_POSE, of::<PoseWithCovarianceStamped>(), false),
+            (SLAM_POSE, of::<PoseWithCovarianceStamped>(), false),
+            (SLAM_MAP, of::<MarkerArray>(), false),
+            (GROUND_TRUTH_MAP, of::<MarkerArray>(), true),
+            (RUN_START, of::<Record>(), true),
+            (OBSERVATION_TRUTH, of::<Record>(), false),
+            (MARKS, of::<Record>(), false),
+            (LINES, of::<Record>(), false),
+            (SLAM_STEP, of::<Record>(), false),
+            (RUN_END, of::<Record>(), false),
+        ];
+        for (topic, (name, text), latched) in topics {
+            let id = schema(w, name, text)?;
+            let metadata = if latched {
+                BTreeMap::from([("offered_qos_profiles".into(), LATCHED_QOS.into())])
+            } else {
+                BTreeMap::new()
+            };
+            let ch = w.add_channel(id, topic, "cdr", &metadata)?;
+            self.channels.insert(topic, ch);
+        }
+        Ok(())
+    }
+
+    fn try_(&mut self, f: impl FnOnce(&mut Self) -> Result<()>) {
+        if self.error.is_none()
+            && let Err(e) = f(self)
+        {
+            self.error = Some(e.context(format!("writing {}", self.path.display())));
+        }
+    }
+
+    fn write<T: Ros2Message>(&mut self, topic: &'static str, stamp_ns: u64, msg: &T) {
+        self.try_(|s| {
+            let data = to_cdr(msg).with_context(|| format!("encoding a {topic} message"))?;
+            s.sequence += 1;
+            let header = mcap::records::MessageHeader {
+                channel_id: s.channels[topic],
+                sequence: s.sequence,
+                log_time: stamp_ns,
+                publish_time: stamp_ns,
+            };
+            let w = s.writer.as_mut().expect("open until finish");
+            w.write_to_known_channel(&header, &data)?;
+            *s.counts.entry(topic).or_insert(0) += 1;
+            if stamp_ns >= s.last_flush_ns + FLUSH_PERIOD_NS {
+                s.last_flush_ns = stamp_ns;
+                w.flush()?;
+            }
+            Ok(())
+        });
+        self.last_ns = self.last_ns.max(stamp_ns);
+    }
+
+    fn record<T: serde::Serialize>(&mut self, topic: &'static str, stamp_ns: u64, value: &T) {
+        match serde_json::to_string(value) {
+            Ok(json) => self.write(
+                topic,
+                stamp_ns,
+                &Record {
+                    stamp: Time::from_ns(stamp_ns),
+                    json,
+                },
+            ),
+            Err(e) => self.try_(|_| Err(e.into())),
+        }
+    }
+
+    fn tf(&mut self, topic: &'static str, ns: u64, transforms: &[(&str, &str, Pose2)]) {
+        let msg = TfMessage {
+            transforms: transforms
+                .iter()
+                .map(|(parent, child, p)| TransformStamped {
+                    header: Header::new(ns, parent),
+                    child_frame_id: (*child).into(),
+                    transform: Transform {
+                        translation: Vector3 {
+                            x: p.x,
+                            y: p.y,
+                            z: 0.0,
+                        },
+                        rotation: Quaternion::yaw(p.theta),
+                    },
+                })
+                .collect(),
+        };
+        self.write(topic, ns, &msg);
+    }
+}
+
+/// A planar pose as a ROS pose.
+pub fn pose(p: &Pose2) -> Pose {
+    Pose {
+        position: Vector3 {
+            x: p.x,
+            y: p.y,
+            z: 0.0,
+        },
+        orientation: Quaternion::yaw(p.theta),
+    }
+}
+
+/// A planar (x, y, θ) covariance as ROS's 6×6 over (x, y, z, roll, pitch, yaw), with
+/// `unknown` on the diagonal of z, roll and pitch.
+pub fn covariance6(c: &[[f64; 3]; 3], unknown: f64) -> [f64; 36] {
+    const INDEX: [usize; 3] = [0, 1, 5];
+    let mut out = [0.0; 36];
+    for (r, &i) in INDEX.iter().enumerate() {
+        for (k, &j) in INDEX.iter().enumerate() {
+            out[6 * i + j] = c[r][k];
+        }
+    }
+    for i in [2, 3, 4] {
+        out[6 * i + i] = unknown;
+    }
+    out
+}
+
+/// The planar (x, y, θ) block of a ROS 6×6 covariance.
+pub fn covariance3(c: &[f64; 36]) -> [[f64; 3]; 3] {
+    const INDEX: [usize; 3] = [0, 1, 5];
+    INDEX.map(|i| INDEX.map(|j| c[6 * i + j]))
+}
+
+fn color(r: f32, g: f32, b: f32) -> ColorRgba {
+    ColorRgba { r, g, b, a: 1.0 }
+}
+
+fn point(x: f64, y: f64) -> Vector3 {
+    Vector3 { x, y, z: 0.02 }
+}
+
+impl Sink for Ros2Sink {
+    fn start(&mut self, start: &RunStart) {
+        self.record(RUN_START, 0, start);
+        let scenario = toml::from_str::<toml::Table>(&start.scenario_toml).ok();
+        self.has_slam = scenario.as_ref().is_some_and(|t| t.contains_key("slam"));
+        self.scan_time = scenario
+            .as_ref()
+            .and_then(|t| t.get("lidar")?.get("rate")?.as_float())
+            .map_or(0.0, |hz| (1.0 / hz) as f32);
+        self.encoders.clone_from(&start.encoders);
+        self.odometry = start.start;
+        self.tf(TF_STATIC, 0, &[("base_link", "laser", start.sensor)]);
+        // The true world, once: walls as a line list, poles as cylinders.
+        let mut walls = Marker::new(0, "map", "walls", 0, Marker::LINE_LIST);
+        walls.scale.x = 0.05;
+        walls.color = color(0.5, 0.5, 0.5);
+        for f in start.truth.lines.iter().flat_map(|l| &l.faces) {
+            walls.points.push(point(f.start[0], f.start[1]));
+            walls.points.push(point(f.end[0], f.end[1]));
+        }
+        let mut markers = vec![walls];
+        for (i, m) in start.truth.marks.values().enumerate() {
+            let mut pole = Marker::new(0, "map", "poles", i as i32, Marker::CYLINDER);
+            pole.pose = pose(&Pose2::new(m[0], m[1], 0.0));
+            pole.pose.position.z = 0.6;
+            pole.scale = Vector3 {
+                x: 0.16,
+                y: 0.16,
+                z: 1.2,
+            };
+            pole.color = color(0.1, 0.1, 0.1);
+            markers.push(pole);
+        }
+        self.write(GROUND_TRUTH_MAP, 0, &MarkerArray { markers });
+    }
+
+    fn true_pose(&mut self, stamp_ns: u64, p: &Pose2) {
+        let msg = PoseWithCovarianceStamped {
+            header: Header::new(stamp_ns, "map"),
+            pose: PoseWithCovariance {
+                pose: pose(p),
+                covariance: [0.0; 36],
+            },
+        };
+        self.write(GROUND_TRUTH_POSE, stamp_ns, &msg);
+    }
+
+    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
+        if self.encoders.len() != 2 {
+            return;
+        }
+        let angle = |t: i64, tpr: u32| std::f64::consts::TAU * t as f64 / tpr as f64;
+        let (tl, tr) = (self.encoders[0].1, self.encoders[1].1);
+        let position = vec![angle(ticks.left, tl), angle(ticks.right, tr)];
+        let velocity = match self.last_ticks {
+            Some(last) if ticks.stamp_ns > last.stamp_ns => {
+                let dt = (ticks.stamp_ns - last.stamp_ns) as f64 * 1e-9;
+                vec![
+                    angle(ticks.left - last.left, tl) / dt,
+                    angle(ticks.right - last.right, tr) / dt,
+                ]
+            }
+            _ => vec![0.0, 0.0],
+        };
+        self.last_ticks = Some(*ticks);
+        let msg = JointState {
+            header: Header::new(ticks.stamp_ns, ""),
+            name: self.encoders.iter().map(|e| e.0.clone()).collect(),
+            position,
+            velocity,
+            effort: Vec::new(),
+        };
+        self.write(JOINT_STATES, ticks.stamp_ns, &msg);
+    }
+
+    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, p: &Pose2) {
+        // The pose's covariance: P ← J₁ P J₁ᵀ + J₂ Q J₂ᵀ over the composition with the increment.
+        let mut twist = Twist {
+            linear: Vector3::default(),
+            angular: Vector3::default(),
+        };
+        let mut twist_covariance = [[0.0; 3]; 3];
+        if let Some(d) = delta {
+            let step = Pose2::new(d.dx, d.dy, d.dtheta);
+            let (_, j1, j2) = self.odometry.compose(&step);
+            let q = Matrix3::from_fn(|r, c| d.covariance[r][c]);
+            self.odometry_covariance =
+                j1 * self.odometry_covariance * j1.transpose() + j2 * q * j2.transpose();
+            let dt = d.stamp_ns.saturating_sub(d.start_ns) as f64 * 1e-9;
+            if dt > 0.0 {
+                twist.linear.x = d.dx / dt;
+                twist.linear.y = d.dy / dt;
+                twist.angular.z = d.dtheta / dt;
+                twist_covariance = d.covariance.map(|row| row.map(|v| v / (dt * dt)));
+            }
+        }
+        self.odometry = *p;
+        let c = self.odometry_covariance;
+        let covariance = [0, 1, 2].map(|r| [0, 1, 2].map(|k| c[(r, k)]));
+        let msg = Odometry {
+            header: Header::new(stamp_ns, "odom"),
+            child_frame_id: "base_link".into(),
+            pose: PoseWithCovariance {
+                pose: pose(p),
+                covariance: covariance6(&covariance, UNKNOWN_VARIANCE),
+            },
+            twist: TwistWithCovariance {
+                twist,
+                covariance: covariance6(&twist_covariance, UNKNOWN_VARIANCE),
+            },
+        };
+        self.write(ODOM, stamp_ns, &msg);
+        self.tf(TF, stamp_ns, &[("odom", "base_link", *p)]);
+    }
+
+    fn slam_pose(&mut self, stamp_ns: u64, p: &Pose2, covariance: &[[f64; 3]; 3]) {
+        let msg = PoseWithCovarianceStamped {
+            header: Header::new(stamp_ns, "map"),
+            pose: PoseWithCovariance {
+                pose: pose(p),
+                covariance: covariance6(covariance, UNKNOWN_VARIANCE),
+            },
+        };
+        self.write(SLAM_POSE, stamp_ns, &msg);
+    }
+
+    fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
+        let n = scan.ranges.len();
+        let msg = msgs::LaserScan {
+            header: Header::new(scan.stamp_ns, "laser"),
+            angle_min: scan.angle_min as f32,
+            angle_max: scan.angle(n.saturating_sub(1)) as f32,
+            angle_increment: scan.angle_increment as f32,
+            time_increment: 0.0,
+            scan_time: self.scan_time,
+            range_min: scan.range_min as f32,
+            range_max: scan.range_max as f32,
+            ranges: scan.ranges.iter().map(|&r| r as f32).collect(),
+            intensities: Vec::new(),
+        };
+        self.write(SCAN, scan.stamp_ns, &msg);
+        if !self.has_slam {
+            self.tf(TF, scan.stamp_ns, &[("map", "odom", Pose2::default())]);
+        }
+    }
+
+    fn marks(&mut self, marks: &PointScan) {
+        self.record(MARKS, marks.stamp_ns, marks);
+    }
+
+    fn lines(&mut self, lines: &LineScan) {
+        self.record(LINES, lines.stamp_ns, lines);
+    }
+
+    fn observation_truth(&mut self, truth: &ObservationTruth) {
+        self.record(OBSERVATION_TRUTH, truth.stamp_ns, truth);
+    }
+
+    fn slam_step(&mut self, step: &Step) {
+        let ns = step.stamp_ns;
+        // map → odom = (map → base_link) ∘ (odom → base_link)⁻¹.
+        let correction = step.pose.oplus(&self.odometry.inverse().0);
+        self.tf(TF, ns, &[("map", "odom", correction)]);
+        if self.map.due(ns, step.features.len()) {
+            self.record(SLAM_STEP, ns, step);
+            let red = color(0.8, 0.1, 0.25);
+            let mut lines = Marker::new(ns, "map", "slam_lines", 0, Marker::LINE_LIST);
+            lines.scale.x = 0.03;
+            lines.color = red;
+            let mut markers = vec![Marker::new(ns, "map", "", 0, Marker::DELETEALL)];
+            for f in &step.features {
+                match f.kind {
+                    FeatureKind::Line => {
+                        let [a, b] =
+                            line_segment(f.mean[0], f.mean[1], f.extent.unwrap_or([-1.0, 1.0]));
+                        lines.points.push(point(a[0], a[1]));
+                        lines.points.push(point(b[0], b[1]));
+                    }
+                    FeatureKind::Point => {
+                        let mut m = Marker::new(
+                            ns,
+                            "map",
+                            "slam_marks",
+                            f.uid as i32,
+                            Marker::LINE_STRIP,
+                        );
+                        m.scale.x = 0.01;
+                        m.color = red;
+                        m.points = ellipse95_with(f.mean, f.covariance, 24)
+                            .into_iter()
+                            .map(|(x, y)| point(x, y))
+                            .collect();
+                        markers.push(m);
+                    }
+                }
+            }
+            markers.push(lines);
+            self.write(SLAM_MAP, ns, &MarkerArray { markers });
+        } else {
+            self.record(SLAM_STEP, ns, &super::mcap::lean(step));
+        }
+    }
+
+    fn report(&self) -> Option<String> {
+        let total: u64 = self.counts.values().sum();
+        let per: Vec<String> = self
+            .counts
+            .iter()
+            .map(|(t, n)| format!("{t} {n}"))
+            .collect();
+        Some(format!(
+            "wrote {} (ROS 2, {total} messages: {})",
+            self.path.display(),
+            per.join(", ")
+        ))
+    }
+
+    fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
+        if let Some(end) = end {
+            let ns = self.last_ns;
+            self.record(RUN_END, ns, end);
+        }
+        if let Some(mut w) = self.writer.take() {
+            let done = w
+                .finish()
+                .with_context(|| format!("finishing {}", self.path.display()));
+            if self.error.is_none()
+                && let Err(e) = done
+            {
+                self.error = Some(e);
+            }
+        }
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn planar_covariances_go_to_x_y_and_yaw_of_ros_6x6_and_back() {
+        let c = [[1.0, 2.0, 3.0], [2.0, 5.0, 6.0], [3.0, 6.0, 9.0]];
+        let six = covariance6(&c, 1e6);
+        assert_eq!(six[0], 1.0);
+        assert_eq!(six[1], 2.0);
+        assert_eq!(six[5], 3.0);
+        assert_eq!(six[6 * 5 + 5], 9.0);
+        assert_eq!(six[6 * 5 + 1], 6.0);
+        assert_eq!(six[6 * 2 + 2], 1e6);
+        assert_eq!(six[6 * 3 + 3], 1e6);
+        assert_eq!(six[6 * 2 + 3], 0.0);
+        assert_eq!(covariance3(&six), c);
+    }
+}
