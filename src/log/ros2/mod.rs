@@ -452,13 +452,8 @@ impl Sink for Ros2Sink {
                         lines.points.push(point(b[0], b[1]));
                     }
                     FeatureKind::Point => {
-                        let mut m = Marker::new(
-                            ns,
-                            "map",
-                            "slam_marks",
-                            f.uid as i32,
-                            Marker::LINE_STRIP,
-                        );
+                        let mut m =
+                            Marker::new(ns, "map", "slam_marks", f.uid as i32, Marker::LINE_STRIP);
                         m.scale.x = 0.01;
                         m.color = red;
                         m.points = ellipse95_with(f.mean, f.covariance, 24)

@@ -21,10 +21,22 @@ macro_rules! message {
     };
 }
 
-message!(LaserScan, "sensor_msgs/msg/LaserScan", "sensor_msgs__LaserScan.msg");
-message!(JointState, "sensor_msgs/msg/JointState", "sensor_msgs__JointState.msg");
+message!(
+    LaserScan,
+    "sensor_msgs/msg/LaserScan",
+    "sensor_msgs__LaserScan.msg"
+);
+message!(
+    JointState,
+    "sensor_msgs/msg/JointState",
+    "sensor_msgs__JointState.msg"
+);
 message!(Odometry, "nav_msgs/msg/Odometry", "nav_msgs__Odometry.msg");
-message!(TfMessage, "tf2_msgs/msg/TFMessage", "tf2_msgs__TFMessage.msg");
+message!(
+    TfMessage,
+    "tf2_msgs/msg/TFMessage",
+    "tf2_msgs__TFMessage.msg"
+);
 message!(
     PoseWithCovarianceStamped,
     "geometry_msgs/msg/PoseWithCovarianceStamped",
@@ -322,7 +334,9 @@ mod tests {
         let bytes = to_cdr(&h).unwrap();
         assert_eq!(
             bytes,
-            [0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 3, 0, 0, 0, b'a', b'b', 0]
+            [
+                0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 3, 0, 0, 0, b'a', b'b', 0
+            ]
         );
         // A float64 after the 3-byte string starts at the next multiple of 8 from the data's
         // start (the byte after the encapsulation header): 4 + 4 + 4 + 3 = 15 → 16.
