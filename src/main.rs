@@ -230,9 +230,16 @@ struct ReplayArgs {
     /// `src/log/dataset.rs`. Writes the map, the trajectories (TUM) and a PNG to --out.
     #[arg(long, value_name = "FILE")]
     dataset: Option<PathBuf>,
-    /// Where a dataset's results go (default out/<dataset name>).
-    #[arg(long, requires = "dataset")]
+    /// Where a dataset's or a ROS 2 bag's results go (default out/<its name>).
+    #[arg(long)]
     out: Option<PathBuf>,
+    /// For a ROS 2 bag (an MCAP of profile ros2, from any robot): the sensor_msgs/msg/LaserScan
+    /// topic to map from.
+    #[arg(long, default_value = "/scan")]
+    scan_topic: String,
+    /// For a ROS 2 bag: the nav_msgs/msg/Odometry topic to predict with.
+    #[arg(long, default_value = "/odom")]
+    odom_topic: String,
     /// The EKF's linearization for a dataset: standard (default), fej or oc.
     #[arg(long, requires = "dataset", value_enum)]
     linearization: Option<LinearizationArg>,
@@ -250,7 +257,9 @@ struct ReplayArgs {
     #[arg(long, requires = "dataset", value_name = "PROBABILITY")]
     outlier_gate: Option<f64>,
     /// Re-run with this scenario's [slam] settings instead of the recorded ones (the sensor
-    /// data stay the recorded ones).
+    /// data stay the recorded ones). For a ROS 2 bag, required: its robot (the laser's mount
+    /// when the bag's /tf_static lacks it, the odometry model), [lidar] range noise, [marks],
+    /// [lines], [encoders] and [slam].
     #[arg(long)]
     scenario: Option<PathBuf>,
     #[command(flatten)]
@@ -597,6 +606,213 @@ fn score(args: ScoreArgs) -> Result<()> {
     Ok(())
 }
 
+/// `replay BAG.mcap` of a ROS 2 bag: perception and the estimator on its scans and odometry,
+/// with the scenario's settings; no ground truth.
+fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
+    use mjslam::geometry::Pose2;
+    use mjslam::log::ros2::bag::{self, BagEvent};
+    use mjslam::msg::{LineScan, OdometryDelta, PointScan};
+    use mjslam::truth::{ObservationTruth, TrueMap};
+    let Some(scenario_path) = &args.scenario else {
+        anyhow::bail!(
+            "{}: a ROS 2 bag; give --scenario FILE for the robot, the perception and the [slam] \
+             settings to replay it with (e.g. scenarios/office.toml)",
+            path.display()
+        );
+    };
+    let scenario = LoadedScenario::load(scenario_path)?;
+    let s = &scenario.scenario;
+    let cfg = s.slam.clone().expect("checked by replay: a [slam] table");
+    let robot = mjslam::robot::RobotDescription::load(&scenario.robot_path)?;
+    let data = bag::read(path, &args.scan_topic, &args.odom_topic)?;
+    let sensor = data.laser_mount.unwrap_or(Pose2::new(
+        robot.lidar_position[0],
+        robot.lidar_position[1],
+        robot.lidar_yaw,
+    ));
+    let model = mjslam::hw::odometry::Odometry::new(&robot, &s.encoders, Pose2::default());
+    let detector = mjslam::perception::marks::MarkDetector::new(&s.marks, &s.lidar);
+    let extractor = mjslam::perception::lines::LineExtractor::new(&s.lines, &s.lidar);
+    let stem = path
+        .file_stem()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .into_owned();
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&stem));
+    writable_folder(&out)?;
+    let mut sinks = args.logs.sinks("replay")?;
+    let mut est: Option<mjslam::Estimator> = None;
+    let mut last: Option<bag::OdomSample> = None;
+    let (mut modelled, mut scans) = (0usize, 0usize);
+    let started = std::time::Instant::now();
+    for e in &data.events {
+        match e {
+            BagEvent::Odometry(o) => {
+                let Some(prev) = last.replace(*o) else {
+                    let mut e = mjslam::Estimator::new(o.pose, &cfg, &TrueMap::default());
+                    sinks.start(&mjslam::run::RunStart {
+                        scenario_toml: scenario.resolved_toml()?,
+                        scenario_path: scenario_path.display().to_string(),
+                        start: o.pose,
+                        sensor,
+                        truth: TrueMap::default(),
+                        encoders: Vec::new(),
+                    });
+                    // No truth: the odometry stands in where the estimator wants one.
+                    e.on_odometry(o.stamp_ns, None, o.pose, o.pose);
+                    est = Some(e);
+                    continue;
+                };
+                let est = est.as_mut().expect("made at the first odometry");
+                let d = prev.pose.inverse().0.oplus(&o.pose);
+                let dt = o.stamp_ns.saturating_sub(prev.stamp_ns) as f64 * 1e-9;
+                // The increment's covariance from the message's twist covariance (over its
+                // interval), or, where the bag has none, from the scenario's odometry model.
+                let c = o.twist_covariance;
+                let given = (0..3).all(|i| c[i][i].is_finite() && c[i][i] > 0.0 && c[i][i] < 1e5);
+                let covariance = if given && dt > 0.0 {
+                    c.map(|row| row.map(|v| v * dt * dt))
+                } else {
+                    modelled += 1;
+                    let ds = d.x.hypot(d.y).copysign(d.x);
+                    let half = 0.5 * robot.track() * d.theta;
+                    model
+                        .delta(ds - half, ds + half, prev.stamp_ns, o.stamp_ns)
+                        .covariance
+                };
+                let delta = OdometryDelta {
+                    start_ns: prev.stamp_ns,
+                    stamp_ns: o.stamp_ns,
+                    dx: d.x,
+                    dy: d.y,
+                    dtheta: d.theta,
+                    covariance,
+                };
+                est.on_odometry(o.stamp_ns, Some(&delta), o.pose, o.pose);
+                sinks.odometry(o.stamp_ns, Some(&delta), &o.pose);
+                sinks.slam_pose(o.stamp_ns, &est.pose(), &est.pose_covariance());
+            }
+            BagEvent::Scan(scan) => {
+                let Some(est) = est.as_mut() else {
+                    continue; // before the first odometry: no pose to map from
+                };
+                scans += 1;
+                sinks.scan(scan, &[]);
+                let marks = est.uses(FeatureKind::Point).then(|| PointScan {
+                    stamp_ns: scan.stamp_ns,
+                    sensor,
+                    marks: detector.detect(scan).into_iter().map(|d| d.obs).collect(),
+                });
+                let lines = est.uses(FeatureKind::Line).then(|| LineScan {
+                    stamp_ns: scan.stamp_ns,
+                    sensor,
+                    lines: extractor.extract(scan).into_iter().map(|g| g.obs).collect(),
+                });
+                let truth = ObservationTruth {
+                    stamp_ns: scan.stamp_ns,
+                    marks: vec![None; marks.as_ref().map_or(0, |m| m.marks.len())],
+                    lines: vec![None; lines.as_ref().map_or(0, |l| l.lines.len())],
+                };
+                est.on_scan(scan.stamp_ns, marks, lines, truth, &mut sinks);
+            }
+        }
+    }
+    let Some(est) = est else {
+        anyhow::bail!("{}: no odometry on {}", path.display(), args.odom_topic);
+    };
+    let wall = started.elapsed().as_secs_f64();
+    sinks.finish(None)?;
+    let mut rec = est.finish();
+    rec.truth_known = false;
+    let map = rec.final_map().to_vec();
+    let count = |k| map.iter().filter(|f| f.kind == k).count();
+    let write = |name: &str, text: &str| {
+        let p = out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+    };
+    use mjslam::eval::tum::to_tum;
+    write("slam.tum", &to_tum(&rec.stamps_ns, &rec.slam))?;
+    write("odometry.tum", &to_tum(&rec.stamps_ns, &rec.odometry))?;
+    let mut csv =
+        String::from("kind,uid,x_or_rho,y_or_phi,cov_00,cov_01,cov_11,observations,confirmed\n");
+    for f in &map {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{}\n",
+            match f.kind {
+                FeatureKind::Point => "point",
+                FeatureKind::Line => "line",
+            },
+            f.uid,
+            f.mean[0],
+            f.mean[1],
+            f.covariance[0][0],
+            f.covariance[0][1],
+            f.covariance[1][1],
+            f.observations,
+            f.confirmed
+        ));
+    }
+    write("map.csv", &csv)?;
+    mjslam::plot::slam_figure(
+        &rec,
+        &format!("{stem}: EKF SLAM on {} (no ground truth)", args.scan_topic),
+        &out.join("slam.png"),
+    )?;
+    let odometry = rec.last.map_or(Pose2::default(), |l| l[1]);
+    let slam = rec.last.map_or(Pose2::default(), |l| l[2]);
+    println!(
+        "ROS 2 bag {}: {} odometry messages on {} ({modelled} without a covariance: the \
+         scenario's model), {scans} scans on {} (frame `{}`, laser mount {})",
+        path.display(),
+        data.events
+            .iter()
+            .filter(|e| matches!(e, BagEvent::Odometry(_)))
+            .count(),
+        args.odom_topic,
+        args.scan_topic,
+        data.scan_frame,
+        if data.laser_mount.is_some() {
+            "from /tf_static"
+        } else {
+            "from the scenario's robot"
+        }
+    );
+    println!(
+        "map                  {} marks, {} lines",
+        count(FeatureKind::Point),
+        count(FeatureKind::Line)
+    );
+    println!(
+        "final pose           SLAM ({:.3}, {:.3}, {:.2}°), odometry ({:.3}, {:.3}, {:.2}°): {:.3} m apart",
+        slam.x,
+        slam.y,
+        slam.theta.to_degrees(),
+        odometry.x,
+        odometry.y,
+        odometry.theta.to_degrees(),
+        slam.distance(&odometry)
+    );
+    println!(
+        "mean NIS             {:.2} over {} updates (2 dof: expected {})",
+        rec.mean_nis(),
+        rec.updates(),
+        rec.expected_nis()
+            .map_or("2".to_owned(), |e| format!("{e:.2} under the gates"))
+    );
+    println!("filter time          {wall:.2} s");
+    if let Some(report) = sinks.report() {
+        println!("{report}");
+    }
+    println!(
+        "wrote slam.tum, odometry.tum, map.csv and slam.png in {}",
+        out.display()
+    );
+    Ok(())
+}
+
 /// `replay --dataset`: the estimator on a recorded dataset.
 fn replay_dataset(
     args: &ReplayArgs,
@@ -697,6 +913,7 @@ fn replay_dataset(
         ));
     }
     write("map.csv", &csv)?;
+    rec.truth_known = false;
     rec.truth.clear();
     rec.nees.clear();
     mjslam::plot::slam_figure(
@@ -810,6 +1027,15 @@ fn replay(args: ReplayArgs) -> Result<()> {
         (Some(log), None) => log.clone(),
         (None, None) => anyhow::bail!("replay: expected an MCAP log or --dataset FILE"),
     };
+    if mjslam::log::ros2::bag::profile(&log).as_deref() == Some("ros2") {
+        return replay_ros2(&args, &log);
+    }
+    if args.out.is_some() {
+        anyhow::bail!(
+            "--out: a replay of an mjslam log prints its summary and writes only the logs asked \
+             for; --out is for --dataset and ROS 2 bags"
+        );
+    }
     let stop = stop_on_signals();
     let mut sinks = args.logs.sinks("replay")?;
     let r = mjslam::log::replay::replay(&log, slam.as_ref(), &mut sinks, &stop)?;

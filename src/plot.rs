@@ -38,7 +38,12 @@ pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
     let mut xs: Vec<f64> = Vec::new();
     let mut ys: Vec<f64> = Vec::new();
     let paths = rec.path_sample.items();
-    for p in paths.iter().flat_map(|[t, _, s]| [t, s]) {
+    let known = rec.truth_known;
+    for p in paths
+        .iter()
+        .flat_map(|[t, _, s]| [known.then_some(t), Some(s)])
+        .flatten()
+    {
         xs.push(p.x);
         ys.push(p.y);
     }
@@ -65,6 +70,21 @@ pub fn slam_figure(rec: &Record, title: &str, path: &Path) -> Result<()> {
         for f in rec.true_map.lines.iter().flat_map(|l| &l.faces) {
             xs.extend([f.start[0], f.end[0]]);
             ys.extend([f.start[1], f.end[1]]);
+        }
+        // Without a true map (recorded data), the estimated walls frame the view.
+        if rec.true_map.lines.is_empty() {
+            for f in rec
+                .final_map()
+                .iter()
+                .filter(|f| f.kind == FeatureKind::Line)
+            {
+                if let Some(extent) = f.extent {
+                    for p in crate::geometry::line_segment(f.mean[0], f.mean[1], extent) {
+                        xs.push(p[0]);
+                        ys.push(p[1]);
+                    }
+                }
+            }
         }
     }
     let (x0, x1) = bounds(&xs);
@@ -177,7 +197,7 @@ fn draw_paths(chart: &mut Chart, rec: &Record, odometry_clipped: bool) -> DrawRe
         (1, ODOMETRY, odometry),
         (2, SLAM, "SLAM estimate"),
     ] {
-        if paths.is_empty() {
+        if paths.is_empty() || (i == 0 && !rec.truth_known) {
             continue;
         }
         let path = paths.iter().map(|p| xy(&p[i]));

@@ -135,3 +135,205 @@ fn a_ros2_profile_run_is_read_by_rosbags_and_scored_by_evo() {
         "evo {evo} against the run's ATE {ours}"
     );
 }
+
+/// The office's true walls, from the world file through the simulator's labeller.
+fn office_walls() -> Vec<mjslam::truth::TrueLine> {
+    let s = common::scenario("office.toml");
+    let st = s.scenario.start;
+    let world = mjslam::sim::World::load(
+        &s.world_path,
+        &common::robot(),
+        &s.scenario.perturbation,
+        s.scenario.physics.timestep,
+        mjslam::geometry::Pose2::new(st[0], st[1], st[2]),
+    )
+    .expect("the office loads");
+    mjslam::sim::label::Labeller::new(&world)
+        .true_map()
+        .lines
+        .clone()
+}
+
+#[test]
+fn replaying_a_ros2_bag_maps_the_office_walls_from_scan_and_odom_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("office.mcap");
+    let office = common::repo().join("scenarios/office.toml");
+    let status = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("run")
+        .arg(&office)
+        .args(["--mcap-profile", "ros2", "--mcap"])
+        .arg(&bag)
+        .output()
+        .unwrap();
+    assert!(status.status.success());
+    let out = dir.path().join("replayed");
+    let replay = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("replay")
+        .arg(&bag)
+        .args([
+            "--scan-topic",
+            "/scan",
+            "--odom-topic",
+            "/odom",
+            "--scenario",
+        ])
+        .arg(&office)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&replay.stdout);
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    assert!(stdout.contains("laser mount from /tf_static"), "{stdout}");
+    // The bag's odometry carries its covariance: the model is not needed.
+    assert!(stdout.contains("(0 without a covariance"), "{stdout}");
+    let csv = std::fs::read_to_string(out.join("map.csv")).unwrap();
+    let lines: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .filter(|l| l.starts_with("line,"))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[2].parse().unwrap(), f[3].parse().unwrap())
+        })
+        .collect();
+    // Within the office test's tolerances (3 cm, 1°) of a true wall, each wall at most once,
+    // and most of the office's walls mapped.
+    let walls = office_walls();
+    let mut matched = std::collections::BTreeSet::new();
+    for (rho, phi) in &lines {
+        let near: Vec<&mjslam::truth::TrueLine> = walls
+            .iter()
+            .filter(|w| {
+                (rho - w.rho).abs() < 0.03
+                    && mjslam::geometry::wrap_angle(phi - w.phi).abs().to_degrees() < 1.0
+            })
+            .collect();
+        assert!(
+            !near.is_empty(),
+            "line ρ {rho:.3} m, φ {:.2}° is no wall of the office",
+            phi.to_degrees()
+        );
+        assert!(
+            matched.insert(near[0].name.clone()),
+            "{} mapped twice",
+            near[0].name
+        );
+    }
+    assert!(
+        matched.len() >= 10,
+        "{} of {} walls mapped",
+        matched.len(),
+        walls.len()
+    );
+    assert!(out.join("slam.png").exists() && out.join("slam.tum").exists());
+}
+
+#[test]
+fn a_bag_without_the_topics_or_with_other_types_on_them_is_a_one_line_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("b.mcap");
+    run(
+        &dir.path().join("run"),
+        &["--mcap", bag.to_str().unwrap(), "--mcap-profile", "ros2"],
+    );
+    let office = common::repo().join("scenarios/office.toml");
+    let replay = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .arg("replay")
+            .arg(&bag)
+            .args(args)
+            .arg("--out")
+            .arg(dir.path().join("r"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let e = String::from_utf8_lossy(&out.stderr).trim().to_owned();
+        assert_eq!(e.lines().count(), 1, "{e}");
+        e
+    };
+    let with = |scan: &str, odom: &str| {
+        replay(&[
+            "--scan-topic",
+            scan,
+            "--odom-topic",
+            odom,
+            "--scenario",
+            office.to_str().unwrap(),
+        ])
+    };
+    let e = with("/laser", "/odom");
+    assert!(
+        e.contains("b.mcap")
+            && e.contains("no messages on /laser")
+            && e.contains("/scan (sensor_msgs/msg/LaserScan)"),
+        "{e}"
+    );
+    let e = with("/scan", "/ground_truth/pose");
+    assert!(
+        e.contains("/ground_truth/pose is of type `geometry_msgs/msg/PoseWithCovarianceStamped`, expected `nav_msgs/msg/Odometry`"),
+        "{e}"
+    );
+    let e = with("/odom", "/odom");
+    assert!(
+        e.contains(
+            "/odom is of type `nav_msgs/msg/Odometry`, expected `sensor_msgs/msg/LaserScan`"
+        ),
+        "{e}"
+    );
+    let e = replay(&[]);
+    assert!(e.contains("b.mcap") && e.contains("--scenario"), "{e}");
+}
+
+#[test]
+fn odometry_stamped_back_in_time_is_a_one_line_error() {
+    use mjslam::geometry::Pose2;
+    use mjslam::run::Sink;
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("back.mcap");
+    let mut sink = mjslam::log::ros2::Ros2Sink::create(&bag).unwrap();
+    sink.start(&mjslam::run::RunStart {
+        scenario_toml: String::new(),
+        scenario_path: String::new(),
+        start: Pose2::default(),
+        sensor: Pose2::default(),
+        truth: Default::default(),
+        encoders: Vec::new(),
+    });
+    for ns in [0, 20_000_000, 10_000_000] {
+        sink.odometry(ns, None, &Pose2::default());
+    }
+    sink.scan(
+        &mjslam::msg::LaserScan {
+            stamp_ns: 30_000_000,
+            angle_min: 0.0,
+            angle_increment: 0.1,
+            range_min: 0.05,
+            range_max: 8.0,
+            ranges: vec![1.0; 10],
+        },
+        &[],
+    );
+    sink.finish(None).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("replay")
+        .arg(&bag)
+        .arg("--scenario")
+        .arg(common::repo().join("scenarios/office.toml"))
+        .arg("--out")
+        .arg(dir.path().join("r"))
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr).trim().to_owned();
+    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(e.lines().count(), 1, "{e}");
+    assert!(
+        e.contains("back.mcap: /odom: message 2 is stamped 0.010000000 s, before the one before it (0.020000000 s)"),
+        "{e}"
+    );
+}

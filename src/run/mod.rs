@@ -172,6 +172,9 @@ pub struct RunEnd {
 pub struct Record {
     /// Whether the history fields (`stamps_ns` … `nees`) are filled.
     pub history: bool,
+    /// Whether the "true" poses are the truth (false for recorded data without any: a dataset
+    /// or a ROS 2 bag, where the odometry stands in for it and nothing is scored against it).
+    pub truth_known: bool,
     /// History: the encoder readings' stamps and the three paths at each.
     pub stamps_ns: Vec<u64>,
     pub truth: Vec<Pose2>,
@@ -240,6 +243,7 @@ impl Default for Record {
     fn default() -> Self {
         Self {
             history: true,
+            truth_known: true,
             stamps_ns: Vec::new(),
             truth: Vec::new(),
             odometry: Vec::new(),

@@ -1,0 +1,216 @@
+//! Reading a ROS 2 bag (an MCAP of profile `ros2`, from any robot) for `mjslam replay BAG
+//! --scan-topic /scan --odom-topic /odom`: its `sensor_msgs/msg/LaserScan` and
+//! `nav_msgs/msg/Odometry` messages in stamp order, and the laser's mount from `/tf_static`
+//! when the bag has it.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+
+use super::msgs::{self, TfMessage, from_cdr};
+use crate::geometry::Pose2;
+use crate::msg::LaserScan;
+
+/// One odometry message: the pose in its frame and the twist's planar covariance
+/// (x, y, yaw; from the message's 6×6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdomSample {
+    pub stamp_ns: u64,
+    pub pose: Pose2,
+    pub twist_covariance: [[f64; 3]; 3],
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum BagEvent {
+    Odometry(OdomSample),
+    Scan(LaserScan),
+}
+
+/// What `replay` needs of a bag.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bag {
+    /// Odometry and scans by stamp (odometry first at equal stamps).
+    pub events: Vec<BagEvent>,
+    /// The scans' frame (their `header.frame_id`).
+    pub scan_frame: String,
+    /// `base_link → <scan frame>` from `/tf_static`, when the bag has it (the odometry's
+    /// `child_frame_id` as the base).
+    pub laser_mount: Option<Pose2>,
+    /// `/mjslam/run_start`'s JSON when the bag is one of ours.
+    pub run_start: Option<String>,
+}
+
+/// The profile of an MCAP file's header, if it is an MCAP file.
+pub fn profile(path: &Path) -> Option<String> {
+    let bytes = std::fs::read(path).ok()?;
+    let mut reader = mcap::read::LinearReader::new(&bytes).ok()?;
+    match reader.next()?.ok()? {
+        mcap::records::Record::Header(h) => Some(h.profile),
+        _ => None,
+    }
+}
+
+const LASER_SCAN: &str = "sensor_msgs/msg/LaserScan";
+const ODOMETRY: &str = "nav_msgs/msg/Odometry";
+
+/// Reads `scan_topic` and `odom_topic` of the bag at `path`.
+pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
+    let at = path.display();
+    let bytes = std::fs::read(path).with_context(|| format!("reading {at}"))?;
+    let stream =
+        mcap::MessageStream::new(&bytes).with_context(|| format!("{at}: not a readable MCAP"))?;
+    let mut topics: std::collections::BTreeMap<String, String> = Default::default();
+    let (mut odoms, mut scans) = (Vec::new(), Vec::new());
+    let (mut scan_frame, mut base_frame) = (None::<String>, None::<String>);
+    let mut statics: Vec<msgs::TransformStamped> = Vec::new();
+    let mut run_start = None;
+    for (k, m) in stream.enumerate() {
+        let m = m.with_context(|| format!("{at}: message {k}"))?;
+        let topic = m.channel.topic.as_str();
+        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+        topics
+            .entry(topic.to_owned())
+            .or_insert_with(|| schema.to_owned());
+        let wanted = topic == scan_topic || topic == odom_topic;
+        if wanted {
+            let expected = if topic == scan_topic {
+                LASER_SCAN
+            } else {
+                ODOMETRY
+            };
+            if schema != expected {
+                bail!("{at}: {topic} is of type `{schema}`, expected `{expected}`");
+            }
+            if m.channel.message_encoding != "cdr" {
+                bail!(
+                    "{at}: {topic} is encoded as `{}`, expected `cdr` (a ROS 2 bag)",
+                    m.channel.message_encoding
+                );
+            }
+        }
+        let bad = |e: cdr::Error| {
+            anyhow::anyhow!(
+                "{at}: {topic}, message {k} (log time {} ns): not a valid `{schema}` ({e})",
+                m.log_time
+            )
+        };
+        if topic == odom_topic {
+            let o: msgs::Odometry = from_cdr(&m.data).map_err(bad)?;
+            base_frame.get_or_insert_with(|| o.child_frame_id.clone());
+            let p = &o.pose.pose;
+            odoms.push((
+                stamp(&o.header, topic, k, &at)?,
+                OdomSample {
+                    stamp_ns: 0,
+                    pose: Pose2::new(p.position.x, p.position.y, p.orientation.to_yaw()),
+                    twist_covariance: super::covariance3(&o.twist.covariance),
+                },
+            ));
+        } else if topic == scan_topic {
+            let s: msgs::LaserScan = from_cdr(&m.data).map_err(bad)?;
+            scan_frame.get_or_insert_with(|| s.header.frame_id.clone());
+            let ns = stamp(&s.header, topic, k, &at)?;
+            scans.push(LaserScan {
+                stamp_ns: ns,
+                angle_min: s.angle_min as f64,
+                angle_increment: s.angle_increment as f64,
+                range_min: s.range_min as f64,
+                range_max: s.range_max as f64,
+                ranges: s
+                    .ranges
+                    .iter()
+                    .map(|&r| {
+                        // ROS: outside [range_min, range_max] is no valid return.
+                        let r = r as f64;
+                        if r.is_finite() && (r < s.range_min as f64 || r > s.range_max as f64) {
+                            f64::INFINITY
+                        } else {
+                            r
+                        }
+                    })
+                    .collect(),
+            });
+        } else if topic == "/tf_static" && schema == "tf2_msgs/msg/TFMessage" {
+            if let Ok(tf) = from_cdr::<TfMessage>(&m.data) {
+                statics.extend(tf.transforms);
+            }
+        } else if topic == super::RUN_START
+            && let Ok(r) = from_cdr::<msgs::Record>(&m.data)
+        {
+            run_start = Some(r.json);
+        }
+    }
+    let listing = || {
+        topics
+            .iter()
+            .map(|(t, s)| format!("{t} ({s})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for (topic, n) in [(scan_topic, scans.len()), (odom_topic, odoms.len())] {
+        if n == 0 {
+            bail!(
+                "{at}: no messages on {topic}; the bag has: {}",
+                if topics.is_empty() {
+                    "no messages".to_owned()
+                } else {
+                    listing()
+                }
+            );
+        }
+    }
+    for (topic, stamps) in [
+        (odom_topic, odoms.iter().map(|o| o.0).collect::<Vec<_>>()),
+        (scan_topic, scans.iter().map(|s| s.stamp_ns).collect()),
+    ] {
+        if let Some(i) = stamps.windows(2).position(|w| w[1] < w[0]) {
+            bail!(
+                "{at}: {topic}: message {} is stamped {:.9} s, before the one before it ({:.9} s): \
+                 expected stamps that do not go back",
+                i + 1,
+                stamps[i + 1] as f64 * 1e-9,
+                stamps[i] as f64 * 1e-9
+            );
+        }
+    }
+    let scan_frame = scan_frame.unwrap_or_default();
+    let base = base_frame.unwrap_or_else(|| "base_link".into());
+    let laser_mount = statics
+        .iter()
+        .find(|t| t.header.frame_id == base && t.child_frame_id == scan_frame)
+        .map(|t| {
+            let tr = &t.transform;
+            Pose2::new(tr.translation.x, tr.translation.y, tr.rotation.to_yaw())
+        });
+    let mut events: Vec<(u64, u8, BagEvent)> = odoms
+        .into_iter()
+        .map(|(ns, mut o)| {
+            o.stamp_ns = ns;
+            (ns, 0, BagEvent::Odometry(o))
+        })
+        .chain(
+            scans
+                .into_iter()
+                .map(|s| (s.stamp_ns, 1, BagEvent::Scan(s))),
+        )
+        .collect();
+    events.sort_by_key(|e| (e.0, e.1));
+    Ok(Bag {
+        events: events.into_iter().map(|e| e.2).collect(),
+        scan_frame,
+        laser_mount,
+        run_start,
+    })
+}
+
+/// A header's stamp in ns; an error for a stamp before 1970.
+fn stamp(h: &msgs::Header, topic: &str, k: usize, at: &impl std::fmt::Display) -> Result<u64> {
+    let ns = h.stamp.ns();
+    u64::try_from(ns).map_err(|_| {
+        anyhow::anyhow!(
+            "{at}: {topic}, message {k}: negative stamp {}.{:09} s",
+            h.stamp.sec,
+            h.stamp.nanosec
+        )
+    })
+}
