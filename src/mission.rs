@@ -28,7 +28,7 @@ use crate::robot::RobotDescription;
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
 use crate::sim::{Labeller, World};
-use crate::truth::{GroundTruth, ObservationTruth};
+use crate::truth::{BeamTruth, GroundTruth, ObservationTruth};
 
 /// Noise streams, one per source (see [`noise_rng`]).
 const ENCODER_STREAM: u64 = 1;
@@ -90,6 +90,12 @@ pub struct Mission {
     /// The lidar in the robot frame.
     sensor: Pose2,
     stop: Arc<AtomicBool>,
+    /// A rotating lidar's scan being cast: when its first beam was, and the beams so far.
+    open_scan: Option<(u64, Vec<BeamTruth>)>,
+    /// The odometry poses of the last second, for de-skewing (`perception.deskew`), and the
+    /// increments' covariances over it: (start, end, covariance).
+    odometry_trail: std::collections::VecDeque<(u64, Pose2)>,
+    increment_trail: std::collections::VecDeque<(u64, u64, [[f64; 3]; 3])>,
 }
 
 impl Mission {
@@ -132,6 +138,9 @@ impl Mission {
                 robot.lidar_yaw,
             ),
             stop: Arc::new(AtomicBool::new(false)),
+            open_scan: None,
+            odometry_trail: Default::default(),
+            increment_trail: Default::default(),
             world,
             robot,
             scenario,
@@ -191,8 +200,18 @@ impl Mission {
             if encoder_due.due(now) {
                 self.on_encoders(now, &mut motion, sink)?;
             }
-            if lidar_due.due(now) {
-                self.on_scan(now, sink);
+            if self.lidar.rotating() {
+                // The open scan's beams due by now (it completes before the next one opens).
+                self.cast_due_beams(now, sink);
+                if lidar_due.due(now) {
+                    self.open_scan = Some((now, Vec::with_capacity(self.lidar.bearings().len())));
+                    self.cast_due_beams(now, sink);
+                }
+            } else if lidar_due.due(now) {
+                let hits = self
+                    .world
+                    .cast_rays(self.lidar.bearings(), self.lidar.max_range());
+                self.on_scan(now, now, &hits, sink);
             }
             if control_due.due(now) && !self.on_control(control_dt) {
                 break;
@@ -265,6 +284,18 @@ impl Mission {
         sink.wheel_ticks(&ticks);
         let delta = self.odometry.update(&ticks);
         sink.odometry(now, delta.as_ref(), &self.odometry.pose());
+        self.odometry_trail.push_back((now, self.odometry.pose()));
+        if let Some(d) = &delta {
+            self.increment_trail
+                .push_back((d.start_ns, d.stamp_ns, d.covariance));
+        }
+        let old = |t: u64| t + 1_000_000_000 < now;
+        while self.odometry_trail.front().is_some_and(|e| old(e.0)) {
+            self.odometry_trail.pop_front();
+        }
+        while self.increment_trail.front().is_some_and(|e| old(e.1)) {
+            self.increment_trail.pop_front();
+        }
         if let Some(est) = &mut self.estimator {
             est.on_odometry(now, delta.as_ref(), truth.pose, self.odometry.pose());
             sink.slam_pose(now, &est.pose(), &est.pose_covariance());
@@ -272,16 +303,113 @@ impl Mission {
         Ok(())
     }
 
-    /// A lidar scan: the scan, perception of what the estimator uses (labelled with the truth)
-    /// and the estimator's step.
-    fn on_scan(&mut self, now: u64, sink: &mut dyn Sink) {
-        let hits = self
-            .world
-            .cast_rays(self.lidar.bearings(), self.lidar.max_range());
-        let scan = self.lidar.scan(now, &hits);
-        sink.scan(&scan, &hits);
+    /// A rotating lidar: casts the open scan's beams whose time has come, from the robot's pose
+    /// now; the scan, once whole, goes on as any scan.
+    fn cast_due_beams(&mut self, now: u64, sink: &mut dyn Sink) {
+        let Some((first, hits)) = &mut self.open_scan else {
+            return;
+        };
+        let (first, n, interval) = (
+            *first,
+            self.lidar.bearings().len(),
+            self.lidar.beam_interval_ns(),
+        );
+        let elapsed = (now - first) as f64;
+        let due = ((elapsed / interval + 1e-9).floor() as usize + 1).min(n);
+        if due > hits.len() {
+            // The beams whose time fell in the last physics step, from the pose at its end.
+            let from = hits.len();
+            let new = self
+                .world
+                .cast_rays(&self.lidar.bearings()[from..due], self.lidar.max_range());
+            hits.extend(new);
+        }
+        if hits.len() == n {
+            let (first, hits) = self.open_scan.take().expect("open");
+            self.on_scan(first, now, &hits, sink);
+        }
+    }
+
+    /// The odometry's covariance over `(from_ns, to_ns]`: the increments' covariances summed, the
+    /// one that straddles `from_ns` in proportion (their frames' rotation over a scan period is
+    /// neglected).
+    fn relative_covariance(
+        trail: &std::collections::VecDeque<(u64, u64, [[f64; 3]; 3])>,
+        from_ns: u64,
+        to_ns: u64,
+    ) -> [[f64; 3]; 3] {
+        let mut sum = [[0.0; 3]; 3];
+        for &(start, end, c) in trail {
+            if end <= from_ns || start >= to_ns || end <= start {
+                continue;
+            }
+            let inside = (end.min(to_ns) - start.max(from_ns)) as f64 / (end - start) as f64;
+            for r in 0..3 {
+                for k in 0..3 {
+                    sum[r][k] += inside * c[r][k];
+                }
+            }
+        }
+        sum
+    }
+
+    /// The odometry pose at `t_ns`, interpolated between the encoder readings of the last
+    /// second (the nearest end outside them).
+    fn odometry_at(trail: &std::collections::VecDeque<(u64, Pose2)>, t_ns: u64) -> Pose2 {
+        let after = trail.partition_point(|&(t, _)| t < t_ns);
+        match (
+            after.checked_sub(1).and_then(|i| trail.get(i)),
+            trail.get(after),
+        ) {
+            (Some(&(t0, a)), Some(&(t1, b))) if t1 > t0 => {
+                let f = (t_ns - t0) as f64 / (t1 - t0) as f64;
+                Pose2::new(
+                    a.x + f * (b.x - a.x),
+                    a.y + f * (b.y - a.y),
+                    a.theta + f * crate::geometry::wrap_angle(b.theta - a.theta),
+                )
+            }
+            (_, Some(&(_, b))) => b,
+            (Some(&(_, a)), None) => a,
+            (None, None) => Pose2::default(),
+        }
+    }
+
+    /// A lidar scan whose first beam was cast at `first` and last by `now`: the scan,
+    /// perception of what the estimator uses (labelled with the truth; on the scan de-skewed to
+    /// `now` with `perception.deskew`) and the estimator's step at `now`.
+    fn on_scan(&mut self, first: u64, now: u64, hits: &[BeamTruth], sink: &mut dyn Sink) {
+        let raw = self.lidar.scan(first, hits);
+        sink.scan(&raw, hits);
         let Some(est) = &mut self.estimator else {
             return;
+        };
+        let deskew = self.scenario.scenario.perception.deskew && raw.time_increment > 0.0;
+        let scan = if deskew {
+            let trail = &self.odometry_trail;
+            crate::perception::deskew(&raw, |t| Self::odometry_at(trail, t), now, &self.sensor)
+        } else {
+            raw.clone()
+        };
+        // De-skewed, an observation also carries the odometry's error from its beams' mean time
+        // to now.
+        let increments = &self.increment_trail;
+        let sensor = self.sensor;
+        let extra = |beams: &[usize], kind, obs: [f64; 2]| {
+            let mean = beams
+                .iter()
+                .map(|&i| raw.beam_time_ns(i) as f64)
+                .sum::<f64>()
+                / beams.len().max(1) as f64;
+            let relative = Self::relative_covariance(increments, mean as u64, now);
+            crate::perception::deskew_covariance(kind, obs, &relative, &sensor)
+        };
+        let add = |c: &mut [[f64; 2]; 2], e: [[f64; 2]; 2]| {
+            for r in 0..2 {
+                for k in 0..2 {
+                    c[r][k] += e[r][k];
+                }
+            }
         };
         let truth_pose = self.world.truth().pose;
         let mut truth = ObservationTruth {
@@ -292,7 +420,7 @@ impl Mission {
             let detections = self.detector.detect(&scan);
             truth.marks = detections
                 .iter()
-                .map(|d| self.labeller.mark(&hits, &d.beams))
+                .map(|d| self.labeller.mark(hits, &d.beams))
                 .collect();
             let known = est.settings().correspondence == Correspondence::Known;
             PointScan {
@@ -303,6 +431,10 @@ impl Mission {
                     .zip(&truth.marks)
                     .map(|(d, id)| {
                         let mut obs = d.obs;
+                        if deskew {
+                            let e = extra(&d.beams, FeatureKind::Point, [obs.range, obs.bearing]);
+                            add(&mut obs.covariance, e);
+                        }
                         // Distinguishable marks: the detector reads the mark's identity (the
                         // lecture's colour), the simulator's geom name.
                         obs.id = if known { id.clone() } else { None };
@@ -317,13 +449,23 @@ impl Mission {
                 .iter()
                 .map(|seg| {
                     self.labeller
-                        .line(&hits, &seg.beams, &seg.obs, &truth_pose, &self.sensor)
+                        .line(hits, &seg.beams, &seg.obs, &truth_pose, &self.sensor)
                 })
                 .collect();
             LineScan {
                 stamp_ns: now,
                 sensor: self.sensor,
-                lines: segments.into_iter().map(|seg| seg.obs).collect(),
+                lines: segments
+                    .into_iter()
+                    .map(|seg| {
+                        let mut obs = seg.obs;
+                        if deskew {
+                            let e = extra(&seg.beams, FeatureKind::Line, [obs.rho, obs.alpha]);
+                            add(&mut obs.covariance, e);
+                        }
+                        obs
+                    })
+                    .collect(),
             }
         });
         est.on_scan(now, marks, lines, truth, sink);

@@ -26,11 +26,13 @@ pub struct OdometryDelta {
     pub covariance: [[f64; 3]; 3],
 }
 
-/// One planar lidar scan, taken at `stamp_ns` (all beams at once).
+/// One planar lidar scan, its first beam measured at `stamp_ns`, beam `i` at
+/// `stamp_ns + i · time_increment` (as `sensor_msgs/LaserScan`; 0: all beams at once).
 ///
 /// Beam `i` points at `angle_min + i · angle_increment` in the lidar frame (counter-clockwise,
-/// rad). `ranges[i]` is the distance to the first surface in m, `+inf` when nothing was hit
-/// between `range_min` and `range_max`, and `NaN` when the return was lost (a dropout).
+/// rad), or at `angles[i]` in a de-skewed scan. `ranges[i]` is the distance to the first surface
+/// in m, `+inf` when nothing was hit between `range_min` and `range_max`, and `NaN` when the
+/// return was lost (a dropout).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LaserScan {
     pub stamp_ns: u64,
@@ -39,12 +41,52 @@ pub struct LaserScan {
     pub range_min: f64,
     pub range_max: f64,
     pub ranges: Vec<f64>,
+    /// Time between beams, s (0: an instant scan).
+    #[serde(default)]
+    pub time_increment: f64,
+    /// Time between scans, s (0: unknown).
+    #[serde(default)]
+    pub scan_time: f64,
+    /// Each beam's bearing when it is not `angle_min + i · angle_increment`: a scan de-skewed
+    /// into the lidar's frame at one instant (`perception::deskew`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angles: Option<Vec<f64>>,
 }
 
 impl LaserScan {
+    /// An instant scan (all beams at `stamp_ns`) on the regular grid.
+    pub fn instant(
+        stamp_ns: u64,
+        angle_min: f64,
+        angle_increment: f64,
+        range_min: f64,
+        range_max: f64,
+        ranges: Vec<f64>,
+    ) -> Self {
+        Self {
+            stamp_ns,
+            angle_min,
+            angle_increment,
+            range_min,
+            range_max,
+            ranges,
+            time_increment: 0.0,
+            scan_time: 0.0,
+            angles: None,
+        }
+    }
+
     /// Bearing of beam `i` in the lidar frame, rad.
     pub fn angle(&self, i: usize) -> f64 {
-        self.angle_min + i as f64 * self.angle_increment
+        match &self.angles {
+            Some(a) => a[i],
+            None => self.angle_min + i as f64 * self.angle_increment,
+        }
+    }
+
+    /// When beam `i` was measured, ns.
+    pub fn beam_time_ns(&self, i: usize) -> u64 {
+        self.stamp_ns + (i as f64 * self.time_increment * 1e9).round() as u64
     }
 }
 

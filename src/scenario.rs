@@ -79,12 +79,27 @@ pub struct Scenario {
     /// Line extraction from the scans (defaults as documented on [`Lines`]).
     #[serde(default)]
     pub lines: Lines,
+    /// What perception does to a scan before extracting (defaults as documented on
+    /// [`Perception`]).
+    #[serde(default)]
+    pub perception: Perception,
     /// The EKF SLAM; without this table the mission runs on odometry alone.
     #[serde(default)]
     pub slam: Option<SlamSettings>,
     /// Accuracy limits `mjslam eval` holds the runs of this scenario to (none by default).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub expect: Option<Expect>,
+}
+
+/// Scan preprocessing.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Perception {
+    /// De-skew each scan with the odometry before extracting marks and lines: every beam's
+    /// return moved into the lidar's frame at the scan's last beam, through the odometry poses
+    /// at the two instants (interpolated between encoder readings); see
+    /// `perception::deskew` (default false).
+    pub deskew: bool,
 }
 
 /// Accuracy limits for `mjslam eval` (each optional): the evaluation fails, naming the limit and
@@ -257,6 +272,10 @@ pub struct Lidar {
     pub range_noise_std: f64,
     /// Probability that a beam's return is lost (reported as NaN), 0–1 (default 0).
     pub dropout_probability: f64,
+    /// A rotating lidar: the beams are spread over the scan period (1 / `rate`), each cast from
+    /// the robot's pose at its own physics step, so a scan taken while the robot moves is
+    /// skewed as a real one is (default false: every beam of a scan at one instant, as before).
+    pub skew: bool,
 }
 
 impl Default for Lidar {
@@ -269,6 +288,7 @@ impl Default for Lidar {
             min_range: 0.05,
             range_noise_std: 0.0,
             dropout_probability: 0.0,
+            skew: false,
         }
     }
 }

@@ -190,6 +190,9 @@ fn degenerate_scans_give_no_lines() {
         range_min: 0.05,
         range_max: 8.0,
         ranges,
+        time_increment: 0.0,
+        scan_time: 0.0,
+        angles: None,
     };
     assert!(extractor.extract(&scan(vec![])).is_empty());
     assert!(
@@ -306,6 +309,9 @@ fn the_residual_test_keeps_straight_walls_and_drops_bent_ones() {
                     range_min: 0.05,
                     range_max: 8.0,
                     ranges,
+                    time_increment: 0.0,
+                    scan_time: 0.0,
+                    angles: None,
                 }
             })
             .collect()

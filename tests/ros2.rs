@@ -316,6 +316,9 @@ fn odometry_stamped_back_in_time_is_a_one_line_error() {
             range_min: 0.05,
             range_max: 8.0,
             ranges: vec![1.0; 10],
+            time_increment: 0.0,
+            scan_time: 0.1,
+            angles: None,
         },
         &[],
     );

@@ -50,7 +50,22 @@ impl Lidar {
         self.cfg.max_range
     }
 
-    /// Turns one ray per beam into a scan stamped `stamp_ns`.
+    /// Whether the beams are spread over the scan period (`lidar.skew`).
+    pub fn rotating(&self) -> bool {
+        self.cfg.skew
+    }
+
+    /// The time from one beam to the next, ns (as f64): the scan period over the beams for a
+    /// rotating lidar, 0 for an instant one.
+    pub fn beam_interval_ns(&self) -> f64 {
+        if self.cfg.skew {
+            1e9 / (self.cfg.rate * self.bearings.len() as f64)
+        } else {
+            0.0
+        }
+    }
+
+    /// Turns one ray per beam into a scan whose first beam was cast at `stamp_ns`.
     pub fn scan(&mut self, stamp_ns: u64, hits: &[BeamTruth]) -> LaserScan {
         debug_assert_eq!(hits.len(), self.bearings.len());
         let (min, max) = (self.cfg.min_range, self.cfg.max_range);
@@ -78,6 +93,9 @@ impl Lidar {
             range_min: min,
             range_max: max,
             ranges,
+            time_increment: self.beam_interval_ns() * 1e-9,
+            scan_time: 1.0 / self.cfg.rate,
+            angles: None,
         }
     }
 }

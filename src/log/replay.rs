@@ -240,6 +240,14 @@ impl Replayer<'_> {
                     range_min: scenario.lidar.min_range,
                     range_max: scenario.lidar.max_range,
                     ranges: s.ranges,
+                    // Foxglove's LaserScan has no beam timing: the recorded lidar's.
+                    time_increment: if scenario.lidar.skew {
+                        1.0 / (scenario.lidar.rate * n.max(1) as f64)
+                    } else {
+                        0.0
+                    },
+                    scan_time: 1.0 / scenario.lidar.rate,
+                    angles: None,
                 };
                 sink.scan(&scan, &[]);
             }

@@ -9,6 +9,97 @@ use nalgebra::Vector2;
 
 use crate::msg::LaserScan;
 
+/// A rotating lidar's scan moved into the lidar's frame at one instant, `reference_ns`: beam
+/// `i`, measured at `scan.beam_time_ns(i)` from the robot pose `pose_at(that time)`, becomes
+///
+/// ```text
+/// q = (x_ref ⊕ s)⁻¹ ⊕ (xᵢ ⊕ s) ⊕ (rᵢ cos aᵢ, rᵢ sin aᵢ),   r'ᵢ = ‖q‖,   a'ᵢ = atan2(q_y, q_x)
+/// ```
+///
+/// with `s` the lidar's mount on the robot and `x_ref = pose_at(reference_ns)`; `pose_at` is
+/// the odometry (between encoder readings interpolated), so what de-skewing leaves is the
+/// odometry's error over one scan period. Lost and empty beams keep their range at their
+/// bearing. The result is an instant scan at `reference_ns` with its own bearing per beam
+/// ([`LaserScan::angles`]); an instant scan is returned as it is.
+pub fn deskew(
+    scan: &LaserScan,
+    pose_at: impl Fn(u64) -> crate::geometry::Pose2,
+    reference_ns: u64,
+    sensor: &crate::geometry::Pose2,
+) -> LaserScan {
+    if scan.time_increment == 0.0 {
+        return scan.clone();
+    }
+    let to_reference = pose_at(reference_ns).oplus(sensor).inverse().0;
+    let mut ranges = Vec::with_capacity(scan.ranges.len());
+    let mut angles = Vec::with_capacity(scan.ranges.len());
+    for (i, &r) in scan.ranges.iter().enumerate() {
+        let a = scan.angle(i);
+        if !(r.is_finite() && r > 0.0) {
+            ranges.push(r);
+            angles.push(a);
+            continue;
+        }
+        let beam = pose_at(scan.beam_time_ns(i)).oplus(sensor);
+        let q = to_reference.transform_point(beam.transform_point([r * a.cos(), r * a.sin()]));
+        ranges.push(q[0].hypot(q[1]));
+        angles.push(q[1].atan2(q[0]));
+    }
+    LaserScan {
+        stamp_ns: reference_ns,
+        ranges,
+        time_increment: 0.0,
+        angles: Some(angles),
+        ..scan.clone()
+    }
+}
+
+/// What de-skewing with the odometry adds to an observation's covariance: the odometry's error
+/// over the time from the observation's beams to the reference instant, `relative` (x, y, θ in
+/// the robot frame, m and rad), moves the observation rigidly. In the lidar frame (mount
+/// `sensor`) that motion is δ = (δx, δy, δθ) = Ad(sensor⁻¹) (x, y, θ), and to first order
+///
+/// ```text
+/// line (ρ, α):       δρ = δx cos α + δy sin α,           δα = δθ
+/// mark (r, b):       δr = δx cos b + δy sin b,           δb = (−δx sin b + δy cos b) / r + δθ
+/// ```
+///
+/// so the observation's covariance grows by `J Ad Σ Adᵀ Jᵀ` with `J` those rows.
+pub fn deskew_covariance(
+    kind: crate::geometry::FeatureKind,
+    [a, b]: [f64; 2],
+    relative: &[[f64; 3]; 3],
+    sensor: &crate::geometry::Pose2,
+) -> [[f64; 2]; 2] {
+    use nalgebra::{Matrix2x3, Matrix3};
+    let (s, c) = sensor.theta.sin_cos();
+    // Ad(sensor⁻¹): a robot-frame perturbation as the lidar sees it.
+    let ad = Matrix3::new(
+        c,
+        s,
+        -sensor.y * c + sensor.x * s, //
+        -s,
+        c,
+        sensor.y * s + sensor.x * c, //
+        0.0,
+        0.0,
+        1.0,
+    );
+    let j = match kind {
+        crate::geometry::FeatureKind::Line => {
+            let (sa, ca) = b.sin_cos();
+            Matrix2x3::new(ca, sa, 0.0, 0.0, 0.0, 1.0)
+        }
+        crate::geometry::FeatureKind::Point => {
+            let (sb, cb) = b.sin_cos();
+            Matrix2x3::new(cb, sb, 0.0, -sb / a, cb / a, 1.0)
+        }
+    };
+    let sigma = Matrix3::from_fn(|r, k| relative[r][k]);
+    let m = j * ad * sigma * ad.transpose() * j.transpose();
+    [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]]
+}
+
 /// Beam `i`'s return as a point in the sensor frame, m.
 pub fn point(scan: &LaserScan, i: usize) -> Vector2<f64> {
     let (s, c) = scan.angle(i).sin_cos();
@@ -41,4 +132,124 @@ pub fn clusters(scan: &LaserScan, max_gap: f64) -> Vec<Vec<usize>> {
         }
     }
     runs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Pose2;
+
+    /// Where a beam from the lidar at `lidar` (world frame) along bearing `a` meets the wall
+    /// x = 3: its range.
+    fn range_to_wall(lidar: &Pose2, a: f64) -> f64 {
+        let th = lidar.theta + a;
+        (3.0 - lidar.x) / th.cos()
+    }
+
+    #[test]
+    fn deskew_covariance_is_the_spread_of_observations_moved_by_sampled_odometry_errors() {
+        use crate::geometry::{FeatureKind, wrap_angle};
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // A lidar 0.1 m ahead, turned 0.2 rad; the odometry's error over the interval has
+        // σ 4 mm, 2 mm and 6 mrad. Seen from the perturbed pose, a wall (ρ 2, α 0.7) and a mark
+        // (r 3, b −0.4): their sample covariance over 200 000 draws against the formula.
+        let sensor = Pose2::new(0.1, 0.0, 0.2);
+        let sd = [0.004, 0.002, 0.006];
+        let relative =
+            [0, 1, 2].map(|r| [0, 1, 2].map(|k| if r == k { sd[r] * sd[r] } else { 0.0 }));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let normal = Normal::new(0.0, 1.0).unwrap();
+        let n = 200_000;
+        let (wall, mark): ([f64; 2], [f64; 2]) = ([2.0, 0.7], [3.0, -0.4]);
+        let (mut lines, mut marks) = (Vec::new(), Vec::new());
+        for _ in 0..n {
+            let e: [f64; 3] = std::array::from_fn(|i| sd[i] * normal.sample(&mut rng));
+            // The robot truly moved by e more than the odometry says: the lidar is at
+            // sensor⁻¹ ⊕ e ⊕ sensor relative to where de-skewing put it.
+            let moved = sensor
+                .inverse()
+                .0
+                .oplus(&Pose2::new(e[0], e[1], e[2]))
+                .oplus(&sensor);
+            let inv = moved.inverse().0;
+            let (r, a) = inv.line_to_parent(wall[0], wall[1]);
+            lines.push([r - wall[0], wrap_angle(a - wall[1])]);
+            let p = inv.transform_point([mark[0] * mark[1].cos(), mark[0] * mark[1].sin()]);
+            marks.push([
+                p[0].hypot(p[1]) - mark[0],
+                wrap_angle(p[1].atan2(p[0]) - mark[1]),
+            ]);
+        }
+        for (kind, obs, samples) in [
+            (FeatureKind::Line, wall, lines),
+            (FeatureKind::Point, mark, marks),
+        ] {
+            let c = deskew_covariance(kind, obs, &relative, &sensor);
+            for i in 0..2 {
+                for j in 0..2 {
+                    let m: f64 = samples.iter().map(|s| s[i] * s[j]).sum::<f64>() / n as f64;
+                    let scale = (c[i][i] * c[j][j]).sqrt();
+                    assert!(
+                        (m - c[i][j]).abs() < 0.02 * scale,
+                        "{kind:?} [{i}][{j}]: sampled {m:e}, formula {:e}",
+                        c[i][j]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn deskew_turns_a_scan_taken_while_turning_and_driving_into_the_instant_one() {
+        // The robot turns at 1 rad/s and drives at 0.5 m/s along y (facing +x at the
+        // reference), a lidar 0.1 m ahead of the axle; 90 beams over ±0.6 rad, 10 Hz, so the
+        // first beam is 0.1 s older than the last: 0.1 rad and 5 cm of motion in one scan.
+        let n = 90;
+        let (w, v, period) = (1.0, 0.5, 0.1);
+        let sensor = Pose2::new(0.1, 0.0, 0.0);
+        let dt = period / n as f64;
+        let reference_ns = (((n - 1) as f64) * dt * 1e9).round() as u64;
+        let pose_at = |t_ns: u64| {
+            let t = t_ns as f64 * 1e-9 - reference_ns as f64 * 1e-9;
+            Pose2::new(0.0, v * t, w * t)
+        };
+        let inc = 1.2 / (n - 1) as f64;
+        let mut scan = LaserScan::instant(
+            0,
+            -0.6,
+            inc,
+            0.05,
+            8.0,
+            (0..n)
+                .map(|i| {
+                    let t_ns = ((i as f64 * dt) * 1e9).round() as u64;
+                    range_to_wall(&pose_at(t_ns).oplus(&sensor), -0.6 + i as f64 * inc)
+                })
+                .collect(),
+        );
+        scan.time_increment = dt;
+        let skewed_error = |s: &LaserScan| {
+            // Every return on the wall x = 3 as seen from the reference pose's lidar.
+            let lidar = pose_at(reference_ns).oplus(&sensor);
+            (0..n)
+                .map(|i| {
+                    let p = lidar.transform_point([
+                        s.ranges[i] * s.angle(i).cos(),
+                        s.ranges[i] * s.angle(i).sin(),
+                    ]);
+                    (p[0] - 3.0).abs()
+                })
+                .fold(0.0, f64::max)
+        };
+        // Taken as an instant scan, the returns miss the wall by up to ~30 cm.
+        assert!(skewed_error(&scan) > 0.1, "{}", skewed_error(&scan));
+        let fixed = deskew(&scan, pose_at, reference_ns, &sensor);
+        assert!(skewed_error(&fixed) < 1e-9, "{}", skewed_error(&fixed));
+        assert_eq!(fixed.time_increment, 0.0);
+        assert_eq!(fixed.stamp_ns, reference_ns);
+        // An instant scan is left as it is.
+        let instant = LaserScan::instant(0, -0.6, inc, 0.05, 8.0, vec![1.0; n]);
+        assert_eq!(deskew(&instant, pose_at, reference_ns, &sensor), instant);
+    }
 }

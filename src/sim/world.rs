@@ -297,7 +297,17 @@ impl World {
 
     /// The lidar's world position and rotation (row-major 3×3) from the base pose in qpos.
     fn lidar_frame(&self) -> ([f64; 3], [[f64; 3]; 3]) {
+        self.lidar_frame_of(&self.base_pose())
+    }
+
+    /// The robot base's free-joint coordinates: position, then orientation quaternion (w, x, y,
+    /// z), as MuJoCo keeps them.
+    pub fn base_pose(&self) -> [f64; 7] {
         let q = &self.data.qpos()[self.base_qpos..self.base_qpos + 7];
+        std::array::from_fn(|i| q[i])
+    }
+
+    fn lidar_frame_of(&self, q: &[f64; 7]) -> ([f64; 3], [[f64; 3]; 3]) {
         let r = quat_to_mat([q[3], q[4], q[5], q[6]]);
         let o = self.lidar_offset;
         let pos = [0, 1, 2].map(|i| q[i] + r[i][0] * o[0] + r[i][1] * o[1] + r[i][2] * o[2]);
@@ -310,7 +320,16 @@ impl World {
     /// The world's geoms are static, so their poses are current; the robot's are excluded, so
     /// no kinematics pass is needed before casting.
     pub fn cast_rays(&mut self, bearings: &[f64], max_range: f64) -> Vec<BeamTruth> {
-        let (origin, r) = self.lidar_frame();
+        let frame = self.lidar_frame();
+        self.cast_rays_from(frame, bearings, max_range)
+    }
+
+    fn cast_rays_from(
+        &mut self,
+        (origin, r): ([f64; 3], [[f64; 3]; 3]),
+        bearings: &[f64],
+        max_range: f64,
+    ) -> Vec<BeamTruth> {
         let dirs: Vec<[f64; 3]> = bearings
             .iter()
             .map(|b| {

@@ -129,6 +129,9 @@ pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
                         }
                     })
                     .collect(),
+                time_increment: s.time_increment as f64,
+                scan_time: s.scan_time as f64,
+                angles: None,
             });
         } else if topic == "/tf_static" && schema == "tf2_msgs/msg/TFMessage" {
             if let Ok(tf) = from_cdr::<TfMessage>(&m.data) {

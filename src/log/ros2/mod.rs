@@ -4,7 +4,7 @@
 //!
 //! | topic | type | what |
 //! |---|---|---|
-//! | `/scan` | `sensor_msgs/msg/LaserScan` | the scan, frame `laser` (+inf: no return, NaN: dropout); all beams at one instant (`time_increment` 0) |
+//! | `/scan` | `sensor_msgs/msg/LaserScan` | the scan, frame `laser` (+inf: no return, NaN: dropout), stamped at its first beam; `time_increment` 0 for an instant scan, the time between beams for a rotating one (`lidar.skew`) |
 //! | `/odom` | `nav_msgs/msg/Odometry` | every encoder reading: the odometry-only pose in `odom` with its covariance (the increments' covariances propagated), the twist in `base_link` (the increment over its interval) with its covariance |
 //! | `/joint_states` | `sensor_msgs/msg/JointState` | the wheels' angles from the encoder ticks, and their rates |
 //! | `/tf` | `tf2_msgs/msg/TFMessage` | `odom → base_link` (odometry) at every encoder reading; `map → odom` (the SLAM correction, so that `map → base_link` is the SLAM pose) at every SLAM step, identity at every scan without `[slam]` |
@@ -407,8 +407,12 @@ impl Sink for Ros2Sink {
             angle_min: scan.angle_min as f32,
             angle_max: scan.angle(n.saturating_sub(1)) as f32,
             angle_increment: scan.angle_increment as f32,
-            time_increment: 0.0,
-            scan_time: self.scan_time,
+            time_increment: scan.time_increment as f32,
+            scan_time: if scan.scan_time > 0.0 {
+                scan.scan_time as f32
+            } else {
+                self.scan_time
+            },
             range_min: scan.range_min as f32,
             range_max: scan.range_max as f32,
             ranges: scan.ranges.iter().map(|&r| r as f32).collect(),
