@@ -644,14 +644,62 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from("out").join(&stem));
     writable_folder(&out)?;
     let mut sinks = args.logs.sinks("replay")?;
+    // Every odometry message as an increment from the one before, its covariance from the
+    // message's twist covariance (over its interval) or, where the bag has none, from the
+    // scenario's odometry model.
+    let odoms: Vec<bag::OdomSample> = data
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            BagEvent::Odometry(o) => Some(*o),
+            BagEvent::Scan(_) => None,
+        })
+        .collect();
+    let mut modelled = 0usize;
+    let deltas: Vec<OdometryDelta> = odoms
+        .windows(2)
+        .map(|w| {
+            let (prev, o) = (w[0], w[1]);
+            let d = prev.pose.inverse().0.oplus(&o.pose);
+            let dt = o.stamp_ns.saturating_sub(prev.stamp_ns) as f64 * 1e-9;
+            let c = o.twist_covariance;
+            let given = (0..3).all(|i| c[i][i].is_finite() && c[i][i] > 0.0 && c[i][i] < 1e5);
+            let covariance = if given && dt > 0.0 {
+                c.map(|row| row.map(|v| v * dt * dt))
+            } else {
+                modelled += 1;
+                let ds = d.x.hypot(d.y).copysign(d.x);
+                let half = 0.5 * robot.track() * d.theta;
+                model
+                    .delta(ds - half, ds + half, prev.stamp_ns, o.stamp_ns)
+                    .covariance
+            };
+            OdometryDelta {
+                start_ns: prev.stamp_ns,
+                stamp_ns: o.stamp_ns,
+                dx: d.x,
+                dy: d.y,
+                dtheta: d.theta,
+                covariance,
+            }
+        })
+        .collect();
+    // For de-skewing a rotating lidar's scans (`[perception] deskew`): the odometry's poses and
+    // its increments' covariances over the whole bag.
+    let poses: Vec<(u64, Pose2)> = odoms.iter().map(|o| (o.stamp_ns, o.pose)).collect();
+    let increments: Vec<(u64, u64, [[f64; 3]; 3])> = deltas
+        .iter()
+        .map(|d| (d.start_ns, d.stamp_ns, d.covariance))
+        .collect();
+    let deskew = s.perception.deskew;
     let mut est: Option<mjslam::Estimator> = None;
-    let mut last: Option<bag::OdomSample> = None;
-    let (mut modelled, mut scans) = (0usize, 0usize);
+    let (mut readings, mut scans, mut deskewed) = (0usize, 0usize, 0usize);
     let started = std::time::Instant::now();
     for e in &data.events {
         match e {
             BagEvent::Odometry(o) => {
-                let Some(prev) = last.replace(*o) else {
+                readings += 1;
+                if readings == 1 {
                     let mut e = mjslam::Estimator::new(o.pose, &cfg, &TrueMap::default());
                     sinks.start(&mjslam::run::RunStart {
                         scenario_toml: scenario.resolved_toml()?,
@@ -665,51 +713,86 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                     e.on_odometry(o.stamp_ns, None, o.pose, o.pose);
                     est = Some(e);
                     continue;
-                };
+                }
                 let est = est.as_mut().expect("made at the first odometry");
-                let d = prev.pose.inverse().0.oplus(&o.pose);
-                let dt = o.stamp_ns.saturating_sub(prev.stamp_ns) as f64 * 1e-9;
-                // The increment's covariance from the message's twist covariance (over its
-                // interval), or, where the bag has none, from the scenario's odometry model.
-                let c = o.twist_covariance;
-                let given = (0..3).all(|i| c[i][i].is_finite() && c[i][i] > 0.0 && c[i][i] < 1e5);
-                let covariance = if given && dt > 0.0 {
-                    c.map(|row| row.map(|v| v * dt * dt))
-                } else {
-                    modelled += 1;
-                    let ds = d.x.hypot(d.y).copysign(d.x);
-                    let half = 0.5 * robot.track() * d.theta;
-                    model
-                        .delta(ds - half, ds + half, prev.stamp_ns, o.stamp_ns)
-                        .covariance
-                };
-                let delta = OdometryDelta {
-                    start_ns: prev.stamp_ns,
-                    stamp_ns: o.stamp_ns,
-                    dx: d.x,
-                    dy: d.y,
-                    dtheta: d.theta,
-                    covariance,
-                };
-                est.on_odometry(o.stamp_ns, Some(&delta), o.pose, o.pose);
-                sinks.odometry(o.stamp_ns, Some(&delta), &o.pose);
+                let delta = &deltas[readings - 2];
+                est.on_odometry(o.stamp_ns, Some(delta), o.pose, o.pose);
+                sinks.odometry(o.stamp_ns, Some(delta), &o.pose);
                 sinks.slam_pose(o.stamp_ns, &est.pose(), &est.pose_covariance());
             }
-            BagEvent::Scan(scan) => {
+            BagEvent::Scan(raw) => {
                 let Some(est) = est.as_mut() else {
                     continue; // before the first odometry: no pose to map from
                 };
                 scans += 1;
-                sinks.scan(scan, &[]);
+                sinks.scan(raw, &[]);
+                // De-skewed into the lidar's frame at the scan's stamp (its first beam), where
+                // the estimator is; each observation then carries the odometry's error from
+                // there to its beams.
+                let skewed = deskew && raw.time_increment > 0.0;
+                deskewed += usize::from(skewed);
+                let scan = if skewed {
+                    mjslam::perception::deskew(
+                        raw,
+                        |t| mjslam::perception::pose_at(&poses, t),
+                        raw.stamp_ns,
+                        &sensor,
+                    )
+                } else {
+                    raw.clone()
+                };
+                let extra = |beams: &[usize], kind, obs: [f64; 2]| {
+                    let mean = beams
+                        .iter()
+                        .map(|&i| raw.beam_time_ns(i) as f64)
+                        .sum::<f64>()
+                        / beams.len().max(1) as f64;
+                    let relative = mjslam::perception::covariance_between(
+                        &increments,
+                        raw.stamp_ns,
+                        mean as u64,
+                    );
+                    mjslam::perception::deskew_covariance(kind, obs, &relative, &sensor)
+                };
+                let add = |c: &mut [[f64; 2]; 2], e: [[f64; 2]; 2]| {
+                    for (row, e_row) in c.iter_mut().zip(e) {
+                        for (v, e) in row.iter_mut().zip(e_row) {
+                            *v += e;
+                        }
+                    }
+                };
                 let marks = est.uses(FeatureKind::Point).then(|| PointScan {
                     stamp_ns: scan.stamp_ns,
                     sensor,
-                    marks: detector.detect(scan).into_iter().map(|d| d.obs).collect(),
+                    marks: detector
+                        .detect(&scan)
+                        .into_iter()
+                        .map(|d| {
+                            let mut obs = d.obs;
+                            if skewed {
+                                let e =
+                                    extra(&d.beams, FeatureKind::Point, [obs.range, obs.bearing]);
+                                add(&mut obs.covariance, e);
+                            }
+                            obs
+                        })
+                        .collect(),
                 });
                 let lines = est.uses(FeatureKind::Line).then(|| LineScan {
                     stamp_ns: scan.stamp_ns,
                     sensor,
-                    lines: extractor.extract(scan).into_iter().map(|g| g.obs).collect(),
+                    lines: extractor
+                        .extract(&scan)
+                        .into_iter()
+                        .map(|g| {
+                            let mut obs = g.obs;
+                            if skewed {
+                                let e = extra(&g.beams, FeatureKind::Line, [obs.rho, obs.alpha]);
+                                add(&mut obs.covariance, e);
+                            }
+                            obs
+                        })
+                        .collect(),
                 });
                 let truth = ObservationTruth {
                     stamp_ns: scan.stamp_ns,
@@ -764,13 +847,10 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
     let odometry = rec.last.map_or(Pose2::default(), |l| l[1]);
     let slam = rec.last.map_or(Pose2::default(), |l| l[2]);
     println!(
-        "ROS 2 bag {}: {} odometry messages on {} ({modelled} without a covariance: the \
-         scenario's model), {scans} scans on {} (frame `{}`, laser mount {})",
+        "ROS 2 bag {}: {readings} odometry messages on {} ({modelled} without a covariance: \
+         the scenario's model), {scans} scans on {} ({deskewed} de-skewed; frame `{}`, laser \
+         mount {})",
         path.display(),
-        data.events
-            .iter()
-            .filter(|e| matches!(e, BagEvent::Odometry(_)))
-            .count(),
         args.odom_topic,
         args.scan_topic,
         data.scan_frame,

@@ -24,6 +24,7 @@ use crate::hw::odometry::Odometry;
 use crate::msg::{LineScan, PointScan};
 use crate::perception::lines::LineExtractor;
 use crate::perception::marks::MarkDetector;
+use crate::perception::{covariance_between, pose_at};
 use crate::robot::RobotDescription;
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
@@ -330,51 +331,6 @@ impl Mission {
         }
     }
 
-    /// The odometry's covariance over `(from_ns, to_ns]`: the increments' covariances summed, the
-    /// one that straddles `from_ns` in proportion (their frames' rotation over a scan period is
-    /// neglected).
-    fn relative_covariance(
-        trail: &std::collections::VecDeque<(u64, u64, [[f64; 3]; 3])>,
-        from_ns: u64,
-        to_ns: u64,
-    ) -> [[f64; 3]; 3] {
-        let mut sum = [[0.0; 3]; 3];
-        for &(start, end, c) in trail {
-            if end <= from_ns || start >= to_ns || end <= start {
-                continue;
-            }
-            let inside = (end.min(to_ns) - start.max(from_ns)) as f64 / (end - start) as f64;
-            for r in 0..3 {
-                for k in 0..3 {
-                    sum[r][k] += inside * c[r][k];
-                }
-            }
-        }
-        sum
-    }
-
-    /// The odometry pose at `t_ns`, interpolated between the encoder readings of the last
-    /// second (the nearest end outside them).
-    fn odometry_at(trail: &std::collections::VecDeque<(u64, Pose2)>, t_ns: u64) -> Pose2 {
-        let after = trail.partition_point(|&(t, _)| t < t_ns);
-        match (
-            after.checked_sub(1).and_then(|i| trail.get(i)),
-            trail.get(after),
-        ) {
-            (Some(&(t0, a)), Some(&(t1, b))) if t1 > t0 => {
-                let f = (t_ns - t0) as f64 / (t1 - t0) as f64;
-                Pose2::new(
-                    a.x + f * (b.x - a.x),
-                    a.y + f * (b.y - a.y),
-                    a.theta + f * crate::geometry::wrap_angle(b.theta - a.theta),
-                )
-            }
-            (_, Some(&(_, b))) => b,
-            (Some(&(_, a)), None) => a,
-            (None, None) => Pose2::default(),
-        }
-    }
-
     /// A lidar scan whose first beam was cast at `first` and last by `now`: the scan,
     /// perception of what the estimator uses (labelled with the truth; on the scan de-skewed to
     /// `now` with `perception.deskew`) and the estimator's step at `now`.
@@ -385,15 +341,15 @@ impl Mission {
             return;
         };
         let deskew = self.scenario.scenario.perception.deskew && raw.time_increment > 0.0;
+        let trail: &[(u64, Pose2)] = self.odometry_trail.make_contiguous();
         let scan = if deskew {
-            let trail = &self.odometry_trail;
-            crate::perception::deskew(&raw, |t| Self::odometry_at(trail, t), now, &self.sensor)
+            crate::perception::deskew(&raw, |t| pose_at(trail, t), now, &self.sensor)
         } else {
             raw.clone()
         };
         // De-skewed, an observation also carries the odometry's error from its beams' mean time
         // to now.
-        let increments = &self.increment_trail;
+        let increments: &[(u64, u64, [[f64; 3]; 3])] = self.increment_trail.make_contiguous();
         let sensor = self.sensor;
         let extra = |beams: &[usize], kind, obs: [f64; 2]| {
             let mean = beams
@@ -401,7 +357,7 @@ impl Mission {
                 .map(|&i| raw.beam_time_ns(i) as f64)
                 .sum::<f64>()
                 / beams.len().max(1) as f64;
-            let relative = Self::relative_covariance(increments, mean as u64, now);
+            let relative = covariance_between(increments, mean as u64, now);
             crate::perception::deskew_covariance(kind, obs, &relative, &sensor)
         };
         let add = |c: &mut [[f64; 2]; 2], e: [[f64; 2]; 2]| {

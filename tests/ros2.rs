@@ -192,7 +192,16 @@ fn replaying_a_ros2_bag_maps_the_office_walls_from_scan_and_odom_alone() {
     assert!(stdout.contains("laser mount from /tf_static"), "{stdout}");
     // The bag's odometry carries its covariance: the model is not needed.
     assert!(stdout.contains("(0 without a covariance"), "{stdout}");
-    let csv = std::fs::read_to_string(out.join("map.csv")).unwrap();
+    let matched = walls_matched(&out.join("map.csv")).expect("every line a wall, once");
+    assert!(matched >= 10, "{matched} of the office's walls mapped");
+    assert!(out.join("slam.png").exists() && out.join("slam.tum").exists());
+}
+
+/// How many of the office's walls the lines of a replay's map.csv stand for, each within the
+/// office test's tolerances (3 cm, 1°) of its wall; an error naming the first line that is no
+/// wall or a wall's second line.
+fn walls_matched(map_csv: &Path) -> Result<usize, String> {
+    let csv = std::fs::read_to_string(map_csv).unwrap();
     let lines: Vec<(f64, f64)> = csv
         .lines()
         .skip(1)
@@ -202,8 +211,6 @@ fn replaying_a_ros2_bag_maps_the_office_walls_from_scan_and_odom_alone() {
             (f[2].parse().unwrap(), f[3].parse().unwrap())
         })
         .collect();
-    // Within the office test's tolerances (3 cm, 1°) of a true wall, each wall at most once,
-    // and most of the office's walls mapped.
     let walls = office_walls();
     let mut matched = std::collections::BTreeSet::new();
     for (rho, phi) in &lines {
@@ -214,24 +221,70 @@ fn replaying_a_ros2_bag_maps_the_office_walls_from_scan_and_odom_alone() {
                     && mjslam::geometry::wrap_angle(phi - w.phi).abs().to_degrees() < 1.0
             })
             .collect();
-        assert!(
-            !near.is_empty(),
-            "line ρ {rho:.3} m, φ {:.2}° is no wall of the office",
-            phi.to_degrees()
-        );
-        assert!(
-            matched.insert(near[0].name.clone()),
-            "{} mapped twice",
-            near[0].name
-        );
+        let Some(wall) = near.first() else {
+            return Err(format!(
+                "line ρ {rho:.3} m, φ {:.2}° is no wall of the office",
+                phi.to_degrees()
+            ));
+        };
+        if !matched.insert(wall.name.clone()) {
+            return Err(format!("{} mapped twice", wall.name));
+        }
     }
+    Ok(matched.len())
+}
+
+#[test]
+fn a_rotating_lidars_bag_is_de_skewed_on_replay_with_the_bags_odometry() {
+    // The office with a rotating lidar (`lidar.skew`), recorded as a ROS 2 bag, replayed from
+    // /scan and /odom with and without `[perception] deskew`.
+    let dir = tempfile::tempdir().unwrap();
+    let office = std::fs::read_to_string(common::repo().join("scenarios/office.toml")).unwrap();
+    let models = common::repo().join("models");
+    let skewed = office
+        .replace("\"../models", &format!("\"{}", models.display()))
+        .replace("[lidar]\n", "[lidar]\nskew = true\n");
+    assert!(skewed.contains("skew = true"));
+    let (plain, deskew) = (dir.path().join("skew.toml"), dir.path().join("deskew.toml"));
+    std::fs::write(&plain, &skewed).unwrap();
+    std::fs::write(&deskew, format!("{skewed}\n[perception]\ndeskew = true\n")).unwrap();
+    let bag = dir.path().join("skew.mcap");
+    let status = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .arg("run")
+        .arg(&plain)
+        .args(["--mcap-profile", "ros2", "--mcap"])
+        .arg(&bag)
+        .output()
+        .unwrap();
     assert!(
-        matched.len() >= 10,
-        "{} of {} walls mapped",
-        matched.len(),
-        walls.len()
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
     );
-    assert!(out.join("slam.png").exists() && out.join("slam.tum").exists());
+    let replay = |scenario: &Path, out: &Path| {
+        let r = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .arg("replay")
+            .arg(&bag)
+            .arg("--scenario")
+            .arg(scenario)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        String::from_utf8_lossy(&r.stdout).into_owned()
+    };
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let stdout = replay(&plain, &a);
+    assert!(stdout.contains("(0 de-skewed"), "{stdout}");
+    assert!(
+        walls_matched(&a.join("map.csv")).is_err(),
+        "skewed scans map only walls?"
+    );
+    let stdout = replay(&deskew, &b);
+    assert!(stdout.contains("(1337 de-skewed"), "{stdout}");
+    let matched = walls_matched(&b.join("map.csv")).unwrap();
+    assert!(matched >= 10, "{matched} walls");
 }
 
 #[test]

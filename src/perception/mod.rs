@@ -100,6 +100,49 @@ pub fn deskew_covariance(
     [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]]
 }
 
+/// The odometry's covariance over `(from_ns, to_ns]` from its increments `(start, end,
+/// covariance)`: their covariances summed, the ones that straddle either end in proportion
+/// (their frames' rotation over a scan period is neglected).
+pub fn covariance_between(
+    increments: &[(u64, u64, [[f64; 3]; 3])],
+    from_ns: u64,
+    to_ns: u64,
+) -> [[f64; 3]; 3] {
+    let mut sum = [[0.0; 3]; 3];
+    for &(start, end, c) in increments {
+        if end <= from_ns || start >= to_ns || end <= start {
+            continue;
+        }
+        let inside = (end.min(to_ns) - start.max(from_ns)) as f64 / (end - start) as f64;
+        for (row, c_row) in sum.iter_mut().zip(c) {
+            for (v, c) in row.iter_mut().zip(c_row) {
+                *v += inside * c;
+            }
+        }
+    }
+    sum
+}
+
+/// The pose at `t_ns` from poses `(stamp, pose)` in stamp order: interpolated between the two
+/// around it (the nearest end outside them).
+pub fn pose_at(poses: &[(u64, crate::geometry::Pose2)], t_ns: u64) -> crate::geometry::Pose2 {
+    use crate::geometry::{Pose2, wrap_angle};
+    let after = poses.partition_point(|&(t, _)| t < t_ns);
+    match (after.checked_sub(1).map(|i| poses[i]), poses.get(after)) {
+        (Some((t0, a)), Some(&(t1, b))) if t1 > t0 => {
+            let f = (t_ns - t0) as f64 / (t1 - t0) as f64;
+            Pose2::new(
+                a.x + f * (b.x - a.x),
+                a.y + f * (b.y - a.y),
+                a.theta + f * wrap_angle(b.theta - a.theta),
+            )
+        }
+        (_, Some(&(_, b))) => b,
+        (Some((_, a)), None) => a,
+        (None, None) => Pose2::default(),
+    }
+}
+
 /// Beam `i`'s return as a point in the sensor frame, m.
 pub fn point(scan: &LaserScan, i: usize) -> Vector2<f64> {
     let (s, c) = scan.angle(i).sin_cos();
