@@ -270,12 +270,26 @@ pub struct Lidar {
     pub min_range: f64,
     /// Standard deviation of the Gaussian range noise, m (default 0: none).
     pub range_noise_std: f64,
+    /// Range noise that grows with the range: σ(r) = `range_noise_std` + this · r, m per m
+    /// (default 0: the same σ at every range).
+    pub range_noise_per_m: f64,
     /// Probability that a beam's return is lost (reported as NaN), 0–1 (default 0).
     pub dropout_probability: f64,
+    /// Mixed pixels: the probability that a beam at a depth discontinuity (a neighbouring beam's
+    /// surface more than 0.1 m nearer or farther) returns a range between the two surfaces,
+    /// uniformly, as a real lidar's spot that falls on both does (default 0: none).
+    pub mixed_pixels: f64,
     /// A rotating lidar: the beams are spread over the scan period (1 / `rate`), each cast from
     /// the robot's pose at its own physics step, so a scan taken while the robot moves is
     /// skewed as a real one is (default false: every beam of a scan at one instant, as before).
     pub skew: bool,
+}
+
+impl Lidar {
+    /// The range noise's standard deviation at range `r`, m.
+    pub fn range_sigma(&self, r: f64) -> f64 {
+        self.range_noise_std + self.range_noise_per_m * r
+    }
 }
 
 impl Default for Lidar {
@@ -287,7 +301,9 @@ impl Default for Lidar {
             max_range: 8.0,
             min_range: 0.05,
             range_noise_std: 0.0,
+            range_noise_per_m: 0.0,
             dropout_probability: 0.0,
+            mixed_pixels: 0.0,
             skew: false,
         }
     }

@@ -92,3 +92,120 @@ fn no_ray_hits_the_robot_in_a_mission() {
     }
     assert!(returns > 100_000, "only {returns} returns");
 }
+
+/// The room with a glass pane (geom group 4) standing 1 m in front of its east wall.
+const GLASS_ROOM: &str = r#"<mujoco model="glass room">
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 0.1"/>
+    <geom name="wall_east" type="box" pos="2.1 0 0.5" size="0.1 3 0.5"/>
+    <geom name="wall_west" type="box" pos="-1.6 0 0.5" size="0.1 3 0.5"/>
+    <geom name="wall_north" type="box" pos="0 1.3 0.5" size="3 0.1 0.5"/>
+    <geom name="wall_south" type="box" pos="0 -1.9 0.5" size="3 0.1 0.5"/>
+    <geom name="glass" type="box" pos="1.0 0 0.5" size="0.01 0.5 0.5" group="4" rgba="0.6 0.8 0.9 0.3"/>
+  </worldbody>
+</mujoco>"#;
+
+#[test]
+fn the_lidar_sees_through_glass_to_the_wall_behind() {
+    let robot = common::robot();
+    let (_dir, room) = common::temp_file("glass.xml", GLASS_ROOM);
+    let start = Pose2::new(0.0, 0.0, 0.0);
+    let mut world = World::load(&room, &robot, &Perturbation::default(), 0.002, start).unwrap();
+    let lidar = Lidar::new(&scenario::Lidar::default(), noise_rng(0, 2));
+    let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
+    // Beam 180 points ahead (+x): through the pane at x = 1 to the east wall's face at x = 2.
+    let i = lidar
+        .bearings()
+        .iter()
+        .position(|b| b.abs() < 1e-9)
+        .unwrap();
+    let ahead = &hits[i];
+    let name = world.geom_name(ahead.geom.unwrap()).unwrap();
+    assert_eq!(name, "wall_east");
+    let lidar_x = robot.lidar_position[0];
+    assert!(
+        (ahead.distance - (2.0 - lidar_x)).abs() < 1e-3,
+        "{}",
+        ahead.distance
+    );
+}
+
+#[test]
+fn range_noise_grows_with_range_and_mixed_pixels_fall_between_the_surfaces() {
+    use mjslam::truth::BeamTruth;
+    let hit = |d: f64| BeamTruth {
+        distance: d,
+        geom: Some(0),
+    };
+    // Noise only: half the beams at 1 m, half at 6 m; σ = 1 cm + 0.5% of the range.
+    let cfg = scenario::Lidar {
+        beams: 200,
+        range_noise_std: 0.01,
+        range_noise_per_m: 0.005,
+        ..scenario::Lidar::default()
+    };
+    let mut lidar = Lidar::new(&cfg, noise_rng(3, 2));
+    let hits: Vec<BeamTruth> = (0..200)
+        .map(|i| hit(if i < 100 { 1.0 } else { 6.0 }))
+        .collect();
+    let (mut near, mut far) = (Vec::new(), Vec::new());
+    for _ in 0..200 {
+        let scan = lidar.scan(0, &hits);
+        for (i, r) in scan
+            .ranges
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.is_finite())
+        {
+            if i < 100 {
+                near.push(r - 1.0);
+            } else {
+                far.push(r - 6.0);
+            }
+        }
+    }
+    let sd = |e: &[f64]| (e.iter().map(|e| e * e).sum::<f64>() / e.len() as f64).sqrt();
+    // 20 000 samples each: σ within 2% (the sampling error of σ is about 0.5%).
+    assert!((sd(&near) / 0.015 - 1.0).abs() < 0.02, "{}", sd(&near));
+    assert!((sd(&far) / 0.040 - 1.0).abs() < 0.02, "{}", sd(&far));
+
+    // Mixed pixels, noise off: a pole at 2 m in front of a wall at 5 m, beams 40–59 on the
+    // pole. The pole's edge beams (40, 59) and the wall's next to it (39, 60) return between
+    // the two surfaces with probability 0.3; no other beam is touched.
+    let cfg = scenario::Lidar {
+        beams: 100,
+        mixed_pixels: 0.3,
+        ..scenario::Lidar::default()
+    };
+    let mut lidar = Lidar::new(&cfg, noise_rng(4, 2));
+    let hits: Vec<BeamTruth> = (0..100)
+        .map(|i| hit(if (40..60).contains(&i) { 2.0 } else { 5.0 }))
+        .collect();
+    let scans = 2000;
+    let mut mixed = [0usize; 100];
+    for _ in 0..scans {
+        let scan = lidar.scan(0, &hits);
+        for (i, r) in scan.ranges.iter().enumerate() {
+            let d = hits[i].distance;
+            if r.is_finite() && (r - d).abs() > 1e-12 {
+                assert!(
+                    (2.0..=5.0).contains(r),
+                    "beam {i}: {r} outside the two surfaces"
+                );
+                mixed[i] += 1;
+            }
+        }
+    }
+    for (i, &n) in mixed.iter().enumerate() {
+        let at_edge = [39, 40, 59, 60].contains(&i);
+        if at_edge {
+            // Binomial(2000, 0.3): mean 600, σ 20.5.
+            assert!(
+                (n as f64 - 600.0).abs() < 5.0 * 20.5,
+                "beam {i}: {n} mixed of {scans}"
+            );
+        } else {
+            assert_eq!(n, 0, "beam {i} is at no discontinuity");
+        }
+    }
+}

@@ -8,6 +8,10 @@ use crate::msg::LaserScan;
 use crate::scenario;
 use crate::truth::BeamTruth;
 
+/// A neighbouring beam's surface this much nearer or farther is a depth discontinuity, where
+/// mixed pixels happen (`lidar.mixed_pixels`), m.
+pub const MIXED_PIXEL_GAP: f64 = 0.1;
+
 pub struct Lidar {
     cfg: scenario::Lidar,
     angle_min: f64,
@@ -69,20 +73,39 @@ impl Lidar {
     pub fn scan(&mut self, stamp_ns: u64, hits: &[BeamTruth]) -> LaserScan {
         debug_assert_eq!(hits.len(), self.bearings.len());
         let (min, max) = (self.cfg.min_range, self.cfg.max_range);
-        let ranges = hits
-            .iter()
-            .map(|hit| {
-                // Both draws happen for every beam, so the noise sequence does not depend on
-                // what the beams hit.
+        let n_beams = hits.len();
+        let ranges = (0..n_beams)
+            .map(|i| {
+                let hit = &hits[i];
+                // Every draw happens for every beam, so the noise sequence does not depend on
+                // what the beams hit (the mixed-pixel draws only when they are on).
                 let n: f64 = self.rng.sample(StandardNormal);
                 let lost = self.rng.random::<f64>() < self.cfg.dropout_probability;
+                let mixed = (self.cfg.mixed_pixels > 0.0).then(|| {
+                    let (p, u): (f64, f64) = (self.rng.random(), self.rng.random());
+                    (p < self.cfg.mixed_pixels, u)
+                });
                 if !hit.distance.is_finite() {
                     return f64::INFINITY;
                 }
                 if lost {
                     return f64::NAN;
                 }
-                let r = hit.distance + self.cfg.range_noise_std * n;
+                let mut d = hit.distance;
+                if let Some((true, u)) = mixed {
+                    // The neighbour across a depth discontinuity, if any (the nearer side's
+                    // first): the spot falls partly on its surface.
+                    let neighbours = [(i + n_beams - 1) % n_beams, (i + 1) % n_beams];
+                    if let Some(other) = neighbours
+                        .iter()
+                        .map(|&j| hits[j].distance)
+                        .filter(|o| o.is_finite() && (o - d).abs() > MIXED_PIXEL_GAP)
+                        .min_by(|a, b| (a - d).abs().total_cmp(&(b - d).abs()))
+                    {
+                        d += u * (other - d);
+                    }
+                }
+                let r = d + self.cfg.range_sigma(d) * n;
                 if r < min || r > max { f64::INFINITY } else { r }
             })
             .collect();

@@ -41,14 +41,14 @@ pub struct Segment {
 
 pub struct LineExtractor {
     cfg: scenario::Lines,
-    range_noise_std: f64,
+    lidar: scenario::Lidar,
 }
 
 impl LineExtractor {
     pub fn new(cfg: &scenario::Lines, lidar: &scenario::Lidar) -> Self {
         Self {
             cfg: cfg.clone(),
-            range_noise_std: lidar.range_noise_std,
+            lidar: lidar.clone(),
         }
     }
 
@@ -100,14 +100,17 @@ impl LineExtractor {
     /// (at least 1 cm): returns from the neighbouring wall round a corner, which the split
     /// threshold is too coarse to cut off.
     fn trim(&self, pts: &[Vector2<f64>], mut a: usize, mut b: usize) -> (usize, usize) {
-        let limit = (2.0 * self.range_noise_std).max(0.01);
+        let limit = |p: &Vector2<f64>| (2.0 * self.lidar.range_sigma(p.norm())).max(0.01);
         while b - a > self.cfg.min_points as usize {
             let Some((alpha, rho, _)) = tls(&pts[a..b]) else {
                 break;
             };
             let res = |p: &Vector2<f64>| (p.x * alpha.cos() + p.y * alpha.sin() - rho).abs();
-            let (ra, rb) = (res(&pts[a]), res(&pts[b - 1]));
-            if ra.max(rb) <= limit {
+            let (ra, rb) = (
+                res(&pts[a]) / limit(&pts[a]),
+                res(&pts[b - 1]) / limit(&pts[b - 1]),
+            );
+            if ra.max(rb) <= 1.0 {
                 break;
             }
             if ra >= rb {
@@ -170,17 +173,16 @@ impl LineExtractor {
             let da = dalpha_dp.dot(&u);
             let dr = nrm.dot(&u) / npts + tc * da;
             let j = Vector2::new(dr, da);
-            cov += j * j.transpose();
+            cov += self.lidar.range_sigma(p.norm()).powi(2) * j * j.transpose();
         }
-        cov *= self.range_noise_std.powi(2);
         // A straight wall's residuals are the range noise seen along the normal: their
         // normalized sum of squares is χ²(N − 2). A segment bent round a corner or a door edge
         // fails the test (`residual_confidence`; 0 turns it off).
         if self.cfg.residual_confidence > 0.0 && pts.len() > 2 {
-            let sigma = self.range_noise_std.max(1e-9);
             let chi2: f64 = pts
                 .iter()
                 .map(|p| {
+                    let sigma = self.lidar.range_sigma(p.norm()).max(1e-9);
                     let e = nrm.dot(p) - rho;
                     let along = nrm.dot(&p.normalize()).abs().max(0.05);
                     (e / (sigma * along)).powi(2)

@@ -37,15 +37,16 @@ const MIN_INCIDENCE: f64 = 0.3;
 
 pub struct MarkDetector {
     cfg: scenario::Marks,
-    /// The lidar's range noise, m: the datasheet figure the fit's covariance scales with.
-    range_noise_std: f64,
+    /// The lidar, whose range noise (the datasheet figure, at the mark's range) the fit's
+    /// covariance scales with.
+    lidar: scenario::Lidar,
 }
 
 impl MarkDetector {
     pub fn new(cfg: &scenario::Marks, lidar: &scenario::Lidar) -> Self {
         Self {
             cfg: cfg.clone(),
-            range_noise_std: lidar.range_noise_std,
+            lidar: lidar.clone(),
         }
     }
 
@@ -80,7 +81,7 @@ impl MarkDetector {
                     .sum::<f64>()
                     / pts.len() as f64)
                     .sqrt();
-                if rms > 2.0 * self.range_noise_std + self.cfg.max_fit_residual {
+                if rms > 2.0 * self.lidar.range_sigma(obs.range) + self.cfg.max_fit_residual {
                     return None;
                 }
                 (obs.range <= self.cfg.max_range).then_some(Detection { obs, beams })
@@ -99,8 +100,8 @@ impl MarkDetector {
         let free = hi > lo && pts.len() >= 4;
         let mut radius = 0.5 * (lo + hi);
         let radius_var = (hi - lo).powi(2) / 12.0;
-        let sigma2 = self.range_noise_std.powi(2);
         let mean = pts.iter().sum::<Vector2<f64>>() / pts.len() as f64;
+        let sigma2 = self.lidar.range_sigma(mean.norm()).powi(2);
         // Start behind the returns' mean, seen from the sensor.
         let mut c = mean + radius * mean.normalize();
         // Jᵀ W J with W in units of 1/σ² (σ applied below); over (c, r) when the radius is

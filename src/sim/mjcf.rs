@@ -14,6 +14,10 @@ use crate::scenario::Perturbation;
 
 /// Geom group of every robot geom; worlds must not use it.
 pub const ROBOT_GEOM_GROUP: usize = 3;
+
+/// A world's geoms in this group are glass: solid to the robot, invisible to the lidar, whose
+/// beams pass through them to whatever is behind (or nothing).
+pub const GLASS_GEOM_GROUP: usize = 4;
 /// Name of the base body (carrying the free joint).
 pub const BASE_BODY: &str = "base";
 pub const BASE_JOINT: &str = "base_free";

@@ -201,6 +201,8 @@ impl World {
 
         let mut ray_groups = [1u8; 6];
         ray_groups[ROBOT_GEOM_GROUP] = 0;
+        // Glass: the lidar sees through it (to what is behind, or nothing).
+        ray_groups[mjcf::GLASS_GEOM_GROUP] = 0;
         let mut data = MjData::new(Box::new(model));
         {
             let q = &mut data.qpos_mut()[base_qpos..base_qpos + 7];

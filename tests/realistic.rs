@@ -1,0 +1,39 @@
+//! `scenarios/realistic.toml`: the office tour with a rotating lidar (de-skewed), range noise
+//! growing with range, mixed pixels and glass. SLAM still maps the walls and only the walls it
+//! can see: none of the glass, and the wall behind the glass partition.
+
+mod common;
+
+use mjslam::geometry::FeatureKind;
+use mjslam::mission::Mission;
+use mjslam::run::NoSink;
+
+#[test]
+fn the_realistic_office_is_mapped_without_its_glass() {
+    let s = common::scenario("realistic.toml");
+    assert!(s.scenario.lidar.skew && s.scenario.perception.deskew);
+    assert!(s.scenario.lidar.mixed_pixels > 0.0 && s.scenario.lidar.range_noise_per_m > 0.0);
+    let summary = Mission::new(s).unwrap().run(&mut NoSink).unwrap();
+    assert!(summary.end.route_done);
+    let rec = summary.slam.unwrap();
+    assert_eq!(rec.wrong_associations(), 0);
+    assert!(
+        rec.slam_ate() < 0.02 && rec.slam_ate() < 0.05 * rec.odometry_ate(),
+        "ATE {:.4} m, odometry {:.4} m",
+        rec.slam_ate(),
+        rec.odometry_ate()
+    );
+    let mapped = rec.features_per_truth(FeatureKind::Line);
+    for glass in mapped
+        .keys()
+        .filter(|k| k.starts_with("divider_north") || k.starts_with("glass"))
+    {
+        panic!("the glass {glass} was mapped: {mapped:?}");
+    }
+    // The walls the glass stands in front of (the east wall behind the partition, the north
+    // wall behind the divider) are mapped, once each.
+    for wall in ["wall_east.-x", "wall_north.-y"] {
+        assert_eq!(mapped.get(wall), Some(&1), "{wall}: {mapped:?}");
+    }
+    assert_eq!(rec.spurious_lines(), 0);
+}
