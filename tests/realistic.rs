@@ -24,12 +24,11 @@ fn the_realistic_office_is_mapped_without_its_glass() {
         rec.odometry_ate()
     );
     let mapped = rec.features_per_truth(FeatureKind::Line);
-    for glass in mapped
+    let glass: Vec<&String> = mapped
         .keys()
         .filter(|k| k.starts_with("divider_north") || k.starts_with("glass"))
-    {
-        panic!("the glass {glass} was mapped: {mapped:?}");
-    }
+        .collect();
+    assert!(glass.is_empty(), "glass mapped: {glass:?} of {mapped:?}");
     // The walls the glass stands in front of (the east wall behind the partition, the north
     // wall behind the divider) are mapped, once each.
     for wall in ["wall_east.-x", "wall_north.-y"] {
