@@ -73,21 +73,136 @@ const CHUNK_SIZE: u64 = 256 * 1024;
 /// The open chunk is written out this often, ns of simulated time.
 const FLUSH_PERIOD_NS: u64 = 1_000_000_000;
 
-type McapWriter = mcap::Writer<BufWriter<File>>;
+pub(super) type McapWriter = mcap::Writer<BufWriter<File>>;
+
+/// One MCAP file being written, as both profiles write it (this one and ROS 2's,
+/// [`super::ros2`]): LZ4 chunks of at most [`CHUNK_SIZE`], cut at least every simulated second
+/// ([`FLUSH_PERIOD_NS`]), a sequence number per message, the count per topic, and the first
+/// error kept for `finish` (a sink cannot fail mid-step).
+pub(super) struct McapFile {
+    path: PathBuf,
+    writer: Option<McapWriter>,
+    /// The channel of each topic.
+    pub channels: BTreeMap<&'static str, u16>,
+    counts: BTreeMap<&'static str, u64>,
+    sequence: u32,
+    error: Option<anyhow::Error>,
+    last_flush_ns: u64,
+}
+
+impl McapFile {
+    pub fn create(path: &Path, profile: &str) -> Result<Self> {
+        let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let writer = mcap::WriteOptions::new()
+            // LZ4: zstd (even at level 1) was the largest single cost of logging.
+            .compression(Some(mcap::Compression::Lz4))
+            .chunk_size(Some(CHUNK_SIZE))
+            .profile(profile)
+            .library(format!("mjslam {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .with_context(|| format!("starting the MCAP file {}", path.display()))?;
+        Ok(Self {
+            path: path.to_owned(),
+            writer: Some(writer),
+            channels: BTreeMap::new(),
+            counts: BTreeMap::new(),
+            sequence: 0,
+            error: None,
+            last_flush_ns: 0,
+        })
+    }
+
+    /// Runs `f` on the open writer and the channel table, unless an error came first; keeps
+    /// the first error.
+    pub fn with(
+        &mut self,
+        f: impl FnOnce(&mut McapWriter, &mut BTreeMap<&'static str, u16>) -> Result<()>,
+    ) {
+        if self.error.is_some() {
+            return;
+        }
+        let w = self.writer.as_mut().expect("open until finish");
+        if let Err(e) = f(w, &mut self.channels) {
+            self.fail(e);
+        }
+    }
+
+    /// Keeps `e` as the file's error, unless one came first.
+    pub fn fail(&mut self, e: anyhow::Error) {
+        if self.error.is_none() {
+            self.error = Some(e.context(format!("writing {}", self.path.display())));
+        }
+    }
+
+    /// Writes one message on `topic`'s channel; cuts the chunk when a simulated second has
+    /// passed since the last cut.
+    pub fn write(&mut self, topic: &'static str, stamp_ns: u64, data: &[u8]) {
+        self.sequence += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[topic],
+            sequence: self.sequence,
+            log_time: stamp_ns,
+            publish_time: stamp_ns,
+        };
+        let flush = stamp_ns >= self.last_flush_ns + FLUSH_PERIOD_NS;
+        if flush {
+            self.last_flush_ns = stamp_ns;
+        }
+        let mut written = false;
+        self.with(|w, _| {
+            if flush {
+                w.flush()?;
+            }
+            w.write_to_known_channel(&header, data)?;
+            written = true;
+            Ok(())
+        });
+        if written {
+            *self.counts.entry(topic).or_insert(0) += 1;
+        }
+    }
+
+    /// Messages written so far, per topic.
+    pub fn counts(&self) -> &BTreeMap<&'static str, u64> {
+        &self.counts
+    }
+
+    /// "wrote PATH (WHAT N messages: /topic n, …)".
+    pub fn report(&self, what: &str) -> String {
+        let total: u64 = self.counts.values().sum();
+        let per: Vec<String> = self
+            .counts
+            .iter()
+            .map(|(t, n)| format!("{t} {n}"))
+            .collect();
+        format!(
+            "wrote {} ({what}{total} messages: {})",
+            self.path.display(),
+            per.join(", ")
+        )
+    }
+
+    /// Writes the summary and closes the file; the first error the file met, if any.
+    pub fn finish(&mut self) -> Result<()> {
+        if let Some(mut w) = self.writer.take() {
+            let done = w
+                .finish()
+                .with_context(|| format!("finishing {}", self.path.display()));
+            if self.error.is_none()
+                && let Err(e) = done
+            {
+                self.error = Some(e);
+            }
+        }
+        self.error.take().map_or(Ok(()), Err)
+    }
+}
 
 /// Writes a run to an MCAP file.
 pub struct McapSink {
-    path: PathBuf,
-    writer: Option<McapWriter>,
-    channels: BTreeMap<&'static str, u16>,
-    sequence: u32,
-    /// Messages written per topic.
-    counts: BTreeMap<&'static str, u64>,
-    /// The first write error; reported by `finish` (a sink cannot fail mid-step).
-    error: Option<anyhow::Error>,
+    file: McapFile,
     sensor: Pose2,
     last_truth_ns: u64,
-    last_flush_ns: u64,
     /// The true world's scene, re-sent every [`WORLD_PERIOD_NS`].
     world: Option<fg::SceneUpdate>,
     last_world_ns: u64,
@@ -100,101 +215,23 @@ pub struct McapSink {
 
 impl McapSink {
     pub fn create(path: &Path) -> Result<Self> {
-        let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        let writer = mcap::WriteOptions::new()
-            // LZ4: zstd (even at level 1) was the largest single cost of logging.
-            .compression(Some(mcap::Compression::Lz4))
-            .chunk_size(Some(CHUNK_SIZE))
-            .profile("")
-            .library(format!("mjslam {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
-            .with_context(|| format!("starting the MCAP file {}", path.display()))?;
         let mut sink = Self {
-            path: path.to_owned(),
-            writer: Some(writer),
-            channels: BTreeMap::new(),
-            sequence: 0,
-            counts: BTreeMap::new(),
-            error: None,
+            file: McapFile::create(path, "")?,
             sensor: Pose2::default(),
             last_truth_ns: 0,
-            last_flush_ns: 0,
             world: None,
             last_world_ns: 0,
             map: super::MapSchedule::default(),
             has_slam: false,
             last_truth: Pose2::default(),
         };
-        sink.try_(|s| s.add_channels());
+        sink.file.with(add_channels);
         Ok(sink)
     }
 
     /// Messages written so far, per topic.
     pub fn counts(&self) -> &BTreeMap<&'static str, u64> {
-        &self.counts
-    }
-
-    fn add_channels(&mut self) -> Result<()> {
-        let w = self.writer.as_mut().expect("open until finish");
-        let json = |w: &mut McapWriter, name: &str, schema: schemars::Schema| -> Result<u16> {
-            let data = serde_json::to_vec(&schema)?;
-            Ok(w.add_schema(name, "jsonschema", &data)?)
-        };
-        let fox = |w: &mut McapWriter, s: Option<foxglove::Schema>| -> Result<u16> {
-            let s = s.expect("foxglove's well-known messages have schemas");
-            Ok(w.add_schema(&s.name, &s.encoding, &s.data)?)
-        };
-        let none = BTreeMap::new();
-        let pose = fox(w, fg::PoseInFrame::get_schema())?;
-        let json_topics: [(&'static str, &str, schemars::Schema); 8] = [
-            (
-                RUN_START,
-                "mjslam.RunStart",
-                schemars::schema_for!(RunStartSchema),
-            ),
-            (
-                TRUTH_OBSERVATIONS,
-                "mjslam.ObservationTruth",
-                schemars::schema_for!(ObservationTruth),
-            ),
-            (
-                WHEEL_TICKS,
-                "mjslam.WheelTicks",
-                schemars::schema_for!(WheelTicks),
-            ),
-            (
-                ODOMETRY,
-                "mjslam.OdometryRecord",
-                schemars::schema_for!(OdometryRecord),
-            ),
-            (MARKS, "mjslam.PointScan", schemars::schema_for!(PointScan)),
-            (LINES, "mjslam.LineScan", schemars::schema_for!(LineScan)),
-            (SLAM_STEP, "mjslam.StepLog", schemars::schema_for!(Step)),
-            (RUN_END, "mjslam.RunEnd", schemars::schema_for!(RunEnd)),
-        ];
-        for (topic, name, schema) in json_topics {
-            let id = json(w, name, schema)?;
-            let ch = w.add_channel(id, topic, "json", &none)?;
-            self.channels.insert(topic, ch);
-        }
-        for topic in [TRUTH_POSE, ODOMETRY_POSE, SLAM_POSE] {
-            let ch = w.add_channel(pose, topic, "protobuf", &none)?;
-            self.channels.insert(topic, ch);
-        }
-        let scan = fox(w, fg::LaserScan::get_schema())?;
-        self.channels.insert(
-            LIDAR_SCAN,
-            w.add_channel(scan, LIDAR_SCAN, "protobuf", &none)?,
-        );
-        let tf = fox(w, fg::FrameTransforms::get_schema())?;
-        self.channels
-            .insert(TF, w.add_channel(tf, TF, "protobuf", &none)?);
-        let scene = fox(w, fg::SceneUpdate::get_schema())?;
-        for topic in [SCENE_WORLD, SCENE_MAP] {
-            self.channels
-                .insert(topic, w.add_channel(scene, topic, "protobuf", &none)?);
-        }
-        Ok(())
+        self.file.counts()
     }
 
     /// `world → base_link` (`robot`) and `base_link → lidar` at `ns`.
@@ -218,37 +255,14 @@ impl McapSink {
         self.proto(TF, ns, &msg);
     }
 
-    fn try_(&mut self, f: impl FnOnce(&mut Self) -> Result<()>) {
-        if self.error.is_none()
-            && let Err(e) = f(self)
-        {
-            self.error = Some(e.context(format!("writing {}", self.path.display())));
-        }
-    }
-
     fn write_bytes(&mut self, topic: &'static str, stamp_ns: u64, data: &[u8]) {
-        self.try_(|s| {
-            let channel_id = s.channels[topic];
-            s.sequence += 1;
-            let header = mcap::records::MessageHeader {
-                channel_id,
-                sequence: s.sequence,
-                log_time: stamp_ns,
-                publish_time: stamp_ns,
-            };
-            s.writer
-                .as_mut()
-                .expect("open until finish")
-                .write_to_known_channel(&header, data)?;
-            *s.counts.entry(topic).or_insert(0) += 1;
-            Ok(())
-        });
+        self.file.write(topic, stamp_ns, data);
     }
 
     fn json<T: serde::Serialize>(&mut self, topic: &'static str, stamp_ns: u64, msg: &T) {
         match serde_json::to_vec(msg) {
             Ok(data) => self.write_bytes(topic, stamp_ns, &data),
-            Err(e) => self.try_(|_| Err(e.into())),
+            Err(e) => self.file.fail(e.into()),
         }
     }
 
@@ -257,11 +271,72 @@ impl McapSink {
         match msg.encode(&mut buf) {
             Ok(()) => self.write_bytes(topic, stamp_ns, &buf),
             Err(e) => {
-                let e = anyhow::anyhow!("encoding a {topic} message: {e}");
-                self.try_(|_| Err(e));
+                self.file
+                    .fail(anyhow::anyhow!("encoding a {topic} message: {e}"));
             }
         }
     }
+}
+
+/// The foxglove profile's schemas and channels.
+fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) -> Result<()> {
+    let json = |w: &mut McapWriter, name: &str, schema: schemars::Schema| -> Result<u16> {
+        let data = serde_json::to_vec(&schema)?;
+        Ok(w.add_schema(name, "jsonschema", &data)?)
+    };
+    let fox = |w: &mut McapWriter, s: Option<foxglove::Schema>| -> Result<u16> {
+        let s = s.expect("foxglove's well-known messages have schemas");
+        Ok(w.add_schema(&s.name, &s.encoding, &s.data)?)
+    };
+    let none = BTreeMap::new();
+    let pose = fox(w, fg::PoseInFrame::get_schema())?;
+    let json_topics: [(&'static str, &str, schemars::Schema); 8] = [
+        (
+            RUN_START,
+            "mjslam.RunStart",
+            schemars::schema_for!(RunStartSchema),
+        ),
+        (
+            TRUTH_OBSERVATIONS,
+            "mjslam.ObservationTruth",
+            schemars::schema_for!(ObservationTruth),
+        ),
+        (
+            WHEEL_TICKS,
+            "mjslam.WheelTicks",
+            schemars::schema_for!(WheelTicks),
+        ),
+        (
+            ODOMETRY,
+            "mjslam.OdometryRecord",
+            schemars::schema_for!(OdometryRecord),
+        ),
+        (MARKS, "mjslam.PointScan", schemars::schema_for!(PointScan)),
+        (LINES, "mjslam.LineScan", schemars::schema_for!(LineScan)),
+        (SLAM_STEP, "mjslam.StepLog", schemars::schema_for!(Step)),
+        (RUN_END, "mjslam.RunEnd", schemars::schema_for!(RunEnd)),
+    ];
+    for (topic, name, schema) in json_topics {
+        let id = json(w, name, schema)?;
+        let ch = w.add_channel(id, topic, "json", &none)?;
+        channels.insert(topic, ch);
+    }
+    for topic in [TRUTH_POSE, ODOMETRY_POSE, SLAM_POSE] {
+        let ch = w.add_channel(pose, topic, "protobuf", &none)?;
+        channels.insert(topic, ch);
+    }
+    let scan = fox(w, fg::LaserScan::get_schema())?;
+    channels.insert(
+        LIDAR_SCAN,
+        w.add_channel(scan, LIDAR_SCAN, "protobuf", &none)?,
+    );
+    let tf = fox(w, fg::FrameTransforms::get_schema())?;
+    channels.insert(TF, w.add_channel(tf, TF, "protobuf", &none)?);
+    let scene = fox(w, fg::SceneUpdate::get_schema())?;
+    for topic in [SCENE_WORLD, SCENE_MAP] {
+        channels.insert(topic, w.add_channel(scene, topic, "protobuf", &none)?);
+    }
+    Ok(())
 }
 
 /// The JSON Schema of `/run/start` (RunStart holds the true map, whose types need no schema of
@@ -378,8 +453,7 @@ impl Sink for McapSink {
     fn start(&mut self, start: &RunStart) {
         self.sensor = start.sensor;
         self.json(RUN_START, 0, start);
-        self.try_(|s| {
-            let w = s.writer.as_mut().expect("open until finish");
+        self.file.with(|w, _| {
             w.write_metadata(&mcap::records::Metadata {
                 name: "mjslam".into(),
                 metadata: BTreeMap::from([
@@ -439,10 +513,6 @@ impl Sink for McapSink {
 
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
         self.last_truth_ns = stamp_ns;
-        if stamp_ns >= self.last_flush_ns + FLUSH_PERIOD_NS {
-            self.last_flush_ns = stamp_ns;
-            self.try_(|s| Ok(s.writer.as_mut().expect("open until finish").flush()?));
-        }
         self.proto(TRUTH_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
         self.last_truth = *pose;
         if stamp_ns >= self.last_world_ns + WORLD_PERIOD_NS
@@ -539,17 +609,7 @@ impl Sink for McapSink {
     }
 
     fn report(&self) -> Option<String> {
-        let total: u64 = self.counts.values().sum();
-        let per: Vec<String> = self
-            .counts
-            .iter()
-            .map(|(t, n)| format!("{t} {n}"))
-            .collect();
-        Some(format!(
-            "wrote {} ({total} messages: {})",
-            self.path.display(),
-            per.join(", ")
-        ))
+        Some(self.file.report(""))
     }
 
     fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
@@ -557,19 +617,6 @@ impl Sink for McapSink {
             let ns = self.last_truth_ns;
             self.json(RUN_END, ns, end);
         }
-        if let Some(mut w) = self.writer.take() {
-            let done = w
-                .finish()
-                .with_context(|| format!("finishing {}", self.path.display()));
-            if self.error.is_none()
-                && let Err(e) = done
-            {
-                self.error = Some(e);
-            }
-        }
-        match self.error.take() {
-            Some(e) => Err(e),
-            None => Ok(()),
-        }
+        self.file.finish()
     }
 }

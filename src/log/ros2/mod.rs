@@ -23,13 +23,12 @@ pub mod bag;
 pub mod msgs;
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use nalgebra::Matrix3;
 
+use super::mcap::{McapFile, McapWriter};
 use crate::estimate::Step;
 use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
@@ -59,22 +58,10 @@ const UNKNOWN_VARIANCE: f64 = 1e6;
 /// rosbag2's QoS for latched topics (`/tf_static`, maps sent once): transient local.
 const LATCHED_QOS: &str = "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
 
-/// As the foxglove MCAP: chunks of at most 256 KiB, and one at least every simulated second.
-const CHUNK_SIZE: u64 = 256 * 1024;
-const FLUSH_PERIOD_NS: u64 = 1_000_000_000;
-
-type McapWriter = mcap::Writer<BufWriter<File>>;
-
 /// Writes a run as a ROS 2 bag (see the module's documentation).
 pub struct Ros2Sink {
-    path: PathBuf,
-    writer: Option<McapWriter>,
-    /// Channel of each topic.
-    channels: BTreeMap<&'static str, u16>,
-    counts: BTreeMap<&'static str, u64>,
-    sequence: u32,
-    error: Option<anyhow::Error>,
-    last_flush_ns: u64,
+    /// The file, written as the foxglove profile's is (chunks, flushes, errors).
+    file: McapFile,
     last_ns: u64,
     has_slam: bool,
     scan_time: f32,
@@ -88,22 +75,8 @@ pub struct Ros2Sink {
 
 impl Ros2Sink {
     pub fn create(path: &Path) -> Result<Self> {
-        let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        let writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Lz4))
-            .chunk_size(Some(CHUNK_SIZE))
-            .profile("ros2")
-            .library(format!("mjslam {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
-            .with_context(|| format!("starting the MCAP file {}", path.display()))?;
         let mut sink = Self {
-            path: path.to_owned(),
-            writer: Some(writer),
-            channels: BTreeMap::new(),
-            counts: BTreeMap::new(),
-            sequence: 0,
-            error: None,
-            last_flush_ns: 0,
+            file: McapFile::create(path, "ros2")?,
             last_ns: 0,
             has_slam: false,
             scan_time: 0.0,
@@ -113,86 +86,22 @@ impl Ros2Sink {
             odometry: Pose2::default(),
             map: super::MapSchedule::default(),
         };
-        sink.try_(|s| s.add_channels());
+        sink.file.with(add_channels);
         Ok(sink)
     }
 
     /// Messages written so far, per topic.
     pub fn counts(&self) -> &BTreeMap<&'static str, u64> {
-        &self.counts
-    }
-
-    fn add_channels(&mut self) -> Result<()> {
-        let w = self.writer.as_mut().expect("open until finish");
-        let mut schemas: BTreeMap<&'static str, u16> = BTreeMap::new();
-        let mut schema = |w: &mut McapWriter, name: &'static str, text: &str| -> Result<u16> {
-            if let Some(&id) = schemas.get(name) {
-                return Ok(id);
-            }
-            let id = w.add_schema(name, "ros2msg", text.as_bytes())?;
-            schemas.insert(name, id);
-            Ok(id)
-        };
-        fn of<T: Ros2Message>() -> (&'static str, &'static str) {
-            (T::NAME, T::DEFINITION)
-        }
-        let topics: [(&'static str, (&'static str, &'static str), bool); 15] = [
-            (SCAN, of::<msgs::LaserScan>(), false),
-            (ODOM, of::<Odometry>(), false),
-            (JOINT_STATES, of::<JointState>(), false),
-            (TF, of::<TfMessage>(), false),
-            (TF_STATIC, of::<TfMessage>(), true),
-            (GROUND_TRUTH_POSE, of::<PoseWithCovarianceStamped>(), false),
-            (SLAM_POSE, of::<PoseWithCovarianceStamped>(), false),
-            (SLAM_MAP, of::<MarkerArray>(), false),
-            (GROUND_TRUTH_MAP, of::<MarkerArray>(), true),
-            (RUN_START, of::<Record>(), true),
-            (OBSERVATION_TRUTH, of::<Record>(), false),
-            (MARKS, of::<Record>(), false),
-            (LINES, of::<Record>(), false),
-            (SLAM_STEP, of::<Record>(), false),
-            (RUN_END, of::<Record>(), false),
-        ];
-        for (topic, (name, text), latched) in topics {
-            let id = schema(w, name, text)?;
-            let metadata = if latched {
-                BTreeMap::from([("offered_qos_profiles".into(), LATCHED_QOS.into())])
-            } else {
-                BTreeMap::new()
-            };
-            let ch = w.add_channel(id, topic, "cdr", &metadata)?;
-            self.channels.insert(topic, ch);
-        }
-        Ok(())
-    }
-
-    fn try_(&mut self, f: impl FnOnce(&mut Self) -> Result<()>) {
-        if self.error.is_none()
-            && let Err(e) = f(self)
-        {
-            self.error = Some(e.context(format!("writing {}", self.path.display())));
-        }
+        self.file.counts()
     }
 
     fn write<T: Ros2Message>(&mut self, topic: &'static str, stamp_ns: u64, msg: &T) {
-        self.try_(|s| {
-            let data = to_cdr(msg).with_context(|| format!("encoding a {topic} message"))?;
-            s.sequence += 1;
-            let header = mcap::records::MessageHeader {
-                channel_id: s.channels[topic],
-                sequence: s.sequence,
-                log_time: stamp_ns,
-                publish_time: stamp_ns,
-            };
-            let w = s.writer.as_mut().expect("open until finish");
-            w.write_to_known_channel(&header, &data)?;
-            *s.counts.entry(topic).or_insert(0) += 1;
-            if stamp_ns >= s.last_flush_ns + FLUSH_PERIOD_NS {
-                s.last_flush_ns = stamp_ns;
-                w.flush()?;
-            }
-            Ok(())
-        });
+        match to_cdr(msg) {
+            Ok(data) => self.file.write(topic, stamp_ns, &data),
+            Err(e) => self
+                .file
+                .fail(anyhow::anyhow!("encoding a {topic} message: {e}")),
+        }
         self.last_ns = self.last_ns.max(stamp_ns);
     }
 
@@ -206,10 +115,9 @@ impl Ros2Sink {
                     json,
                 },
             ),
-            Err(e) => self.try_(|_| Err(e.into())),
+            Err(e) => self.file.fail(e.into()),
         }
     }
-
     fn tf(&mut self, topic: &'static str, ns: u64, transforms: &[(&str, &str, Pose2)]) {
         let msg = TfMessage {
             transforms: transforms
@@ -230,6 +138,50 @@ impl Ros2Sink {
         };
         self.write(topic, ns, &msg);
     }
+}
+
+/// The ROS 2 profile's schemas and channels.
+fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) -> Result<()> {
+    let mut schemas: BTreeMap<&'static str, u16> = BTreeMap::new();
+    let mut schema = |w: &mut McapWriter, name: &'static str, text: &str| -> Result<u16> {
+        if let Some(&id) = schemas.get(name) {
+            return Ok(id);
+        }
+        let id = w.add_schema(name, "ros2msg", text.as_bytes())?;
+        schemas.insert(name, id);
+        Ok(id)
+    };
+    fn of<T: Ros2Message>() -> (&'static str, &'static str) {
+        (T::NAME, T::DEFINITION)
+    }
+    let topics: [(&'static str, (&'static str, &'static str), bool); 15] = [
+        (SCAN, of::<msgs::LaserScan>(), false),
+        (ODOM, of::<Odometry>(), false),
+        (JOINT_STATES, of::<JointState>(), false),
+        (TF, of::<TfMessage>(), false),
+        (TF_STATIC, of::<TfMessage>(), true),
+        (GROUND_TRUTH_POSE, of::<PoseWithCovarianceStamped>(), false),
+        (SLAM_POSE, of::<PoseWithCovarianceStamped>(), false),
+        (SLAM_MAP, of::<MarkerArray>(), false),
+        (GROUND_TRUTH_MAP, of::<MarkerArray>(), true),
+        (RUN_START, of::<Record>(), true),
+        (OBSERVATION_TRUTH, of::<Record>(), false),
+        (MARKS, of::<Record>(), false),
+        (LINES, of::<Record>(), false),
+        (SLAM_STEP, of::<Record>(), false),
+        (RUN_END, of::<Record>(), false),
+    ];
+    for (topic, (name, text), latched) in topics {
+        let id = schema(w, name, text)?;
+        let metadata = if latched {
+            BTreeMap::from([("offered_qos_profiles".into(), LATCHED_QOS.into())])
+        } else {
+            BTreeMap::new()
+        };
+        let ch = w.add_channel(id, topic, "cdr", &metadata)?;
+        channels.insert(topic, ch);
+    }
+    Ok(())
 }
 
 /// A planar pose as a ROS pose.
@@ -477,17 +429,7 @@ impl Sink for Ros2Sink {
     }
 
     fn report(&self) -> Option<String> {
-        let total: u64 = self.counts.values().sum();
-        let per: Vec<String> = self
-            .counts
-            .iter()
-            .map(|(t, n)| format!("{t} {n}"))
-            .collect();
-        Some(format!(
-            "wrote {} (ROS 2, {total} messages: {})",
-            self.path.display(),
-            per.join(", ")
-        ))
+        Some(self.file.report("ROS 2, "))
     }
 
     fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
@@ -495,20 +437,7 @@ impl Sink for Ros2Sink {
             let ns = self.last_ns;
             self.record(RUN_END, ns, end);
         }
-        if let Some(mut w) = self.writer.take() {
-            let done = w
-                .finish()
-                .with_context(|| format!("finishing {}", self.path.display()));
-            if self.error.is_none()
-                && let Err(e) = done
-            {
-                self.error = Some(e);
-            }
-        }
-        match self.error.take() {
-            Some(e) => Err(e),
-            None => Ok(()),
-        }
+        self.file.finish()
     }
 }
 
