@@ -741,26 +741,12 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                 } else {
                     raw.clone()
                 };
-                let extra = |beams: &[usize], kind, obs: [f64; 2]| {
-                    let mean = beams
-                        .iter()
-                        .map(|&i| raw.beam_time_ns(i) as f64)
-                        .sum::<f64>()
-                        / beams.len().max(1) as f64;
-                    let relative = mjslam::perception::covariance_between(
-                        &increments,
-                        raw.stamp_ns,
-                        mean as u64,
-                    );
-                    mjslam::perception::deskew_covariance(kind, obs, &relative, &sensor)
-                };
-                let add = |c: &mut [[f64; 2]; 2], e: [[f64; 2]; 2]| {
-                    for (row, e_row) in c.iter_mut().zip(e) {
-                        for (v, e) in row.iter_mut().zip(e_row) {
-                            *v += e;
-                        }
-                    }
-                };
+                let error = skewed.then_some(mjslam::perception::DeskewError {
+                    raw,
+                    reference_ns: raw.stamp_ns,
+                    increments: &increments,
+                    sensor,
+                });
                 let marks = est.uses(FeatureKind::Point).then(|| PointScan {
                     stamp_ns: scan.stamp_ns,
                     sensor,
@@ -769,10 +755,9 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                         .into_iter()
                         .map(|d| {
                             let mut obs = d.obs;
-                            if skewed {
-                                let e =
-                                    extra(&d.beams, FeatureKind::Point, [obs.range, obs.bearing]);
-                                add(&mut obs.covariance, e);
+                            if let Some(e) = &error {
+                                let o = [obs.range, obs.bearing];
+                                e.add_to(&mut obs.covariance, FeatureKind::Point, o, &d.beams);
                             }
                             obs
                         })
@@ -786,9 +771,9 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                         .into_iter()
                         .map(|g| {
                             let mut obs = g.obs;
-                            if skewed {
-                                let e = extra(&g.beams, FeatureKind::Line, [obs.rho, obs.alpha]);
-                                add(&mut obs.covariance, e);
+                            if let Some(e) = &error {
+                                let o = [obs.rho, obs.alpha];
+                                e.add_to(&mut obs.covariance, FeatureKind::Line, o, &g.beams);
                             }
                             obs
                         })

@@ -24,7 +24,7 @@ use crate::hw::odometry::Odometry;
 use crate::msg::{LineScan, PointScan};
 use crate::perception::lines::LineExtractor;
 use crate::perception::marks::MarkDetector;
-use crate::perception::{covariance_between, pose_at};
+use crate::perception::pose_at;
 use crate::robot::RobotDescription;
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
@@ -350,23 +350,12 @@ impl Mission {
         // De-skewed, an observation also carries the odometry's error from its beams' mean time
         // to now.
         let increments: &[(u64, u64, [[f64; 3]; 3])] = self.increment_trail.make_contiguous();
-        let sensor = self.sensor;
-        let extra = |beams: &[usize], kind, obs: [f64; 2]| {
-            let mean = beams
-                .iter()
-                .map(|&i| raw.beam_time_ns(i) as f64)
-                .sum::<f64>()
-                / beams.len().max(1) as f64;
-            let relative = covariance_between(increments, mean as u64, now);
-            crate::perception::deskew_covariance(kind, obs, &relative, &sensor)
-        };
-        let add = |c: &mut [[f64; 2]; 2], e: [[f64; 2]; 2]| {
-            for r in 0..2 {
-                for k in 0..2 {
-                    c[r][k] += e[r][k];
-                }
-            }
-        };
+        let error = deskew.then_some(crate::perception::DeskewError {
+            raw: &raw,
+            reference_ns: now,
+            increments,
+            sensor: self.sensor,
+        });
         let truth_pose = self.world.truth().pose;
         let mut truth = ObservationTruth {
             stamp_ns: now,
@@ -387,9 +376,9 @@ impl Mission {
                     .zip(&truth.marks)
                     .map(|(d, id)| {
                         let mut obs = d.obs;
-                        if deskew {
-                            let e = extra(&d.beams, FeatureKind::Point, [obs.range, obs.bearing]);
-                            add(&mut obs.covariance, e);
+                        if let Some(e) = &error {
+                            let o = [obs.range, obs.bearing];
+                            e.add_to(&mut obs.covariance, FeatureKind::Point, o, &d.beams);
                         }
                         // Distinguishable marks: the detector reads the mark's identity (the
                         // lecture's colour), the simulator's geom name.
@@ -415,9 +404,9 @@ impl Mission {
                     .into_iter()
                     .map(|seg| {
                         let mut obs = seg.obs;
-                        if deskew {
-                            let e = extra(&seg.beams, FeatureKind::Line, [obs.rho, obs.alpha]);
-                            add(&mut obs.covariance, e);
+                        if let Some(e) = &error {
+                            let o = [obs.rho, obs.alpha];
+                            e.add_to(&mut obs.covariance, FeatureKind::Line, o, &seg.beams);
                         }
                         obs
                     })

@@ -100,6 +100,43 @@ pub fn deskew_covariance(
     [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]]
 }
 
+/// What a scan de-skewed to `reference_ns` (from `raw`, as measured) adds to each observation's
+/// covariance: the odometry's error from its beams' mean time to the reference
+/// ([`covariance_between`] of the odometry's `increments`, through [`deskew_covariance`]).
+pub struct DeskewError<'a> {
+    pub raw: &'a LaserScan,
+    pub reference_ns: u64,
+    pub increments: &'a [(u64, u64, [[f64; 3]; 3])],
+    pub sensor: crate::geometry::Pose2,
+}
+
+impl DeskewError<'_> {
+    /// Adds it to `covariance`, an observation of `kind` (`obs`: ρ, α or range, bearing) made
+    /// of `beams`.
+    pub fn add_to(
+        &self,
+        covariance: &mut [[f64; 2]; 2],
+        kind: crate::geometry::FeatureKind,
+        obs: [f64; 2],
+        beams: &[usize],
+    ) {
+        let mean = beams
+            .iter()
+            .map(|&i| self.raw.beam_time_ns(i) as f64)
+            .sum::<f64>()
+            / beams.len().max(1) as f64;
+        let mean = mean as u64;
+        let (from, to) = (mean.min(self.reference_ns), mean.max(self.reference_ns));
+        let relative = covariance_between(self.increments, from, to);
+        let e = deskew_covariance(kind, obs, &relative, &self.sensor);
+        for (row, e_row) in covariance.iter_mut().zip(e) {
+            for (v, e) in row.iter_mut().zip(e_row) {
+                *v += e;
+            }
+        }
+    }
+}
+
 /// The odometry's covariance over `(from_ns, to_ns]` from its increments `(start, end,
 /// covariance)`: their covariances summed, the ones that straddle either end in proportion
 /// (their frames' rotation over a scan period is neglected).
