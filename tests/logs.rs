@@ -19,17 +19,7 @@ use mjslam::run::Tee;
 use serde_json::Value;
 
 fn python(script: &str, arg: &Path) -> Value {
-    let out = Command::new(common::venv("python"))
-        .arg(common::repo().join("tests/py").join(script))
-        .arg(arg)
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "{script} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("the script prints JSON")
+    common::python(script, &[arg])
 }
 
 /// Keeps what the estimator was given and what it produced, to compare with what is read back.

@@ -29,20 +29,6 @@ fn run(dir: &Path, args: &[&str]) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
 }
 
-fn python(script: &str, args: &[&Path]) -> Value {
-    let out = Command::new(common::venv("python"))
-        .arg(common::repo().join("tests/py").join(script))
-        .args(args)
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "{script} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("the script prints JSON")
-}
-
 #[test]
 fn a_ros2_profile_run_is_read_by_rosbags_and_scored_by_evo() {
     let dir = tempfile::tempdir().unwrap();
@@ -57,7 +43,7 @@ fn a_ros2_profile_run_is_read_by_rosbags_and_scored_by_evo() {
         &["--mcap", bag.to_str().unwrap(), "--mcap-profile", "ros2"],
     );
 
-    let r = python("read_ros2.py", &[&bag]);
+    let r = common::python("read_ros2.py", &[&bag]);
     assert_eq!(r["profile"], "ros2");
     assert_eq!(r["schema_encodings"], serde_json::json!(["ros2msg"]));
     assert_eq!(r["message_encodings"], serde_json::json!(["cdr"]));
@@ -75,7 +61,7 @@ fn a_ros2_profile_run_is_read_by_rosbags_and_scored_by_evo() {
     assert_eq!(r["statistics_messages"].as_u64(), Some(total));
 
     // The same run's foxglove-profile log, read by the PyPI mcap reader.
-    let f = python("read_mcap.py", &[&fox]);
+    let f = common::python("read_mcap.py", &[&fox]);
     let m = |topic: &str| f["counts"][topic].as_u64().unwrap_or(0);
     let readings = m("/odometry");
     assert!(readings > 2000, "{readings} encoder readings in 30 s");
@@ -117,7 +103,7 @@ fn a_ros2_profile_run_is_read_by_rosbags_and_scored_by_evo() {
     assert!(r["tf_gap_theta"].as_f64().unwrap() < 1e-9);
 
     // evo's APE between the two pose topics, from the bag, is the run's ATE.
-    let e = python(
+    let e = common::python(
         "evo_bag_ape.py",
         &[
             &bag,

@@ -89,6 +89,21 @@ pub fn long_logged_run(dir: &std::path::Path) -> (PathBuf, PathBuf, std::process
     (mcap, rrd, child)
 }
 
+/// Runs `tests/py/<script>` with `args` in the test venv's Python; what it prints, as JSON.
+pub fn python(script: &str, args: &[&std::path::Path]) -> serde_json::Value {
+    let out = std::process::Command::new(venv("python"))
+        .arg(repo().join("tests/py").join(script))
+        .args(args)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{script} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("the script prints JSON")
+}
+
 /// A tool of the test venv (`scripts/setup.sh --test`).
 pub fn venv(tool: &str) -> PathBuf {
     let p = repo().join(".venv/bin").join(tool);
