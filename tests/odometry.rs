@@ -298,3 +298,44 @@ fn lateral_skid_in_a_turn_is_real_and_covered() {
         worst[1]
     );
 }
+
+/// The odometry's heading error (what the wheels say the robot turned minus what it truly
+/// turned), summed over half a second (50 readings, so the tick quantization cancels and slip
+/// adds up), RMS over the windows while the robot is in the corridor's middle (|x|, |y| < 0.9
+/// m), on the tour of `scenario`; and the number of readings there.
+fn corridor_heading_error(scenario: &str) -> (f64, usize) {
+    let s = common::scenario(scenario);
+    let summary = mjslam::mission::Mission::new(s)
+        .unwrap()
+        .run(&mut mjslam::run::NoSink)
+        .unwrap();
+    let rec = summary.slam.unwrap();
+    let inside = |p: &mjslam::geometry::Pose2| p.x.abs() < 0.9 && p.y.abs() < 0.9;
+    let errors: Vec<f64> = (1..rec.truth.len())
+        .filter(|&k| inside(&rec.truth[k - 1]) && inside(&rec.truth[k]))
+        .map(|k| {
+            let (t0, t1) = (rec.truth[k - 1], rec.truth[k]);
+            let (o0, o1) = (rec.odometry[k - 1], rec.odometry[k]);
+            mjslam::geometry::wrap_angle((o1.theta - o0.theta) - (t1.theta - t0.theta))
+        })
+        .collect();
+    let sums: Vec<f64> = errors.chunks_exact(50).map(|w| w.iter().sum()).collect();
+    let rms = (sums.iter().map(|e| e * e).sum::<f64>() / sums.len() as f64).sqrt();
+    (rms, errors.len())
+}
+
+#[test]
+fn on_a_polished_strip_the_wheels_really_slip() {
+    // scenarios/slippery.toml is the office with friction 0.15 over the corridor's middle 2 m:
+    // the same tour over the same floor area, with and without the strip.
+    let (slippery, n) = corridor_heading_error("slippery.toml");
+    let (office, m) = corridor_heading_error("office.toml");
+    eprintln!(
+        "heading error over 0.5 s in the corridor's middle: {:.2} mrad on the strip ({n} \
+         readings), {:.2} mrad without it ({m})",
+        1e3 * slippery,
+        1e3 * office
+    );
+    assert!(n > 500 && m > 500, "{n}, {m} readings there");
+    assert!(slippery > 2.0 * office, "{slippery:e} vs {office:e}");
+}

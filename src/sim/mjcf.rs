@@ -3,8 +3,11 @@
 //!
 //! MuJoCo can compile a URDF itself, but the result has a fixed base, no actuators and no
 //! sensors; this builds the model a mobile robot needs: a free-floating base, velocity-actuated
-//! wheel hinges, ball casters that slide (frictionless, with a `priority` above the floor's so
-//! their contact parameters win instead of being mixed by maximum), and a lidar site. Every robot
+//! wheel hinges, ball casters that slide (frictionless, with a `priority` above any floor's so
+//! their contact parameters win instead of being mixed by maximum), and a lidar site. A world's
+//! floor patches of other friction (a polished strip, carpet) take `priority="1"` or `"2"`: above
+//! the tires' (0), so the wheels meet the patch's friction, below the casters'
+//! ([`CASTER_PRIORITY`]). Every robot
 //! geom is in [`ROBOT_GEOM_GROUP`], which the lidar's ray casts exclude.
 
 use std::fmt::Write;
@@ -14,6 +17,9 @@ use crate::scenario::Perturbation;
 
 /// Geom group of every robot geom; worlds must not use it.
 pub const ROBOT_GEOM_GROUP: usize = 3;
+
+/// The casters' contact priority: above any floor patch's, so they slide on every floor.
+pub const CASTER_PRIORITY: u32 = 3;
 
 /// A world's geoms in this group are glass: solid to the robot, invisible to the lidar, whose
 /// beams pass through them to whatever is behind (or nothing).
@@ -116,7 +122,7 @@ pub fn robot_mjcf(robot: &RobotDescription, perturbation: &Perturbation) -> Stri
         inertial_xml(&mut out, &caster.inertial);
         let _ = writeln!(
             out,
-            r#"        <geom name="{}_ball" type="sphere" size="{}" condim="1" friction="0 0 0" priority="1" group="{ROBOT_GEOM_GROUP}" rgba="0.7 0.7 0.7 1"/>"#,
+            r#"        <geom name="{}_ball" type="sphere" size="{}" condim="1" friction="0 0 0" priority="{CASTER_PRIORITY}" group="{ROBOT_GEOM_GROUP}" rgba="0.7 0.7 0.7 1"/>"#,
             caster.name, caster.radius
         );
         let _ = writeln!(out, "      </body>");

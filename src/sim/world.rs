@@ -397,6 +397,9 @@ impl World {
     pub fn wall_faces(&self) -> Vec<(usize, TrueFace)> {
         let model = self.model();
         let mut out = Vec::new();
+        // A box whose top is below the scan plane (a floor patch, a kerb) is no wall the lidar
+        // sees (boxes upright: their z half-size is their half-height).
+        let scan_z = self.lidar_frame().0[2];
         for g in 0..model.geom_type().len() {
             if model.geom_type()[g] != MjtGeomBase::mjGEOM_BOX || self.is_robot_geom(g) {
                 continue;
@@ -404,6 +407,9 @@ impl World {
             let pos = self.data.geom_xpos()[g];
             let m = self.data.geom_xmat()[g];
             let size = model.geom_size()[g];
+            if pos[2] + size[2] < scan_z {
+                continue;
+            }
             // Local x and y axes in the world (columns of the row-major rotation).
             let ax = [m[0], m[3]];
             let ay = [m[1], m[4]];
