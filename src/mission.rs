@@ -91,6 +91,8 @@ pub struct Mission {
     /// The lidar in the robot frame.
     sensor: Pose2,
     stop: Arc<AtomicBool>,
+    /// The scenario's walkers, each with its mocap index in the world.
+    walkers: Vec<(crate::scenario::Walker, usize)>,
     /// A rotating lidar's scan being cast: when its first beam was, and the beams so far.
     open_scan: Option<(u64, Vec<BeamTruth>)>,
     /// The odometry poses of the last second, for de-skewing (`perception.deskew`), and the
@@ -113,6 +115,32 @@ impl Mission {
             start,
         )?;
         let labeller = Labeller::new(&world);
+        let bodies = world.walkers();
+        let walkers =
+            s.walkers
+                .iter()
+                .enumerate()
+                .map(|(i, w)| {
+                    let (_, m) = bodies.iter().find(|(b, _)| *b == w.body).ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "{}: walkers[{i}].body: `{}` is no mocap body of {} (expected the name of \
+                         a <body mocap=\"true\">{})",
+                        scenario.path.display(),
+                        crate::scenario::clip(&w.body),
+                        scenario.world_path.display(),
+                        if bodies.is_empty() {
+                            ": it has none".to_owned()
+                        } else {
+                            format!(
+                                ": {}",
+                                bodies.iter().map(|b| b.0.as_str()).collect::<Vec<_>>().join(", ")
+                            )
+                        }
+                    )
+                })?;
+                    Ok((w.clone(), *m))
+                })
+                .collect::<Result<Vec<_>>>()?;
         Ok(Self {
             encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, ENCODER_STREAM)),
             odometry: Odometry::new(&robot, &s.encoders, start),
@@ -139,6 +167,7 @@ impl Mission {
                 robot.lidar_yaw,
             ),
             stop: Arc::new(AtomicBool::new(false)),
+            walkers,
             open_scan: None,
             odometry_trail: Default::default(),
             increment_trail: Default::default(),
@@ -198,6 +227,9 @@ impl Mission {
         let mut interrupted = false;
         while self.world.time_ns() <= end_ns {
             let now = self.world.time_ns();
+            for (w, m) in &self.walkers {
+                self.world.set_walker(*m, w.position(now as f64 * 1e-9));
+            }
             if encoder_due.due(now) {
                 self.on_encoders(now, &mut motion, sink)?;
             }

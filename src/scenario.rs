@@ -83,12 +83,84 @@ pub struct Scenario {
     /// [`Perception`]).
     #[serde(default)]
     pub perception: Perception,
+    /// People or boxes that walk routes (the world's `<body mocap="true">`s), seen by the lidar
+    /// (none by default).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub walkers: Vec<Walker>,
     /// The EKF SLAM; without this table the mission runs on odometry alone.
     #[serde(default)]
     pub slam: Option<SlamSettings>,
     /// Accuracy limits `mjslam eval` holds the runs of this scenario to (none by default).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub expect: Option<Expect>,
+}
+
+/// A moving body: the world's mocap body `body` walks `waypoints` at `speed`, there and back
+/// again for the whole run, starting at the first. Its geoms are solid to the lidar only if the
+/// world makes them so (e.g. `contype="0" conaffinity="0"`: seen, not collided with).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Walker {
+    /// The name of a `<body mocap="true">` of the world.
+    pub body: String,
+    /// At least two [x, y] points, m.
+    pub waypoints: Vec<[f64; 2]>,
+    /// m/s.
+    pub speed: f64,
+}
+
+impl Walker {
+    /// Where the walker is `t` s into the run.
+    pub fn position(&self, t: f64) -> [f64; 2] {
+        let legs: Vec<f64> = self
+            .waypoints
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .collect();
+        let total: f64 = legs.iter().sum();
+        if total <= 0.0 {
+            return self.waypoints[0];
+        }
+        // There and back: a period of twice the route.
+        let mut s = (self.speed * t) % (2.0 * total);
+        if s > total {
+            s = 2.0 * total - s;
+        }
+        for (w, &leg) in self.waypoints.windows(2).zip(&legs) {
+            if s <= leg && leg > 0.0 {
+                let f = s / leg;
+                return [
+                    w[0][0] + f * (w[1][0] - w[0][0]),
+                    w[0][1] + f * (w[1][1] - w[0][1]),
+                ];
+            }
+            s -= leg;
+        }
+        *self.waypoints.last().expect("at least two")
+    }
+
+    fn validate(&self, c: &Check, i: usize) -> Result<(), ScenarioError> {
+        let key = |k: &str| format!("walkers[{i}].{k}");
+        if self.waypoints.len() < 2 {
+            return Err(c.invalid(
+                &key("waypoints"),
+                "at least two [x, y] points",
+                self.waypoints.len().to_string(),
+            ));
+        }
+        if let Some(k) = self
+            .waypoints
+            .iter()
+            .position(|w| w.iter().any(|v| !v.is_finite() || v.abs() > MAX_COORDINATE))
+        {
+            return Err(c.invalid(
+                &format!("walkers[{i}].waypoints[{k}]"),
+                &format!("coordinates within ±{MAX_COORDINATE} m"),
+                format!("{:?}", self.waypoints[k]),
+            ));
+        }
+        c.positive(&key("speed"), self.speed, 100.0, " m/s")
+    }
 }
 
 /// Scan preprocessing.
@@ -646,6 +718,9 @@ impl Scenario {
         s.control.validate(&c)?;
         s.encoders.validate(&c)?;
         s.lidar.validate(&c)?;
+        for (i, w) in s.walkers.iter().enumerate() {
+            w.validate(&c, i)?;
+        }
         s.lines.validate(&c)?;
         s.marks.validate(&c)?;
         if let Some(e) = &s.expect {

@@ -6,6 +6,9 @@ use crate::geometry::{Pose2, wrap_angle};
 use crate::msg::LineObs;
 use crate::truth::{BeamTruth, TrueMap, group_faces};
 
+/// The label prefix of what a walker (a moving body) returned: `dynamic:<geom name>`.
+pub const DYNAMIC: &str = "dynamic:";
+
 /// The world's true map, and what it takes to label detections against it.
 pub struct Labeller {
     map: TrueMap,
@@ -29,11 +32,17 @@ impl Labeller {
                 (*g, l, seen[l] - 1)
             })
             .collect();
+        // A walker's geoms are labelled `dynamic:<name>`.
         let geom_names = (0..world.model().geom_type().len())
             .map(|g| {
-                world
+                let name = world
                     .geom_name(g)
-                    .map_or_else(|| format!("geom_{g}"), str::to_owned)
+                    .map_or_else(|| format!("geom_{g}"), str::to_owned);
+                if world.moving_geom(g).is_some() {
+                    format!("{DYNAMIC}{name}")
+                } else {
+                    name
+                }
             })
             .collect();
         Self {
@@ -70,6 +79,9 @@ impl Labeller {
         let (g, n) = majority_geom(hits, beams)?;
         if n * 10 < beams.len() * 8 {
             return None;
+        }
+        if self.geom_names[g].starts_with(DYNAMIC) {
+            return Some(self.geom_names[g].clone());
         }
         let s = truth.oplus(sensor);
         let (rho, phi) = s.line_to_parent(obs.rho, obs.alpha);

@@ -376,12 +376,42 @@ impl World {
         [p[0], p[1]]
     }
 
-    /// Every cylinder of the world (the poles, i.e. the true marks), by name, with its (x, y).
+    /// The mocap body a geom moves with, if any (a walker: `<body mocap="true">`), as its
+    /// mocap index.
+    pub fn moving_geom(&self, g: usize) -> Option<usize> {
+        let model = self.model();
+        let body = model.geom_bodyid()[g];
+        usize::try_from(model.body_mocapid()[body as usize]).ok()
+    }
+
+    /// The world's mocap bodies (walkers), by name, with their mocap index.
+    pub fn walkers(&self) -> Vec<(String, usize)> {
+        let model = self.model();
+        (0..model.body_mocapid().len())
+            .filter_map(|b| {
+                let m = usize::try_from(model.body_mocapid()[b]).ok()?;
+                let name = model.id_to_name(MjtObjBase::mjOBJ_BODY, b)?.to_owned();
+                Some((name, m))
+            })
+            .collect()
+    }
+
+    /// Moves walker `mocap` to (x, y), at its height.
+    pub fn set_walker(&mut self, mocap: usize, [x, y]: [f64; 2]) {
+        let p = &mut self.data.mocap_pos_mut()[mocap];
+        p[0] = x;
+        p[1] = y;
+    }
+
+    /// Every cylinder of the world (the poles, i.e. the true marks), by name, with its (x, y);
+    /// not the walkers'.
     pub fn poles(&self) -> Vec<(String, [f64; 2])> {
         let model = self.model();
         (0..model.geom_type().len())
             .filter(|&g| {
-                model.geom_type()[g] == MjtGeomBase::mjGEOM_CYLINDER && !self.is_robot_geom(g)
+                model.geom_type()[g] == MjtGeomBase::mjGEOM_CYLINDER
+                    && !self.is_robot_geom(g)
+                    && self.moving_geom(g).is_none()
             })
             .map(|g| {
                 let name = self
@@ -401,7 +431,10 @@ impl World {
         // sees (boxes upright: their z half-size is their half-height).
         let scan_z = self.lidar_frame().0[2];
         for g in 0..model.geom_type().len() {
-            if model.geom_type()[g] != MjtGeomBase::mjGEOM_BOX || self.is_robot_geom(g) {
+            if model.geom_type()[g] != MjtGeomBase::mjGEOM_BOX
+                || self.is_robot_geom(g)
+                || self.moving_geom(g).is_some()
+            {
                 continue;
             }
             let pos = self.data.geom_xpos()[g];

@@ -1,0 +1,66 @@
+//! `scenarios/people.toml`: two people walk through the office (mocap bodies moved along the
+//! scenario's `[[walkers]]` routes). The lidar sees them, where they are at each scan; the truth
+//! labels what they return as dynamic; the map keeps the walls only.
+
+mod common;
+
+use mjslam::geometry::FeatureKind;
+use mjslam::mission::Mission;
+
+#[test]
+fn walkers_are_seen_moving_and_the_map_keeps_only_the_walls() {
+    let s = common::scenario("people.toml");
+    let walkers = s.scenario.walkers.clone();
+    assert_eq!(walkers.len(), 2);
+    let mut mission = Mission::new(s).unwrap();
+    let mut rec = common::Recorder::default();
+    let summary = mission.run(&mut rec).unwrap();
+    assert!(summary.end.route_done);
+    // Returns off each person, and where: each within 0.25 m (its radius 0.2, plus noise) of
+    // where its route puts it at that scan.
+    let mut seen = [0usize; 2];
+    for ((scan, hits), truth) in rec
+        .scans
+        .iter()
+        .zip(&rec.hits)
+        .zip(rec.truth.iter().step_by(10))
+    {
+        assert_eq!(truth.stamp_ns, scan.stamp_ns);
+        let lidar = truth.pose.oplus(&mjslam::geometry::Pose2::new(
+            mission.robot.lidar_position[0],
+            mission.robot.lidar_position[1],
+            mission.robot.lidar_yaw,
+        ));
+        for (i, hit) in hits.iter().enumerate() {
+            let Some(g) = hit.geom else { continue };
+            if mission.world.moving_geom(g).is_none() {
+                continue;
+            }
+            let name = mission.world.geom_name(g).unwrap();
+            let k = usize::from(name == "person_2");
+            let a = scan.angle(i);
+            let p = lidar.transform_point([hit.distance * a.cos(), hit.distance * a.sin()]);
+            let at = walkers[k].position(scan.stamp_ns as f64 * 1e-9);
+            let d = (p[0] - at[0]).hypot(p[1] - at[1]);
+            assert!(d < 0.25, "{name} returned {d:.3} m from where it walks");
+            seen[k] += 1;
+        }
+    }
+    assert!(
+        seen[0] > 500 && seen[1] > 100,
+        "returns off the people: {seen:?}"
+    );
+    let rec = summary.slam.unwrap();
+    // No feature of a person: the people's returns never make a line (too short and curved),
+    // and a line would be labelled dynamic.
+    let mapped = rec.features_per_truth(FeatureKind::Line);
+    assert!(
+        mapped
+            .keys()
+            .all(|k| !k.starts_with(mjslam::sim::label::DYNAMIC)),
+        "{mapped:?}"
+    );
+    assert_eq!(rec.spurious_lines(), 0);
+    assert_eq!(rec.wrong_associations(), 0);
+    assert!(rec.slam_ate() < 0.01, "ATE {:.4} m", rec.slam_ate());
+}
