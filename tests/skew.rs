@@ -93,3 +93,149 @@ fn de_skewing_with_the_odometry_gives_back_the_instant_lidars_map() {
     let (mean_line_error, _) = deskewed.mean_line_error().unwrap();
     assert!(mean_line_error < 0.01, "{mean_line_error}");
 }
+
+/// A room 8 m × 8 m around the origin: the east wall's inner face is the plane x = 3.
+const ROOM: &str = r#"<mujoco model="room">
+  <worldbody>
+    <geom name="floor" type="plane" size="10 10 0.1"/>
+    <geom name="wall_east" type="box" pos="3.1 0 0.5" size="0.1 4 0.5"/>
+    <geom name="wall_west" type="box" pos="-4.1 0 0.5" size="0.1 4 0.5"/>
+    <geom name="wall_north" type="box" pos="0 4.1 0.5" size="4 0.1 0.5"/>
+    <geom name="wall_south" type="box" pos="0 -4.1 0.5" size="4 0.1 0.5"/>
+  </worldbody>
+</mujoco>"#;
+
+#[test]
+fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_beams() {
+    use mjslam::geometry::{Pose2, wrap_angle};
+    use mjslam::hw::{lidar::Lidar, noise_rng};
+    use mjslam::msg::WheelCommand;
+    use mjslam::perception::lines::LineExtractor;
+    use mjslam::scenario::{self, Perturbation};
+    use mjslam::sim::World;
+    // Turning in place at about 2 rad/s in the room; a 10 Hz, 360-beam rotating lidar without
+    // noise. Beam i is measured at t₀ + i·Δt from the lidar pose at tᵢ but taken as if from the
+    // pose at t₀, so the east wall's extracted line turns against the instant scan's at t₀. The
+    // turn expected is derived from the geometry alone (below; measured 0.066 rad here, where
+    // the first-order −ω t̄, with t̄ the mean time of the wall's beams, says 0.051: the lidar
+    // sits off the axis of rotation and sweeps faster than the robot turns). The issue's
+    // ω·scan_time would hold for a wall spanning the whole scan only.
+    let robot = common::robot();
+    let (_dir, room) = common::temp_file("room.xml", ROOM);
+    let mut world = World::load(
+        &room,
+        &robot,
+        &Perturbation::default(),
+        0.002,
+        Pose2::default(),
+    )
+    .unwrap();
+    world.set_command(WheelCommand {
+        left: -6.0,
+        right: 6.0,
+    });
+    for _ in 0..500 {
+        world.step(); // 1 s: up to speed
+    }
+    let cfg = scenario::Lidar {
+        skew: true,
+        ..scenario::Lidar::default()
+    };
+    let mut lidar = Lidar::new(&cfg, noise_rng(0, 2));
+    let (n, interval) = (lidar.bearings().len(), lidar.beam_interval_ns());
+    let t0 = world.time_ns();
+    let instant_hits = world.cast_rays(lidar.bearings(), lidar.max_range());
+    let instant = lidar.scan(t0, &instant_hits);
+    let mut hits = Vec::new();
+    let mut poses = vec![(t0, world.truth().pose)];
+    while hits.len() < n {
+        let now = world.time_ns();
+        let due = (((now - t0) as f64 / interval + 1e-9).floor() as usize + 1).min(n);
+        if due > hits.len() {
+            let from = hits.len();
+            hits.extend(world.cast_rays(&lidar.bearings()[from..due], lidar.max_range()));
+        }
+        world.step();
+        poses.push((world.time_ns(), world.truth().pose));
+    }
+    let skewed = lidar.scan(t0, &hits);
+    let (theta0, theta1) = (poses[0].1.theta, poses[poses.len() - 1].1.theta);
+    let span = (poses[poses.len() - 1].0 - t0) as f64 * 1e-9;
+    let omega = wrap_angle(theta1 - theta0) / span;
+    assert!(omega > 1.0, "ω = {omega} rad/s");
+
+    let extractor = LineExtractor::new(&scenario::Lines::default(), &cfg);
+    // The east wall: the line with ρ ≈ 3 − (lidar x) seen in each scan, and its beams.
+    let east = |scan: &mjslam::msg::LaserScan| {
+        extractor
+            .extract(scan)
+            .into_iter()
+            .max_by_key(|s| s.beams.len())
+            .filter(|s| s.beams.len() > 20)
+            .map(|s| (s.obs.alpha, s.beams))
+            .unwrap()
+    };
+    let (a_instant, _) = east(&instant);
+    let (a_skewed, beams) = east(&skewed);
+    // The expected turn, from the geometry alone: beam i leaves the lidar pose Lᵢ (the true
+    // pose at tᵢ, interpolated between physics steps) at world angle Lᵢ.θ + bᵢ and meets
+    // x = 3 at rᵢ = (3 − Lᵢ.x) / cos(Lᵢ.θ + bᵢ); taken as instant, it is the point
+    // rᵢ (cos bᵢ, sin bᵢ) in L₀'s frame. The principal axis of those points, against the wall's
+    // true direction in L₀'s frame (the instant scan's), is the turn.
+    let sensor = Pose2::new(
+        robot.lidar_position[0],
+        robot.lidar_position[1],
+        robot.lidar_yaw,
+    );
+    let lidar_at = |t: u64| mjslam::perception::pose_at(&poses, t).oplus(&sensor);
+    let pts: Vec<[f64; 2]> = beams
+        .iter()
+        .map(|&i| {
+            let l = lidar_at(skewed.beam_time_ns(i));
+            let b = skewed.angle(i);
+            let r = (3.0 - l.x) / (l.theta + b).cos();
+            [r * b.cos(), r * b.sin()]
+        })
+        .collect();
+    let k = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p[0]).sum::<f64>() / k,
+        pts.iter().map(|p| p[1]).sum::<f64>() / k,
+    );
+    let (sxx, syy, sxy) = pts.iter().fold((0.0, 0.0, 0.0), |(a, b, c), p| {
+        let (dx, dy) = (p[0] - mx, p[1] - my);
+        (a + dx * dx, b + dy * dy, c + dx * dy)
+    });
+    let direction = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    // The wall x = 3 runs along world y: in L₀'s frame at π/2 − L₀.θ.
+    let true_direction = std::f64::consts::FRAC_PI_2 - lidar_at(t0).theta;
+    let half_turn = |a: f64| wrap_angle(2.0 * a) / 2.0;
+    let expected = half_turn(direction - true_direction);
+    let got = half_turn(a_skewed - a_instant);
+    let mean_t = beams
+        .iter()
+        .map(|&i| i as f64 * interval * 1e-9)
+        .sum::<f64>()
+        / beams.len() as f64;
+    eprintln!("first order −ω t̄: {:.4} rad", -omega * mean_t);
+    eprintln!("ω {omega:.3} rad/s; wall turned {got:.4} rad, expected {expected:.4}");
+    assert!(
+        (got - expected).abs() < 0.1 * expected.abs(),
+        "turned {got} rad, expected {expected} rad"
+    );
+    // De-skewed to t₀ (through the true poses at the physics steps), the wall is back where the
+    // instant scan has it, five times closer at least.
+    let fixed = mjslam::perception::deskew(
+        &skewed,
+        |t| mjslam::perception::pose_at(&poses, t),
+        t0,
+        &sensor,
+    );
+    let (a_fixed, _) = east(&fixed);
+    let left = half_turn(a_fixed - a_instant);
+    eprintln!("de-skewed: {left:.5} rad");
+    assert!(
+        left.abs() * 5.0 < got.abs(),
+        "de-skewed still {left} rad off"
+    );
+}
