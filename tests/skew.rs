@@ -117,9 +117,10 @@ fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_bea
     // noise. Beam i is measured at t₀ + i·Δt from the lidar pose at tᵢ but taken as if from the
     // pose at t₀, so the east wall's extracted line turns against the instant scan's at t₀. The
     // turn expected is derived from the geometry alone (below; measured 0.066 rad here, where
-    // the first-order −ω t̄, with t̄ the mean time of the wall's beams, says 0.051: the lidar
-    // sits off the axis of rotation and sweeps faster than the robot turns). The issue's
-    // ω·scan_time would hold for a wall spanning the whole scan only.
+    // the first-order −ω t̄, with t̄ the mean time of the wall's beams, says 0.051; the exact
+    // value also counts the lidar's offset from the axis of rotation and how the rotation
+    // grows along the wall). The ω·scan_time is the turn of the last beam against the
+    // first, not of a wall seen over part of the scan.
     let robot = common::robot();
     let (_dir, room) = common::temp_file("room.xml", ROOM);
     let mut world = World::load(
