@@ -209,3 +209,57 @@ fn range_noise_grows_with_range_and_mixed_pixels_fall_between_the_surfaces() {
         }
     }
 }
+
+#[test]
+fn in_a_mission_mixed_pixels_appear_only_at_depth_discontinuities() {
+    // The realistic office's lidar on 30 s of its tour, its range noise off so that a return is
+    // mixed exactly when it differs from the simulator's distance. Every mixed return has a
+    // neighbouring beam more than 0.1 m nearer or farther (the simulator's per-beam truth), and
+    // of the returns there a third (`mixed_pixels` 0.33) are mixed.
+    let mut s = common::scenario("realistic.toml");
+    s.scenario.duration = 30.0;
+    s.scenario.lidar.range_noise_std = 0.0;
+    s.scenario.lidar.range_noise_per_m = 0.0;
+    let p = s.scenario.lidar.mixed_pixels;
+    let mut mission = Mission::new(s).unwrap();
+    let mut rec = common::Recorder::default();
+    mission.run(&mut rec).unwrap();
+    let (mut mixed, mut at_edges, mut across_geoms) = (0usize, 0usize, 0usize);
+    for (scan, hits) in rec.scans.iter().zip(&rec.hits) {
+        let n = hits.len();
+        for i in 0..n {
+            let (r, hit) = (scan.ranges[i], &hits[i]);
+            if !(r.is_finite() && hit.distance.is_finite()) {
+                continue;
+            }
+            let across: Vec<usize> = [(i + n - 1) % n, (i + 1) % n]
+                .into_iter()
+                .filter(|&j| {
+                    hits[j].distance.is_finite() && (hits[j].distance - hit.distance).abs() > 0.1
+                })
+                .collect();
+            let edge = !across.is_empty();
+            at_edges += usize::from(edge);
+            if (r - hit.distance).abs() > 1e-9 {
+                mixed += 1;
+                assert!(
+                    edge,
+                    "beam {i} at {:.3} s is mixed at no edge",
+                    scan.stamp_ns as f64 * 1e-9
+                );
+                across_geoms += usize::from(across.iter().any(|&j| hits[j].geom != hit.geom));
+            }
+        }
+    }
+    let rate = mixed as f64 / at_edges as f64;
+    let sd = (p * (1.0 - p) / at_edges as f64).sqrt();
+    eprintln!(
+        "{mixed} mixed returns of {at_edges} at depth discontinuities ({rate:.3}); \
+         {across_geoms} of them next to another geom"
+    );
+    assert!(at_edges > 1000, "{at_edges} returns at edges");
+    assert!(
+        (rate - p).abs() < 5.0 * sd,
+        "{rate} mixed, {p} asked (σ {sd})"
+    );
+}
