@@ -64,3 +64,32 @@ fn walkers_are_seen_moving_and_the_map_keeps_only_the_walls() {
     assert_eq!(rec.wrong_associations(), 0);
     assert!(rec.slam_ate() < 0.01, "ATE {:.4} m", rec.slam_ate());
 }
+
+#[test]
+fn ten_seeds_among_walkers_map_no_person_and_associate_nothing_wrongly() {
+    // walker_2's last leg crosses the robot's path in the south room (y = −2.5 at x = 2.5).
+    for seed in 1..=10 {
+        let mut s = common::scenario("people.toml");
+        s.scenario.seed = seed;
+        let summary = Mission::new(s)
+            .unwrap()
+            .run(&mut mjslam::run::NoSink)
+            .unwrap();
+        let rec = summary.slam.unwrap();
+        let confirmed_people = rec
+            .final_map()
+            .iter()
+            .filter(|f| f.confirmed)
+            .filter(|f| {
+                rec.feature_truth()
+                    .get(&f.uid)
+                    .cloned()
+                    .flatten()
+                    .is_some_and(|t| t.starts_with(mjslam::sim::label::DYNAMIC))
+            })
+            .count();
+        assert_eq!(confirmed_people, 0, "seed {seed}: a person in the map");
+        assert_eq!(rec.wrong_associations(), 0, "seed {seed}");
+        assert_eq!(rec.spurious_lines(), 0, "seed {seed}");
+    }
+}
