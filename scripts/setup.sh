@@ -3,7 +3,8 @@
 #   scripts/setup.sh          MuJoCo's C library, taken from the PyPI wheel mujoco==3.17.0 (it
 #                             ships libmujoco.so and the headers), into .mujoco/ (git-ignored)
 #   scripts/setup.sh --test   also the Python readers the tests check logs with (the mcap
-#                             reader, its protobuf decoder, rerun-sdk), into .venv/ (git-ignored),
+#                             reader, its protobuf decoder, rerun-sdk, evo, rosbags, MuJoCo's own
+#                             Python package), into .venv/ (git-ignored),
 #                             pinned in scripts/requirements-test.txt
 set -euo pipefail
 

@@ -41,6 +41,19 @@ enum Command {
     /// ground truth of a run's MCAP log: ATE RMSE, each pose paired with the true pose nearest in
     /// time.
     Score(ScoreArgs),
+    /// Write a scenario's world with the robot in it as one standalone MJCF whose lidar is a
+    /// ring of MuJoCo `rangefinder` sensors, one per beam, so the model opens in MuJoCo's own
+    /// viewer (`python -m mujoco.viewer --mjcf OUT.xml`) or any MuJoCo tool with its sensors.
+    ExportMjcf(ExportMjcfArgs),
+}
+
+#[derive(clap::Args)]
+struct ExportMjcfArgs {
+    /// The scenario file (TOML): its world, robot (URDF), perturbation, physics step, start
+    /// pose and lidar beams.
+    scenario: PathBuf,
+    /// The MJCF file to write.
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -1196,6 +1209,62 @@ fn sweep(args: SweepArgs) -> Result<()> {
     Ok(())
 }
 
+fn export_mjcf(args: ExportMjcfArgs) -> Result<()> {
+    let loaded = LoadedScenario::load(&args.scenario)?;
+    let s = &loaded.scenario;
+    let robot = mjslam::robot::RobotDescription::load(&loaded.robot_path)?;
+    let lidar = mjslam::hw::lidar::Lidar::new(&s.lidar, mjslam::hw::noise_rng(s.seed, 0));
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let glass = mjslam::sim::export_mjcf(
+        &loaded.world_path,
+        &robot,
+        &s.perturbation,
+        s.physics.timestep,
+        &mjslam::sim::mjcf::LidarRing {
+            start: s.start,
+            bearings: lidar.bearings(),
+        },
+        &args.out,
+    )?;
+    let n = lidar.bearings().len();
+    println!(
+        "wrote {}: {} with the robot {} at ({}, {}, {} rad); its lidar {} rangefinders {}..{} \
+         (one per beam, along the site's z axis, distance in m or -1 for no hit; mjslam's scan \
+         reports returns outside [{}, {}] m as +inf and adds its noise)",
+        args.out.display(),
+        loaded.world_path.display(),
+        loaded.robot_path.display(),
+        s.start[0],
+        s.start[1],
+        s.start[2],
+        n,
+        mjslam::sim::mjcf::beam_name(0),
+        mjslam::sim::mjcf::beam_name(n.saturating_sub(1)),
+        s.lidar.min_range,
+        s.lidar.max_range
+    );
+    println!(
+        "open it with: python -m mujoco.viewer --mjcf {}",
+        args.out.display()
+    );
+    if !glass.is_empty() {
+        eprintln!(
+            "note: the world's glass geoms ({}) are invisible to mjslam's lidar but not to MuJoCo's \
+             rangefinders, which read every visible geom outside the lidar's body",
+            glass.join(", ")
+        );
+    }
+    if s.lidar.skew {
+        eprintln!(
+            "note: the scenario's lidar is rotating (lidar.skew): mjslam casts each beam at its \
+             own instant, MuJoCo's sensors read every beam at once"
+        );
+    }
+    Ok(())
+}
+
 /// Ctrl-C (SIGINT), SIGTERM (what `timeout`, `kill`, systemd and docker send) and SIGHUP end
 /// the run at the next step instead of killing the process, so the logs are finished.
 fn stop_on_signals() -> Arc<AtomicBool> {
@@ -1225,6 +1294,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => replay(args),
         Command::Score(args) => score(args),
         Command::Eval(args) => eval(args),
+        Command::ExportMjcf(args) => export_mjcf(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

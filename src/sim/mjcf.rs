@@ -53,9 +53,44 @@ fn inertial_xml(out: &mut String, i: &Inertial) {
     );
 }
 
+/// What an exported model ([`crate::sim::export_mjcf`]) adds to the simulator's robot: the
+/// robot at its start pose, and the lidar as a ring of MuJoCo `rangefinder` sensors.
+#[derive(Debug, Clone, Copy)]
+pub struct LidarRing<'a> {
+    /// Where the robot starts: x, y (m) and heading (rad) of the base.
+    pub start: [f64; 3],
+    /// The beams' bearings in the lidar frame, rad (beam 0 first), as the lidar casts them.
+    pub bearings: &'a [f64],
+}
+
+/// Name of beam `i`'s site and rangefinder sensor in an exported model.
+pub fn beam_name(i: usize) -> String {
+    format!("lidar_beam_{i:04}")
+}
+
 /// The robot as an MJCF document (a `<mujoco>` root holding a worldbody, actuators and contact
 /// settings), to be included into a world. `perturbation` scales the true wheel radii and track.
 pub fn robot_mjcf(robot: &RobotDescription, perturbation: &Perturbation) -> String {
+    robot_xml(robot, perturbation, None)
+}
+
+/// [`robot_mjcf`] with a ring of rangefinders: in the lidar body, beam `i` is a site whose z
+/// axis points along bearing `i` in the scan plane (a rangefinder measures along its site's z
+/// axis) and a `rangefinder` sensor on it, named [`beam_name`]; the base starts at
+/// `ring.start`.
+pub fn robot_mjcf_with_rangefinders(
+    robot: &RobotDescription,
+    perturbation: &Perturbation,
+    ring: &LidarRing,
+) -> String {
+    robot_xml(robot, perturbation, Some(ring))
+}
+
+fn robot_xml(
+    robot: &RobotDescription,
+    perturbation: &Perturbation,
+    ring: Option<&LidarRing>,
+) -> String {
     let mut out = String::new();
     let r_left = robot.left_wheel.radius * perturbation.left_wheel_radius_scale;
     let r_right = robot.right_wheel.radius * perturbation.right_wheel_radius_scale;
@@ -64,7 +99,21 @@ pub fn robot_mjcf(robot: &RobotDescription, perturbation: &Perturbation) -> Stri
     let z0 = r_left.max(r_right);
     let _ = writeln!(out, r#"<mujoco model="{}">"#, robot.name);
     let _ = writeln!(out, "  <worldbody>");
-    let _ = writeln!(out, r#"    <body name="{BASE_BODY}" pos="0 0 {z0}">"#);
+    match ring {
+        None => {
+            let _ = writeln!(out, r#"    <body name="{BASE_BODY}" pos="0 0 {z0}">"#);
+        }
+        Some(LidarRing {
+            start: [x, y, theta],
+            ..
+        }) => {
+            let (qw, qz) = ((theta / 2.0).cos(), (theta / 2.0).sin());
+            let _ = writeln!(
+                out,
+                r#"    <body name="{BASE_BODY}" pos="{x} {y} {z0}" quat="{qw} 0 0 {qz}">"#
+            );
+        }
+    }
     let _ = writeln!(out, r#"      <freejoint name="{BASE_JOINT}"/>"#);
     inertial_xml(&mut out, &robot.chassis_inertial);
     let [cx, cy, cz] = robot.chassis.center;
@@ -143,6 +192,14 @@ pub fn robot_mjcf(robot: &RobotDescription, perturbation: &Perturbation) -> Stri
         robot.lidar_length / 2.0
     );
     let _ = writeln!(out, r#"        <site name="{LIDAR_SITE}" size="0.01"/>"#);
+    for (i, b) in ring.iter().flat_map(|r| r.bearings.iter().enumerate()) {
+        let (s, c) = b.sin_cos();
+        let _ = writeln!(
+            out,
+            r#"        <site name="{}" zaxis="{c} {s} 0" size="0.002" group="{ROBOT_GEOM_GROUP}" rgba="1 0.2 0.1 0.5"/>"#,
+            beam_name(i)
+        );
+    }
     let _ = writeln!(out, "      </body>");
     let _ = writeln!(out, "    </body>");
     let _ = writeln!(out, "  </worldbody>");
@@ -157,6 +214,14 @@ pub fn robot_mjcf(robot: &RobotDescription, perturbation: &Perturbation) -> Stri
         );
     }
     let _ = writeln!(out, "  </actuator>");
+    if let Some(ring) = ring {
+        let _ = writeln!(out, "  <sensor>");
+        for i in 0..ring.bearings.len() {
+            let name = beam_name(i);
+            let _ = writeln!(out, r#"    <rangefinder name="{name}" site="{name}"/>"#);
+        }
+        let _ = writeln!(out, "  </sensor>");
+    }
     let _ = writeln!(out, "</mujoco>");
     out
 }
