@@ -339,3 +339,167 @@ fn on_a_polished_strip_the_wheels_really_slip() {
     assert!(n > 500 && m > 500, "{n}, {m} readings there");
     assert!(slippery > 2.0 * office, "{slippery:e} vs {office:e}");
 }
+
+/// How far each wheel's encoder says it rolled (its true angle change times its true radius)
+/// and how far its hub truly moved along the heading, over `steps` physics steps from rest
+/// with both wheels commanded at once to `speed` rad/s (no ramp: the motors' full torque), from
+/// `start` in the office with the polished strip; no injected slip, all from the ground truth.
+fn hard_start(start: Pose2, speed: f64, steps: usize) -> [(f64, f64); 2] {
+    let robot = common::robot();
+    let mut world = World::load(
+        &common::repo().join("models/worlds/office_slippery.xml"),
+        &robot,
+        &Perturbation::default(),
+        0.002,
+        start,
+    )
+    .unwrap();
+    // Settle on the wheels first.
+    for _ in 0..250 {
+        world.step();
+    }
+    let half_track = robot.track() / 2.0;
+    let radius = [robot.left_wheel.radius, robot.right_wheel.radius];
+    let hubs =
+        |t: &GroundTruth| [half_track, -half_track].map(|y| t.pose.oplus(&Pose2::new(0.0, y, 0.0)));
+    let first = world.truth();
+    let mut last = first;
+    let mut travel = [0.0; 2];
+    world.set_command(WheelCommand {
+        left: speed,
+        right: speed,
+    });
+    for _ in 0..steps {
+        world.step();
+        let now = world.truth();
+        let (a, b) = (hubs(&last), hubs(&now));
+        for w in 0..2 {
+            let (s, c) = now.pose.theta.sin_cos();
+            travel[w] += (b[w].x - a[w].x) * c + (b[w].y - a[w].y) * s;
+        }
+        last = now;
+    }
+    std::array::from_fn(|w| {
+        (
+            (last.wheel_angles[w] - first.wheel_angles[w]) * radius[w],
+            travel[w],
+        )
+    })
+}
+
+#[test]
+fn a_hard_start_slips_on_the_strip_and_not_on_the_floor() {
+    // 0.3 s from rest at the motors' full torque towards 1 m/s: on the strip (friction 0.15,
+    // x in [-1, 1]) and on the office's floor (friction 1), both in the corridor heading +x.
+    let strip = hard_start(Pose2::new(-0.8, 0.0, 0.0), 20.0, 150);
+    let floor = hard_start(Pose2::new(-4.5, 0.0, 0.0), 20.0, 150);
+    let slip = |r: &[(f64, f64); 2]| r.map(|(enc, tru)| enc - tru);
+    eprintln!(
+        "encoder travel - true wheel travel over a hard start: strip {:?} m (encoders {:.4}, {:.4} m), floor {:?} m (encoders {:.4}, {:.4} m)",
+        slip(&strip),
+        strip[0].0,
+        strip[1].0,
+        slip(&floor),
+        floor[0].0,
+        floor[1].0
+    );
+    for w in 0..2 {
+        assert!(slip(&strip)[w] > 0.02, "strip: {:?}", slip(&strip));
+        assert!(
+            slip(&strip)[w] > 5.0 * slip(&floor)[w].abs(),
+            "strip {:?}, floor {:?}",
+            slip(&strip),
+            slip(&floor)
+        );
+    }
+}
+
+/// The odometry alone against the truth over windows of `n` readings (disjoint, 10 ms
+/// apart): each window's odometry increment (start ⊖ end of the composed deltas), its
+/// covariance propagated from the deltas' own, and the NEES of its error against the true
+/// increment. Returns the NEES of every window in the corridor's middle (|x|, |y| < 0.9 m at
+/// both ends) and of every other one, on the tour of `scenario`.
+fn odometry_window_nees(scenario: &str, n: usize) -> (Vec<f64>, Vec<f64>) {
+    let s = common::scenario(scenario);
+    let mut mission = mjslam::mission::Mission::new(s).unwrap();
+    let mut rec = common::Recorder::default();
+    mission.run(&mut rec).unwrap();
+    let truth: std::collections::HashMap<u64, Pose2> =
+        rec.truth.iter().map(|t| (t.stamp_ns, t.pose)).collect();
+    let inside = |p: &Pose2| p.x.abs() < 0.9 && p.y.abs() < 0.9;
+    let (mut middle, mut elsewhere) = (Vec::new(), Vec::new());
+    for window in rec.deltas.chunks_exact(n) {
+        let mut pose = Pose2::new(0.0, 0.0, 0.0);
+        let mut cov = nalgebra::Matrix3::<f64>::zeros();
+        for d in window {
+            let (next, j1, j2) = pose.compose(&Pose2::new(d.dx, d.dy, d.dtheta));
+            let q = nalgebra::Matrix3::from_fn(|r, c| d.covariance[r][c]);
+            cov = j1 * cov * j1.transpose() + j2 * q * j2.transpose();
+            pose = next;
+        }
+        let (t0, t1) = (truth[&window[0].start_ns], truth[&window[n - 1].stamp_ns]);
+        let true_increment = t0.inverse().0.oplus(&t1);
+        let e = nalgebra::Vector3::new(
+            pose.x - true_increment.x,
+            pose.y - true_increment.y,
+            wrap_angle(pose.theta - true_increment.theta),
+        );
+        let Some(inv) = cov.try_inverse() else {
+            continue;
+        };
+        let nees = (e.transpose() * inv * e)[0];
+        if inside(&t0) && inside(&t1) {
+            middle.push(nees);
+        } else {
+            elsewhere.push(nees);
+        }
+    }
+    (middle, elsewhere)
+}
+
+#[test]
+fn odometry_nees_over_half_a_second_on_both_floors() {
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (strip, strip_else) = odometry_window_nees("slippery.toml", 50);
+    let (floor, floor_else) = odometry_window_nees("office.toml", 50);
+    eprintln!(
+        "odometry NEES (3 dof) over 0.5 s windows: corridor middle with the strip {:.2} ({} \
+         windows), without {:.2} ({}); elsewhere {:.2} ({}) and {:.2} ({})",
+        mean(&strip),
+        strip.len(),
+        mean(&floor),
+        floor.len(),
+        mean(&strip_else),
+        strip_else.len(),
+        mean(&floor_else),
+        floor_else.len()
+    );
+    // The 95% band of the mean of N independent 3-dof NEES values: χ²(3N) / N.
+    let upper = |n: usize| {
+        use statrs::distribution::{ChiSquared, ContinuousCDF};
+        ChiSquared::new(3.0 * n as f64).unwrap().inverse_cdf(0.975) / n as f64
+    };
+    eprintln!(
+        "95% band tops: {:.2} ({} windows), {:.2} ({})",
+        upper(floor.len()),
+        floor.len(),
+        upper(floor_else.len()),
+        floor_else.len()
+    );
+    assert!(floor.len() > 20 && strip.len() > 20);
+    // On the office's floor the model covers the odometry's error (not overconfident: a mean
+    // NEES above the band's top would say so), in the corridor's middle and elsewhere.
+    assert!(mean(&floor) < upper(floor.len()), "{}", mean(&floor));
+    assert!(
+        mean(&floor_else) < upper(floor_else.len()),
+        "{}",
+        mean(&floor_else)
+    );
+    // On the strip it does not: the slip is in the physics, not in the covariance.
+    assert!(
+        mean(&strip) > 2.0 * upper(strip.len()),
+        "strip: {} vs band top {}",
+        mean(&strip),
+        upper(strip.len())
+    );
+}
