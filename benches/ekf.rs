@@ -57,6 +57,7 @@ fn update_one_observation(bencher: divan::Bencher, n: usize) {
                 hx,
                 hm,
                 r,
+                shared: None,
             };
             ekf.update(i, &inn)
         });
@@ -83,7 +84,16 @@ fn innovations(ekf: &Ekf, k: usize) -> Vec<(usize, Innovation)> {
             let i = (n / 2 + a) % n;
             let (_, hx, hm) = point::observe(&ekf.pose(), &Pose2::default(), &ekf.feature(i));
             let nu = Vector2::new(0.01, 0.002) * (1.0 + a as f64 * 0.1);
-            (i, Innovation { nu, hx, hm, r })
+            (
+                i,
+                Innovation {
+                    nu,
+                    hx,
+                    hm,
+                    r,
+                    shared: None,
+                },
+            )
         })
         .collect()
 }

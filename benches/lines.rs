@@ -82,6 +82,7 @@ fn scan_of(slam: &Slam, lines: &[Vector2<f64>], stamp_ns: u64) -> LineScan {
                     covariance: [[1e-4, 0.0], [0.0, 1e-5]],
                     start: [0.0, 0.0],
                     end: [0.0, 1.0],
+                    shared: None,
                 }
             })
             .collect(),

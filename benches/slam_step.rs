@@ -58,6 +58,7 @@ fn scan(stamp_ns: u64, pose: &Pose2, of: &[[f64; 2]], rng: &mut ChaCha8Rng) -> P
                     bearing: dy.atan2(dx) - pose.theta + rng.random_range(-0.001..0.001),
                     covariance: R,
                     id: None,
+                    shared: None,
                 }
             })
             .collect(),

@@ -771,6 +771,7 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                             if let Some(e) = &error {
                                 let o = [obs.range, obs.bearing];
                                 e.add_to(&mut obs.covariance, FeatureKind::Point, o, &d.beams);
+                                obs.shared = Some(e.shared(FeatureKind::Point, o, &d.beams));
                             }
                             obs
                         })
@@ -787,6 +788,7 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                             if let Some(e) = &error {
                                 let o = [obs.rho, obs.alpha];
                                 e.add_to(&mut obs.covariance, FeatureKind::Line, o, &g.beams);
+                                obs.shared = Some(e.shared(FeatureKind::Line, o, &g.beams));
                             }
                             obs
                         })

@@ -380,7 +380,8 @@ impl Mission {
             raw.clone()
         };
         // De-skewed, an observation also carries the odometry's error from its beams' mean time
-        // to now.
+        // to now, which the scan's observations share (`msg::SharedError`: a joint update takes
+        // the cross-covariances).
         let increments: &[(u64, u64, [[f64; 3]; 3])] = self.increment_trail.make_contiguous();
         let error = deskew.then_some(crate::perception::DeskewError {
             raw: &raw,
@@ -411,6 +412,7 @@ impl Mission {
                         if let Some(e) = &error {
                             let o = [obs.range, obs.bearing];
                             e.add_to(&mut obs.covariance, FeatureKind::Point, o, &d.beams);
+                            obs.shared = Some(e.shared(FeatureKind::Point, o, &d.beams));
                         }
                         // Distinguishable marks: the detector reads the mark's identity (the
                         // lecture's colour), the simulator's geom name.
@@ -439,6 +441,7 @@ impl Mission {
                         if let Some(e) = &error {
                             let o = [obs.rho, obs.alpha];
                             e.add_to(&mut obs.covariance, FeatureKind::Line, o, &seg.beams);
+                            obs.shared = Some(e.shared(FeatureKind::Line, o, &seg.beams));
                         }
                         obs
                     })

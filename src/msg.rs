@@ -107,6 +107,47 @@ pub struct PointObs {
     /// The mark's identity when marks are distinguishable (the lecture's "different colours");
     /// `None` when correspondence is unknown.
     pub id: Option<String>,
+    /// In a de-skewed scan, the error this observation shares with the scan's others.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shared: Option<SharedError>,
+}
+
+/// The part of an observation's error a de-skewed scan's observations share: the odometry's
+/// error δ(t) from the scan's first beam to time `t`, a random walk, enters observation `j` as
+/// `g_j δ(t_j)` (`t_j` its beams' mean time). Two observations' errors are then correlated:
+///
+/// ```text
+/// cov(g_i δ(t_i), g_j δ(t_j)) = g_i Σ(min(t_i, t_j)) g_jᵀ,    Σ(t) = cov δ(t)
+/// ```
+///
+/// and their joint update takes that as the off-diagonal block of the measurement noise
+/// ([`crate::slam::Ekf::update_batch`]). The observation's own covariance already holds
+/// `g_j Σ(t_j) g_jᵀ`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct SharedError {
+    /// `t_j` after the scan's first beam, ns.
+    pub after_ns: u64,
+    /// `g_j`: how the odometry's error (x, y, θ in the robot frame at the first beam) moves the
+    /// observation (row-major 2×3).
+    pub g: [[f64; 3]; 2],
+    /// `Σ(t_j)`, row-major 3×3.
+    pub sigma: [[f64; 3]; 3],
+}
+
+impl SharedError {
+    /// The cross-covariance of this observation's error with `other`'s (2×2, row-major).
+    pub fn cross(&self, other: &SharedError) -> [[f64; 2]; 2] {
+        use nalgebra::{Matrix2x3, Matrix3};
+        let earlier = if self.after_ns <= other.after_ns {
+            self
+        } else {
+            other
+        };
+        let g = |e: &SharedError| Matrix2x3::from_fn(|r, c| e.g[r][c]);
+        let sigma = Matrix3::from_fn(|r, c| earlier.sigma[r][c]);
+        let m = g(self) * sigma * g(other).transpose();
+        [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]]
+    }
 }
 
 /// The marks found in one scan, taken at `stamp_ns` by a sensor at `sensor` in the robot frame.
@@ -127,6 +168,9 @@ pub struct LineObs {
     pub covariance: [[f64; 2]; 2],
     pub start: [f64; 2],
     pub end: [f64; 2],
+    /// In a de-skewed scan, the error this observation shares with the scan's others.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shared: Option<SharedError>,
 }
 
 /// The lines found in one scan, taken at `stamp_ns` by a sensor at `sensor` in the robot frame.

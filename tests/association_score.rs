@@ -18,6 +18,7 @@ fn mark(range: f64, bearing: f64, id: &str) -> PointObs {
         bearing,
         covariance: [[1e-4, 0.0], [0.0, 1e-6]],
         id: Some(id.to_owned()),
+        shared: None,
     }
 }
 
@@ -125,6 +126,7 @@ fn landmark_nees(runs: u64, reported: f64) -> Vec<f64> {
                         bearing: b + nb.sample(&mut rng),
                         covariance: [[reported * sr * sr, 0.0], [0.0, reported * sb * sb]],
                         id: Some(id.to_owned()),
+                        shared: None,
                     })
                     .collect(),
             };

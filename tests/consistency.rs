@@ -69,6 +69,7 @@ fn exercised(linearization: Linearization) -> (Slam, Pose2) {
                     bearing: z.y - 0.003 * (i as f64 + 1.0),
                     covariance: [[1e-3, 0.0], [0.0, 1e-4]],
                     id: Some(format!("m{i}")),
+                    shared: None,
                 }
             })
             .collect();
@@ -87,6 +88,7 @@ fn exercised(linearization: Linearization) -> (Slam, Pose2) {
                     covariance: [[1e-3, 0.0], [0.0, 1e-4]],
                     start: [s.x, s.y],
                     end: [s.x + 1.0, s.y],
+                    shared: None,
                 }
             })
             .collect();
@@ -276,6 +278,7 @@ fn circle_run(linearization: Linearization, seed: u64, steps: u64) -> Vec<f64> {
                     bearing: wrap_angle(z.y + sb * n.sample(&mut rng_sense)),
                     covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
                     id: Some(format!("m{i}")),
+                    shared: None,
                 }
             })
             .collect();
@@ -367,6 +370,7 @@ fn heading_error_scan(association: mjslam::slam::Association) -> Vec<Option<u64>
                     bearing: z.y,
                     covariance: [[1e-4, 0.0], [0.0, 1e-5]],
                     id: ids.then(|| format!("m{i}")),
+                    shared: None,
                 }
             })
             .collect(),

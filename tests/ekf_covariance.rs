@@ -3,6 +3,7 @@
 //! sequence of predict / update / augment.
 
 use mjslam::geometry::{Pose2, wrap_angle};
+use mjslam::msg::SharedError;
 use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, NewFeature, point};
 use nalgebra::{DMatrix, Matrix2, Matrix2x3, Matrix3, Vector2};
 use rand::{Rng, SeedableRng};
@@ -33,6 +34,7 @@ fn innovation(ekf: &Ekf, i: usize, z: Vector2<f64>, r: Matrix2<f64>) -> Innovati
         hx,
         hm,
         r,
+        shared: None,
     }
 }
 
@@ -187,6 +189,7 @@ fn an_update_that_flips_a_lines_sign_flips_its_covariance_too() {
         hx,
         hm,
         r,
+        shared: None,
     };
     let h = dense_h(5, 3, &inn);
     let s = &h * &p0 * h.transpose() + r;
@@ -317,5 +320,83 @@ fn batched_updates_keep_the_covariance_symmetric_psd_over_a_long_sequence() {
         // order as its mirror: P stays exactly symmetric, with no mirroring pass.
         let p = ekf.covariance();
         assert_eq!((p - p.transpose()).abs().max(), 0.0, "step {step}, k {k}");
+    }
+}
+
+#[test]
+fn batched_update_with_shared_noise_equals_the_dense_formula_with_the_joint_noise() {
+    // A de-skewed scan's observations share the odometry's error δ(t), a random walk from the
+    // reference: observation a carries g_a δ(t_a), so R's off-diagonal block (a, b) is
+    // g_a Σ(min(t_a, t_b)) g_bᵀ and its diagonal block r_a + g_a Σ(t_a) g_aᵀ.
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    for (n, k) in [(10, 3), (40, 6)] {
+        let ekf = random_filter(&mut rng, n);
+        let mut obs = random_innovations(&mut rng, &ekf, k);
+        let mut sigma = Matrix3::zeros();
+        let mut shared = Vec::new();
+        for (a, (_, inn)) in obs.iter_mut().enumerate() {
+            sigma += random_cov3(&mut rng) * 0.01;
+            let g = Matrix2x3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            inn.r += g * sigma * g.transpose();
+            let e = SharedError {
+                after_ns: 10_000_000 * (a as u64 + 1),
+                g: [0, 1].map(|r| [0, 1, 2].map(|c| g[(r, c)])),
+                sigma: [0, 1, 2].map(|r| [0, 1, 2].map(|c| sigma[(r, c)])),
+            };
+            inn.shared = Some(e);
+            shared.push((g, sigma));
+        }
+        let dim = ekf.state().len();
+        let mut h = DMatrix::zeros(2 * k, dim);
+        let mut r = DMatrix::zeros(2 * k, 2 * k);
+        let mut nu = nalgebra::DVector::zeros(2 * k);
+        for (a, (i, inn)) in obs.iter().enumerate() {
+            h.view_mut((2 * a, 0), (2, dim))
+                .copy_from(&dense_h(dim, ekf.feature_index(*i), inn));
+            nu.rows_mut(2 * a, 2).copy_from(&inn.nu);
+            for b in 0..k {
+                let block = if a == b {
+                    inn.r
+                } else {
+                    // Σ of the earlier of the two (observations in time order here).
+                    let earlier = shared[a.min(b)].1;
+                    shared[a].0 * earlier * shared[b].0.transpose()
+                };
+                r.view_mut((2 * a, 2 * b), (2, 2)).copy_from(&block);
+            }
+        }
+        let p = ekf.covariance().clone_owned();
+        let s = &h * &p * h.transpose() + &r;
+        let kg = &p * h.transpose() * s.try_inverse().unwrap();
+        let p_dense = &p - &kg * &h * &p;
+        let x_dense = ekf.state() + &kg * &nu;
+        let mut batched = ekf.clone();
+        batched.update_batch(&obs).unwrap();
+        let dp = (batched.covariance() - &p_dense).abs().max();
+        let mut dx = batched.state() - &x_dense;
+        dx[2] = wrap_angle(dx[2]);
+        assert!(
+            dp < 1e-10 && dx.abs().max() < 1e-10,
+            "n {n}, k {k}: covariance differs by {dp:e}, state by {:e}",
+            dx.abs().max()
+        );
+        // Without the cross terms the update differs: the shared noise matters.
+        let mut independent = ekf.clone();
+        let plain: Vec<_> = obs
+            .iter()
+            .map(|(i, inn)| {
+                (
+                    *i,
+                    Innovation {
+                        shared: None,
+                        ..*inn
+                    },
+                )
+            })
+            .collect();
+        independent.update_batch(&plain).unwrap();
+        let apart = (independent.covariance() - &p_dense).abs().max();
+        assert!(apart > 1e3 * dp.max(1e-15), "n {n}, k {k}: {apart:e}");
+        check_symmetric_psd(batched.covariance(), 0);
     }
 }

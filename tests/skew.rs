@@ -240,3 +240,49 @@ fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_bea
         "de-skewed still {left} rad off"
     );
 }
+
+#[test]
+fn de_skewed_scans_keep_the_filter_honest_over_ten_runs() {
+    // The office tour with the rotating lidar de-skewed, seeds 1-10 (run i: seed 1 + i). A
+    // scan's observations share the odometry's error over the scan (msg::SharedError) and the
+    // update takes it as correlated noise. Measured over 20 runs (README "A rotating lidar"):
+    // pose ANEES in band at 87% of steps, the lines' landmark ANEES 2.02 in its band; taking
+    // each observation's de-skew error as its own gave 40% in band (mean 4.77). Here, 10 runs:
+    // 89% (mean 2.90); without the cross-covariances in the update, the same 10 runs: 65%
+    // (mean 4.46).
+    let mut s = common::scenario("office.toml");
+    s.scenario.lidar.skew = true;
+    s.scenario.perception.deskew = true;
+    s.scenario.expect = None;
+    let report = mjslam::eval::monte_carlo::evaluate(
+        &s,
+        10,
+        2,
+        |s| Ok(Mission::new(s)?.run(&mut NoSink)?.slam.expect("SLAM")),
+        || {},
+    )
+    .unwrap();
+    let landmarks = &report.landmark_anees[&mjslam::geometry::FeatureKind::Line];
+    eprintln!(
+        "10 runs: pose ANEES in band {:.2} (mean {:.2}, band {:?}); landmark ANEES {:.2} in {:?} over {}",
+        report.anees_in_band,
+        report.anees_mean,
+        report.anees_band,
+        landmarks.mean,
+        landmarks.band,
+        landmarks.count
+    );
+    assert!(report.anees_in_band > 0.75, "{}", report.anees_in_band);
+    assert!(
+        report.anees_mean < report.anees_band.1,
+        "mean ANEES {} above the band",
+        report.anees_mean
+    );
+    // The map not overconfident either (10 runs measured 1.58, below the band: pessimistic).
+    assert!(
+        landmarks.mean < landmarks.band.1,
+        "landmark ANEES {} above {:?}",
+        landmarks.mean,
+        landmarks.band
+    );
+}

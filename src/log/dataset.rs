@@ -273,6 +273,7 @@ impl Builder {
                         bearing,
                         covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
                         id: Some(l.to_string()),
+                        shared: None,
                     },
                 );
             }
@@ -322,6 +323,7 @@ impl Builder {
                         bearing: v[2],
                         covariance: c,
                         id: f.get(7).map(|s| (*s).to_owned()),
+                        shared: None,
                     },
                 );
             }

@@ -212,6 +212,7 @@ impl LineExtractor {
             covariance: arr2(&cov),
             start: [start.x, start.y],
             end: [end.x, end.y],
+            shared: None,
         })
     }
 }

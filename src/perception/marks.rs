@@ -191,6 +191,7 @@ impl MarkDetector {
                 bearing,
                 covariance: arr2(&cov),
                 id: None,
+                shared: None,
             },
             radius,
         ))

@@ -67,10 +67,26 @@ pub fn deskew(
 /// so the observation's covariance grows by `J Ad Σ Adᵀ Jᵀ` with `J` those rows.
 pub fn deskew_covariance(
     kind: crate::geometry::FeatureKind,
-    [a, b]: [f64; 2],
+    obs: [f64; 2],
     relative: &[[f64; 3]; 3],
     sensor: &crate::geometry::Pose2,
 ) -> [[f64; 2]; 2] {
+    use nalgebra::{Matrix2x3, Matrix3};
+    let g = deskew_jacobian(kind, obs, sensor);
+    let g = Matrix2x3::from_fn(|r, k| g[r][k]);
+    let sigma = Matrix3::from_fn(|r, k| relative[r][k]);
+    let m = g * sigma * g.transpose();
+    [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]]
+}
+
+/// `J Ad`: how an error of the odometry (x, y, θ in the robot frame) moves an observation of
+/// `kind` (`[a, b]`: ρ, α or range, bearing) seen by a lidar at `sensor` (row-major 2×3; the
+/// sign is the same for every observation, so products of two of them are right).
+pub fn deskew_jacobian(
+    kind: crate::geometry::FeatureKind,
+    [a, b]: [f64; 2],
+    sensor: &crate::geometry::Pose2,
+) -> [[f64; 3]; 2] {
     use nalgebra::{Matrix2x3, Matrix3};
     let (s, c) = sensor.theta.sin_cos();
     // Ad(sensor⁻¹): a robot-frame perturbation as the lidar sees it.
@@ -95,9 +111,8 @@ pub fn deskew_covariance(
             Matrix2x3::new(cb, sb, 0.0, -sb / a, cb / a, 1.0)
         }
     };
-    let sigma = Matrix3::from_fn(|r, k| relative[r][k]);
-    let m = j * ad * sigma * ad.transpose() * j.transpose();
-    [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]]
+    let m = j * ad;
+    [0, 1].map(|r| [0, 1, 2].map(|k| m[(r, k)]))
 }
 
 /// What a scan de-skewed to `reference_ns` (from `raw`, as measured) adds to each observation's
@@ -111,6 +126,33 @@ pub struct DeskewError<'a> {
 }
 
 impl DeskewError<'_> {
+    /// The part of the error of an observation of `kind` (`obs`), made of `beams`, that it
+    /// shares with the scan's other observations ([`crate::msg::SharedError`]).
+    pub fn shared(
+        &self,
+        kind: crate::geometry::FeatureKind,
+        obs: [f64; 2],
+        beams: &[usize],
+    ) -> crate::msg::SharedError {
+        let mean = self.mean_time(beams);
+        let (from, to) = (mean.min(self.reference_ns), mean.max(self.reference_ns));
+        crate::msg::SharedError {
+            after_ns: to - from,
+            g: deskew_jacobian(kind, obs, &self.sensor),
+            sigma: covariance_between(self.increments, from, to),
+        }
+    }
+
+    /// The mean time of `beams`, ns.
+    fn mean_time(&self, beams: &[usize]) -> u64 {
+        let mean = beams
+            .iter()
+            .map(|&i| self.raw.beam_time_ns(i) as f64)
+            .sum::<f64>()
+            / beams.len().max(1) as f64;
+        mean as u64
+    }
+
     /// Adds it to `covariance`, an observation of `kind` (`obs`: ρ, α or range, bearing) made
     /// of `beams`.
     pub fn add_to(
@@ -120,12 +162,7 @@ impl DeskewError<'_> {
         obs: [f64; 2],
         beams: &[usize],
     ) {
-        let mean = beams
-            .iter()
-            .map(|&i| self.raw.beam_time_ns(i) as f64)
-            .sum::<f64>()
-            / beams.len().max(1) as f64;
-        let mean = mean as u64;
+        let mean = self.mean_time(beams);
         let (from, to) = (mean.min(self.reference_ns), mean.max(self.reference_ns));
         let relative = covariance_between(self.increments, from, to);
         let e = deskew_covariance(kind, obs, &relative, &self.sensor);
@@ -276,6 +313,94 @@ mod tests {
                         c[i][j]
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_error_two_deskewed_observations_share_is_their_sampled_cross_covariance() {
+        use crate::geometry::{FeatureKind, wrap_angle};
+        use crate::msg::SharedError;
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // The odometry's error from the reference is a random walk: δ(t₁) = e₁ at a wall's
+        // beams, δ(t₂) = e₁ ⊕ e₂ at a mark's, later; e₁, e₂ independent (σ 3 mm, 2 mm, 5 mrad
+        // and 2 mm, 3 mm, 4 mrad). The two observations' errors over 200 000 draws: their
+        // sample cross-covariance against g₁ Σ(t₁) g₂ᵀ.
+        let sensor = Pose2::new(0.1, 0.0, 0.2);
+        let (sd1, sd2) = ([0.003, 0.002, 0.005], [0.002, 0.003, 0.004]);
+        let diag =
+            |d: [f64; 3]| [0, 1, 2].map(|r| [0, 1, 2].map(|k| if r == k { d[r] } else { 0.0 }));
+        let sigma1 = diag(sd1.map(|v| v * v));
+        let sigma2 = diag([0, 1, 2].map(|i| sd1[i] * sd1[i] + sd2[i] * sd2[i]));
+        let (wall, mark): ([f64; 2], [f64; 2]) = ([2.0, 0.7], [3.0, -0.4]);
+        let seen_after = |e: Pose2| {
+            let moved = sensor.inverse().0.oplus(&e).oplus(&sensor);
+            moved.inverse().0
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let normal = Normal::new(0.0, 1.0).unwrap();
+        let n = 200_000;
+        let mut pairs = Vec::with_capacity(n);
+        for _ in 0..n {
+            let e1: [f64; 3] = std::array::from_fn(|i| sd1[i] * normal.sample(&mut rng));
+            let e2: [f64; 3] = std::array::from_fn(|i| sd2[i] * normal.sample(&mut rng));
+            let d1 = Pose2::new(e1[0], e1[1], e1[2]);
+            let d2 = d1.oplus(&Pose2::new(e2[0], e2[1], e2[2]));
+            let (r, a) = seen_after(d1).line_to_parent(wall[0], wall[1]);
+            let p =
+                seen_after(d2).transform_point([mark[0] * mark[1].cos(), mark[0] * mark[1].sin()]);
+            pairs.push((
+                [r - wall[0], wrap_angle(a - wall[1])],
+                [
+                    p[0].hypot(p[1]) - mark[0],
+                    wrap_angle(p[1].atan2(p[0]) - mark[1]),
+                ],
+            ));
+        }
+        let first = SharedError {
+            after_ns: 20_000_000,
+            g: deskew_jacobian(FeatureKind::Line, wall, &sensor),
+            sigma: sigma1,
+        };
+        let second = SharedError {
+            after_ns: 70_000_000,
+            g: deskew_jacobian(FeatureKind::Point, mark, &sensor),
+            sigma: sigma2,
+        };
+        let c = first.cross(&second);
+        let t = second.cross(&first);
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!(
+                    (c[i][j] - t[j][i]).abs() <= 1e-12 * c[i][j].abs(),
+                    "cross(b, a) = cross(a, b)ᵀ"
+                );
+            }
+        }
+        let own = |e: &SharedError| {
+            let kind = if e.after_ns == first.after_ns {
+                FeatureKind::Line
+            } else {
+                FeatureKind::Point
+            };
+            let obs = if kind == FeatureKind::Line {
+                wall
+            } else {
+                mark
+            };
+            deskew_covariance(kind, obs, &e.sigma, &sensor)
+        };
+        let (c1, c2) = (own(&first), own(&second));
+        for i in 0..2 {
+            for j in 0..2 {
+                let m: f64 = pairs.iter().map(|(a, b)| a[i] * b[j]).sum::<f64>() / n as f64;
+                let scale = (c1[i][i] * c2[j][j]).sqrt();
+                assert!(
+                    (m - c[i][j]).abs() < 0.02 * scale,
+                    "[{i}][{j}]: sampled {m:e}, formula {:e}",
+                    c[i][j]
+                );
             }
         }
     }

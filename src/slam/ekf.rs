@@ -115,6 +115,9 @@ pub struct Innovation {
     pub hm: Matrix2<f64>,
     /// Measurement noise covariance.
     pub r: Matrix2<f64>,
+    /// The part of the noise shared with the other measurements of one scan (a de-skewed
+    /// scan's odometry error), for the cross-covariances of [`Ekf::update_batch`].
+    pub shared: Option<crate::msg::SharedError>,
 }
 
 /// A feature to add: its value `m = g(x, z)` from the inverse observation model, with
@@ -398,7 +401,10 @@ impl Ekf {
     /// S = H P Hᵀ + R (2k × 2k),   K = P Hᵀ S⁻¹,   x ← x + K ν,   P ← P − K (P Hᵀ)ᵀ
     /// ```
     ///
-    /// with `P Hᵀ` built block by block in O(n k) and the covariance update one pass over the
+    /// where R is block-diagonal but for measurements that share part of their noise
+    /// ([`Innovation::shared`], a de-skewed scan's odometry error: block (a, b) is
+    /// `g_a Σ(min(t_a, t_b)) g_bᵀ`, see [`crate::msg::SharedError`]; the sequential update cannot
+    /// take these and ignores them), with `P Hᵀ` built block by block in O(n k) and the covariance update one pass over the
     /// upper triangle of P, mirrored. It equals the sequential updates of the same linearized
     /// measurements; it differs from [`Self::update`] applied one after the other only through
     /// the relinearization between them. Returns each measurement's NIS against its own block
@@ -422,11 +428,14 @@ impl Ekf {
         for (a, (i, inn)) in obs.iter().enumerate() {
             let j = self.features[*i].index;
             nu.fixed_rows_mut::<2>(2 * a).copy_from(&inn.nu);
-            for b in 0..k {
+            for (b, (_, other)) in obs.iter().enumerate() {
                 let col = pht.columns(2 * b, 2);
                 let mut sab = inn.hx * col.fixed_rows::<3>(0) + inn.hm * col.fixed_rows::<2>(j);
                 if a == b {
                     sab += inn.r;
+                } else if let (Some(sa), Some(sb)) = (&inn.shared, &other.shared) {
+                    // Correlated noise: the error the two share.
+                    sab += crate::geometry::mat2(&sa.cross(sb));
                 }
                 s.fixed_view_mut::<2, 2>(2 * a, 2 * b).copy_from(&sab);
             }

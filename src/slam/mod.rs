@@ -325,6 +325,7 @@ impl Slam {
                         z: *z,
                         r: *r,
                         ends: None,
+                        shared: scan.marks[k].shared,
                     },
                     batched.then_some((&mut pending, k)),
                 );
@@ -342,6 +343,7 @@ impl Slam {
                         z: *z,
                         r: *r,
                         ends: None,
+                        shared: scan.marks[k].shared,
                     },
                 );
             }
@@ -374,6 +376,7 @@ impl Slam {
                 z,
                 r,
                 ends: Some([l.start, l.end]),
+                shared: l.shared,
             };
             let best = self.nearest(FeatureKind::Line, &scan.sensor, &z, &r);
             self.last_d2.push(best.map(|b| b.1));
@@ -443,7 +446,10 @@ impl Slam {
         let seen = self.ekf.features()[i].observations;
         self.ekf.count_observation(i);
         let out = if seen >= self.params.gates(o.kind).min_observations {
-            let inn = self.linearize(i, o.sensor, &o.z, &o.r);
+            let inn = Innovation {
+                shared: o.shared,
+                ..self.linearize(i, o.sensor, &o.z, &o.r)
+            };
             match batch {
                 Some((pending, slot)) => {
                     pending.push((slot, i, inn));
@@ -701,6 +707,7 @@ impl Slam {
                     hx,
                     hm,
                     r: *r,
+                    shared: None,
                 }
             }
             FeatureKind::Line => {
@@ -710,7 +717,13 @@ impl Slam {
                     hx.row_mut(0).neg_mut();
                     hm.row_mut(0).neg_mut();
                 }
-                Innovation { nu, hx, hm, r: *r }
+                Innovation {
+                    nu,
+                    hx,
+                    hm,
+                    r: *r,
+                    shared: None,
+                }
             }
         }
     }
@@ -733,6 +746,8 @@ struct Obs<'a> {
     r: Matrix2<f64>,
     /// Lines: the segment's end points in the sensor frame.
     ends: Option<[[f64; 2]; 2]>,
+    /// The error it shares with the scan's other observations (a de-skewed scan).
+    shared: Option<crate::msg::SharedError>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -778,6 +793,7 @@ mod tests {
             bearing,
             covariance: [[SR * SR, 0.0], [0.0, SB * SB]],
             id: None,
+            shared: None,
         }
     }
 
@@ -902,6 +918,7 @@ mod tests {
             covariance: [[1e-4, 0.0], [0.0, 1e-4]],
             start: [rho, -1.0],
             end: [rho, 1.0],
+            shared: None,
         }
     }
 
@@ -916,6 +933,7 @@ mod tests {
                 z: Vector2::new(rho, 0.0),
                 r: Matrix2::identity() * 1e-4,
                 ends: Some([[rho, -1.0], [rho, 1.0]]),
+                shared: None,
             };
             slam.add(None, &obs)
         };
