@@ -206,6 +206,21 @@ impl Mission {
         let mut encoder_due = Schedule::hz(s.encoders.rate);
         let mut lidar_due = Schedule::hz(s.lidar.rate);
         let mut control_due = Schedule::hz(s.control.rate);
+        // The walkers, for the logs: where they are at the lidar's rate.
+        let mut walkers_due = Schedule::hz(s.lidar.rate);
+        let mut walkers: Vec<crate::truth::WalkerTruth> = self
+            .walkers
+            .iter()
+            .map(|(w, m)| {
+                let (radius, height) = self.world.walker_shape(*m);
+                crate::truth::WalkerTruth {
+                    name: w.body.clone(),
+                    position: w.position(0.0),
+                    radius,
+                    height,
+                }
+            })
+            .collect();
         let control_dt = 1.0 / s.control.rate;
         let started = Instant::now();
         sink.start(&RunStart {
@@ -227,8 +242,13 @@ impl Mission {
         let mut interrupted = false;
         while self.world.time_ns() <= end_ns {
             let now = self.world.time_ns();
-            for (w, m) in &self.walkers {
-                self.world.set_walker(*m, w.position(now as f64 * 1e-9));
+            for (k, (w, m)) in self.walkers.iter().enumerate() {
+                let p = w.position(now as f64 * 1e-9);
+                self.world.set_walker(*m, p);
+                walkers[k].position = p;
+            }
+            if !walkers.is_empty() && walkers_due.due(now) {
+                sink.walkers(now, &walkers);
             }
             if encoder_due.due(now) {
                 self.on_encoders(now, &mut motion, sink)?;

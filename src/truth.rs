@@ -22,6 +22,20 @@ pub struct GroundTruth {
     pub wheel_angles: [f64; 2],
 }
 
+/// Where a walker (a scenario's `[[walkers]]`: a person or box moving through the world) is at
+/// one instant, and its size: the truth of a moving obstacle, for the logs to draw.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct WalkerTruth {
+    /// The walker's mocap body.
+    pub name: String,
+    /// Its (x, y) in the world, m.
+    pub position: [f64; 2],
+    /// The radius of its footprint (its geoms' largest extent from the body's axis), m.
+    pub radius: f64,
+    /// How tall it stands (its geoms' highest point above the body's origin), m.
+    pub height: f64,
+}
+
 /// One lidar beam's truth: what it hit and how far away.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BeamTruth {

@@ -93,3 +93,91 @@ fn ten_seeds_among_walkers_map_no_person_and_associate_nothing_wrongly() {
         assert_eq!(rec.spurious_lines(), 0, "seed {seed}");
     }
 }
+
+#[test]
+fn the_logs_draw_the_walkers_where_they_walk() {
+    // 20 s of the people scenario with both logs, and a replay of its MCAP with both logs:
+    // every /truth/walkers message (10 Hz) puts each person where its route says at that time,
+    // /scene/walkers draws them as cylinders of the world's person geoms (0.2 m radius, 1.7 m
+    // tall: models/worlds/office_people.xml), and the .rrd has a disc per person at the same
+    // places (f32).
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = common::repo().join("scenarios/people.toml");
+    let walkers = common::scenario("people.toml").scenario.walkers.clone();
+    let run = |args: &[&std::ffi::OsStr]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let (mcap, rrd) = (dir.path().join("run.mcap"), dir.path().join("run.rrd"));
+    let (mcap2, rrd2) = (
+        dir.path().join("replay.mcap"),
+        dir.path().join("replay.rrd"),
+    );
+    run(&[
+        "run".as_ref(),
+        scenario.as_os_str(),
+        "--duration".as_ref(),
+        "20".as_ref(),
+        "--mcap".as_ref(),
+        mcap.as_os_str(),
+        "--rrd".as_ref(),
+        rrd.as_os_str(),
+    ]);
+    run(&[
+        "replay".as_ref(),
+        mcap.as_os_str(),
+        "--mcap".as_ref(),
+        mcap2.as_os_str(),
+        "--rrd".as_ref(),
+        rrd2.as_os_str(),
+    ]);
+    for (mcap, rrd) in [(&mcap, &rrd), (&mcap2, &rrd2)] {
+        let logs = common::python("read_walkers.py", &[mcap, rrd]);
+        let truth = logs["truth"].as_array().unwrap();
+        let scene = logs["scene"].as_array().unwrap();
+        assert_eq!(truth.len(), 201, "{}", mcap.display());
+        assert_eq!(scene.len(), truth.len());
+        for (t, s) in truth.iter().zip(scene) {
+            let t_ns = t["t_ns"].as_u64().unwrap();
+            assert_eq!(s["t_ns"].as_u64(), Some(t_ns));
+            for (k, w) in walkers.iter().enumerate() {
+                let expected = w.position(t_ns as f64 * 1e-9);
+                let logged = &t["walkers"][k];
+                assert_eq!(logged["name"], w.body.as_str());
+                for i in 0..2 {
+                    let v = logged["position"][i].as_f64().unwrap();
+                    assert!((v - expected[i]).abs() < 1e-12, "{v} vs {expected:?}");
+                }
+                assert!((logged["radius"].as_f64().unwrap() - 0.2).abs() < 1e-12);
+                assert!((logged["height"].as_f64().unwrap() - 1.7).abs() < 1e-12);
+                let c = &s["cylinders"][k];
+                assert!((c["x"].as_f64().unwrap() - expected[0]).abs() < 1e-12);
+                assert!((c["y"].as_f64().unwrap() - expected[1]).abs() < 1e-12);
+                assert!(
+                    (c["z"].as_f64().unwrap() - 0.85).abs() < 1e-12,
+                    "standing on the floor"
+                );
+                assert!((c["diameter"].as_f64().unwrap() - 0.4).abs() < 1e-12);
+            }
+        }
+        for w in &walkers {
+            let rows = logs["rrd"][w.body.as_str()].as_array().unwrap();
+            assert_eq!(rows.len(), 201, "{}: {}", rrd.display(), w.body);
+            for r in rows {
+                let expected = w.position(r["t_s"].as_f64().unwrap());
+                let (x, y) = (r["x"].as_f64().unwrap(), r["y"].as_f64().unwrap());
+                assert!(
+                    (x - expected[0]).abs() < 1e-5 && (y - expected[1]).abs() < 1e-5,
+                    "({x}, {y}) vs {expected:?}"
+                );
+            }
+        }
+    }
+}

@@ -33,6 +33,7 @@ enum Event {
     Start(Box<RunStart>),
     Truth(GroundTruth),
     TruePose(u64, Pose2),
+    Walkers(u64, Vec<crate::truth::WalkerTruth>),
     WheelTicks(WheelTicks),
     Odometry(u64, Option<OdometryDelta>, Pose2),
     SlamPose(u64, Pose2, [[f64; 3]; 3]),
@@ -95,6 +96,7 @@ fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Event>>) -> (S, Result<()>) {
             Event::Start(s) => sink.start(&s),
             Event::Truth(t) => sink.truth(&t),
             Event::TruePose(ns, p) => sink.true_pose(ns, &p),
+            Event::Walkers(ns, w) => sink.walkers(ns, &w),
             Event::WheelTicks(t) => sink.wheel_ticks(&t),
             Event::Odometry(ns, d, p) => sink.odometry(ns, d.as_ref(), &p),
             Event::SlamPose(ns, p, c) => sink.slam_pose(ns, &p, &c),
@@ -124,6 +126,9 @@ impl<S: Sink + Send + 'static> Sink for Background<S> {
     }
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
         self.send(Event::TruePose(stamp_ns, *pose));
+    }
+    fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
+        self.send(Event::Walkers(stamp_ns, walkers.to_vec()));
     }
     fn wheel_ticks(&mut self, ticks: &WheelTicks) {
         self.send(Event::WheelTicks(*ticks));

@@ -19,6 +19,8 @@
 //! | `/slam/step` | json `Step` (schema `mjslam.StepLog`) | pose covariance, the map (features, covariance, uid, confirmation), association decisions with D², metrics |
 //! | `/tf` | foxglove.FrameTransforms | `world → base_link` and `base_link → lidar` at every scan: the SLAM estimate, or the true pose in a run without `[slam]` |
 //! | `/scene/world` | foxglove.SceneUpdate | the true walls and marks (entity `truth`; poles standing on the floor), at t = 0 and again every 5 s of simulated time, so a player that restores only each topic's latest message after a seek still has the world |
+//! | `/truth/walkers` | json `[WalkerTruth]` | where the world's walkers (moving people, boxes) are and their size, at the lidar's rate (only in a world that has walkers) |
+//! | `/scene/walkers` | foxglove.SceneUpdate | the walkers as cylinders standing on the floor (entity `walkers`), with `/truth/walkers` |
 //! | `/scene/map` | foxglove.SceneUpdate | every SLAM step the robot's 95% ellipse (entity `slam_robot`); the map with 95% ellipses (entity `slam`, kept until replaced) on the map's schedule (below) |
 //! | `/run/end` | json `RunEnd` | how the run ended (written by `finish`, also after Ctrl-C) |
 //!
@@ -61,6 +63,8 @@ pub const SLAM_STEP: &str = "/slam/step";
 pub const TF: &str = "/tf";
 pub const SCENE_WORLD: &str = "/scene/world";
 pub const SCENE_MAP: &str = "/scene/map";
+pub const TRUTH_WALKERS: &str = "/truth/walkers";
+pub const SCENE_WALKERS: &str = "/scene/walkers";
 
 /// The world is re-sent this often, ns of simulated time.
 const WORLD_PERIOD_NS: u64 = 5_000_000_000;
@@ -290,7 +294,7 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
     };
     let none = BTreeMap::new();
     let pose = fox(w, fg::PoseInFrame::get_schema())?;
-    let json_topics: [(&'static str, &str, schemars::Schema); 8] = [
+    let json_topics: [(&'static str, &str, schemars::Schema); 9] = [
         (
             RUN_START,
             "mjslam.RunStart",
@@ -315,6 +319,11 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
         (LINES, "mjslam.LineScan", schemars::schema_for!(LineScan)),
         (SLAM_STEP, "mjslam.StepLog", schemars::schema_for!(Step)),
         (RUN_END, "mjslam.RunEnd", schemars::schema_for!(RunEnd)),
+        (
+            TRUTH_WALKERS,
+            "mjslam.Walkers",
+            schemars::schema_for!(Vec<crate::truth::WalkerTruth>),
+        ),
     ];
     for (topic, name, schema) in json_topics {
         let id = json(w, name, schema)?;
@@ -333,7 +342,7 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
     let tf = fox(w, fg::FrameTransforms::get_schema())?;
     channels.insert(TF, w.add_channel(tf, TF, "protobuf", &none)?);
     let scene = fox(w, fg::SceneUpdate::get_schema())?;
-    for topic in [SCENE_WORLD, SCENE_MAP] {
+    for topic in [SCENE_WORLD, SCENE_MAP, SCENE_WALKERS] {
         channels.insert(topic, w.add_channel(scene, topic, "protobuf", &none)?);
     }
     Ok(())
@@ -509,6 +518,34 @@ impl Sink for McapSink {
         self.world = Some(world);
         self.has_slam = toml::from_str::<toml::Table>(&start.scenario_toml)
             .is_ok_and(|t| t.contains_key("slam"));
+    }
+
+    fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
+        self.json(TRUTH_WALKERS, stamp_ns, &walkers);
+        // Each walker a cylinder standing on the floor; the entity replaced at every message.
+        let mut people = entity(stamp_ns, "walkers");
+        for w in walkers {
+            let mut pose = fg_pose(&Pose2::new(w.position[0], w.position[1], 0.0));
+            if let Some(p) = pose.position.as_mut() {
+                p.z = 0.5 * w.height;
+            }
+            people.cylinders.push(fg::CylinderPrimitive {
+                pose: Some(pose),
+                size: Some(fg::Vector3 {
+                    x: 2.0 * w.radius,
+                    y: 2.0 * w.radius,
+                    z: w.height,
+                }),
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: color(0.9, 0.78, 0.3, 0.8),
+            });
+        }
+        let update = fg::SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![people],
+        };
+        self.proto(SCENE_WALKERS, stamp_ns, &update);
     }
 
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {

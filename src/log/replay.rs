@@ -212,6 +212,10 @@ impl Replayer<'_> {
                 self.last_truth = Some(self.truth_pose);
                 sink.true_pose(ns, &self.truth_pose);
             }
+            topics::TRUTH_WALKERS => {
+                let w: Vec<crate::truth::WalkerTruth> = self.json(topic, ns, data)?;
+                sink.walkers(ns, &w);
+            }
             topics::WHEEL_TICKS => {
                 let t: WheelTicks = self.json(topic, ns, data)?;
                 sink.wheel_ticks(&t);

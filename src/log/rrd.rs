@@ -15,6 +15,7 @@
 //! |---|---|---|
 //! | `world` | Transform3D (static) | the y mirror |
 //! | `world/truth/walls`, `world/truth/marks` | LineStrips2D, Points2D (static) | the true world |
+//! | `world/truth/walkers/NAME` | Points2D | each walker (a moving person or box) where it is, a disc of its footprint, at the lidar's rate |
 //! | `world/{truth,odometry,slam}/path/NNNNN` | LineStrips2D | the paths, one entity per simulated second (NNNNN), every pose sample, a row every 0.1 s |
 //! | `world/{truth,odometry,slam}/robot` | Points2D | where each thinks the robot is |
 //! | `world/slam/robot_ellipse` | LineStrips2D | the robot's 95% position ellipse |
@@ -87,6 +88,8 @@ pub const SLAM: u32 = 0x4A90FFFF;
 pub const MAP: u32 = 0xFF4D6AFF;
 pub const SCAN: u32 = 0x3CC83CFF;
 pub const PERCEPTION: u32 = 0xB48CFFFF;
+/// The walkers (moving people, boxes): translucent gold discs.
+pub const WALKER: u32 = 0xE6C84CA0;
 
 /// Draw orders: truth below, estimates above.
 pub mod order {
@@ -799,6 +802,25 @@ impl Sink for RrdSink {
         self.truth = *pose;
         if self.rec.is_some() {
             self.paths[0].push(&mut self.batch, stamp_ns, pt(pose.x, pose.y));
+        }
+    }
+
+    fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
+        if self.rec.is_none() {
+            return;
+        }
+        self.time(stamp_ns);
+        for w in walkers {
+            let entity = format!("world/truth/walkers/{}", w.name);
+            self.batch.style(
+                &entity,
+                &Points2D::update_fields()
+                    .with_colors([WALKER])
+                    .with_radii([Radius::new_scene_units(w.radius as f32)])
+                    .with_draw_order(0.5),
+            );
+            self.batch
+                .points(&entity, vec![pt(w.position[0], w.position[1])]);
         }
     }
 

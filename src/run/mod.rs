@@ -26,6 +26,8 @@ pub trait Sink {
     }
     /// The robot's true pose at an encoder reading (a mission, or a replay of its log).
     fn true_pose(&mut self, _stamp_ns: u64, _pose: &Pose2) {}
+    /// Where the world's walkers are (at the lidar's rate, in a world that has any).
+    fn walkers(&mut self, _stamp_ns: u64, _walkers: &[crate::truth::WalkerTruth]) {}
     fn wheel_ticks(&mut self, _ticks: &WheelTicks) {}
     /// Every encoder reading: the increment since the previous one (none at the first) and the
     /// odometry-only pose after it.
@@ -70,6 +72,11 @@ impl Sink for Tee {
     }
     fn truth(&mut self, truth: &GroundTruth) {
         self.sinks.iter_mut().for_each(|s| s.truth(truth));
+    }
+    fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
+        self.sinks
+            .iter_mut()
+            .for_each(|s| s.walkers(stamp_ns, walkers));
     }
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
         self.sinks

@@ -362,6 +362,30 @@ impl World {
         self.data.mocap_pos().to_vec()
     }
 
+    /// Walker `mocap`'s footprint radius (its geoms' largest extent from the body's vertical
+    /// axis) and height (their highest point above the body's origin), m.
+    pub fn walker_shape(&self, mocap: usize) -> (f64, f64) {
+        let model = self.model();
+        let (mut radius, mut height) = (0.0f64, 0.0f64);
+        for g in 0..model.geom_type().len() {
+            if self.moving_geom(g) != Some(mocap) {
+                continue;
+            }
+            let [sx, sy, sz] = model.geom_size()[g];
+            let pos = model.geom_pos()[g];
+            let (r, half) = match model.geom_type()[g] {
+                MjtGeomBase::mjGEOM_BOX => (sx.hypot(sy), sz),
+                MjtGeomBase::mjGEOM_SPHERE => (sx, sx),
+                MjtGeomBase::mjGEOM_CAPSULE => (sx, sy + sx),
+                // Cylinders and anything else: radius and half-height as a cylinder's.
+                _ => (sx, sy),
+            };
+            radius = radius.max(pos[0].hypot(pos[1]) + r);
+            height = height.max(pos[2] + half);
+        }
+        (radius, height)
+    }
+
     /// Moves walker `mocap` to (x, y), at its height.
     pub fn set_walker(&mut self, mocap: usize, [x, y]: [f64; 2]) {
         let p = &mut self.data.mocap_pos_mut()[mocap];
