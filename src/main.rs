@@ -643,7 +643,6 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
         robot.lidar_position[1],
         robot.lidar_yaw,
     ));
-    let model = mjslam::hw::odometry::Odometry::new(&robot, &s.encoders, Pose2::default());
     let detector = mjslam::perception::marks::MarkDetector::new(&s.marks, &s.lidar);
     let extractor = mjslam::perception::lines::LineExtractor::new(&s.lines, &s.lidar);
     let stem = path
@@ -668,6 +667,14 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
             BagEvent::Scan(_) => None,
         })
         .collect();
+    // The bag's odometry messages per scan: the readings between two of the filter's updates.
+    let scans_in_bag = data.events.len() - odoms.len();
+    let model = mjslam::hw::odometry::Odometry::new(&robot, &s.encoders, Pose2::default())
+        .with_readings_per_update(
+            (odoms.len() as f64 / scans_in_bag.max(1) as f64)
+                .round()
+                .max(1.0) as u32,
+        );
     let mut modelled = 0usize;
     let deltas: Vec<OdometryDelta> = odoms
         .windows(2)

@@ -143,7 +143,8 @@ impl Mission {
                 .collect::<Result<Vec<_>>>()?;
         Ok(Self {
             encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, ENCODER_STREAM)),
-            odometry: Odometry::new(&robot, &s.encoders, start),
+            odometry: Odometry::new(&robot, &s.encoders, start)
+                .with_readings_per_update((s.encoders.rate / s.lidar.rate).round().max(1.0) as u32),
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
             detector: MarkDetector::new(&s.marks, &s.lidar),
             extractor: LineExtractor::new(&s.lines, &s.lidar),

@@ -503,3 +503,76 @@ fn odometry_nees_over_half_a_second_on_both_floors() {
         upper(strip.len())
     );
 }
+
+#[test]
+fn the_read_out_error_over_a_scan_interval_is_one_increments_not_ten() {
+    // Quantization and read-out noise, no slip: the robot drives an arc in 10 readings (one
+    // scan interval at 100 Hz / 10 Hz), each wheel from a random phase within a tick. The
+    // motion summed over the 10 increments is off by the first and last readings' errors only:
+    // its sampled covariance against the model's summed over the 10 increments, with the
+    // read-out spread over 10 readings (`with_readings_per_update(10)`) and without (each
+    // increment's taken as its own: 10 times too much).
+    let robot = common::robot();
+    let cfg = scenario::Encoders {
+        rate: 100.0,
+        slip_std: 0.0,
+        tick_noise_std: 0.3,
+        lateral_slip_std: 0.0,
+    };
+    let r = robot.left_wheel.radius;
+    let step = [0.004 / r, 0.005 / r];
+    let truth = |stamp_ns, a: [f64; 2]| GroundTruth {
+        stamp_ns,
+        pose: Pose2::default(),
+        z: 0.0,
+        tilt: 0.0,
+        wheel_angles: a,
+    };
+    let summed = |odo: &mut Odometry, enc: &mut Encoders, phase: [f64; 2]| {
+        odo.update(&enc.read(&truth(0, phase)));
+        let mut pose = Pose2::default();
+        let mut cov = nalgebra::Matrix3::<f64>::zeros();
+        for k in 1..=10u64 {
+            let a = [0, 1].map(|w| phase[w] + k as f64 * step[w]);
+            let d = odo.update(&enc.read(&truth(k, a))).unwrap();
+            let (next, j1, j2) = pose.compose(&Pose2::new(d.dx, d.dy, d.dtheta));
+            let q = nalgebra::Matrix3::from_fn(|i, j| d.covariance[i][j]);
+            cov = j1 * cov * j1.transpose() + j2 * q * j2.transpose();
+            pose = next;
+        }
+        (pose, cov)
+    };
+    let n = 20_000;
+    let (mut samples, mut spread, mut own) = (Vec::with_capacity(n), None, None);
+    for seed in 0..n as u64 {
+        let tick = std::f64::consts::TAU / 2048.0;
+        let phase = [
+            (seed as f64 * 0.618_033_988_75).fract() * tick,
+            (seed as f64 * 0.414_213_562_37).fract() * tick,
+        ];
+        let mut enc = Encoders::new(&robot, &cfg, noise_rng(seed, 1));
+        let mut odo = Odometry::new(&robot, &cfg, Pose2::default()).with_readings_per_update(10);
+        let (pose, cov) = summed(&mut odo, &mut enc, phase);
+        spread.get_or_insert(cov);
+        samples.push([pose.x, pose.y, pose.theta]);
+        if own.is_none() {
+            let mut enc = Encoders::new(&robot, &cfg, noise_rng(seed, 1));
+            let mut odo = Odometry::new(&robot, &cfg, Pose2::default());
+            own = Some(summed(&mut odo, &mut enc, phase).1);
+        }
+    }
+    let (spread, own) = (spread.unwrap(), own.unwrap());
+    // Along the path (x) and the heading (θ): y is second order for an arc this short.
+    for i in [0, 2] {
+        let mean = samples.iter().map(|s| s[i]).sum::<f64>() / n as f64;
+        let var = samples.iter().map(|s| (s[i] - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        let ratio = var / spread[(i, i)];
+        eprintln!(
+            "axis {i}: sampled {var:e}, spread over 10 readings {:e} (ratio {ratio:.3}), each its own {:e}",
+            spread[(i, i)],
+            own[(i, i)]
+        );
+        assert!((0.85..1.15).contains(&ratio), "axis {i}: ratio {ratio}");
+        assert!((own[(i, i)] / var - 10.0).abs() < 1.5, "axis {i}");
+    }
+}

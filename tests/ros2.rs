@@ -268,7 +268,15 @@ fn a_rotating_lidars_bag_is_de_skewed_on_replay_with_the_bags_odometry() {
         "skewed scans map only walls?"
     );
     let stdout = replay(&deskew, &b);
-    assert!(stdout.contains("(1337 de-skewed"), "{stdout}");
+    // Every scan of the bag de-skewed: "N scans on /scan (N de-skewed".
+    let scans = stdout
+        .split(" scans on ")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse::<usize>().ok())
+        .unwrap_or_else(|| panic!("no scan count in {stdout}"));
+    assert!(scans > 1000, "{stdout}");
+    assert!(stdout.contains(&format!("({scans} de-skewed")), "{stdout}");
     let matched = walls_matched(&b.join("map.csv")).unwrap();
     assert!(matched >= 10, "{matched} walls");
 }
