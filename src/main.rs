@@ -777,8 +777,12 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                             let mut obs = d.obs;
                             if let Some(e) = &error {
                                 let o = [obs.range, obs.bearing];
-                                e.add_to(&mut obs.covariance, FeatureKind::Point, o, &d.beams);
-                                obs.shared = Some(e.shared(FeatureKind::Point, o, &d.beams));
+                                obs.shared = Some(e.attach(
+                                    &mut obs.covariance,
+                                    FeatureKind::Point,
+                                    o,
+                                    &d.beams,
+                                ));
                             }
                             obs
                         })
@@ -794,8 +798,12 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                             let mut obs = g.obs;
                             if let Some(e) = &error {
                                 let o = [obs.rho, obs.alpha];
-                                e.add_to(&mut obs.covariance, FeatureKind::Line, o, &g.beams);
-                                obs.shared = Some(e.shared(FeatureKind::Line, o, &g.beams));
+                                obs.shared = Some(e.attach(
+                                    &mut obs.covariance,
+                                    FeatureKind::Line,
+                                    o,
+                                    &g.beams,
+                                ));
                             }
                             obs
                         })

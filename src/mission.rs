@@ -432,8 +432,12 @@ impl Mission {
                         let mut obs = d.obs;
                         if let Some(e) = &error {
                             let o = [obs.range, obs.bearing];
-                            e.add_to(&mut obs.covariance, FeatureKind::Point, o, &d.beams);
-                            obs.shared = Some(e.shared(FeatureKind::Point, o, &d.beams));
+                            obs.shared = Some(e.attach(
+                                &mut obs.covariance,
+                                FeatureKind::Point,
+                                o,
+                                &d.beams,
+                            ));
                         }
                         // Distinguishable marks: the detector reads the mark's identity (the
                         // lecture's colour), the simulator's geom name.
@@ -461,8 +465,12 @@ impl Mission {
                         let mut obs = seg.obs;
                         if let Some(e) = &error {
                             let o = [obs.rho, obs.alpha];
-                            e.add_to(&mut obs.covariance, FeatureKind::Line, o, &seg.beams);
-                            obs.shared = Some(e.shared(FeatureKind::Line, o, &seg.beams));
+                            obs.shared = Some(e.attach(
+                                &mut obs.covariance,
+                                FeatureKind::Line,
+                                o,
+                                &seg.beams,
+                            ));
                         }
                         obs
                     })

@@ -134,6 +134,17 @@ fn turn_in_place_full_circle() {
     assert!(err <= 0.01 * wheel_path, "position error {err} m");
 }
 
+/// An encoder reading's truth: only the wheel angles matter to the encoders.
+fn wheels_at(stamp_ns: u64, wheel_angles: [f64; 2]) -> GroundTruth {
+    GroundTruth {
+        stamp_ns,
+        pose: Pose2::default(),
+        z: 0.0,
+        tilt: 0.0,
+        wheel_angles,
+    }
+}
+
 /// The covariance the odometry predicts for a noisy increment matches the spread of the
 /// increments the noisy encoders actually give, over many independent draws.
 #[test]
@@ -148,13 +159,6 @@ fn odometry_covariance_matches_monte_carlo() {
     let r = robot.left_wheel.radius;
     // An arc: the left wheel travels 0.30 m, the right 0.36 m, in one increment.
     let angles = [0.30 / r, 0.36 / r];
-    let truth = |stamp_ns, a: [f64; 2]| GroundTruth {
-        stamp_ns,
-        pose: Pose2::default(),
-        z: 0.0,
-        tilt: 0.0,
-        wheel_angles: a,
-    };
     let n = 20_000;
     let mut samples = Vec::with_capacity(n);
     let mut predicted = None;
@@ -163,9 +167,9 @@ fn odometry_covariance_matches_monte_carlo() {
         let mut odo = Odometry::new(&robot, &cfg, Pose2::default());
         // A random starting phase within a tick, so quantization is uniform as the model says.
         let phase = (seed as f64 * 0.618_033_988_75).fract() * std::f64::consts::TAU / 2048.0;
-        odo.update(&enc.read(&truth(0, [phase, phase])));
+        odo.update(&enc.read(&wheels_at(0, [phase, phase])));
         let d = odo
-            .update(&enc.read(&truth(1, [phase + angles[0], phase + angles[1]])))
+            .update(&enc.read(&wheels_at(1, [phase + angles[0], phase + angles[1]])))
             .expect("second reading gives a delta");
         predicted.get_or_insert(d.covariance);
         samples.push([d.dx, d.dy, d.dtheta]);
@@ -521,20 +525,13 @@ fn the_read_out_error_over_a_scan_interval_is_one_increments_not_ten() {
     };
     let r = robot.left_wheel.radius;
     let step = [0.004 / r, 0.005 / r];
-    let truth = |stamp_ns, a: [f64; 2]| GroundTruth {
-        stamp_ns,
-        pose: Pose2::default(),
-        z: 0.0,
-        tilt: 0.0,
-        wheel_angles: a,
-    };
     let summed = |odo: &mut Odometry, enc: &mut Encoders, phase: [f64; 2]| {
-        odo.update(&enc.read(&truth(0, phase)));
+        odo.update(&enc.read(&wheels_at(0, phase)));
         let mut pose = Pose2::default();
         let mut cov = nalgebra::Matrix3::<f64>::zeros();
         for k in 1..=10u64 {
             let a = [0, 1].map(|w| phase[w] + k as f64 * step[w]);
-            let d = odo.update(&enc.read(&truth(k, a))).unwrap();
+            let d = odo.update(&enc.read(&wheels_at(k, a))).unwrap();
             let (next, j1, j2) = pose.compose(&Pose2::new(d.dx, d.dy, d.dtheta));
             let q = nalgebra::Matrix3::from_fn(|i, j| d.covariance[i][j]);
             cov = j1 * cov * j1.transpose() + j2 * q * j2.transpose();

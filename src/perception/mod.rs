@@ -126,6 +126,19 @@ pub struct DeskewError<'a> {
 }
 
 impl DeskewError<'_> {
+    /// Both at once: adds the error to the observation's `covariance` ([`Self::add_to`]) and
+    /// returns the part it shares with the scan's others ([`Self::shared`]).
+    pub fn attach(
+        &self,
+        covariance: &mut [[f64; 2]; 2],
+        kind: crate::geometry::FeatureKind,
+        obs: [f64; 2],
+        beams: &[usize],
+    ) -> crate::msg::SharedError {
+        self.add_to(covariance, kind, obs, beams);
+        self.shared(kind, obs, beams)
+    }
+
     /// The part of the error of an observation of `kind` (`obs`), made of `beams`, that it
     /// shares with the scan's other observations ([`crate::msg::SharedError`]).
     pub fn shared(
