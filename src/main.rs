@@ -776,13 +776,7 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                         .map(|d| {
                             let mut obs = d.obs;
                             if let Some(e) = &error {
-                                let o = [obs.range, obs.bearing];
-                                obs.shared = Some(e.attach(
-                                    &mut obs.covariance,
-                                    FeatureKind::Point,
-                                    o,
-                                    &d.beams,
-                                ));
+                                e.mark(&mut obs, &d.beams);
                             }
                             obs
                         })
@@ -797,13 +791,7 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                         .map(|g| {
                             let mut obs = g.obs;
                             if let Some(e) = &error {
-                                let o = [obs.rho, obs.alpha];
-                                obs.shared = Some(e.attach(
-                                    &mut obs.covariance,
-                                    FeatureKind::Line,
-                                    o,
-                                    &g.beams,
-                                ));
+                                e.line(&mut obs, &g.beams);
                             }
                             obs
                         })

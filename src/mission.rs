@@ -431,13 +431,7 @@ impl Mission {
                     .map(|(d, id)| {
                         let mut obs = d.obs;
                         if let Some(e) = &error {
-                            let o = [obs.range, obs.bearing];
-                            obs.shared = Some(e.attach(
-                                &mut obs.covariance,
-                                FeatureKind::Point,
-                                o,
-                                &d.beams,
-                            ));
+                            e.mark(&mut obs, &d.beams);
                         }
                         // Distinguishable marks: the detector reads the mark's identity (the
                         // lecture's colour), the simulator's geom name.
@@ -464,13 +458,7 @@ impl Mission {
                     .map(|seg| {
                         let mut obs = seg.obs;
                         if let Some(e) = &error {
-                            let o = [obs.rho, obs.alpha];
-                            obs.shared = Some(e.attach(
-                                &mut obs.covariance,
-                                FeatureKind::Line,
-                                o,
-                                &seg.beams,
-                            ));
+                            e.line(&mut obs, &seg.beams);
                         }
                         obs
                     })

@@ -126,17 +126,22 @@ pub struct DeskewError<'a> {
 }
 
 impl DeskewError<'_> {
-    /// Both at once: adds the error to the observation's `covariance` ([`Self::add_to`]) and
-    /// returns the part it shares with the scan's others ([`Self::shared`]).
-    pub fn attach(
-        &self,
-        covariance: &mut [[f64; 2]; 2],
-        kind: crate::geometry::FeatureKind,
-        obs: [f64; 2],
-        beams: &[usize],
-    ) -> crate::msg::SharedError {
-        self.add_to(covariance, kind, obs, beams);
-        self.shared(kind, obs, beams)
+    /// A mark's observation made of `beams`: the error added to its covariance
+    /// ([`Self::add_to`]) and the part it shares with the scan's others ([`Self::shared`]).
+    pub fn mark(&self, obs: &mut crate::msg::PointObs, beams: &[usize]) {
+        let (kind, o) = (
+            crate::geometry::FeatureKind::Point,
+            [obs.range, obs.bearing],
+        );
+        self.add_to(&mut obs.covariance, kind, o, beams);
+        obs.shared = Some(self.shared(kind, o, beams));
+    }
+
+    /// [`Self::mark`] for a line's observation.
+    pub fn line(&self, obs: &mut crate::msg::LineObs, beams: &[usize]) {
+        let (kind, o) = (crate::geometry::FeatureKind::Line, [obs.rho, obs.alpha]);
+        self.add_to(&mut obs.covariance, kind, o, beams);
+        obs.shared = Some(self.shared(kind, o, beams));
     }
 
     /// The part of the error of an observation of `kind` (`obs`), made of `beams`, that it
