@@ -2,7 +2,8 @@
 //! unobservable (`H N = 0`, `Φ N_k = N_{k+1}`) for FEJ and OC and not for the standard EKF; FEJ's
 //! Jacobians are the models' at the first estimates (against finite differences); and the
 //! literature's circle experiment (Huang et al.; rpng/ocekf-slam) as a Monte Carlo positive
-//! control: the standard EKF's pose ANEES leaves its χ² band, FEJ's and OC's stay inside.
+//! control: the standard EKF's pose ANEES leaves its χ² band, FEJ's and OC's stay inside; the
+//! same in closed loop in MuJoCo (scenarios/circle_long.toml, cut to 20 minutes).
 
 mod common;
 
@@ -343,6 +344,82 @@ fn circle_monte_carlo_standard_leaves_the_band_fej_oc_and_ideal_stay_inside() {
     }
 }
 
+/// Pose ANEES report of `runs` runs of circle_long.toml, cut to `duration`, with `lin`.
+fn circle_long(
+    lin: mjslam::scenario::LinearizationMode,
+    runs: usize,
+    duration: f64,
+) -> mjslam::eval::monte_carlo::ScenarioReport {
+    let mut s = common::scenario("circle_long.toml");
+    s.scenario.duration = duration;
+    s.scenario.slam.as_mut().expect("[slam]").linearization = lin;
+    s.scenario.expect = None;
+    mjslam::eval::monte_carlo::evaluate(
+        &s,
+        runs,
+        2,
+        |s| {
+            Ok(mjslam::Mission::new(s)?
+                .run(&mut mjslam::NoSink)?
+                .slam
+                .expect("SLAM"))
+        },
+        || {},
+    )
+    .unwrap()
+}
+
+/// Mean ANEES of the steps at or after `from` s.
+fn late_mean(report: &mjslam::eval::monte_carlo::ScenarioReport, from: f64) -> f64 {
+    let late: Vec<f64> = report
+        .anees
+        .iter()
+        .filter(|(t, _)| *t >= from)
+        .map(|(_, a)| *a)
+        .collect();
+    late.iter().sum::<f64>() / late.len() as f64
+}
+
+#[test]
+fn circle_long_in_mujoco_the_standard_ekf_turns_overconfident_and_fej_does_not() {
+    // The positive control in closed loop (scenarios/circle_long.toml: noisy encoders, lidar at
+    // 2 Hz), cut to RUNS runs of DURATION s, seeds 1..=RUNS (run i: the scenario's seed + i).
+    // Measured over 20 runs of the full 2 h (README "The positive control"): standard 6% of
+    // steps in band (mean 7.33), FEJ 91% (2.66), OC 93% (2.97). Here (8 runs of 20 min, band
+    // [1.55, 4.92]): standard 37% (mean 5.22; 6.22 after 800 s, still climbing), FEJ 95% (2.57;
+    // 2.55 after 800 s).
+    use mjslam::scenario::LinearizationMode;
+    const RUNS: usize = 8;
+    const DURATION: f64 = 1200.0;
+    let standard = circle_long(LinearizationMode::Standard, RUNS, DURATION);
+    let fej = circle_long(LinearizationMode::Fej, RUNS, DURATION);
+    let (std_late, fej_late) = (late_mean(&standard, 800.0), late_mean(&fej, 800.0));
+    eprintln!(
+        "{RUNS} runs of {DURATION} s, band {:.2?}: standard {:.0}% in band (mean {:.2}, after 800 s {std_late:.2}); FEJ {:.0}% ({:.2}, {fej_late:.2})",
+        standard.anees_band,
+        100.0 * standard.anees_in_band,
+        standard.anees_mean,
+        100.0 * fej.anees_in_band,
+        fej.anees_mean
+    );
+    let top = standard.anees_band.1;
+    assert!(
+        std_late > top && standard.anees_in_band < 0.5,
+        "the standard EKF should be overconfident after 800 s: ANEES {std_late} against the band's top {top}, {:.0}% of steps in band",
+        100.0 * standard.anees_in_band
+    );
+    assert!(
+        fej.anees_in_band >= 0.85,
+        "FEJ in band at only {:.0}% of steps",
+        100.0 * fej.anees_in_band
+    );
+    assert!(
+        (fej.anees_band.0..=top).contains(&fej_late),
+        "FEJ's ANEES after 800 s {fej_late} outside {:?}",
+        fej.anees_band
+    );
+}
+
 /// A scan whose marks, seen with an unmodelled heading error, sit next to their neighbours'
 /// predictions: four marks 0.6 m apart at 2 m and one near mark at 0.7 m. Returns, per
 /// observation, the uid of the feature it was used for (None: not used), with `association`.
@@ -408,6 +485,7 @@ fn the_long_and_cluttered_scenarios_load_and_run() {
     // Each for 20 s of its hours: the scenario files are valid and the missions start as meant.
     for (name, marks) in [
         ("circle.toml", true),
+        ("circle_long.toml", true),
         ("office_long.toml", false),
         ("orchard.toml", true),
     ] {
