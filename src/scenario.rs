@@ -407,6 +407,12 @@ pub struct Marks {
     pub bearing_std: f64,
     /// A range noise floor added to the fit's own covariance, m (default 0.001).
     pub range_std: f64,
+    /// Smallest |cos| of a beam's incidence on the pole that the fit's weights count, 0–1
+    /// (default 0.3): a return near the pole's edge moves little off the circle with range
+    /// noise, so its weight grows as 1/cos², but the linear model behind that weight holds only
+    /// within a few mm of the edge. Thin poles seen by three or four beams need more (the
+    /// orchard's 5 cm poles: 0.5; `perception::marks`).
+    pub min_incidence: f64,
 }
 
 impl Default for Marks {
@@ -421,6 +427,7 @@ impl Default for Marks {
             max_fit_residual: 0.01,
             bearing_std: 0.001,
             range_std: 0.001,
+            min_incidence: 0.3,
         }
     }
 }
@@ -1017,7 +1024,8 @@ impl Marks {
             std::f64::consts::PI,
             " rad",
         )?;
-        c.positive("marks.range_std", self.range_std, 100.0, " m")
+        c.positive("marks.range_std", self.range_std, 100.0, " m")?;
+        c.positive("marks.min_incidence", self.min_incidence, 1.0, "")
     }
 }
 

@@ -31,10 +31,6 @@ pub struct Detection {
     pub beams: Vec<usize>,
 }
 
-/// Smallest `|cos|` of a beam's incidence on the pole counted in the weights: grazing beams
-/// would otherwise get unbounded weight.
-const MIN_INCIDENCE: f64 = 0.3;
-
 pub struct MarkDetector {
     cfg: scenario::Marks,
     /// The lidar, whose range noise (the datasheet figure, at the mark's range) the fit's
@@ -91,7 +87,8 @@ impl MarkDetector {
 
     /// Fits a circle of the known radius to `pts` (sensor frame), each point's range noise
     /// weighted by how much it moves the point off the circle: a residual `|pᵢ − c| − radius`
-    /// changes with the range by `|jᵢ · uᵢ|`, `jᵢ` the circle's normal and `uᵢ` the beam.
+    /// changes with the range by `|jᵢ · uᵢ|`, `jᵢ` the circle's normal and `uᵢ` the beam,
+    /// kept above `min_incidence` (grazing beams would otherwise get unbounded weight).
     fn fit(&self, pts: &[Vector2<f64>], increment: f64) -> Option<(PointObs, f64)> {
         let (lo, hi) = (
             self.cfg.radius,
@@ -118,7 +115,7 @@ impl MarkDetector {
                         continue;
                     }
                     let j = d / dist; // ∂|p − c|/∂c
-                    let cos = j.dot(&p.normalize()).abs().max(MIN_INCIDENCE);
+                    let cos = j.dot(&p.normalize()).abs().max(self.cfg.min_incidence);
                     let w = 1.0 / (cos * cos);
                     let jj = nalgebra::Vector3::new(j.x, j.y, -1.0); // ∂(|p − c| − r)/∂(c, r)
                     a += w * jj * jj.transpose();
@@ -195,5 +192,99 @@ impl MarkDetector {
             },
             radius,
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+
+    /// NIS of the detected centre against the true one, over `n` scans of one pole of radius
+    /// `radius` at a random range in [1, 2.5] m and bearing, seen by 360 beams with 1 cm of
+    /// range noise (exact ray–circle hits), with the fit's weights kept above `min_incidence`.
+    /// Returns the fraction of NIS above χ²₂'s 99.9% quantile and the mean NIS.
+    fn fit_nis(radius: f64, min_incidence: f64, n: usize) -> (f64, f64) {
+        let cfg = scenario::Marks {
+            radius,
+            min_incidence,
+            bearing_std: 1e-6,
+            range_std: 1e-6,
+            ..Default::default()
+        };
+        let lidar = scenario::Lidar {
+            range_noise_std: 0.01,
+            dropout_probability: 0.0,
+            ..Default::default()
+        };
+        let detector = MarkDetector::new(&cfg, &lidar);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        let beams = 360;
+        let inc = std::f64::consts::TAU / beams as f64;
+        let (mut tail, mut sum, mut count) = (0usize, 0.0, 0usize);
+        for _ in 0..n {
+            let (r, b) = (rng.random_range(1.0..2.5), rng.random_range(-3.0..3.0));
+            let c = Vector2::new(r * f64::cos(b), r * f64::sin(b));
+            let ranges = (0..beams)
+                .map(|i| {
+                    let u = Vector2::new(f64::cos(i as f64 * inc), f64::sin(i as f64 * inc));
+                    let along = u.dot(&c);
+                    let off2 = c.norm_squared() - along * along;
+                    if off2 < radius * radius && along > 0.0 {
+                        along - (radius * radius - off2).sqrt() + noise.sample(&mut rng)
+                    } else {
+                        f64::NAN
+                    }
+                })
+                .collect();
+            let scan = LaserScan {
+                stamp_ns: 0,
+                angle_min: 0.0,
+                angle_increment: inc,
+                range_min: 0.05,
+                range_max: 8.0,
+                ranges,
+                time_increment: 0.0,
+                scan_time: 0.0,
+                angles: None,
+            };
+            for d in detector.detect(&scan) {
+                let e = Vector2::new(
+                    d.obs.range - r,
+                    crate::geometry::wrap_angle(d.obs.bearing - b),
+                );
+                let cov = Matrix2::from_fn(|i, j| d.obs.covariance[i][j]);
+                let nis = (e.transpose() * cov.try_inverse().unwrap() * e)[(0, 0)];
+                tail += usize::from(nis > 13.816);
+                sum += nis;
+                count += 1;
+            }
+        }
+        (tail as f64 / count as f64, sum / count as f64)
+    }
+
+    #[test]
+    fn thin_poles_need_a_higher_incidence_floor_for_an_honest_fit_covariance() {
+        // Measured (4000 scans each; no floors): 5 cm poles, min_incidence 0.3: 2.2% of the fits
+        // beyond χ²₂'s 99.9% quantile (expected 0.1%), mean NIS 2.70; 0.5: 0.58%, 2.06; 0.6:
+        // 0.23%, 1.85; 8 cm poles at the default 0.3: 0.73%, 2.12. The linear model's tail stays
+        // heavier than χ²₂'s at any floor; 0.5 brings the thin poles' mean to 2.
+        let (tail3, mean3) = fit_nis(0.05, 0.3, 4000);
+        let (tail5, mean5) = fit_nis(0.05, 0.5, 4000);
+        eprintln!("5 cm poles: 0.3: tail {tail3:.4}, mean {mean3:.3}; 0.5: {tail5:.4}, {mean5:.3}");
+        assert!(
+            tail3 > 0.01 && mean3 > 2.4,
+            "the default floor on thin poles: tail {tail3}, mean {mean3}"
+        );
+        assert!(
+            tail5 < 0.01 && tail5 * 3.0 < tail3,
+            "0.5 should cut the tail: {tail5} vs {tail3}"
+        );
+        assert!(
+            (1.9..=2.2).contains(&mean5),
+            "0.5: mean NIS {mean5} not about 2"
+        );
     }
 }
