@@ -600,6 +600,12 @@ pub struct SlamSettings {
     /// How a scan's accepted observations update the filter: `batch` (default, one update per
     /// scan) or `sequential` (one per observation, the lab's loop).
     pub update: UpdateMode,
+    /// Iterations of each scan's update (default 1: the EKF). More make it an iterated EKF
+    /// (Gauss–Newton on the scan's observations, relinearized at each iterate; Bell & Cathey
+    /// 1993): it matters when one scan corrects the pose by much more than its linearization
+    /// holds, as when a loop closes after a long stretch out of sight. With
+    /// `update = "batch"` and `linearization = "standard"` only (`slam::Slam::run_batch`).
+    pub iterations: u32,
     /// The variance of `large_variance` initialization, m² (default 100).
     pub large_variance: f64,
     /// `slam` (default) or `localization`.
@@ -637,6 +643,7 @@ impl Default for SlamSettings {
             linearization: LinearizationMode::Standard,
             association: AssociationMode::Nn,
             update: UpdateMode::Batch,
+            iterations: 1,
             large_variance: 100.0,
             mode: SlamMode::Slam,
             features: vec![FeatureKind::Point],
@@ -1053,6 +1060,27 @@ impl SlamSettings {
             ));
         }
         c.at_least("slam.min_observations", self.min_observations, 1)?;
+        if !(1..=50).contains(&self.iterations) {
+            return Err(c.invalid(
+                "slam.iterations",
+                "a whole number in [1, 50]",
+                self.iterations.to_string(),
+            ));
+        }
+        if self.iterations > 1 && self.update != UpdateMode::Batch {
+            return Err(c.invalid(
+                "slam.iterations",
+                "1 with update = \"sequential\" (the iterated update is the batch one)",
+                self.iterations.to_string(),
+            ));
+        }
+        if self.iterations > 1 && self.linearization != LinearizationMode::Standard {
+            return Err(c.invalid(
+                "slam.iterations",
+                "1 with linearization other than \"standard\" (FEJ and OC fix the Jacobians the iterations would move)",
+                self.iterations.to_string(),
+            ));
+        }
         c.positive("slam.large_variance", self.large_variance, 1e12, " m²")?;
         c.positive(
             "slam.unconfirmed_timeout",

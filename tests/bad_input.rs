@@ -89,6 +89,22 @@ fn hostile_numbers_are_one_line_errors_naming_the_key() {
         ),
         ("[marks]\nrange_std = 1e160".into(), None, "marks.range_std"),
         (
+            "[marks]\nmin_incidence = 1.5".into(),
+            None,
+            "marks.min_incidence",
+        ),
+        (format!("{slam}iterations = 0"), None, "slam.iterations"),
+        (
+            format!("{slam}iterations = 3\nlinearization = \"fej\""),
+            None,
+            "slam.iterations",
+        ),
+        (
+            format!("{slam}iterations = 3\nupdate = \"sequential\""),
+            None,
+            "slam.iterations",
+        ),
+        (
             "[marks]\nbearing_std = 1e160".into(),
             None,
             "marks.bearing_std",

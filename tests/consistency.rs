@@ -481,11 +481,56 @@ fn jcbb_pairs_a_rotated_scan_correctly_where_nearest_neighbour_pairs_it_off_by_o
 }
 
 #[test]
+fn after_a_long_stretch_out_of_sight_the_iterated_update_keeps_the_filter_honest() {
+    // scenarios/orchard_return.toml cut to its first return (240 s), 8 runs (seeds 1-8), the
+    // EKF against 3 iterations. Measured over 20 runs of the whole mission (README "Iterated
+    // EKF"): from the return at 140 s to 240 s the EKF's ANEES is 10.9 (no step in band),
+    // the iterated EKF's 3.72 (67% of steps). Here, from 145 s: EKF 14.36 (8.22 over the
+    // whole cut), IEKF 3.93, against the 8-run band's top 4.92.
+    let report = |iterations: u32| {
+        let mut s = common::scenario("orchard_return.toml");
+        s.scenario.duration = 240.0;
+        s.scenario.slam.as_mut().expect("[slam]").iterations = iterations;
+        s.scenario.expect = None;
+        mjslam::eval::monte_carlo::evaluate(
+            &s,
+            8,
+            2,
+            |s| {
+                Ok(mjslam::Mission::new(s)?
+                    .run(&mut mjslam::NoSink)?
+                    .slam
+                    .expect("SLAM"))
+            },
+            || {},
+        )
+        .unwrap()
+    };
+    let (ekf, iekf) = (report(1), report(3));
+    let (before, after) = (late_mean(&ekf, 0.0), late_mean(&ekf, 145.0));
+    let iekf_after = late_mean(&iekf, 145.0);
+    let top = ekf.anees_band.1;
+    eprintln!(
+        "8 runs, band {:.2?}: EKF {before:.2} over the mission, {after:.2} after the return; IEKF {iekf_after:.2} after it",
+        ekf.anees_band
+    );
+    assert!(
+        after > 1.5 * top,
+        "the EKF should be overconfident after the return: {after} against {top}"
+    );
+    assert!(
+        iekf_after < top,
+        "the iterated EKF should stay in its band: {iekf_after} against {top}"
+    );
+}
+
+#[test]
 fn the_long_and_cluttered_scenarios_load_and_run() {
     // Each for 20 s of its hours: the scenario files are valid and the missions start as meant.
     for (name, marks) in [
         ("circle.toml", true),
         ("circle_long.toml", true),
+        ("orchard_return.toml", true),
         ("office_long.toml", false),
         ("orchard.toml", true),
     ] {
@@ -506,4 +551,119 @@ fn the_long_and_cluttered_scenarios_load_and_run() {
             "{name}"
         );
     }
+}
+
+/// The scan of [`heading_error_scan`]'s five marks, mapped from the start, seen again after the
+/// pose became uncertain (σ 0.2 m and 0.2 rad) and is in truth (0.25 m, −0.2 m, 0.25 rad) off,
+/// with `iterations`; returns the state after the second scan, the state and covariance before
+/// it, and the scan.
+fn large_correction(iterations: u32) -> (DVector<f64>, DVector<f64>, DMatrix<f64>, PointScan) {
+    let marks = [
+        Vector2::new(2.0, -0.9),
+        Vector2::new(2.0, -0.3),
+        Vector2::new(2.0, 0.3),
+        Vector2::new(2.0, 0.9),
+        Vector2::new(0.7, 0.0),
+    ];
+    let mut p = params(Linearization::Standard);
+    p.iterations = iterations;
+    let mut slam = Slam::new(Pose2::default(), p);
+    let scan = |from: &Pose2| PointScan {
+        stamp_ns: 0,
+        sensor: Pose2::default(),
+        marks: marks
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let (z, ..) = point::observe(from, &Pose2::default(), m);
+                PointObs {
+                    range: z.x,
+                    bearing: z.y,
+                    covariance: [[1e-4, 0.0], [0.0, 1e-5]],
+                    id: Some(format!("m{i}")),
+                    shared: None,
+                }
+            })
+            .collect(),
+    };
+    slam.observe_points(&scan(&Pose2::default()));
+    let q = Matrix3::from_diagonal(&Vector3::new(0.04, 0.04, 0.04));
+    slam.predict(&odometry(0, &Pose2::default(), &q));
+    let (x0, p0) = (
+        slam.ekf().state().clone(),
+        slam.ekf().covariance().into_owned(),
+    );
+    let second = scan(&Pose2::new(0.25, -0.2, 0.25));
+    slam.observe_points(&second);
+    (slam.ekf().state().clone(), x0, p0, second)
+}
+
+/// The scan's MAP cost ‖x − x₀‖²_P₀ + Σ ‖z − h(x)‖²_R over pose and marks, with h written
+/// out here (range and bearing from the pose to each mark, the sensor at the centre).
+fn map_cost(x: &DVector<f64>, x0: &DVector<f64>, p0_inv: &DMatrix<f64>, scan: &PointScan) -> f64 {
+    let mut d = x - x0;
+    d[2] = wrap_angle(d[2]);
+    let mut cost = (d.transpose() * p0_inv * &d)[(0, 0)];
+    for (i, m) in scan.marks.iter().enumerate() {
+        let (mx, my) = (x[3 + 2 * i], x[4 + 2 * i]);
+        let range = (mx - x[0]).hypot(my - x[1]);
+        let bearing = (my - x[1]).atan2(mx - x[0]) - x[2];
+        let e = Vector2::new(m.range - range, wrap_angle(m.bearing - bearing));
+        cost += e.x * e.x / m.covariance[0][0] + e.y * e.y / m.covariance[1][1];
+    }
+    cost
+}
+
+#[test]
+fn the_iterated_update_reaches_the_scans_map_estimate_and_the_ekf_does_not() {
+    // Measured: the EKF's one step ends 0.12 from the MAP (cost 1944 against the MAP's 4.12, its
+    // heading 0.293 rad for the MAP's 0.250); 20 iterations end within 1e-9 of it.
+    let (ekf, x0, p0, scan) = large_correction(1);
+    let (iekf, ..) = large_correction(20);
+    let p0_inv = p0.clone().try_inverse().expect("P₀ invertible");
+    // The MAP by Newton's method on the cost itself (central-difference gradient and Hessian),
+    // started from the prediction.
+    let cost = |x: &DVector<f64>| map_cost(x, &x0, &p0_inv, &scan);
+    let n = x0.len();
+    let mut x = x0.clone();
+    for _ in 0..50 {
+        let h = 1e-5;
+        let e = |i: usize| DVector::from_fn(n, |k, _| if k == i { h } else { 0.0 });
+        let g = DVector::from_fn(n, |i, _| {
+            (cost(&(&x + e(i))) - cost(&(&x - e(i)))) / (2.0 * h)
+        });
+        let hess = DMatrix::from_fn(n, n, |i, j| {
+            (cost(&(&x + e(i) + e(j))) - cost(&(&x + e(i) - e(j))) - cost(&(&x - e(i) + e(j)))
+                + cost(&(&x - e(i) - e(j))))
+                / (4.0 * h * h)
+        });
+        let step = hess.lu().solve(&g).expect("Hessian invertible");
+        x -= &step;
+        if step.amax() < 1e-12 {
+            break;
+        }
+    }
+    let off = |a: &DVector<f64>| {
+        let mut d = a - &x;
+        d[2] = wrap_angle(d[2]);
+        d.amax()
+    };
+    eprintln!(
+        "from the MAP: EKF {:.2e}, IEKF {:.2e}; cost: MAP {:.4}, EKF {:.4}, IEKF {:.4}; heading EKF {:.4}, IEKF {:.4}, MAP {:.4}",
+        off(&ekf),
+        off(&iekf),
+        cost(&x),
+        cost(&ekf),
+        cost(&iekf),
+        ekf[2],
+        iekf[2],
+        x[2]
+    );
+    assert!(off(&iekf) < 1e-6, "IEKF {} from the MAP", off(&iekf));
+    assert!(
+        off(&ekf) > 1e-3,
+        "the EKF's single step should miss the MAP: {}",
+        off(&ekf)
+    );
+    assert!(cost(&iekf) < cost(&ekf));
 }

@@ -148,6 +148,10 @@ pub struct Ekf {
     true_pose: Option<Pose2>,
 }
 
+/// What [`Ekf::update_batch`] and [`Ekf::batch_increment`] share: `Wᵀ` (2k × n), `L⁻¹ ν` and
+/// each measurement's NIS.
+type BatchTerms = (DMatrix<f64>, DVector<f64>, Vec<f64>);
+
 impl Ekf {
     /// A filter that starts at `pose` with covariance `p0` and an empty map.
     pub fn new(pose: Pose2, p0: Matrix3<f64>) -> Self {
@@ -411,11 +415,43 @@ impl Ekf {
     /// of S (as the sequential update reports it before its own update), or an error (and
     /// changes nothing) when S is not positive definite.
     pub fn update_batch(&mut self, obs: &[(usize, Innovation)]) -> Result<Vec<f64>, UpdateError> {
-        let k = obs.len();
-        let n = self.x.len();
-        if k == 0 {
+        if obs.is_empty() {
             return Ok(Vec::new());
         }
+        let (wt, lnu, nis) = self.batch_terms(obs)?;
+        let n = self.x.len();
+        self.x += wt.tr_mul(&lnu);
+        self.x[2] = wrap_angle(self.x[2]);
+        let w = wt.transpose();
+        self.p.view_mut((0, 0), (n, n)).gemm(-1.0, &w, &wt, 1.0);
+        self.normalize_feature_blocks();
+        Ok(nis)
+    }
+
+    /// The state increment `K ν` that [`Self::update_batch`] would add, changing nothing (an
+    /// iterate of the iterated EKF).
+    pub fn batch_increment(
+        &self,
+        obs: &[(usize, Innovation)],
+    ) -> Result<DVector<f64>, UpdateError> {
+        if obs.is_empty() {
+            return Ok(DVector::zeros(self.x.len()));
+        }
+        let (wt, lnu, _) = self.batch_terms(obs)?;
+        Ok(wt.tr_mul(&lnu))
+    }
+
+    /// Replaces the state (pose and features) and keeps the covariance: the iterated EKF's
+    /// relinearization point, set and restored around [`Self::batch_increment`].
+    pub fn set_state(&mut self, x: DVector<f64>) {
+        assert_eq!(x.len(), self.x.len(), "the state keeps its size");
+        self.x = x;
+    }
+
+    /// `W = P Hᵀ L⁻ᵀ` (as `Wᵀ`, 2k × n), `L⁻¹ ν` and each measurement's NIS, with `S = L Lᵀ`.
+    fn batch_terms(&self, obs: &[(usize, Innovation)]) -> Result<BatchTerms, UpdateError> {
+        let k = obs.len();
+        let n = self.x.len();
         let mut pht = DMatrix::zeros(n, 2 * k);
         for (a, (i, inn)) in obs.iter().enumerate() {
             let j = self.features[*i].index;
@@ -462,12 +498,7 @@ impl Ekf {
         let l = chol.l();
         let wt = l.solve_lower_triangular(&pht.transpose()).ok_or(not_pd)?; // 2k × n
         let lnu = l.solve_lower_triangular(&nu).ok_or(not_pd)?;
-        self.x += wt.tr_mul(&lnu);
-        self.x[2] = wrap_angle(self.x[2]);
-        let w = wt.transpose();
-        self.p.view_mut((0, 0), (n, n)).gemm(-1.0, &w, &wt, 1.0);
-        self.normalize_feature_blocks();
-        Ok(nis)
+        Ok((wt, lnu, nis))
     }
 
     /// Adds a feature from the inverse observation model `m = g(x, z)` (see [`NewFeature`]):

@@ -11,7 +11,7 @@ pub mod jcbb;
 pub mod line;
 pub mod point;
 
-use nalgebra::{Matrix2, Matrix3, Vector2};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
 use crate::geometry::{Pose2, line_coordinate, mat2, wrap_angle};
 use crate::msg::{LineScan, OdometryDelta, Outcome, PointScan};
@@ -51,11 +51,14 @@ pub struct Params {
     pub update: Update,
     /// Identified marks whose D² is above this are dropped as outliers (None: all are used).
     pub identified_gate: Option<f64>,
+    /// Iterations of a scan's batch update (1: the EKF; more: the iterated EKF, see
+    /// [`Slam::run_batch`]).
+    pub iterations: u32,
 }
 
 /// A scan's deferred updates: (the observation's place in the scan, feature index, its
-/// linearization).
-type Pending = Vec<(usize, usize, Innovation)>;
+/// linearization, the measurement and the sensor's mounting, for relinearization).
+type Pending = Vec<(usize, usize, Innovation, Vector2<f64>, Pose2)>;
 
 /// How the accepted observations of one scan update the filter.
 ///
@@ -452,7 +455,7 @@ impl Slam {
             };
             match batch {
                 Some((pending, slot)) => {
-                    pending.push((slot, i, inn));
+                    pending.push((slot, i, inn, o.z, *o.sensor));
                     Outcome::Updated {
                         feature: uid,
                         nis: f64::NAN,
@@ -475,27 +478,92 @@ impl Slam {
 
     /// The scan's deferred updates in one [`Ekf::update_batch`], their NIS written into `out`;
     /// if S is not positive definite, nothing changes and all of them are `Rejected`.
+    ///
+    /// With [`Params::iterations`] = N > 1, the iterated EKF (Bell & Cathey, "The iterated
+    /// Kalman filter update as a Gauss–Newton method", IEEE T-AC 38(2), 1993): from the
+    /// prediction x₀, P₀, each iterate relinearizes every measurement at xᵢ and steps
+    ///
+    /// ```text
+    /// xᵢ₊₁ = x₀ + Kᵢ (z − h(xᵢ) − Hᵢ (x₀ − xᵢ)),   Kᵢ = P₀ Hᵢᵀ (Hᵢ P₀ Hᵢᵀ + R)⁻¹
+    /// ```
+    ///
+    /// (Gauss–Newton on ‖x − x₀‖²_P₀ + ‖z − h(x)‖²_R), and the last one is the update, with
+    /// P ← P₀ − Kₙ Hₙ P₀ at its Jacobians. N = 1 is the EKF. It stops early once an iterate
+    /// moves the pose by less than 1e-9 (m, rad). Association is not revisited.
     fn run_batch(&mut self, pending: &Pending, out: &mut [Outcome]) {
         if pending.is_empty() {
             return;
         }
-        let obs: Vec<(usize, Innovation)> = pending.iter().map(|&(_, i, inn)| (i, inn)).collect();
+        let first: Vec<(usize, Innovation)> =
+            pending.iter().map(|&(_, i, inn, ..)| (i, inn)).collect();
+        let obs = if self.params.iterations > 1 {
+            self.iterate(pending, first)
+        } else {
+            first
+        };
         match self.ekf.update_batch(&obs) {
             Ok(nis) => {
-                for (&(slot, _, _), v) in pending.iter().zip(nis) {
+                for (&(slot, ..), v) in pending.iter().zip(nis) {
                     if let Outcome::Updated { nis, .. } = &mut out[slot] {
                         *nis = v;
                     }
                 }
             }
             Err(UpdateError::NotPositiveDefinite { .. }) => {
-                for &(slot, _, _) in pending {
+                for &(slot, ..) in pending {
                     if let Outcome::Updated { feature, .. } = out[slot] {
                         out[slot] = Outcome::Rejected { feature };
                     }
                 }
             }
         }
+    }
+
+    /// The iterated EKF's iterates (see [`Self::run_batch`]): the measurements linearized at
+    /// the last iterate, their innovations shifted to x₀, for the final update from x₀. Stops
+    /// at the first iterate whose S is not positive definite (the update then reports it).
+    fn iterate(
+        &mut self,
+        pending: &Pending,
+        first: Vec<(usize, Innovation)>,
+    ) -> Vec<(usize, Innovation)> {
+        let x0 = self.ekf.state().clone();
+        let mut obs = first;
+        for _ in 1..self.params.iterations {
+            let Ok(dx) = self.ekf.batch_increment(&obs) else {
+                break;
+            };
+            let mut xi = &x0 + &dx;
+            xi[2] = wrap_angle(xi[2]);
+            let moved = {
+                let st = self.ekf.state();
+                let d = Vector3::new(xi[0] - st[0], xi[1] - st[1], wrap_angle(xi[2] - st[2]));
+                d.amax()
+            };
+            self.ekf.set_state(xi);
+            obs = pending
+                .iter()
+                .map(|&(_, i, inn, z, sensor)| {
+                    let mut at = Innovation {
+                        shared: inn.shared,
+                        ..self.linearize(i, &sensor, &z, &inn.r)
+                    };
+                    // z − h(xᵢ) − Hᵢ (x₀ − xᵢ): the innovation of the step from x₀.
+                    let st = self.ekf.state();
+                    let j = self.ekf.features()[i].index;
+                    let dp = Vector3::new(st[0] - x0[0], st[1] - x0[1], wrap_angle(st[2] - x0[2]));
+                    let dm = Vector2::new(st[j] - x0[j], st[j + 1] - x0[j + 1]);
+                    at.nu += at.hx * dp + at.hm * dm;
+                    at.nu.y = wrap_angle(at.nu.y);
+                    (i, at)
+                })
+                .collect();
+            if moved < 1e-9 {
+                break;
+            }
+        }
+        self.ekf.set_state(x0);
+        obs
     }
 
     /// Augments the state with a new feature from the observation.
@@ -783,6 +851,7 @@ mod tests {
             linearization: Linearization::Standard,
             association: Association::NearestNeighbour,
             update: Update::Batch,
+            iterations: 1,
             identified_gate: None,
         }
     }
