@@ -353,6 +353,14 @@ fn circle_long(
     let mut s = common::scenario("circle_long.toml");
     s.scenario.duration = duration;
     s.scenario.slam.as_mut().expect("[slam]").linearization = lin;
+    evaluate(s, runs)
+}
+
+/// `runs` runs of `s` (seeds from its own, its `[expect]` dropped), two at a time.
+fn evaluate(
+    mut s: mjslam::scenario::LoadedScenario,
+    runs: usize,
+) -> mjslam::eval::monte_carlo::ScenarioReport {
     s.scenario.expect = None;
     mjslam::eval::monte_carlo::evaluate(
         &s,
@@ -420,10 +428,10 @@ fn circle_long_in_mujoco_the_standard_ekf_turns_overconfident_and_fej_does_not()
     );
 }
 
-/// A scan whose marks, seen with an unmodelled heading error, sit next to their neighbours'
-/// predictions: four marks 0.6 m apart at 2 m and one near mark at 0.7 m. Returns, per
-/// observation, the uid of the feature it was used for (None: not used), with `association`.
-fn heading_error_scan(association: mjslam::slam::Association) -> Vec<Option<u64>> {
+/// Four marks 0.6 m apart at 2 m and one near mark at 0.7 m, seen without noise from `from`
+/// (the sensor at the centre; σ 1 cm in range, 3 mrad in bearing), identified as `m0`… with
+/// `ids`.
+fn five_marks(from: &Pose2, ids: bool) -> PointScan {
     let marks = [
         Vector2::new(2.0, -0.9),
         Vector2::new(2.0, -0.3),
@@ -431,10 +439,7 @@ fn heading_error_scan(association: mjslam::slam::Association) -> Vec<Option<u64>
         Vector2::new(2.0, 0.9),
         Vector2::new(0.7, 0.0),
     ];
-    let mut p = params(Linearization::Standard);
-    p.association = association;
-    let mut slam = Slam::new(Pose2::default(), p);
-    let obs = |from: &Pose2, ids: bool| PointScan {
+    PointScan {
         stamp_ns: 0,
         sensor: Pose2::default(),
         marks: marks
@@ -451,7 +456,17 @@ fn heading_error_scan(association: mjslam::slam::Association) -> Vec<Option<u64>
                 }
             })
             .collect(),
-    };
+    }
+}
+
+/// A scan whose marks, seen with an unmodelled heading error, sit next to their neighbours'
+/// predictions: four marks 0.6 m apart at 2 m and one near mark at 0.7 m. Returns, per
+/// observation, the uid of the feature it was used for (None: not used), with `association`.
+fn heading_error_scan(association: mjslam::slam::Association) -> Vec<Option<u64>> {
+    let mut p = params(Linearization::Standard);
+    p.association = association;
+    let mut slam = Slam::new(Pose2::default(), p);
+    let obs = five_marks;
     // Mapped from the start (known ids), then the heading becomes uncertain (σ 0.2 rad) and is
     // in truth off by 0.25 rad.
     slam.observe_points(&obs(&Pose2::default(), true));
@@ -491,20 +506,7 @@ fn after_a_long_stretch_out_of_sight_the_iterated_update_keeps_the_filter_honest
         let mut s = common::scenario("orchard_return.toml");
         s.scenario.duration = 240.0;
         s.scenario.slam.as_mut().expect("[slam]").iterations = iterations;
-        s.scenario.expect = None;
-        mjslam::eval::monte_carlo::evaluate(
-            &s,
-            8,
-            2,
-            |s| {
-                Ok(mjslam::Mission::new(s)?
-                    .run(&mut mjslam::NoSink)?
-                    .slam
-                    .expect("SLAM"))
-            },
-            || {},
-        )
-        .unwrap()
+        evaluate(s, 8)
     };
     let (ekf, iekf) = (report(1), report(3));
     let (before, after) = (late_mean(&ekf, 0.0), late_mean(&ekf, 145.0));
@@ -553,39 +555,15 @@ fn the_long_and_cluttered_scenarios_load_and_run() {
     }
 }
 
-/// The scan of [`heading_error_scan`]'s five marks, mapped from the start, seen again after the
+/// The scan of [`five_marks`], mapped from the start, seen again after the
 /// pose became uncertain (σ 0.2 m and 0.2 rad) and is in truth (0.25 m, −0.2 m, 0.25 rad) off,
 /// with `iterations`; returns the state after the second scan, the state and covariance before
 /// it, and the scan.
 fn large_correction(iterations: u32) -> (DVector<f64>, DVector<f64>, DMatrix<f64>, PointScan) {
-    let marks = [
-        Vector2::new(2.0, -0.9),
-        Vector2::new(2.0, -0.3),
-        Vector2::new(2.0, 0.3),
-        Vector2::new(2.0, 0.9),
-        Vector2::new(0.7, 0.0),
-    ];
     let mut p = params(Linearization::Standard);
     p.iterations = iterations;
     let mut slam = Slam::new(Pose2::default(), p);
-    let scan = |from: &Pose2| PointScan {
-        stamp_ns: 0,
-        sensor: Pose2::default(),
-        marks: marks
-            .iter()
-            .enumerate()
-            .map(|(i, m)| {
-                let (z, ..) = point::observe(from, &Pose2::default(), m);
-                PointObs {
-                    range: z.x,
-                    bearing: z.y,
-                    covariance: [[1e-4, 0.0], [0.0, 1e-5]],
-                    id: Some(format!("m{i}")),
-                    shared: None,
-                }
-            })
-            .collect(),
-    };
+    let scan = |from: &Pose2| five_marks(from, true);
     slam.observe_points(&scan(&Pose2::default()));
     let q = Matrix3::from_diagonal(&Vector3::new(0.04, 0.04, 0.04));
     slam.predict(&odometry(0, &Pose2::default(), &q));
