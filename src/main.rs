@@ -256,6 +256,10 @@ struct ReplayArgs {
     /// The EKF's linearization for a dataset: standard (default), fej or oc.
     #[arg(long, requires = "dataset", value_enum)]
     linearization: Option<LinearizationArg>,
+    /// Iterations of each update for a dataset (default 1: the EKF; more: the iterated EKF,
+    /// `[slam] iterations`; with the standard linearization only).
+    #[arg(long, requires = "dataset", value_name = "N")]
+    iterations: Option<u32>,
     /// Also solve the dataset by batch least squares (Gauss–Newton over every pose and
     /// landmark; needs landmark ids) and compare the filter's final map with it; writes
     /// batch_map.csv and batch.tum.
@@ -926,6 +930,17 @@ fn replay_dataset(
             LinearizationArg::Fej => M::Fej,
             LinearizationArg::Oc => M::Oc,
         };
+    }
+    if let Some(n) = args.iterations {
+        if !(1..=50).contains(&n) {
+            anyhow::bail!("--iterations {n}: expected a whole number in [1, 50]");
+        }
+        if n > 1 && cfg.linearization != mjslam::scenario::LinearizationMode::Standard {
+            anyhow::bail!(
+                "--iterations {n}: expected 1 with a linearization other than standard (FEJ and OC fix the Jacobians the iterations would move)"
+            );
+        }
+        cfg.iterations = n;
     }
     let stem = path
         .file_stem()

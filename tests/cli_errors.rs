@@ -246,19 +246,31 @@ fn unwritable_log_and_unreadable_replay_are_named() {
 fn dataset_options_are_checked() {
     let vp = common::repo().join("../shared/data/victoria_park.txt");
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
-        .args(["replay", "--dataset"])
-        .arg(&vp)
-        .arg("--out")
-        .arg(dir.path())
-        .args(["--outlier-gate", "1.5"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert_has(
-        &err,
-        &["--outlier-gate 1.5", "probability strictly between 0 and 1"],
-    );
-    assert_eq!(err.lines().count(), 1, "{err}");
+    for (args, expected) in [
+        (
+            &["--outlier-gate", "1.5"][..],
+            &["--outlier-gate 1.5", "probability strictly between 0 and 1"][..],
+        ),
+        (&["--iterations", "0"], &["--iterations 0", "[1, 50]"]),
+        (
+            &["--iterations", "3", "--linearization", "fej"],
+            &[
+                "--iterations 3",
+                "expected 1 with a linearization other than standard",
+            ],
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .args(["replay", "--dataset"])
+            .arg(&vp)
+            .arg("--out")
+            .arg(dir.path())
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert_has(&err, expected);
+        assert_eq!(err.lines().count(), 1, "{err}");
+    }
 }
