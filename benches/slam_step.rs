@@ -109,16 +109,19 @@ fn slam_step(bencher: divan::Bencher, n: usize) {
 /// JCBB's bad case: 16 unidentified marks on a 0.3 m grid seen with a pose uncertain by
 /// ~0.5 m, each 0.12 m off in its own direction, so every observation is individually
 /// compatible with several features but few sets are jointly compatible and the search runs
-/// long (at most `slam::jcbb::MAX_NODES` nodes, then the best set found). Reports the node
-/// count once, then times the whole step.
-#[divan::bench(sample_count = 10)]
-fn jcbb_worst_case_step(bencher: divan::Bencher) {
+/// long (at most `slam::jcbb::MAX_NODES` nodes, then the best set found). Candidates come from
+/// the new-feature gate (here χ²₂'s 0.9999 quantile, the lab's). With `iterations` 1 the
+/// linearized joint test, with 5 the relinearized one (`jcbb::joint_d2_iterated`). Reports the
+/// node count once, then times the whole step.
+#[divan::bench(sample_count = 10, args = [1, 5])]
+fn jcbb_worst_case_step(bencher: divan::Bencher, iterations: u32) {
     let grid: Vec<[f64; 2]> = (0..36)
         .map(|i| [1.0 + 0.3 * (i % 6) as f64, -0.75 + 0.3 * (i / 6) as f64])
         .collect();
     let mut params = params();
     params.association = Association::Jcbb;
-    params.points.new = 1e9;
+    params.points.new = 18.42;
+    params.iterations = iterations;
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut base = Slam::new(Pose2::default(), params);
     for chunk in grid.chunks(6) {
@@ -145,7 +148,7 @@ fn jcbb_worst_case_step(bencher: divan::Bencher) {
     let mut probe = base.clone();
     probe.observe_points(&scan(1, &Pose2::new(0.005, 0.0, 0.0), &seen, &mut rng));
     eprintln!(
-        "jcbb worst case: {} nodes for one scan of {} marks",
+        "jcbb worst case, {iterations} iteration(s): {} nodes for one scan of {} marks",
         probe.jcbb_nodes(),
         seen.len()
     );

@@ -217,7 +217,13 @@ impl Estimator {
             };
             let params = self.slam.params();
             let gate = if updated(false) {
-                Some(params.points.accept)
+                // JCBB takes candidates up to the new-feature gate and lets the joint test
+                // decide: its NIS is at most truncated there (approximately: the joint test also
+                // shapes it).
+                Some(match params.association {
+                    crate::slam::Association::Jcbb => params.points.new,
+                    crate::slam::Association::NearestNeighbour => params.points.accept,
+                })
             } else {
                 params.identified_gate.filter(|_| updated(true))
             };

@@ -254,14 +254,15 @@ impl Mission {
             if encoder_due.due(now) {
                 self.on_encoders(now, &mut motion, sink)?;
             }
+            let out = self.scenario.scenario.lidar.out_at(now as f64 * 1e-9);
             if self.lidar.rotating() {
                 // The open scan's beams due by now (it completes before the next one opens).
                 self.cast_due_beams(now, sink);
-                if lidar_due.due(now) {
+                if lidar_due.due(now) && !out {
                     self.open_scan = Some((now, Vec::with_capacity(self.lidar.bearings().len())));
                     self.cast_due_beams(now, sink);
                 }
-            } else if lidar_due.due(now) {
+            } else if lidar_due.due(now) && !out {
                 let hits = self
                     .world
                     .cast_rays(self.lidar.bearings(), self.lidar.max_range());

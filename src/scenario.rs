@@ -355,12 +355,21 @@ pub struct Lidar {
     /// the robot's pose at its own physics step, so a scan taken while the robot moves is
     /// skewed as a real one is (default false: every beam of a scan at one instant, as before).
     pub skew: bool,
+    /// Sensor outages: [start, end] s of simulated time in which the lidar gives no scan at all
+    /// (a stalled driver, a blinded sensor), e.g. `[[60.0, 75.0]]`; the odometry runs on
+    /// (default none).
+    pub outages: Vec<[f64; 2]>,
 }
 
 impl Lidar {
     /// The range noise's standard deviation at range `r`, m.
     pub fn range_sigma(&self, r: f64) -> f64 {
         self.range_noise_std + self.range_noise_per_m * r
+    }
+
+    /// Whether the lidar is out at `t` s (inside one of [`Lidar::outages`]).
+    pub fn out_at(&self, t: f64) -> bool {
+        self.outages.iter().any(|&[a, b]| (a..b).contains(&t))
     }
 }
 
@@ -377,6 +386,7 @@ impl Default for Lidar {
             dropout_probability: 0.0,
             mixed_pixels: 0.0,
             skew: false,
+            outages: Vec::new(),
         }
     }
 }
@@ -603,8 +613,10 @@ pub struct SlamSettings {
     /// Iterations of each scan's update (default 1: the EKF). More make it an iterated EKF
     /// (Gauss–Newton on the scan's observations, relinearized at each iterate; Bell & Cathey
     /// 1993): it matters when one scan corrects the pose by much more than its linearization
-    /// holds, as when a loop closes after a long stretch out of sight. With
-    /// `update = "batch"` and `linearization = "standard"` only (`slam::Slam::run_batch`).
+    /// holds, as when a loop closes after a long stretch out of sight; with
+    /// `association = "jcbb"` the joint compatibility test is relinearized the same way
+    /// (`slam::jcbb::joint_d2_iterated`). With `update = "batch"` and
+    /// `linearization = "standard"` only (`slam::Slam::run_batch`).
     pub iterations: u32,
     /// The variance of `large_variance` initialization, m² (default 100).
     pub large_variance: f64,
@@ -979,6 +991,15 @@ impl Lidar {
                 "a probability in [0, 1]",
                 self.dropout_probability.to_string(),
             ));
+        }
+        for (i, &[a, b]) in self.outages.iter().enumerate() {
+            if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= MAX_DURATION) {
+                return Err(c.invalid(
+                    &format!("lidar.outages[{i}]"),
+                    &format!("[start, end] s with 0 ≤ start < end ≤ {MAX_DURATION}"),
+                    format!("{:?}", [a, b]),
+                ));
+            }
         }
         Ok(())
     }

@@ -105,6 +105,16 @@ fn hostile_numbers_are_one_line_errors_naming_the_key() {
             "slam.iterations",
         ),
         (
+            "[lidar]\noutages = [[5.0, 1.0]]".into(),
+            None,
+            "lidar.outages[0]",
+        ),
+        (
+            "[lidar]\noutages = [[0.0, 1.0], [-1.0, inf]]".into(),
+            None,
+            "lidar.outages[1]",
+        ),
+        (
             "[marks]\nbearing_std = 1e160".into(),
             None,
             "marks.bearing_std",

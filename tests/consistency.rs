@@ -527,6 +527,47 @@ fn after_a_long_stretch_out_of_sight_the_iterated_update_keeps_the_filter_honest
 }
 
 #[test]
+fn in_the_orchard_nearest_neighbour_pairs_poles_wrong_after_the_outage_and_jcbb_does_not() {
+    // The check: scenarios/orchard.toml, 20 seeds (1-20), unknown correspondence, the
+    // associations scored against the simulator's ids; cut to 170 s (the outage ends at 150 s).
+    // Measured over the whole mission (README "JCBB"): nearest neighbour wrong on seeds 2, 8,
+    // 18 and 20 (3, 3, 235, 1), JCBB on none (and on none of seeds 21-60); here the same.
+    use mjslam::scenario::AssociationMode;
+    let report = |association: AssociationMode| {
+        let mut s = common::scenario("orchard.toml");
+        s.scenario.duration = 170.0;
+        s.scenario.slam.as_mut().expect("[slam]").association = association;
+        evaluate(s, 20)
+    };
+    let wrong = |r: &mjslam::eval::monte_carlo::ScenarioReport| -> Vec<(u64, usize)> {
+        r.per_run
+            .iter()
+            .filter(|m| m.wrong_associations > 0)
+            .map(|m| (m.seed, m.wrong_associations))
+            .collect()
+    };
+    let (nn, jcbb) = (
+        report(AssociationMode::Nn),
+        report(AssociationMode::Jcbb),
+    );
+    eprintln!(
+        "wrong associations (seed, count): NN {:?}, JCBB {:?}; ANEES NN {:.1}, JCBB {:.2}",
+        wrong(&nn),
+        wrong(&jcbb),
+        nn.anees_mean,
+        jcbb.anees_mean
+    );
+    assert!(
+        wrong(&nn).len() >= 2,
+        "nearest neighbour was expected to pair poles wrong: {:?}",
+        wrong(&nn)
+    );
+    assert!(wrong(&jcbb).is_empty(), "JCBB: {:?}", wrong(&jcbb));
+    let right: usize = jcbb.per_run.iter().map(|m| m.right_associations).sum();
+    assert!(right > 20 * 3000, "JCBB paired only {right} right");
+}
+
+#[test]
 fn the_long_and_cluttered_scenarios_load_and_run() {
     // Each for 20 s of its hours: the scenario files are valid and the missions start as meant.
     for (name, marks) in [
@@ -535,6 +576,7 @@ fn the_long_and_cluttered_scenarios_load_and_run() {
         ("orchard_return.toml", true),
         ("office_long.toml", false),
         ("orchard.toml", true),
+        ("orchard_uncalibrated.toml", true),
     ] {
         let mut s = common::scenario(name);
         s.scenario.duration = 20.0;
@@ -592,16 +634,11 @@ fn map_cost(x: &DVector<f64>, x0: &DVector<f64>, p0_inv: &DMatrix<f64>, scan: &P
     cost
 }
 
-#[test]
-fn the_iterated_update_reaches_the_scans_map_estimate_and_the_ekf_does_not() {
-    // Measured: the EKF's one step ends 0.12 from the MAP (cost 1944 against the MAP's 4.12, its
-    // heading 0.293 rad for the MAP's 0.250); 20 iterations end within 1e-9 of it.
-    let (ekf, x0, p0, scan) = large_correction(1);
-    let (iekf, ..) = large_correction(20);
+/// The MAP of [`map_cost`] by Newton's method on the cost itself (central-difference gradient
+/// and Hessian), started from the prediction `x0`.
+fn newton_map(x0: &DVector<f64>, p0: &DMatrix<f64>, scan: &PointScan) -> DVector<f64> {
     let p0_inv = p0.clone().try_inverse().expect("P₀ invertible");
-    // The MAP by Newton's method on the cost itself (central-difference gradient and Hessian),
-    // started from the prediction.
-    let cost = |x: &DVector<f64>| map_cost(x, &x0, &p0_inv, &scan);
+    let cost = |x: &DVector<f64>| map_cost(x, x0, &p0_inv, scan);
     let n = x0.len();
     let mut x = x0.clone();
     for _ in 0..50 {
@@ -621,6 +658,107 @@ fn the_iterated_update_reaches_the_scans_map_estimate_and_the_ekf_does_not() {
             break;
         }
     }
+    x
+}
+
+#[test]
+fn the_relinearized_joint_test_is_the_sets_map_cost_and_the_linearized_one_is_not() {
+    // The five marks mapped, then seen from a pose uncertain by σ 0.2 m / 0.2 rad and in truth
+    // (0.25 m, −0.2 m, 0.25 rad) off: the joint D² of the right pairing of all five, linearized
+    // at the prediction (Neira & Tardós) and at the set's own Gauss–Newton estimate, against
+    // the MAP cost of the same set found here by Newton's method (every feature is in the set,
+    // so the set's marginal is the whole state). χ²(10) at 99% is 23.2. Measured: MAP cost
+    // 4.1215, relinearized the same to 1e-6, linearized 31.7 (the right set fails the test).
+    use mjslam::slam::jcbb;
+    let mut slam = Slam::new(Pose2::default(), params(Linearization::Standard));
+    slam.observe_points(&five_marks(&Pose2::default(), true));
+    let q = Matrix3::from_diagonal(&Vector3::new(0.04, 0.04, 0.04));
+    slam.predict(&odometry(0, &Pose2::default(), &q));
+    let scan = five_marks(&Pose2::new(0.25, -0.2, 0.25), false);
+    let set: Vec<jcbb::Candidate> = scan
+        .marks
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let z = Vector2::new(m.range, m.bearing);
+            let r = nalgebra::Matrix2::new(
+                m.covariance[0][0],
+                m.covariance[0][1],
+                m.covariance[1][0],
+                m.covariance[1][1],
+            );
+            jcbb::Candidate {
+                obs: k,
+                feature: k,
+                inn: slam.linearize(k, &scan.sensor, &z, &r),
+                z,
+            }
+        })
+        .collect();
+    let (x0, p0) = (
+        slam.ekf().state().clone(),
+        slam.ekf().covariance().into_owned(),
+    );
+    let map = newton_map(&x0, &p0, &scan);
+    let p0_inv = p0.clone().try_inverse().expect("P₀ invertible");
+    let map_d2 = map_cost(&map, &x0, &p0_inv, &scan);
+    let linear = jcbb::joint_d2(slam.ekf(), &set).expect("S positive definite");
+    let iterated =
+        jcbb::joint_d2_iterated(slam.ekf(), &set, &scan.sensor, 20).expect("positive definite");
+    eprintln!("joint D²: MAP {map_d2:.6}, relinearized {iterated:.6}, linearized {linear:.1}");
+    assert!(
+        (iterated - map_d2).abs() < 1e-6 * map_d2.max(1.0),
+        "relinearized {iterated} against the MAP cost {map_d2}"
+    );
+    let gate = 23.21;
+    assert!(map_d2 < gate, "the right set's MAP cost {map_d2} beyond χ²(10)");
+    assert!(
+        linear > gate,
+        "the linearized test was expected to reject the right set here: {linear}"
+    );
+    // Near the prediction (the same scan seen 2 cm and 10 mrad off) the two agree on the scale
+    // of the test's quantiles (measured: 0.0225 and 0.0241).
+    let mut slam = Slam::new(Pose2::default(), params(Linearization::Standard));
+    slam.observe_points(&five_marks(&Pose2::default(), true));
+    slam.predict(&odometry(0, &Pose2::default(), &q));
+    let near = five_marks(&Pose2::new(0.02, -0.02, 0.01), false);
+    let set: Vec<jcbb::Candidate> = near
+        .marks
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let z = Vector2::new(m.range, m.bearing);
+            let r = nalgebra::Matrix2::from_diagonal(&Vector2::new(
+                m.covariance[0][0],
+                m.covariance[1][1],
+            ));
+            jcbb::Candidate {
+                obs: k,
+                feature: k,
+                inn: slam.linearize(k, &near.sensor, &z, &r),
+                z,
+            }
+        })
+        .collect();
+    let linear = jcbb::joint_d2(slam.ekf(), &set).expect("S positive definite");
+    let iterated =
+        jcbb::joint_d2_iterated(slam.ekf(), &set, &near.sensor, 20).expect("positive definite");
+    eprintln!("near: relinearized {iterated:.6}, linearized {linear:.6}");
+    assert!(
+        (iterated - linear).abs() < 0.005,
+        "near the prediction: relinearized {iterated}, linearized {linear}"
+    );
+}
+
+#[test]
+fn the_iterated_update_reaches_the_scans_map_estimate_and_the_ekf_does_not() {
+    // Measured: the EKF's one step ends 0.12 from the MAP (cost 1944 against the MAP's 4.12, its
+    // heading 0.293 rad for the MAP's 0.250); 20 iterations end within 1e-9 of it.
+    let (ekf, x0, p0, scan) = large_correction(1);
+    let (iekf, ..) = large_correction(20);
+    let p0_inv = p0.clone().try_inverse().expect("P₀ invertible");
+    let cost = |x: &DVector<f64>| map_cost(x, &x0, &p0_inv, &scan);
+    let x = newton_map(&x0, &p0, &scan);
     let off = |a: &DVector<f64>| {
         let mut d = a - &x;
         d[2] = wrap_angle(d[2]);

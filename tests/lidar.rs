@@ -93,6 +93,31 @@ fn no_ray_hits_the_robot_in_a_mission() {
     assert!(returns > 100_000, "only {returns} returns");
 }
 
+#[test]
+fn an_outage_stops_the_scans_and_only_for_its_time() {
+    // two_rows for 6 s at 10 Hz with the lidar out from 2 s to 3.5 s and from 5 s on: scans at
+    // 0, 0.1, … 1.9 and 3.5 … 4.9 s (35), none inside; the odometry runs on throughout.
+    let mut s = common::scenario("two_rows.toml");
+    s.scenario.duration = 6.0;
+    s.scenario.lidar.outages = vec![[2.0, 3.5], [5.0, 100.0]];
+    let mut rec = common::Recorder::default();
+    let summary = Mission::new(s).unwrap().run(&mut rec).unwrap();
+    let stamps: Vec<f64> = rec.scans.iter().map(|s| s.stamp_ns as f64 * 1e-9).collect();
+    assert!(
+        stamps
+            .iter()
+            .all(|&t| !((2.0..3.5).contains(&t) || t >= 5.0)),
+        "scans inside an outage: {stamps:?}"
+    );
+    assert_eq!(stamps.len(), 35, "{stamps:?}");
+    assert!(
+        rec.deltas.last().unwrap().stamp_ns as f64 * 1e-9 > 5.9,
+        "the odometry stopped"
+    );
+    let slam = summary.slam.expect("[slam]");
+    assert!(slam.steps.iter().all(|st| st.stamp_ns < 5_000_000_000));
+}
+
 /// The room with a glass pane (geom group 4) standing 1 m in front of its east wall.
 const GLASS_ROOM: &str = r#"<mujoco model="glass room">
   <worldbody>

@@ -52,7 +52,7 @@ pub struct Params {
     /// Identified marks whose D² is above this are dropped as outliers (None: all are used).
     pub identified_gate: Option<f64>,
     /// Iterations of a scan's batch update (1: the EKF; more: the iterated EKF, see
-    /// [`Slam::run_batch`]).
+    /// [`Slam::run_batch`]) and of JCBB's joint test ([`jcbb::joint_d2_iterated`]).
     pub iterations: u32,
 }
 
@@ -489,7 +489,8 @@ impl Slam {
     ///
     /// (Gauss–Newton on ‖x − x₀‖²_P₀ + ‖z − h(x)‖²_R), and the last one is the update, with
     /// P ← P₀ − Kₙ Hₙ P₀ at its Jacobians. N = 1 is the EKF. It stops early once an iterate
-    /// moves the pose by less than 1e-9 (m, rad). Association is not revisited.
+    /// moves the pose by less than 1e-9 (m, rad). Association is not revisited; JCBB's joint
+    /// test, before it, is taken the same way ([`jcbb::joint_d2_iterated`]).
     fn run_batch(&mut self, pending: &Pending, out: &mut [Outcome]) {
         if pending.is_empty() {
             return;
@@ -636,14 +637,18 @@ impl Slam {
         }
     }
 
-    /// JCBB over a scan's marks: every point feature individually inside the accept gate is a
-    /// candidate; the joint test uses the gate's probability.
+    /// JCBB over a scan's marks: every point feature individually inside the new-feature gate
+    /// (not only the accept gate) is a candidate, and the joint test, at the accept gate's
+    /// probability, decides: a pose error common to the scan's pairings can put each of them
+    /// beyond the individual 99% gate while the set passes χ²(2k) at 99% (README "JCBB"). With
+    /// [`Params::iterations`] N > 1 the joint test is taken at each set's own estimate after up
+    /// to N relinearizations ([`jcbb::joint_d2_iterated`]), as the iterated update is.
     fn jcbb_points(
         &self,
         scan: &PointScan,
         obs: &[(Vector2<f64>, Matrix2<f64>)],
     ) -> jcbb::Hypothesis {
-        let accept = self.params.points.accept;
+        let (accept, new) = (self.params.points.accept, self.params.points.new);
         let candidates: Vec<Vec<jcbb::Candidate>> = obs
             .iter()
             .enumerate()
@@ -653,12 +658,13 @@ impl Slam {
                     .filter_map(|i| {
                         let inn = self.linearize(i, &scan.sensor, z, r);
                         let d2 = self.ekf.mahalanobis2(i, &inn)?;
-                        (d2 < accept).then_some((
+                        (d2 < new).then_some((
                             d2,
                             jcbb::Candidate {
                                 obs: k,
                                 feature: i,
                                 inn,
+                                z: *z,
                             },
                         ))
                     })
@@ -670,7 +676,12 @@ impl Slam {
             .collect();
         use statrs::distribution::{ChiSquared, ContinuousCDF};
         let p = ChiSquared::new(2.0).expect("2 dof").cdf(accept);
-        let h = jcbb::associate(&self.ekf, &candidates, p);
+        // With the iterated EKF, the joint test is relinearized as the update is.
+        let test = jcbb::JointTest {
+            iterations: self.params.iterations as usize,
+            sensor: scan.sensor,
+        };
+        let h = jcbb::associate(&self.ekf, &candidates, p, &test);
         self.jcbb_nodes.set(self.jcbb_nodes.get() + h.nodes as u64);
         h
     }
