@@ -319,6 +319,27 @@ fn bounds(v: &[f64]) -> (f64, f64) {
     }
 }
 
+/// A time series cut where its samples are more than ten times their median interval apart
+/// (a lidar outage, a stretch without scans), so that no line is drawn across time without
+/// estimates.
+fn segments<T>(points: &[T], t: impl Fn(&T) -> f64) -> Vec<&[T]> {
+    let mut dt: Vec<f64> = points.windows(2).map(|w| t(&w[1]) - t(&w[0])).collect();
+    dt.sort_by(f64::total_cmp);
+    let gap = 10.0 * dt.get(dt.len() / 2).copied().unwrap_or(0.0);
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..points.len() {
+        if gap > 0.0 && t(&points[i]) - t(&points[i - 1]) > gap {
+            out.push(&points[start..i]);
+            start = i;
+        }
+    }
+    if start < points.len() {
+        out.push(&points[start..]);
+    }
+    out
+}
+
 /// The pose ANEES over time of a Monte Carlo evaluation with its 95% χ² band.
 pub fn anees_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path) -> Result<()> {
     register_font();
@@ -337,10 +358,15 @@ pub fn anees_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Pa
     let mut chart = ChartBuilder::on(&root)
         .caption(
             format!(
-                "{}: pose ANEES over {} runs ({:.0}% of steps in the 95% band)",
+                "{}: pose ANEES over {} runs ({:.0}% of steps in the 95% band){}",
                 report.scenario,
                 report.runs,
-                100.0 * report.anees_in_band
+                100.0 * report.anees_in_band,
+                if report.anees.iter().any(|a| a.1 > top) {
+                    format!("; above {top:.0} drawn at the top")
+                } else {
+                    String::new()
+                }
             ),
             ("sans-serif", 20),
         )
@@ -371,14 +397,19 @@ pub fn anees_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Pa
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
     }
-    chart
-        .draw_series(LineSeries::new(
-            report.anees.iter().map(|&(t, a)| (t, a.min(top))),
-            SLAM.stroke_width(2),
-        ))
-        .map_err(draw)?
-        .label("ANEES")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], SLAM.stroke_width(2)));
+    for (i, part) in segments(&report.anees, |a| a.0).into_iter().enumerate() {
+        let s = chart
+            .draw_series(LineSeries::new(
+                part.iter().map(|&(t, a)| (t, a.min(top))),
+                SLAM.stroke_width(2),
+            ))
+            .map_err(draw)?;
+        if i == 0 {
+            s.label("ANEES").legend(|(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], SLAM.stroke_width(2))
+            });
+        }
+    }
     legend(&mut chart).map_err(draw)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
@@ -445,7 +476,7 @@ pub fn errors_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &P
             .draw()
             .map_err(draw)?;
         let clip = |v: f64| v.clamp(-top, top);
-        for trace in traces {
+        for trace in traces.iter().flat_map(|t| segments(t, |p| p.t)) {
             for sign in [-2.0, 2.0] {
                 chart
                     .draw_series(LineSeries::new(
@@ -623,4 +654,25 @@ pub fn ate_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::segments;
+
+    #[test]
+    fn series_are_cut_at_an_outage_and_nowhere_else() {
+        // Scans at 10 Hz (with 1 ms of jitter) and none from 130 s to 150 s.
+        let t: Vec<f64> = (0..2000)
+            .map(|i| i as f64 * 0.1 + 0.001 * ((i * 7) % 3) as f64)
+            .filter(|t| !(130.0..150.0).contains(t))
+            .collect();
+        let parts = segments(&t, |&t| t);
+        assert_eq!(parts.len(), 2);
+        assert!(parts[0].last().is_some_and(|&t| (129.8..130.0).contains(&t)));
+        assert!(parts[1].first().is_some_and(|&t| (150.0..150.2).contains(&t)));
+        assert_eq!(parts[0].len() + parts[1].len(), t.len());
+        let slow: Vec<f64> = (0..50).map(|i| i as f64 * 2.0).collect();
+        assert_eq!(segments(&slow, |&t| t).len(), 1);
+    }
 }

@@ -497,32 +497,39 @@ fn jcbb_pairs_a_rotated_scan_correctly_where_nearest_neighbour_pairs_it_off_by_o
 
 #[test]
 fn after_a_long_stretch_out_of_sight_the_iterated_update_keeps_the_filter_honest() {
-    // scenarios/orchard_return.toml cut to its first return (240 s), 8 runs (seeds 1-8), the
-    // EKF against 3 iterations. Measured over 20 runs of the whole mission (README "Iterated
-    // EKF"): from the return at 140 s to 240 s the EKF's ANEES is 10.9 (no step in band),
-    // the iterated EKF's 3.72 (67% of steps). Here, from 145 s: EKF 14.36 (8.22 over the
-    // whole cut), IEKF 3.93, against the 8-run band's top 4.92.
+    // scenarios/orchard.toml with the poles' ids given (so that only the update, not the
+    // association, is tested), cut to 170 s, 8 runs (seeds 1-8), the EKF against 5 iterations.
+    // After the loop out of sight and the lidar's outage, the first scan (150 s) sees a dozen
+    // poles with the pose uncertain by ±1.0 m along the rows. Measured over 20 runs (README
+    // "Iterated EKF"): from 150 s to 170 s the EKF's ANEES is 740 (no step in band), the
+    // iterated EKF's 3.06 (98% of steps); before the outage both 3.15.
+    use mjslam::scenario::Correspondence;
     let report = |iterations: u32| {
-        let mut s = common::scenario("orchard_return.toml");
-        s.scenario.duration = 240.0;
-        s.scenario.slam.as_mut().expect("[slam]").iterations = iterations;
+        let mut s = common::scenario("orchard.toml");
+        s.scenario.duration = 170.0;
+        let slam = s.scenario.slam.as_mut().expect("[slam]");
+        slam.correspondence = Correspondence::Known;
+        slam.iterations = iterations;
         evaluate(s, 8)
     };
-    let (ekf, iekf) = (report(1), report(3));
-    let (before, after) = (late_mean(&ekf, 0.0), late_mean(&ekf, 145.0));
-    let iekf_after = late_mean(&iekf, 145.0);
+    let (ekf, iekf) = (report(1), report(5));
+    let after = |r: &mjslam::eval::monte_carlo::ScenarioReport| late_mean(r, 150.0);
     let top = ekf.anees_band.1;
     eprintln!(
-        "8 runs, band {:.2?}: EKF {before:.2} over the mission, {after:.2} after the return; IEKF {iekf_after:.2} after it",
-        ekf.anees_band
+        "8 runs, band {:.2?}: after the outage EKF {:.2}, IEKF {:.2}",
+        ekf.anees_band,
+        after(&ekf),
+        after(&iekf)
     );
     assert!(
-        after > 1.5 * top,
-        "the EKF should be overconfident after the return: {after} against {top}"
+        after(&ekf) > 10.0 * top,
+        "the EKF should be overconfident after the return: {} against {top}",
+        after(&ekf)
     );
     assert!(
-        iekf_after < top,
-        "the iterated EKF should stay in its band: {iekf_after} against {top}"
+        after(&iekf) < top,
+        "the iterated EKF should stay in its band: {} against {top}",
+        after(&iekf)
     );
 }
 

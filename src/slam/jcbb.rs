@@ -12,11 +12,18 @@
 //! D²_H = ν_Hᵀ S_H⁻¹ ν_H < χ²(2|H|, p)
 //! ```
 //!
-//! at the probability p of the individual gate. Branches: observation i paired with each feature
-//! individually compatible with it and not yet used, or left unpaired; a branch is cut when even
+//! at the probability p of the individual (association) gate. Branches: observation i paired
+//! with each feature not yet used that passes the wider new-feature gate individually (the
+//! candidates: a pole whose own gate a large correction would move it into), or left unpaired;
+//! a branch is cut when even
 //! pairing every remaining observation could not beat the best set found (fewer pairings, or as
 //! many with a larger D²). Worst case exponential in the scan's observations: the search stops
 //! after [`MAX_NODES`] nodes and keeps the best set found by then.
+//!
+//! With the iterated EKF (`[slam] iterations` N > 1) the test is relinearized as the update is
+//! ([`joint_d2_iterated`]): D²_H is νᵀS⁻¹ν at the set's own Gauss–Newton estimate, the MAP cost
+//! of the set at its fixed point, instead of at the prior, whose one linearization misplaces
+//! the predictions when the pose is uncertain by more than the poles' spacing.
 
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
