@@ -405,9 +405,8 @@ pub fn anees_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Pa
             ))
             .map_err(draw)?;
         if i == 0 {
-            s.label("ANEES").legend(|(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], SLAM.stroke_width(2))
-            });
+            s.label("ANEES")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], SLAM.stroke_width(2)));
         }
     }
     legend(&mut chart).map_err(draw)?;
@@ -669,8 +668,16 @@ mod tests {
             .collect();
         let parts = segments(&t, |&t| t);
         assert_eq!(parts.len(), 2);
-        assert!(parts[0].last().is_some_and(|&t| (129.8..130.0).contains(&t)));
-        assert!(parts[1].first().is_some_and(|&t| (150.0..150.2).contains(&t)));
+        assert!(
+            parts[0]
+                .last()
+                .is_some_and(|&t| (129.8..130.0).contains(&t))
+        );
+        assert!(
+            parts[1]
+                .first()
+                .is_some_and(|&t| (150.0..150.2).contains(&t))
+        );
         assert_eq!(parts[0].len() + parts[1].len(), t.len());
         let slow: Vec<f64> = (0..50).map(|i| i as f64 * 2.0).collect();
         assert_eq!(segments(&slow, |&t| t).len(), 1);

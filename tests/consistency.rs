@@ -553,10 +553,7 @@ fn in_the_orchard_nearest_neighbour_pairs_poles_wrong_after_the_outage_and_jcbb_
             .map(|m| (m.seed, m.wrong_associations))
             .collect()
     };
-    let (nn, jcbb) = (
-        report(AssociationMode::Nn),
-        report(AssociationMode::Jcbb),
-    );
+    let (nn, jcbb) = (report(AssociationMode::Nn), report(AssociationMode::Jcbb));
     eprintln!(
         "wrong associations (seed, count): NN {:?}, JCBB {:?}; ANEES NN {:.1}, JCBB {:.2}",
         wrong(&nn),
@@ -718,7 +715,10 @@ fn the_relinearized_joint_test_is_the_sets_map_cost_and_the_linearized_one_is_no
         "relinearized {iterated} against the MAP cost {map_d2}"
     );
     let gate = 23.21;
-    assert!(map_d2 < gate, "the right set's MAP cost {map_d2} beyond χ²(10)");
+    assert!(
+        map_d2 < gate,
+        "the right set's MAP cost {map_d2} beyond χ²(10)"
+    );
     assert!(
         linear > gate,
         "the linearized test was expected to reject the right set here: {linear}"

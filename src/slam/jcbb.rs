@@ -151,7 +151,10 @@ fn relinearized(
 ) -> Option<(f64, Estimate)> {
     let k = set.len();
     if k == 0 {
-        return Some((0.0, (ekf.state().fixed_rows::<3>(0).into_owned(), Vec::new())));
+        return Some((
+            0.0,
+            (ekf.state().fixed_rows::<3>(0).into_owned(), Vec::new()),
+        ));
     }
     let (x, p) = (ekf.state(), ekf.covariance());
     let idx: Vec<usize> = set.iter().map(|c| ekf.feature_index(c.feature)).collect();
@@ -241,9 +244,13 @@ fn relinearized(
                 v
             })
             .collect();
-        let moved = (next_pose - pose)
-            .amax()
-            .max(next_m.iter().zip(&m).map(|(a, b)| (a - b).amax()).fold(0.0, f64::max));
+        let moved = (next_pose - pose).amax().max(
+            next_m
+                .iter()
+                .zip(&m)
+                .map(|(a, b)| (a - b).amax())
+                .fold(0.0, f64::max),
+        );
         converged = moved < 1e-7;
         pose = next_pose;
         m = next_m;
@@ -253,12 +260,7 @@ fn relinearized(
 
 /// The best jointly compatible hypothesis over `observations` observations, given each one's
 /// individually compatible candidates (`candidates[i]`, any order) and the gate probability `p`.
-pub fn associate(
-    ekf: &Ekf,
-    candidates: &[Vec<Candidate>],
-    p: f64,
-    test: &JointTest,
-) -> Hypothesis {
+pub fn associate(ekf: &Ekf, candidates: &[Vec<Candidate>], p: f64, test: &JointTest) -> Hypothesis {
     struct Search<'a> {
         ekf: &'a Ekf,
         candidates: &'a [Vec<Candidate>],
