@@ -665,6 +665,26 @@ fn newton_map(x0: &DVector<f64>, p0: &DMatrix<f64>, scan: &PointScan) -> DVector
     x
 }
 
+/// The right pairing of every mark of `scan` with the feature of its index, linearized at the
+/// filter's prediction, as JCBB's candidates.
+fn right_pairing(slam: &Slam, scan: &PointScan) -> Vec<mjslam::slam::jcbb::Candidate> {
+    scan.marks
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let z = Vector2::new(m.range, m.bearing);
+            let c = m.covariance;
+            let r = nalgebra::Matrix2::new(c[0][0], c[0][1], c[1][0], c[1][1]);
+            mjslam::slam::jcbb::Candidate {
+                obs: k,
+                feature: k,
+                inn: slam.linearize(k, &scan.sensor, &z, &r),
+                z,
+            }
+        })
+        .collect()
+}
+
 #[test]
 fn the_relinearized_joint_test_is_the_sets_map_cost_and_the_linearized_one_is_not() {
     // The five marks mapped, then seen from a pose uncertain by σ 0.2 m / 0.2 rad and in truth
@@ -679,26 +699,7 @@ fn the_relinearized_joint_test_is_the_sets_map_cost_and_the_linearized_one_is_no
     let q = Matrix3::from_diagonal(&Vector3::new(0.04, 0.04, 0.04));
     slam.predict(&odometry(0, &Pose2::default(), &q));
     let scan = five_marks(&Pose2::new(0.25, -0.2, 0.25), false);
-    let set: Vec<jcbb::Candidate> = scan
-        .marks
-        .iter()
-        .enumerate()
-        .map(|(k, m)| {
-            let z = Vector2::new(m.range, m.bearing);
-            let r = nalgebra::Matrix2::new(
-                m.covariance[0][0],
-                m.covariance[0][1],
-                m.covariance[1][0],
-                m.covariance[1][1],
-            );
-            jcbb::Candidate {
-                obs: k,
-                feature: k,
-                inn: slam.linearize(k, &scan.sensor, &z, &r),
-                z,
-            }
-        })
-        .collect();
+    let set = right_pairing(&slam, &scan);
     let (x0, p0) = (
         slam.ekf().state().clone(),
         slam.ekf().covariance().into_owned(),
@@ -729,24 +730,7 @@ fn the_relinearized_joint_test_is_the_sets_map_cost_and_the_linearized_one_is_no
     slam.observe_points(&five_marks(&Pose2::default(), true));
     slam.predict(&odometry(0, &Pose2::default(), &q));
     let near = five_marks(&Pose2::new(0.02, -0.02, 0.01), false);
-    let set: Vec<jcbb::Candidate> = near
-        .marks
-        .iter()
-        .enumerate()
-        .map(|(k, m)| {
-            let z = Vector2::new(m.range, m.bearing);
-            let r = nalgebra::Matrix2::from_diagonal(&Vector2::new(
-                m.covariance[0][0],
-                m.covariance[1][1],
-            ));
-            jcbb::Candidate {
-                obs: k,
-                feature: k,
-                inn: slam.linearize(k, &near.sensor, &z, &r),
-                z,
-            }
-        })
-        .collect();
+    let set = right_pairing(&slam, &near);
     let linear = jcbb::joint_d2(slam.ekf(), &set).expect("S positive definite");
     let iterated =
         jcbb::joint_d2_iterated(slam.ekf(), &set, &near.sensor, 20).expect("positive definite");
