@@ -458,10 +458,12 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
         v["path_samples"]["slam"].as_u64(),
         Some(capture.steps.len() as u64)
     );
+    // One piece every CUT_S simulated seconds over the 20 s (and the sample at 20 s opens one).
     assert_eq!(
         v["path_pieces"]["truth"].as_u64(),
-        Some(21),
-        "one piece a second"
+        Some(20 / mjslam::log::rrd::CUT_S + 1),
+        "one piece every {} s",
+        mjslam::log::rrd::CUT_S
     );
 }
 

@@ -16,7 +16,7 @@
 //! | `world` | Transform3D (static) | the y mirror |
 //! | `world/truth/walls`, `world/truth/marks` | LineStrips2D, Points2D (static) | the true world |
 //! | `world/truth/walkers/NAME` | Points2D | each walker (a moving person or box) where it is, a disc of its footprint, at the lidar's rate |
-//! | `world/{truth,odometry,slam}/path/NNNNN` | LineStrips2D | the paths, one entity per simulated second (NNNNN), every pose sample, a row every 0.1 s |
+//! | `world/{truth,odometry,slam}/path/NNNNN`, `…/path/tail` | LineStrips2D | the paths, every pose sample: one entity per [`CUT_S`] simulated seconds (NNNNN counts them) with a row each second, and the points since the last whole second in `tail`, a row every 0.1 s |
 //! | `world/{truth,odometry,slam}/robot` | Points2D | where each thinks the robot is |
 //! | `world/slam/robot_ellipse` | LineStrips2D | the robot's 95% position ellipse |
 //! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses (the map: every 0.5 s of sim time, less often beyond 100 features: `log::MapSchedule`) |
@@ -76,9 +76,9 @@ fn ellipse(centre: [f64; 2], c: [[f64; 2]; 2]) -> Vec<(f64, f64)> {
     ellipse95_with(centre, c, ELLIPSE_SEGMENTS)
 }
 
-/// Paths are sent this often (ns of sim time), each second's piece as its own entity.
+/// A path's tail is sent this often (ns of sim time), its piece every [`SECOND_NS`].
 const PATH_SEND_NS: u64 = 100_000_000;
-const PIECE_NS: u64 = 1_000_000_000;
+const SECOND_NS: u64 = 1_000_000_000;
 
 /// Colours (RGBA): `slam.png`'s, lightened for a dark background.
 pub const TRUTH: u32 = 0xF0F0F0FF;
@@ -165,56 +165,92 @@ fn check_listening(url: &str) -> Result<()> {
     )
 }
 
-/// One path, sent in pieces of a simulated second: each piece is its own entity, so a piece
-/// once complete stays on screen and the file grows linearly with the run.
+/// One path, sent in pieces of [`CUT_S`] simulated seconds, each piece its own entity
+/// (`…/path/NNNNN`, N counting pieces), so that a piece once complete stays on screen and the
+/// file grows linearly with the run. Within a piece its entity gets a row at every whole
+/// second (the piece so far), and the path's `…/path/tail` entity one every 0.1 s (the points
+/// since that second): at any time the two draw the path up to then, while a cut carries each
+/// path in two chunks (it was one entity a second, and per-chunk work is most of what a
+/// recording costs to write).
 struct PathPieces {
     entity: &'static str,
+    tail: String,
     color: u32,
     order: f32,
     piece: u64,
+    second: u64,
     points: Vec<(f32, f32)>,
-    unsent: bool,
+    /// Where the tail starts in `points`: at the sample before the last whole second.
+    tail_from: usize,
+    /// Samples not yet in a tail row, and not yet in a row of the piece.
+    tail_unsent: bool,
+    piece_unsent: bool,
 }
 
 impl PathPieces {
     fn new(entity: &'static str, color: u32, order: f32) -> Self {
         Self {
             entity,
+            tail: format!("{entity}/tail"),
             color,
             order,
             piece: 0,
+            second: 0,
             points: Vec::new(),
-            unsent: false,
+            tail_from: 0,
+            tail_unsent: false,
+            piece_unsent: false,
         }
     }
 
-    /// Adds a pose sample at `stamp_ns`; a new second starts a new piece (sending the last one
-    /// complete), which begins where the last one ended.
+    /// Adds a pose sample at `stamp_ns`. A new second sends the piece so far and restarts the
+    /// tail; a new piece (every [`CUT_S`] s) begins where the last one ended.
     fn push(&mut self, batch: &mut Batch, stamp_ns: u64, p: (f32, f32)) {
-        let piece = stamp_ns / PIECE_NS;
-        if piece != self.piece {
-            self.send(batch);
-            self.points = self.points.last().copied().into_iter().collect();
-            self.piece = piece;
+        let second = stamp_ns / SECOND_NS;
+        if second != self.second {
+            self.send_piece(batch);
+            let piece = second / CUT_S;
+            if piece != self.piece {
+                self.points = self.points.last().copied().into_iter().collect();
+                self.piece = piece;
+            }
+            self.tail_from = self.points.len().saturating_sub(1);
+            self.second = second;
         }
         self.points.push(p);
-        self.unsent = true;
+        self.tail_unsent = true;
+        self.piece_unsent = true;
     }
 
-    /// The piece so far, as a row of its entity.
-    fn send(&mut self, batch: &mut Batch) {
-        if !self.unsent {
-            return;
-        }
-        self.unsent = false;
-        let entity = format!("{}/{:05}", self.entity, self.piece);
+    fn style(&self, batch: &mut Batch, entity: &str) {
         batch.style(
-            &entity,
+            entity,
             &LineStrips2D::update_fields()
                 .with_colors([self.color])
                 .with_radii([Radius::new_ui_points(1.25)])
                 .with_draw_order(self.order),
         );
+    }
+
+    /// The points since the last whole second, as a row of the tail.
+    fn send(&mut self, batch: &mut Batch) {
+        if !self.tail_unsent {
+            return;
+        }
+        self.tail_unsent = false;
+        let tail = self.tail.clone();
+        self.style(batch, &tail);
+        batch.strips(&tail, vec![self.points[self.tail_from..].to_vec()]);
+    }
+
+    /// The piece so far, as a row of its entity.
+    fn send_piece(&mut self, batch: &mut Batch) {
+        if !self.piece_unsent {
+            return;
+        }
+        self.piece_unsent = false;
+        let entity = format!("{}/{:05}", self.entity, self.piece);
+        self.style(batch, &entity);
         batch.strips(&entity, vec![self.points.clone()]);
     }
 }
@@ -891,6 +927,9 @@ impl Sink for RrdSink {
 
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
         self.send_paths();
+        for path in &mut self.paths {
+            path.send_piece(&mut self.batch);
+        }
         self.flush(Duration::from_secs(10));
         match self.error.take() {
             Some(e) => Err(e),

@@ -49,7 +49,7 @@ for chunk in reader.stream():
             out["true_marks"].update({l: p for l, p in zip(labels, positions)})
     for who in ("truth", "odometry", "slam"):
         prefix = f"/world/{who}/path/"
-        if path.startswith(prefix) and "LineStrips2D:strips" in d:
+        if path.startswith(prefix) and not path.endswith("/tail") and "LineStrips2D:strips" in d:
             times = d["sim_time"]
             i = max(range(len(times)), key=lambda j: times[j])
             t, n = times[i], len(d["LineStrips2D:strips"][i][0])
