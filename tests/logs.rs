@@ -458,6 +458,12 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
         v["path_samples"]["slam"].as_u64(),
         Some(capture.steps.len() as u64)
     );
+    // Scrubbed to any time, the viewer draws the whole path up to then (pieces and tail).
+    assert_eq!(
+        v["truth_path_incomplete_at"],
+        serde_json::json!([]),
+        "times at which the drawn path lacks samples"
+    );
     // One piece every CUT_S simulated seconds over the 20 s (and the sample at 20 s opens one).
     assert_eq!(
         v["path_pieces"]["truth"].as_u64(),
