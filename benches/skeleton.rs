@@ -114,3 +114,24 @@ fn closed_loop_with_slam_and_both_logs(bencher: divan::Bencher) {
             m
         });
 }
+
+/// The closed loop with the MCAP written on the simulation's own thread (no writer thread):
+/// the wall time is then the mission's CPU and the log's together, so against
+/// `closed_loop_with_slam` it measures what the MCAP costs in CPU, which the threaded bench
+/// above hides on a second core. (The .rrd has no such bench: rerun's SDK writes on threads
+/// of its own either way.)
+#[divan::bench(sample_count = 10)]
+fn closed_loop_with_slam_and_the_mcap_inline(bencher: divan::Bencher) {
+    let s = scenario();
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    bencher
+        .with_inputs(|| {
+            let mcap = mjslam::log::mcap::McapSink::create(&dir.path().join("i.mcap")).unwrap();
+            (Mission::new(s.clone()).expect("mission"), mcap)
+        })
+        .bench_local_values(|(mut m, mut mcap)| {
+            m.run(&mut mcap).expect("run");
+            mjslam::run::Sink::finish(&mut mcap, None).expect("log finishes");
+            m
+        });
+}
