@@ -254,15 +254,14 @@ impl Mission {
             if encoder_due.due(now) {
                 self.on_encoders(now, &mut motion, sink)?;
             }
-            let out = self.scenario.scenario.lidar.out_at(now as f64 * 1e-9);
             if self.lidar.rotating() {
                 // The open scan's beams due by now (it completes before the next one opens).
                 self.cast_due_beams(now, sink);
-                if lidar_due.due(now) && !out {
+                if lidar_due.due(now) && !self.lidar_out(now) {
                     self.open_scan = Some((now, Vec::with_capacity(self.lidar.bearings().len())));
                     self.cast_due_beams(now, sink);
                 }
-            } else if lidar_due.due(now) && !out {
+            } else if lidar_due.due(now) && !self.lidar_out(now) {
                 let hits = self
                     .world
                     .cast_rays(self.lidar.bearings(), self.lidar.max_range());
@@ -356,6 +355,11 @@ impl Mission {
             sink.slam_pose(now, &est.pose(), &est.pose_covariance());
         }
         Ok(())
+    }
+
+    /// Whether the lidar is in one of its outages at `now` ns (`[lidar] outages`).
+    fn lidar_out(&self, now: u64) -> bool {
+        self.scenario.scenario.lidar.out_at(now as f64 * 1e-9)
     }
 
     /// A rotating lidar: casts the open scan's beams whose time has come, from the robot's pose

@@ -238,9 +238,8 @@ impl PathPieces {
             return;
         }
         self.tail_unsent = false;
-        let tail = self.tail.clone();
-        self.style(batch, &tail);
-        batch.strips(&tail, vec![self.points[self.tail_from..].to_vec()]);
+        self.style(batch, &self.tail);
+        batch.strips(&self.tail, vec![self.points[self.tail_from..].to_vec()]);
     }
 
     /// The piece so far, as a row of its entity.

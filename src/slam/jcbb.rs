@@ -15,9 +15,8 @@
 //! at the probability p of the individual (association) gate. Branches: observation i paired
 //! with each feature not yet used that passes the wider new-feature gate individually (the
 //! candidates: a pole whose own gate a large correction would move it into), or left unpaired;
-//! a branch is cut when even
-//! pairing every remaining observation could not beat the best set found (fewer pairings, or as
-//! many with a larger D²). Worst case exponential in the scan's observations: the search stops
+//! a branch is cut when even pairing every remaining observation could not beat the best set
+//! found (fewer pairings, or as many with a larger D²). Worst case exponential in the scan's observations: the search stops
 //! after [`MAX_NODES`] nodes and keeps the best set found by then.
 //!
 //! With the iterated EKF (`[slam] iterations` N > 1) the test is relinearized as the update is
@@ -339,7 +338,11 @@ pub fn associate(ekf: &Ekf, candidates: &[Vec<Candidate>], p: f64, test: &JointT
         test,
         gates: (1..=candidates.len()).map(|m| chi2(2 * m, p)).collect(),
         estimates: Vec::new(),
-        max_nodes: MAX_NODES / (test.iterations.max(1) + usize::from(test.iterations > 1)),
+        max_nodes: if test.iterations > 1 {
+            MAX_NODES / (test.iterations + 1)
+        } else {
+            MAX_NODES
+        },
         best: Vec::new(),
         best_d2: f64::INFINITY,
         current: Vec::new(),
