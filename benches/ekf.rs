@@ -34,6 +34,7 @@ fn filter(n: usize) -> Ekf {
                 gx,
                 gz,
                 r,
+                radius: None,
             },
             Initialization::Jacobian,
         );
@@ -56,6 +57,7 @@ fn update_one_observation(bencher: divan::Bencher, n: usize) {
                 nu: Vector2::new(z.x - h.x, wrap_angle(z.y - h.y)),
                 hx,
                 hm,
+                hd: nalgebra::Vector2::zeros(),
                 r,
                 shared: None,
             };
@@ -90,6 +92,7 @@ fn innovations(ekf: &Ekf, k: usize) -> Vec<(usize, Innovation)> {
                     nu,
                     hx,
                     hm,
+                    hd: nalgebra::Vector2::zeros(),
                     r,
                     shared: None,
                 },

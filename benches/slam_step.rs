@@ -59,6 +59,7 @@ fn scan(stamp_ns: u64, pose: &Pose2, of: &[[f64; 2]], rng: &mut ChaCha8Rng) -> P
                     covariance: R,
                     id: None,
                     shared: None,
+                    radius_gain: None,
                 }
             })
             .collect(),

@@ -39,6 +39,10 @@ pub struct FeatureEstimate {
     pub label: Option<String>,
     /// Lines: the span seen along the line (coordinates along `(−sin φ, cos φ)`).
     pub extent: Option<[f64; 2]>,
+    /// Poles of uncertain radius (`[marks] radius_std`): the radius offset from the one the
+    /// detector assumes and its σ, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius_offset: Option<[f64; 2]>,
 }
 
 impl FeatureEstimate {

@@ -304,6 +304,9 @@ impl Estimator {
                     confirmed: self.slam.confirmed(i),
                     label: f.label.clone(),
                     extent: f.extent,
+                    radius_offset: ekf
+                        .radius_offset(i)
+                        .map(|(d, var)| [d, var.max(0.0).sqrt()]),
                 }
             })
             .collect()

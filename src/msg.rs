@@ -110,6 +110,21 @@ pub struct PointObs {
     /// In a de-skewed scan, the error this observation shares with the scan's others.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shared: Option<SharedError>,
+    /// How the detection depends on the pole's radius (`[marks] radius_std` set; `None`
+    /// otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius_gain: Option<RadiusGain>,
+}
+
+/// How a pole's detection moves with its radius: a pole δ thicker than the detector assumes
+/// is reported at `(range, bearing) − gain · δ` from where one of the assumed radius would be.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct RadiusGain {
+    /// `∂(range, bearing)/∂r` of the fitted centre at the assumed radius r, (1, rad/m).
+    pub gain: [f64; 2],
+    /// The spread (σ) of the poles' radii about the assumed one, m: the prior of each pole's
+    /// radius offset.
+    pub prior_std: f64,
 }
 
 /// The part of an observation's error a de-skewed scan's observations share: the odometry's

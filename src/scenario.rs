@@ -423,6 +423,13 @@ pub struct Marks {
     /// within a few mm of the edge. Thin poles seen by three or four beams need more (the
     /// orchard's 5 cm poles: 0.5; `perception::marks`).
     pub min_incidence: f64,
+    /// The spread (σ) of the poles' radii about `radius`, m (default: unset). When set, the
+    /// detector reports how its fitted centre moves with the radius, and the SLAM keeps each
+    /// pole's radius offset in its state (prior N(0, radius_std²)), so that a pole thicker or
+    /// thinner than `radius` does not bias every sighting of it along the ray (README "The
+    /// forest"). Not with `radius_max` (the detector fits the radius itself then) nor with
+    /// `[slam] association = "jcbb"`.
+    pub radius_std: Option<f64>,
 }
 
 impl Default for Marks {
@@ -438,6 +445,7 @@ impl Default for Marks {
             bearing_std: 0.001,
             range_std: 0.001,
             min_incidence: 0.3,
+            radius_std: None,
         }
     }
 }
@@ -749,6 +757,16 @@ impl Scenario {
         }
         s.lines.validate(&c)?;
         s.marks.validate(&c)?;
+        if let Some(r) = s.marks.radius_std
+            && s.slam.as_ref().map(|c| c.association) == Some(AssociationMode::Jcbb)
+        {
+            return Err(c.invalid(
+                "marks.radius_std",
+                "unset with slam.association = \"jcbb\" (JCBB's joint test does not model the \
+                 radius offsets)",
+                r.to_string(),
+            ));
+        }
         if let Some(e) = &s.expect {
             for (key, v) in [
                 ("expect.ate_max", e.ate_max),
@@ -1053,6 +1071,21 @@ impl Marks {
             " rad",
         )?;
         c.positive("marks.range_std", self.range_std, 100.0, " m")?;
+        if let Some(s) = self.radius_std {
+            c.positive(
+                "marks.radius_std",
+                s,
+                self.radius,
+                " m (at most marks.radius)",
+            )?;
+            if self.radius_max.is_some() {
+                return Err(c.invalid(
+                    "marks.radius_std",
+                    "unset when marks.radius_max is set (the detector fits the radius then)",
+                    s.to_string(),
+                ));
+            }
+        }
         c.positive("marks.min_incidence", self.min_incidence, 1.0, "")
     }
 }

@@ -19,6 +19,7 @@ fn mark(range: f64, bearing: f64, id: &str) -> PointObs {
         covariance: [[1e-4, 0.0], [0.0, 1e-6]],
         id: Some(id.to_owned()),
         shared: None,
+        radius_gain: None,
     }
 }
 
@@ -127,6 +128,7 @@ fn landmark_nees(runs: u64, reported: f64) -> Vec<f64> {
                         covariance: [[reported * sr * sr, 0.0], [0.0, reported * sb * sb]],
                         id: Some(id.to_owned()),
                         shared: None,
+                        radius_gain: None,
                     })
                     .collect(),
             };

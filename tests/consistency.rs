@@ -71,6 +71,7 @@ fn exercised(linearization: Linearization) -> (Slam, Pose2) {
                     covariance: [[1e-3, 0.0], [0.0, 1e-4]],
                     id: Some(format!("m{i}")),
                     shared: None,
+                    radius_gain: None,
                 }
             })
             .collect();
@@ -280,6 +281,7 @@ fn circle_run(linearization: Linearization, seed: u64, steps: u64) -> Vec<f64> {
                     covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
                     id: Some(format!("m{i}")),
                     shared: None,
+                    radius_gain: None,
                 }
             })
             .collect();
@@ -453,6 +455,7 @@ fn five_marks(from: &Pose2, ids: bool) -> PointScan {
                     covariance: [[1e-4, 0.0], [0.0, 1e-5]],
                     id: ids.then(|| format!("m{i}")),
                     shared: None,
+                    radius_gain: None,
                 }
             })
             .collect(),

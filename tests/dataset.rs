@@ -260,6 +260,7 @@ fn circle_dataset(
                     covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
                     id: Some(format!("l{j}")),
                     shared: None,
+                    radius_gain: None,
                 });
             }
         }

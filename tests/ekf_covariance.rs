@@ -33,6 +33,7 @@ fn innovation(ekf: &Ekf, i: usize, z: Vector2<f64>, r: Matrix2<f64>) -> Innovati
         nu: Vector2::new(z.x - h.x, wrap_angle(z.y - h.y)),
         hx,
         hm,
+        hd: nalgebra::Vector2::zeros(),
         r,
         shared: None,
     }
@@ -55,6 +56,7 @@ fn add_random_mark(
             gx,
             gz,
             r,
+            radius: None,
         },
         Initialization::Jacobian,
     );
@@ -152,6 +154,7 @@ fn large_variance_initialization_is_uncorrelated() {
             gx,
             gz,
             r,
+            radius: None,
         },
         Initialization::LargeVariance(100.0),
     );
@@ -177,6 +180,7 @@ fn an_update_that_flips_a_lines_sign_flips_its_covariance_too() {
             gx,
             gz,
             r,
+            radius: None,
         },
         Initialization::Jacobian,
     );
@@ -188,6 +192,7 @@ fn an_update_that_flips_a_lines_sign_flips_its_covariance_too() {
         nu: Vector2::new(0.05, 0.0),
         hx,
         hm,
+        hd: nalgebra::Vector2::zeros(),
         r,
         shared: None,
     };

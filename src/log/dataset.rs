@@ -274,6 +274,7 @@ impl Builder {
                         covariance: [[sr * sr, 0.0], [0.0, sb * sb]],
                         id: Some(l.to_string()),
                         shared: None,
+                        radius_gain: None,
                     },
                 );
             }
@@ -324,6 +325,7 @@ impl Builder {
                         covariance: c,
                         id: f.get(7).map(|s| (*s).to_owned()),
                         shared: None,
+                        radius_gain: None,
                     },
                 );
             }

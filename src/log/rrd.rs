@@ -387,6 +387,9 @@ pub struct RrdSink {
     has_slam: bool,
     /// Entities last logged empty (not logged again until they have something).
     empty: std::collections::BTreeSet<&'static str>,
+    /// The NIS band of a mean of k values, by k (computed once each: the inverse χ² CDF
+    /// was a fifth of what a step's rows cost).
+    nis_bands: std::collections::BTreeMap<usize, (f64, f64)>,
 }
 
 fn pt(x: f64, y: f64) -> (f32, f32) {
@@ -486,6 +489,7 @@ impl RrdSink {
             error: None,
             has_slam: false,
             empty: Default::default(),
+            nis_bands: Default::default(),
         })
     }
 
@@ -805,9 +809,11 @@ impl RrdSink {
             // The 95% band of a mean of `updates` 2-dof χ² values (as eval's; log may not
             // import eval): [χ²(0.025, 2k), χ²(0.975, 2k)] / k.
             use statrs::distribution::{ChiSquared, ContinuousCDF};
-            let k = updates.max(1) as f64;
-            let chi2 = ChiSquared::new(2.0 * k).expect("positive degrees of freedom");
-            let (lo, hi) = (chi2.inverse_cdf(0.025) / k, chi2.inverse_cdf(0.975) / k);
+            let (lo, hi) = *self.nis_bands.entry(updates.max(1)).or_insert_with(|| {
+                let k = updates.max(1) as f64;
+                let chi2 = ChiSquared::new(2.0 * k).expect("positive degrees of freedom");
+                (chi2.inverse_cdf(0.025) / k, chi2.inverse_cdf(0.975) / k)
+            });
             b.scalar("metrics/nis/mean", nis);
             b.scalar("metrics/nis/band_low", lo);
             b.scalar("metrics/nis/band_high", hi);

@@ -104,6 +104,8 @@ impl MarkDetector {
         // Jᵀ W J with W in units of 1/σ² (σ applied below); over (c, r) when the radius is
         // free, of which the (c, c) block's inverse is the centre's.
         let mut jtwj = Matrix2::zeros();
+        // Σ wᵢ jᵢ at the last iterate: with JᵀWJ, how the centre moves with the radius.
+        let mut wj = Vector2::zeros();
         if pts.len() >= 2 {
             for _ in 0..10 {
                 let mut a = nalgebra::Matrix3::zeros();
@@ -136,6 +138,7 @@ impl MarkDetector {
                     inv * b
                 } else {
                     jtwj = a.fixed_view::<2, 2>(0, 0).into_owned();
+                    wj = -a.fixed_view::<2, 1>(0, 2).into_owned();
                     let Some(inv) = jtwj.try_inverse() else { break };
                     let s = inv * b.fixed_rows::<2>(0);
                     nalgebra::Vector3::new(s.x, s.y, 0.0)
@@ -182,6 +185,23 @@ impl MarkDetector {
                 self.cfg.bearing_std.powi(2),
             );
         let cov = 0.5 * (cov + cov.transpose());
+        // The fixed-radius fit's centre solves Σ wᵢ jᵢ (|pᵢ − c| − r) = 0, so ∂c/∂r =
+        // (JᵀWJ)⁻¹ Σ wᵢ jᵢ: about the beam's direction, times the mean 1/|cos| of the
+        // incidences (too few returns to fit both directions: straight along the ray). Its
+        // range part is the gain; its bearing part is left at 0: on noisy returns a pole's
+        // radius moves the bearing by which beams hit it, not by a derivative (measured in
+        // the tests below: no mean shift, and the derivative follows it poorly), so that part
+        // is noise, which the fit's covariance carries, not a bias of the pole.
+        let radius_gain = self.cfg.radius_std.filter(|_| !free).map(|prior_std| {
+            let dc = match jtj.try_inverse() {
+                Some(inv) if pts.len() >= 3 => inv * wj,
+                _ => c / range,
+            };
+            crate::msg::RadiusGain {
+                gain: [(polar * dc).x, 0.0],
+                prior_std,
+            }
+        });
         Some((
             PointObs {
                 range,
@@ -189,6 +209,7 @@ impl MarkDetector {
                 covariance: arr2(&cov),
                 id: None,
                 shared: None,
+                radius_gain,
             },
             radius,
         ))
@@ -198,6 +219,7 @@ impl MarkDetector {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::wrap_angle;
     use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, Normal};
 
@@ -263,6 +285,131 @@ mod tests {
             }
         }
         (tail as f64 / count as f64, sum / count as f64)
+    }
+
+    /// A noise-free scan (360 beams) of one pole of `radius` with its centre at `c`.
+    fn pole_scan(c: Vector2<f64>, radius: f64) -> LaserScan {
+        let beams = 360;
+        let inc = std::f64::consts::TAU / beams as f64;
+        let ranges = (0..beams)
+            .map(|i| {
+                let u = Vector2::new(f64::cos(i as f64 * inc), f64::sin(i as f64 * inc));
+                let along = u.dot(&c);
+                let off2 = c.norm_squared() - along * along;
+                if off2 < radius * radius && along > 0.0 {
+                    along - (radius * radius - off2).sqrt()
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect();
+        LaserScan {
+            stamp_ns: 0,
+            angle_min: 0.0,
+            angle_increment: inc,
+            range_min: 0.05,
+            range_max: 8.0,
+            ranges,
+            time_increment: 0.0,
+            scan_time: 0.0,
+            angles: None,
+        }
+    }
+
+    /// Range and bearing shifts of the detection when `n` poles of `radius` at 1–2.5 m (random
+    /// bearing) are δ thicker, every beam with the same noise (σ `noise`) in both scans: for
+    /// each pole (moved, predicted by the radius gain). Poles not detected in both are skipped.
+    fn radius_shifts(radius: f64, delta: f64, noise: f64, n: usize) -> Vec<([f64; 2], [f64; 2])> {
+        let cfg = scenario::Marks {
+            radius,
+            radius_std: Some(0.003),
+            max_range: 8.0,
+            ..Default::default()
+        };
+        let lidar = scenario::Lidar {
+            range_noise_std: noise.max(1e-3),
+            ..Default::default()
+        };
+        let detector = MarkDetector::new(&cfg, &lidar);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let normal = Normal::new(0.0, noise.max(1e-12)).unwrap();
+        let mut out = Vec::new();
+        for _ in 0..n {
+            let (r, b) = (rng.random_range(1.0..2.5), rng.random_range(-3.1..3.1));
+            let c = Vector2::new(r * f64::cos(b), r * f64::sin(b));
+            let e: Vec<f64> = (0..360)
+                .map(|_| normal.sample(&mut rng) * f64::from(noise > 0.0))
+                .collect();
+            let at = |radius: f64| {
+                let mut scan = pole_scan(c, radius);
+                for (x, e) in scan.ranges.iter_mut().zip(&e) {
+                    *x += e;
+                }
+                let d = detector.detect(&scan);
+                assert!(d.len() <= 1);
+                d.first().map(|d| d.obs.clone())
+            };
+            let (Some(base), Some(o)) = (at(radius), at(radius + delta)) else {
+                continue;
+            };
+            let g = base.radius_gain.expect("radius_std set: a gain").gain;
+            out.push((
+                [o.range - base.range, wrap_angle(o.bearing - base.bearing)],
+                [-g[0] * delta, -g[1] * delta],
+            ));
+        }
+        out
+    }
+
+    #[test]
+    fn the_radius_gain_predicts_how_a_thicker_pole_moves_its_detection() {
+        // 10 cm poles 3 mm thicker, noise-free returns: the range moves by the gain's −κ δ,
+        // κ 1.14–1.85 (the incidence weights: a mean 1/|cos|), so a radius error moves the
+        // centre by more than itself and by how much depends on the view. Measured: mean
+        // signed error of the predicted move −0.9% of it; which beams hit the pole changes
+        // with its radius, so single poles can be far off (33 of 300 beyond 10%).
+        let shifts = radius_shifts(0.1, 0.003, 0.0, 300);
+        assert!(shifts.len() > 200, "{} poles detected", shifts.len());
+        let kappa: Vec<f64> = shifts.iter().map(|(_, p)| -p[0] / 0.003).collect();
+        let (lo, hi) = kappa
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), &k| (l.min(k), h.max(k)));
+        let bias: f64 = shifts.iter().map(|(m, p)| m[0] - p[0]).sum::<f64>()
+            / shifts.iter().map(|(_, p)| p[0].abs()).sum::<f64>();
+        let off = shifts
+            .iter()
+            .filter(|(m, p)| (m[0] - p[0]).abs() > 0.1 * p[0].abs())
+            .count();
+        eprintln!(
+            "κ {lo:.3}–{hi:.3}, mean relative error {bias:+.4}, {off} of {} beyond 10%",
+            shifts.len()
+        );
+        assert!(lo > 1.0 && hi < 3.0, "κ {lo}–{hi}");
+        assert!(bias.abs() < 0.02, "mean relative range error {bias}");
+        assert!(off * 5 < shifts.len(), "{off} of {} off", shifts.len());
+        // With the lidar's 1 cm of noise on 8 cm poles (two_rows): the gain still predicts the
+        // mean range shift, and the bearing has no mean shift, only jitter: rms 1.3 mrad for
+        // 3 mm, so the gain's bearing part is 0 (a derivative at noisy returns followed the
+        // jitter with a correlation of 0.2, and in the closed loop of two_rows it took the ATE
+        // from 0.026 m to 0.107 m).
+        let noisy = radius_shifts(0.08, 0.003, 0.01, 2000);
+        let n = noisy.len() as f64;
+        let mean = |f: &dyn Fn(&([f64; 2], [f64; 2])) -> f64| noisy.iter().map(f).sum::<f64>() / n;
+        let (moved_r, pred_r) = (mean(&|s| s.0[0]), mean(&|s| s.1[0]));
+        let (moved_b, rms_b) = (mean(&|s| s.0[1]), mean(&|s| s.0[1] * s.0[1]).sqrt());
+        eprintln!(
+            "noisy: range moved {moved_r:.5} m, predicted {pred_r:.5}; bearing mean {moved_b:.2e}, rms {rms_b:.2e} rad"
+        );
+        assert!(n > 1500.0);
+        assert!(
+            (moved_r - pred_r).abs() < 0.03 * pred_r.abs(),
+            "{moved_r} vs {pred_r}"
+        );
+        assert!(
+            moved_b.abs() < 0.1 * rms_b,
+            "bearing mean shift {moved_b} (rms {rms_b})"
+        );
+        assert!(noisy.iter().all(|s| s.1[1] == 0.0));
     }
 
     #[test]

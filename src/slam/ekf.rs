@@ -1,5 +1,7 @@
 //! The EKF SLAM state: the robot pose followed by 2-parameter features in order of creation,
-//! with a dense symmetric covariance (DESIGN.md, "Estimator rules").
+//! with a dense symmetric covariance (DESIGN.md, "Estimator rules"). A pole whose radius is
+//! uncertain (`[marks] radius_std`) carries a third component after its position, its radius
+//! offset δ from the radius the detector assumes ([`Feature::radius`]).
 //!
 //! The model-specific parts (what h is, how a feature is created) live in the feature modules;
 //! this file only knows that every measurement touches the pose block and one feature block.
@@ -88,6 +90,17 @@ pub struct Feature {
     /// Its first estimate, where [`Linearization::Fej`] evaluates its Jacobians (re-expressed
     /// when a line's state flips to keep ρ ≥ 0).
     pub first: Vector2<f64>,
+    /// Points: the state holds the pole's radius offset δ (m, from the radius the detector
+    /// assumes) at `index + 2`, after its position. δ is the same in every frame, so it adds
+    /// nothing to the unobservable directions ([`Ekf::null_space`]'s rows for it are zero).
+    pub radius: bool,
+}
+
+impl Feature {
+    /// How many state components it has: 2, or 3 with a radius offset.
+    pub fn dim(&self) -> usize {
+        2 + usize::from(self.radius)
+    }
 }
 
 /// How a new feature's covariance is initialized.
@@ -111,8 +124,11 @@ pub struct Innovation {
     pub nu: Vector2<f64>,
     /// `∂h/∂pose`.
     pub hx: Matrix2x3<f64>,
-    /// `∂h/∂feature`.
+    /// `∂h/∂feature` (its position or line parameters).
     pub hm: Matrix2<f64>,
+    /// `∂h/∂δ`, the feature's radius offset ([`Feature::radius`]; ignored without one): minus
+    /// the detection's `radius_gain`.
+    pub hd: Vector2<f64>,
     /// Measurement noise covariance.
     pub r: Matrix2<f64>,
     /// The part of the noise shared with the other measurements of one scan (a de-skewed
@@ -130,6 +146,10 @@ pub struct NewFeature {
     pub gx: Matrix2x3<f64>,
     pub gz: Matrix2<f64>,
     pub r: Matrix2<f64>,
+    /// A pole of uncertain radius: the detection's radius gain `s` (`∂z/∂r`) and the prior
+    /// variance of its radius offset δ, m². The state gets δ (mean 0) after the position, and
+    /// the position, `g(x, z + s δ)`, its share: `P_mδ = Gz s σ²`.
+    pub radius: Option<(Vector2<f64>, f64)>,
 }
 
 #[derive(Debug, Clone)]
@@ -332,11 +352,19 @@ impl Ekf {
         let prm = self.p.fixed_view::<3, 2>(0, j);
         let pmm = self.p.fixed_view::<2, 2>(j, j);
         let hprm = inn.hx * prm * inn.hm.transpose();
-        let s = inn.hx * prr * inn.hx.transpose()
+        let mut s = inn.hx * prr * inn.hx.transpose()
             + hprm
             + hprm.transpose()
             + inn.hm * pmm * inn.hm.transpose()
             + inn.r;
+        if self.features[i].radius {
+            // δ's row and column of H = [Hx Hm hd].
+            let d = j + 2;
+            let pd = self.p.fixed_view::<1, 3>(d, 0) * inn.hx.transpose()
+                + self.p.fixed_view::<1, 2>(d, j) * inn.hm.transpose();
+            let cross = inn.hd * pd;
+            s += cross + cross.transpose() + inn.hd * inn.hd.transpose() * self.p[(d, d)];
+        }
         0.5 * (s + s.transpose())
     }
 
@@ -363,11 +391,12 @@ impl Ekf {
     pub fn update(&mut self, i: usize, inn: &Innovation) -> Result<f64, UpdateError> {
         let j = self.features[i].index;
         let n = self.x.len();
-        // P Hᵀ = P[:, pose] Hxᵀ + P[:, j..j+2] Hmᵀ  (n × 2).
-        let pht = self.p.view((0, 0), (n, 3)) * inn.hx.transpose()
-            + self.p.view((0, j), (n, 2)) * inn.hm.transpose();
-        let s =
+        let pht = self.pht(i, inn);
+        let mut s =
             inn.hx * pht.fixed_view::<3, 2>(0, 0) + inn.hm * pht.fixed_view::<2, 2>(j, 0) + inn.r;
+        if self.features[i].radius {
+            s += inn.hd * pht.fixed_view::<1, 2>(j + 2, 0);
+        }
         let s = 0.5 * (s + s.transpose());
         let not_pd = UpdateError::NotPositiveDefinite {
             s00: s[(0, 0)],
@@ -396,6 +425,23 @@ impl Ekf {
             .fill_lower_triangle_with_upper_triangle();
         self.normalize_feature_blocks();
         Ok(nis)
+    }
+
+    /// `P Hᵀ` (n × 2) of a measurement of feature `i`: `P[:, pose] Hxᵀ + P[:, j..j+2] Hmᵀ`
+    /// (`+ P[:, j+2] hdᵀ` with a radius offset). O(n).
+    fn pht(
+        &self,
+        i: usize,
+        inn: &Innovation,
+    ) -> nalgebra::OMatrix<f64, nalgebra::Dyn, nalgebra::U2> {
+        let f = &self.features[i];
+        let (j, n) = (f.index, self.x.len());
+        let mut pht = self.p.view((0, 0), (n, 3)) * inn.hx.transpose()
+            + self.p.view((0, j), (n, 2)) * inn.hm.transpose();
+        if f.radius {
+            pht += self.p.view((0, j + 2), (n, 1)) * inn.hd.transpose();
+        }
+        pht
     }
 
     /// The EKF update with several measurements at once (features `obs[a].0`, each measured
@@ -454,19 +500,20 @@ impl Ekf {
         let n = self.x.len();
         let mut pht = DMatrix::zeros(n, 2 * k);
         for (a, (i, inn)) in obs.iter().enumerate() {
-            let j = self.features[*i].index;
-            let block = self.p.view((0, 0), (n, 3)) * inn.hx.transpose()
-                + self.p.view((0, j), (n, 2)) * inn.hm.transpose();
-            pht.columns_mut(2 * a, 2).copy_from(&block);
+            pht.columns_mut(2 * a, 2).copy_from(&self.pht(*i, inn));
         }
         let mut s = DMatrix::zeros(2 * k, 2 * k);
         let mut nu = DVector::zeros(2 * k);
         for (a, (i, inn)) in obs.iter().enumerate() {
             let j = self.features[*i].index;
+            let radius = self.features[*i].radius;
             nu.fixed_rows_mut::<2>(2 * a).copy_from(&inn.nu);
             for (b, (_, other)) in obs.iter().enumerate() {
                 let col = pht.columns(2 * b, 2);
                 let mut sab = inn.hx * col.fixed_rows::<3>(0) + inn.hm * col.fixed_rows::<2>(j);
+                if radius {
+                    sab += inn.hd * col.fixed_rows::<1>(j + 2);
+                }
                 if a == b {
                     sab += inn.r;
                 } else if let (Some(sa), Some(sb)) = (&inn.shared, &other.shared) {
@@ -510,7 +557,9 @@ impl Ekf {
     ///                                                    with the pose and every feature)
     /// ```
     ///
-    /// for [`Initialization::Jacobian`]. Returns its index.
+    /// for [`Initialization::Jacobian`]; with a radius offset δ (prior variance σ², the
+    /// detection's radius gain `s`, see [`NewFeature::radius`]) also `P_mm += σ² Gz s (Gz s)ᵀ`,
+    /// `P_mδ = σ² Gz s`, `P_δδ = σ²`, δ uncorrelated with the rest. Returns its index.
     pub fn augment(&mut self, new: NewFeature, init: Initialization) -> usize {
         let NewFeature {
             kind,
@@ -519,15 +568,17 @@ impl Ekf {
             gx,
             gz,
             r,
+            radius,
         } = new;
         let n = self.x.len();
-        let mut x = std::mem::replace(&mut self.x, DVector::zeros(0)).resize_vertically(n + 2, 0.0);
+        let d = 2 + usize::from(radius.is_some());
+        let mut x = std::mem::replace(&mut self.x, DVector::zeros(0)).resize_vertically(n + d, 0.0);
         x[n] = m.x;
         x[n + 1] = m.y;
         self.x = x;
-        if n + 2 > self.p.nrows() {
+        if n + d > self.p.nrows() {
             // Double the buffer (amortized O(1) copies of P per feature).
-            let cap = (2 * self.p.nrows()).max(n + 2).max(16);
+            let cap = (2 * self.p.nrows()).max(n + d).max(16);
             let mut grown = DMatrix::zeros(cap, cap);
             grown
                 .view_mut((0, 0), (n, n))
@@ -536,21 +587,32 @@ impl Ekf {
         }
         let p = &mut self.p;
         // The new rows and columns (the buffer may hold a removed feature's there).
-        p.view_mut((n, 0), (2, n + 2)).fill(0.0);
-        p.view_mut((0, n), (n + 2, 2)).fill(0.0);
+        p.view_mut((n, 0), (d, n + d)).fill(0.0);
+        p.view_mut((0, n), (n + d, d)).fill(0.0);
         match init {
             Initialization::Jacobian => {
                 let prr = p.fixed_view::<3, 3>(0, 0).into_owned();
-                let pnn = gx * prr * gx.transpose() + gz * r * gz.transpose();
+                let mut pnn = gx * prr * gx.transpose() + gz * r * gz.transpose();
                 let cross = gx * p.view((0, 0), (3, n)); // 2 × n
                 p.view_mut((n, 0), (2, n)).copy_from(&cross);
                 p.view_mut((0, n), (n, 2)).copy_from(&cross.transpose());
+                if let Some((gain, var)) = radius {
+                    let gs = gz * gain;
+                    pnn += var * gs * gs.transpose();
+                    p.fixed_view_mut::<2, 1>(n, n + 2).copy_from(&(var * gs));
+                    p.fixed_view_mut::<1, 2>(n + 2, n)
+                        .copy_from(&(var * gs.transpose()));
+                    p[(n + 2, n + 2)] = var;
+                }
                 p.fixed_view_mut::<2, 2>(n, n)
                     .copy_from(&(0.5 * (pnn + pnn.transpose())));
             }
             Initialization::LargeVariance(v) => {
                 p[(n, n)] = v;
                 p[(n + 1, n + 1)] = v;
+                if let Some((_, var)) = radius {
+                    p[(n + 2, n + 2)] = var;
+                }
             }
             Initialization::Fixed => {}
         }
@@ -563,6 +625,7 @@ impl Ekf {
             last_seen_ns: 0,
             extent: None,
             first: m,
+            radius: radius.is_some(),
         });
         self.next_uid += 1;
         self.features.len() - 1
@@ -684,21 +747,28 @@ impl Ekf {
     /// Removes feature `i` from the state (its rows and columns of P), renumbering the later
     /// ones. O(n²).
     pub(crate) fn remove(&mut self, i: usize) {
-        let j = self.features[i].index;
+        let (j, d) = (self.features[i].index, self.features[i].dim());
         let x = std::mem::replace(&mut self.x, DVector::zeros(0));
-        self.x = x.remove_rows(j, 2);
-        // Shift the later columns, then the later rows, two places up in the buffer.
-        let n = self.x.len() + 2;
+        self.x = x.remove_rows(j, d);
+        // Shift the later columns, then the later rows, d places up in the buffer.
+        let n = self.x.len() + d;
         let cap = self.p.nrows();
         let buf = self.p.as_mut_slice();
-        buf.copy_within((j + 2) * cap..n * cap, j * cap);
-        for c in 0..n - 2 {
-            buf.copy_within(c * cap + j + 2..c * cap + n, c * cap + j);
+        buf.copy_within((j + d) * cap..n * cap, j * cap);
+        for c in 0..n - d {
+            buf.copy_within(c * cap + j + d..c * cap + n, c * cap + j);
         }
         self.features.remove(i);
         for f in &mut self.features[i..] {
-            f.index -= 2;
+            f.index -= d;
         }
+    }
+
+    /// Feature `i`'s radius offset δ and its variance, m and m² (None without one).
+    pub fn radius_offset(&self, i: usize) -> Option<(f64, f64)> {
+        let f = &self.features[i];
+        f.radius
+            .then(|| (self.x[f.index + 2], self.p[(f.index + 2, f.index + 2)]))
     }
 }
 
@@ -720,6 +790,7 @@ mod tests {
                 gx: Matrix2x3::new(1.0, 0.0, -3.0 * s, 0.0, 1.0, 3.0 * c),
                 gz: Matrix2::new(c, -3.0 * s, s, 3.0 * c),
                 r: Matrix2::new(1e-3, 0.0, 0.0, 1e-4),
+                radius: None,
             },
             Initialization::Jacobian,
         );
@@ -760,5 +831,132 @@ mod tests {
             ekf.covariance().clone_owned(),
             fresh.covariance().clone_owned()
         );
+    }
+
+    /// A pole of uncertain radius at `k`'s place, as [`mark`] but with a radius offset.
+    fn pole(ekf: &mut Ekf, k: usize, gain: Vector2<f64>) -> (Matrix2x3<f64>, Matrix2<f64>) {
+        let (s, c) = (k as f64 * 0.7).sin_cos();
+        let gx = Matrix2x3::new(1.0, 0.0, -3.0 * s, 0.0, 1.0, 3.0 * c);
+        let gz = Matrix2::new(c, -3.0 * s, s, 3.0 * c);
+        ekf.augment(
+            NewFeature {
+                kind: FeatureKind::Point,
+                label: None,
+                value: Vector2::new(3.0 * c, 3.0 * s),
+                gx,
+                gz,
+                r: Matrix2::new(1e-3, 0.0, 0.0, 1e-4),
+                radius: Some((gain, 9e-6)),
+            },
+            Initialization::Jacobian,
+        );
+        (gx, gz)
+    }
+
+    #[test]
+    fn radius_offsets_augment_update_and_remove_as_the_dense_formulas_say() {
+        let mut ekf = Ekf::new(Pose2::default(), Matrix3::from_diagonal_element(1e-3));
+        for k in 0..6 {
+            if k % 2 == 0 {
+                mark(&mut ekf, k);
+            } else {
+                let gain = Vector2::new(1.2 + 0.05 * k as f64, 0.01);
+                let before = ekf.covariance().clone_owned();
+                let (gx, gz) = pole(&mut ekf, k, gain);
+                // Augmentation: J diag(P, R, σ²) Jᵀ with the new components (g(x, z + s δ), δ).
+                let n = before.nrows();
+                let mut big = DMatrix::zeros(n + 3, n + 3);
+                big.view_mut((0, 0), (n, n)).copy_from(&before);
+                big.fixed_view_mut::<2, 2>(n, n)
+                    .copy_from(&Matrix2::new(1e-3, 0.0, 0.0, 1e-4));
+                big[(n + 2, n + 2)] = 9e-6;
+                let mut jac = DMatrix::zeros(n + 3, n + 3);
+                jac.view_mut((0, 0), (n, n)).fill_with_identity();
+                jac.fixed_view_mut::<2, 3>(n, 0).copy_from(&gx);
+                jac.fixed_view_mut::<2, 2>(n, n).copy_from(&gz);
+                jac.fixed_view_mut::<2, 1>(n, n + 2).copy_from(&(gz * gain));
+                jac[(n + 2, n + 2)] = 1.0;
+                let expected = &jac * big * jac.transpose();
+                let got = ekf.covariance().clone_owned();
+                assert!(
+                    (&got - &expected).amax() < 1e-15,
+                    "augmentation off by {}",
+                    (&got - &expected).amax()
+                );
+            }
+        }
+        assert_eq!(ekf.state().len(), 3 + 3 * 2 + 3 * 3);
+        assert_eq!(
+            (0..6).map(|i| ekf.feature_index(i)).collect::<Vec<_>>(),
+            vec![3, 5, 8, 10, 13, 15]
+        );
+        // A batch of measurements of poles 1 and 3 and mark 2, against the dense textbook
+        // update with H's δ columns; and the sequential update of one of them.
+        let inn = |i: usize, k: f64| Innovation {
+            nu: Vector2::new(0.01 * k, -0.002 * k),
+            hx: Matrix2x3::new(-0.8, -0.6, 0.1 * k, 0.2, -0.27, -1.0),
+            hm: Matrix2::new(0.8, 0.6, -0.2 * k, 0.27),
+            hd: if ekf.features()[i].radius {
+                Vector2::new(-1.25, -0.01 * k)
+            } else {
+                Vector2::zeros()
+            },
+            r: Matrix2::new(1e-6, 0.0, 0.0, 1e-6),
+            shared: None,
+        };
+        let obs = vec![(1, inn(1, 1.0)), (2, inn(2, 2.0)), (3, inn(3, 3.0))];
+        let n = ekf.state().len();
+        let (x0, p0) = (ekf.state().clone(), ekf.covariance().clone_owned());
+        let mut h = DMatrix::zeros(2 * obs.len(), n);
+        let mut r = DMatrix::zeros(2 * obs.len(), 2 * obs.len());
+        let mut nu = DVector::zeros(2 * obs.len());
+        for (a, (i, o)) in obs.iter().enumerate() {
+            let f = &ekf.features()[*i];
+            h.fixed_view_mut::<2, 3>(2 * a, 0).copy_from(&o.hx);
+            h.fixed_view_mut::<2, 2>(2 * a, f.index).copy_from(&o.hm);
+            if f.radius {
+                h.fixed_view_mut::<2, 1>(2 * a, f.index + 2)
+                    .copy_from(&o.hd);
+            }
+            r.fixed_view_mut::<2, 2>(2 * a, 2 * a).copy_from(&o.r);
+            nu.fixed_rows_mut::<2>(2 * a).copy_from(&o.nu);
+        }
+        let dense = |h: &DMatrix<f64>, r: &DMatrix<f64>, nu: &DVector<f64>| {
+            let s = h * &p0 * h.transpose() + r;
+            let k = &p0 * h.transpose() * s.clone().try_inverse().unwrap();
+            let mut x = &x0 + &k * nu;
+            x[2] = wrap_angle(x[2]);
+            (x, &p0 - &k * s * k.transpose())
+        };
+        let (x_dense, p_dense) = dense(&h, &r, &nu);
+        let mut batch = ekf.clone();
+        batch.update_batch(&obs).unwrap();
+        assert!((batch.state() - &x_dense).amax() < 1e-12);
+        assert!((batch.covariance() - &p_dense).amax() < 1e-12);
+        let (x1, p1) = dense(
+            &h.rows(0, 2).into_owned(),
+            &r.view((0, 0), (2, 2)).into_owned(),
+            &nu.rows(0, 2).into_owned(),
+        );
+        let mut one = ekf.clone();
+        let nis = one.update(1, &obs[0].1).unwrap();
+        assert!((one.state() - &x1).amax() < 1e-12);
+        assert!((one.covariance() - &p1).amax() < 1e-12);
+        let s1 = h.rows(0, 2) * &p0 * h.rows(0, 2).transpose() + r.view((0, 0), (2, 2));
+        let s1 = Matrix2::from_fn(|a, b| s1[(a, b)]);
+        assert!((ekf.innovation_covariance(1, &obs[0].1) - s1).amax() < 1e-15);
+        let nis_dense = (obs[0].1.nu.transpose() * s1.try_inverse().unwrap() * obs[0].1.nu)[(0, 0)];
+        assert!((nis - nis_dense).abs() < 1e-9 * nis_dense);
+        // Removing pole 3 drops its three rows and columns; the later features move up by 3.
+        let before = ekf.covariance().clone_owned();
+        let j = ekf.feature_index(3);
+        assert_eq!(ekf.radius_offset(3), Some((0.0, 9e-6)));
+        ekf.remove(3);
+        assert_eq!(
+            ekf.covariance().clone_owned(),
+            before.remove_rows(j, 3).remove_columns(j, 3)
+        );
+        assert_eq!(ekf.feature_index(3), 10);
+        assert_eq!(ekf.feature_index(4), 12);
     }
 }

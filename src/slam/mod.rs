@@ -159,6 +159,7 @@ impl Slam {
                     gx: nalgebra::Matrix2x3::zeros(),
                     gz: Matrix2::zeros(),
                     r: Matrix2::zeros(),
+                    radius: None,
                 },
                 Initialization::Fixed,
             );
@@ -231,8 +232,13 @@ impl Slam {
         let mut choice: Vec<Choice> = Vec::with_capacity(obs.len());
         self.last_d2.clear();
         let gates = self.params.points;
+        // (JCBB's joint test does not model radius offsets: marks that carry them are
+        // associated by nearest neighbour; scenarios refuse the pair.)
         let joint = (self.params.association == Association::Jcbb
-            && scan.marks.iter().all(|m| m.id.is_none()))
+            && scan
+                .marks
+                .iter()
+                .all(|m| m.id.is_none() && m.radius_gain.is_none()))
         .then(|| self.jcbb_points(scan, &obs));
         for (k, (z, r)) in obs.iter().enumerate() {
             let c = match scan.marks[k].id.as_deref() {
@@ -263,7 +269,13 @@ impl Slam {
                     }
                 }
                 None => {
-                    let best = self.nearest(FeatureKind::Point, &scan.sensor, z, r);
+                    let best = self.nearest(
+                        FeatureKind::Point,
+                        &scan.sensor,
+                        z,
+                        r,
+                        gain(scan.marks[k].radius_gain),
+                    );
                     match (&joint, best) {
                         (Some(h), _) if h.pairs[k].is_some() => {
                             let i = h.pairs[k].expect("checked");
@@ -329,6 +341,7 @@ impl Slam {
                         r: *r,
                         ends: None,
                         shared: scan.marks[k].shared,
+                        gain: scan.marks[k].radius_gain,
                     },
                     batched.then_some((&mut pending, k)),
                 );
@@ -347,6 +360,7 @@ impl Slam {
                         r: *r,
                         ends: None,
                         shared: scan.marks[k].shared,
+                        gain: scan.marks[k].radius_gain,
                     },
                 );
             }
@@ -380,8 +394,9 @@ impl Slam {
                 r,
                 ends: Some([l.start, l.end]),
                 shared: l.shared,
+                gain: None,
             };
-            let best = self.nearest(FeatureKind::Line, &scan.sensor, &z, &r);
+            let best = self.nearest(FeatureKind::Line, &scan.sensor, &z, &r, None);
             self.last_d2.push(best.map(|b| b.1));
             let gates = self.params.lines;
             let o = match best {
@@ -451,7 +466,7 @@ impl Slam {
         let out = if seen >= self.params.gates(o.kind).min_observations {
             let inn = Innovation {
                 shared: o.shared,
-                ..self.linearize(i, o.sensor, &o.z, &o.r)
+                ..self.linearize_with(i, o.sensor, &o.z, &o.r, gain(o.gain))
             };
             match batch {
                 Some((pending, slot)) => {
@@ -547,14 +562,18 @@ impl Slam {
                 .map(|&(_, i, inn, z, sensor)| {
                     let mut at = Innovation {
                         shared: inn.shared,
-                        ..self.linearize(i, &sensor, &z, &inn.r)
+                        ..self.linearize_with(i, &sensor, &z, &inn.r, Some(-inn.hd))
                     };
                     // z − h(xᵢ) − Hᵢ (x₀ − xᵢ): the innovation of the step from x₀.
                     let st = self.ekf.state();
-                    let j = self.ekf.features()[i].index;
+                    let f = &self.ekf.features()[i];
+                    let j = f.index;
                     let dp = Vector3::new(st[0] - x0[0], st[1] - x0[1], wrap_angle(st[2] - x0[2]));
                     let dm = Vector2::new(st[j] - x0[j], st[j + 1] - x0[j + 1]);
                     at.nu += at.hx * dp + at.hm * dm;
+                    if f.radius {
+                        at.nu += at.hd * (st[j + 2] - x0[j + 2]);
+                    }
                     at.nu.y = wrap_angle(at.nu.y);
                     (i, at)
                 })
@@ -607,6 +626,10 @@ impl Slam {
             gx,
             gz,
             r: o.r,
+            radius: o
+                .gain
+                .filter(|_| kind == FeatureKind::Point)
+                .map(|g| (Vector2::from(g.gain), g.prior_std * g.prior_std)),
         };
         let i = self.ekf.augment(new, self.params.initialization);
         if let Some(m) = truth {
@@ -698,11 +721,12 @@ impl Slam {
         sensor: &Pose2,
         z: &Vector2<f64>,
         r: &Matrix2<f64>,
+        gain: Option<Vector2<f64>>,
     ) -> Option<(usize, f64)> {
         (0..self.ekf.features().len())
             .filter(|&i| self.ekf.features()[i].kind == kind)
             .filter_map(|i| {
-                let inn = self.linearize(i, sensor, z, r);
+                let inn = self.linearize_with(i, sensor, z, r, gain);
                 self.ekf.mahalanobis2(i, &inn).map(|d2| (i, d2))
             })
             .min_by(|a, b| a.1.total_cmp(&b.1))
@@ -717,7 +741,28 @@ impl Slam {
         z: &Vector2<f64>,
         r: &Matrix2<f64>,
     ) -> Innovation {
+        self.linearize_with(i, sensor, z, r, None)
+    }
+
+    /// [`Self::linearize`] for a detection whose (range, bearing) moves by `gain` per m of
+    /// the pole's radius (`∂z/∂r`, [`crate::msg::RadiusGain`]): for a feature with a radius
+    /// offset δ ([`crate::slam::ekf::Feature::radius`]) the prediction is `h(x, m) − gain δ`
+    /// and `∂h/∂δ = −gain` (None: straight along the ray, (1, 0)).
+    pub fn linearize_with(
+        &self,
+        i: usize,
+        sensor: &Pose2,
+        z: &Vector2<f64>,
+        r: &Matrix2<f64>,
+        gain: Option<Vector2<f64>>,
+    ) -> Innovation {
         let mut inn = self.linearize_standard(i, sensor, z, r);
+        if let Some((delta, _)) = self.ekf.radius_offset(i) {
+            let g = gain.unwrap_or_else(|| Vector2::new(1.0, 0.0));
+            inn.nu += g * delta;
+            inn.nu.y = wrap_angle(inn.nu.y);
+            inn.hd = -g;
+        }
         match self.ekf.linearization() {
             Linearization::Standard => {}
             Linearization::Fej | Linearization::Ideal => {
@@ -785,6 +830,7 @@ impl Slam {
                     nu: Vector2::new(z.x - h.x, wrap_angle(z.y - h.y)),
                     hx,
                     hm,
+                    hd: Vector2::zeros(),
                     r: *r,
                     shared: None,
                 }
@@ -800,6 +846,7 @@ impl Slam {
                     nu,
                     hx,
                     hm,
+                    hd: Vector2::zeros(),
                     r: *r,
                     shared: None,
                 }
@@ -816,6 +863,11 @@ impl Slam {
     }
 }
 
+/// A detection's radius gain as the linearization takes it.
+fn gain(g: Option<crate::msg::RadiusGain>) -> Option<Vector2<f64>> {
+    g.map(|g| Vector2::from(g.gain))
+}
+
 /// One observation as the association steps use it.
 struct Obs<'a> {
     kind: FeatureKind,
@@ -827,6 +879,8 @@ struct Obs<'a> {
     ends: Option<[[f64; 2]; 2]>,
     /// The error it shares with the scan's other observations (a de-skewed scan).
     shared: Option<crate::msg::SharedError>,
+    /// Poles: how the detection moves with the pole's radius ([`crate::msg::RadiusGain`]).
+    gain: Option<crate::msg::RadiusGain>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -874,6 +928,7 @@ mod tests {
             covariance: [[SR * SR, 0.0], [0.0, SB * SB]],
             id: None,
             shared: None,
+            radius_gain: None,
         }
     }
 
@@ -1014,6 +1069,7 @@ mod tests {
                 r: Matrix2::identity() * 1e-4,
                 ends: Some([[rho, -1.0], [rho, 1.0]]),
                 shared: None,
+                gain: None,
             };
             slam.add(None, &obs)
         };
