@@ -50,6 +50,7 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
             scenario::UpdateMode::Sequential => crate::slam::Update::Sequential,
         },
         identified_gate: cfg.identified_gate.map(|g| g.d2()),
+        duplicate_gate: cfg.duplicate_confidence.map(|c| Gate::Probability(c).d2()),
         iterations: cfg.iterations,
     }
 }

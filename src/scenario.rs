@@ -604,6 +604,11 @@ pub struct SlamSettings {
     /// Confidence of the χ² gate above which an observation starts a new feature; between the
     /// two gates it is dropped as ambiguous, 0–1 (default 0.9999).
     pub new_feature_confidence: f64,
+    /// Confidence of the χ² gate under which two point features (marks without ids) are fused
+    /// as one landmark, their difference tested under its covariance, 0–1 (default: unset, the
+    /// association gate). Up to `new_feature_confidence`: two features no further apart than a
+    /// sighting must be to start a new one.
+    pub duplicate_confidence: Option<f64>,
     /// Observations (the first sighting included) a feature needs before it takes part in
     /// updates (default 1: from its second sighting on; the lab uses 5).
     pub min_observations: u32,
@@ -658,6 +663,7 @@ impl Default for SlamSettings {
             correspondence: Correspondence::Known,
             association_confidence: 0.99,
             new_feature_confidence: 0.9999,
+            duplicate_confidence: None,
             min_observations: 1,
             initialization: InitializationMode::Jacobian,
             linearization: LinearizationMode::Standard,
@@ -1112,6 +1118,19 @@ impl SlamSettings {
                 ),
                 self.new_feature_confidence.to_string(),
             ));
+        }
+        if let Some(d) = self.duplicate_confidence {
+            c.probability_open("slam.duplicate_confidence", d)?;
+            if d > self.new_feature_confidence {
+                return Err(c.invalid(
+                    "slam.duplicate_confidence",
+                    &format!(
+                        "at most slam.new_feature_confidence ({})",
+                        self.new_feature_confidence
+                    ),
+                    d.to_string(),
+                ));
+            }
         }
         c.at_least("slam.min_observations", self.min_observations, 1)?;
         if !(1..=50).contains(&self.iterations) {

@@ -316,10 +316,13 @@ mod tests {
         }
     }
 
+    /// A detection's (range, bearing) shift: as moved, as the radius gain predicts.
+    type Shift = ([f64; 2], [f64; 2]);
+
     /// Range and bearing shifts of the detection when `n` poles of `radius` at 1–2.5 m (random
     /// bearing) are δ thicker, every beam with the same noise (σ `noise`) in both scans: for
     /// each pole (moved, predicted by the radius gain). Poles not detected in both are skipped.
-    fn radius_shifts(radius: f64, delta: f64, noise: f64, n: usize) -> Vec<([f64; 2], [f64; 2])> {
+    fn radius_shifts(radius: f64, delta: f64, noise: f64, n: usize) -> Vec<Shift> {
         let cfg = scenario::Marks {
             radius,
             radius_std: Some(0.003),
@@ -394,7 +397,7 @@ mod tests {
         // from 0.026 m to 0.107 m).
         let noisy = radius_shifts(0.08, 0.003, 0.01, 2000);
         let n = noisy.len() as f64;
-        let mean = |f: &dyn Fn(&([f64; 2], [f64; 2])) -> f64| noisy.iter().map(f).sum::<f64>() / n;
+        let mean = |f: &dyn Fn(&Shift) -> f64| noisy.iter().map(f).sum::<f64>() / n;
         let (moved_r, pred_r) = (mean(&|s| s.0[0]), mean(&|s| s.1[0]));
         let (moved_b, rms_b) = (mean(&|s| s.0[1]), mean(&|s| s.0[1] * s.0[1]).sqrt());
         eprintln!(

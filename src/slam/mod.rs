@@ -51,6 +51,9 @@ pub struct Params {
     pub update: Update,
     /// Identified marks whose D² is above this are dropped as outliers (None: all are used).
     pub identified_gate: Option<f64>,
+    /// Two point features whose difference's D² is under this are fused (None: the points'
+    /// association gate).
+    pub duplicate_gate: Option<f64>,
     /// Iterations of a scan's batch update (1: the EKF; more: the iterated EKF, see
     /// [`Slam::run_batch`]) and of JCBB's joint test ([`jcbb::joint_d2_iterated`]).
     pub iterations: u32,
@@ -425,13 +428,17 @@ impl Slam {
     }
 
     /// Fuses every pair of features of `kind`, one of them seen at `stamp_ns`, whose difference
-    /// is inside the association gate: two estimates of one landmark, which would otherwise
+    /// is inside the association gate (points: [`Params::duplicate_gate`]): two estimates of one landmark, which would otherwise
     /// share its observations and double their weight. The older keeps its uid.
     fn fuse_duplicates(&mut self, kind: FeatureKind, stamp_ns: u64) {
         if self.localization {
             return;
         }
-        let gate = self.params.gates(kind).accept;
+        let gate = match kind {
+            FeatureKind::Point => self.params.duplicate_gate,
+            FeatureKind::Line => None,
+        }
+        .unwrap_or(self.params.gates(kind).accept);
         loop {
             let fs = self.ekf.features();
             let pair = (0..fs.len())
@@ -918,6 +925,7 @@ mod tests {
             update: Update::Batch,
             iterations: 1,
             identified_gate: None,
+            duplicate_gate: None,
         }
     }
 
