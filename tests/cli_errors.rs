@@ -115,6 +115,38 @@ fn out_of_range_value_names_key_and_bound() {
 }
 
 #[test]
+fn radius_offsets_refuse_what_does_not_model_them() {
+    let (world, robot) = shipped();
+    let base = scenario_text(&world, &robot);
+    for (extra, parts) in [
+        (
+            "\n[marks]\nradius_std = 0.003\nradius_max = 0.1\n",
+            &["marks.radius_std", "radius_max", "found 0.003"][..],
+        ),
+        (
+            "\n[marks]\nradius_std = 0.003\n\n[slam]\ncorrespondence = \"unknown\"\nassociation = \"jcbb\"\n",
+            &["marks.radius_std", "jcbb", "found 0.003"][..],
+        ),
+        (
+            "\n[marks]\nradius_std = 0.5\n",
+            &["marks.radius_std", "at most marks.radius", "found 0.5"][..],
+        ),
+        (
+            "\n[slam]\nduplicate_confidence = 0.99999\n",
+            &[
+                "slam.duplicate_confidence",
+                "at most slam.new_feature_confidence",
+                "found 0.99999",
+            ][..],
+        ),
+    ] {
+        let (_d, path) = common::temp_file("bad.toml", &format!("{base}{extra}"));
+        let err = run_fails(&path);
+        assert_has(&err, parts);
+    }
+}
+
+#[test]
 fn missing_model_file_is_named() {
     let (_, robot) = shipped();
     let world = Path::new("/nonexistent/world.xml");
