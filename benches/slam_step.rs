@@ -46,6 +46,17 @@ fn marks(n: usize) -> Vec<[f64; 2]> {
 }
 
 fn scan(stamp_ns: u64, pose: &Pose2, of: &[[f64; 2]], rng: &mut ChaCha8Rng) -> PointScan {
+    scan_with(stamp_ns, pose, of, rng, None)
+}
+
+/// [`scan`], each detection with `gain` (poles of uncertain radius: `[marks] radius_std`).
+fn scan_with(
+    stamp_ns: u64,
+    pose: &Pose2,
+    of: &[[f64; 2]],
+    rng: &mut ChaCha8Rng,
+    gain: Option<mjslam::msg::RadiusGain>,
+) -> PointScan {
     PointScan {
         stamp_ns,
         sensor: Pose2::default(),
@@ -59,23 +70,36 @@ fn scan(stamp_ns: u64, pose: &Pose2, of: &[[f64; 2]], rng: &mut ChaCha8Rng) -> P
                     covariance: R,
                     id: None,
                     shared: None,
-                    radius_gain: None,
+                    radius_gain: gain,
                 }
             })
             .collect(),
     }
 }
 
-/// A filter that has mapped `n` marks (all seen once from the origin, then once more).
-fn filter(n: usize) -> (Slam, Vec<[f64; 2]>) {
+/// A filter that has mapped `n` marks (all seen once from the origin, then once more), each
+/// with a radius offset when `gain` is given.
+fn filter(n: usize, gain: Option<mjslam::msg::RadiusGain>) -> (Slam, Vec<[f64; 2]>) {
     let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
     let all = marks(n);
     let mut slam = Slam::new(Pose2::default(), params());
     for (t, chunk) in all.chunks(8).enumerate() {
-        slam.observe_points(&scan(t as u64, &Pose2::default(), chunk, &mut rng));
+        slam.observe_points(&scan_with(
+            t as u64,
+            &Pose2::default(),
+            chunk,
+            &mut rng,
+            gain,
+        ));
     }
     (slam, all)
 }
+
+/// The forest's radius gain: 1.3 in range, 3 mm of radius spread.
+const GAIN: mjslam::msg::RadiusGain = mjslam::msg::RadiusGain {
+    gain: [1.3, 0.0],
+    prior_std: 0.003,
+};
 
 fn odometry(k: u64) -> OdometryDelta {
     OdometryDelta {
@@ -90,7 +114,18 @@ fn odometry(k: u64) -> OdometryDelta {
 
 #[divan::bench(args = [100, 500, 1000], sample_count = 20)]
 fn slam_step(bencher: divan::Bencher, n: usize) {
-    let (base, all) = filter(n);
+    step(bencher, n, None);
+}
+
+/// [`slam_step`] with every mark's radius offset in the state (3 + 3n components).
+#[divan::bench(args = [100, 500, 1000], sample_count = 20)]
+fn slam_step_with_radius_offsets(bencher: divan::Bencher, n: usize) {
+    step(bencher, n, Some(GAIN));
+}
+
+/// One step: 10 predictions, then a scan of the 8 marks nearest the robot.
+fn step(bencher: divan::Bencher, n: usize, gain: Option<mjslam::msg::RadiusGain>) {
+    let (base, all) = filter(n, gain);
     // The 8 marks nearest the robot.
     let mut near = all.clone();
     near.sort_by(|a, b| a[0].hypot(a[1]).total_cmp(&b[0].hypot(b[1])));
@@ -103,7 +138,7 @@ fn slam_step(bencher: divan::Bencher, n: usize) {
                 slam.predict(&odometry(k));
             }
             let pose = Pose2::new(0.05, 0.0, 0.0);
-            slam.observe_points(&scan(1_000_000_000, &pose, &near, &mut rng))
+            slam.observe_points(&scan_with(1_000_000_000, &pose, &near, &mut rng, gain))
         });
 }
 
