@@ -61,7 +61,10 @@ impl<S: Sink + Send + 'static> Background<S> {
         let (tx, rx) = sync_channel(QUEUE);
         let worker = std::thread::Builder::new()
             .name(format!("log {name}"))
-            .spawn(move || work(sink, rx))
+            .spawn(move || {
+                lower_priority();
+                work(sink, rx)
+            })
             .map_err(|e| anyhow!("starting the writer thread of {name}: {e}"))?;
         Ok(Self {
             name: name.to_owned(),
@@ -87,6 +90,18 @@ impl<S: Sink + Send + 'static> Background<S> {
         {
             self.queue = None;
         }
+    }
+}
+
+/// Lowers the calling thread's scheduling priority to nice 10 (Linux applies it per thread,
+/// and threads started from it, as rerun's, inherit it): where cores are short the simulation
+/// keeps its own, and the writers run in what is left, the bounded queue still holding the
+/// simulation back if they fall too far behind. Best effort: a refusal changes nothing else.
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority only reads its three integer arguments; gettid has no preconditions.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, 10);
     }
 }
 
