@@ -243,35 +243,14 @@ mod tests {
         let detector = MarkDetector::new(&cfg, &lidar);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let noise = Normal::new(0.0, 0.01).unwrap();
-        let beams = 360;
-        let inc = std::f64::consts::TAU / beams as f64;
         let (mut tail, mut sum, mut count) = (0usize, 0.0, 0usize);
         for _ in 0..n {
             let (r, b) = (rng.random_range(1.0..2.5), rng.random_range(-3.0..3.0));
             let c = Vector2::new(r * f64::cos(b), r * f64::sin(b));
-            let ranges = (0..beams)
-                .map(|i| {
-                    let u = Vector2::new(f64::cos(i as f64 * inc), f64::sin(i as f64 * inc));
-                    let along = u.dot(&c);
-                    let off2 = c.norm_squared() - along * along;
-                    if off2 < radius * radius && along > 0.0 {
-                        along - (radius * radius - off2).sqrt() + noise.sample(&mut rng)
-                    } else {
-                        f64::NAN
-                    }
-                })
-                .collect();
-            let scan = LaserScan {
-                stamp_ns: 0,
-                angle_min: 0.0,
-                angle_increment: inc,
-                range_min: 0.05,
-                range_max: 8.0,
-                ranges,
-                time_increment: 0.0,
-                scan_time: 0.0,
-                angles: None,
-            };
+            let mut scan = pole_scan(c, radius);
+            for x in scan.ranges.iter_mut().filter(|x| x.is_finite()) {
+                *x += noise.sample(&mut rng);
+            }
             for d in detector.detect(&scan) {
                 let e = Vector2::new(
                     d.obs.range - r,
