@@ -14,6 +14,11 @@
 //! the (c, c) block of `σ² (JᵀJ)⁻¹` of the three-parameter fit (so it carries the radius'
 //! uncertainty); clusters of fewer than 4 returns fit the mid radius, and their range variance
 //! gets the radius' spread, `(radius_max − radius)² / 12`.
+//!
+//! Poles whose radii spread about `radius` (`radius_std` set, the fit's radius kept fixed):
+//! each detection also carries its range gain, how far the fitted centre moves per m of the
+//! pole's radius (`msg::RadiusGain`), for the SLAM to keep each pole's radius offset in its
+//! state.
 
 use nalgebra::{Matrix2, Vector2};
 

@@ -428,8 +428,9 @@ impl Slam {
     }
 
     /// Fuses every pair of features of `kind`, one of them seen at `stamp_ns`, whose difference
-    /// is inside the association gate (points: [`Params::duplicate_gate`]): two estimates of one landmark, which would otherwise
-    /// share its observations and double their weight. The older keeps its uid.
+    /// is inside the association gate (points: [`Params::duplicate_gate`]): two estimates of
+    /// one landmark, which would otherwise share its observations and double their weight. The
+    /// older keeps its uid.
     fn fuse_duplicates(&mut self, kind: FeatureKind, stamp_ns: u64) {
         if self.localization {
             return;
