@@ -18,6 +18,11 @@ use mjslam::sim::World;
 
 const SIM_SECONDS: f64 = 60.0;
 
+/// The allocator `mjslam` itself runs with (src/main.rs), so the logs cost here what they cost
+/// in a `run`.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
     divan::main();
 }

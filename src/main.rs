@@ -16,6 +16,12 @@ use mjslam::mission::Mission;
 use mjslam::run::{NoSink, Sink, Tee};
 use mjslam::scenario::{Gate, LoadedScenario, SlamMode};
 
+/// mimalloc: the log writers free on their threads what the simulation allocated on its own,
+/// and glibc's allocator then makes the simulation wait on its arena's lock (50-140 waits a
+/// two_rows minute); mimalloc frees across threads without a lock.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(name = "mjslam", version, about = "A MuJoCo testbed for EKF SLAM")]
 struct Cli {

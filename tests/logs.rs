@@ -311,8 +311,7 @@ fn rrd_is_loaded_by_rerun_sdk_with_every_entity() {
         "/world/truth/robot",
         "/world/odometry/robot",
         "/world/scan",
-        "/metrics/position/error",
-        "/metrics/position/two_sigma",
+        "/metrics/position",
         "/metrics/robot_sigma",
         "/metrics/map_size",
     ] {
@@ -464,12 +463,13 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
         serde_json::json!([]),
         "times at which the drawn path lacks samples"
     );
-    // One piece every CUT_S simulated seconds over the 20 s (and the sample at 20 s opens one).
+    // One piece every PIECE_S simulated seconds over the 20 s (and the sample at 20 s opens
+    // one).
     assert_eq!(
         v["path_pieces"]["truth"].as_u64(),
-        Some(20 / mjslam::log::rrd::CUT_S + 1),
+        Some(20 / mjslam::log::rrd::PIECE_S + 1),
         "one piece every {} s",
-        mjslam::log::rrd::CUT_S
+        mjslam::log::rrd::PIECE_S
     );
 }
 

@@ -11,7 +11,7 @@
 //! | `/truth/observations` | json `ObservationTruth` | the true identity of every mark and line of a scan |
 //! | `/wheel_ticks` | json `WheelTicks` | cumulative encoder counts |
 //! | `/odometry` | json `OdometryRecord` | the increment (+ covariance) and the odometry-only pose |
-//! | `/odometry/pose` | foxglove.PoseInFrame | the odometry-only pose |
+//! | `/odometry/pose` | foxglove.PoseInFrame | the odometry-only pose, for Foxglove's 3D panel, at 10 Hz ([`ODOMETRY_POSE_PERIOD_NS`]; every pose is on `/odometry`) |
 //! | `/lidar/scan` | foxglove.LaserScan | the scan, frame `lidar` (+inf: no return, NaN: dropout) |
 //! | `/perception/marks` | json `PointScan` | marks: range, bearing, covariance |
 //! | `/perception/lines` | json `LineScan` | lines: ρ, α, covariance, end points |
@@ -65,6 +65,11 @@ pub const SCENE_WORLD: &str = "/scene/world";
 pub const SCENE_MAP: &str = "/scene/map";
 pub const TRUTH_WALKERS: &str = "/truth/walkers";
 pub const SCENE_WALKERS: &str = "/scene/walkers";
+
+/// `/odometry/pose` is written this often, ns of simulated time: it repeats `/odometry`'s pose
+/// for display, and at the encoders' 100 Hz it was a fifth of the file's messages (a trail at
+/// 10 Hz is a point every 3 cm at 0.3 m/s).
+pub const ODOMETRY_POSE_PERIOD_NS: u64 = 100_000_000;
 
 /// The world is re-sent this often, ns of simulated time.
 const WORLD_PERIOD_NS: u64 = 5_000_000_000;
@@ -207,6 +212,7 @@ pub struct McapSink {
     file: McapFile,
     sensor: Pose2,
     last_truth_ns: u64,
+    last_odometry_pose_ns: Option<u64>,
     /// The true world's scene, re-sent every [`WORLD_PERIOD_NS`].
     world: Option<fg::SceneUpdate>,
     last_world_ns: u64,
@@ -223,6 +229,7 @@ impl McapSink {
             file: McapFile::create(path, "")?,
             sensor: Pose2::default(),
             last_truth_ns: 0,
+            last_odometry_pose_ns: None,
             world: None,
             last_world_ns: 0,
             map: super::MapSchedule::default(),
@@ -575,7 +582,13 @@ impl Sink for McapSink {
             pose: *pose,
         };
         self.json(ODOMETRY, stamp_ns, &rec);
-        self.proto(ODOMETRY_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
+        if self
+            .last_odometry_pose_ns
+            .is_none_or(|last| stamp_ns >= last + ODOMETRY_POSE_PERIOD_NS)
+        {
+            self.last_odometry_pose_ns = Some(stamp_ns);
+            self.proto(ODOMETRY_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
+        }
     }
 
     fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {

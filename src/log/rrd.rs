@@ -16,7 +16,7 @@
 //! | `world` | Transform3D (static) | the y mirror |
 //! | `world/truth/walls`, `world/truth/marks` | LineStrips2D, Points2D (static) | the true world |
 //! | `world/truth/walkers/NAME` | Points2D | each walker (a moving person or box) where it is, a disc of its footprint, at the lidar's rate |
-//! | `world/{truth,odometry,slam}/path/NNNNN`, `…/path/tail` | LineStrips2D | the paths, every pose sample: one entity per [`CUT_S`] simulated seconds (NNNNN counts them) with a row each second, and the points since the last whole second in `tail`, a row every 0.1 s |
+//! | `world/{truth,odometry,slam}/path/NNNNN`, `…/path/tail` | LineStrips2D | the paths, every pose sample: one entity per [`PIECE_S`] simulated seconds (NNNNN counts them) with a row each second, and the points since the last whole second in `tail`, a row every 0.1 s; each row carries its colour, width and draw order |
 //! | `world/{truth,odometry,slam}/robot` | Points2D | where each thinks the robot is |
 //! | `world/slam/robot_ellipse` | LineStrips2D | the robot's 95% position ellipse |
 //! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses (the map: every 0.5 s of sim time, less often beyond 100 features: `log::MapSchedule`) |
@@ -24,18 +24,21 @@
 //! | `world/scan` | Transform3D + Points2D | the scan's returns in the lidar frame, the lidar placed by the SLAM pose (by the true pose without SLAM) |
 //! | `world/perception` | Transform3D | the lidar placed by the SLAM pose |
 //! | `world/perception/marks`, `world/perception/lines` | Points2D, LineStrips2D | the scan's detections, in the lidar frame |
-//! | `metrics/position/error`, `metrics/position/two_sigma` | Scalars | SLAM position error and 2σ (major axis) |
+//! | `metrics/position` | Scalars, two series | SLAM position error and 2σ (major axis) |
 //! | `metrics/robot_sigma`, `metrics/map_size` | Scalars | per step |
-//! | `metrics/nis/mean`, `metrics/nis/band_low`, `metrics/nis/band_high` | Scalars | the step's mean NIS and the 95% χ² band of a mean of that many 2-dof values |
+//! | `metrics/nis` | Scalars, three series | the step's mean NIS and the 95% χ² band (low, high) of a mean of that many 2-dof values |
 //!
 //! **Timelines.** `sim_time` (simulated time) and `scan` (how many scans so far: step through a
 //! run scan by scan). Rerun's wall-clock `log_time` is off.
 //!
 //! **Cost.** Rows are not logged one by one: every [`CUT_S`] simulated seconds, each entity's
-//! rows are sent as one chunk (`send_columns`), and every entity's style (colour, radius, draw
-//! order) is static, logged once; so the logging calls and chunks are per entity and cut, not
-//! per step (per-chunk work in the SDK was most of what logging cost). The map is logged on
-//! `log::MapSchedule` (every 0.5 s up to 100 features); ellipses have 24 segments.
+//! rows are sent as one chunk (`send_columns`; an entity's rows of two archetypes at the same
+//! times, as the scan's, as one), and every lasting entity's style (colour, radius, draw order)
+//! is static, logged once; so the logging calls and chunks are per entity and cut, not per step
+//! (the SDK's work per chunk, encoding and the file's manifest, was most of what logging cost).
+//! Entities that are chunks for nothing are avoided: the series of one plot are one entity, and
+//! a path piece carries its style in its rows rather than in a static chunk of its own. The map
+//! is logged on `log::MapSchedule` (every 0.5 s up to 100 features); ellipses have 24 segments.
 //!
 //! **Determinism.** The recording id is derived from the resolved scenario (seed included) and
 //! the sink's role (`run`, `replay`), both timelines come from the simulation, and the stream is cut into chunks every [`CUT_S`] simulated seconds rather than
@@ -67,7 +70,9 @@ pub const TIMELINE: &str = "sim_time";
 pub const SCAN_TIMELINE: &str = "scan";
 
 /// The stream is cut into chunks (and written out) every this many simulated seconds.
-pub const CUT_S: u64 = 5;
+pub const CUT_S: u64 = 10;
+/// A path is drawn in pieces of this many simulated seconds, each an entity of its own.
+pub const PIECE_S: u64 = 5;
 
 /// Ellipses are drawn with this many segments (on screen they are small).
 const ELLIPSE_SEGMENTS: usize = 24;
@@ -209,7 +214,7 @@ impl PathPieces {
         let second = stamp_ns / SECOND_NS;
         if second != self.second {
             self.send_piece(batch);
-            let piece = second / CUT_S;
+            let piece = second / PIECE_S;
             if piece != self.piece {
                 self.points = self.points.last().copied().into_iter().collect();
                 self.piece = piece;
@@ -222,14 +227,14 @@ impl PathPieces {
         self.piece_unsent = true;
     }
 
-    fn style(&self, batch: &mut Batch, entity: &str) {
-        batch.style(
-            entity,
-            &LineStrips2D::update_fields()
-                .with_colors([self.color])
-                .with_radii([Radius::new_ui_points(1.25)])
-                .with_draw_order(self.order),
-        );
+    /// The row's style, carried in the row itself: a piece is a new entity every [`CUT_S`]
+    /// s, and a static style of its own was a chunk of its own (a fifth of a recording's).
+    fn style(&self) -> PathStyle {
+        PathStyle {
+            color: self.color,
+            radius: 1.25,
+            order: self.order,
+        }
     }
 
     /// The points since the last whole second, as a row of the tail.
@@ -238,8 +243,8 @@ impl PathPieces {
             return;
         }
         self.tail_unsent = false;
-        self.style(batch, &self.tail);
-        batch.strips(&self.tail, vec![self.points[self.tail_from..].to_vec()]);
+        let strip = self.points[self.tail_from..].to_vec();
+        batch.path(&self.tail, strip, self.style());
     }
 
     /// The piece so far, as a row of its entity.
@@ -249,9 +254,24 @@ impl PathPieces {
         }
         self.piece_unsent = false;
         let entity = format!("{}/{:05}", self.entity, self.piece);
-        self.style(batch, &entity);
-        batch.strips(&entity, vec![self.points.clone()]);
+        batch.path(&entity, self.points.clone(), self.style());
     }
+
+    /// Sends the piece so far if the sample at `stamp_ns` would begin a new piece: at a cut,
+    /// a piece's last row then goes with the piece's other rows instead of a chunk of its own.
+    fn end_piece_before(&mut self, batch: &mut Batch, stamp_ns: u64) {
+        if (stamp_ns / SECOND_NS) / PIECE_S != self.piece {
+            self.send_piece(batch);
+        }
+    }
+}
+
+/// A path row's colour, width (ui points) and draw order.
+#[derive(Clone, Copy)]
+struct PathStyle {
+    color: u32,
+    radius: f32,
+    order: f32,
 }
 
 /// What a row holds, by archetype.
@@ -274,6 +294,8 @@ struct Rows {
     strips: Vec<Vec<(f32, f32)>>,
     values: Vec<f64>,
     poses: Vec<Pose2>,
+    /// Each row's style, for rows of one strip that carry it (paths).
+    styles: Vec<PathStyle>,
 }
 
 /// The rows since the last cut, every entity's sent as one chunk at the next
@@ -310,8 +332,18 @@ impl Batch {
             .extend(strips);
     }
 
-    fn scalar(&mut self, entity: &str, v: f64) {
-        self.row(entity, Kind::Scalar, 1).values.push(v);
+    /// A path's row: one strip, with its style.
+    fn path(&mut self, entity: &str, strip: Vec<(f32, f32)>, style: PathStyle) {
+        let rows = self.row(entity, Kind::Strips, 1);
+        rows.strips.push(strip);
+        rows.styles.push(style);
+    }
+
+    /// A row of one value per series of `entity`.
+    fn scalars(&mut self, entity: &str, values: &[f64]) {
+        self.row(entity, Kind::Scalar, values.len())
+            .values
+            .extend_from_slice(values);
     }
 
     fn pose(&mut self, entity: &str, p: Pose2) {
@@ -331,38 +363,93 @@ impl Batch {
         for (entity, batches) in std::mem::take(&mut self.statics) {
             rec.log_serialized_batches(entity, true, batches)?;
         }
+        // An entity's rows of several kinds at the same times (the scan: its transform and its
+        // points) go as one chunk.
+        let mut pending: Option<Chunk> = None;
         for ((entity, kind), r) in std::mem::take(&mut self.rows) {
-            let index = [
-                rerun::log::TimeColumn::new_duration_secs(TIMELINE, r.times),
-                rerun::log::TimeColumn::new_sequence(SCAN_TIMELINE, r.scans),
-            ];
-            let columns: Vec<rerun::SerializedComponentColumn> = match kind {
-                Kind::Points => Points2D::update_fields()
-                    .with_positions(r.points)
-                    .columns(r.lengths)?
-                    .collect(),
-                Kind::Strips => LineStrips2D::update_fields()
-                    .with_strips(r.strips)
-                    .columns(r.lengths)?
-                    .collect(),
-                Kind::Scalar => Scalars::update_fields()
-                    .with_scalars(r.values)
-                    .columns_of_unit_batches()?
-                    .collect(),
-                Kind::Pose => rerun::Transform3D::update_fields()
-                    .with_many_translation(r.poses.iter().map(|p| [p.x as f32, p.y as f32, 0.0]))
-                    .with_many_rotation_axis_angle(r.poses.iter().map(|p| {
-                        rerun::RotationAxisAngle::new(
-                            [0.0, 0.0, 1.0],
-                            rerun::Angle::from_radians(p.theta as f32),
-                        )
-                    }))
-                    .columns_of_unit_batches()?
-                    .collect(),
-            };
-            rec.send_columns(entity, index, columns)?;
+            let (times, scans) = (r.times.clone(), r.scans.clone());
+            let columns = Self::columns(kind, r)?;
+            match &mut pending {
+                Some(c) if c.entity == entity && c.times == times && c.scans == scans => {
+                    c.columns.extend(columns)
+                }
+                _ => {
+                    let next = Chunk {
+                        entity,
+                        times,
+                        scans,
+                        columns,
+                    };
+                    if let Some(done) = pending.replace(next) {
+                        done.send(rec)?;
+                    }
+                }
+            }
+        }
+        if let Some(done) = pending {
+            done.send(rec)?;
         }
         Ok(())
+    }
+
+    /// One entity's rows of one kind as columns.
+    fn columns(
+        kind: Kind,
+        r: Rows,
+    ) -> RecordingStreamResult<Vec<rerun::SerializedComponentColumn>> {
+        Ok(match kind {
+            Kind::Points => Points2D::update_fields()
+                .with_positions(r.points)
+                .columns(r.lengths)?
+                .collect(),
+            Kind::Strips if !r.styles.is_empty() => {
+                // Path rows: one strip and one style each.
+                debug_assert!(r.lengths.iter().all(|&n| n == 1));
+                LineStrips2D::update_fields()
+                    .with_strips(r.strips)
+                    .with_colors(r.styles.iter().map(|s| s.color))
+                    .with_radii(r.styles.iter().map(|s| Radius::new_ui_points(s.radius)))
+                    .with_many_draw_order(r.styles.iter().map(|s| s.order))
+                    .columns(r.lengths)?
+                    .collect()
+            }
+            Kind::Strips => LineStrips2D::update_fields()
+                .with_strips(r.strips)
+                .columns(r.lengths)?
+                .collect(),
+            Kind::Scalar => Scalars::update_fields()
+                .with_scalars(r.values)
+                .columns(r.lengths)?
+                .collect(),
+            Kind::Pose => rerun::Transform3D::update_fields()
+                .with_many_translation(r.poses.iter().map(|p| [p.x as f32, p.y as f32, 0.0]))
+                .with_many_rotation_axis_angle(r.poses.iter().map(|p| {
+                    rerun::RotationAxisAngle::new(
+                        [0.0, 0.0, 1.0],
+                        rerun::Angle::from_radians(p.theta as f32),
+                    )
+                }))
+                .columns_of_unit_batches()?
+                .collect(),
+        })
+    }
+}
+
+/// One entity's rows since the last cut, as columns: one chunk.
+struct Chunk {
+    entity: String,
+    times: Vec<f64>,
+    scans: Vec<i64>,
+    columns: Vec<rerun::SerializedComponentColumn>,
+}
+
+impl Chunk {
+    fn send(self, rec: &RecordingStream) -> RecordingStreamResult<()> {
+        let index = [
+            rerun::log::TimeColumn::new_duration_secs(TIMELINE, self.times),
+            rerun::log::TimeColumn::new_sequence(SCAN_TIMELINE, self.scans),
+        ];
+        rec.send_columns(self.entity, index, self.columns)
     }
 }
 
@@ -557,6 +644,9 @@ impl RrdSink {
         let second = ns / 1_000_000_000;
         if second >= self.last_flush_s + CUT_S {
             self.last_flush_s = second;
+            for path in &mut self.paths {
+                path.end_piece_before(&mut self.batch, ns);
+            }
             self.flush(Duration::from_secs(5));
         }
         self.batch.now_s = ns as f64 * 1e-9;
@@ -577,21 +667,35 @@ impl RrdSink {
     fn log_world(rec: &RecordingStream, truth: &TrueMap) -> RecordingStreamResult<()> {
         rec.log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))?;
         // The time series' names, colours and widths.
-        for (entity, name, color, width) in [
-            ("metrics/position/error", "SLAM position error", SLAM, 2.0),
-            ("metrics/position/two_sigma", "2σ (major axis)", WALLS, 1.5),
-            ("metrics/robot_sigma", "robot σ", SLAM, 2.0),
-            ("metrics/nis/mean", "mean NIS of the step", PERCEPTION, 1.0),
-            ("metrics/nis/band_low", "95% band", WALLS, 1.5),
-            ("metrics/nis/band_high", "95% band", WALLS, 1.5),
-            ("metrics/map_size", "features", MAP, 2.0),
-        ] {
+        // (Series of one plot are one entity, a value each per row: an entity is a chunk at
+        // every cut.)
+        type Series<'a> = &'a [(&'a str, u32, f32)];
+        let series: [(&str, Series); 4] = [
+            (
+                "metrics/position",
+                &[
+                    ("SLAM position error", SLAM, 2.0),
+                    ("2σ (major axis)", WALLS, 1.5),
+                ],
+            ),
+            ("metrics/robot_sigma", &[("robot σ", SLAM, 2.0)]),
+            (
+                "metrics/nis",
+                &[
+                    ("mean NIS of the step", PERCEPTION, 1.0),
+                    ("95% band, low", WALLS, 1.5),
+                    ("95% band, high", WALLS, 1.5),
+                ],
+            ),
+            ("metrics/map_size", &[("features", MAP, 2.0)]),
+        ];
+        for (entity, lines) in series {
             rec.log_static(
                 entity,
                 &rerun::SeriesLines::new()
-                    .with_names([name])
-                    .with_colors([color])
-                    .with_widths([width]),
+                    .with_names(lines.iter().map(|l| l.0))
+                    .with_colors(lines.iter().map(|l| l.1))
+                    .with_widths(lines.iter().map(|l| l.2)),
             )?;
         }
         let walls: Vec<Vec<(f32, f32)>> = truth
@@ -797,9 +901,8 @@ impl RrdSink {
     fn log_metrics(&mut self, step: &Step) {
         let m = &step.metrics;
         let b = &mut self.batch;
-        b.scalar("metrics/position/error", m.position_error);
-        b.scalar("metrics/position/two_sigma", 2.0 * m.robot_sigma);
-        b.scalar("metrics/robot_sigma", m.robot_sigma);
+        b.scalars("metrics/position", &[m.position_error, 2.0 * m.robot_sigma]);
+        b.scalars("metrics/robot_sigma", &[m.robot_sigma]);
         let updates = step
             .associations
             .iter()
@@ -814,11 +917,9 @@ impl RrdSink {
                 let chi2 = ChiSquared::new(2.0 * k).expect("positive degrees of freedom");
                 (chi2.inverse_cdf(0.025) / k, chi2.inverse_cdf(0.975) / k)
             });
-            b.scalar("metrics/nis/mean", nis);
-            b.scalar("metrics/nis/band_low", lo);
-            b.scalar("metrics/nis/band_high", hi);
+            b.scalars("metrics/nis", &[nis, lo, hi]);
         }
-        b.scalar("metrics/map_size", m.map_size as f64);
+        b.scalars("metrics/map_size", &[m.map_size as f64]);
     }
 }
 
