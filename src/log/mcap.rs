@@ -43,7 +43,7 @@ use foxglove::messages as fg;
 use super::OdometryRecord;
 use crate::estimate::Step;
 use crate::geometry::{
-    FeatureKind, Pose2, ellipse95, ellipse95_with, line_segment, position_block,
+    FeatureKind, Pose2, ellipse95_with, line_segment, position_block,
 };
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
 use crate::run::{RunEnd, RunStart, Sink};
@@ -635,11 +635,14 @@ impl Sink for McapSink {
         self.tf(ns, &step.pose);
         // The robot's ellipse at every step; the map (entity `slam`, which stays until
         // replaced) with `/slam/step`'s.
+        // (24 segments, as the map's ellipses and the .rrd's: this line was a third of the
+        // file's bytes at 48.)
         let mut robot = entity(ns, "slam_robot");
         robot.lines.push(line(
-            &ellipse95(
+            &ellipse95_with(
                 [step.pose.x, step.pose.y],
                 position_block(&step.pose_covariance),
+                24,
             ),
             (0.1, 0.35, 0.85, 1.0),
             0.01,
