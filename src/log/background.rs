@@ -169,10 +169,17 @@ impl<S: Sink + Send + 'static> Sink for Background<S> {
     fn slam_step(&mut self, step: &Step) {
         self.send(Event::SlamStep(Box::new(step.clone())));
     }
-    fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
+    /// Hands the end over (once); the writer finishes its file while the run goes on.
+    fn begin_finish(&mut self, end: Option<&RunEnd>) {
+        if self.queue.is_none() {
+            return;
+        }
         self.send(Event::Finish(end.map(|e| Box::new(e.clone()))));
         self.hand_over();
         self.queue = None;
+    }
+    fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
+        self.begin_finish(end);
         let Some(worker) = self.worker.take() else {
             return Ok(());
         };
@@ -267,6 +274,52 @@ mod tests {
         );
         assert_eq!(p.finished, Some(Some(12.5)));
         assert_eq!(b.report().as_deref(), Some(&*format!("{n} poses")));
+    }
+
+    /// Finishes only once every sink of its group has begun finishing (or after 10 s), and
+    /// says whether they all had.
+    struct Rendezvous {
+        entered: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+        group: usize,
+        all_met: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    }
+
+    impl Sink for Rendezvous {
+        fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
+            use std::sync::atomic::Ordering::SeqCst;
+            self.entered.fetch_add(1, SeqCst);
+            let t = std::time::Instant::now();
+            while self.entered.load(SeqCst) < self.group
+                && t.elapsed() < std::time::Duration::from_secs(10)
+            {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            if self.entered.load(SeqCst) >= self.group {
+                self.all_met.fetch_add(1, SeqCst);
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_tee_lets_its_writers_finish_side_by_side() {
+        // Each writer's finish waits for the other's to begin: a Tee that waited for one
+        // writer before handing the end to the next would leave the first waiting alone.
+        let entered = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let all_met = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let sink = || Rendezvous {
+            entered: entered.clone(),
+            group: 2,
+            all_met: all_met.clone(),
+        };
+        let mut tee = crate::run::Tee {
+            sinks: vec![
+                Box::new(Background::spawn("a", sink()).unwrap()),
+                Box::new(Background::spawn("b", sink()).unwrap()),
+            ],
+        };
+        tee.finish(None).unwrap();
+        assert_eq!(all_met.load(std::sync::atomic::Ordering::SeqCst), 2);
     }
 
     #[test]

@@ -42,9 +42,7 @@ use foxglove::messages as fg;
 
 use super::OdometryRecord;
 use crate::estimate::Step;
-use crate::geometry::{
-    FeatureKind, Pose2, ellipse95_with, line_segment, position_block,
-};
+use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment, position_block};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
 use crate::run::{RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
@@ -213,6 +211,8 @@ pub struct McapSink {
     sensor: Pose2,
     last_truth_ns: u64,
     last_odometry_pose_ns: Option<u64>,
+    /// The buffer messages are encoded into.
+    buf: Vec<u8>,
     /// The true world's scene, re-sent every [`WORLD_PERIOD_NS`].
     world: Option<fg::SceneUpdate>,
     last_world_ns: u64,
@@ -230,6 +230,7 @@ impl McapSink {
             sensor: Pose2::default(),
             last_truth_ns: 0,
             last_odometry_pose_ns: None,
+            buf: Vec::with_capacity(4096),
             world: None,
             last_world_ns: 0,
             map: super::MapSchedule::default(),
@@ -270,15 +271,21 @@ impl McapSink {
         self.file.write(topic, stamp_ns, data);
     }
 
+    /// Serializes `msg` into the sink's buffer (reused: a message's growing allocation was a
+    /// twentieth of what the file cost) and writes it.
     fn json<T: serde::Serialize>(&mut self, topic: &'static str, stamp_ns: u64, msg: &T) {
-        match serde_json::to_vec(msg) {
-            Ok(data) => self.write_bytes(topic, stamp_ns, &data),
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        match serde_json::to_writer(&mut buf, msg) {
+            Ok(()) => self.write_bytes(topic, stamp_ns, &buf),
             Err(e) => self.file.fail(e.into()),
         }
+        self.buf = buf;
     }
 
     fn proto<T: Encode>(&mut self, topic: &'static str, stamp_ns: u64, msg: &T) {
-        let mut buf = Vec::with_capacity(msg.encoded_len().unwrap_or(256));
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
         match msg.encode(&mut buf) {
             Ok(()) => self.write_bytes(topic, stamp_ns, &buf),
             Err(e) => {
@@ -286,6 +293,7 @@ impl McapSink {
                     .fail(anyhow::anyhow!("encoding a {topic} message: {e}"));
             }
         }
+        self.buf = buf;
     }
 }
 

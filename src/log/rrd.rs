@@ -1037,6 +1037,9 @@ impl Sink for RrdSink {
             path.send_piece(&mut self.batch);
         }
         self.flush(Duration::from_secs(10));
+        // The stream's end (the file's footer, the SDK's threads joined) here, on the
+        // writer's thread, beside the other logs' ends, not later where the sink is dropped.
+        self.rec = None;
         match self.error.take() {
             Some(e) => Err(e),
             None => Ok(()),

@@ -50,6 +50,10 @@ pub trait Sink {
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
         Ok(())
     }
+    /// Starts finishing without waiting for it (a sink writing on a thread of its own hands
+    /// the end over); [`Sink::finish`] follows and waits. [`Tee`] starts all its sinks' ends
+    /// before it waits for any, so they finish side by side.
+    fn begin_finish(&mut self, _end: Option<&RunEnd>) {}
     /// A line for the user about what the sink wrote (after `finish`).
     fn report(&self) -> Option<String> {
         None
@@ -113,8 +117,13 @@ impl Sink for Tee {
     fn slam_step(&mut self, step: &Step) {
         self.sinks.iter_mut().for_each(|s| s.slam_step(step));
     }
-    /// Finishes every sink, even when one fails; reports the first failure.
+    fn begin_finish(&mut self, end: Option<&RunEnd>) {
+        self.sinks.iter_mut().for_each(|s| s.begin_finish(end));
+    }
+    /// Finishes every sink, even when one fails (all begun first, then each waited for);
+    /// reports the first failure.
     fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
+        self.begin_finish(end);
         let mut first = None;
         for s in &mut self.sinks {
             if let Err(e) = s.finish(end)
