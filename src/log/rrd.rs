@@ -170,13 +170,13 @@ fn check_listening(url: &str) -> Result<()> {
     )
 }
 
-/// One path, sent in pieces of [`CUT_S`] simulated seconds, each piece its own entity
+/// One path, sent in pieces of [`PIECE_S`] simulated seconds, each piece its own entity
 /// (`…/path/NNNNN`, N counting pieces), so that a piece once complete stays on screen and the
 /// file grows linearly with the run. Within a piece its entity gets a row at every whole
 /// second (the piece so far), and the path's `…/path/tail` entity one every 0.1 s (the points
 /// since that second): at any time the two draw the path up to then, while a cut carries each
-/// path in two chunks (it was one entity a second, and per-chunk work is most of what a
-/// recording costs to write).
+/// path in a chunk per piece and one for the tail (it was one entity a second, and per-chunk
+/// work is most of what a recording costs to write).
 struct PathPieces {
     entity: &'static str,
     tail: String,
@@ -209,7 +209,7 @@ impl PathPieces {
     }
 
     /// Adds a pose sample at `stamp_ns`. A new second sends the piece so far and restarts the
-    /// tail; a new piece (every [`CUT_S`] s) begins where the last one ended.
+    /// tail; a new piece (every [`PIECE_S`] s) begins where the last one ended.
     fn push(&mut self, batch: &mut Batch, stamp_ns: u64, p: (f32, f32)) {
         let second = stamp_ns / SECOND_NS;
         if second != self.second {
@@ -227,7 +227,7 @@ impl PathPieces {
         self.piece_unsent = true;
     }
 
-    /// The row's style, carried in the row itself: a piece is a new entity every [`CUT_S`]
+    /// The row's style, carried in the row itself: a piece is a new entity every [`PIECE_S`]
     /// s, and a static style of its own was a chunk of its own (a fifth of a recording's).
     fn style(&self) -> PathStyle {
         PathStyle {
