@@ -180,8 +180,9 @@ fn check_listening(url: &str) -> Result<()> {
 struct PathPieces {
     entity: &'static str,
     tail: String,
-    color: u32,
-    order: f32,
+    /// Carried in every row: a piece is a new entity every [`PIECE_S`] s, and a static style
+    /// of its own was a chunk of its own (a fifth of a recording's).
+    style: PathStyle,
     piece: u64,
     second: u64,
     points: Vec<(f32, f32)>,
@@ -197,8 +198,11 @@ impl PathPieces {
         Self {
             entity,
             tail: format!("{entity}/tail"),
-            color,
-            order,
+            style: PathStyle {
+                color,
+                radius: 1.25,
+                order,
+            },
             piece: 0,
             second: 0,
             points: Vec::new(),
@@ -227,16 +231,6 @@ impl PathPieces {
         self.piece_unsent = true;
     }
 
-    /// The row's style, carried in the row itself: a piece is a new entity every [`PIECE_S`]
-    /// s, and a static style of its own was a chunk of its own (a fifth of a recording's).
-    fn style(&self) -> PathStyle {
-        PathStyle {
-            color: self.color,
-            radius: 1.25,
-            order: self.order,
-        }
-    }
-
     /// The points since the last whole second, as a row of the tail.
     fn send(&mut self, batch: &mut Batch) {
         if !self.tail_unsent {
@@ -244,7 +238,7 @@ impl PathPieces {
         }
         self.tail_unsent = false;
         let strip = self.points[self.tail_from..].to_vec();
-        batch.path(&self.tail, strip, self.style());
+        batch.path(&self.tail, strip, self.style);
     }
 
     /// The piece so far, as a row of its entity.
@@ -254,7 +248,7 @@ impl PathPieces {
         }
         self.piece_unsent = false;
         let entity = format!("{}/{:05}", self.entity, self.piece);
-        batch.path(&entity, self.points.clone(), self.style());
+        batch.path(&entity, self.points.clone(), self.style);
     }
 
     /// Sends the piece so far if the sample at `stamp_ns` would begin a new piece: at a cut,
@@ -366,8 +360,8 @@ impl Batch {
         // An entity's rows of several kinds at the same times (the scan: its transform and its
         // points) go as one chunk.
         let mut pending: Option<Chunk> = None;
-        for ((entity, kind), r) in std::mem::take(&mut self.rows) {
-            let (times, scans) = (r.times.clone(), r.scans.clone());
+        for ((entity, kind), mut r) in std::mem::take(&mut self.rows) {
+            let (times, scans) = (std::mem::take(&mut r.times), std::mem::take(&mut r.scans));
             let columns = Self::columns(kind, r)?;
             match &mut pending {
                 Some(c) if c.entity == entity && c.times == times && c.scans == scans => {
