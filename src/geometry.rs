@@ -250,12 +250,12 @@ pub fn ellipse95_with(centre: [f64; 2], c: [[f64; 2]; 2], segments: usize) -> Ve
     let k = 5.991_464_547_107_979_f64.sqrt();
     let m = mat2(&c);
     let eig = SymmetricEigen::new(0.5 * (m + m.transpose()));
-    (0..=segments)
-        .map(|i| {
-            let a = i as f64 * std::f64::consts::TAU / segments as f64;
+    unit_circle(segments)
+        .iter()
+        .map(|&(cos, sin)| {
             let u = nalgebra::Vector2::new(
-                k * eig.eigenvalues[0].max(0.0).sqrt() * a.cos(),
-                k * eig.eigenvalues[1].max(0.0).sqrt() * a.sin(),
+                k * eig.eigenvalues[0].max(0.0).sqrt() * cos,
+                k * eig.eigenvalues[1].max(0.0).sqrt() * sin,
             );
             let p = eig.eigenvectors * u;
             (centre[0] + p.x, centre[1] + p.y)
@@ -263,10 +263,71 @@ pub fn ellipse95_with(centre: [f64; 2], c: [[f64; 2]; 2], segments: usize) -> Ve
         .collect()
 }
 
+/// `(cos a, sin a)` at `a = i · 2π / segments`, `i = 0..=segments`; kept once for the segment
+/// counts the figure and the logs draw with (48, 24: the logs draw an ellipse or more a step,
+/// and their sines and cosines were a fortieth of what writing a log cost).
+fn unit_circle(segments: usize) -> std::borrow::Cow<'static, [(f64, f64)]> {
+    use std::sync::OnceLock;
+    fn points(segments: usize) -> Vec<(f64, f64)> {
+        (0..=segments)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / segments as f64;
+                (a.cos(), a.sin())
+            })
+            .collect()
+    }
+    static C24: OnceLock<Vec<(f64, f64)>> = OnceLock::new();
+    static C48: OnceLock<Vec<(f64, f64)>> = OnceLock::new();
+    match segments {
+        24 => C24.get_or_init(|| points(24)).as_slice().into(),
+        48 => C48.get_or_init(|| points(48)).as_slice().into(),
+        n => points(n).into(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn the_95_ellipse_lies_on_its_chi2_contour_and_closes() {
+        // Every vertex x satisfies (x − c)ᵀ Σ⁻¹ (x − c) = χ²₂(0.95) = 5.991, for the segment
+        // counts kept once (24, 48) and one computed per call (7); the first vertex is the last.
+        let (centre, c) = ([1.5, -2.0], [[0.04, 0.015], [0.015, 0.01]]);
+        let inv = mat2(&c).try_inverse().unwrap();
+        for n in [24, 48, 7] {
+            let pts = ellipse95_with(centre, c, n);
+            assert_eq!(pts.len(), n + 1);
+            assert_eq!(pts[0], pts[n]);
+            for &(x, y) in &pts {
+                let d = nalgebra::Vector2::new(x - centre[0], y - centre[1]);
+                let d2 = (d.transpose() * inv * d)[0];
+                assert!(
+                    (d2 - 5.991_464_547_107_979).abs() < 1e-9,
+                    "n = {n}: d² = {d2}"
+                );
+            }
+            // Consecutive vertices a segment apart: the polyline goes round once, evenly in
+            // the ellipse's own angle (its area, by the shoelace formula, within the
+            // inscribed polygon's of the true π·k²·√det Σ).
+            let area: f64 = pts
+                .windows(2)
+                .map(|w| w[0].0 * w[1].1 - w[1].0 * w[0].1)
+                .sum::<f64>()
+                / 2.0;
+            let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+            let polygon = 0.5
+                * n as f64
+                * (std::f64::consts::TAU / n as f64).sin()
+                * 5.991_464_547_107_979
+                * det.sqrt();
+            assert!(
+                (area.abs() - polygon).abs() < 1e-9 * polygon.max(1.0),
+                "n = {n}: {area} vs {polygon}"
+            );
+        }
+    }
 
     #[test]
     fn wrap_angle_is_half_open_at_minus_pi() {

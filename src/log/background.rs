@@ -22,12 +22,14 @@ use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
 use crate::run::{RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, GroundTruth, ObservationTruth};
 
-/// Messages handed over at a time.
-pub const BATCH: usize = 128;
+/// Messages handed over at a time (~2 simulated seconds of two_rows). Each hand-over may wake
+/// the writer: with batches of 128, two_rows with both logs made 2 021 futex calls and ~800
+/// voluntary context switches a run; with 1 024, 1 246 and ~240 (strace, rusage).
+pub const BATCH: usize = 1024;
 
 /// Batches the queue holds before the simulation waits for the writer (4096 messages: about
 /// 9 simulated seconds of two_rows, whose 100 Hz topics make ~450 messages a second).
-pub const QUEUE: usize = 32;
+pub const QUEUE: usize = 4;
 
 enum Event {
     Start(Box<RunStart>),

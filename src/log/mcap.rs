@@ -39,6 +39,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use foxglove::Encode;
 use foxglove::messages as fg;
+use mcap::write::NoSeek;
 
 use super::OdometryRecord;
 use crate::estimate::Step;
@@ -80,7 +81,7 @@ const CHUNK_SIZE: u64 = 256 * 1024;
 /// The open chunk is written out this often, ns of simulated time.
 const FLUSH_PERIOD_NS: u64 = 1_000_000_000;
 
-pub(super) type McapWriter = mcap::Writer<BufWriter<File>>;
+pub(super) type McapWriter = mcap::Writer<NoSeek<BufWriter<File>>>;
 
 /// One MCAP file being written, as both profiles write it (this one and ROS 2's,
 /// [`super::ros2`]): LZ4 chunks of at most [`CHUNK_SIZE`], cut at least every simulated second
@@ -106,7 +107,15 @@ impl McapFile {
             .chunk_size(Some(CHUNK_SIZE))
             .profile(profile)
             .library(format!("mjslam {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
+            // Each chunk is built in memory and written whole, through a buffer of a chunk's
+            // size: with seeking, the writer sought back over every chunk's header and asked
+            // for the position after each record, and each ask flushed the buffer (a write(2)
+            // and an lseek(2) per message index: ~3 900 system calls for two_rows, now ~230).
+            .disable_seeking(true)
+            .create(NoSeek::new(BufWriter::with_capacity(
+                CHUNK_SIZE as usize,
+                file,
+            )))
             .with_context(|| format!("starting the MCAP file {}", path.display()))?;
         Ok(Self {
             path: path.to_owned(),
