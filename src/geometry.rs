@@ -264,8 +264,9 @@ pub fn ellipse95_with(centre: [f64; 2], c: [[f64; 2]; 2], segments: usize) -> Ve
 }
 
 /// `(cos a, sin a)` at `a = i · 2π / segments`, `i = 0..=segments`; kept once for the segment
-/// counts the figure and the logs draw with (48, 24: the logs draw an ellipse or more a step,
-/// and their sines and cosines were a fortieth of what writing a log cost).
+/// counts the figure and the logs draw with (48, 24): the logs draw an ellipse or more a step,
+/// and computing the sines and cosines each time cost a two_rows run with both logs 17 M
+/// instructions.
 fn unit_circle(segments: usize) -> std::borrow::Cow<'static, [(f64, f64)]> {
     use std::sync::OnceLock;
     fn points(segments: usize) -> Vec<(f64, f64)> {
@@ -308,9 +309,9 @@ mod tests {
                     "n = {n}: d² = {d2}"
                 );
             }
-            // Consecutive vertices a segment apart: the polyline goes round once, evenly in
-            // the ellipse's own angle (its area, by the shoelace formula, within the
-            // inscribed polygon's of the true π·k²·√det Σ).
+            // The vertices go round once, evenly in the ellipse's own angle: the polygon's
+            // area (shoelace) is a regular n-gon's mapped onto the ellipse,
+            // n/2 · sin(2π/n) · χ² · √det Σ.
             let area: f64 = pts
                 .windows(2)
                 .map(|w| w[0].0 * w[1].1 - w[1].0 * w[0].1)

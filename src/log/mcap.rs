@@ -110,7 +110,8 @@ impl McapFile {
             // Each chunk is built in memory and written whole, through a buffer of a chunk's
             // size: with seeking, the writer sought back over every chunk's header and asked
             // for the position after each record, and each ask flushed the buffer (a write(2)
-            // and an lseek(2) per message index: ~3 900 system calls for two_rows, now ~230).
+            // and an lseek(2) per message index: ~4 000 write and lseek calls for two_rows,
+            // now ~110).
             .disable_seeking(true)
             .create(NoSeek::new(BufWriter::with_capacity(
                 CHUNK_SIZE as usize,
