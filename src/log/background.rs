@@ -55,11 +55,14 @@ pub struct Background<S: Sink + Send + 'static> {
     worker: Option<JoinHandle<(S, Result<()>)>>,
     /// The sink back from its thread, after `finish` (for its report).
     done: Option<S>,
+    /// The sink's [`Sink::wants_beam_truth`]: without it, scans go over without their truth.
+    beam_truth: bool,
 }
 
 impl<S: Sink + Send + 'static> Background<S> {
     /// Moves `sink` to a new thread named after `name` (e.g. the file it writes).
     pub fn spawn(name: &str, sink: S) -> Result<Self> {
+        let beam_truth = sink.wants_beam_truth();
         let (tx, rx) = sync_channel(QUEUE);
         let worker = std::thread::Builder::new()
             .name(format!("log {name}"))
@@ -74,6 +77,7 @@ impl<S: Sink + Send + 'static> Background<S> {
             batch: Vec::with_capacity(BATCH),
             worker: Some(worker),
             done: None,
+            beam_truth,
         })
     }
 
@@ -157,7 +161,15 @@ impl<S: Sink + Send + 'static> Sink for Background<S> {
         self.send(Event::SlamPose(stamp_ns, *pose, *covariance));
     }
     fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
-        self.send(Event::Scan(Box::new((scan.clone(), truth.to_vec()))));
+        let truth = if self.beam_truth {
+            truth.to_vec()
+        } else {
+            Vec::new()
+        };
+        self.send(Event::Scan(Box::new((scan.clone(), truth))));
+    }
+    fn wants_beam_truth(&self) -> bool {
+        self.beam_truth
     }
     fn marks(&mut self, marks: &PointScan) {
         self.send(Event::Marks(Box::new(marks.clone())));
@@ -227,11 +239,20 @@ mod tests {
         poses: Vec<(u64, Pose2)>,
         finished: Option<Option<f64>>,
         fail: bool,
+        /// What it says to `wants_beam_truth`, and the beam truths' lengths its scans came with.
+        wants_truth: bool,
+        truths: Vec<usize>,
     }
 
     impl Sink for Probe {
         fn true_pose(&mut self, ns: u64, p: &Pose2) {
             self.poses.push((ns, *p));
+        }
+        fn scan(&mut self, _scan: &LaserScan, truth: &[BeamTruth]) {
+            self.truths.push(truth.len());
+        }
+        fn wants_beam_truth(&self) -> bool {
+            self.wants_truth
         }
         fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
             self.finished = Some(end.map(|e| e.sim_time));
@@ -276,6 +297,30 @@ mod tests {
         );
         assert_eq!(p.finished, Some(Some(12.5)));
         assert_eq!(b.report().as_deref(), Some(&*format!("{n} poses")));
+    }
+
+    #[test]
+    fn a_scan_goes_over_with_its_beam_truth_only_to_a_sink_that_wants_it() {
+        let scan = LaserScan::instant(7, -1.0, 0.01, 0.1, 8.0, vec![2.0; 360]);
+        let truth = vec![
+            BeamTruth {
+                distance: 2.0,
+                geom: Some(3),
+            };
+            360
+        ];
+        for wants in [true, false] {
+            let probe = Probe {
+                wants_truth: wants,
+                ..Probe::default()
+            };
+            let mut b = Background::spawn("probe", probe).unwrap();
+            assert_eq!(b.wants_beam_truth(), wants);
+            b.scan(&scan, &truth);
+            b.finish(None).unwrap();
+            let expected = if wants { 360 } else { 0 };
+            assert_eq!(b.done.as_ref().unwrap().truths, vec![expected]);
+        }
     }
 
     /// Finishes only once every sink of its group has begun finishing (or after 10 s), and

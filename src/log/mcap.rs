@@ -609,6 +609,9 @@ impl Sink for McapSink {
         }
     }
 
+    fn wants_beam_truth(&self) -> bool {
+        false
+    }
     fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         let n = scan.ranges.len();
         let msg = fg::LaserScan {

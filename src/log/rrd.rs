@@ -976,6 +976,9 @@ impl Sink for RrdSink {
         }
     }
 
+    fn wants_beam_truth(&self) -> bool {
+        false
+    }
     fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         self.scans += 1;
         if self.has_slam {

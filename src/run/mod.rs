@@ -35,8 +35,15 @@ pub trait Sink {
     /// The SLAM estimate after every encoder reading's prediction: the pose and its
     /// covariance (x, y, θ).
     fn slam_pose(&mut self, _stamp_ns: u64, _pose: &Pose2, _covariance: &[[f64; 3]; 3]) {}
-    /// A scan and the per-beam truth it was made from (empty when unknown, as in a replay).
+    /// A scan and the per-beam truth it was made from (empty when unknown, as in a replay, or
+    /// when the sink does not want it: [`Sink::wants_beam_truth`]).
     fn scan(&mut self, _scan: &LaserScan, _truth: &[BeamTruth]) {}
+    /// Whether [`Sink::scan`] uses the per-beam truth. A sink on a thread of its own
+    /// (`log::background`) gets a copy of it only if so: the logs do not write it, and copying
+    /// it for them was 17 MB of a two_rows run's hand-over.
+    fn wants_beam_truth(&self) -> bool {
+        true
+    }
     /// The marks found in a scan, as the estimator gets them.
     fn marks(&mut self, _marks: &PointScan) {}
     /// The lines extracted from a scan, as the estimator gets them.
@@ -102,6 +109,9 @@ impl Sink for Tee {
     }
     fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
         self.sinks.iter_mut().for_each(|s| s.scan(scan, truth));
+    }
+    fn wants_beam_truth(&self) -> bool {
+        self.sinks.iter().any(|s| s.wants_beam_truth())
     }
     fn marks(&mut self, marks: &PointScan) {
         self.sinks.iter_mut().for_each(|s| s.marks(marks));

@@ -352,6 +352,9 @@ impl Sink for Ros2Sink {
         self.write(SLAM_POSE, stamp_ns, &msg);
     }
 
+    fn wants_beam_truth(&self) -> bool {
+        false
+    }
     fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         let n = scan.ranges.len();
         let msg = msgs::LaserScan {
