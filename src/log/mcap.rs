@@ -74,8 +74,9 @@ pub const ODOMETRY_POSE_PERIOD_NS: u64 = 100_000_000;
 const WORLD_PERIOD_NS: u64 = 5_000_000_000;
 pub const RUN_END: &str = "/run/end";
 
-/// Chunks of at most 256 KiB, and one at least every simulated second ([`FLUSH_PERIOD_NS`]):
-/// a killed run (SIGKILL) loses at most the chunk being written.
+/// Chunks of at most 256 KiB, and one at least every simulated second ([`FLUSH_PERIOD_NS`]),
+/// when the file's buffer is written out too: a killed run (SIGKILL) loses at most what came
+/// after the last whole simulated second.
 const CHUNK_SIZE: u64 = 256 * 1024;
 
 /// The open chunk is written out this often, ns of simulated time.
