@@ -212,6 +212,38 @@ fn an_unwritable_out_folder_fails_before_the_mission() {
     assert!(t0.elapsed().as_secs_f64() < 3.0, "{:?}", t0.elapsed());
 }
 
+#[test]
+fn a_full_disk_under_a_log_is_a_one_line_error_naming_the_file() {
+    // /dev/full accepts the file's creation and refuses every write (ENOSPC): the writers
+    // meet the error on their own threads (the MCAP's buffered chunks, rerun's file sink),
+    // and it must still come back as the run's one error, naming the file.
+    if !Path::new("/dev/full").exists() {
+        eprintln!("no /dev/full here: skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = scenario(dir.path(), "", |t| t);
+    let out_dir = dir.path().join("out");
+    for log in [
+        &["--mcap", "/dev/full"][..],
+        &["--mcap", "/dev/full", "--mcap-profile", "ros2"],
+        &["--rrd", "/dev/full"],
+    ] {
+        let mut args = vec![
+            "run",
+            path.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+        ];
+        args.extend_from_slice(log);
+        let err = one_line_error(&mjslam(&args, dir.path()));
+        assert!(
+            err.contains("/dev/full") && err.contains("No space left on device"),
+            "{log:?}: {err}"
+        );
+    }
+}
+
 /// A world file in `dir` made from two_rows.xml by `edit`.
 fn world(dir: &Path, name: &str, edit: impl Fn(String) -> String) -> PathBuf {
     let text = std::fs::read_to_string(common::repo().join("models/worlds/two_rows.xml")).unwrap();
