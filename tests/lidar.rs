@@ -288,3 +288,99 @@ fn in_a_mission_mixed_pixels_appear_only_at_depth_discontinuities() {
         "{rate} mixed, {p} asked (σ {sd})"
     );
 }
+
+/// Every primitive a lidar ray can meet, turned about all three axes (a ramp the scan meets
+/// from 1 m on, at the side of a plane it can see, and a wall), with the geoms
+/// `mj_multiRay` leaves out: glass (group 4), a transparent geom and one of a transparent
+/// material.
+const SHAPES: &str = r#"<mujoco model="shapes">
+  <asset>
+    <material name="clear" rgba="1 1 1 0"/>
+  </asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="6 6 0.1"/>
+    <geom name="wall" type="plane" pos="0 4.5 0.5" zaxis="0 -1 0" size="4 1 0.1"/>
+    <geom name="ramp" type="plane" pos="0 -3.5 0.1" euler="-8 0 0" size="3 2 0.1" contype="0" conaffinity="0"/>
+    <geom name="box" type="box" pos="2 0.5 0.3" euler="10 20 30" size="0.3 0.2 0.4"/>
+    <geom name="cylinder" type="cylinder" pos="-1.5 1 0.3" euler="30 0 15" size="0.2 0.4"/>
+    <geom name="capsule" type="capsule" pos="0.5 -2 0.3" euler="0 80 20" size="0.1 0.5"/>
+    <geom name="sphere" type="sphere" pos="-2 -1.5 0.25" size="0.35"/>
+    <geom name="ellipsoid" type="ellipsoid" pos="1.5 2.5 0.3" euler="0 0 40" size="0.5 0.2 0.3"/>
+    <geom name="thin" type="cylinder" pos="-0.7 2.2 0.3" size="0.01 0.5"/>
+    <geom name="glass" type="box" pos="3 -1 0.5" size="0.01 0.8 0.5" group="4" rgba="0.6 0.8 0.9 0.3"/>
+    <geom name="ghost" type="box" pos="-3 1 0.5" size="0.2 0.2 0.5" rgba="1 0 0 0"/>
+    <geom name="clear" type="box" pos="-3 -2.5 0.5" size="0.2 0.2 0.5" material="clear"/>
+    <body name="crate" pos="3.5 2 0.3">
+      <freejoint/>
+      <geom type="box" size="0.25 0.25 0.25" euler="0 0 25"/>
+    </body>
+  </worldbody>
+</mujoco>"#;
+
+/// The lidar's own cull (`World::cast_rays`) answers what MuJoCo's `mj_multiRay` answers, bit
+/// for bit: in every shipped world, from each of its route's waypoints, with the robot driven
+/// about by random wheel commands (so it rolls, pitches and meets the walls), the walkers
+/// moved, 40 casts a place; and in a world of every primitive (tilted planes, turned boxes,
+/// cylinders, a capsule, a sphere, an ellipsoid, a free body, and the geoms both leave out),
+/// with a range of 8 m and of 2.5 m (which cuts the ramp off).
+#[test]
+fn the_lidars_cull_answers_what_mj_multiray_answers() {
+    use rand::{Rng, SeedableRng};
+    let robot = common::robot();
+    let lidar = Lidar::new(&scenario::Lidar::default(), noise_rng(0, 2));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+    let (_dir, shapes) = common::temp_file("shapes.xml", SHAPES);
+    let at = vec![[0.0, 0.0], [1.0, -1.0], [-2.0, 0.5]];
+    let mut places: Vec<(std::path::PathBuf, Perturbation, f64, Vec<[f64; 2]>)> = vec![
+        (shapes.clone(), Perturbation::default(), 8.0, at.clone()),
+        (shapes, Perturbation::default(), 2.5, at),
+    ];
+    for entry in std::fs::read_dir(common::repo().join("scenarios")).unwrap() {
+        let s = scenario::LoadedScenario::load(&entry.unwrap().path()).unwrap();
+        let mut at = vec![[s.scenario.start[0], s.scenario.start[1]]];
+        at.extend(s.scenario.route.waypoints.iter().step_by(3));
+        places.push((
+            s.world_path,
+            s.scenario.perturbation,
+            s.scenario.lidar.max_range,
+            at,
+        ));
+    }
+    let (mut casts, mut returns) = (0, 0);
+    for (path, perturbation, max_range, at) in &places {
+        for p in at {
+            let start = Pose2::new(p[0], p[1], rng.random_range(-3.1..3.1));
+            let mut world = World::load(path, &robot, perturbation, 0.002, start).unwrap();
+            let walkers = world.walkers();
+            for _ in 0..40 {
+                let turn = rng.random_range(-8.0..8.0);
+                world.set_command(WheelCommand {
+                    left: 6.0 - turn,
+                    right: 6.0 + turn,
+                });
+                for (_, m) in &walkers {
+                    let q = world.mocap_positions()[*m];
+                    let step = [rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)];
+                    world.set_walker(*m, [q[0] + step[0], q[1] + step[1]]);
+                }
+                for _ in 0..rng.random_range(1..60) {
+                    world.step();
+                }
+                let ours = world.cast_rays(lidar.bearings(), *max_range);
+                let mujoco = world.cast_rays_by_mujoco(lidar.bearings(), *max_range);
+                for (i, (a, b)) in ours.iter().zip(&mujoco).enumerate() {
+                    assert!(
+                        a.geom == b.geom && a.distance.to_bits() == b.distance.to_bits(),
+                        "{}: beam {i} at t = {} ns: {a:?} against mj_multiRay's {b:?}",
+                        path.display(),
+                        world.time_ns()
+                    );
+                }
+                casts += 1;
+                returns += ours.iter().filter(|h| h.geom.is_some()).count();
+            }
+        }
+    }
+    assert!(casts >= 1500, "{casts} casts");
+    assert!(returns >= casts * 100, "{returns} returns in {casts} casts");
+}

@@ -93,7 +93,66 @@ pub struct World {
     lidar_offset: [f64; 3],
     lidar_yaw: f64,
     ray_groups: [u8; 6],
+    /// The geoms a lidar ray can hit, for [`World::cast_rays`]'s own culling; `None` when one
+    /// of them is not a primitive (a mesh, height field or SDF), and MuJoCo's `mj_multiRay`
+    /// casts instead.
+    fan: Option<Vec<FanGeom>>,
+    /// The bearings of the last cast and each one's direction in the lidar's frame
+    /// (cos, sin), kept for the next cast of the same bearings (every scan's).
+    beams: (Vec<f64>, Vec<(f64, f64)>),
     path: PathBuf,
+}
+
+/// A geom a lidar ray can hit (what `mj_multiRay` would not eliminate up front).
+#[derive(Debug, Clone, Copy)]
+struct FanGeom {
+    id: usize,
+    kind: MjtGeomBase,
+    /// Its bounding sphere's radius about `geom_xpos` (MuJoCo's `geom_rbound`).
+    rbound: f64,
+    /// Whether the bounding sphere bounds it (not a plane, which is culled by its normal).
+    bounded: bool,
+    /// Whether `mj_multiRay` drops it beyond `cutoff + rbound` (a body with a bounding volume).
+    cut_off: bool,
+}
+
+/// The geoms of `model` a lidar ray can hit, as `mj_multiRay` decides it (MuJoCo's
+/// `ray_eliminate`, with no body excluded and static geoms included): not in a group that
+/// `groups` leaves out (planes and height fields are never left out by group), and visible
+/// (alpha not 0, of the geom's own colour or of its material). `None` when one of them is not
+/// a primitive MuJoCo's `mju_rayGeom` intersects.
+fn fan_geoms(model: &MjModel, groups: &[u8; 6]) -> Option<Vec<FanGeom>> {
+    let mut fan = Vec::new();
+    for g in 0..model.geom_type().len() {
+        let kind = model.geom_type()[g];
+        let invisible = match usize::try_from(model.geom_matid()[g]) {
+            Ok(mat) => model.mat_rgba()[mat][3] == 0.0,
+            Err(_) => model.geom_rgba()[g][3] == 0.0,
+        };
+        let by_group = !matches!(kind, MjtGeomBase::mjGEOM_PLANE | MjtGeomBase::mjGEOM_HFIELD)
+            && groups[model.geom_group()[g].clamp(0, groups.len() as i32 - 1) as usize] == 0;
+        if invisible || by_group {
+            continue;
+        }
+        let bounded = match kind {
+            MjtGeomBase::mjGEOM_PLANE => false,
+            MjtGeomBase::mjGEOM_SPHERE
+            | MjtGeomBase::mjGEOM_CAPSULE
+            | MjtGeomBase::mjGEOM_ELLIPSOID
+            | MjtGeomBase::mjGEOM_CYLINDER
+            | MjtGeomBase::mjGEOM_BOX => true,
+            _ => return None,
+        };
+        let body = model.geom_bodyid()[g] as usize;
+        fan.push(FanGeom {
+            id: g,
+            kind,
+            rbound: model.geom_rbound()[g],
+            bounded,
+            cut_off: model.body_bvhadr()[body] != -1,
+        });
+    }
+    Some(fan)
 }
 
 impl World {
@@ -158,6 +217,7 @@ impl World {
         ray_groups[ROBOT_GEOM_GROUP] = 0;
         // Glass: the lidar sees through it (to what is behind, or nothing).
         ray_groups[mjcf::GLASS_GEOM_GROUP] = 0;
+        let fan = fan_geoms(&model, &ray_groups);
         let mut data = MjData::new(Box::new(model));
         {
             let q = &mut data.qpos_mut()[base_qpos..base_qpos + 7];
@@ -177,6 +237,8 @@ impl World {
             lidar_offset: robot.lidar_position,
             lidar_yaw: robot.lidar_yaw,
             ray_groups,
+            fan,
+            beams: Default::default(),
             path,
         })
     }
@@ -287,22 +349,34 @@ impl World {
         bearings: &[f64],
         max_range: f64,
     ) -> Vec<BeamTruth> {
-        let dirs: Vec<[f64; 3]> = bearings
-            .iter()
-            .map(|b| {
+        // Each beam's direction in the lidar's frame (cos, sin), and in the world's.
+        let (mut known, mut local) = std::mem::take(&mut self.beams);
+        if known != bearings {
+            known.clear();
+            known.extend_from_slice(bearings);
+            local.clear();
+            local.extend(bearings.iter().map(|b| {
                 let (s, c) = (b + self.lidar_yaw).sin_cos();
-                [0, 1, 2].map(|i| r[i][0] * c + r[i][1] * s)
-            })
+                (c, s)
+            }));
+        }
+        let dirs: Vec<[f64; 3]> = local
+            .iter()
+            .map(|&(c, s)| [0, 1, 2].map(|i| r[i][0] * c + r[i][1] * s))
             .collect();
-        let (geoms, dists) = self.data.multi_ray(
-            &origin,
-            &dirs,
-            Some(&self.ray_groups),
-            true,
-            None,
-            max_range,
-            None,
-        );
+        let (geoms, dists) = match &self.fan {
+            Some(fan) => self.cast_fan(fan, origin, r, &local, &dirs, max_range),
+            None => self.data.multi_ray(
+                &origin,
+                &dirs,
+                Some(&self.ray_groups),
+                true,
+                None,
+                max_range,
+                None,
+            ),
+        };
+        self.beams = (known, local);
         geoms
             .into_iter()
             .zip(dists)
@@ -317,6 +391,102 @@ impl World {
                 },
             })
             .collect()
+    }
+
+    /// What `mj_multiRay` answers for a fan of rays in the lidar's scan plane (the nearest hit
+    /// of each ray among the `fan` geoms, by MuJoCo's own `mju_rayGeom`, the lower geom id on
+    /// a tie), with a cull that suits a fan: a geom is tried only on the rays that pass within
+    /// its bounding sphere, a plane only on those steep enough to meet it within the cutoff,
+    /// found with one dot product a ray, where `mj_multiRay` pays two `atan2` and a test of
+    /// every body a ray. A hit is the same number either way; only which geoms are tried
+    /// differs, and both culls keep every geom a ray can hit within the cutoff (the lidar tests
+    /// check it against `mj_multiRay`, bit for bit).
+    fn cast_fan(
+        &self,
+        fan: &[FanGeom],
+        origin: [f64; 3],
+        r: [[f64; 3]; 3],
+        local: &[(f64, f64)],
+        dirs: &[[f64; 3]],
+        cutoff: f64,
+    ) -> (Vec<Option<usize>>, Vec<f64>) {
+        let (xpos, xmat) = (self.data.geom_xpos(), self.data.geom_xmat());
+        let size = self.model().geom_size();
+        let mut geom = vec![None; dirs.len()];
+        let mut dist = vec![-1.0; dirs.len()];
+        for g in fan {
+            let p = xpos[g.id];
+            let d = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
+            let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            // The cone of rays that can meet the bounding sphere: u · d ≥ √(|d|² − R²) for a
+            // unit direction u; in the scan plane u · d = c·dx + s·dy, (dx, dy) being d in the
+            // lidar's frame. A relative slack of 1e-9 keeps rounding from dropping a grazing ray.
+            let rb = g.rbound;
+            if g.cut_off && d2.sqrt() > cutoff + rb {
+                continue;
+            }
+            // A ray u is tried where a · u ≥ least, a being a vector in the lidar's frame:
+            // a bounded geom's cone of rays that can meet its bounding sphere is
+            // u · d ≥ √(|d|² − R²), d the centre from the origin; a plane, with its normal n and
+            // the origin at height h over it, is met within the cutoff only by a ray with
+            // u · n ≤ −h / cutoff. In the scan plane a · u = c·ax + s·ay, (ax, ay) being a in the
+            // lidar's frame. Slacks of 1e-9 and 1e-6 keep rounding from dropping a grazing ray.
+            let in_lidar = |v: [f64; 3]| {
+                [
+                    r[0][0] * v[0] + r[1][0] * v[1] + r[2][0] * v[2],
+                    r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
+                ]
+            };
+            let cone = if g.bounded {
+                (d2 > rb * rb).then(|| {
+                    let [ax, ay] = in_lidar(d);
+                    (ax, ay, (d2 - rb * rb).sqrt() - 1e-9 * d2.sqrt())
+                })
+            } else {
+                let m = xmat[g.id];
+                let n = [m[2], m[5], m[8]];
+                let h = -(d[0] * n[0] + d[1] * n[1] + d[2] * n[2]);
+                (h > 1e-9).then(|| {
+                    let [ax, ay] = in_lidar(n.map(|v| -v));
+                    (ax, ay, h / cutoff * (1.0 - 1e-6))
+                })
+            };
+            if let Some((ax, ay, least)) = cone
+                && (ax * ax + ay * ay).sqrt() < least
+            {
+                continue;
+            }
+            for (j, &(c, s)) in local.iter().enumerate() {
+                if let Some((ax, ay, least)) = cone
+                    && c * ax + s * ay < least
+                {
+                    continue;
+                }
+                let x = mujoco_rs::wrappers::fun::mju_ray_geom(
+                    &p,
+                    &xmat[g.id],
+                    &size[g.id],
+                    &origin,
+                    &dirs[j],
+                    g.kind,
+                    None,
+                );
+                if x >= 0.0 && (x < dist[j] || dist[j] < 0.0) {
+                    dist[j] = x;
+                    geom[j] = Some(g.id);
+                }
+            }
+        }
+        (geom, dist)
+    }
+
+    /// The same rays cast by MuJoCo's `mj_multiRay` alone: the reference [`World::cast_rays`]
+    /// is held to in the tests.
+    pub fn cast_rays_by_mujoco(&mut self, bearings: &[f64], max_range: f64) -> Vec<BeamTruth> {
+        let fan = self.fan.take();
+        let hits = self.cast_rays(bearings, max_range);
+        self.fan = fan;
+        hits
     }
 
     /// Name of a geom, if it has one.
