@@ -11,7 +11,7 @@
 //!
 //! Order is kept: one queue per sink, read by one thread, in the order the run sent.
 
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::mpsc::{Receiver, Sender, SyncSender, channel, sync_channel};
 use std::thread::JoinHandle;
 
 use anyhow::{Result, anyhow};
@@ -19,7 +19,7 @@ use anyhow::{Result, anyhow};
 use crate::estimate::Step;
 use crate::geometry::Pose2;
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
-use crate::run::{RunEnd, RunStart, Sink};
+use crate::run::{Message, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, GroundTruth, ObservationTruth};
 
 /// Messages handed over at a time (~2 simulated seconds of two_rows). Each hand-over may wake
@@ -52,33 +52,43 @@ pub struct Background<S: Sink + Send + 'static> {
     name: String,
     queue: Option<SyncSender<Vec<Event>>>,
     batch: Vec<Event>,
+    /// The writer's emptied batches, back for reuse: a fresh batch (~160 KB) is memory the
+    /// system has to hand over page by page, a reused one is not.
+    empties: Receiver<Vec<Event>>,
     worker: Option<JoinHandle<(S, Result<()>)>>,
     /// The sink back from its thread, after `finish` (for its report).
     done: Option<S>,
-    /// The sink's [`Sink::wants_beam_truth`]: without it, scans go over without their truth.
-    beam_truth: bool,
+    /// The sink's [`Sink::wants`], by [`Message`]: what it does not use is not handed over
+    /// (scans then go without their beams' truth).
+    wants: [bool; Message::ALL.len()],
 }
 
 impl<S: Sink + Send + 'static> Background<S> {
     /// Moves `sink` to a new thread named after `name` (e.g. the file it writes).
     pub fn spawn(name: &str, sink: S) -> Result<Self> {
-        let beam_truth = sink.wants_beam_truth();
+        let wants = Message::ALL.map(|m| sink.wants(m));
         let (tx, rx) = sync_channel(QUEUE);
+        let (back, empties) = channel();
         let worker = std::thread::Builder::new()
             .name(format!("log {name}"))
             .spawn(move || {
                 lower_priority();
-                work(sink, rx)
+                work(sink, rx, back)
             })
             .map_err(|e| anyhow!("starting the writer thread of {name}: {e}"))?;
         Ok(Self {
             name: name.to_owned(),
             queue: Some(tx),
             batch: Vec::with_capacity(BATCH),
+            empties,
             worker: Some(worker),
             done: None,
-            beam_truth,
+            wants,
         })
+    }
+
+    fn wanted(&self, message: Message) -> bool {
+        self.wants[message as usize]
     }
 
     fn send(&mut self, event: Event) {
@@ -89,7 +99,11 @@ impl<S: Sink + Send + 'static> Background<S> {
     }
 
     fn hand_over(&mut self) {
-        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+        let next = self
+            .empties
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(BATCH));
+        let batch = std::mem::replace(&mut self.batch, next);
         // A closed queue means the writer is gone (it panicked): `finish` reports it.
         if let Some(q) = &self.queue
             && q.send(batch).is_err()
@@ -111,26 +125,19 @@ fn lower_priority() {
     }
 }
 
-fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Event>>) -> (S, Result<()>) {
-    for event in rx.iter().flatten() {
-        match event {
-            Event::Start(s) => sink.start(&s),
-            Event::Truth(t) => sink.truth(&t),
-            Event::TruePose(ns, p) => sink.true_pose(ns, &p),
-            Event::Walkers(ns, w) => sink.walkers(ns, &w),
-            Event::WheelTicks(t) => sink.wheel_ticks(&t),
-            Event::Odometry(ns, d, p) => sink.odometry(ns, d.as_ref(), &p),
-            Event::SlamPose(ns, p, c) => sink.slam_pose(ns, &p, &c),
-            Event::Scan(s) => sink.scan(&s.0, &s.1),
-            Event::Marks(m) => sink.marks(&m),
-            Event::Lines(l) => sink.lines(&l),
-            Event::ObservationTruth(t) => sink.observation_truth(&t),
-            Event::SlamStep(s) => sink.slam_step(&s),
-            Event::Finish(end) => {
-                let result = sink.finish(end.as_deref());
+fn work<S: Sink>(
+    mut sink: S,
+    rx: Receiver<Vec<Event>>,
+    back: Sender<Vec<Event>>,
+) -> (S, Result<()>) {
+    for mut batch in rx.iter() {
+        for event in batch.drain(..) {
+            if let Some(result) = deliver(&mut sink, event) {
                 return (sink, result);
             }
         }
+        // The run side may be gone already (then the batch is simply dropped).
+        let _ = back.send(batch);
     }
     // The run side went away without finishing (it is being dropped): finish as interrupted
     // by an error, so the file is still complete and readable.
@@ -138,49 +145,102 @@ fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Event>>) -> (S, Result<()>) {
     (sink, result)
 }
 
+/// Hands one event to the sink; the sink's finish result once it is the end.
+fn deliver<S: Sink>(sink: &mut S, event: Event) -> Option<Result<()>> {
+    match event {
+        Event::Start(s) => sink.start(&s),
+        Event::Truth(t) => sink.truth(&t),
+        Event::TruePose(ns, p) => sink.true_pose(ns, &p),
+        Event::Walkers(ns, w) => sink.walkers(ns, &w),
+        Event::WheelTicks(t) => sink.wheel_ticks(&t),
+        Event::Odometry(ns, d, p) => sink.odometry(ns, d.as_ref(), &p),
+        Event::SlamPose(ns, p, c) => sink.slam_pose(ns, &p, &c),
+        Event::Scan(s) => sink.scan(&s.0, &s.1),
+        Event::Marks(m) => sink.marks(&m),
+        Event::Lines(l) => sink.lines(&l),
+        Event::ObservationTruth(t) => sink.observation_truth(&t),
+        Event::SlamStep(s) => sink.slam_step(&s),
+        Event::Finish(end) => return Some(sink.finish(end.as_deref())),
+    }
+    None
+}
+
 impl<S: Sink + Send + 'static> Sink for Background<S> {
     fn start(&mut self, start: &RunStart) {
         self.send(Event::Start(Box::new(start.clone())));
     }
     fn truth(&mut self, truth: &GroundTruth) {
+        if !self.wanted(Message::Truth) {
+            return;
+        }
         self.send(Event::Truth(*truth));
     }
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
+        if !self.wanted(Message::Truth) {
+            return;
+        }
         self.send(Event::TruePose(stamp_ns, *pose));
     }
     fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
+        if !self.wanted(Message::Walkers) {
+            return;
+        }
         self.send(Event::Walkers(stamp_ns, walkers.to_vec()));
     }
     fn wheel_ticks(&mut self, ticks: &WheelTicks) {
+        if !self.wanted(Message::WheelTicks) {
+            return;
+        }
         self.send(Event::WheelTicks(*ticks));
     }
     fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
+        if !self.wanted(Message::Odometry) {
+            return;
+        }
         self.send(Event::Odometry(stamp_ns, delta.copied(), *pose));
     }
     fn slam_pose(&mut self, stamp_ns: u64, pose: &Pose2, covariance: &[[f64; 3]; 3]) {
+        if !self.wanted(Message::SlamPose) {
+            return;
+        }
         self.send(Event::SlamPose(stamp_ns, *pose, *covariance));
     }
     fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
-        let truth = if self.beam_truth {
+        if !self.wanted(Message::Scan) {
+            return;
+        }
+        let truth = if self.wanted(Message::BeamTruth) {
             truth.to_vec()
         } else {
             Vec::new()
         };
         self.send(Event::Scan(Box::new((scan.clone(), truth))));
     }
-    fn wants_beam_truth(&self) -> bool {
-        self.beam_truth
+    fn wants(&self, message: Message) -> bool {
+        self.wanted(message)
     }
     fn marks(&mut self, marks: &PointScan) {
+        if !self.wanted(Message::Marks) {
+            return;
+        }
         self.send(Event::Marks(Box::new(marks.clone())));
     }
     fn lines(&mut self, lines: &LineScan) {
+        if !self.wanted(Message::Lines) {
+            return;
+        }
         self.send(Event::Lines(Box::new(lines.clone())));
     }
     fn observation_truth(&mut self, truth: &ObservationTruth) {
+        if !self.wanted(Message::ObservationTruth) {
+            return;
+        }
         self.send(Event::ObservationTruth(Box::new(truth.clone())));
     }
     fn slam_step(&mut self, step: &Step) {
+        if !self.wanted(Message::SlamStep) {
+            return;
+        }
         self.send(Event::SlamStep(Box::new(step.clone())));
     }
     /// Hands the end over (once); the writer finishes its file while the run goes on.
@@ -239,20 +299,31 @@ mod tests {
         poses: Vec<(u64, Pose2)>,
         finished: Option<Option<f64>>,
         fail: bool,
-        /// What it says to `wants_beam_truth`, and the beam truths' lengths its scans came with.
-        wants_truth: bool,
-        truths: Vec<usize>,
+        /// What it says it does not want, and what it got: the method, and for a scan the
+        /// length of its beams' truth.
+        unwanted: Vec<Message>,
+        got: Vec<(&'static str, usize)>,
     }
 
     impl Sink for Probe {
         fn true_pose(&mut self, ns: u64, p: &Pose2) {
             self.poses.push((ns, *p));
+            self.got.push(("true_pose", 0));
+        }
+        fn wheel_ticks(&mut self, _ticks: &WheelTicks) {
+            self.got.push(("wheel_ticks", 0));
+        }
+        fn slam_pose(&mut self, _ns: u64, _pose: &Pose2, _covariance: &[[f64; 3]; 3]) {
+            self.got.push(("slam_pose", 0));
         }
         fn scan(&mut self, _scan: &LaserScan, truth: &[BeamTruth]) {
-            self.truths.push(truth.len());
+            self.got.push(("scan", truth.len()));
         }
-        fn wants_beam_truth(&self) -> bool {
-            self.wants_truth
+        fn observation_truth(&mut self, _truth: &ObservationTruth) {
+            self.got.push(("observation_truth", 0));
+        }
+        fn wants(&self, message: Message) -> bool {
+            !self.unwanted.contains(&message)
         }
         fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
             self.finished = Some(end.map(|e| e.sim_time));
@@ -300,7 +371,7 @@ mod tests {
     }
 
     #[test]
-    fn a_scan_goes_over_with_its_beam_truth_only_to_a_sink_that_wants_it() {
+    fn a_message_goes_over_only_to_a_sink_that_wants_it() {
         let scan = LaserScan::instant(7, -1.0, 0.01, 0.1, 8.0, vec![2.0; 360]);
         let truth = vec![
             BeamTruth {
@@ -309,17 +380,52 @@ mod tests {
             };
             360
         ];
-        for wants in [true, false] {
+        let all = [
+            ("true_pose", 0),
+            ("wheel_ticks", 0),
+            ("slam_pose", 0),
+            ("scan", 360),
+            ("observation_truth", 0),
+        ];
+        type Got<'a> = &'a [(&'a str, usize)];
+        let cases: [(&[Message], Got); 6] = [
+            (&[], &all),
+            (&[Message::Truth], &all[1..]),
+            (
+                &[Message::WheelTicks, Message::SlamPose],
+                &[all[0], all[3], all[4]],
+            ),
+            (&[Message::Scan], &[all[0], all[1], all[2], all[4]]),
+            (
+                &[Message::BeamTruth],
+                &[all[0], all[1], all[2], ("scan", 0), all[4]],
+            ),
+            (&[Message::ObservationTruth], &all[..4]),
+        ];
+        for (unwanted, expected) in cases {
             let probe = Probe {
-                wants_truth: wants,
+                unwanted: unwanted.to_vec(),
                 ..Probe::default()
             };
             let mut b = Background::spawn("probe", probe).unwrap();
-            assert_eq!(b.wants_beam_truth(), wants);
+            for m in Message::ALL {
+                assert_eq!(b.wants(m), !unwanted.contains(&m), "{m:?}");
+            }
+            b.true_pose(1, &Pose2::default());
+            b.wheel_ticks(&WheelTicks {
+                stamp_ns: 1,
+                left: 2,
+                right: 3,
+            });
+            b.slam_pose(1, &Pose2::default(), &[[0.0; 3]; 3]);
             b.scan(&scan, &truth);
+            b.observation_truth(&ObservationTruth::default());
             b.finish(None).unwrap();
-            let expected = if wants { 360 } else { 0 };
-            assert_eq!(b.done.as_ref().unwrap().truths, vec![expected]);
+            assert_eq!(
+                b.done.as_ref().unwrap().got,
+                expected,
+                "without {unwanted:?}"
+            );
         }
     }
 

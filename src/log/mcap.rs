@@ -45,7 +45,7 @@ use super::OdometryRecord;
 use crate::estimate::Step;
 use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment, position_block};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
-use crate::run::{RunEnd, RunStart, Sink};
+use crate::run::{Message, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
 
 pub const RUN_START: &str = "/run/start";
@@ -93,7 +93,10 @@ pub(super) struct McapFile {
     writer: Option<McapWriter>,
     /// The channel of each topic.
     pub channels: BTreeMap<&'static str, u16>,
-    counts: BTreeMap<&'static str, u64>,
+    /// Each topic written to so far, with its channel and how many messages went to it, in
+    /// the order first written: found by the topic's address first (topics are constants),
+    /// where the channel table costs a few string comparisons a message.
+    topics: Vec<(&'static str, u16, u64)>,
     sequence: u32,
     error: Option<anyhow::Error>,
     last_flush_ns: u64,
@@ -123,7 +126,7 @@ impl McapFile {
             path: path.to_owned(),
             writer: Some(writer),
             channels: BTreeMap::new(),
-            counts: BTreeMap::new(),
+            topics: Vec::new(),
             sequence: 0,
             error: None,
             last_flush_ns: 0,
@@ -156,8 +159,18 @@ impl McapFile {
     /// passed since the last cut.
     pub fn write(&mut self, topic: &'static str, stamp_ns: u64, data: &[u8]) {
         self.sequence += 1;
+        let slot = match self.topics.iter().position(|t| std::ptr::eq(t.0, topic)) {
+            Some(i) => i,
+            None => match self.topics.iter().position(|t| t.0 == topic) {
+                Some(i) => i,
+                None => {
+                    self.topics.push((topic, self.channels[topic], 0));
+                    self.topics.len() - 1
+                }
+            },
+        };
         let header = mcap::records::MessageHeader {
-            channel_id: self.channels[topic],
+            channel_id: self.topics[slot].1,
             sequence: self.sequence,
             log_time: stamp_ns,
             publish_time: stamp_ns,
@@ -176,23 +189,25 @@ impl McapFile {
             Ok(())
         });
         if written {
-            *self.counts.entry(topic).or_insert(0) += 1;
+            self.topics[slot].2 += 1;
         }
     }
 
     /// Messages written so far, per topic.
-    pub fn counts(&self) -> &BTreeMap<&'static str, u64> {
-        &self.counts
+    pub fn counts(&self) -> BTreeMap<&'static str, u64> {
+        let mut counts = BTreeMap::new();
+        for (topic, _, n) in &self.topics {
+            *counts.entry(*topic).or_insert(0) += n;
+        }
+        counts.retain(|_, n| *n > 0);
+        counts
     }
 
     /// "wrote PATH (WHAT N messages: /topic n, …)".
     pub fn report(&self, what: &str) -> String {
-        let total: u64 = self.counts.values().sum();
-        let per: Vec<String> = self
-            .counts
-            .iter()
-            .map(|(t, n)| format!("{t} {n}"))
-            .collect();
+        let counts = self.counts();
+        let total: u64 = counts.values().sum();
+        let per: Vec<String> = counts.iter().map(|(t, n)| format!("{t} {n}")).collect();
         format!(
             "wrote {} ({what}{total} messages: {})",
             self.path.display(),
@@ -253,7 +268,7 @@ impl McapSink {
     }
 
     /// Messages written so far, per topic.
-    pub fn counts(&self) -> &BTreeMap<&'static str, u64> {
+    pub fn counts(&self) -> BTreeMap<&'static str, u64> {
         self.file.counts()
     }
 
@@ -610,8 +625,8 @@ impl Sink for McapSink {
         }
     }
 
-    fn wants_beam_truth(&self) -> bool {
-        false
+    fn wants(&self, message: Message) -> bool {
+        !matches!(message, Message::BeamTruth | Message::SlamPose)
     }
     fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         let n = scan.ranges.len();

@@ -382,7 +382,7 @@ fn replay_into(
                 // The reader's own words for a chunk whose compressed bytes are damaged (the
                 // LZ4 or zstd decoder fails before the chunk's CRC can be checked).
                 let e = match e {
-                    mcap::McapError::Io(_) => {
+                    mcap::McapError::Io(_) | mcap::McapError::DecompressionError(_) => {
                         "a chunk's compressed data is corrupt and does not decompress".to_owned()
                     }
                     e => e.to_string(),

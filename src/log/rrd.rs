@@ -62,7 +62,7 @@ use rerun::{
 use crate::estimate::{FeatureEstimate, Step};
 use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment, position_block};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan};
-use crate::run::{RunEnd, RunStart, Sink};
+use crate::run::{Message, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, TrueMap};
 
 pub const TIMELINE: &str = "sim_time";
@@ -976,8 +976,14 @@ impl Sink for RrdSink {
         }
     }
 
-    fn wants_beam_truth(&self) -> bool {
-        false
+    fn wants(&self, message: Message) -> bool {
+        !matches!(
+            message,
+            Message::BeamTruth
+                | Message::WheelTicks
+                | Message::SlamPose
+                | Message::ObservationTruth
+        )
     }
     fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         self.scans += 1;

@@ -36,12 +36,13 @@ pub trait Sink {
     /// covariance (x, y, θ).
     fn slam_pose(&mut self, _stamp_ns: u64, _pose: &Pose2, _covariance: &[[f64; 3]; 3]) {}
     /// A scan and the per-beam truth it was made from (empty when unknown, as in a replay, or
-    /// when the sink does not want it: [`Sink::wants_beam_truth`]).
+    /// when the sink does not want it: [`Message::BeamTruth`]).
     fn scan(&mut self, _scan: &LaserScan, _truth: &[BeamTruth]) {}
-    /// Whether [`Sink::scan`] uses the per-beam truth. A sink on a thread of its own
-    /// (`log::background`) gets a copy of it only if so: the logs do not write it, and copying
-    /// it for them was 17 MB of a two_rows run's hand-over.
-    fn wants_beam_truth(&self) -> bool {
+    /// Whether the sink uses a kind of message (by default, all). A sink on a thread of its
+    /// own (`log::background`) is handed a copy only of what it uses: the logs do not write
+    /// the beams' truth (copying it for them was 17 MB of a two_rows run's hand-over), nor does
+    /// the MCAP the SLAM pose of every encoder reading, nor the .rrd the wheel ticks.
+    fn wants(&self, _message: Message) -> bool {
         true
     }
     /// The marks found in a scan, as the estimator gets them.
@@ -65,6 +66,41 @@ pub trait Sink {
     fn report(&self) -> Option<String> {
         None
     }
+}
+
+/// The kinds of message a run hands its sinks, one for each method of [`Sink`] (and the beams'
+/// truth that comes with a scan), for [`Sink::wants`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Message {
+    /// [`Sink::truth`] and [`Sink::true_pose`].
+    Truth,
+    Walkers,
+    WheelTicks,
+    Odometry,
+    SlamPose,
+    Scan,
+    /// The per-beam truth [`Sink::scan`] gets beside its scan.
+    BeamTruth,
+    Marks,
+    Lines,
+    ObservationTruth,
+    SlamStep,
+}
+
+impl Message {
+    pub const ALL: [Message; 11] = [
+        Message::Truth,
+        Message::Walkers,
+        Message::WheelTicks,
+        Message::Odometry,
+        Message::SlamPose,
+        Message::Scan,
+        Message::BeamTruth,
+        Message::Marks,
+        Message::Lines,
+        Message::ObservationTruth,
+        Message::SlamStep,
+    ];
 }
 
 /// A sink that takes nothing.
@@ -110,8 +146,8 @@ impl Sink for Tee {
     fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
         self.sinks.iter_mut().for_each(|s| s.scan(scan, truth));
     }
-    fn wants_beam_truth(&self) -> bool {
-        self.sinks.iter().any(|s| s.wants_beam_truth())
+    fn wants(&self, message: Message) -> bool {
+        self.sinks.iter().any(|s| s.wants(message))
     }
     fn marks(&mut self, marks: &PointScan) {
         self.sinks.iter_mut().for_each(|s| s.marks(marks));

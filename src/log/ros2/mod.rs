@@ -32,7 +32,7 @@ use super::mcap::{McapFile, McapWriter};
 use crate::estimate::Step;
 use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
-use crate::run::{RunEnd, RunStart, Sink};
+use crate::run::{Message, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
 use msgs::*;
 
@@ -91,7 +91,7 @@ impl Ros2Sink {
     }
 
     /// Messages written so far, per topic.
-    pub fn counts(&self) -> &BTreeMap<&'static str, u64> {
+    pub fn counts(&self) -> BTreeMap<&'static str, u64> {
         self.file.counts()
     }
 
@@ -352,8 +352,8 @@ impl Sink for Ros2Sink {
         self.write(SLAM_POSE, stamp_ns, &msg);
     }
 
-    fn wants_beam_truth(&self) -> bool {
-        false
+    fn wants(&self, message: Message) -> bool {
+        !matches!(message, Message::BeamTruth | Message::Walkers)
     }
     fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         let n = scan.ranges.len();
