@@ -11,7 +11,7 @@
 //!
 //! Order is kept: one queue per sink, read by one thread, in the order the run sent.
 
-use std::sync::mpsc::{Receiver, Sender, SyncSender, channel, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use anyhow::{Result, anyhow};
@@ -52,9 +52,6 @@ pub struct Background<S: Sink + Send + 'static> {
     name: String,
     queue: Option<SyncSender<Vec<Event>>>,
     batch: Vec<Event>,
-    /// The writer's emptied batches, back for reuse: a fresh batch (~160 KB) is memory the
-    /// system has to hand over page by page, a reused one is not.
-    empties: Receiver<Vec<Event>>,
     worker: Option<JoinHandle<(S, Result<()>)>>,
     /// The sink back from its thread, after `finish` (for its report).
     done: Option<S>,
@@ -68,19 +65,17 @@ impl<S: Sink + Send + 'static> Background<S> {
     pub fn spawn(name: &str, sink: S) -> Result<Self> {
         let wants = Message::ALL.map(|m| sink.wants(m));
         let (tx, rx) = sync_channel(QUEUE);
-        let (back, empties) = channel();
         let worker = std::thread::Builder::new()
             .name(format!("log {name}"))
             .spawn(move || {
                 lower_priority();
-                work(sink, rx, back)
+                work(sink, rx)
             })
             .map_err(|e| anyhow!("starting the writer thread of {name}: {e}"))?;
         Ok(Self {
             name: name.to_owned(),
             queue: Some(tx),
             batch: Vec::with_capacity(BATCH),
-            empties,
             worker: Some(worker),
             done: None,
             wants,
@@ -91,6 +86,13 @@ impl<S: Sink + Send + 'static> Background<S> {
         self.wants[message as usize]
     }
 
+    /// Queues the event `make` builds, if the sink wants this kind of message.
+    fn send_if(&mut self, message: Message, make: impl FnOnce() -> Event) {
+        if self.wanted(message) {
+            self.send(make());
+        }
+    }
+
     fn send(&mut self, event: Event) {
         self.batch.push(event);
         if self.batch.len() >= BATCH {
@@ -99,11 +101,7 @@ impl<S: Sink + Send + 'static> Background<S> {
     }
 
     fn hand_over(&mut self) {
-        let next = self
-            .empties
-            .try_recv()
-            .unwrap_or_else(|_| Vec::with_capacity(BATCH));
-        let batch = std::mem::replace(&mut self.batch, next);
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
         // A closed queue means the writer is gone (it panicked): `finish` reports it.
         if let Some(q) = &self.queue
             && q.send(batch).is_err()
@@ -125,19 +123,11 @@ fn lower_priority() {
     }
 }
 
-fn work<S: Sink>(
-    mut sink: S,
-    rx: Receiver<Vec<Event>>,
-    back: Sender<Vec<Event>>,
-) -> (S, Result<()>) {
-    for mut batch in rx.iter() {
-        for event in batch.drain(..) {
-            if let Some(result) = deliver(&mut sink, event) {
-                return (sink, result);
-            }
+fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Event>>) -> (S, Result<()>) {
+    for event in rx.iter().flatten() {
+        if let Some(result) = deliver(&mut sink, event) {
+            return (sink, result);
         }
-        // The run side may be gone already (then the batch is simply dropped).
-        let _ = back.send(batch);
     }
     // The run side went away without finishing (it is being dropped): finish as interrupted
     // by an error, so the file is still complete and readable.
@@ -170,78 +160,58 @@ impl<S: Sink + Send + 'static> Sink for Background<S> {
         self.send(Event::Start(Box::new(start.clone())));
     }
     fn truth(&mut self, truth: &GroundTruth) {
-        if !self.wanted(Message::Truth) {
-            return;
-        }
-        self.send(Event::Truth(*truth));
+        self.send_if(Message::Truth, || Event::Truth(*truth));
     }
     fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
-        if !self.wanted(Message::Truth) {
-            return;
-        }
-        self.send(Event::TruePose(stamp_ns, *pose));
+        self.send_if(Message::Truth, || Event::TruePose(stamp_ns, *pose));
     }
     fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
-        if !self.wanted(Message::Walkers) {
-            return;
-        }
-        self.send(Event::Walkers(stamp_ns, walkers.to_vec()));
+        self.send_if(Message::Walkers, || {
+            Event::Walkers(stamp_ns, walkers.to_vec())
+        });
     }
     fn wheel_ticks(&mut self, ticks: &WheelTicks) {
-        if !self.wanted(Message::WheelTicks) {
-            return;
-        }
-        self.send(Event::WheelTicks(*ticks));
+        self.send_if(Message::WheelTicks, || Event::WheelTicks(*ticks));
     }
     fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
-        if !self.wanted(Message::Odometry) {
-            return;
-        }
-        self.send(Event::Odometry(stamp_ns, delta.copied(), *pose));
+        self.send_if(Message::Odometry, || {
+            Event::Odometry(stamp_ns, delta.copied(), *pose)
+        });
     }
     fn slam_pose(&mut self, stamp_ns: u64, pose: &Pose2, covariance: &[[f64; 3]; 3]) {
-        if !self.wanted(Message::SlamPose) {
-            return;
-        }
-        self.send(Event::SlamPose(stamp_ns, *pose, *covariance));
+        self.send_if(Message::SlamPose, || {
+            Event::SlamPose(stamp_ns, *pose, *covariance)
+        });
     }
     fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
-        if !self.wanted(Message::Scan) {
-            return;
-        }
-        let truth = if self.wanted(Message::BeamTruth) {
-            truth.to_vec()
-        } else {
-            Vec::new()
-        };
-        self.send(Event::Scan(Box::new((scan.clone(), truth))));
+        let with_truth = self.wanted(Message::BeamTruth);
+        self.send_if(Message::Scan, || {
+            let truth = if with_truth {
+                truth.to_vec()
+            } else {
+                Vec::new()
+            };
+            Event::Scan(Box::new((scan.clone(), truth)))
+        });
     }
     fn wants(&self, message: Message) -> bool {
         self.wanted(message)
     }
     fn marks(&mut self, marks: &PointScan) {
-        if !self.wanted(Message::Marks) {
-            return;
-        }
-        self.send(Event::Marks(Box::new(marks.clone())));
+        self.send_if(Message::Marks, || Event::Marks(Box::new(marks.clone())));
     }
     fn lines(&mut self, lines: &LineScan) {
-        if !self.wanted(Message::Lines) {
-            return;
-        }
-        self.send(Event::Lines(Box::new(lines.clone())));
+        self.send_if(Message::Lines, || Event::Lines(Box::new(lines.clone())));
     }
     fn observation_truth(&mut self, truth: &ObservationTruth) {
-        if !self.wanted(Message::ObservationTruth) {
-            return;
-        }
-        self.send(Event::ObservationTruth(Box::new(truth.clone())));
+        self.send_if(Message::ObservationTruth, || {
+            Event::ObservationTruth(Box::new(truth.clone()))
+        });
     }
     fn slam_step(&mut self, step: &Step) {
-        if !self.wanted(Message::SlamStep) {
-            return;
-        }
-        self.send(Event::SlamStep(Box::new(step.clone())));
+        self.send_if(Message::SlamStep, || {
+            Event::SlamStep(Box::new(step.clone()))
+        });
     }
     /// Hands the end over (once); the writer finishes its file while the run goes on.
     fn begin_finish(&mut self, end: Option<&RunEnd>) {

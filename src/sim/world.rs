@@ -418,9 +418,6 @@ impl World {
             let p = xpos[g.id];
             let d = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
             let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            // The cone of rays that can meet the bounding sphere: u · d ≥ √(|d|² − R²) for a
-            // unit direction u; in the scan plane u · d = c·dx + s·dy, (dx, dy) being d in the
-            // lidar's frame. A relative slack of 1e-9 keeps rounding from dropping a grazing ray.
             let rb = g.rbound;
             if g.cut_off && d2.sqrt() > cutoff + rb {
                 continue;
