@@ -108,10 +108,9 @@ pub struct World {
 struct FanGeom {
     id: usize,
     kind: MjtGeomBase,
-    /// Its bounding sphere's radius about `geom_xpos` (MuJoCo's `geom_rbound`).
+    /// Its bounding sphere's radius about `geom_xpos` (MuJoCo's `geom_rbound`); a plane's does
+    /// not bound it (a plane is culled by its normal).
     rbound: f64,
-    /// Whether the bounding sphere bounds it (not a plane, which is culled by its normal).
-    bounded: bool,
     /// Whether `mj_multiRay` drops it beyond `cutoff + rbound` (a body with a bounding volume).
     cut_off: bool,
 }
@@ -134,21 +133,22 @@ fn fan_geoms(model: &MjModel, groups: &[u8; 6]) -> Option<Vec<FanGeom>> {
         if invisible || by_group {
             continue;
         }
-        let bounded = match kind {
-            MjtGeomBase::mjGEOM_PLANE => false,
-            MjtGeomBase::mjGEOM_SPHERE
-            | MjtGeomBase::mjGEOM_CAPSULE
-            | MjtGeomBase::mjGEOM_ELLIPSOID
-            | MjtGeomBase::mjGEOM_CYLINDER
-            | MjtGeomBase::mjGEOM_BOX => true,
-            _ => return None,
-        };
+        if !matches!(
+            kind,
+            MjtGeomBase::mjGEOM_PLANE
+                | MjtGeomBase::mjGEOM_SPHERE
+                | MjtGeomBase::mjGEOM_CAPSULE
+                | MjtGeomBase::mjGEOM_ELLIPSOID
+                | MjtGeomBase::mjGEOM_CYLINDER
+                | MjtGeomBase::mjGEOM_BOX
+        ) {
+            return None;
+        }
         let body = model.geom_bodyid()[g] as usize;
         fan.push(FanGeom {
             id: g,
             kind,
             rbound: model.geom_rbound()[g],
-            bounded,
             cut_off: model.body_bvhadr()[body] != -1,
         });
     }
@@ -434,7 +434,7 @@ impl World {
                     r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
                 ]
             };
-            let cone = if g.bounded {
+            let cone = if g.kind != MjtGeomBase::mjGEOM_PLANE {
                 (d2 > rb * rb).then(|| {
                     let [ax, ay] = in_lidar(d);
                     (ax, ay, (d2 - rb * rb).sqrt() - 1e-9 * d2.sqrt())
