@@ -198,8 +198,34 @@ fn mcap_is_read_by_the_python_reader_with_every_channel_decoded() {
         (topics::SCENE_WORLD, "foxglove.SceneUpdate"),
         (topics::SCENE_MAP, "foxglove.SceneUpdate"),
         (topics::SLAM_STEP, "mjslam.StepLog"),
+        (topics::ODOMETRY, "mjslam.OdometryRecord"),
     ] {
         assert_eq!(r["schemas"][topic], schema, "{topic}");
+    }
+    assert_eq!(r["encodings"][topics::ODOMETRY], "protobuf/protobuf");
+    // Every /odometry message, as Python's protobuf decoded it against the schema the file
+    // carries, is the record the run handed the log, bit for bit.
+    let rows = r["odometry"].as_array().unwrap();
+    assert_eq!(rows.len(), capture.odometry.len());
+    for (row, rec) in rows.iter().zip(&capture.odometry) {
+        let row: Vec<serde_json::Value> = row.as_array().unwrap().clone();
+        let int = |i: usize| row[i].as_u64();
+        let float = |i: usize| row[i].as_f64().map(f64::to_bits);
+        assert_eq!(int(0), Some(rec.stamp_ns), "{row:?}");
+        let pose = [rec.pose.x, rec.pose.y, rec.pose.theta].map(|v| Some(v.to_bits()));
+        assert_eq!([float(1), float(2), float(3)], pose, "{row:?}");
+        match &rec.delta {
+            None => assert_eq!(row.len(), 4, "{row:?}"),
+            Some(d) => {
+                assert_eq!(row.len(), 4 + 5 + 9, "{row:?}");
+                assert_eq!([int(4), int(5)], [Some(d.start_ns), Some(d.stamp_ns)]);
+                let mut want = vec![d.dx, d.dy, d.dtheta];
+                want.extend(d.covariance.as_flattened());
+                let got: Vec<_> = (6..row.len()).map(float).collect();
+                let want: Vec<_> = want.iter().map(|v| Some(v.to_bits())).collect();
+                assert_eq!(got, want, "{row:?}");
+            }
+        }
     }
     assert_eq!(
         r["counts"][topics::SLAM_STEP].as_u64(),
@@ -252,9 +278,7 @@ fn mcap_round_trip_gives_identical_messages() {
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         match m.channel.topic.as_str() {
-            topics::ODOMETRY => {
-                odo.push(serde_json::from_slice::<OdometryRecord>(&m.data).unwrap())
-            }
+            topics::ODOMETRY => odo.push(mjslam::log::proto::decode(&m.data).unwrap()),
             topics::MARKS => marks.push(serde_json::from_slice::<PointScan>(&m.data).unwrap()),
             topics::LINES => lines.push(serde_json::from_slice::<LineScan>(&m.data).unwrap()),
             topics::SLAM_STEP => steps.push(serde_json::from_slice::<StepLog>(&m.data).unwrap()),
@@ -591,6 +615,101 @@ fn replay_reproduces_the_online_estimate_bit_for_bit() {
         assert_same_estimates(&r.steps, &capture.steps);
         assert_same_estimates(&r.recorded_steps, &as_logged(&capture.steps));
     }
+}
+
+/// `src`'s log with every `/odometry` message passed through `f` and written back, as the JSON
+/// `OdometryRecord` on a `json` channel (the form of logs before 2026-12-21) if `json`, else
+/// in protobuf as today; everything else copied as it is. Returns how many were rewritten.
+fn rewrite_odometry(
+    src: &Path,
+    dst: &Path,
+    json: bool,
+    mut f: impl FnMut(&mut OdometryRecord),
+) -> usize {
+    let bytes = std::fs::read(src).unwrap();
+    let file = std::io::BufWriter::new(std::fs::File::create(dst).unwrap());
+    let mut w = mcap::Writer::new(file).unwrap();
+    let mut channels = std::collections::BTreeMap::new();
+    let mut rewritten = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let topic = m.channel.topic.as_str();
+        let odometry = topic == topics::ODOMETRY;
+        let id = *channels.entry(m.channel.id).or_insert_with(|| {
+            let schema = m.channel.schema.as_ref().unwrap();
+            let (encoding, schema_id) = if odometry && json {
+                let data = br#"{"type":"object"}"#;
+                let id = w.add_schema("mjslam.OdometryRecord", "jsonschema", data);
+                ("json", id.unwrap())
+            } else {
+                let id = w.add_schema(&schema.name, &schema.encoding, &schema.data);
+                (m.channel.message_encoding.as_str(), id.unwrap())
+            };
+            w.add_channel(schema_id, topic, encoding, &Default::default())
+                .unwrap()
+        });
+        let data = if odometry {
+            rewritten += 1;
+            let mut rec = mjslam::log::proto::decode(&m.data).unwrap();
+            f(&mut rec);
+            if json {
+                serde_json::to_vec(&rec).unwrap()
+            } else {
+                let mut b = Vec::new();
+                mjslam::log::proto::encode(&rec, &mut b);
+                b
+            }
+        } else {
+            m.data.to_vec()
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+    }
+    w.finish().unwrap();
+    rewritten
+}
+
+/// `/odometry` was JSON until 2026-12-21: a log of that form still replays to the online
+/// estimate bit for bit. And protobuf, unlike JSON, can carry a NaN: replay refuses it in one
+/// line that names the file, the message and the field.
+#[test]
+fn a_log_with_json_odometry_from_before_the_protobuf_replays_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    let (capture, _) = run_logged("two_rows.toml", 30.0, &path, None);
+    let old = dir.path().join("json_odometry.mcap");
+    let n = rewrite_odometry(&path, &old, true, |_| {});
+    assert_eq!(n, capture.odometry.len());
+    let r = replay_steps(&old);
+    assert!(r.warning.is_none() && r.notes.is_empty(), "{:?}", r.notes);
+    assert_same_estimates(&r.steps, &capture.steps);
+
+    let nan = dir.path().join("nan.mcap");
+    let mut k = 0;
+    rewrite_odometry(&path, &nan, false, |rec| {
+        k += 1;
+        if k == 1000 {
+            rec.delta.as_mut().unwrap().dy = f64::NAN;
+        }
+    });
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let e = mjslam::log::replay::replay(&nan, None, &mut mjslam::run::NoSink, &stop)
+        .err()
+        .expect("refused");
+    let msg = format!("{e:#}");
+    let t = capture.odometry[999].stamp_ns;
+    assert_eq!(
+        msg,
+        format!(
+            "{}: a /odometry message at t = {t} ns: delta.dy is NaN, expected a finite number",
+            nan.display()
+        )
+    );
 }
 
 #[test]

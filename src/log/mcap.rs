@@ -2,7 +2,8 @@
 //! publish time) is simulated time in ns.
 //!
 //! Topics, a stable interface (`json` = JSON with a published JSON Schema; `foxglove.*` =
-//! Foxglove's well-known protobuf schemas, shown by Foxglove's panels as they are):
+//! Foxglove's well-known protobuf schemas, shown by Foxglove's panels as they are; `protobuf` =
+//! our own protobuf schema, carried in the file):
 //!
 //! | topic | schema | what |
 //! |---|---|---|
@@ -10,7 +11,7 @@
 //! | `/truth/pose` | foxglove.PoseInFrame | ground-truth base pose, frame `world` |
 //! | `/truth/observations` | json `ObservationTruth` | the true identity of every mark and line of a scan |
 //! | `/wheel_ticks` | json `WheelTicks` | cumulative encoder counts |
-//! | `/odometry` | json `OdometryRecord` | the increment (+ covariance) and the odometry-only pose |
+//! | `/odometry` | protobuf `mjslam.OdometryRecord` ([`super::proto`]) | the increment (+ covariance) and the odometry-only pose, at every encoder reading |
 //! | `/odometry/pose` | foxglove.PoseInFrame | the odometry-only pose, for Foxglove's 3D panel, at 10 Hz ([`ODOMETRY_POSE_PERIOD_NS`]; every pose is on `/odometry`) |
 //! | `/lidar/scan` | foxglove.LaserScan | the scan, frame `lidar` (+inf: no return, NaN: dropout) |
 //! | `/perception/marks` | json `PointScan` | marks: range, bearing, covariance |
@@ -335,7 +336,7 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
     };
     let none = BTreeMap::new();
     let pose = fox(w, fg::PoseInFrame::get_schema())?;
-    let json_topics: [(&'static str, &str, schemars::Schema); 9] = [
+    let json_topics: [(&'static str, &str, schemars::Schema); 8] = [
         (
             RUN_START,
             "mjslam.RunStart",
@@ -350,11 +351,6 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
             WHEEL_TICKS,
             "mjslam.WheelTicks",
             schemars::schema_for!(WheelTicks),
-        ),
-        (
-            ODOMETRY,
-            "mjslam.OdometryRecord",
-            schemars::schema_for!(OdometryRecord),
         ),
         (MARKS, "mjslam.PointScan", schemars::schema_for!(PointScan)),
         (LINES, "mjslam.LineScan", schemars::schema_for!(LineScan)),
@@ -371,6 +367,15 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
         let ch = w.add_channel(id, topic, "json", &none)?;
         channels.insert(topic, ch);
     }
+    let odometry = w.add_schema(
+        super::proto::ODOMETRY_SCHEMA,
+        "protobuf",
+        super::proto::schema(),
+    )?;
+    channels.insert(
+        ODOMETRY,
+        w.add_channel(odometry, ODOMETRY, "protobuf", &none)?,
+    );
     for topic in [TRUTH_POSE, ODOMETRY_POSE, SLAM_POSE] {
         let ch = w.add_channel(pose, topic, "protobuf", &none)?;
         channels.insert(topic, ch);
@@ -615,7 +620,11 @@ impl Sink for McapSink {
             delta: delta.copied(),
             pose: *pose,
         };
-        self.json(ODOMETRY, stamp_ns, &rec);
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        super::proto::encode(&rec, &mut buf);
+        self.write_bytes(ODOMETRY, stamp_ns, &buf);
+        self.buf = buf;
         if self
             .last_odometry_pose_ns
             .is_none_or(|last| stamp_ns >= last + ODOMETRY_POSE_PERIOD_NS)

@@ -9,6 +9,7 @@
 pub mod background;
 pub mod dataset;
 pub mod mcap;
+pub mod proto;
 pub mod replay;
 pub mod ros2;
 pub mod rrd;
@@ -19,8 +20,9 @@ use crate::geometry::Pose2;
 use crate::msg::OdometryDelta;
 
 /// One encoder reading's odometry: the increment since the previous reading (none at the first)
-/// and the odometry-only pose after it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+/// and the odometry-only pose after it. On the MCAP's `/odometry` in protobuf ([`proto`]); the
+/// serde form reads the JSON of logs written before 2026-12-21.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OdometryRecord {
     pub stamp_ns: u64,
     pub delta: Option<OdometryDelta>,

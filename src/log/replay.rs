@@ -194,7 +194,14 @@ impl Replayer<'_> {
     }
 
     /// One message after the start, in the order it was written.
-    fn message(&mut self, topic: &str, ns: u64, data: &[u8], sink: &mut dyn Sink) -> Result<()> {
+    fn message(
+        &mut self,
+        topic: &str,
+        encoding: &str,
+        ns: u64,
+        data: &[u8],
+        sink: &mut dyn Sink,
+    ) -> Result<()> {
         let Some(scenario) = &self.scenario else {
             bail!(
                 "{}: no {} record before the first message: not an mjslam log",
@@ -221,7 +228,24 @@ impl Replayer<'_> {
                 sink.wheel_ticks(&t);
             }
             topics::ODOMETRY => {
-                let o: OdometryRecord = self.json(topic, ns, data)?;
+                // protobuf since 2026-12-21; JSON in older logs.
+                let o: OdometryRecord = if encoding == "json" {
+                    self.json(topic, ns, data)?
+                } else {
+                    super::proto::decode(data).map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {e}",
+                            self.ctx(&format!("a {topic} message at t = {ns} ns"))
+                        )
+                    })?
+                };
+                // JSON had no NaN or infinity; protobuf has them, and the estimate must not.
+                if let Some((field, v)) = super::proto::non_finite(&o) {
+                    bail!(
+                        "{}: {field} is {v}, expected a finite number",
+                        self.ctx(&format!("a {topic} message at t = {ns} ns"))
+                    );
+                }
                 let est = self.est.as_mut().expect("built at the start");
                 est.on_odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose);
                 self.last_odometry = o.pose;
@@ -406,7 +430,13 @@ fn replay_into(
             let start: RunStart = r.json(topic, msg.log_time, &msg.data)?;
             r.start(start, sink)?;
         } else {
-            r.message(topic, msg.log_time, &msg.data, sink)?;
+            r.message(
+                topic,
+                &msg.channel.message_encoding,
+                msg.log_time,
+                &msg.data,
+                sink,
+            )?;
         }
     }
     let end = r.run_end(interrupted);

@@ -1,7 +1,8 @@
 """Reads an MCAP file with the PyPI `mcap` reader and prints what it found as JSON.
 
 Every message is read; JSON channels are parsed, protobuf channels decoded against the schema
-the file carries (mcap-protobuf-support). Exits non-zero on any read or decode error.
+the file carries (mcap-protobuf-support); /odometry's numbers are printed as decoded. Exits
+non-zero on any read or decode error.
 """
 import json
 import sys
@@ -19,6 +20,24 @@ last_time = {}
 examples = {}
 protobuf = DecoderFactory()
 decoders = {}
+odometry = []
+
+
+def odometry_row(o):
+    """An /odometry message's numbers: stamp, pose (x, y, θ), then, when it has an increment,
+    its start and stamp, (dx, dy, dθ) and the 9 covariance values; a field the message lacks is
+    null."""
+    has = o.HasField
+    row = [o.stamp_ns if has("stamp_ns") else None]
+    p = o.pose
+    row += [getattr(p, k) if has("pose") and p.HasField(k) else None for k in ("x", "y", "theta")]
+    if has("delta"):
+        d = o.delta
+        row += [getattr(d, k) if d.HasField(k) else None
+                for k in ("start_ns", "stamp_ns", "dx", "dy", "dtheta")]
+        row += list(d.covariance)
+    return row
+
 with open(path, "rb") as f:
     reader = make_reader(f)
     summary = reader.get_summary()
@@ -37,6 +56,8 @@ with open(path, "rb") as f:
             if channel.id not in decoders:
                 decoders[channel.id] = protobuf.decoder_for("protobuf", schema)
             value = decoders[channel.id](message.data)
+            if topic == "/odometry":
+                odometry.append(odometry_row(value))
             value = type(value).__name__
         else:
             raise SystemExit(f"{topic}: unexpected encoding {channel.message_encoding}")
@@ -52,6 +73,7 @@ print(json.dumps({
     "encodings": encodings,
     "last_time": last_time,
     "keys": examples,
+    "odometry": odometry,
     "metadata": metadata,
     "attachments": attachments,
     "chunks": len(summary.chunk_indexes) if summary else 0,
