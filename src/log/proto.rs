@@ -297,6 +297,48 @@ mod tests {
         }
     }
 
+    /// A float's bits: any at all, or one of the values a format is likely to get wrong.
+    fn word() -> impl proptest::strategy::Strategy<Value = u64> {
+        use proptest::prelude::*;
+        prop_oneof![
+            any::<u64>(),
+            Just((-0.0f64).to_bits()),
+            Just(0),
+            Just(f64::NAN.to_bits()),
+            Just(f64::NEG_INFINITY.to_bits()),
+            Just(1),
+        ]
+    }
+
+    proptest::proptest! {
+        /// Any record, every f64 bit pattern (NaN payloads too), comes back bit for bit; and
+        /// any bytes at all decode to a record or an error, never a panic.
+        #[test]
+        fn any_record_round_trips_and_any_bytes_decode_or_fail(
+            words in proptest::collection::vec(word(), 17),
+            delta: bool,
+            junk in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..256),
+        ) {
+            let f = |i: usize| f64::from_bits(words[i]);
+            let rec = OdometryRecord {
+                stamp_ns: words[0],
+                delta: delta.then(|| OdometryDelta {
+                    start_ns: words[1],
+                    stamp_ns: words[2],
+                    dx: f(3),
+                    dy: f(4),
+                    dtheta: f(5),
+                    covariance: [[f(6), f(7), f(8)], [f(9), f(10), f(11)], [f(12), f(13), f(14)]],
+                }),
+                pose: Pose2 { x: f(15), y: f(16), theta: f(3) },
+            };
+            let mut buf = Vec::new();
+            encode(&rec, &mut buf);
+            proptest::prop_assert_eq!(bits(&decode(&buf).unwrap()), bits(&rec));
+            let _ = decode(&junk);
+        }
+    }
+
     #[test]
     fn the_first_number_that_is_not_finite_is_named() {
         let rec = record(true);
