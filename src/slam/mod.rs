@@ -55,7 +55,7 @@ pub struct Params {
     /// association gate).
     pub duplicate_gate: Option<f64>,
     /// Iterations of a scan's batch update (1: the EKF; more: the iterated EKF, see
-    /// [`Slam::run_batch`]) and of JCBB's joint test ([`jcbb::joint_d2_iterated`]).
+    /// `Slam::run_batch`) and of JCBB's joint test ([`jcbb::joint_d2_iterated`]).
     pub iterations: u32,
 }
 
