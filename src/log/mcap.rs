@@ -331,7 +331,7 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
         Ok(w.add_schema(name, "jsonschema", &data)?)
     };
     let fox = |w: &mut McapWriter, s: Option<foxglove::Schema>| -> Result<u16> {
-        let s = s.expect("foxglove's well-known messages have schemas");
+        let s = s.expect("foxglove's well-known messages (and ours) have schemas");
         Ok(w.add_schema(&s.name, &s.encoding, &s.data)?)
     };
     let none = BTreeMap::new();
@@ -367,11 +367,7 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
         let ch = w.add_channel(id, topic, "json", &none)?;
         channels.insert(topic, ch);
     }
-    let odometry = w.add_schema(
-        super::proto::ODOMETRY_SCHEMA,
-        "protobuf",
-        super::proto::schema(),
-    )?;
+    let odometry = fox(w, OdometryRecord::get_schema())?;
     channels.insert(
         ODOMETRY,
         w.add_channel(odometry, ODOMETRY, "protobuf", &none)?,
@@ -620,11 +616,7 @@ impl Sink for McapSink {
             delta: delta.copied(),
             pose: *pose,
         };
-        let mut buf = std::mem::take(&mut self.buf);
-        buf.clear();
-        super::proto::encode(&rec, &mut buf);
-        self.write_bytes(ODOMETRY, stamp_ns, &buf);
-        self.buf = buf;
+        self.proto(ODOMETRY, stamp_ns, &rec);
         if self
             .last_odometry_pose_ns
             .is_none_or(|last| stamp_ns >= last + ODOMETRY_POSE_PERIOD_NS)

@@ -87,7 +87,30 @@ struct PoseMsg {
 
 /// `rec` in the protobuf encoding, appended to `buf`.
 pub fn encode(rec: &OdometryRecord, buf: &mut Vec<u8>) {
-    let msg = OdometryMsg {
+    let msg = message(rec);
+    buf.reserve(msg.encoded_len());
+    msg.encode_raw(buf);
+}
+
+/// So that the MCAP writes it as it writes Foxglove's messages (`McapSink::proto`).
+impl foxglove::Encode for OdometryRecord {
+    type Error = prost::EncodeError;
+
+    fn get_schema() -> Option<foxglove::Schema> {
+        Some(foxglove::Schema::new(ODOMETRY_SCHEMA, "protobuf", schema()))
+    }
+
+    fn get_message_encoding() -> String {
+        "protobuf".to_string()
+    }
+
+    fn encode(&self, buf: &mut impl prost::bytes::BufMut) -> Result<(), prost::EncodeError> {
+        message(self).encode(buf)
+    }
+}
+
+fn message(rec: &OdometryRecord) -> OdometryMsg {
+    OdometryMsg {
         stamp_ns: Some(rec.stamp_ns),
         delta: rec.delta.as_ref().map(|d| DeltaMsg {
             start_ns: Some(d.start_ns),
@@ -102,9 +125,7 @@ pub fn encode(rec: &OdometryRecord, buf: &mut Vec<u8>) {
             y: Some(rec.pose.y),
             theta: Some(rec.pose.theta),
         }),
-    };
-    buf.reserve(msg.encoded_len());
-    msg.encode_raw(buf);
+    }
 }
 
 /// One `/odometry` message read back; the error names what is wrong with it.

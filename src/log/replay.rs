@@ -146,18 +146,17 @@ impl Replayer<'_> {
         format!("{}: {what}", self.path.display())
     }
 
+    /// Where a message is, for its errors: the file, the topic and the time.
+    fn at(&self, topic: &str, ns: u64) -> String {
+        self.ctx(&format!("a {topic} message at t = {ns} ns"))
+    }
+
     fn json<T: serde::de::DeserializeOwned>(&self, topic: &str, ns: u64, data: &[u8]) -> Result<T> {
-        serde_json::from_slice(data)
-            .with_context(|| self.ctx(&format!("a {topic} message at t = {ns} ns")))
+        serde_json::from_slice(data).with_context(|| self.at(topic, ns))
     }
 
     fn proto<T: Decode>(&self, topic: &str, ns: u64, data: &[u8]) -> Result<T> {
-        T::decode(data).map_err(|e| {
-            anyhow::anyhow!(
-                "{}: {e}",
-                self.ctx(&format!("a {topic} message at t = {ns} ns"))
-            )
-        })
+        T::decode(data).map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))
     }
 
     /// The run's start: the recorded scenario, and the estimator built from it (or from the
@@ -232,18 +231,14 @@ impl Replayer<'_> {
                 let o: OdometryRecord = if encoding == "json" {
                     self.json(topic, ns, data)?
                 } else {
-                    super::proto::decode(data).map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: {e}",
-                            self.ctx(&format!("a {topic} message at t = {ns} ns"))
-                        )
-                    })?
+                    super::proto::decode(data)
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?
                 };
                 // JSON had no NaN or infinity; protobuf has them, and the estimate must not.
                 if let Some((field, v)) = super::proto::non_finite(&o) {
                     bail!(
                         "{}: {field} is {v}, expected a finite number",
-                        self.ctx(&format!("a {topic} message at t = {ns} ns"))
+                        self.at(topic, ns)
                     );
                 }
                 let est = self.est.as_mut().expect("built at the start");
