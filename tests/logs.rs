@@ -422,7 +422,7 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
         ("odometry", odo),
         ("slam", slam),
         ("map", map),
-        ("true path", color("/world/truth/path/00000")),
+        ("true path", color("/world/truth/path/00")),
     ] {
         assert!(luminance(c) >= 0.15, "{what}: {c:#010x}");
     }
@@ -439,7 +439,7 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
     let truth_top = [
         "/world/truth/marks",
         "/world/truth/robot",
-        "/world/truth/path/00000",
+        "/world/truth/path/00",
     ]
     .map(order)
     .into_iter()
@@ -449,7 +449,7 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
         "/world/slam/robot_ellipse",
         "/world/slam/map/marks",
         "/world/slam/map/mark_ellipses",
-        "/world/slam/path/00000",
+        "/world/slam/path/00",
     ] {
         assert!(order(e) > truth_top, "{e}: {} ≤ {truth_top}", order(e));
     }
@@ -488,13 +488,59 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
         "times at which the drawn path lacks samples"
     );
     // One piece every PIECE_S simulated seconds over the 20 s (and the sample at 20 s opens
-    // one).
-    assert_eq!(
-        v["path_pieces"]["truth"].as_u64(),
-        Some(20 / mjslam::log::rrd::PIECE_S + 1),
-        "one piece every {} s",
-        mjslam::log::rrd::PIECE_S
+    // one), each on a slot of its own, and no block yet.
+    let pieces = 20 / mjslam::log::rrd::PIECE_S + 1;
+    let mut expect: Vec<String> = (0..pieces)
+        .map(|i| format!("/world/truth/path/{i:02}"))
+        .collect();
+    expect.push("/world/truth/path/tail".into());
+    assert_eq!(v["path_entities"]["truth"], serde_json::json!(expect));
+}
+
+/// Longer than two of the paths' blocks: the slots are reused and the blocks keep what they
+/// drew, so the viewer still draws the whole path at every time, every pose sample is in it
+/// once, and the number of path entities is the slots', the tail's and the blocks'.
+#[test]
+fn rrd_path_of_a_long_run_is_whole_at_every_time_on_a_bounded_set_of_entities() {
+    use mjslam::log::rrd::{BLOCK_S, SLOTS};
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, rrd) = (dir.path().join("l.mcap"), dir.path().join("l.rrd"));
+    let seconds = 2 * BLOCK_S + 25;
+    let (capture, counts) = run_logged("office_long.toml", seconds as f64, &mcap, Some(&rrd));
+    let v = common::python(
+        "read_rrd_view.py",
+        &[&rrd, Path::new("2.9"), Path::new(&BLOCK_S.to_string())],
     );
+    assert_eq!(
+        v["truth_path_incomplete_at"],
+        serde_json::json!([]),
+        "times at which the drawn path lacks samples"
+    );
+    assert_eq!(
+        v["path_samples"]["truth"].as_u64(),
+        Some(counts[topics::TRUTH_POSE])
+    );
+    assert_eq!(
+        v["path_samples"]["odometry"].as_u64(),
+        Some(capture.odometry.len() as u64)
+    );
+    assert_eq!(
+        v["path_samples"]["slam"].as_u64(),
+        Some(capture.steps.len() as u64)
+    );
+    for who in ["truth", "odometry", "slam"] {
+        assert_eq!(
+            v["path_blocks"][who], 2,
+            "{who}: {}",
+            v["path_entities"][who]
+        );
+        assert_eq!(
+            v["path_entities"][who].as_array().unwrap().len() as u64,
+            SLOTS + 1 + 2,
+            "{who}: {}",
+            v["path_entities"][who]
+        );
+    }
 }
 
 #[test]

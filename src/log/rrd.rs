@@ -16,7 +16,7 @@
 //! | `world` | Transform3D (static) | the y mirror |
 //! | `world/truth/walls`, `world/truth/marks` | LineStrips2D, Points2D (static) | the true world |
 //! | `world/truth/walkers/NAME` | Points2D | each walker (a moving person or box) where it is, a disc of its footprint, at the lidar's rate |
-//! | `world/{truth,odometry,slam}/path/NNNNN`, `…/path/tail` | LineStrips2D | the paths, every pose sample: one entity per [`PIECE_S`] simulated seconds (NNNNN counts them) with a row each second, and the points since the last whole second in `tail`, a row every 0.1 s; each row carries its colour, width and draw order |
+//! | `world/{truth,odometry,slam}/path/NN`, `…/path/block/NNNNN`, `…/path/tail` | LineStrips2D | the paths, every pose sample: pieces of [`PIECE_S`] simulated seconds on [`SLOTS`] entities taken in turn (NN), a row each second; every [`BLOCK_S`] seconds the block's samples in one row of an entity of its own (NNNNN counts blocks); the points since the last whole second in `tail`, a row every 0.1 s; each row carries its colour, width and draw order |
 //! | `world/{truth,odometry,slam}/robot` | Points2D | where each thinks the robot is |
 //! | `world/slam/robot_ellipse` | LineStrips2D | the robot's 95% position ellipse |
 //! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses (the map: every 0.5 s of sim time, less often beyond 100 features: `log::MapSchedule`) |
@@ -71,8 +71,16 @@ pub const SCAN_TIMELINE: &str = "scan";
 
 /// The stream is cut into chunks (and written out) every this many simulated seconds.
 pub const CUT_S: u64 = 10;
-/// A path is drawn in pieces of this many simulated seconds, each an entity of its own.
-pub const PIECE_S: u64 = 5;
+/// A path is drawn in pieces of this many simulated seconds (one cut's worth: a cut carries a
+/// path's piece in one chunk)...
+pub const PIECE_S: u64 = 10;
+/// ...on this many entities, taken in turn...
+pub const SLOTS: u64 = 30;
+/// ...and every this many simulated seconds (the slots' round) the round's samples are logged
+/// once more, as one strip on an entity of its own, so the slots can be reused: a path's
+/// entities are the slots, the tail and one per [`BLOCK_S`] (a recording's memory while it is
+/// written, and the viewer's, grow with the number of entities; see [`PathPieces`]).
+pub const BLOCK_S: u64 = PIECE_S * SLOTS;
 
 /// Ellipses are drawn with this many segments (on screen they are small).
 const ELLIPSE_SEGMENTS: usize = 24;
@@ -170,18 +178,26 @@ fn check_listening(url: &str) -> Result<()> {
     )
 }
 
-/// One path, sent in pieces of [`PIECE_S`] simulated seconds, each piece its own entity
-/// (`…/path/NNNNN`, N counting pieces), so that a piece once complete stays on screen and the
-/// file grows linearly with the run. Within a piece its entity gets a row at every whole
-/// second (the piece so far), and the path's `…/path/tail` entity one every 0.1 s (the points
-/// since that second): at any time the two draw the path up to then, while a cut carries each
-/// path in a chunk per piece and one for the tail (it was one entity a second, and per-chunk
-/// work is most of what a recording costs to write).
+/// One path, sent in pieces of [`PIECE_S`] simulated seconds on [`SLOTS`] entities taken in
+/// turn (`…/path/NN`), and in blocks of [`BLOCK_S`] seconds (`…/path/block/NNNNN`, N counting
+/// blocks), so that what is drawn once stays on screen, the file grows linearly with the run
+/// and the number of entities grows by three (the three paths) every [`BLOCK_S`] seconds.
+/// Within a piece its slot gets a row at every whole second (the piece so far), and the path's
+/// `…/path/tail` entity one every 0.1 s (the points since that second). When a block is
+/// complete, its samples go in one row on its block entity (each sample is sent once more, not
+/// the path again); the slots then take the next block's pieces, a slot drawing its last
+/// block's piece (under that block's strip, the same points) until its new piece begins. At
+/// any time the blocks, slots and tail draw the whole path up to then.
+///
+/// It was one entity per piece (every 5 s): 720 more every 20 minutes, and rerun's file sink
+/// keeps a schema column per entity and component for the footer until the file is finished,
+/// ~28 KB an entity: an office run with --rrd took 54.8 MB at 20 minutes and 75.3 at 40.
 struct PathPieces {
     entity: &'static str,
     tail: String,
-    /// Carried in every row: a piece is a new entity every [`PIECE_S`] s, and a static style
-    /// of its own was a chunk of its own (a fifth of a recording's).
+    /// The slots' entity names.
+    slots: Vec<String>,
+    /// Carried in every row (a static style of its own would be a chunk of its own).
     style: PathStyle,
     piece: u64,
     second: u64,
@@ -191,6 +207,10 @@ struct PathPieces {
     /// Samples not yet in a tail row, and not yet in a row of the piece.
     tail_unsent: bool,
     piece_unsent: bool,
+    /// The block the samples are in, and its samples so far (from the last sample of the
+    /// block before).
+    block: u64,
+    block_points: Vec<(f32, f32)>,
 }
 
 impl PathPieces {
@@ -198,6 +218,7 @@ impl PathPieces {
         Self {
             entity,
             tail: format!("{entity}/tail"),
+            slots: (0..SLOTS).map(|i| format!("{entity}/{i:02}")).collect(),
             style: PathStyle {
                 color,
                 radius: 1.25,
@@ -209,17 +230,21 @@ impl PathPieces {
             tail_from: 0,
             tail_unsent: false,
             piece_unsent: false,
+            block: 0,
+            block_points: Vec::new(),
         }
     }
 
     /// Adds a pose sample at `stamp_ns`. A new second sends the piece so far and restarts the
-    /// tail; a new piece (every [`PIECE_S`] s) begins where the last one ended.
+    /// tail; a new piece (every [`PIECE_S`] s) begins where the last one ended, a new block
+    /// (every [`BLOCK_S`] s) sends the one before.
     fn push(&mut self, batch: &mut Batch, stamp_ns: u64, p: (f32, f32)) {
         let second = stamp_ns / SECOND_NS;
         if second != self.second {
             self.send_piece(batch);
             let piece = second / PIECE_S;
             if piece != self.piece {
+                self.end_block_before(batch, piece);
                 self.points = self.points.last().copied().into_iter().collect();
                 self.piece = piece;
             }
@@ -227,6 +252,7 @@ impl PathPieces {
             self.second = second;
         }
         self.points.push(p);
+        self.block_points.push(p);
         self.tail_unsent = true;
         self.piece_unsent = true;
     }
@@ -241,21 +267,40 @@ impl PathPieces {
         batch.path(&self.tail, strip, self.style);
     }
 
-    /// The piece so far, as a row of its entity.
+    /// The piece so far, as a row of its slot.
     fn send_piece(&mut self, batch: &mut Batch) {
         if !self.piece_unsent {
             return;
         }
         self.piece_unsent = false;
-        let entity = format!("{}/{:05}", self.entity, self.piece);
-        batch.path(&entity, self.points.clone(), self.style);
+        let slot = &self.slots[(self.piece % SLOTS) as usize];
+        batch.path(slot, self.points.clone(), self.style);
     }
 
-    /// Sends the piece so far if the sample at `stamp_ns` would begin a new piece: at a cut,
-    /// a piece's last row then goes with the piece's other rows instead of a chunk of its own.
+    /// Sends the block's samples as a row of its own entity if `piece` is in a later block,
+    /// and begins the next block at the last sample.
+    fn end_block_before(&mut self, batch: &mut Batch, piece: u64) {
+        let block = piece / SLOTS;
+        if block == self.block {
+            return;
+        }
+        let last = self.block_points.last().copied();
+        let strip = std::mem::replace(&mut self.block_points, last.into_iter().collect());
+        if !strip.is_empty() {
+            let entity = format!("{}/block/{:05}", self.entity, self.block);
+            batch.path(&entity, strip, self.style);
+        }
+        self.block = block;
+    }
+
+    /// Sends the piece so far (and the block, if complete) if the sample at `stamp_ns` would
+    /// begin a new piece: at a cut, a piece's last row then goes with the piece's other rows
+    /// instead of a chunk of its own, and a block's row before the cut.
     fn end_piece_before(&mut self, batch: &mut Batch, stamp_ns: u64) {
-        if (stamp_ns / SECOND_NS) / PIECE_S != self.piece {
+        let piece = (stamp_ns / SECOND_NS) / PIECE_S;
+        if piece != self.piece {
             self.send_piece(batch);
+            self.end_block_before(batch, piece);
         }
     }
 }
@@ -1047,5 +1092,129 @@ impl Sink for RrdSink {
             Some(e) => Err(e),
             None => Ok(()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    type Strip = Vec<(f32, f32)>;
+    /// A row sent: entity, time (s), strip.
+    type Row = (String, f64, Strip);
+    /// A sample: its time (s) and point.
+    type Sample = (f64, (f32, f32));
+
+    /// Drives one path as the sink does (20 Hz samples, a tail row every 0.1 s, a cut every
+    /// [`CUT_S`] s) and returns every row sent: (entity, time s, strip), and each sample's time.
+    fn drive(seconds: u64) -> (Vec<Row>, Vec<Sample>) {
+        let mut path = PathPieces::new("world/truth/path", TRUTH, order::TRUTH_PATH);
+        let mut batch = Batch::default();
+        let mut rows = Vec::new();
+        let drain = |batch: &mut Batch, rows: &mut Vec<_>| {
+            for ((entity, _), r) in std::mem::take(&mut batch.rows) {
+                assert!(
+                    r.lengths.iter().all(|&n| n == 1),
+                    "{entity}: one strip a row"
+                );
+                for (t, s) in r.times.into_iter().zip(r.strips) {
+                    rows.push((entity.clone(), t, s));
+                }
+            }
+        };
+        let (mut last_cut, mut last_tail) = (0, None);
+        let mut samples = Vec::new();
+        for k in 0..seconds * 20 {
+            let ns = k * 50_000_000;
+            if ns / SECOND_NS >= last_cut + CUT_S {
+                last_cut = ns / SECOND_NS;
+                path.end_piece_before(&mut batch, ns);
+                drain(&mut batch, &mut rows);
+            }
+            batch.now_s = ns as f64 * 1e-9;
+            // Distinct points, exact in f32.
+            let p = (k as f32, (k % 7) as f32);
+            path.push(&mut batch, ns, p);
+            samples.push((batch.now_s, p));
+            if last_tail.is_none_or(|t| ns >= t + PATH_SEND_NS) {
+                last_tail = Some(ns);
+                path.send(&mut batch);
+            }
+        }
+        path.send(&mut batch);
+        path.send_piece(&mut batch);
+        drain(&mut batch, &mut rows);
+        (rows, samples)
+    }
+
+    /// What a viewer draws at `t`: each entity's latest row at or before `t`.
+    fn drawn(rows: &[Row], t: f64) -> std::collections::HashSet<(u32, u32)> {
+        let mut latest: std::collections::BTreeMap<&str, (f64, &Strip)> = Default::default();
+        for (e, rt, s) in rows {
+            if *rt <= t && latest.get(e.as_str()).is_none_or(|(lt, _)| *rt >= *lt) {
+                latest.insert(e, (*rt, s));
+            }
+        }
+        latest
+            .values()
+            .flat_map(|(_, s)| s.iter().map(|p| (p.0.to_bits(), p.1.to_bits())))
+            .collect()
+    }
+
+    #[test]
+    fn a_path_scrubbed_to_any_time_is_drawn_whole_on_a_bounded_set_of_entities() {
+        // Two and a half blocks: the slots are reused twice.
+        let seconds = 2 * BLOCK_S + BLOCK_S / 2;
+        let (rows, samples) = drive(seconds);
+        let entities: std::collections::BTreeSet<&str> =
+            rows.iter().map(|(e, _, _)| e.as_str()).collect();
+        let blocks = entities.iter().filter(|e| e.contains("/block/")).count();
+        assert_eq!(blocks, 2, "{entities:?}");
+        assert_eq!(entities.len(), SLOTS as usize + 1 + 2, "{entities:?}");
+        // Every time around each piece's and block's boundaries, and a grid: everything up to
+        // 0.1 s before (the tail's period) is on screen.
+        let mut times: Vec<f64> = (0..seconds).map(|q| q as f64 + 0.13).collect();
+        for b in (0..seconds).step_by(PIECE_S as usize) {
+            for d in [-0.015, -0.005, 0.0, 0.005, 0.015, 0.995, 1.005] {
+                times.push(b as f64 + d);
+            }
+        }
+        for t in times {
+            let on = drawn(&rows, t);
+            let missing = samples
+                .iter()
+                .filter(|(ts, p)| {
+                    *ts <= t - 0.1 - 1e-9 && !on.contains(&(p.0.to_bits(), p.1.to_bits()))
+                })
+                .count();
+            assert_eq!(missing, 0, "t = {t}: {missing} samples not drawn");
+        }
+        // Nothing from the future is drawn.
+        for t in [0.5, BLOCK_S as f64 - 0.5, BLOCK_S as f64 + 3.5] {
+            let on = drawn(&rows, t);
+            let ahead = samples
+                .iter()
+                .filter(|(ts, p)| *ts > t + 1e-9 && on.contains(&(p.0.to_bits(), p.1.to_bits())))
+                .count();
+            assert_eq!(ahead, 0, "t = {t}: {ahead} samples from later drawn");
+        }
+        // A block is its samples in order, from the last of the block before.
+        let block1 = &rows
+            .iter()
+            .find(|(e, _, _)| e.ends_with("/block/00001"))
+            .unwrap()
+            .2;
+        let k0 = (BLOCK_S * 20 - 1) as usize;
+        let expect: Vec<(f32, f32)> = samples[k0..k0 + block1.len()].iter().map(|s| s.1).collect();
+        assert_eq!(block1.len() as u64, BLOCK_S * 20 + 1);
+        assert_eq!(block1, &expect);
+        // Each sample is sent at most once in a block row: blocks hold the run's samples once
+        // (plus the one each shares with the one before).
+        let in_blocks: usize = rows
+            .iter()
+            .filter(|(e, _, _)| e.contains("/block/"))
+            .map(|(_, _, s)| s.len())
+            .sum();
+        assert_eq!(in_blocks as u64, 2 * BLOCK_S * 20 + 1);
     }
 }
