@@ -31,7 +31,8 @@
 //! **Timelines.** `sim_time` (simulated time) and `scan` (how many scans so far: step through a
 //! run scan by scan). Rerun's wall-clock `log_time` is off.
 //!
-//! **Cost.** Rows are not logged one by one: every [`CUT_S`] simulated seconds, each entity's
+//! **Cost.** Rows are not logged one by one: every [`CUT_S`] simulated seconds
+//! ([`STREAM_CUT_S`] to a viewer), each entity's
 //! rows are sent as one chunk (`send_columns`; an entity's rows of two archetypes at the same
 //! times, as the scan's, as one), and every lasting entity's style (colour, radius, draw order)
 //! is static, logged once; so the logging calls and chunks are per entity and cut, not per step
@@ -41,10 +42,11 @@
 //! is logged on `log::MapSchedule` (every 0.5 s up to 100 features); ellipses have 24 segments.
 //!
 //! **Determinism.** The recording id is derived from the resolved scenario (seed included) and
-//! the sink's role (`run`, `replay`), both timelines come from the simulation, and the stream is cut into chunks every [`CUT_S`] simulated seconds rather than
-//! on a wall-clock timer; so two runs of a scenario with one seed write the same content
-//! (`rerun rrd compare --unordered`), and a crash loses at most the last [`CUT_S`] simulated
-//! seconds.
+//! the sink's role (`run`, `replay`), both timelines come from the simulation, and a file is
+//! cut into chunks every [`CUT_S`] simulated seconds rather than on a wall-clock timer; so two
+//! runs of a scenario with one seed write the same content (`rerun rrd compare --unordered`),
+//! and a crash (not an interrupt, which finishes the file) loses at most the last [`CUT_S`]
+//! simulated seconds of it.
 
 use std::net::ToSocketAddrs;
 use std::path::{Path, PathBuf};
@@ -69,13 +71,17 @@ pub const TIMELINE: &str = "sim_time";
 /// A second timeline: how many scans the run has had (step through a run scan by scan).
 pub const SCAN_TIMELINE: &str = "scan";
 
-/// The stream is cut into chunks (and written out) every this many simulated seconds.
-pub const CUT_S: u64 = 10;
-/// A path is drawn in pieces of this many simulated seconds (one cut's worth: a cut carries a
+/// A file is cut into chunks (and written out) every this many simulated seconds: rerun's SDK
+/// works per chunk (encoding, and the file's footer, which keeps a row per chunk in memory until
+/// the file is finished), and a cut makes one chunk per entity.
+pub const CUT_S: u64 = 30;
+/// A stream to a viewer (`--connect`, `--spawn`) is cut this often, so that it moves.
+pub const STREAM_CUT_S: u64 = 10;
+/// A path is drawn in pieces of this many simulated seconds (a file's cut: a cut carries a
 /// path's piece in one chunk)...
-pub const PIECE_S: u64 = 10;
+pub const PIECE_S: u64 = 30;
 /// ...on this many entities, taken in turn...
-pub const SLOTS: u64 = 30;
+pub const SLOTS: u64 = 10;
 /// ...and every this many simulated seconds (the slots' round) the round's samples are logged
 /// once more, as one strip on an entity of its own, so the slots can be reused: a path's
 /// entities are the slots, the tail and one per [`BLOCK_S`] (a recording's memory while it is
@@ -675,13 +681,18 @@ impl RrdSink {
         }
     }
 
-    /// Sets the time; every [`CUT_S`] simulated seconds, cuts the chunks and writes them out.
+    /// Sets the time; every [`CUT_S`] simulated seconds ([`STREAM_CUT_S`] to a viewer), cuts the
+    /// chunks and writes them out.
     fn time(&mut self, ns: u64) {
         if self.rec.is_none() {
             return;
         }
         let second = ns / 1_000_000_000;
-        if second >= self.last_flush_s + CUT_S {
+        let cut = match self.target {
+            Target::File(_) => CUT_S,
+            _ => STREAM_CUT_S,
+        };
+        if second >= self.last_flush_s + cut {
             self.last_flush_s = second;
             for path in &mut self.paths {
                 path.end_piece_before(&mut self.batch, ns);
