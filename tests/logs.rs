@@ -246,6 +246,16 @@ fn mcap_is_read_by_the_python_reader_with_every_channel_decoded() {
         "chunked: {}",
         r["chunks"]
     );
+    // The summary indexes every chunk the file holds (the patched writer keeps the indexes as
+    // their encoded records: vendor/mcap/PATCHED.md, 5), and its statistics agree.
+    assert_eq!(
+        r["chunks"], r["chunk_records"],
+        "chunk indexes against chunks"
+    );
+    assert_eq!(
+        r["chunks"], r["statistics_chunks"],
+        "statistics' chunk count"
+    );
     assert_eq!(r["compression"], serde_json::json!(["lz4"]));
     assert_eq!(r["metadata"], serde_json::json!(["mjslam"]));
     assert_eq!(

@@ -395,11 +395,14 @@ impl Batch {
         self.row(entity, Kind::Pose, 1).poses.push(p);
     }
 
-    /// Logs `style` as `entity`'s static components, the first time only.
-    fn style(&mut self, entity: &str, style: &dyn rerun::AsComponents) {
-        if self.styled.insert(entity.to_owned()) {
+    /// Logs what `style` builds as `entity`'s static components, the first time only (rerun's
+    /// archetype builders serialize as they go: building a style at every step and dropping
+    /// it cost the writer ~15 M instructions a two_rows run).
+    fn style<A: rerun::AsComponents>(&mut self, entity: &str, style: impl FnOnce() -> A) {
+        if !self.styled.contains(entity) {
+            self.styled.insert(entity.to_owned());
             self.statics
-                .push((entity.to_owned(), style.as_serialized_batches()));
+                .push((entity.to_owned(), style().as_serialized_batches()));
         }
     }
 
@@ -450,18 +453,18 @@ impl Batch {
             Kind::Strips if !r.styles.is_empty() => {
                 // Path rows: one strip and one style each.
                 debug_assert!(r.lengths.iter().all(|&n| n == 1));
-                LineStrips2D::update_fields()
-                    .with_strips(r.strips)
+                let mut a = LineStrips2D::update_fields()
                     .with_colors(r.styles.iter().map(|s| s.color))
                     .with_radii(r.styles.iter().map(|s| Radius::new_ui_points(s.radius)))
-                    .with_many_draw_order(r.styles.iter().map(|s| s.order))
-                    .columns(r.lengths)?
-                    .collect()
+                    .with_many_draw_order(r.styles.iter().map(|s| s.order));
+                a.strips = Some(strips_batch(&r.strips));
+                a.columns(r.lengths)?.collect()
             }
-            Kind::Strips => LineStrips2D::update_fields()
-                .with_strips(r.strips)
-                .columns(r.lengths)?
-                .collect(),
+            Kind::Strips => {
+                let mut a = LineStrips2D::update_fields();
+                a.strips = Some(strips_batch(&r.strips));
+                a.columns(r.lengths)?.collect()
+            }
             Kind::Scalar => Scalars::update_fields()
                 .with_scalars(r.values)
                 .columns(r.lengths)?
@@ -478,6 +481,40 @@ impl Batch {
                 .collect(),
         })
     }
+}
+
+/// `strips` as the `LineStrips2D:strips` component, built straight into arrow: what rerun's
+/// own serialization of them makes (`LineStrip2D::to_arrow`, a `Vec` a strip and an `Option` a
+/// point on the way), for a tenth of the instructions (it was ~18 M a two_rows run, most of
+/// them the paths' rows).
+fn strips_batch(strips: &[Vec<(f32, f32)>]) -> rerun::SerializedComponentBatch {
+    use rerun::external::arrow::array::{Array as _, FixedSizeListArray, Float32Array, ListArray};
+    use rerun::external::arrow::buffer::OffsetBuffer;
+    use rerun::external::arrow::datatypes::{DataType, Field};
+    use std::sync::Arc;
+    let mut values = vec![0.0f32; 2 * strips.iter().map(Vec::len).sum::<usize>()];
+    let mut rest = values.as_mut_slice();
+    for strip in strips {
+        let (head, tail) = rest.split_at_mut(2 * strip.len());
+        for (v, &(x, y)) in head.chunks_exact_mut(2).zip(strip) {
+            v[0] = x;
+            v[1] = y;
+        }
+        rest = tail;
+    }
+    let points = FixedSizeListArray::new(
+        Arc::new(Field::new("item", DataType::Float32, false)),
+        2,
+        Arc::new(Float32Array::from(values)),
+        None,
+    );
+    let list = ListArray::new(
+        Arc::new(Field::new("item", points.data_type().clone(), false)),
+        OffsetBuffer::<i32>::from_lengths(strips.iter().map(Vec::len)),
+        Arc::new(points),
+        None,
+    );
+    rerun::SerializedComponentBatch::new(Arc::new(list), LineStrips2D::descriptor_strips())
 }
 
 /// One entity's rows since the last cut, as columns: one chunk.
@@ -793,13 +830,12 @@ impl RrdSink {
             .collect();
         let b = &mut self.batch;
         b.pose("world/scan", robot.oplus(&self.sensor));
-        b.style(
-            "world/scan",
-            &Points2D::update_fields()
+        b.style("world/scan", || {
+            Points2D::update_fields()
                 .with_radii([Radius::new_ui_points(1.5)])
                 .with_colors([SCAN])
-                .with_draw_order(order::SCAN),
-        );
+                .with_draw_order(order::SCAN)
+        });
         b.points("world/scan", points);
     }
 
@@ -816,26 +852,24 @@ impl RrdSink {
             ),
             ("world/slam/robot", step.pose, SLAM, order::SLAM_ROBOT),
         ] {
-            b.style(
-                entity,
-                &Points2D::update_fields()
+            b.style(entity, || {
+                Points2D::update_fields()
                     .with_radii([Radius::new_ui_points(3.0)])
                     .with_colors([c])
-                    .with_draw_order(o),
-            );
+                    .with_draw_order(o)
+            });
             b.points(entity, vec![pt(p.x, p.y)]);
         }
         let ellipse = ellipse(
             [step.pose.x, step.pose.y],
             position_block(&step.pose_covariance),
         );
-        b.style(
-            "world/slam/robot_ellipse",
-            &LineStrips2D::update_fields()
+        b.style("world/slam/robot_ellipse", || {
+            LineStrips2D::update_fields()
                 .with_colors([SLAM])
                 .with_radii([Radius::new_ui_points(1.0)])
-                .with_draw_order(order::SLAM_ELLIPSE),
-        );
+                .with_draw_order(order::SLAM_ELLIPSE)
+        });
         b.strips("world/slam/robot_ellipse", vec![polyline(ellipse)]);
     }
 
@@ -863,40 +897,36 @@ impl RrdSink {
         }
         if !self.still_empty("world/slam/map/marks", marks.len()) {
             let b = &mut self.batch;
-            b.style(
-                "world/slam/map/marks",
-                &Points2D::update_fields()
+            b.style("world/slam/map/marks", || {
+                Points2D::update_fields()
                     .with_radii([Radius::new_ui_points(2.5)])
                     .with_colors([MAP])
-                    .with_draw_order(order::MAP_MARKS),
-            );
+                    .with_draw_order(order::MAP_MARKS)
+            });
             b.points("world/slam/map/marks", marks);
-            b.style(
-                "world/slam/map/mark_ellipses",
-                &LineStrips2D::update_fields()
+            b.style("world/slam/map/mark_ellipses", || {
+                LineStrips2D::update_fields()
                     .with_colors([MAP])
                     .with_radii([Radius::new_ui_points(1.0)])
-                    .with_draw_order(order::MAP_ELLIPSES),
-            );
+                    .with_draw_order(order::MAP_ELLIPSES)
+            });
             b.strips("world/slam/map/mark_ellipses", ellipses);
         }
         if !self.still_empty("world/slam/map/lines", lines.len()) {
             let b = &mut self.batch;
-            b.style(
-                "world/slam/map/lines",
-                &LineStrips2D::update_fields()
+            b.style("world/slam/map/lines", || {
+                LineStrips2D::update_fields()
                     .with_colors([MAP])
                     .with_radii([Radius::new_ui_points(2.0)])
-                    .with_draw_order(order::MAP_LINES),
-            );
+                    .with_draw_order(order::MAP_LINES)
+            });
             b.strips("world/slam/map/lines", lines);
-            b.style(
-                "world/slam/map/line_bands",
-                &LineStrips2D::update_fields()
+            b.style("world/slam/map/line_bands", || {
+                LineStrips2D::update_fields()
                     .with_colors([0xFF4D6A80])
                     .with_radii([Radius::new_ui_points(0.5)])
-                    .with_draw_order(order::MAP_ELLIPSES),
-            );
+                    .with_draw_order(order::MAP_ELLIPSES)
+            });
             b.strips("world/slam/map/line_bands", bands);
         }
     }
@@ -914,13 +944,12 @@ impl RrdSink {
             .pose("world/perception", robot.oplus(&self.sensor));
         if !self.still_empty("world/perception/marks", marks.len()) {
             let b = &mut self.batch;
-            b.style(
-                "world/perception/marks",
-                &Points2D::update_fields()
+            b.style("world/perception/marks", || {
+                Points2D::update_fields()
                     .with_radii([Radius::new_ui_points(4.0)])
                     .with_colors([PERCEPTION])
-                    .with_draw_order(order::PERCEPTION),
-            );
+                    .with_draw_order(order::PERCEPTION)
+            });
             b.points(
                 "world/perception/marks",
                 marks
@@ -931,13 +960,12 @@ impl RrdSink {
         }
         if !self.still_empty("world/perception/lines", lines.len()) {
             let b = &mut self.batch;
-            b.style(
-                "world/perception/lines",
-                &LineStrips2D::update_fields()
+            b.style("world/perception/lines", || {
+                LineStrips2D::update_fields()
                     .with_colors([PERCEPTION])
                     .with_radii([Radius::new_ui_points(1.5)])
-                    .with_draw_order(order::PERCEPTION),
-            );
+                    .with_draw_order(order::PERCEPTION)
+            });
             b.strips(
                 "world/perception/lines",
                 lines
@@ -1004,13 +1032,12 @@ impl Sink for RrdSink {
         self.time(stamp_ns);
         for w in walkers {
             let entity = format!("world/truth/walkers/{}", w.name);
-            self.batch.style(
-                &entity,
-                &Points2D::update_fields()
+            self.batch.style(&entity, || {
+                Points2D::update_fields()
                     .with_colors([WALKER])
                     .with_radii([Radius::new_scene_units(w.radius as f32)])
-                    .with_draw_order(0.5),
-            );
+                    .with_draw_order(0.5)
+            });
             self.batch
                 .points(&entity, vec![pt(w.position[0], w.position[1])]);
         }
@@ -1170,6 +1197,34 @@ mod tests {
             .values()
             .flat_map(|(_, s)| s.iter().map(|p| (p.0.to_bits(), p.1.to_bits())))
             .collect()
+    }
+
+    #[test]
+    fn strips_built_straight_into_arrow_are_what_rerun_serializes() {
+        let strips = vec![
+            vec![(0.0, 1.0), (2.5, -3.0), (f32::MIN_POSITIVE, 1e30)],
+            vec![],
+            vec![(-0.0, f32::NAN)],
+            (0..1000).map(|k| (k as f32 * 0.1, -(k as f32))).collect(),
+        ];
+        let ours = strips_batch(&strips);
+        let theirs = LineStrips2D::update_fields()
+            .with_strips(strips.clone())
+            .strips
+            .unwrap();
+        assert_eq!(ours.descriptor, theirs.descriptor);
+        assert_eq!(ours.array.data_type(), theirs.array.data_type());
+        // Bit for bit (NaN included): the arrays' buffers are equal.
+        assert_eq!(ours.array.to_data(), theirs.array.to_data());
+        assert_eq!(strips_batch(&[]).array.to_data(), {
+            let none: Vec<Vec<(f32, f32)>> = Vec::new();
+            LineStrips2D::update_fields()
+                .with_strips(none)
+                .strips
+                .unwrap()
+                .array
+                .to_data()
+        });
     }
 
     #[test]

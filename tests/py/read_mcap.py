@@ -9,6 +9,8 @@ import sys
 from collections import Counter
 
 from mcap.reader import make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
 path = sys.argv[1]
@@ -66,6 +68,9 @@ with open(path, "rb") as f:
             examples[topic] = sorted(value.keys())
     metadata = [m.name for m in reader.iter_metadata()]
     attachments = [a.name for a in reader.iter_attachments()]
+# The chunk records in the file, read front to back (not through the summary's index).
+with open(path, "rb") as f:
+    chunk_records = sum(isinstance(r, Chunk) for r in StreamReader(f, emit_chunks=True).records)
 print(json.dumps({
     "counts": counts,
     "decoded": decoded,
@@ -77,6 +82,8 @@ print(json.dumps({
     "metadata": metadata,
     "attachments": attachments,
     "chunks": len(summary.chunk_indexes) if summary else 0,
+    "chunk_records": chunk_records,
+    "statistics_chunks": summary.statistics.chunk_count if summary and summary.statistics else None,
     "compression": sorted({c.compression for c in summary.chunk_indexes}) if summary else [],
     "statistics_messages": summary.statistics.message_count if summary and summary.statistics else None,
 }))
