@@ -188,6 +188,12 @@ struct LogArgs {
     /// Write the run to this rerun recording (.rrd, rerun 0.36).
     #[arg(long)]
     rrd: Option<PathBuf>,
+    /// Leave rerun's footer (its index of the file's chunks) out of the .rrd, so that the
+    /// writer's memory stays flat over a run of many hours (the footer's rows take ~4 MB a
+    /// simulated hour until the end). Rerun reads the file all the same, seeking less quickly;
+    /// `rerun rrd optimize FILE -o OUT` writes a copy with a footer.
+    #[arg(long, requires = "rrd")]
+    rrd_no_footer: bool,
     /// Stream the run to a running rerun viewer (gRPC; default rerun+http://127.0.0.1:9876/proxy,
     /// where `rerun` listens).
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = mjslam::log::rrd::DEFAULT_URL)]
@@ -222,7 +228,10 @@ impl LogArgs {
         }
         use mjslam::log::rrd::Target;
         let mut rrd = |target: Target, name: String| -> Result<()> {
-            let sink = RrdSink::new(target, role)?;
+            let mut sink = RrdSink::new(target.clone(), role)?;
+            if self.rrd_no_footer && matches!(target, Target::File(_)) {
+                sink = sink.without_footer();
+            }
             tee.sinks.push(Box::new(Background::spawn(&name, sink)?));
             Ok(())
         };

@@ -612,6 +612,77 @@ fn same_seed_same_rrd_content_and_another_seed_differs() {
     assert_ne!(ia, ic);
 }
 
+/// `--rrd-no-footer`: the same recording without rerun's footer. Rerun reads it whole (the
+/// content compares equal to the run with a footer), `rerun rrd verify` names the missing
+/// footer and passes without the footer check, and `rerun rrd optimize` makes a copy that
+/// passes with it.
+#[test]
+fn rrd_without_its_footer_is_the_same_recording_and_optimize_adds_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = common::repo().join("scenarios/two_rows.toml");
+    let run = |name: &str, extra: &[&str]| {
+        let rrd = dir.path().join(name);
+        let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+            .args(["run", scenario.to_str().unwrap(), "--duration", "15"])
+            .arg("--rrd")
+            .arg(&rrd)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        rrd
+    };
+    let (with, without) = (
+        run("with.rrd", &[]),
+        run("without.rrd", &["--rrd-no-footer"]),
+    );
+    let rerun = |args: &[&str], files: &[&Path]| {
+        Command::new(common::venv("rerun"))
+            .args(args)
+            .args(files)
+            .output()
+            .unwrap()
+    };
+    let same = rerun(&["rrd", "compare", "--unordered"], &[&with, &without]);
+    assert!(
+        same.status.success(),
+        "{}",
+        String::from_utf8_lossy(&same.stderr)
+            .chars()
+            .take(2000)
+            .collect::<String>()
+    );
+    common::assert_rrd_verifies(&with, "with its footer");
+    let strict = rerun(&["rrd", "verify"], &[&without]);
+    assert!(!strict.status.success(), "verify without a footer");
+    assert!(
+        String::from_utf8_lossy(&strict.stderr).contains("Missing RRD footer"),
+        "{}",
+        String::from_utf8_lossy(&strict.stderr)
+    );
+    let loose = rerun(&["rrd", "verify", "--check-footers=false"], &[&without]);
+    assert!(
+        loose.status.success(),
+        "{}",
+        String::from_utf8_lossy(&loose.stderr)
+    );
+    let optimized = dir.path().join("optimized.rrd");
+    let o = rerun(
+        &["rrd", "optimize", "-o", optimized.to_str().unwrap()],
+        &[&without],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_rrd_verifies(&optimized, "optimized");
+    // Without a footer the file is smaller by it.
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len();
+    assert!(
+        size(&without) < size(&with),
+        "{} against {}",
+        size(&without),
+        size(&with)
+    );
+}
+
 /// Bit for bit: f64 equality of every pose and covariance entry, of the map and of every
 /// association decision. (The metrics' heading error is left out: it compares with the true
 /// heading, which the log keeps as a quaternion.)

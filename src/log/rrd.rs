@@ -538,6 +538,8 @@ impl Chunk {
 pub struct RrdSink {
     target: Target,
     role: &'static str,
+    /// Whether a file ends with rerun's footer ([`RrdSink::without_footer`]).
+    footer: bool,
     rec: Option<RecordingStream>,
     sensor: Pose2,
     paths: [PathPieces; 3],
@@ -638,6 +640,7 @@ impl RrdSink {
         Ok(Self {
             target,
             role,
+            footer: true,
             rec: None,
             sensor: Pose2::default(),
             paths: [
@@ -662,6 +665,18 @@ impl RrdSink {
         })
     }
 
+    /// A file without rerun's footer (`run --rrd-no-footer`): the footer is rerun's index of
+    /// the file's chunks (for random access), and rerun's file writer keeps its rows in memory
+    /// until the end (~4 MB a simulated hour of an office run, and its encoding at the end);
+    /// without it the writer's memory stays flat over hours. The file is still a whole
+    /// recording for the viewer and `rerun rrd verify --check-footers=false`, but has no end
+    /// record (a finished file and one cut at a chunk's end read alike); `rerun rrd optimize`
+    /// writes a copy with a footer. No effect on a stream to a viewer.
+    pub fn without_footer(mut self) -> Self {
+        self.footer = false;
+        self
+    }
+
     /// Opens the stream: the id from the scenario and role, no wall-clock timeline, chunks cut
     /// every [`CUT_S`] simulated seconds (see the module's doc).
     fn open(&mut self, start: &RunStart) -> Result<RecordingStream> {
@@ -678,7 +693,15 @@ impl RrdSink {
             });
         let what = self.target.describe();
         let rec = match &self.target {
-            Target::File(path) => builder.save(path),
+            Target::File(path) if self.footer => builder.save(path),
+            Target::File(path) => rerun::sink::FileSink::with_options(
+                path,
+                rerun::sink::FileSinkOptions {
+                    write_footer: false,
+                },
+            )
+            .map_err(rerun::RecordingStreamError::from)
+            .and_then(|sink| builder.set_sinks((sink,))),
             Target::Connect(url) => builder.connect_grpc_opts(url.clone()),
             Target::Spawn => builder.spawn(),
         }
