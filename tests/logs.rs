@@ -477,20 +477,7 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
         );
     }
     // Every pose sample is on the paths (not one a second).
-    let truth_samples = counts[topics::TRUTH_POSE];
-    assert_eq!(
-        v["path_samples"]["truth"].as_u64(),
-        Some(truth_samples),
-        "{v}"
-    );
-    assert_eq!(
-        v["path_samples"]["odometry"].as_u64(),
-        Some(capture.odometry.len() as u64)
-    );
-    assert_eq!(
-        v["path_samples"]["slam"].as_u64(),
-        Some(capture.steps.len() as u64)
-    );
+    assert_every_pose_sample_in_its_path(&v, counts[topics::TRUTH_POSE], &capture);
     // Scrubbed to any time, the viewer draws the whole path up to then (pieces and tail).
     assert_eq!(
         v["truth_path_incomplete_at"],
@@ -505,6 +492,28 @@ fn rrd_shows_the_world_upright_with_estimates_above_a_visible_truth_and_a_bluepr
         .collect();
     expect.push("/world/truth/path/tail".into());
     assert_eq!(v["path_entities"]["truth"], serde_json::json!(expect));
+}
+
+/// Each drawn path (read_rrd_view.py's `path_samples`) holds every pose sample of its source
+/// once: the true poses logged, the odometry's and the SLAM steps' of the run.
+fn assert_every_pose_sample_in_its_path(
+    v: &serde_json::Value,
+    truth_samples: u64,
+    capture: &Capture,
+) {
+    assert_eq!(
+        v["path_samples"]["truth"].as_u64(),
+        Some(truth_samples),
+        "{v}"
+    );
+    assert_eq!(
+        v["path_samples"]["odometry"].as_u64(),
+        Some(capture.odometry.len() as u64)
+    );
+    assert_eq!(
+        v["path_samples"]["slam"].as_u64(),
+        Some(capture.steps.len() as u64)
+    );
 }
 
 /// Longer than two of the paths' blocks: the slots are reused and the blocks keep what they
@@ -526,18 +535,7 @@ fn rrd_path_of_a_long_run_is_whole_at_every_time_on_a_bounded_set_of_entities() 
         serde_json::json!([]),
         "times at which the drawn path lacks samples"
     );
-    assert_eq!(
-        v["path_samples"]["truth"].as_u64(),
-        Some(counts[topics::TRUTH_POSE])
-    );
-    assert_eq!(
-        v["path_samples"]["odometry"].as_u64(),
-        Some(capture.odometry.len() as u64)
-    );
-    assert_eq!(
-        v["path_samples"]["slam"].as_u64(),
-        Some(capture.steps.len() as u64)
-    );
+    assert_every_pose_sample_in_its_path(&v, counts[topics::TRUTH_POSE], &capture);
     for who in ["truth", "odometry", "slam"] {
         assert_eq!(
             v["path_blocks"][who], 2,
