@@ -397,7 +397,7 @@ impl Batch {
 
     /// Logs what `style` builds as `entity`'s static components, the first time only (rerun's
     /// archetype builders serialize as they go: building a style at every step and dropping
-    /// it cost the writer ~15 M instructions a two_rows run).
+    /// it cost the writer ~20 M instructions a two_rows run).
     fn style<A: rerun::AsComponents>(&mut self, entity: &str, style: impl FnOnce() -> A) {
         if !self.styled.contains(entity) {
             self.styled.insert(entity.to_owned());
@@ -485,8 +485,8 @@ impl Batch {
 
 /// `strips` as the `LineStrips2D:strips` component, built straight into arrow: what rerun's
 /// own serialization of them makes (`LineStrip2D::to_arrow`, a `Vec` a strip and an `Option` a
-/// point on the way), for a tenth of the instructions (it was ~18 M a two_rows run, most of
-/// them the paths' rows).
+/// point on the way), for a fifth of the instructions (3.7 M instead of 17.8 M a two_rows run,
+/// most of them the paths' rows).
 fn strips_batch(strips: &[Vec<(f32, f32)>]) -> rerun::SerializedComponentBatch {
     use rerun::external::arrow::array::{Array as _, FixedSizeListArray, Float32Array, ListArray};
     use rerun::external::arrow::buffer::OffsetBuffer;
