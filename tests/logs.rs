@@ -551,6 +551,28 @@ fn rrd_path_of_a_long_run_is_whole_at_every_time_on_a_bounded_set_of_entities() 
     }
 }
 
+/// `rerun rrd compare --unordered X Y`: whether two recordings hold the same chunks.
+fn rrd_compare(x: &Path, y: &Path) -> std::process::Output {
+    Command::new(common::venv("rerun"))
+        .args(["rrd", "compare", "--unordered"])
+        .args([x, y])
+        .output()
+        .unwrap()
+}
+
+/// Asserts that rerun finds the same content in `x` and `y` (the start of its report if not).
+fn assert_same_rrd_content(x: &Path, y: &Path) {
+    let same = rrd_compare(x, y);
+    assert!(
+        same.status.success(),
+        "{}",
+        String::from_utf8_lossy(&same.stderr)
+            .chars()
+            .take(2000)
+            .collect::<String>()
+    );
+}
+
 #[test]
 fn same_seed_same_rrd_content_and_another_seed_differs() {
     let dir = tempfile::tempdir().unwrap();
@@ -574,24 +596,9 @@ fn same_seed_same_rrd_content_and_another_seed_differs() {
         rrd
     };
     let (a, b, c) = (run("a.rrd", "7"), run("b.rrd", "7"), run("c.rrd", "8"));
-    let compare = |x: &Path, y: &Path| {
-        Command::new(common::venv("rerun"))
-            .args(["rrd", "compare", "--unordered"])
-            .args([x, y])
-            .output()
-            .unwrap()
-    };
-    let same = compare(&a, &b);
+    assert_same_rrd_content(&a, &b);
     assert!(
-        same.status.success(),
-        "{}",
-        String::from_utf8_lossy(&same.stderr)
-            .chars()
-            .take(2000)
-            .collect::<String>()
-    );
-    assert!(
-        !compare(&a, &c).status.success(),
+        !rrd_compare(&a, &c).status.success(),
         "another seed must differ"
     );
     // The recording id comes from the scenario and seed.
@@ -641,15 +648,7 @@ fn rrd_without_its_footer_is_the_same_recording_and_optimize_adds_one() {
             .output()
             .unwrap()
     };
-    let same = rerun(&["rrd", "compare", "--unordered"], &[&with, &without]);
-    assert!(
-        same.status.success(),
-        "{}",
-        String::from_utf8_lossy(&same.stderr)
-            .chars()
-            .take(2000)
-            .collect::<String>()
-    );
+    assert_same_rrd_content(&with, &without);
     common::assert_rrd_verifies(&with, "with its footer");
     let strict = rerun(&["rrd", "verify"], &[&without]);
     assert!(!strict.status.success(), "verify without a footer");
