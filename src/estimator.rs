@@ -10,7 +10,7 @@ use nalgebra::Vector3;
 
 use crate::estimate::{Association, FeatureEstimate, Step, StepMetrics};
 use crate::geometry::{FeatureKind, Pose2, arr2, arr3, position_block, sigma_major, wrap_angle};
-use crate::msg::{LineScan, OdometryDelta, Outcome, PointScan};
+use crate::msg::{Invalid, LineScan, OdometryDelta, Outcome, PointScan};
 use crate::run::{Record, Sink};
 use crate::scenario::{self, Correspondence, Gate, InitializationMode, SlamMode};
 use crate::slam::{Gates, Initialization, Linearization, MapLine, Params, Slam};
@@ -136,15 +136,17 @@ impl Estimator {
     }
 
     /// An encoder reading: predicts with its increment (none at the first reading) and records
-    /// the three paths.
+    /// the three paths. An increment outside its bounds ([`OdometryDelta::check`]) is refused,
+    /// and nothing changes.
     pub fn on_odometry(
         &mut self,
         stamp_ns: u64,
         delta: Option<&OdometryDelta>,
         truth: Pose2,
         odometry: Pose2,
-    ) {
+    ) -> Result<(), Invalid> {
         if let Some(delta) = delta {
+            delta.check()?;
             if self.cfg.linearization == scenario::LinearizationMode::Ideal {
                 self.slam.set_truth(truth, []);
             }
@@ -153,11 +155,14 @@ impl Estimator {
         self.rec
             .push_sample(stamp_ns, truth, odometry, self.slam.pose());
         self.last_truth = truth;
+        Ok(())
     }
 
     /// One scan's observations, marks first, then lines: those of kinds the settings do not use
     /// are ignored, and with unknown correspondence the marks' ids are withheld. Hands the
     /// observations as used, their truth and the resulting step to `sink`, and returns the step.
+    /// Observations outside their bounds ([`PointScan::check`], [`LineScan::check`]) are
+    /// refused, and nothing changes.
     pub fn on_scan(
         &mut self,
         stamp_ns: u64,
@@ -165,9 +170,15 @@ impl Estimator {
         lines: Option<LineScan>,
         truth: ObservationTruth,
         sink: &mut dyn Sink,
-    ) -> Step {
+    ) -> Result<Step, Invalid> {
         let mut marks = marks.filter(|_| self.uses(FeatureKind::Point));
         let lines = lines.filter(|_| self.uses(FeatureKind::Line));
+        if let Some(m) = &marks {
+            m.check()?;
+        }
+        if let Some(l) = &lines {
+            l.check()?;
+        }
         if self.cfg.correspondence == Correspondence::Unknown {
             for m in marks.iter_mut().flat_map(|m| &mut m.marks) {
                 m.id = None;
@@ -188,7 +199,7 @@ impl Estimator {
         t.1 += started.elapsed().as_secs_f64();
         sink.slam_step(&step);
         self.rec.push_step(&step, truth);
-        step
+        Ok(step)
     }
 
     fn step(&mut self, stamp_ns: u64, marks: Option<&PointScan>, lines: Option<&LineScan>) -> Step {
@@ -241,6 +252,7 @@ impl Estimator {
             }
             observe(FeatureKind::Line, o, self.slam.last_d2());
         }
+        self.rec.refused_for_size = self.slam.refused_for_size();
         self.rec.removed.extend(self.slam.take_removed());
         self.rec.fused.extend(self.slam.take_fused());
         let nis: Vec<f64> = associations

@@ -598,7 +598,7 @@ fn write_reports(
 fn score(args: ScoreArgs) -> Result<()> {
     use mjslam::eval::tum;
     if let Some(bad) = args.delta.iter().find(|d| !(d.is_finite() && **d > 0.0)) {
-        anyhow::bail!("--delta: expected path lengths above 0 m, found {bad}");
+        anyhow::bail!("--delta: expected path lengths above 0 m, found {bad:?}");
     }
     let estimate = tum::read_tum(&args.trajectory)?;
     let truth = mjslam::log::replay::true_path(&args.log)?;
@@ -749,13 +749,21 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                         encoders: Vec::new(),
                     });
                     // No truth: the odometry stands in where the estimator wants one.
-                    e.on_odometry(o.stamp_ns, None, o.pose, o.pose);
+                    e.on_odometry(o.stamp_ns, None, o.pose, o.pose)?;
                     est = Some(e);
                     continue;
                 }
                 let est = est.as_mut().expect("made at the first odometry");
                 let delta = &deltas[readings - 2];
-                est.on_odometry(o.stamp_ns, Some(delta), o.pose, o.pose);
+                est.on_odometry(o.stamp_ns, Some(delta), o.pose, o.pose)
+                    .map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {}: the increment to the message stamped {:.9} s: {e}",
+                            path.display(),
+                            args.odom_topic,
+                            o.stamp_ns as f64 * 1e-9
+                        )
+                    })?;
                 sinks.odometry(o.stamp_ns, Some(delta), &o.pose);
                 sinks.slam_pose(o.stamp_ns, &est.pose(), &est.pose_covariance());
             }
@@ -821,7 +829,15 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
                     marks: vec![None; marks.as_ref().map_or(0, |m| m.marks.len())],
                     lines: vec![None; lines.as_ref().map_or(0, |l| l.lines.len())],
                 };
-                est.on_scan(scan.stamp_ns, marks, lines, truth, &mut sinks);
+                est.on_scan(scan.stamp_ns, marks, lines, truth, &mut sinks)
+                    .map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {}: the perception of the scan stamped {:.9} s: {e}",
+                            path.display(),
+                            args.scan_topic,
+                            scan.stamp_ns as f64 * 1e-9
+                        )
+                    })?;
             }
         }
     }
@@ -975,14 +991,17 @@ fn replay_dataset(
     let mut odometry = mjslam::geometry::Pose2::default();
     // A dataset has no truth: the odometry stands in where the estimator wants one, and the
     // record's truth is dropped before anything is written.
-    est.on_odometry(0, None, odometry, odometry);
+    est.on_odometry(0, None, odometry, odometry)?;
     let started = std::time::Instant::now();
     let (mut predictions, mut sightings) = (0usize, 0usize);
     for e in &data.events {
         match e {
             Event::Odometry(d) => {
                 odometry = odometry.oplus(&mjslam::geometry::Pose2::new(d.dx, d.dy, d.dtheta));
-                est.on_odometry(d.stamp_ns, Some(d), odometry, odometry);
+                est.on_odometry(d.stamp_ns, Some(d), odometry, odometry)
+                    .map_err(|e| {
+                        anyhow::anyhow!("{}: t = {} s: {e}", path.display(), d.stamp_ns as f64 * 1e-9)
+                    })?;
                 predictions += 1;
             }
             Event::Scan(scan) => {
@@ -992,7 +1011,10 @@ fn replay_dataset(
                     marks: vec![None; scan.marks.len()],
                     lines: Vec::new(),
                 };
-                est.on_scan(scan.stamp_ns, Some(scan.clone()), None, truth, &mut NoSink);
+                est.on_scan(scan.stamp_ns, Some(scan.clone()), None, truth, &mut NoSink)
+                    .map_err(|e| {
+                        anyhow::anyhow!("{}: t = {} s: {e}", path.display(), scan.stamp_ns as f64 * 1e-9)
+                    })?;
             }
         }
     }
@@ -1334,10 +1356,22 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", one_line_error(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes as one line: the lines of a multi-line message (a TOML parser's,
+/// a library's) joined, control characters escaped, at most 2000 characters.
+fn one_line_error(e: &anyhow::Error) -> String {
+    let text = format!("{e:#}");
+    let joined: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    mjslam::scenario::one_line(&joined.join(" "), 2000)
 }
 
 /// The summary, and the peak memory the process has used so far (where the system says).

@@ -54,7 +54,7 @@ impl Schedule {
         if now_ns < self.next_ns {
             return false;
         }
-        self.next_ns += self.period_ns;
+        self.next_ns = self.next_ns.saturating_add(self.period_ns);
         true
     }
 }
@@ -256,16 +256,16 @@ impl Mission {
             }
             if self.lidar.rotating() {
                 // The open scan's beams due by now (it completes before the next one opens).
-                self.cast_due_beams(now, sink);
+                self.cast_due_beams(now, sink)?;
                 if lidar_due.due(now) && !self.lidar_out(now) {
                     self.open_scan = Some((now, Vec::with_capacity(self.lidar.bearings().len())));
-                    self.cast_due_beams(now, sink);
+                    self.cast_due_beams(now, sink)?;
                 }
             } else if lidar_due.due(now) && !self.lidar_out(now) {
                 let hits = self
                     .world
                     .cast_rays(self.lidar.bearings(), self.lidar.max_range());
-                self.on_scan(now, now, &hits, sink);
+                self.on_scan(now, now, &hits, sink)?;
             }
             if control_due.due(now) && !self.on_control(control_dt) {
                 break;
@@ -351,7 +351,14 @@ impl Mission {
             self.increment_trail.pop_front();
         }
         if let Some(est) = &mut self.estimator {
-            est.on_odometry(now, delta.as_ref(), truth.pose, self.odometry.pose());
+            est.on_odometry(now, delta.as_ref(), truth.pose, self.odometry.pose())
+                .map_err(|e| {
+                    anyhow::anyhow!(
+                        "{}: the odometry increment at t = {:.3} s: {e}",
+                        self.scenario.robot_path.display(),
+                        now as f64 * 1e-9
+                    )
+                })?;
             sink.slam_pose(now, &est.pose(), &est.pose_covariance());
         }
         Ok(())
@@ -364,9 +371,9 @@ impl Mission {
 
     /// A rotating lidar: casts the open scan's beams whose time has come, from the robot's pose
     /// now; the scan, once whole, goes on as any scan.
-    fn cast_due_beams(&mut self, now: u64, sink: &mut dyn Sink) {
+    fn cast_due_beams(&mut self, now: u64, sink: &mut dyn Sink) -> Result<()> {
         let Some((first, hits)) = &mut self.open_scan else {
-            return;
+            return Ok(());
         };
         let (first, n, interval) = (
             *first,
@@ -385,18 +392,25 @@ impl Mission {
         }
         if hits.len() == n {
             let (first, hits) = self.open_scan.take().expect("open");
-            self.on_scan(first, now, &hits, sink);
+            self.on_scan(first, now, &hits, sink)?;
         }
+        Ok(())
     }
 
     /// A lidar scan whose first beam was cast at `first` and last by `now`: the scan,
     /// perception of what the estimator uses (labelled with the truth; on the scan de-skewed to
     /// `now` with `perception.deskew`) and the estimator's step at `now`.
-    fn on_scan(&mut self, first: u64, now: u64, hits: &[BeamTruth], sink: &mut dyn Sink) {
+    fn on_scan(
+        &mut self,
+        first: u64,
+        now: u64,
+        hits: &[BeamTruth],
+        sink: &mut dyn Sink,
+    ) -> Result<()> {
         let raw = self.lidar.scan(first, hits);
         sink.scan(&raw, hits);
         let Some(est) = &mut self.estimator else {
-            return;
+            return Ok(());
         };
         let deskew = self.scenario.scenario.perception.deskew && raw.time_increment > 0.0;
         let trail: &[(u64, Pose2)] = self.odometry_trail.make_contiguous();
@@ -470,7 +484,14 @@ impl Mission {
                     .collect(),
             }
         });
-        est.on_scan(now, marks, lines, truth, sink);
+        est.on_scan(now, marks, lines, truth, sink).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: the perception of the scan at t = {:.3} s: {e}",
+                self.world.path().display(),
+                now as f64 * 1e-9
+            )
+        })?;
+        Ok(())
     }
 
     /// The follower's wheel commands; false once the route is done.

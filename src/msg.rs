@@ -228,3 +228,240 @@ impl Outcome {
         }
     }
 }
+
+/// The bounds a message must keep to enter the estimator: what a real robot's drivers and a
+/// planar lidar's front end can give, with room to spare. Each is checked where a message
+/// enters the estimator ([`OdometryDelta::check`], [`PointScan::check`], [`LineScan::check`]),
+/// whatever its source (the simulated hardware, an MCAP log, a dataset, a ROS 2 bag), so that a
+/// huge finite number (`1e308`) is refused in one line instead of overflowing the filter into
+/// `inf` and `NaN`, and a scan that claims more observations than any lidar can see is refused
+/// before the filter allocates for them.
+pub mod limits {
+    /// The largest |Δx|, |Δy| of one odometry increment, m.
+    pub const MAX_INCREMENT: f64 = 100.0;
+    /// The largest |Δθ| of one odometry increment, rad.
+    pub const MAX_TURN: f64 = 100.0;
+    /// The largest variance of an increment or an observation (m², rad²).
+    pub const MAX_VARIANCE: f64 = 1e6;
+    /// The largest range of a mark and |ρ| of a line, m (the scenario's `lidar.max_range` is at
+    /// most 1000 m).
+    pub const MAX_RANGE: f64 = 1000.0;
+    /// The largest |bearing| and |α|, rad (2π).
+    pub const MAX_ANGLE: f64 = std::f64::consts::TAU;
+    /// The largest |x|, |y| of the sensor in the robot frame, m.
+    pub const MAX_MOUNT: f64 = 10.0;
+    /// The largest |x|, |y| of a pose read from a log, a dataset or a bag, m.
+    pub const MAX_COORDINATE: f64 = 1e6;
+    /// The most marks, and the most lines, of one scan.
+    pub const MAX_OBSERVATIONS: usize = 1000;
+    /// The largest entry of a de-skew's shared-error terms (`g`, `Σ`) and of a radius gain.
+    pub const MAX_TERM: f64 = 1e6;
+    /// The smallest variance of an observation (m², rad²): σ = 10⁻¹⁰, below any sensor's; a
+    /// smaller one makes the filter's NIS overflow.
+    pub const MIN_VARIANCE: f64 = 1e-20;
+    /// The largest state of the filter (pose, features and radius offsets): P then takes
+    /// 8192² × 8 bytes = 512 MiB, its largest buffer (the EKF grows it by doubling). A map that
+    /// would grow further takes no new feature: the observation is dropped and counted, and the
+    /// run goes on with the map it has (4094 points or lines; 2730 points with radius offsets).
+    pub const MAX_STATE: usize = 8192;
+}
+
+/// A message outside its bounds ([`limits`]): the field, what was expected, what was found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: expected {expected}, found {found}")]
+pub struct Invalid {
+    pub field: String,
+    pub expected: String,
+    pub found: String,
+}
+
+fn invalid(field: impl Into<String>, expected: impl Into<String>, found: String) -> Invalid {
+    Invalid {
+        field: field.into(),
+        expected: expected.into(),
+        found,
+    }
+}
+
+/// `|v| ≤ max`, finite.
+fn bounded(field: &str, v: f64, max: f64, unit: &str) -> Result<(), Invalid> {
+    if v.is_finite() && v.abs() <= max {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("a number within ±{max:?}{unit}"),
+            format!("{v:?}"),
+        ))
+    }
+}
+
+/// A covariance: finite, symmetric (to 1e-9 of its diagonal) and positive definite, or, with
+/// `semi`, positive semi-definite (an odometry increment's, whose two wheels leave it rank 2 when
+/// nothing else is modelled); no variance above [`limits::MAX_VARIANCE`].
+pub fn check_covariance<const N: usize>(
+    field: &str,
+    c: &[[f64; N]; N],
+    semi: bool,
+) -> Result<(), Invalid> {
+    let what = if semi {
+        format!(
+            "a symmetric positive semi-definite {N}×{N} covariance with variances ≤ {:?}",
+            limits::MAX_VARIANCE
+        )
+    } else {
+        format!(
+            "a symmetric positive-definite {N}×{N} covariance with variances in [{:?}, {:?}]",
+            limits::MIN_VARIANCE,
+            limits::MAX_VARIANCE
+        )
+    };
+    let found = || format!("{c:?}");
+    if c.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(invalid(field, what, found()));
+    }
+    let scale = (0..N).map(|i| c[i][i].abs()).fold(0.0, f64::max);
+    let symmetric = (0..N).all(|i| (0..i).all(|j| (c[i][j] - c[j][i]).abs() <= 1e-9 * scale));
+    let in_range = (0..N).all(|i| c[i][i] <= limits::MAX_VARIANCE);
+    let m = nalgebra::DMatrix::from_fn(N, N, |i, j| 0.5 * (c[i][j] + c[j][i]));
+    let definite = if semi {
+        let eig = nalgebra::SymmetricEigen::new(m);
+        eig.eigenvalues.iter().all(|&l| l >= -1e-12 * scale.max(f64::MIN_POSITIVE))
+    } else {
+        (0..N).all(|i| c[i][i] >= limits::MIN_VARIANCE) && nalgebra::Cholesky::new(m).is_some()
+    };
+    if symmetric && in_range && definite {
+        Ok(())
+    } else {
+        Err(invalid(field, what, found()))
+    }
+}
+
+fn check_sensor(sensor: &crate::geometry::Pose2) -> Result<(), Invalid> {
+    bounded("sensor.x", sensor.x, limits::MAX_MOUNT, " m")?;
+    bounded("sensor.y", sensor.y, limits::MAX_MOUNT, " m")?;
+    bounded("sensor.theta", sensor.theta, 10.0, " rad")
+}
+
+fn check_count(field: &str, n: usize) -> Result<(), Invalid> {
+    if n <= limits::MAX_OBSERVATIONS {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("at most {} in one scan", limits::MAX_OBSERVATIONS),
+            n.to_string(),
+        ))
+    }
+}
+
+fn check_shared(s: &Option<SharedError>) -> Result<(), Invalid> {
+    let Some(s) = s else { return Ok(()) };
+    for (r, row) in s.g.iter().enumerate() {
+        for (c, v) in row.iter().enumerate() {
+            bounded(&format!("shared.g[{r}][{c}]"), *v, limits::MAX_TERM, "")?;
+        }
+    }
+    check_covariance("shared.sigma", &s.sigma, true)
+}
+
+impl OdometryDelta {
+    /// That the increment is one a robot can make ([`limits`]), with a covariance that is one.
+    pub fn check(&self) -> Result<(), Invalid> {
+        bounded("dx", self.dx, limits::MAX_INCREMENT, " m")?;
+        bounded("dy", self.dy, limits::MAX_INCREMENT, " m")?;
+        bounded("dtheta", self.dtheta, limits::MAX_TURN, " rad")?;
+        if self.stamp_ns < self.start_ns {
+            return Err(invalid(
+                "stamp_ns",
+                format!("at least start_ns ({})", self.start_ns),
+                self.stamp_ns.to_string(),
+            ));
+        }
+        check_covariance("covariance", &self.covariance, true)
+    }
+}
+
+impl PointObs {
+    /// That the mark is one a lidar can see ([`limits`]), with a positive-definite covariance.
+    pub fn check(&self) -> Result<(), Invalid> {
+        if !(self.range.is_finite() && (0.0..=limits::MAX_RANGE).contains(&self.range)) {
+            return Err(invalid(
+                "range",
+                format!("a number in [0, {:?}] m", limits::MAX_RANGE),
+                format!("{:?}", self.range),
+            ));
+        }
+        bounded("bearing", self.bearing, limits::MAX_ANGLE, " rad")?;
+        check_covariance("covariance", &self.covariance, false)?;
+        check_shared(&self.shared)?;
+        if let Some(g) = &self.radius_gain {
+            bounded("radius_gain.gain[0]", g.gain[0], limits::MAX_TERM, "")?;
+            bounded("radius_gain.gain[1]", g.gain[1], limits::MAX_TERM, "")?;
+            if !(g.prior_std.is_finite() && (0.0..=100.0).contains(&g.prior_std)) {
+                return Err(invalid(
+                    "radius_gain.prior_std",
+                    "a number in [0, 100] m",
+                    format!("{:?}", g.prior_std),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// An element's error, named by its place in a list (`marks[3].range`).
+fn within(list: &str, i: usize, e: Invalid) -> Invalid {
+    Invalid {
+        field: format!("{list}[{i}].{}", e.field),
+        ..e
+    }
+}
+
+impl PointScan {
+    /// That every mark is one a lidar can see ([`PointObs::check`]), and that there are not
+    /// more than [`limits::MAX_OBSERVATIONS`].
+    pub fn check(&self) -> Result<(), Invalid> {
+        check_count("marks", self.marks.len())?;
+        check_sensor(&self.sensor)?;
+        for (i, m) in self.marks.iter().enumerate() {
+            m.check().map_err(|e| within("marks", i, e))?;
+        }
+        Ok(())
+    }
+}
+
+impl LineObs {
+    /// That the line is one a lidar can see ([`limits`]), with a positive-definite covariance.
+    pub fn check(&self) -> Result<(), Invalid> {
+        bounded("rho", self.rho, limits::MAX_RANGE, " m")?;
+        bounded("alpha", self.alpha, limits::MAX_ANGLE, " rad")?;
+        check_covariance("covariance", &self.covariance, false)?;
+        for (name, p) in [("start", self.start), ("end", self.end)] {
+            bounded(&format!("{name}[0]"), p[0], limits::MAX_RANGE, " m")?;
+            bounded(&format!("{name}[1]"), p[1], limits::MAX_RANGE, " m")?;
+        }
+        check_shared(&self.shared)
+    }
+}
+
+impl LineScan {
+    /// That every line is one a lidar can see ([`LineObs::check`]), and that there are not
+    /// more than [`limits::MAX_OBSERVATIONS`].
+    pub fn check(&self) -> Result<(), Invalid> {
+        check_count("lines", self.lines.len())?;
+        check_sensor(&self.sensor)?;
+        for (i, l) in self.lines.iter().enumerate() {
+            l.check().map_err(|e| within("lines", i, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// That a pose read from a log, a dataset or a bag is a place ([`limits::MAX_COORDINATE`]) with
+/// a finite heading.
+pub fn check_pose(field: &str, p: &crate::geometry::Pose2) -> Result<(), Invalid> {
+    bounded(&format!("{field}.x"), p.x, limits::MAX_COORDINATE, " m")?;
+    bounded(&format!("{field}.y"), p.y, limits::MAX_COORDINATE, " m")?;
+    bounded(&format!("{field}.theta"), p.theta, 1e3, " rad")
+}

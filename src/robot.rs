@@ -4,6 +4,15 @@
 //! and the track from here and nowhere else. The simulated robot is generated from the same
 //! numbers (see [`crate::sim::mjcf`]), so the two can only differ by the scenario's deliberate
 //! perturbations.
+//!
+//! Every number is checked against what the simulation and the odometry can carry, and a fault
+//! is reported against the URDF and its element: a wheel radius in [5 mm, 1 m]
+//! ([`WHEEL_RADIUS`]), a wheel width in [1 mm, 1 m], a track in [2 cm, 5 m] ([`TRACK`]) and
+//! wider than the wheels, both axles at one height, an encoder resolution of 1 to 10⁷ ticks per
+//! revolution ([`TICKS_PER_REVOLUTION`]), other lengths and offsets within 10 m, masses and
+//! inertias up to 10⁴; and the parts must stand on the ground: each caster touching the ground
+//! the wheels stand on within 10° of level ([`MAX_STANCE_TILT`]), the chassis box and the lidar
+//! above it.
 
 use std::path::{Path, PathBuf};
 
@@ -137,7 +146,17 @@ impl RobotDescription {
                 Ok(())
             } else {
                 Err(err(format!(
-                    "{what}: expected a number in ({lo}, {hi}]{unit}, found {v}"
+                    "{what}: expected a number in ({lo}, {hi}]{unit}, found {v:?}"
+                )))
+            }
+        };
+        // A closed range: the sizes the simulation and the odometry can carry.
+        let between = |what: &str, v: f64, (lo, hi): (f64, f64), unit: &str| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(err(format!(
+                    "{what}: expected a number in [{lo}, {hi}]{unit}, found {v:?}"
                 )))
             }
         };
@@ -173,20 +192,26 @@ impl RobotDescription {
         )?;
         inertial(BASE_LINK, &self.chassis_inertial)?;
         for w in [&self.left_wheel, &self.right_wheel] {
-            within(
+            between(
                 &format!("joint `{}` wheel radius", w.joint),
                 w.radius,
-                0.0,
-                MAX_SIZE,
+                WHEEL_RADIUS,
                 " m",
             )?;
-            within(
+            between(
                 &format!("joint `{}` wheel width", w.joint),
                 w.width,
-                0.0,
-                MAX_SIZE,
+                WHEEL_WIDTH,
                 " m",
             )?;
+            if !(TICKS_PER_REVOLUTION.0..=TICKS_PER_REVOLUTION.1).contains(&w.ticks_per_revolution)
+            {
+                return Err(err(format!(
+                    "<encoder joint=\"{}\">: ticks_per_revolution: expected an integer in [{}, {}], \
+                     found {}",
+                    w.joint, TICKS_PER_REVOLUTION.0, TICKS_PER_REVOLUTION.1, w.ticks_per_revolution
+                )));
+            }
             position(&format!("joint `{}` origin", w.joint), &w.position)?;
             inertial(&w.joint, &w.inertial)?;
         }
@@ -214,9 +239,97 @@ impl RobotDescription {
         )?;
         within("lidar radius", self.lidar_radius, 0.0, MAX_SIZE, " m")?;
         within("lidar length", self.lidar_length, 0.0, MAX_SIZE, " m")?;
-        inertial("lidar", &self.lidar_inertial)
+        inertial("lidar", &self.lidar_inertial)?;
+        self.check_stance()
+    }
+
+    /// That the parts fit together into a robot that stands level on its two wheels and its
+    /// casters: the track within [`TRACK`] and wider than the wheels, both axles at one height,
+    /// every caster touching the ground the wheels stand on (within [`MAX_STANCE_TILT`] of
+    /// level), and the chassis and the lidar above that ground. A fault here is the URDF's, and
+    /// is named in it (the simulator would otherwise report the robot tipping or leaving the
+    /// floor).
+    fn check_stance(&self) -> Result<(), RobotError> {
+        let err = |what: String| RobotError::Structure {
+            path: self.source.clone(),
+            what,
+        };
+        let (l, r) = (&self.left_wheel, &self.right_wheel);
+        let track = self.track();
+        if !(TRACK.0..=TRACK.1).contains(&track) {
+            return Err(err(format!(
+                "joints `{}` and `{}`: the wheels are {track:?} m apart (the track): expected \
+                 [{}, {}] m",
+                l.joint, r.joint, TRACK.0, TRACK.1
+            )));
+        }
+        let width = 0.5 * (l.width + r.width);
+        if track <= width {
+            return Err(err(format!(
+                "joints `{}` and `{}`: the wheels are {track:?} m apart, less than their width \
+                 ({width:?} m): expected wheels that do not overlap",
+                l.joint, r.joint
+            )));
+        }
+        if (l.position[2] - r.position[2]).abs() > 1e-3 {
+            return Err(err(format!(
+                "joints `{}` and `{}`: the axles are at z = {:?} and {:?} m: expected one height \
+                 (within 1 mm)",
+                l.joint, r.joint, l.position[2], r.position[2]
+            )));
+        }
+        // The ground, in base_link: where the larger wheel touches it.
+        let ground = (l.position[2] - l.radius).min(r.position[2] - r.radius);
+        for c in &self.casters {
+            let gap = c.center[2] - c.radius - ground;
+            let lever = (c.center[0] - 0.5 * (l.position[0] + r.position[0])).abs();
+            let tilt = gap.abs().atan2(lever);
+            if tilt > MAX_STANCE_TILT {
+                return Err(err(format!(
+                    "link `{}`: the caster's bottom is {:.3} m {} the ground the wheels stand on \
+                     (z = {:.3} m in {BASE_LINK}): the robot would stand {:.0}° off level; \
+                     expected at most {:.0}° (a caster that fits the wheels)",
+                    c.name,
+                    gap.abs(),
+                    if gap > 0.0 { "above" } else { "below" },
+                    ground,
+                    tilt.to_degrees(),
+                    MAX_STANCE_TILT.to_degrees()
+                )));
+            }
+        }
+        let bottom = |center: f64, height: f64| center - 0.5 * height;
+        let chassis = bottom(self.chassis.center[2], self.chassis.size[2]);
+        if chassis <= ground {
+            return Err(err(format!(
+                "link `{BASE_LINK}`: the chassis box reaches z = {chassis:.3} m, at or below the \
+                 ground the wheels stand on (z = {ground:.3} m): expected it above the ground"
+            )));
+        }
+        let lidar = bottom(self.lidar_position[2], self.lidar_length);
+        if lidar <= ground {
+            return Err(err(format!(
+                "joint `{LIDAR_JOINT}`: the lidar (origin z = {:.3} m, {:.3} m long) reaches \
+                 z = {lidar:.3} m, at or below the ground the wheels stand on (z = {ground:.3} m): \
+                 expected the lidar above the ground",
+                self.lidar_position[2], self.lidar_length
+            )));
+        }
+        Ok(())
     }
 }
+
+/// The wheel radius range, m: what the contacts at the physics step and the encoders' tick
+/// counts can carry (a 1e-300 m wheel turns its ticks into numbers beyond any counter).
+pub const WHEEL_RADIUS: (f64, f64) = (0.005, 1.0);
+/// The wheel width range, m.
+pub const WHEEL_WIDTH: (f64, f64) = (0.001, 1.0);
+/// The track range (the distance between the wheels), m.
+pub const TRACK: (f64, f64) = (0.02, 5.0);
+/// Encoder resolutions, ticks per wheel revolution.
+pub const TICKS_PER_REVOLUTION: (u32, u32) = (1, 10_000_000);
+/// How far off level the casters may hold the robot, rad (10°).
+pub const MAX_STANCE_TILT: f64 = 10.0 * std::f64::consts::PI / 180.0;
 
 /// The largest length or offset of a robot part, m.
 const MAX_SIZE: f64 = 10.0;

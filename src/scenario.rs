@@ -7,10 +7,15 @@
 //!
 //! Every number has a physical range, and a value outside it is an error (the message gives the
 //! range): durations up to a simulated week ([`MAX_DURATION`]), physics steps of 10 µs to 10 ms,
-//! rates up to 100 kHz, coordinates within ±10 km, lidar ranges up to 1 km, noise figures up to
-//! 1 m/√m of slip, 10⁴ ticks, 10 m of range noise and π rad, D² gates up to 10¹². Numbers beyond
-//! these overflow the noise models (a slip of 1e150 m/√m squares to infinity) or the integer
-//! clock (a step under 0.5 ns rounds to none).
+//! rates from 1 mHz ([`MIN_RATE`]) to 100 kHz ([`MAX_RATE`]), coordinates within ±10 km, lidar
+//! ranges up to 1 km and up to [`MAX_BEAMS`] beams, noise figures up to 1 m/√m of slip, 10⁴
+//! ticks, 10 m of range noise and π rad, D² gates up to 10¹²; the line extractor's covariance
+//! floors (`lines.rho_std`, `lines.alpha_std`) above zero, so that every observation's
+//! covariance is positive definite. Numbers beyond these overflow the noise models (a slip of
+//! 1e150 m/√m squares to infinity) or the integer clock (a step under 0.5 ns rounds to none).
+//! The robot's own ranges (wheel radius, track, encoder resolution, how its parts stand on the
+//! ground) are the URDF's: [`crate::robot`]; what may enter the estimator from any source:
+//! [`crate::msg::limits`].
 
 use std::path::{Path, PathBuf};
 
@@ -770,7 +775,7 @@ impl Scenario {
                 "marks.radius_std",
                 "unset with slam.association = \"jcbb\" (JCBB's joint test does not model the \
                  radius offsets)",
-                r.to_string(),
+                format!("{:?}", r),
             ));
         }
         if let Some(e) = &s.expect {
@@ -812,11 +817,19 @@ impl Scenario {
                 return Err(c.invalid(
                     key,
                     &format!("at most the physics rate ({} Hz)", 1.0 / s.physics.timestep),
-                    rate.to_string(),
+                    format!("{:?}", rate),
                 ));
             }
         }
         Ok(())
+    }
+
+    /// A scenario from TOML text, checked ([`Self::validate_values`]; not its files): a log's
+    /// recorded scenario. `path` names it in the one-line error.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| parse_error(text, path, &e))?;
+        s.validate_values(path)?;
+        Ok(s)
     }
 
     /// This scenario as TOML; `path` names it in the error.
@@ -832,8 +845,12 @@ impl Scenario {
 pub const MAX_DURATION: f64 = 604_800.0;
 /// The shortest physics step, s: time is kept in integer nanoseconds of steps.
 pub const MIN_TIMESTEP: f64 = 1e-5;
+/// The most beams of a lidar (of a scan read from a log).
+pub const MAX_BEAMS: u32 = 100_000;
 /// The fastest stage rate, Hz.
-const MAX_RATE: f64 = 1e5;
+pub const MAX_RATE: f64 = 1e5;
+/// The slowest stage rate, Hz (one reading in 1000 s).
+pub const MIN_RATE: f64 = 1e-3;
 /// The largest world coordinate, m.
 const MAX_COORDINATE: f64 = 1e4;
 
@@ -858,7 +875,17 @@ impl Check<'_> {
         if v.is_finite() && v > 0.0 && v <= max {
             Ok(())
         } else {
-            Err(self.invalid(key, &format!("a number in (0, {max}]{unit}"), v.to_string()))
+            Err(self.invalid(key, &format!("a number in (0, {max}]{unit}"), format!("{:?}", v)))
+        }
+    }
+
+    /// A stage's rate in [[`MIN_RATE`], [`MAX_RATE`]] Hz: one whose period the nanosecond clock
+    /// holds, and that fires at least once in a long mission.
+    fn rate(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && (MIN_RATE..=MAX_RATE).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, &format!("a rate in [{MIN_RATE}, {MAX_RATE}] Hz"), format!("{v:?}")))
         }
     }
 
@@ -867,7 +894,7 @@ impl Check<'_> {
         if v.is_finite() && (0.0..=max).contains(&v) {
             Ok(())
         } else {
-            Err(self.invalid(key, &format!("a number in [0, {max}]{unit}"), v.to_string()))
+            Err(self.invalid(key, &format!("a number in [0, {max}]{unit}"), format!("{:?}", v)))
         }
     }
 
@@ -883,7 +910,7 @@ impl Check<'_> {
         if v > 0.0 && v < 1.0 {
             Ok(())
         } else {
-            Err(self.invalid(key, "a probability in (0, 1)", v.to_string()))
+            Err(self.invalid(key, "a probability in (0, 1)", format!("{:?}", v)))
         }
     }
 }
@@ -895,7 +922,7 @@ impl Physics {
             return Err(c.invalid(
                 "physics.timestep",
                 &format!("at least {MIN_TIMESTEP} s (and at most 0.01 s: the robot's contacts need small steps)"),
-                self.timestep.to_string(),
+                format!("{:?}", self.timestep),
             ));
         }
         Ok(())
@@ -916,7 +943,7 @@ impl Perturbation {
             ("perturbation.track_scale", self.track_scale),
         ] {
             if !(v.is_finite() && (0.5..=1.5).contains(&v)) {
-                return Err(c.invalid(key, "a scale between 0.5 and 1.5", v.to_string()));
+                return Err(c.invalid(key, "a scale between 0.5 and 1.5", format!("{:?}", v)));
             }
         }
         Ok(())
@@ -949,7 +976,7 @@ impl Route {
 
 impl Control {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("control.rate", self.rate, MAX_RATE, " Hz")?;
+        c.rate("control.rate", self.rate)?;
         c.positive("control.speed", self.speed, 10.0, " m/s")?;
         c.positive("control.lookahead", self.lookahead, 100.0, " m")?;
         c.positive("control.max_turn_rate", self.max_turn_rate, 100.0, " rad/s")?;
@@ -965,7 +992,7 @@ impl Control {
 
 impl Encoders {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("encoders.rate", self.rate, MAX_RATE, " Hz")?;
+        c.rate("encoders.rate", self.rate)?;
         c.non_negative("encoders.slip_std", self.slip_std, 1.0, " m/√m")?;
         c.non_negative(
             "encoders.tick_noise_std",
@@ -984,11 +1011,11 @@ impl Encoders {
 
 impl Lidar {
     fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
-        c.positive("lidar.rate", self.rate, MAX_RATE, " Hz")?;
-        if self.beams < 2 || self.beams > 100_000 {
+        c.rate("lidar.rate", self.rate)?;
+        if self.beams < 2 || self.beams > MAX_BEAMS {
             return Err(c.invalid(
                 "lidar.beams",
-                "between 2 and 100000",
+                &format!("between 2 and {MAX_BEAMS}"),
                 self.beams.to_string(),
             ));
         }
@@ -996,7 +1023,7 @@ impl Lidar {
             return Err(c.invalid(
                 "lidar.fov_deg",
                 "a field of view in (0, 360]",
-                self.fov_deg.to_string(),
+                format!("{:?}", self.fov_deg),
             ));
         }
         c.positive("lidar.max_range", self.max_range, 1000.0, " m")?;
@@ -1005,7 +1032,7 @@ impl Lidar {
             return Err(c.invalid(
                 "lidar.min_range",
                 &format!("less than lidar.max_range ({})", self.max_range),
-                self.min_range.to_string(),
+                format!("{:?}", self.min_range),
             ));
         }
         c.non_negative("lidar.range_noise_std", self.range_noise_std, 10.0, " m")?;
@@ -1013,7 +1040,7 @@ impl Lidar {
             return Err(c.invalid(
                 "lidar.dropout_probability",
                 "a probability in [0, 1]",
-                self.dropout_probability.to_string(),
+                format!("{:?}", self.dropout_probability),
             ));
         }
         for (i, &[a, b]) in self.outages.iter().enumerate() {
@@ -1034,8 +1061,10 @@ impl Lines {
         c.positive("lines.range_gap", self.range_gap, 100.0, " m")?;
         c.positive("lines.split_distance", self.split_distance, 10.0, " m")?;
         c.positive("lines.min_length", self.min_length, 1000.0, " m")?;
-        c.non_negative("lines.rho_std", self.rho_std, 100.0, " m")?;
-        c.non_negative(
+        // Positive: they keep every line's covariance positive definite, also from a noiseless
+        // lidar's perfect fit.
+        c.positive("lines.rho_std", self.rho_std, 100.0, " m")?;
+        c.positive(
             "lines.alpha_std",
             self.alpha_std,
             std::f64::consts::PI,
@@ -1045,7 +1074,7 @@ impl Lines {
             return Err(c.invalid(
                 "lines.residual_confidence",
                 "a probability in [0, 1)",
-                self.residual_confidence.to_string(),
+                format!("{:?}", self.residual_confidence),
             ));
         }
         c.at_least("lines.min_points", self.min_points, 3)
@@ -1062,7 +1091,7 @@ impl Marks {
                 return Err(c.invalid(
                     "marks.radius_max",
                     &format!("at least marks.radius ({} m)", self.radius),
-                    r.to_string(),
+                    format!("{:?}", r),
                 ));
             }
         }
@@ -1088,7 +1117,7 @@ impl Marks {
                 return Err(c.invalid(
                     "marks.radius_std",
                     "unset when marks.radius_max is set (the detector fits the radius then)",
-                    s.to_string(),
+                    format!("{:?}", s),
                 ));
             }
         }
@@ -1116,7 +1145,7 @@ impl SlamSettings {
                     "at least slam.association_confidence ({})",
                     self.association_confidence
                 ),
-                self.new_feature_confidence.to_string(),
+                format!("{:?}", self.new_feature_confidence),
             ));
         }
         if let Some(d) = self.duplicate_confidence {
@@ -1128,7 +1157,7 @@ impl SlamSettings {
                         "at most slam.new_feature_confidence ({})",
                         self.new_feature_confidence
                     ),
-                    d.to_string(),
+                    format!("{:?}", d),
                 ));
             }
         }

@@ -646,3 +646,500 @@ fn a_killed_run_loses_at_most_a_simulated_second() {
         assert!(span <= 1_000_000_000, "a chunk spans {span} ns");
     }
 }
+
+// ------------------------------------------------------------------------------------------
+// Hostile input, part two: numbers that pass a loose range and break the arithmetic behind
+// it, huge finite values in logs, what a file claims against what it holds, inputs the
+// physics cannot mean, faults named where they are, and metrics without data.
+
+/// Runs `mjslam` under an address-space limit (`RLIMIT_AS`, KiB) and returns its output and
+/// its peak resident memory (bytes). The peak is the kernel's (`ru_maxrss`) as a small Python
+/// parent reads it for its child: a child the test process spawned itself would report the
+/// test process's own peak, which a `vfork`-style spawn shares until the `exec`.
+fn mjslam_limited(args: &[&str], cwd: &Path, limit_kib: u64) -> (Output, u64) {
+    let peak = tempfile::NamedTempFile::new().unwrap();
+    let script = "import resource, subprocess, sys\n\
+        limit = int(sys.argv[2]) * 1024\n\
+        def cap():\n    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))\n\
+        r = subprocess.run(sys.argv[3:], preexec_fn=cap)\n\
+        open(sys.argv[1], 'w').write(str(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss))\n\
+        sys.exit(r.returncode if r.returncode >= 0 else 128 - r.returncode)\n";
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(peak.path())
+        .arg(limit_kib.to_string())
+        .arg(env!("CARGO_BIN_EXE_mjslam"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("python3 runs");
+    let kib: u64 = std::fs::read_to_string(peak.path())
+        .unwrap()
+        .trim()
+        .parse()
+        .expect("the peak");
+    (out, kib * 1024)
+}
+
+/// The robot's numbers must be ones the simulation and the odometry can carry: values that
+/// passed the old "(0, 10] m" check and then overflowed the tick counter (a 1e-300 m wheel),
+/// made the robot stand on its chassis or its lidar, or let it fall over are refused against
+/// the URDF, naming the element.
+#[test]
+fn robot_numbers_the_arithmetic_cannot_carry_are_refused_against_the_urdf() {
+    let dir = tempfile::tempdir().unwrap();
+    let two_rows = common::repo().join("models/worlds/two_rows.xml");
+    let text = std::fs::read_to_string(common::repo().join("models/diffbot.urdf")).unwrap();
+    let wheel = |r: &str| {
+        text.replace(
+            "<cylinder radius=\"0.05\" length=\"0.03\"/>",
+            &format!("<cylinder radius=\"{r}\" length=\"0.03\"/>"),
+        )
+    };
+    let track = |y: &str| {
+        text.replace("<origin xyz=\"0 0.15 0\"/>", &format!("<origin xyz=\"0 {y} 0\"/>"))
+            .replace("<origin xyz=\"0 -0.15 0\"/>", &format!("<origin xyz=\"0 -{y} 0\"/>"))
+    };
+    let cases = [
+        (wheel("1e-300"), "wheel radius"),
+        (wheel("1e-9"), "wheel radius"),
+        (wheel("0.004"), "wheel radius"),
+        (wheel("1.5"), "wheel radius"),
+        (wheel("10"), "wheel radius"),
+        (track("1e-12"), "apart"),
+        (track("0.01"), "apart"),
+        (track("3"), "apart"),
+        (
+            text.replace("ticks_per_revolution=\"", "ticks_per_revolution=\"9999999999"),
+            "ticks_per_revolution",
+        ),
+        (
+            text.replace("<origin xyz=\"0.05 0 0.11\"/>", "<origin xyz=\"0.05 0 -5\"/>"),
+            "lidar",
+        ),
+        (
+            text.replace("<origin xyz=\"0.11 0 -0.03\"/>", "<origin xyz=\"0.11 0 -0.5\"/>"),
+            "caster",
+        ),
+        (
+            text.replace("<origin xyz=\"-0.13 0 -0.03\"/>", "<origin xyz=\"-0.13 0 0.4\"/>"),
+            "caster",
+        ),
+    ];
+    for (edit, expected) in cases {
+        assert_ne!(edit, text, "{expected}: the edit did not apply");
+        let robot = urdf(dir.path(), |_| edit.clone());
+        let err = one_line_error(&run_world(dir.path(), &two_rows, Some(&robot)));
+        assert!(
+            err.contains(&robot.display().to_string())
+                && err.contains(expected)
+                && err.contains("expected")
+                && err.len() < 400,
+            "{expected}: {err}"
+        );
+    }
+    // A name that would end the generated model's attribute goes in escaped: the run works.
+    let robot = urdf(dir.path(), |t| t.replace("<robot name=\"diffbot\">", "<robot name=\"d&quot;i&lt;ff'&amp;\">"));
+    let out = run_world(dir.path(), &two_rows, Some(&robot));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// The tick counts are a counter's: an increment across the counter's wrap is the few ticks
+/// the wheel turned, not an overflow (a panic before).
+#[test]
+fn odometry_takes_an_increment_across_the_tick_counter_wrap() {
+    use mjslam::hw::odometry::Odometry;
+    use mjslam::msg::WheelTicks;
+    let robot = common::robot();
+    let per_tick = |w: &mjslam::robot::Wheel| std::f64::consts::TAU * w.radius / w.ticks_per_revolution as f64;
+    for (from, turned) in [(i64::MAX - 4, 10i64), (i64::MIN + 3, -7), (i64::MAX, 1)] {
+        let mut odo = Odometry::new(&robot, &Default::default(), Default::default());
+        let t = |stamp_ns, left: i64, right: i64| WheelTicks { stamp_ns, left, right };
+        assert!(odo.update(&t(0, from, from)).is_none());
+        let d = odo
+            .update(&t(10_000_000, from.wrapping_add(turned), from.wrapping_add(turned)))
+            .expect("an increment");
+        let expected = turned as f64 * 0.5 * (per_tick(&robot.left_wheel) + per_tick(&robot.right_wheel));
+        assert!((d.dx - expected).abs() < 1e-12 && d.dtheta.abs() < 1e-12, "{from} + {turned}: {d:?}");
+    }
+}
+
+/// A two_rows log forged message by message: the recorded scenario, the start, then what
+/// `write` sends.
+fn forged_log(path: &Path, write: impl FnOnce(&mut McapSink)) {
+    let loaded = common::scenario("two_rows.toml");
+    let mut sink = McapSink::create(path).unwrap();
+    sink.start(&RunStart {
+        scenario_toml: loaded.scenario.to_toml(&loaded.path).unwrap(),
+        scenario_path: "forged.toml".into(),
+        start: Default::default(),
+        sensor: Default::default(),
+        truth: Default::default(),
+        encoders: Vec::new(),
+    });
+    write(&mut sink);
+    sink.finish(None).unwrap();
+}
+
+fn increment(edit: impl FnOnce(&mut mjslam::msg::OdometryDelta)) -> mjslam::msg::OdometryDelta {
+    let mut d = mjslam::msg::OdometryDelta {
+        start_ns: 0,
+        stamp_ns: 10_000_000,
+        dx: 0.01,
+        dy: 0.0,
+        dtheta: 0.001,
+        covariance: [[1e-6, 0.0, 0.0], [0.0, 1e-6, 0.0], [0.0, 0.0, 1e-6]],
+    };
+    edit(&mut d);
+    d
+}
+
+fn marks(edit: impl FnOnce(&mut mjslam::msg::PointObs)) -> mjslam::msg::PointScan {
+    let mut m = mjslam::msg::PointObs {
+        range: 3.0,
+        bearing: 0.2,
+        covariance: [[1e-4, 0.0], [0.0, 1e-4]],
+        id: None,
+        shared: None,
+        radius_gain: None,
+    };
+    edit(&mut m);
+    mjslam::msg::PointScan {
+        stamp_ns: 10_000_000,
+        sensor: Default::default(),
+        marks: vec![m],
+    }
+}
+
+/// Huge finite numbers, and covariances that are none, in a log are refused at the reader in
+/// one line that names the file, the message and the field; before, `dx = 1e308` ended with
+/// exit 0 and "SLAM final error inf m", and zero mark covariances 107 m off.
+#[test]
+fn huge_finite_values_and_false_covariances_in_a_log_are_refused_naming_the_message() {
+    use mjslam::msg::{OdometryDelta, PointScan};
+    let dir = tempfile::tempdir().unwrap();
+    let odometry = |d: OdometryDelta| {
+        move |s: &mut McapSink| s.odometry(d.stamp_ns, Some(&d), &Default::default())
+    };
+    let scan = |m: PointScan| {
+        move |s: &mut McapSink| {
+            s.marks(&m);
+            s.observation_truth(&mjslam::ObservationTruth {
+                stamp_ns: m.stamp_ns,
+                marks: vec![None; m.marks.len()],
+                lines: Vec::new(),
+            });
+        }
+    };
+    let cases: Vec<(Box<dyn FnOnce(&mut McapSink)>, &str, &str)> = vec![
+        (Box::new(odometry(increment(|d| d.dx = 1e308))), "/odometry", "dx"),
+        (Box::new(odometry(increment(|d| d.dy = -3e4))), "/odometry", "dy"),
+        (Box::new(odometry(increment(|d| d.dtheta = 1e12))), "/odometry", "dtheta"),
+        (
+            Box::new(odometry(increment(|d| d.covariance[0][0] = -1e-6))),
+            "/odometry",
+            "covariance",
+        ),
+        (
+            Box::new(odometry(increment(|d| d.covariance[0][1] = 5e-7))),
+            "/odometry",
+            "covariance",
+        ),
+        (
+            Box::new(odometry(increment(|d| d.covariance[2][2] = 1e300))),
+            "/odometry",
+            "covariance",
+        ),
+        (Box::new(scan(marks(|m| m.range = 1e308))), "marks", "marks[0].range"),
+        (Box::new(scan(marks(|m| m.range = 5e3))), "marks", "marks[0].range"),
+        (Box::new(scan(marks(|m| m.bearing = -1e20))), "marks", "marks[0].bearing"),
+        (
+            Box::new(scan(marks(|m| m.covariance = [[0.0; 2]; 2]))),
+            "marks",
+            "marks[0].covariance",
+        ),
+        (
+            Box::new(scan(marks(|m| m.covariance = [[1e-4, 2e-4], [2e-4, 1e-4]]))),
+            "marks",
+            "marks[0].covariance",
+        ),
+        (
+            Box::new(scan(marks(|m| m.covariance[1][1] = -1e-4))),
+            "marks",
+            "marks[0].covariance",
+        ),
+        (
+            Box::new(|s: &mut McapSink| s.true_pose(5, &mjslam::Pose2::new(1e308, 0.0, 0.0))),
+            "/truth/pose",
+            "pose.x",
+        ),
+    ];
+    for (k, (write, topic, field)) in cases.into_iter().enumerate() {
+        let path = dir.path().join(format!("forged{k}.mcap"));
+        forged_log(&path, write);
+        let out = mjslam(&["replay", path.to_str().unwrap()], dir.path());
+        let err = one_line_error(&out);
+        assert!(
+            err.contains(&path.display().to_string())
+                && err.contains(topic)
+                && err.contains(field)
+                && err.contains("expected")
+                && !err.contains("inf m"),
+            "{field}: {err}"
+        );
+    }
+}
+
+/// A scan that claims more observations than a lidar sees is refused at the reader, in memory
+/// bounded by the file: 20 000 marks once made the filter allocate ~8.6 GB.
+#[test]
+fn a_scan_of_thousands_of_marks_is_refused_in_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    for n in [1001usize, 20_000] {
+        let path = dir.path().join(format!("marks{n}.mcap"));
+        forged_log(&path, |s| {
+            let mut scan = marks(|_| {});
+            scan.marks = (0..n)
+                .map(|i| mjslam::msg::PointObs {
+                    range: 1.0 + (i % 900) as f64,
+                    bearing: (i as f64 * 0.37).sin(),
+                    ..scan.marks[0].clone()
+                })
+                .collect();
+            s.marks(&scan);
+            s.observation_truth(&mjslam::ObservationTruth {
+                stamp_ns: scan.stamp_ns,
+                marks: vec![None; n],
+                lines: Vec::new(),
+            });
+        });
+        let (out, rss) = mjslam_limited(&["replay", path.to_str().unwrap()], dir.path(), 2 << 20);
+        let err = one_line_error(&out);
+        assert!(
+            err.contains("/perception/marks") && err.contains(&format!("found {n}")),
+            "{err}"
+        );
+        assert!(rss < 400 << 20, "{n} marks: peak RSS {} MB", rss >> 20);
+        eprintln!("{n} marks: refused, peak RSS {:.1} MB", rss as f64 / 1e6);
+    }
+}
+
+/// The map stops growing where P would outgrow its bound (`MAX_STATE`: 512 MiB): the
+/// observations beyond are dropped and counted, and the filter goes on.
+#[test]
+fn a_map_that_would_outgrow_the_state_bound_stops_there_and_counts_what_it_dropped() {
+    use mjslam::msg::limits::MAX_STATE;
+    let mut cfg = common::scenario("two_rows.toml").scenario.slam.unwrap();
+    cfg.min_observations = 1;
+    let mut slam = mjslam::slam::Slam::new(Default::default(), mjslam::estimator::params(&cfg));
+    let per_scan = 1000;
+    let scans = 5;
+    for s in 0..scans {
+        let scan = mjslam::msg::PointScan {
+            stamp_ns: s as u64,
+            sensor: Default::default(),
+            marks: (0..per_scan)
+                .map(|i| {
+                    // Marks 2 m apart on rings: each far outside the others' gates.
+                    let k = s * per_scan + i;
+                    mjslam::msg::PointObs {
+                        range: 5.0 + 2.0 * (k / 100) as f64,
+                        bearing: -3.1 + 0.062 * (k % 100) as f64,
+                        covariance: [[1e-4, 0.0], [0.0, 1e-6]],
+                        id: None,
+                        shared: None,
+                        radius_gain: None,
+                    }
+                })
+                .collect(),
+        };
+        slam.observe_points(&scan);
+    }
+    let features = slam.ekf().features().len();
+    assert_eq!(features, (MAX_STATE - 3) / 2, "the map stops at the bound");
+    assert_eq!(slam.ekf().state().len(), 3 + 2 * features);
+    assert_eq!(
+        slam.refused_for_size(),
+        (per_scan * scans - features) as u64,
+        "every observation beyond the bound is counted"
+    );
+}
+
+/// A world whose numbers no physics can mean is refused naming the world file and the element;
+/// MuJoCo compiled a wall at `nan` and a `nan` friction without a word.
+#[test]
+fn worlds_with_numbers_no_physics_can_mean_are_refused_naming_the_geom() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(common::repo().join("models/worlds/two_rows.xml")).unwrap();
+    let floor = text
+        .lines()
+        .find(|l| l.contains("<geom name=\"floor\""))
+        .expect("a floor")
+        .to_owned();
+    for (k, (edit, element)) in [
+        (floor.replace("friction=\"1 ", "friction=\"nan "), "geom `floor`"),
+        (floor.replace("friction=\"1 ", "friction=\"-1 "), "geom `floor`"),
+        (
+            format!("{floor}\n    <geom name=\"wall_x\" type=\"box\" pos=\"nan 0 0.5\" size=\"1 0.1 0.5\"/>"),
+            "geom `wall_x`",
+        ),
+        (
+            format!("{floor}\n    <geom name=\"wall_y\" type=\"box\" pos=\"0 1e300 0.5\" size=\"1 0.1 0.5\"/>"),
+            "geom `wall_y`",
+        ),
+        (
+            format!("{floor}\n    <body name=\"cart\" pos=\"3 inf 0\"><geom type=\"sphere\" size=\"0.1\"/></body>"),
+            "body `cart`",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let w = world(dir.path(), &format!("w{k}.xml"), |t| t.replace(&floor, &edit));
+        let out = run_world(dir.path(), &w, None);
+        assert!(edit != floor && out.status.code() == Some(1), "{element}: {edit}");
+        let err = one_line_error(&out);
+        assert!(
+            err.contains(&w.display().to_string()) && err.contains(element) && err.contains("expected"),
+            "{element}: {err}"
+        );
+    }
+}
+
+/// Errors stay one line whatever they echo: a garbage scenario recorded in a log (five lines
+/// of the TOML parser before), a NUL byte, a 300-digit number, and MuJoCo's whole message
+/// (mujoco-rs cut it at 100 bytes, mid-word).
+#[test]
+fn errors_stay_one_line_whole_and_short_whatever_they_echo() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("garbage.mcap");
+    let mut sink = McapSink::create(&path).unwrap();
+    sink.start(&RunStart {
+        scenario_toml: "duration = [[[\nnot toml at all\n\u{0}".into(),
+        scenario_path: "garbage.toml".into(),
+        start: Default::default(),
+        sensor: Default::default(),
+        truth: Default::default(),
+        encoders: Vec::new(),
+    });
+    sink.finish(None).unwrap();
+    let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));
+    assert!(err.contains("garbage.mcap") && err.contains("/run/start"), "{err}");
+
+    let s = scenario(dir.path(), "", |t| t.replace("duration = 2.0", "duration = 2.0\n\u{0}x = 1"));
+    let err = one_line_error(&mjslam(&["run", s.to_str().unwrap()], dir.path()));
+    assert!(!err.contains('\u{0}') && err.contains("\\u{0}"), "{err:?}");
+
+    for (extra, to, shown) in [
+        ("", "duration = 1e300", "1e300"),
+        ("[marks]\nrange_std = -2.5e250", "duration = 2.0", "-2.5e250"),
+    ] {
+        let s = scenario(dir.path(), extra, |t| t.replace("duration = 2.0", to));
+        let err = one_line_error(&mjslam(&["run", s.to_str().unwrap()], dir.path()));
+        assert!(err.contains(shown) && err.len() < 300, "{err}");
+    }
+
+    let attribute = format!("unknown_{}", "attribute".repeat(20));
+    let w = world(dir.path(), "long.xml", |t| {
+        t.replacen("<geom ", &format!("<geom {attribute}=\"1\" "), 1)
+    });
+    let err = one_line_error(&run_world(dir.path(), &w, None));
+    assert!(err.contains(&attribute) && err.contains("MuJoCo"), "{err}");
+}
+
+/// A log without `/odometry`: the replay says what is missing in a few lines (4001 warnings,
+/// one a message, before) and reports no ATE computed over nothing.
+#[test]
+fn a_log_without_odometry_reports_absent_metrics_and_few_warnings() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full.mcap");
+    two_rows_log(&full);
+    let bytes = std::fs::read(&full).unwrap();
+    let cut = dir.path().join("no_odometry.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&cut).unwrap()))
+        .unwrap();
+    let mut channels = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/odometry" {
+            continue;
+        }
+        let id = *channels.entry(m.channel.id).or_insert_with(|| {
+            let s = m.channel.schema.as_ref().unwrap();
+            let schema = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+            w.add_channel(schema, &m.channel.topic, &m.channel.message_encoding, &Default::default())
+                .unwrap()
+        });
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &m.data).unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let out = mjslam(&["replay", cut.to_str().unwrap()], dir.path());
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stderr}");
+    let warnings = stderr.lines().filter(|l| l.starts_with("warning:")).count();
+    assert!(warnings <= 5 && stderr.contains("more gaps"), "{warnings} warnings: {stderr}");
+    assert!(stdout.contains("ATE RMSE             none"), "{stdout}");
+    assert!(!stdout.contains("inf") && !stdout.contains("NaN"), "{stdout}");
+}
+
+/// What a file claims against what it holds: a string length near 2³², a record length near
+/// 2³², a chunk claiming a terabyte uncompressed. Each replay fails cleanly, in memory bounded
+/// by the file, under a 2 GiB address-space limit.
+#[test]
+fn a_log_claiming_absurd_lengths_fails_cleanly_in_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("good.mcap");
+    two_rows_log(&path);
+    let bytes = std::fs::read(&path).unwrap();
+    // The header record follows the 8-byte magic: opcode, u64 length, then the profile string's
+    // u32 length.
+    let mut cases: Vec<(String, Vec<u8>)> = Vec::new();
+    let mut b = bytes.clone();
+    b[8 + 1 + 8..8 + 1 + 8 + 4].copy_from_slice(&0xffff_fff0u32.to_le_bytes());
+    cases.push(("header string".into(), b));
+    let mut b = bytes.clone();
+    b[8 + 1..8 + 1 + 8].copy_from_slice(&((1u64 << 32) - 3).to_le_bytes());
+    cases.push(("header record".into(), b));
+    // The first schema record (opcode 0x03) after the header: its name's length.
+    let schema = (8..bytes.len()).find(|&i| bytes[i] == 0x03 && bytes[i + 9..i + 11] == [1, 0]).unwrap();
+    let mut b = bytes.clone();
+    b[schema + 11..schema + 15].copy_from_slice(&0xffff_ff00u32.to_le_bytes());
+    cases.push(("schema name".into(), b));
+    let (off, _) = chunks(&bytes)[2];
+    for (field, value) in [(9 + 16, 1u64 << 40), (1, (1u64 << 32) - 1)] {
+        let mut b = bytes.clone();
+        b[off + field..off + field + 8].copy_from_slice(&value.to_le_bytes());
+        cases.push((format!("chunk field at +{field}"), b));
+    }
+    let size = bytes.len() as u64;
+    for (k, (what, data)) in cases.into_iter().enumerate() {
+        let p = dir.path().join(format!("absurd{k}.mcap"));
+        std::fs::write(&p, &data).unwrap();
+        let (out, rss) = mjslam_limited(&["replay", p.to_str().unwrap()], dir.path(), 2 << 20);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            matches!(out.status.code(), Some(0 | 1)) && !stderr.contains("panicked"),
+            "{what}: {:?} {stderr}",
+            out.status
+        );
+        if out.status.code() == Some(1) {
+            let err = one_line_error(&out);
+            assert!(err.contains(&p.display().to_string()), "{what}: {err}");
+        }
+        // The bound: 256 MB for the program, 8 times the file for its chunks.
+        let bound = (256 << 20) + 8 * size;
+        assert!(rss < bound, "{what}: peak RSS {} MB", rss >> 20);
+        eprintln!("{what}: exit {:?}, peak RSS {:.1} MB ({size} bytes)", out.status.code(), rss as f64 / 1e6);
+    }
+}

@@ -20,12 +20,12 @@ fn run(data: &dataset::Dataset) -> mjslam::Estimator {
         &TrueMap::default(),
     );
     let mut odo = Pose2::default();
-    est.on_odometry(0, None, odo, odo);
+    est.on_odometry(0, None, odo, odo).unwrap();
     for e in &data.events {
         match e {
             Event::Odometry(d) => {
                 odo = odo.oplus(&Pose2::new(d.dx, d.dy, d.dtheta));
-                est.on_odometry(d.stamp_ns, Some(d), odo, odo);
+                est.on_odometry(d.stamp_ns, Some(d), odo, odo).unwrap();
             }
             Event::Scan(s) => {
                 let t = ObservationTruth {
@@ -33,7 +33,7 @@ fn run(data: &dataset::Dataset) -> mjslam::Estimator {
                     marks: vec![None; s.marks.len()],
                     lines: Vec::new(),
                 };
-                est.on_scan(s.stamp_ns, Some(s.clone()), None, t, &mut NoSink);
+                est.on_scan(s.stamp_ns, Some(s.clone()), None, t, &mut NoSink).unwrap();
             }
         }
     }
@@ -179,8 +179,25 @@ fn malformed_datasets_are_one_line_errors_naming_file_and_line() {
         ),
         (
             "# mjslam dataset 1\nRB 1 2 0 -1 0 1 a\n",
-            "positive diagonal",
+            "covariance: expected a symmetric positive-definite",
         ),
+        (
+            "# mjslam dataset 1\nRB 1 2 0 1 2 1 a\n",
+            "covariance: expected a symmetric positive-definite",
+        ),
+        (
+            "# mjslam dataset 1\nODOM 1 1e308 0 0 1 0 0 1 0 1\n",
+            "bad.txt:2: `ODOM 1 1e308 0 0 1 0 0 1 0 1`: dx: expected a number within ±100.0 m, found 1e308",
+        ),
+        (
+            "# mjslam dataset 1\nRB 1 3e5 0 1 0 1 a\n",
+            "range: expected a number in [0, 1000.0] m, found 300000.0",
+        ),
+        (
+            "ODOMETRY 0 1 0.1 0 -7e99 0.0001 0 0 4e-06 0 4e-06\n",
+            "dtheta: expected",
+        ),
+        ("BR 0 5 0.1 1e300 0.1 0.1\n", "bad.txt:1"),
         ("", "no ODOMETRY"),
     ] {
         let e = dataset::parse(text, Path::new("bad.txt")).unwrap_err();

@@ -329,9 +329,17 @@ fn corrupt_logs_replay_to_finite_estimates_or_one_line_errors() {
         .unwrap();
 }
 
-/// Runs `mjslam` with `args`, killing it after `limit` (a hang fails the property).
+/// The address space a fuzzed run may take (`ulimit -v`, KiB): 2 GiB. An allocation the
+/// input talks the program into beyond it fails, and the run must still end in exit 0 or 1.
+const ADDRESS_SPACE_KIB: u64 = 2 << 20;
+
+/// Runs `mjslam` with `args` under [`ADDRESS_SPACE_KIB`], killing it after `limit` (a hang
+/// fails the property).
 fn run_bounded(args: &[&std::ffi::OsStr], limit: std::time::Duration) -> std::process::Output {
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let child = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!("ulimit -v {ADDRESS_SPACE_KIB} && exec \"$0\" \"$@\""))
+        .arg(env!("CARGO_BIN_EXE_mjslam"))
         .args(args)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -402,6 +410,55 @@ fn mutated_worlds_run_or_fail_with_one_line() {
                 other => prop_assert!(false, "exit {:?} (a signal?): {}", other, stderr),
             }
             Ok(())
+        })
+        .unwrap();
+}
+
+/// What a property's run of the binary must end in: a summary without `inf` or `NaN` (exit 0)
+/// or one error line (exit 1); never a signal (an abort on an allocation, a kill).
+fn assert_clean_end(out: &std::process::Output) -> Result<(), TestCaseError> {
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    prop_assert!(!stderr.contains("panicked"), "{}", stderr);
+    match out.status.code() {
+        Some(0) => prop_assert!(
+            !stdout.contains("NaN") && !stdout.contains("inf"),
+            "{}",
+            stdout
+        ),
+        Some(1) => {
+            let errors: Vec<&str> = stderr.lines().filter(|l| !l.starts_with("warning: ")).collect();
+            prop_assert!(errors.len() == 1 && errors[0].starts_with("error: "), "{}", stderr);
+        }
+        other => prop_assert!(false, "exit {:?} (a signal?): {}", other, stderr),
+    }
+    Ok(())
+}
+
+/// Corrupt logs and mutated scenarios through the binary, under the address-space limit:
+/// `replay` of a damaged log and `run` of a mutated scenario end cleanly.
+#[test]
+fn corrupt_logs_and_mutated_scenarios_end_cleanly_under_a_memory_limit() {
+    let runs = from_env("MJSLAM_FUZZ_RUNS", 24);
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = small_log();
+    let mut runner = runner(runs);
+    runner
+        .run(&(damage(), 0..4usize, edits()), |(damage, k, edits)| {
+            let log = dir.path().join("damaged.mcap");
+            std::fs::write(&log, corrupt(bytes, &damage)).unwrap();
+            let limit = std::time::Duration::from_secs(60);
+            assert_clean_end(&run_bounded(&["replay".as_ref(), log.as_os_str()], limit))?;
+            let (path, text) = &scenarios()[k];
+            let mutated = apply(text, &edits, false).replace("duration = ", "duration = 0.5 #");
+            let scenario = path.with_file_name(format!("fuzzed_{}.toml", std::process::id()));
+            let scenario = dir.path().join(scenario.file_name().unwrap());
+            std::fs::write(&scenario, mutated).unwrap();
+            let out = dir.path().join("out");
+            let args = ["run".as_ref(), scenario.as_os_str(), "--out".as_ref(), out.as_os_str()];
+            assert_clean_end(&run_bounded(&args, limit))
         })
         .unwrap();
 }

@@ -429,19 +429,28 @@ impl Record {
 }
 
 impl std::fmt::Display for Record {
+    /// The run's scores; a score with no samples says so instead of printing a number.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let (pos, head) = self.final_error();
         let (slam_ate, odo_ate) = (self.slam_ate(), self.odometry_ate());
-        writeln!(
-            f,
-            "SLAM final error     {pos:.3} m, {:.2}°",
-            head.to_degrees()
-        )?;
-        writeln!(
-            f,
-            "ATE RMSE             SLAM {slam_ate:.3} m, odometry {odo_ate:.3} m (ratio {:.2})",
-            slam_ate / odo_ate.max(1e-12)
-        )?;
+        if self.last.is_some() {
+            let (pos, head) = self.final_error();
+            writeln!(
+                f,
+                "SLAM final error     {pos:.3} m, {:.2}°",
+                head.to_degrees()
+            )?;
+        } else {
+            writeln!(f, "SLAM final error     none: no encoder reading reached the estimator")?;
+        }
+        if self.slam_errors.samples() > 0 {
+            writeln!(
+                f,
+                "ATE RMSE             SLAM {slam_ate:.3} m, odometry {odo_ate:.3} m (ratio {:.2})",
+                slam_ate / odo_ate.max(1e-12)
+            )?;
+        } else {
+            writeln!(f, "ATE RMSE             none: no poses to compare")?;
+        }
         let count = |kind| self.final_map().iter().filter(|f| f.kind == kind).count();
         let (points, lines) = (count(FeatureKind::Point), count(FeatureKind::Line));
         if points > 0 {
@@ -451,7 +460,11 @@ impl std::fmt::Display for Record {
                 self.true_map.marks.len(),
                 self.duplicates()
             )?;
-            writeln!(f, "mean map error       {:.3} m", self.mean_map_error())?;
+            if self.map_errors().is_empty() {
+                writeln!(f, "mean map error       none: no mapped mark has a true mark")?;
+            } else {
+                writeln!(f, "mean map error       {:.3} m", self.mean_map_error())?;
+            }
         }
         if lines > 0 {
             writeln!(
@@ -468,6 +481,16 @@ impl std::fmt::Display for Record {
                 )?,
                 None => writeln!(f, "mean line error      none of the lines has a true line")?,
             }
+        }
+        if self.refused_for_size > 0 {
+            writeln!(
+                f,
+                "map full             {} observations not mapped: the state holds at most {} \
+                 numbers (P: {} MiB)",
+                self.refused_for_size,
+                crate::msg::limits::MAX_STATE,
+                crate::msg::limits::MAX_STATE * crate::msg::limits::MAX_STATE * 8 >> 20
+            )?;
         }
         for delta in [1.0, 5.0] {
             if let Some(e) = self.slam_rpe(delta) {
@@ -486,20 +509,31 @@ impl std::fmt::Display for Record {
             "associations         {} right, {} wrong, {} dropped",
             score.right, score.wrong, score.dropped
         )?;
-        writeln!(
-            f,
-            "mean NIS             {:.2} over {} updates (2 dof: expected {})",
-            self.mean_nis(),
-            self.updates(),
-            self.expected_nis()
-                .map_or("2".to_owned(), |e| format!("{e:.2} under the gates")),
-        )?;
-        write!(
-            f,
-            "mean pose NEES       {:.2} over {} steps (3 dof: expected 3)",
-            self.mean_nees(),
-            self.nees_tally.count
-        )
+        if self.updates() > 0 {
+            writeln!(
+                f,
+                "mean NIS             {:.2} over {} updates (2 dof: expected {})",
+                self.mean_nis(),
+                self.updates(),
+                self.expected_nis()
+                    .map_or("2".to_owned(), |e| format!("{e:.2} under the gates")),
+            )?;
+        } else {
+            writeln!(f, "mean NIS             none: no update")?;
+        }
+        if self.nees_tally.count > 0 {
+            write!(
+                f,
+                "mean pose NEES       {:.2} over {} steps (3 dof: expected 3)",
+                self.mean_nees(),
+                self.nees_tally.count
+            )
+        } else {
+            write!(
+                f,
+                "mean pose NEES       none: no step with an invertible pose covariance"
+            )
+        }
     }
 }
 

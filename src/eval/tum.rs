@@ -60,11 +60,21 @@ pub fn parse_tum(text: &str, path: &Path) -> Result<Vec<(f64, Pose2)>> {
                     crate::scenario::clip(line)
                 )
             })?;
+        // A place and a time a trajectory can have (the bounds of every pose read from a
+        // file, `msg::limits`): beyond them the errors overflow to infinity.
+        let max = crate::msg::limits::MAX_COORDINATE;
+        if v[1..4].iter().any(|c| c.abs() > max) || v[0].abs() > 1e12 {
+            bail!(
+                "{}: expected a time within ±1e12 s and x, y, z within ±{max:?} m, found `{}`",
+                at(),
+                crate::scenario::clip(line)
+            );
+        }
         let (qx, qy, qz, qw) = (v[4], v[5], v[6], v[7]);
         let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
         if (norm - 1.0).abs() > 1e-3 {
             bail!(
-                "{}: expected a unit quaternion, found one of norm {norm}",
+                "{}: expected a unit quaternion, found one of norm {norm:?}",
                 at()
             );
         }
@@ -72,7 +82,7 @@ pub fn parse_tum(text: &str, path: &Path) -> Result<Vec<(f64, Pose2)>> {
             && v[0] < *last
         {
             bail!(
-                "{}: the time {} s goes back (the previous line has {last} s)",
+                "{}: the time {:?} s goes back (the previous line has {last:?} s)",
                 at(),
                 v[0]
             );

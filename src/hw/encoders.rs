@@ -10,6 +10,9 @@ use crate::robot::RobotDescription;
 use crate::scenario;
 use crate::truth::GroundTruth;
 
+/// 2⁶⁴, the span of a tick counter.
+const TWO_POW_64: f64 = 18_446_744_073_709_551_616.0;
+
 pub struct Encoders {
     ticks_per_revolution: [f64; 2],
     radius: [f64; 2],
@@ -49,9 +52,16 @@ impl Encoders {
             self.slip[i] += self.slip_std * travelled.sqrt() * n / self.radius[i];
             let read_noise: f64 = self.rng.sample(StandardNormal);
             let revolutions = (angles[i] + self.slip[i]) / std::f64::consts::TAU;
-            ticks[i] = (revolutions * self.ticks_per_revolution[i]
+            // A 64-bit counter wraps (as `rem_euclid` over 2⁶⁴ does); within the URDF's and
+            // the scenario's ranges it would take centuries to.
+            let count = (revolutions * self.ticks_per_revolution[i]
                 + self.tick_noise_std * read_noise)
-                .floor() as i64;
+                .floor();
+            ticks[i] = if count.abs() < 0.5 * TWO_POW_64 {
+                count as i64
+            } else {
+                count.rem_euclid(TWO_POW_64) as u64 as i64
+            };
         }
         WheelTicks {
             stamp_ns: truth.stamp_ns,

@@ -66,8 +66,10 @@ impl Odometry {
     /// first reading).
     pub fn update(&mut self, ticks: &WheelTicks) -> Option<OdometryDelta> {
         let last = self.last.replace(*ticks)?;
-        let d_left = (ticks.left - last.left) as f64 * self.metres_per_tick[0];
-        let d_right = (ticks.right - last.right) as f64 * self.metres_per_tick[1];
+        // The counts are a counter's: the difference is taken modulo 2⁶⁴, as a driver reads a
+        // counter that wrapped (and no count can overflow the subtraction).
+        let d_left = ticks.left.wrapping_sub(last.left) as f64 * self.metres_per_tick[0];
+        let d_right = ticks.right.wrapping_sub(last.right) as f64 * self.metres_per_tick[1];
         let delta = self.delta(d_left, d_right, last.stamp_ns, ticks.stamp_ns);
         self.pose = self
             .pose

@@ -35,7 +35,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 
 use crate::geometry::Pose2;
-use crate::msg::{OdometryDelta, PointObs, PointScan};
+use crate::msg::{OdometryDelta, PointObs, PointScan, limits};
 
 /// One message of a dataset, in file order.
 #[derive(Debug, Clone, PartialEq)]
@@ -134,23 +134,11 @@ fn index(field: Option<&&str>, what: &str) -> Result<usize> {
 
 fn seconds_to_ns(t: f64) -> Result<u64> {
     if !(0.0..1e9).contains(&t) {
-        bail!("expected a time in [0, 1e9) s, found {t}");
+        bail!("expected a time in [0, 1e9) s, found {t:?}");
     }
     Ok((t * 1e9).round() as u64)
 }
 
-/// A 2×2 or 3×3 covariance must be symmetric positive semi-definite with a positive diagonal.
-fn check_covariance(c: &[f64], n: usize) -> Result<()> {
-    let m = nalgebra::DMatrix::from_row_slice(n, n, c);
-    if (0..n).any(|i| m[(i, i)] <= 0.0) {
-        bail!("expected a covariance with a positive diagonal");
-    }
-    let e = m.symmetric_eigenvalues();
-    if e.iter().any(|v| *v < -1e-12 * m.norm()) {
-        bail!("expected a positive semi-definite covariance (eigenvalues {e:?})");
-    }
-    Ok(())
-}
 
 impl Builder {
     fn flush_scan(&mut self) {
@@ -163,30 +151,49 @@ impl Builder {
         }
     }
 
-    fn odometry(&mut self, start_ns: u64, stamp_ns: u64, u: [f64; 3], c: [[f64; 3]; 3]) {
-        self.flush_scan();
-        self.events.push(Event::Odometry(OdometryDelta {
+    /// An increment, checked against the estimator's bounds ([`OdometryDelta::check`]).
+    fn odometry(
+        &mut self,
+        start_ns: u64,
+        stamp_ns: u64,
+        u: [f64; 3],
+        c: [[f64; 3]; 3],
+    ) -> Result<()> {
+        let delta = OdometryDelta {
             start_ns,
             stamp_ns,
             dx: u[0],
             dy: u[1],
             dtheta: u[2],
             covariance: c,
-        }));
+        };
+        delta.check()?;
+        self.flush_scan();
+        self.events.push(Event::Odometry(delta));
         self.last_ns = stamp_ns;
+        Ok(())
     }
 
-    fn sighting(&mut self, stamp_ns: u64, obs: PointObs) {
+    /// A sighting, checked against the estimator's bounds ([`PointObs::check`]; at most
+    /// [`limits::MAX_OBSERVATIONS`] a scan).
+    fn sighting(&mut self, stamp_ns: u64, obs: PointObs) -> Result<()> {
+        obs.check()?;
         if let Some(id) = &obs.id {
             self.landmarks.insert(id.clone());
         }
         if self.scan.as_ref().is_some_and(|(t, _)| *t != stamp_ns) {
             self.flush_scan();
         }
-        self.scan
-            .get_or_insert_with(|| (stamp_ns, Vec::new()))
-            .1
-            .push(obs);
+        let scan = &mut self.scan.get_or_insert_with(|| (stamp_ns, Vec::new())).1;
+        if scan.len() == limits::MAX_OBSERVATIONS {
+            bail!(
+                "expected at most {} sightings at one time, found more at t = {} s",
+                limits::MAX_OBSERVATIONS,
+                stamp_ns as f64 * 1e-9
+            );
+        }
+        scan.push(obs);
+        Ok(())
     }
 
     fn gtsam_line(&mut self, line: &str) -> Result<()> {
@@ -231,14 +238,13 @@ impl Builder {
                         "unrecognized covariance layout (GTSAM reads `v0 0 0 v3 0 v5` as a covariance, `v0 0 v2 v3 0 0` in TORO's order)"
                     );
                 };
-                check_covariance(&c.concat(), 3)?;
                 let k = self.steps;
                 self.odometry(
                     k * 1_000_000_000,
                     (k + 1) * 1_000_000_000,
                     [v[0], v[1], v[2]],
                     c,
-                );
+                )?;
                 self.pose = j;
                 self.steps += 1;
             }
@@ -276,7 +282,7 @@ impl Builder {
                         shared: None,
                         radius_gain: None,
                     },
-                );
+                )?;
             }
             // Initial values are not measurements.
             "VERTEX2" | "VERTEX_SE2" | "VERTEX" | "VERTEX_XY" => {}
@@ -290,7 +296,7 @@ impl Builder {
         let ns = seconds_to_ns(t)?;
         if ns < self.last_ns {
             bail!(
-                "expected times that do not decrease, found {t} s after {} s",
+                "expected times that do not decrease, found {t:?} s after {} s",
                 self.last_ns as f64 * 1e-9
             );
         }
@@ -304,18 +310,16 @@ impl Builder {
                 let v = numbers(&f[1..], 10, "t dx dy dθ and six covariance entries")?;
                 let t = self.time(v[0])?;
                 let c = [[v[4], v[5], v[6]], [v[5], v[7], v[8]], [v[6], v[8], v[9]]];
-                check_covariance(&c.concat(), 3)?;
                 let start = self.last_ns;
-                self.odometry(start, t, [v[1], v[2], v[3]], c);
+                self.odometry(start, t, [v[1], v[2], v[3]], c)?;
             }
             "RB" => {
                 let v = numbers(&f[1..], 6, "t range bearing and three covariance entries")?;
                 let t = self.time(v[0])?;
                 if v[1] <= 0.0 {
-                    bail!("expected a positive range, found {}", v[1]);
+                    bail!("expected a positive range, found {:?}", v[1]);
                 }
                 let c = [[v[3], v[4]], [v[4], v[5]]];
-                check_covariance(&c.concat(), 2)?;
                 self.last_ns = t;
                 self.sighting(
                     t,
@@ -327,7 +331,7 @@ impl Builder {
                         shared: None,
                         radius_gain: None,
                     },
-                );
+                )?;
             }
             other => bail!("expected ODOM or RB, found `{other}`"),
         }

@@ -21,7 +21,7 @@ use super::mcap as topics;
 use crate::estimate::Step;
 use crate::estimator::Estimator;
 use crate::geometry::{FeatureKind, Pose2, wrap_angle};
-use crate::msg::{LaserScan, LineScan, PointScan, WheelTicks};
+use crate::msg::{Invalid, LaserScan, LineScan, PointScan, WheelTicks, check_pose};
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Scenario, SlamSettings};
 use crate::truth::ObservationTruth;
@@ -69,14 +69,22 @@ pub fn replay(
 }
 
 /// A message reader that checks every chunk's CRC before its records are used and lets no
-/// record or chunk claim more bytes than a bound set by the file's `size` (our chunks are
-/// 256 KiB before compression): a corrupt length cannot make it allocate beyond that.
+/// record or chunk claim more bytes than [`record_limit`] of the file's `size`: a corrupt
+/// length cannot make it allocate beyond that.
 fn checked_reader<R: std::io::Read>(source: R, size: u64) -> mcap::io::MessageReader<R> {
-    let limit = (size.saturating_mul(64)).clamp(1 << 20, 1 << 30) as usize;
+    let limit = record_limit(size);
     let options = mcap::sans_io::LinearReaderOptions::default()
         .with_prevalidate_chunk_crcs(true)
         .with_record_length_limit(limit);
     mcap::io::MessageReader::new_with_options(source, options)
+}
+
+/// The most bytes one record or one chunk's records may take in a log of `size` bytes: eight
+/// times the file, between 4 MiB and 256 MiB. mjslam cuts a chunk at 256 KiB of records (one
+/// message may take it past: a scan of 100 000 beams is ~0.8 MB), and LZ4 packs them about
+/// threefold, so a real chunk is far inside this; a claim beyond it is corruption.
+pub fn record_limit(size: u64) -> usize {
+    size.saturating_mul(8).clamp(4 << 20, 256 << 20) as usize
 }
 
 /// The true path a log recorded on `/truth/pose`, in time order: the reference `score` compares
@@ -162,10 +170,13 @@ impl Replayer<'_> {
     /// The run's start: the recorded scenario, and the estimator built from it (or from the
     /// replacement settings).
     fn start(&mut self, start: RunStart, sink: &mut dyn Sink) -> Result<()> {
-        let s: Scenario = toml::from_str(&start.scenario_toml)
-            .with_context(|| self.ctx("the recorded scenario"))?;
-        s.validate_values(self.path)
-            .context("the recorded scenario is out of range")?;
+        let recorded = std::path::PathBuf::from(format!(
+            "{}: the scenario recorded in {}",
+            self.path.display(),
+            topics::RUN_START
+        ));
+        let s = Scenario::from_toml(&start.scenario_toml, &recorded)?;
+        check_start(&start).map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topics::RUN_START, 0)))?;
         let cfg = match (self.slam, &s.slam) {
             (Some(cfg), _) => cfg.clone(),
             (None, Some(cfg)) => cfg.clone(),
@@ -211,7 +222,9 @@ impl Replayer<'_> {
         match topic {
             topics::TRUTH_POSE => {
                 let p: fg::PoseInFrame = self.proto(topic, ns, data)?;
-                self.truth_pose = pose_of(&p);
+                let pose = pose_of(&p);
+                check_pose("pose", &pose).map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
+                self.truth_pose = pose;
                 if let Some(prev) = self.last_truth {
                     self.distance += self.truth_pose.distance(&prev);
                 }
@@ -241,8 +254,12 @@ impl Replayer<'_> {
                         self.at(topic, ns)
                     );
                 }
+                check_pose("pose", &o.pose)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
+                let at = self.at(topic, ns);
                 let est = self.est.as_mut().expect("built at the start");
-                est.on_odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose);
+                est.on_odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose)
+                    .map_err(|e| anyhow::anyhow!("{at}: delta.{e}"))?;
                 self.last_odometry = o.pose;
                 sink.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose);
                 sink.slam_pose(o.stamp_ns, &est.pose(), &est.pose_covariance());
@@ -250,6 +267,18 @@ impl Replayer<'_> {
             topics::LIDAR_SCAN => {
                 let s: fg::LaserScan = self.proto(topic, ns, data)?;
                 let n = s.ranges.len();
+                if n > crate::scenario::MAX_BEAMS as usize {
+                    bail!(
+                        "{}: ranges: expected at most {} beams, found {n}",
+                        self.at(topic, ns),
+                        crate::scenario::MAX_BEAMS
+                    );
+                }
+                for (field, v) in [("start_angle", s.start_angle), ("end_angle", s.end_angle)] {
+                    if !(v.is_finite() && v.abs() <= 100.0) {
+                        bail!("{}: {field}: expected an angle within ±100 rad, found {v:?}", self.at(topic, ns));
+                    }
+                }
                 let increment = if n > 1 {
                     (s.end_angle - s.start_angle) / (n - 1) as f64
                 } else {
@@ -275,25 +304,36 @@ impl Replayer<'_> {
                 sink.scan(&scan, &[]);
             }
             topics::MARKS => {
-                self.marks = Some(self.json(topic, ns, data)?);
+                let m: PointScan = self.json(topic, ns, data)?;
+                m.check().map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
+                self.marks = Some(m);
                 self.mark_scans += 1;
             }
             topics::LINES => {
-                self.lines = Some(self.json(topic, ns, data)?);
+                let l: LineScan = self.json(topic, ns, data)?;
+                l.check().map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
+                self.lines = Some(l);
                 self.line_scans += 1;
             }
             topics::TRUTH_OBSERVATIONS => {
                 let t: ObservationTruth = self.json(topic, ns, data)?;
                 let (marks, lines) = (self.marks.take(), self.lines.take());
+                let at = self.at(topic, ns);
                 let est = self.est.as_mut().expect("built at the start");
-                self.steps
-                    .push(est.on_scan(t.stamp_ns, marks, lines, t, sink));
+                let step = est
+                    .on_scan(t.stamp_ns, marks, lines, t, sink)
+                    .map_err(|e| anyhow::anyhow!("{at}: the scan's observations: {e}"))?;
+                self.steps.push(step);
             }
             topics::SLAM_STEP => {
                 let step = self.json(topic, ns, data)?;
                 self.recorded_steps.push(step);
             }
-            topics::RUN_END => self.end = Some(self.json(topic, ns, data)?),
+            topics::RUN_END => {
+                let end: RunEnd = self.json(topic, ns, data)?;
+                check_end(&end).map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
+                self.end = Some(end);
+            }
             _ => {}
         }
         Ok(())
@@ -460,6 +500,9 @@ fn replay_into(
     })
 }
 
+/// Gaps named one by one in the notes; the others are counted in one more.
+const SHOWN_GAPS: usize = 3;
+
 /// Messages missing or repeated, found by their sequence numbers (the writer numbers every
 /// message from 1 on, in order).
 #[derive(Default)]
@@ -487,10 +530,12 @@ impl Gaps {
         true
     }
 
+    /// One note per gap for the first [`SHOWN_GAPS`], then one for all the others.
     fn report(&self, path: &Path) -> Vec<String> {
         let mut out: Vec<String> = self
             .missing
             .iter()
+            .take(SHOWN_GAPS)
             .map(|&(n, from, to)| {
                 format!(
                     "{}: {n} messages are missing between t = {:.3} s and t = {:.3} s (a dropped \
@@ -501,6 +546,15 @@ impl Gaps {
                 )
             })
             .collect();
+        if let Some(rest) = self.missing.get(SHOWN_GAPS..).filter(|r| !r.is_empty()) {
+            let messages: u64 = rest.iter().map(|g| g.0).sum();
+            out.push(format!(
+                "{}: … and {} more gaps ({messages} messages in all) up to t = {:.3} s",
+                path.display(),
+                rest.len(),
+                rest.last().map_or(0, |g| g.2) as f64 * 1e-9
+            ));
+        }
         if self.repeated > 0 {
             out.push(format!(
                 "{}: {} messages appear twice (a duplicated chunk?): each was replayed once",
@@ -517,4 +571,57 @@ fn pose_of(p: &fg::PoseInFrame) -> Pose2 {
     let pos = pose.position.unwrap_or_default();
     let q = pose.orientation.unwrap_or_default();
     Pose2::new(pos.x, pos.y, wrap_angle(2.0 * q.z.atan2(q.w)))
+}
+
+/// That the run's start is a place in a world ([`crate::msg::limits`]): the start pose, the
+/// lidar's mount, and the true map's marks and lines that the estimate is scored against.
+fn check_start(start: &RunStart) -> Result<(), Invalid> {
+    let bad = |field: String, expected: &str, found: String| Invalid {
+        field,
+        expected: expected.to_owned(),
+        found,
+    };
+    check_pose("start", &start.start)?;
+    check_pose("sensor", &start.sensor)?;
+    let max = crate::msg::limits::MAX_COORDINATE;
+    let within = |v: &[f64]| v.iter().all(|v| v.is_finite() && v.abs() <= max);
+    let expected = format!("coordinates within ±{max:?} m");
+    for (name, m) in &start.truth.marks {
+        if !within(m) {
+            return Err(bad(format!("truth.marks.{}", crate::scenario::clip(name)), &expected, format!("{m:?}")));
+        }
+    }
+    for (i, l) in start.truth.lines.iter().enumerate() {
+        if !within(&[l.rho, l.phi]) {
+            return Err(bad(format!("truth.lines[{i}]"), &expected, format!("{:?}", [l.rho, l.phi])));
+        }
+        for (k, f) in l.faces.iter().enumerate() {
+            if !within(&[f.start[0], f.start[1], f.end[0], f.end[1], f.normal[0], f.normal[1]]) {
+                return Err(bad(format!("truth.lines[{i}].faces[{k}]"), &expected, format!("{f:?}")));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// That a run's recorded end holds numbers a run can have: what the summary prints.
+fn check_end(end: &RunEnd) -> Result<(), Invalid> {
+    let bad = |field: &str, expected: String, v: f64| Invalid {
+        field: field.to_owned(),
+        expected,
+        found: format!("{v:?}"),
+    };
+    let max_distance = 100.0 * crate::scenario::MAX_DURATION;
+    if !(end.distance.is_finite() && (0.0..=max_distance).contains(&end.distance)) {
+        return Err(bad("distance", format!("a number in [0, {max_distance:?}] m"), end.distance));
+    }
+    let max_time = crate::scenario::MAX_DURATION;
+    if !(end.sim_time.is_finite() && (0.0..=max_time).contains(&end.sim_time)) {
+        return Err(bad("sim_time", format!("a number in [0, {max_time:?}] s"), end.sim_time));
+    }
+    if !(end.max_tilt.is_finite() && (0.0..=std::f64::consts::PI).contains(&end.max_tilt)) {
+        return Err(bad("max_tilt", "an angle in [0, π] rad".into(), end.max_tilt));
+    }
+    check_pose("final_truth", &end.final_truth)?;
+    check_pose("final_odometry", &end.final_odometry)
 }

@@ -289,6 +289,9 @@ pub struct Record {
     /// The uncertainties over time (`sigma.csv`): (stamp, robot σ, every feature's
     /// `(uid, σ)`), thinned to at most [`SIGMA_ROWS`] rows and [`SIGMA_ENTRIES`] values.
     pub sigma_sample: tally::Thinned<SigmaRow>,
+    /// Observations that would have started a feature, dropped because the state was full
+    /// (`slam::MAX_STATE`).
+    pub refused_for_size: u64,
 }
 
 /// One step's uncertainties: stamp (ns), the robot's position σ (m), every feature's `(uid, σ)`.
@@ -327,6 +330,7 @@ impl Default for Record {
                 tally::RelativeErrors::new(1.0),
                 tally::RelativeErrors::new(5.0),
             ],
+            refused_for_size: 0,
             associations: Default::default(),
             nis_tally: Default::default(),
             nees_tally: Default::default(),

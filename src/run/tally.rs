@@ -66,6 +66,11 @@ impl PathErrors {
         self.samples += 1;
     }
 
+    /// How many pose pairs were compared.
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+
     /// RMSE of the position, m (0 before any sample).
     pub fn rmse(&self) -> f64 {
         if self.samples == 0 {

@@ -64,6 +64,23 @@ pub struct LidarRing<'a> {
 }
 
 /// Name of beam `i`'s site and rangefinder sensor in an exported model.
+/// `text` as XML attribute text: `&`, `<`, `>`, `"` and `'` escaped, so that a name from the
+/// URDF (or a file name) cannot end the attribute or the element it goes into.
+pub fn xml_escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 pub fn beam_name(i: usize) -> String {
     format!("lidar_beam_{i:04}")
 }
@@ -97,7 +114,7 @@ fn robot_xml(
     // The base starts with its axle at the height of the larger wheel; settling takes care of the
     // rest.
     let z0 = r_left.max(r_right);
-    let _ = writeln!(out, r#"<mujoco model="{}">"#, robot.name);
+    let _ = writeln!(out, r#"<mujoco model="{}">"#, xml_escape(&robot.name));
     let _ = writeln!(out, "  <worldbody>");
     match ring {
         None => {
@@ -165,14 +182,14 @@ fn robot_xml(
         let _ = writeln!(
             out,
             r#"      <body name="{}" pos="{x} {y} {z}">"#,
-            caster.name
+            xml_escape(&caster.name)
         );
         out.push_str("  ");
         inertial_xml(&mut out, &caster.inertial);
         let _ = writeln!(
             out,
             r#"        <geom name="{}_ball" type="sphere" size="{}" condim="1" friction="0 0 0" priority="{CASTER_PRIORITY}" group="{ROBOT_GEOM_GROUP}" rgba="0.7 0.7 0.7 1"/>"#,
-            caster.name, caster.radius
+            xml_escape(&caster.name), caster.radius
         );
         let _ = writeln!(out, "      </body>");
     }

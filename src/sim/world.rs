@@ -70,7 +70,10 @@ fn on_mujoco_message(m: &mujoco_rs::wrappers::mj_logging::MjLogMessage) {
                 .ok()
                 .and_then(|c| c.as_ref().map(|p| format!("{}: ", p.display())))
                 .unwrap_or_default();
-            eprintln!("error: {context}MuJoCo: {text}");
+            eprintln!(
+                "error: {}",
+                crate::scenario::one_line(&format!("{context}MuJoCo: {text}"), 2000)
+            );
         }
         MjtLogLevel::mjLOG_WARNING => {
             let mut w = MUJOCO_WARNINGS.lock().unwrap_or_else(|e| e.into_inner());
@@ -168,7 +171,10 @@ impl World {
         let robot_xml = mjcf::robot_mjcf(robot, perturbation);
         let (vfs, main_name) = compose(world_path, &robot_xml, timestep)?;
         let model = MjModel::from_xml_vfs(&main_name, &vfs).map_err(|e| match e {
-            MjModelError::LoadFailed(m) => refused(world_path, m),
+            MjModelError::LoadFailed(m) => refused(
+                world_path,
+                whole_message(main_name.as_ref(), Some(&vfs)).unwrap_or(m),
+            ),
             other => refused(world_path, other.to_string()),
         })?;
 
@@ -635,6 +641,87 @@ impl World {
 }
 
 /// MuJoCo refused `path`: its message on one line.
+/// MuJoCo's whole message for a model it refuses: mujoco-rs reads it into a buffer of 100
+/// bytes, which cuts it mid-word, so the model is loaded once more with room for 2000 (the
+/// message's length then bounded there). `None` if it loads this time.
+fn whole_message(path: &Path, vfs: Option<&MjVfs>) -> Option<String> {
+    let name = std::ffi::CString::new(path.to_str()?).ok()?;
+    let mut buf = vec![0 as std::ffi::c_char; 2000];
+    // SAFETY: `name` is a NUL-terminated path, `vfs` a live VFS (or null), and `buf` holds
+    // `buf.len()` bytes, which MuJoCo NUL-terminates; a model it returns is deleted at once.
+    unsafe {
+        let model = mujoco_rs::mujoco_c::mj_loadXML(
+            name.as_ptr(),
+            vfs.map_or(std::ptr::null(), |v| v.ffi() as *const _),
+            buf.as_mut_ptr(),
+            buf.len() as std::ffi::c_int,
+        );
+        if !model.is_null() {
+            mujoco_rs::mujoco_c::mj_deleteModel(model);
+            return None;
+        }
+        Some(
+            std::ffi::CStr::from_ptr(buf.as_ptr())
+                .to_string_lossy()
+                .into_owned(),
+        )
+    }
+}
+
+/// The largest world coordinate or size MuJoCo is handed, m.
+const MAX_WORLD_SIZE: f64 = 1e5;
+
+/// That the compiled world holds numbers a physics can mean: every body's and geom's position,
+/// orientation and size finite and within ±[`MAX_WORLD_SIZE`], every friction coefficient
+/// finite and non-negative, the gravity finite. MuJoCo compiles `nan` and `1e300` without a
+/// word, and the run then goes on in a world of NaN.
+fn check_world(model: &MjModel, path: &Path) -> Result<(), SimError> {
+    let bad = |what: String| SimError::World {
+        path: path.to_owned(),
+        what,
+    };
+    let name = |kind: MjtObjBase, i: usize, what: &str| match model.id_to_name(kind, i) {
+        Some(n) if !n.is_empty() => format!("{what} `{}`", crate::scenario::clip(n)),
+        _ => format!("{what} #{i} (unnamed)"),
+    };
+    let finite = |v: &[f64], max: f64| v.iter().all(|x| x.is_finite() && x.abs() <= max);
+    for (i, (pos, quat)) in model.body_pos().iter().zip(model.body_quat()).enumerate() {
+        if !finite(pos, MAX_WORLD_SIZE) || !finite(quat, 1e6) {
+            return Err(bad(format!(
+                "{}: pos {pos:?}, quat {quat:?}: expected finite numbers, positions within \
+                 ±{MAX_WORLD_SIZE:?} m",
+                name(MjtObjBase::mjOBJ_BODY, i, "body")
+            )));
+        }
+    }
+    for g in 0..model.geom_pos().len() {
+        let geom = || name(MjtObjBase::mjOBJ_GEOM, g, "geom");
+        let (pos, quat, size) = (model.geom_pos()[g], model.geom_quat()[g], model.geom_size()[g]);
+        if !finite(&pos, MAX_WORLD_SIZE) || !finite(&quat, 1e6) || !finite(&size, MAX_WORLD_SIZE)
+        {
+            return Err(bad(format!(
+                "{}: pos {pos:?}, quat {quat:?}, size {size:?}: expected finite numbers, \
+                 positions and sizes within ±{MAX_WORLD_SIZE:?} m",
+                geom()
+            )));
+        }
+        let friction = model.geom_friction()[g];
+        if !friction.iter().all(|f| f.is_finite() && (0.0..=1e3).contains(f)) {
+            return Err(bad(format!(
+                "{}: friction {friction:?}: expected coefficients in [0, 1000]",
+                geom()
+            )));
+        }
+    }
+    let gravity = model.opt().gravity;
+    if !finite(&gravity, 1e3) {
+        return Err(bad(format!(
+            "<option gravity>: {gravity:?}: expected finite numbers within ±1000 m/s²"
+        )));
+    }
+    Ok(())
+}
+
 fn refused(path: &Path, message: String) -> SimError {
     SimError::Mujoco {
         path: path.to_owned(),
@@ -667,18 +754,20 @@ fn compose(world_path: &Path, robot_xml: &str, timestep: f64) -> Result<(MjVfs, 
     let (main_name, robot_name) = (beside("mjslam.main.xml"), beside("mjslam.robot.xml"));
     let main_xml = format!(
         r#"<mujoco model="mjslam">
-  <include file="{world_name}"/>
+  <include file="{}"/>
   <include file="mjslam.robot.xml"/>
   <option timestep="{timestep}" integrator="implicitfast"/>
-</mujoco>"#
+</mujoco>"#,
+        mjcf::xml_escape(&world_name)
     );
     let refused = |message: String| refused(world_path, message);
     // The world alone first: compiled from its own file, MuJoCo's messages keep that file's
     // line numbers (through the include below they would not).
-    MjModel::from_xml(world_path).map_err(|e| match e {
-        MjModelError::LoadFailed(m) => refused(m),
+    let world = MjModel::from_xml(world_path).map_err(|e| match e {
+        MjModelError::LoadFailed(m) => refused(whole_message(world_path, None).unwrap_or(m)),
         other => refused(other.to_string()),
     })?;
+    check_world(&world, world_path)?;
     let mut vfs = MjVfs::new();
     for (name, bytes) in [
         (beside(&world_name), world_xml.as_slice()),

@@ -129,7 +129,11 @@ pub struct Slam {
     jcbb_nodes: std::cell::Cell<u64>,
     /// [`Linearization::Ideal`]: the true marks by label (simulation only).
     true_marks: std::collections::BTreeMap<String, Vector2<f64>>,
+    /// New features not made because the state would have outgrown [`MAX_STATE`].
+    refused_for_size: u64,
 }
+
+pub use crate::msg::limits::MAX_STATE;
 
 impl Slam {
     /// A filter at `start`, known exactly (the map's frame is the start's frame).
@@ -145,6 +149,7 @@ impl Slam {
             last_d2: Vec::new(),
             jcbb_nodes: std::cell::Cell::new(0),
             true_marks: Default::default(),
+            refused_for_size: 0,
         }
     }
 
@@ -170,6 +175,11 @@ impl Slam {
             slam.ekf.touch(i, 0, Some(l.extent));
         }
         slam
+    }
+
+    /// New features refused so far because the state would have outgrown [`MAX_STATE`].
+    pub fn refused_for_size(&self) -> u64 {
+        self.refused_for_size
     }
 
     pub fn params(&self) -> &Params {
@@ -594,8 +604,15 @@ impl Slam {
         obs
     }
 
-    /// Augments the state with a new feature from the observation.
+    /// Augments the state with a new feature from the observation; drops the observation
+    /// instead (counted, [`Self::refused_for_size`]) when the state would outgrow
+    /// [`MAX_STATE`].
     fn add(&mut self, label: Option<String>, o: &Obs) -> Outcome {
+        let d = 2 + usize::from(o.gain.is_some() && o.kind == FeatureKind::Point);
+        if self.ekf.state().len() + d > MAX_STATE {
+            self.refused_for_size += 1;
+            return Outcome::Dropped;
+        }
         let (kind, sensor, z) = (o.kind, o.sensor, &o.z);
         let x = self.ekf.pose();
         let (value, mut gx, mut gz) = match kind {

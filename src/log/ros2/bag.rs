@@ -40,9 +40,16 @@ pub struct Bag {
     pub run_start: Option<String>,
 }
 
-/// The profile of an MCAP file's header, if it is an MCAP file.
+/// The profile of an MCAP file's header, if it is an MCAP file: from the file's first MiB
+/// (the header record comes first; a larger one is no header of a readable file).
 pub fn profile(path: &Path) -> Option<String> {
-    let bytes = std::fs::read(path).ok()?;
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .ok()?
+        .take(1 << 20)
+        .read_to_end(&mut bytes)
+        .ok()?;
     let mut reader = mcap::read::LinearReader::new(&bytes).ok()?;
     match reader.next()?.ok()? {
         mcap::records::Record::Header(h) => Some(h.profile),
@@ -98,16 +105,23 @@ pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
             let o: msgs::Odometry = from_cdr(&m.data).map_err(bad)?;
             base_frame.get_or_insert_with(|| o.child_frame_id.clone());
             let p = &o.pose.pose;
+            let pose = Pose2::new(p.position.x, p.position.y, p.orientation.to_yaw());
+            crate::msg::check_pose("pose.pose", &pose).map_err(|e| {
+                anyhow::anyhow!("{at}: {topic}, message {k} (log time {} ns): {e}", m.log_time)
+            })?;
             odoms.push((
                 stamp(&o.header, topic, k, &at)?,
                 OdomSample {
                     stamp_ns: 0,
-                    pose: Pose2::new(p.position.x, p.position.y, p.orientation.to_yaw()),
+                    pose,
                     twist_covariance: super::covariance3(&o.twist.covariance),
                 },
             ));
         } else if topic == scan_topic {
             let s: msgs::LaserScan = from_cdr(&m.data).map_err(bad)?;
+            check_scan(&s).map_err(|e| {
+                anyhow::anyhow!("{at}: {topic}, message {k} (log time {} ns): {e}", m.log_time)
+            })?;
             scan_frame.get_or_insert_with(|| s.header.frame_id.clone());
             let ns = stamp(&s.header, topic, k, &at)?;
             scans.push(LaserScan {
@@ -216,4 +230,39 @@ fn stamp(h: &msgs::Header, topic: &str, k: usize, at: &impl std::fmt::Display) -
             h.stamp.nanosec
         )
     })
+}
+
+/// That a scan's geometry is a lidar's: at most [`crate::scenario::MAX_BEAMS`] beams, angles
+/// within ±100 rad, an increment whose beams span at most a few turns, ranges up to
+/// [`crate::msg::limits::MAX_RANGE`] and times of at most a second per beam.
+fn check_scan(s: &msgs::LaserScan) -> Result<(), crate::msg::Invalid> {
+    let bad = |field: &str, expected: String, found: String| crate::msg::Invalid {
+        field: field.to_owned(),
+        expected,
+        found,
+    };
+    let n = s.ranges.len();
+    let max_beams = crate::scenario::MAX_BEAMS as usize;
+    if n > max_beams {
+        return Err(bad("ranges", format!("at most {max_beams} beams"), n.to_string()));
+    }
+    let span = s.angle_increment as f64 * n as f64;
+    for (field, v, max) in [
+        ("angle_min", s.angle_min as f64, 100.0),
+        ("angle_max", s.angle_max as f64, 100.0),
+        ("angle_increment × beams", span, 100.0),
+        ("time_increment", s.time_increment as f64, 1.0),
+        ("scan_time", s.scan_time as f64, 100.0),
+    ] {
+        if !(v.is_finite() && v.abs() <= max) {
+            return Err(bad(field, format!("a number within ±{max:?}"), format!("{v:?}")));
+        }
+    }
+    let max_range = crate::msg::limits::MAX_RANGE;
+    for (field, v) in [("range_min", s.range_min as f64), ("range_max", s.range_max as f64)] {
+        if !(v.is_finite() && (0.0..=max_range).contains(&v)) {
+            return Err(bad(field, format!("a number in [0, {max_range:?}] m"), format!("{v:?}")));
+        }
+    }
+    Ok(())
 }
