@@ -1173,7 +1173,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
     }
     let stop = stop_on_signals();
     let mut sinks = args.logs.sinks("replay")?;
-    let r = mjslam::log::replay::replay(&log, slam.as_ref(), &mut sinks, &stop)?;
+    let r = mjslam::log::replay::replay_with(&log, slam.as_ref(), &mut sinks, &stop, false)?;
     for w in r.warning.iter().chain(&r.notes) {
         eprintln!("warning: {w}");
     }
@@ -1181,17 +1181,10 @@ fn replay(args: ReplayArgs) -> Result<()> {
     if let Some(report) = sinks.report() {
         println!("{report}");
     }
-    let same = r.steps.len() == r.recorded_steps.len()
-        && r.steps.iter().zip(&r.recorded_steps).all(|(a, b)| {
-            // The map is compared where the log has it (every 0.5 s and when it changed).
-            a.pose == b.pose
-                && a.pose_covariance == b.pose_covariance
-                && (b.features.is_empty() || a.features == b.features)
-        });
     println!(
         "replayed {} SLAM steps: {}",
-        r.steps.len(),
-        if same {
+        r.comparison.replayed,
+        if r.comparison.same() {
             "the estimate is the recorded one, bit for bit"
         } else {
             "the estimate differs from the recorded one"

@@ -29,10 +29,12 @@ use crate::truth::ObservationTruth;
 /// What a replay produced.
 pub struct Replay {
     pub summary: Summary,
-    /// The replayed estimate, one per SLAM step.
+    /// The replayed estimate, one per SLAM step (empty unless kept: [`replay_with`]).
     pub steps: Vec<Step>,
-    /// The estimate the log recorded, one per SLAM step.
+    /// The estimate the log recorded, one per SLAM step (empty unless kept).
     pub recorded_steps: Vec<Step>,
+    /// The replayed estimate against the recorded one, step by step.
+    pub comparison: Comparison,
     /// Set when the log ended early (cut short, or corrupt from some chunk on): what was
     /// recovered.
     pub warning: Option<String>,
@@ -43,18 +45,51 @@ pub struct Replay {
     pub scenario: Scenario,
 }
 
+/// How the replayed estimate compares with the one the log recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Comparison {
+    /// SLAM steps replayed, and recorded in the log.
+    pub replayed: usize,
+    pub recorded: usize,
+    /// Recorded steps whose replayed step differs (pose, covariance, or the map where the log
+    /// has it).
+    pub different: usize,
+}
+
+impl Comparison {
+    /// Whether the replay reproduced the recorded estimate bit for bit.
+    pub fn same(&self) -> bool {
+        self.replayed == self.recorded && self.different == 0
+    }
+}
+
 /// Replays `path` through the estimator with the recorded SLAM settings, or `slam` instead;
-/// everything replayed is also handed to `sink`. `stop` ends it early (Ctrl-C).
+/// everything replayed is also handed to `sink`. `stop` ends it early (Ctrl-C). Keeps every
+/// step, replayed and recorded ([`replay_with`] without them).
 pub fn replay(
     path: &Path,
     slam: Option<&SlamSettings>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
 ) -> Result<Replay> {
+    replay_with(path, slam, sink, stop, true)
+}
+
+/// [`replay`], keeping the steps only with `keep_steps`: without them a replay's memory does
+/// not grow with the log's length (each step holds the whole map), and the comparison with
+/// the recorded estimate is made as the steps come.
+pub fn replay_with(
+    path: &Path,
+    slam: Option<&SlamSettings>,
+    sink: &mut dyn Sink,
+    stop: &Arc<AtomicBool>,
+    keep_steps: bool,
+) -> Result<Replay> {
     let opened = std::fs::File::open(path).and_then(|f| Ok((f.metadata()?.len(), f)));
     let result = match opened {
         Ok((size, file)) => {
-            replay_into(std::io::BufReader::new(file), size, path, slam, sink, stop)
+            let source = std::io::BufReader::new(file);
+            replay_into(source, size, path, slam, sink, stop, keep_steps)
         }
         Err(e) => Err(anyhow::Error::new(e).context(format!("reading {}", path.display()))),
     };
@@ -143,6 +178,11 @@ struct Replayer<'a> {
     lines: Option<LineScan>,
     steps: Vec<Step>,
     recorded_steps: Vec<Step>,
+    keep_steps: bool,
+    /// Replayed steps not yet met by their recorded step (the log writes a step after the
+    /// scan's observations).
+    pending: std::collections::VecDeque<Step>,
+    comparison: Comparison,
     end: Option<RunEnd>,
     /// Scans with marks and with lines in the log.
     mark_scans: usize,
@@ -323,11 +363,26 @@ impl Replayer<'_> {
                 let step = est
                     .on_scan(t.stamp_ns, marks, lines, t, sink)
                     .map_err(|e| anyhow::anyhow!("{at}: the scan's observations: {e}"))?;
-                self.steps.push(step);
+                self.comparison.replayed += 1;
+                if self.keep_steps {
+                    self.steps.push(step.clone());
+                }
+                self.pending.push_back(step);
+                if self.pending.len() > MAX_PENDING {
+                    // No recorded steps come (a log without them): nothing to compare with.
+                    self.pending.pop_front();
+                }
             }
             topics::SLAM_STEP => {
                 let step = self.json(topic, ns, data)?;
-                self.recorded_steps.push(step);
+                self.comparison.recorded += 1;
+                match self.pending.pop_front() {
+                    Some(a) if same_estimate(&a, &step) => {}
+                    _ => self.comparison.different += 1,
+                }
+                if self.keep_steps {
+                    self.recorded_steps.push(step);
+                }
             }
             topics::RUN_END => {
                 let end: RunEnd = self.json(topic, ns, data)?;
@@ -393,7 +448,7 @@ pub fn replay_bytes(
     sink: &mut dyn Sink,
 ) -> Result<Replay> {
     let stop = Arc::new(AtomicBool::new(false));
-    replay_into(bytes, bytes.len() as u64, path, slam, sink, &stop)
+    replay_into(bytes, bytes.len() as u64, path, slam, sink, &stop, true)
 }
 
 fn replay_into(
@@ -403,6 +458,7 @@ fn replay_into(
     slam: Option<&SlamSettings>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
+    keep_steps: bool,
 ) -> Result<Replay> {
     let started = Instant::now();
     let mut stream = checked_reader(source, size);
@@ -421,6 +477,9 @@ fn replay_into(
         lines: None,
         steps: Vec::new(),
         recorded_steps: Vec::new(),
+        keep_steps,
+        pending: Default::default(),
+        comparison: Comparison::default(),
         end: None,
         mark_scans: 0,
         line_scans: 0,
@@ -495,9 +554,22 @@ fn replay_into(
         },
         steps: r.steps,
         recorded_steps: r.recorded_steps,
+        comparison: r.comparison,
         warning,
         scenario,
     })
+}
+
+/// Replayed steps kept for their recorded steps at most (a log writes each step right after
+/// its scan's observations, so one is pending at a time).
+const MAX_PENDING: usize = 16;
+
+/// Whether a replayed step is the recorded one: the pose and its covariance bit for bit, and the
+/// map where the log has it (every 0.5 s and when it changed).
+fn same_estimate(replayed: &Step, recorded: &Step) -> bool {
+    replayed.pose == recorded.pose
+        && replayed.pose_covariance == recorded.pose_covariance
+        && (recorded.features.is_empty() || replayed.features == recorded.features)
 }
 
 /// Gaps named one by one in the notes; the others are counted in one more.
