@@ -874,6 +874,29 @@ fn huge_finite_values_and_false_covariances_in_a_log_are_refused_naming_the_mess
             "/truth/pose",
             "pose.x",
         ),
+        (
+            Box::new(|s: &mut McapSink| {
+                let scan = mjslam::msg::LaserScan::instant(5, -1.0, 0.5, 0.1, 10.0, vec![1.0, 1e308, 2.0]);
+                s.scan(&scan, &[])
+            }),
+            "/lidar/scan",
+            "ranges[1]",
+        ),
+        (
+            Box::new(|s: &mut McapSink| {
+                s.walkers(
+                    5,
+                    &[mjslam::truth::WalkerTruth {
+                        name: "w".into(),
+                        position: [0.0, -7e300],
+                        radius: 0.3,
+                        height: 1.7,
+                    }],
+                )
+            }),
+            "walkers",
+            "walkers[0]",
+        ),
     ];
     for (k, (write, topic, field)) in cases.into_iter().enumerate() {
         let path = dir.path().join(format!("forged{k}.mcap"));

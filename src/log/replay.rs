@@ -273,6 +273,18 @@ impl Replayer<'_> {
             }
             topics::TRUTH_WALKERS => {
                 let w: Vec<crate::truth::WalkerTruth> = self.json(topic, ns, data)?;
+                let max = crate::msg::limits::MAX_COORDINATE;
+                if let Some((i, w)) = w.iter().enumerate().find(|(_, w)| {
+                    ![w.position[0], w.position[1], w.radius, w.height]
+                        .iter()
+                        .all(|v| v.is_finite() && v.abs() <= max)
+                }) {
+                    bail!(
+                        "{}: walkers[{i}]: expected a position and a size within ±{max:?} m, found {:?}",
+                        self.at(topic, ns),
+                        [w.position[0], w.position[1], w.radius, w.height]
+                    );
+                }
                 sink.walkers(ns, &w);
             }
             topics::WHEEL_TICKS => {
@@ -312,6 +324,16 @@ impl Replayer<'_> {
                         "{}: ranges: expected at most {} beams, found {n}",
                         self.at(topic, ns),
                         crate::scenario::MAX_BEAMS
+                    );
+                }
+                // A range is a return's distance, +inf (nothing hit) or NaN (a lost return).
+                let max_range = crate::msg::limits::MAX_RANGE;
+                if let Some((i, r)) = s.ranges.iter().enumerate().find(|(_, r)| {
+                    r.is_finite() && !(0.0..=max_range).contains(*r) || **r == f64::NEG_INFINITY
+                }) {
+                    bail!(
+                        "{}: ranges[{i}]: expected a distance in [0, {max_range:?}] m, inf or NaN, found {r:?}",
+                        self.at(topic, ns)
                     );
                 }
                 for (field, v) in [("start_angle", s.start_angle), ("end_angle", s.end_angle)] {
