@@ -1000,7 +1000,11 @@ fn replay_dataset(
                 odometry = odometry.oplus(&mjslam::geometry::Pose2::new(d.dx, d.dy, d.dtheta));
                 est.on_odometry(d.stamp_ns, Some(d), odometry, odometry)
                     .map_err(|e| {
-                        anyhow::anyhow!("{}: t = {} s: {e}", path.display(), d.stamp_ns as f64 * 1e-9)
+                        anyhow::anyhow!(
+                            "{}: t = {} s: {e}",
+                            path.display(),
+                            d.stamp_ns as f64 * 1e-9
+                        )
                     })?;
                 predictions += 1;
             }
@@ -1013,7 +1017,11 @@ fn replay_dataset(
                 };
                 est.on_scan(scan.stamp_ns, Some(scan.clone()), None, truth, &mut NoSink)
                     .map_err(|e| {
-                        anyhow::anyhow!("{}: t = {} s: {e}", path.display(), scan.stamp_ns as f64 * 1e-9)
+                        anyhow::anyhow!(
+                            "{}: t = {} s: {e}",
+                            path.display(),
+                            scan.stamp_ns as f64 * 1e-9
+                        )
                     })?;
             }
         }

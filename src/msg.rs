@@ -326,7 +326,9 @@ pub fn check_covariance<const N: usize>(
     let m = nalgebra::DMatrix::from_fn(N, N, |i, j| 0.5 * (c[i][j] + c[j][i]));
     let definite = if semi {
         let eig = nalgebra::SymmetricEigen::new(m);
-        eig.eigenvalues.iter().all(|&l| l >= -1e-12 * scale.max(f64::MIN_POSITIVE))
+        eig.eigenvalues
+            .iter()
+            .all(|&l| l >= -1e-12 * scale.max(f64::MIN_POSITIVE))
     } else {
         (0..N).all(|i| c[i][i] >= limits::MIN_VARIANCE) && nalgebra::Cholesky::new(m).is_some()
     };

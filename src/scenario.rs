@@ -875,7 +875,11 @@ impl Check<'_> {
         if v.is_finite() && v > 0.0 && v <= max {
             Ok(())
         } else {
-            Err(self.invalid(key, &format!("a number in (0, {max}]{unit}"), format!("{:?}", v)))
+            Err(self.invalid(
+                key,
+                &format!("a number in (0, {max}]{unit}"),
+                format!("{:?}", v),
+            ))
         }
     }
 
@@ -885,7 +889,11 @@ impl Check<'_> {
         if v.is_finite() && (MIN_RATE..=MAX_RATE).contains(&v) {
             Ok(())
         } else {
-            Err(self.invalid(key, &format!("a rate in [{MIN_RATE}, {MAX_RATE}] Hz"), format!("{v:?}")))
+            Err(self.invalid(
+                key,
+                &format!("a rate in [{MIN_RATE}, {MAX_RATE}] Hz"),
+                format!("{v:?}"),
+            ))
         }
     }
 
@@ -894,7 +902,11 @@ impl Check<'_> {
         if v.is_finite() && (0.0..=max).contains(&v) {
             Ok(())
         } else {
-            Err(self.invalid(key, &format!("a number in [0, {max}]{unit}"), format!("{:?}", v)))
+            Err(self.invalid(
+                key,
+                &format!("a number in [0, {max}]{unit}"),
+                format!("{:?}", v),
+            ))
         }
     }
 

@@ -698,8 +698,14 @@ fn robot_numbers_the_arithmetic_cannot_carry_are_refused_against_the_urdf() {
         )
     };
     let track = |y: &str| {
-        text.replace("<origin xyz=\"0 0.15 0\"/>", &format!("<origin xyz=\"0 {y} 0\"/>"))
-            .replace("<origin xyz=\"0 -0.15 0\"/>", &format!("<origin xyz=\"0 -{y} 0\"/>"))
+        text.replace(
+            "<origin xyz=\"0 0.15 0\"/>",
+            &format!("<origin xyz=\"0 {y} 0\"/>"),
+        )
+        .replace(
+            "<origin xyz=\"0 -0.15 0\"/>",
+            &format!("<origin xyz=\"0 -{y} 0\"/>"),
+        )
     };
     let cases = [
         (wheel("1e-300"), "wheel radius"),
@@ -711,19 +717,31 @@ fn robot_numbers_the_arithmetic_cannot_carry_are_refused_against_the_urdf() {
         (track("0.01"), "apart"),
         (track("3"), "apart"),
         (
-            text.replace("ticks_per_revolution=\"", "ticks_per_revolution=\"9999999999"),
+            text.replace(
+                "ticks_per_revolution=\"",
+                "ticks_per_revolution=\"9999999999",
+            ),
             "ticks_per_revolution",
         ),
         (
-            text.replace("<origin xyz=\"0.05 0 0.11\"/>", "<origin xyz=\"0.05 0 -5\"/>"),
+            text.replace(
+                "<origin xyz=\"0.05 0 0.11\"/>",
+                "<origin xyz=\"0.05 0 -5\"/>",
+            ),
             "lidar",
         ),
         (
-            text.replace("<origin xyz=\"0.11 0 -0.03\"/>", "<origin xyz=\"0.11 0 -0.5\"/>"),
+            text.replace(
+                "<origin xyz=\"0.11 0 -0.03\"/>",
+                "<origin xyz=\"0.11 0 -0.5\"/>",
+            ),
             "caster",
         ),
         (
-            text.replace("<origin xyz=\"-0.13 0 -0.03\"/>", "<origin xyz=\"-0.13 0 0.4\"/>"),
+            text.replace(
+                "<origin xyz=\"-0.13 0 -0.03\"/>",
+                "<origin xyz=\"-0.13 0 0.4\"/>",
+            ),
             "caster",
         ),
     ];
@@ -740,9 +758,18 @@ fn robot_numbers_the_arithmetic_cannot_carry_are_refused_against_the_urdf() {
         );
     }
     // A name that would end the generated model's attribute goes in escaped: the run works.
-    let robot = urdf(dir.path(), |t| t.replace("<robot name=\"diffbot\">", "<robot name=\"d&quot;i&lt;ff'&amp;\">"));
+    let robot = urdf(dir.path(), |t| {
+        t.replace(
+            "<robot name=\"diffbot\">",
+            "<robot name=\"d&quot;i&lt;ff'&amp;\">",
+        )
+    });
     let out = run_world(dir.path(), &two_rows, Some(&robot));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// The tick counts are a counter's: an increment across the counter's wrap is the few ticks
@@ -752,16 +779,29 @@ fn odometry_takes_an_increment_across_the_tick_counter_wrap() {
     use mjslam::hw::odometry::Odometry;
     use mjslam::msg::WheelTicks;
     let robot = common::robot();
-    let per_tick = |w: &mjslam::robot::Wheel| std::f64::consts::TAU * w.radius / w.ticks_per_revolution as f64;
+    let per_tick =
+        |w: &mjslam::robot::Wheel| std::f64::consts::TAU * w.radius / w.ticks_per_revolution as f64;
     for (from, turned) in [(i64::MAX - 4, 10i64), (i64::MIN + 3, -7), (i64::MAX, 1)] {
         let mut odo = Odometry::new(&robot, &Default::default(), Default::default());
-        let t = |stamp_ns, left: i64, right: i64| WheelTicks { stamp_ns, left, right };
+        let t = |stamp_ns, left: i64, right: i64| WheelTicks {
+            stamp_ns,
+            left,
+            right,
+        };
         assert!(odo.update(&t(0, from, from)).is_none());
         let d = odo
-            .update(&t(10_000_000, from.wrapping_add(turned), from.wrapping_add(turned)))
+            .update(&t(
+                10_000_000,
+                from.wrapping_add(turned),
+                from.wrapping_add(turned),
+            ))
             .expect("an increment");
-        let expected = turned as f64 * 0.5 * (per_tick(&robot.left_wheel) + per_tick(&robot.right_wheel));
-        assert!((d.dx - expected).abs() < 1e-12 && d.dtheta.abs() < 1e-12, "{from} + {turned}: {d:?}");
+        let expected =
+            turned as f64 * 0.5 * (per_tick(&robot.left_wheel) + per_tick(&robot.right_wheel));
+        assert!(
+            (d.dx - expected).abs() < 1e-12 && d.dtheta.abs() < 1e-12,
+            "{from} + {turned}: {d:?}"
+        );
     }
 }
 
@@ -832,10 +872,23 @@ fn huge_finite_values_and_false_covariances_in_a_log_are_refused_naming_the_mess
             });
         }
     };
-    let cases: Vec<(Box<dyn FnOnce(&mut McapSink)>, &str, &str)> = vec![
-        (Box::new(odometry(increment(|d| d.dx = 1e308))), "/odometry", "dx"),
-        (Box::new(odometry(increment(|d| d.dy = -3e4))), "/odometry", "dy"),
-        (Box::new(odometry(increment(|d| d.dtheta = 1e12))), "/odometry", "dtheta"),
+    type Forge = Box<dyn FnOnce(&mut McapSink)>;
+    let cases: Vec<(Forge, &str, &str)> = vec![
+        (
+            Box::new(odometry(increment(|d| d.dx = 1e308))),
+            "/odometry",
+            "dx",
+        ),
+        (
+            Box::new(odometry(increment(|d| d.dy = -3e4))),
+            "/odometry",
+            "dy",
+        ),
+        (
+            Box::new(odometry(increment(|d| d.dtheta = 1e12))),
+            "/odometry",
+            "dtheta",
+        ),
         (
             Box::new(odometry(increment(|d| d.covariance[0][0] = -1e-6))),
             "/odometry",
@@ -851,9 +904,21 @@ fn huge_finite_values_and_false_covariances_in_a_log_are_refused_naming_the_mess
             "/odometry",
             "covariance",
         ),
-        (Box::new(scan(marks(|m| m.range = 1e308))), "marks", "marks[0].range"),
-        (Box::new(scan(marks(|m| m.range = 5e3))), "marks", "marks[0].range"),
-        (Box::new(scan(marks(|m| m.bearing = -1e20))), "marks", "marks[0].bearing"),
+        (
+            Box::new(scan(marks(|m| m.range = 1e308))),
+            "marks",
+            "marks[0].range",
+        ),
+        (
+            Box::new(scan(marks(|m| m.range = 5e3))),
+            "marks",
+            "marks[0].range",
+        ),
+        (
+            Box::new(scan(marks(|m| m.bearing = -1e20))),
+            "marks",
+            "marks[0].bearing",
+        ),
         (
             Box::new(scan(marks(|m| m.covariance = [[0.0; 2]; 2]))),
             "marks",
@@ -876,7 +941,8 @@ fn huge_finite_values_and_false_covariances_in_a_log_are_refused_naming_the_mess
         ),
         (
             Box::new(|s: &mut McapSink| {
-                let scan = mjslam::msg::LaserScan::instant(5, -1.0, 0.5, 0.1, 10.0, vec![1.0, 1e308, 2.0]);
+                let scan =
+                    mjslam::msg::LaserScan::instant(5, -1.0, 0.5, 0.1, 10.0, vec![1.0, 1e308, 2.0]);
                 s.scan(&scan, &[])
             }),
             "/lidar/scan",
@@ -1048,15 +1114,24 @@ fn errors_stay_one_line_whole_and_short_whatever_they_echo() {
     });
     sink.finish(None).unwrap();
     let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));
-    assert!(err.contains("garbage.mcap") && err.contains("/run/start"), "{err}");
+    assert!(
+        err.contains("garbage.mcap") && err.contains("/run/start"),
+        "{err}"
+    );
 
-    let s = scenario(dir.path(), "", |t| t.replace("duration = 2.0", "duration = 2.0\n\u{0}x = 1"));
+    let s = scenario(dir.path(), "", |t| {
+        t.replace("duration = 2.0", "duration = 2.0\n\u{0}x = 1")
+    });
     let err = one_line_error(&mjslam(&["run", s.to_str().unwrap()], dir.path()));
     assert!(!err.contains('\u{0}') && err.contains("\\u{0}"), "{err:?}");
 
     for (extra, to, shown) in [
         ("", "duration = 1e300", "1e300"),
-        ("[marks]\nrange_std = -2.5e250", "duration = 2.0", "-2.5e250"),
+        (
+            "[marks]\nrange_std = -2.5e250",
+            "duration = 2.0",
+            "-2.5e250",
+        ),
     ] {
         let s = scenario(dir.path(), extra, |t| t.replace("duration = 2.0", to));
         let err = one_line_error(&mjslam(&["run", s.to_str().unwrap()], dir.path()));
@@ -1080,8 +1155,10 @@ fn a_log_without_odometry_reports_absent_metrics_and_few_warnings() {
     two_rows_log(&full);
     let bytes = std::fs::read(&full).unwrap();
     let cut = dir.path().join("no_odometry.mcap");
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&cut).unwrap()))
-        .unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(&cut).unwrap(),
+    ))
+    .unwrap();
     let mut channels = std::collections::BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
@@ -1091,8 +1168,13 @@ fn a_log_without_odometry_reports_absent_metrics_and_few_warnings() {
         let id = *channels.entry(m.channel.id).or_insert_with(|| {
             let s = m.channel.schema.as_ref().unwrap();
             let schema = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
-            w.add_channel(schema, &m.channel.topic, &m.channel.message_encoding, &Default::default())
-                .unwrap()
+            w.add_channel(
+                schema,
+                &m.channel.topic,
+                &m.channel.message_encoding,
+                &Default::default(),
+            )
+            .unwrap()
         });
         let header = mcap::records::MessageHeader {
             channel_id: id,
@@ -1111,9 +1193,15 @@ fn a_log_without_odometry_reports_absent_metrics_and_few_warnings() {
     );
     assert!(out.status.success(), "{stderr}");
     let warnings = stderr.lines().filter(|l| l.starts_with("warning:")).count();
-    assert!(warnings <= 5 && stderr.contains("more gaps"), "{warnings} warnings: {stderr}");
+    assert!(
+        warnings <= 5 && stderr.contains("more gaps"),
+        "{warnings} warnings: {stderr}"
+    );
     assert!(stdout.contains("ATE RMSE             none"), "{stdout}");
-    assert!(!stdout.contains("inf") && !stdout.contains("NaN"), "{stdout}");
+    assert!(
+        !stdout.contains("inf") && !stdout.contains("NaN"),
+        "{stdout}"
+    );
 }
 
 /// What a file claims against what it holds: a string length near 2³², a record length near
@@ -1135,7 +1223,9 @@ fn a_log_claiming_absurd_lengths_fails_cleanly_in_bounded_memory() {
     b[8 + 1..8 + 1 + 8].copy_from_slice(&((1u64 << 32) - 3).to_le_bytes());
     cases.push(("header record".into(), b));
     // The first schema record (opcode 0x03) after the header: its name's length.
-    let schema = (8..bytes.len()).find(|&i| bytes[i] == 0x03 && bytes[i + 9..i + 11] == [1, 0]).unwrap();
+    let schema = (8..bytes.len())
+        .find(|&i| bytes[i] == 0x03 && bytes[i + 9..i + 11] == [1, 0])
+        .unwrap();
     let mut b = bytes.clone();
     b[schema + 11..schema + 15].copy_from_slice(&0xffff_ff00u32.to_le_bytes());
     cases.push(("schema name".into(), b));
@@ -1163,6 +1253,10 @@ fn a_log_claiming_absurd_lengths_fails_cleanly_in_bounded_memory() {
         // The bound: 256 MB for the program, 8 times the file for its chunks.
         let bound = (256 << 20) + 8 * size;
         assert!(rss < bound, "{what}: peak RSS {} MB", rss >> 20);
-        eprintln!("{what}: exit {:?}, peak RSS {:.1} MB ({size} bytes)", out.status.code(), rss as f64 / 1e6);
+        eprintln!(
+            "{what}: exit {:?}, peak RSS {:.1} MB ({size} bytes)",
+            out.status.code(),
+            rss as f64 / 1e6
+        );
     }
 }

@@ -165,8 +165,14 @@ fn replay_prints_the_runs_summary_from_its_log() {
     // With other settings (FEJ) the comparison, made step by step as the log is read, tells.
     let text = std::fs::read_to_string(common::repo().join("scenarios/two_rows.toml"))
         .unwrap()
-        .replace("../models/", &format!("{}/models/", common::repo().display()))
-        .replace("correspondence = \"known\"", "correspondence = \"known\"\nlinearization = \"fej\"");
+        .replace(
+            "../models/",
+            &format!("{}/models/", common::repo().display()),
+        )
+        .replace(
+            "correspondence = \"known\"",
+            "correspondence = \"known\"\nlinearization = \"fej\"",
+        );
     let fej = dir.path().join("fej.toml");
     std::fs::write(&fej, text).unwrap();
     let other = Command::new(env!("CARGO_BIN_EXE_mjslam"))
@@ -177,7 +183,10 @@ fn replay_prints_the_runs_summary_from_its_log() {
         .output()
         .expect("the binary runs");
     let other = String::from_utf8_lossy(&other.stdout).into_owned();
-    assert!(other.contains("the estimate differs from the recorded one"), "{other}");
+    assert!(
+        other.contains("the estimate differs from the recorded one"),
+        "{other}"
+    );
     // Every line of the summary but the wall clock's (wall time, real-time factor, step time)
     // and the process's memory is the same.
     let keep = |s: &str| -> Vec<String> {

@@ -33,7 +33,8 @@ fn run(data: &dataset::Dataset) -> mjslam::Estimator {
                     marks: vec![None; s.marks.len()],
                     lines: Vec::new(),
                 };
-                est.on_scan(s.stamp_ns, Some(s.clone()), None, t, &mut NoSink).unwrap();
+                est.on_scan(s.stamp_ns, Some(s.clone()), None, t, &mut NoSink)
+                    .unwrap();
             }
         }
     }

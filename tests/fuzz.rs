@@ -338,7 +338,9 @@ const ADDRESS_SPACE_KIB: u64 = 2 << 20;
 fn run_bounded(args: &[&std::ffi::OsStr], limit: std::time::Duration) -> std::process::Output {
     let child = std::process::Command::new("sh")
         .arg("-c")
-        .arg(format!("ulimit -v {ADDRESS_SPACE_KIB} && exec \"$0\" \"$@\""))
+        .arg(format!(
+            "ulimit -v {ADDRESS_SPACE_KIB} && exec \"$0\" \"$@\""
+        ))
         .arg(env!("CARGO_BIN_EXE_mjslam"))
         .args(args)
         .stdout(std::process::Stdio::piped())
@@ -429,8 +431,15 @@ fn assert_clean_end(out: &std::process::Output) -> Result<(), TestCaseError> {
             stdout
         ),
         Some(1) => {
-            let errors: Vec<&str> = stderr.lines().filter(|l| !l.starts_with("warning: ")).collect();
-            prop_assert!(errors.len() == 1 && errors[0].starts_with("error: "), "{}", stderr);
+            let errors: Vec<&str> = stderr
+                .lines()
+                .filter(|l| !l.starts_with("warning: "))
+                .collect();
+            prop_assert!(
+                errors.len() == 1 && errors[0].starts_with("error: "),
+                "{}",
+                stderr
+            );
         }
         other => prop_assert!(false, "exit {:?} (a signal?): {}", other, stderr),
     }
@@ -457,7 +466,12 @@ fn corrupt_logs_and_mutated_scenarios_end_cleanly_under_a_memory_limit() {
             let scenario = dir.path().join(scenario.file_name().unwrap());
             std::fs::write(&scenario, mutated).unwrap();
             let out = dir.path().join("out");
-            let args = ["run".as_ref(), scenario.as_os_str(), "--out".as_ref(), out.as_os_str()];
+            let args = [
+                "run".as_ref(),
+                scenario.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+            ];
             assert_clean_end(&run_bounded(&args, limit))
         })
         .unwrap();

@@ -440,7 +440,10 @@ impl std::fmt::Display for Record {
                 head.to_degrees()
             )?;
         } else {
-            writeln!(f, "SLAM final error     none: no encoder reading reached the estimator")?;
+            writeln!(
+                f,
+                "SLAM final error     none: no encoder reading reached the estimator"
+            )?;
         }
         if self.slam_errors.samples() > 0 {
             writeln!(
@@ -461,7 +464,10 @@ impl std::fmt::Display for Record {
                 self.duplicates()
             )?;
             if self.map_errors().is_empty() {
-                writeln!(f, "mean map error       none: no mapped mark has a true mark")?;
+                writeln!(
+                    f,
+                    "mean map error       none: no mapped mark has a true mark"
+                )?;
             } else {
                 writeln!(f, "mean map error       {:.3} m", self.mean_map_error())?;
             }
@@ -489,7 +495,7 @@ impl std::fmt::Display for Record {
                  numbers (P: {} MiB)",
                 self.refused_for_size,
                 crate::msg::limits::MAX_STATE,
-                crate::msg::limits::MAX_STATE * crate::msg::limits::MAX_STATE * 8 >> 20
+                (crate::msg::limits::MAX_STATE * crate::msg::limits::MAX_STATE * 8) >> 20
             )?;
         }
         for delta in [1.0, 5.0] {

@@ -139,7 +139,6 @@ fn seconds_to_ns(t: f64) -> Result<u64> {
     Ok((t * 1e9).round() as u64)
 }
 
-
 impl Builder {
     fn flush_scan(&mut self) {
         if let Some((stamp_ns, marks)) = self.scan.take() {

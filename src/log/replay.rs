@@ -75,9 +75,10 @@ pub fn replay(
     replay_with(path, slam, sink, stop, true)
 }
 
-/// [`replay`], keeping the steps only with `keep_steps`: without them a replay's memory does
-/// not grow with the log's length (each step holds the whole map), and the comparison with
-/// the recorded estimate is made as the steps come.
+/// [`replay`], keeping the steps, and the record's history ([`crate::run::Record::history`]),
+/// only with `keep_steps`: without them a replay's memory does not grow with the log's length
+/// (each step holds the whole map), and the comparison with the recorded estimate is made as
+/// the steps come.
 pub fn replay_with(
     path: &Path,
     slam: Option<&SlamSettings>,
@@ -216,7 +217,8 @@ impl Replayer<'_> {
             topics::RUN_START
         ));
         let s = Scenario::from_toml(&start.scenario_toml, &recorded)?;
-        check_start(&start).map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topics::RUN_START, 0)))?;
+        check_start(&start)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topics::RUN_START, 0)))?;
         let cfg = match (self.slam, &s.slam) {
             (Some(cfg), _) => cfg.clone(),
             (None, Some(cfg)) => cfg.clone(),
@@ -227,7 +229,11 @@ impl Replayer<'_> {
                 self.path.display()
             ),
         };
-        self.est = Some(Estimator::new(start.start, &cfg, &start.truth));
+        let mut est = Estimator::new(start.start, &cfg, &start.truth);
+        // The record's history (every step's associations and truth, every path sample) is
+        // kept with the steps only: without, the replay's memory does not grow with the log.
+        est.keep_history(self.keep_steps);
+        self.est = Some(est);
         self.truth_pose = start.start;
         self.last_odometry = start.start;
         let scenario_toml = Scenario {
@@ -263,7 +269,8 @@ impl Replayer<'_> {
             topics::TRUTH_POSE => {
                 let p: fg::PoseInFrame = self.proto(topic, ns, data)?;
                 let pose = pose_of(&p);
-                check_pose("pose", &pose).map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
+                check_pose("pose", &pose)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
                 self.truth_pose = pose;
                 if let Some(prev) = self.last_truth {
                     self.distance += self.truth_pose.distance(&prev);
@@ -338,7 +345,10 @@ impl Replayer<'_> {
                 }
                 for (field, v) in [("start_angle", s.start_angle), ("end_angle", s.end_angle)] {
                     if !(v.is_finite() && v.abs() <= 100.0) {
-                        bail!("{}: {field}: expected an angle within ±100 rad, found {v:?}", self.at(topic, ns));
+                        bail!(
+                            "{}: {field}: expected an angle within ±100 rad, found {v:?}",
+                            self.at(topic, ns)
+                        );
                     }
                 }
                 let increment = if n > 1 {
@@ -367,13 +377,15 @@ impl Replayer<'_> {
             }
             topics::MARKS => {
                 let m: PointScan = self.json(topic, ns, data)?;
-                m.check().map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
+                m.check()
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
                 self.marks = Some(m);
                 self.mark_scans += 1;
             }
             topics::LINES => {
                 let l: LineScan = self.json(topic, ns, data)?;
-                l.check().map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
+                l.check()
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
                 self.lines = Some(l);
                 self.line_scans += 1;
             }
@@ -682,16 +694,35 @@ fn check_start(start: &RunStart) -> Result<(), Invalid> {
     let expected = format!("coordinates within ±{max:?} m");
     for (name, m) in &start.truth.marks {
         if !within(m) {
-            return Err(bad(format!("truth.marks.{}", crate::scenario::clip(name)), &expected, format!("{m:?}")));
+            return Err(bad(
+                format!("truth.marks.{}", crate::scenario::clip(name)),
+                &expected,
+                format!("{m:?}"),
+            ));
         }
     }
     for (i, l) in start.truth.lines.iter().enumerate() {
         if !within(&[l.rho, l.phi]) {
-            return Err(bad(format!("truth.lines[{i}]"), &expected, format!("{:?}", [l.rho, l.phi])));
+            return Err(bad(
+                format!("truth.lines[{i}]"),
+                &expected,
+                format!("{:?}", [l.rho, l.phi]),
+            ));
         }
         for (k, f) in l.faces.iter().enumerate() {
-            if !within(&[f.start[0], f.start[1], f.end[0], f.end[1], f.normal[0], f.normal[1]]) {
-                return Err(bad(format!("truth.lines[{i}].faces[{k}]"), &expected, format!("{f:?}")));
+            if !within(&[
+                f.start[0],
+                f.start[1],
+                f.end[0],
+                f.end[1],
+                f.normal[0],
+                f.normal[1],
+            ]) {
+                return Err(bad(
+                    format!("truth.lines[{i}].faces[{k}]"),
+                    &expected,
+                    format!("{f:?}"),
+                ));
             }
         }
     }
@@ -707,14 +738,26 @@ fn check_end(end: &RunEnd) -> Result<(), Invalid> {
     };
     let max_distance = 100.0 * crate::scenario::MAX_DURATION;
     if !(end.distance.is_finite() && (0.0..=max_distance).contains(&end.distance)) {
-        return Err(bad("distance", format!("a number in [0, {max_distance:?}] m"), end.distance));
+        return Err(bad(
+            "distance",
+            format!("a number in [0, {max_distance:?}] m"),
+            end.distance,
+        ));
     }
     let max_time = crate::scenario::MAX_DURATION;
     if !(end.sim_time.is_finite() && (0.0..=max_time).contains(&end.sim_time)) {
-        return Err(bad("sim_time", format!("a number in [0, {max_time:?}] s"), end.sim_time));
+        return Err(bad(
+            "sim_time",
+            format!("a number in [0, {max_time:?}] s"),
+            end.sim_time,
+        ));
     }
     if !(end.max_tilt.is_finite() && (0.0..=std::f64::consts::PI).contains(&end.max_tilt)) {
-        return Err(bad("max_tilt", "an angle in [0, π] rad".into(), end.max_tilt));
+        return Err(bad(
+            "max_tilt",
+            "an angle in [0, π] rad".into(),
+            end.max_tilt,
+        ));
     }
     check_pose("final_truth", &end.final_truth)?;
     check_pose("final_odometry", &end.final_odometry)

@@ -189,7 +189,8 @@ fn robot_xml(
         let _ = writeln!(
             out,
             r#"        <geom name="{}_ball" type="sphere" size="{}" condim="1" friction="0 0 0" priority="{CASTER_PRIORITY}" group="{ROBOT_GEOM_GROUP}" rgba="0.7 0.7 0.7 1"/>"#,
-            xml_escape(&caster.name), caster.radius
+            xml_escape(&caster.name),
+            caster.radius
         );
         let _ = writeln!(out, "      </body>");
     }

@@ -696,9 +696,12 @@ fn check_world(model: &MjModel, path: &Path) -> Result<(), SimError> {
     }
     for g in 0..model.geom_pos().len() {
         let geom = || name(MjtObjBase::mjOBJ_GEOM, g, "geom");
-        let (pos, quat, size) = (model.geom_pos()[g], model.geom_quat()[g], model.geom_size()[g]);
-        if !finite(&pos, MAX_WORLD_SIZE) || !finite(&quat, 1e6) || !finite(&size, MAX_WORLD_SIZE)
-        {
+        let (pos, quat, size) = (
+            model.geom_pos()[g],
+            model.geom_quat()[g],
+            model.geom_size()[g],
+        );
+        if !finite(&pos, MAX_WORLD_SIZE) || !finite(&quat, 1e6) || !finite(&size, MAX_WORLD_SIZE) {
             return Err(bad(format!(
                 "{}: pos {pos:?}, quat {quat:?}, size {size:?}: expected finite numbers, \
                  positions and sizes within ±{MAX_WORLD_SIZE:?} m",
@@ -706,7 +709,10 @@ fn check_world(model: &MjModel, path: &Path) -> Result<(), SimError> {
             )));
         }
         let friction = model.geom_friction()[g];
-        if !friction.iter().all(|f| f.is_finite() && (0.0..=1e3).contains(f)) {
+        if !friction
+            .iter()
+            .all(|f| f.is_finite() && (0.0..=1e3).contains(f))
+        {
             return Err(bad(format!(
                 "{}: friction {friction:?}: expected coefficients in [0, 1000]",
                 geom()

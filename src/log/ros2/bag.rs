@@ -107,7 +107,10 @@ pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
             let p = &o.pose.pose;
             let pose = Pose2::new(p.position.x, p.position.y, p.orientation.to_yaw());
             crate::msg::check_pose("pose.pose", &pose).map_err(|e| {
-                anyhow::anyhow!("{at}: {topic}, message {k} (log time {} ns): {e}", m.log_time)
+                anyhow::anyhow!(
+                    "{at}: {topic}, message {k} (log time {} ns): {e}",
+                    m.log_time
+                )
             })?;
             odoms.push((
                 stamp(&o.header, topic, k, &at)?,
@@ -120,7 +123,10 @@ pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
         } else if topic == scan_topic {
             let s: msgs::LaserScan = from_cdr(&m.data).map_err(bad)?;
             check_scan(&s).map_err(|e| {
-                anyhow::anyhow!("{at}: {topic}, message {k} (log time {} ns): {e}", m.log_time)
+                anyhow::anyhow!(
+                    "{at}: {topic}, message {k} (log time {} ns): {e}",
+                    m.log_time
+                )
             })?;
             scan_frame.get_or_insert_with(|| s.header.frame_id.clone());
             let ns = stamp(&s.header, topic, k, &at)?;
@@ -244,7 +250,11 @@ fn check_scan(s: &msgs::LaserScan) -> Result<(), crate::msg::Invalid> {
     let n = s.ranges.len();
     let max_beams = crate::scenario::MAX_BEAMS as usize;
     if n > max_beams {
-        return Err(bad("ranges", format!("at most {max_beams} beams"), n.to_string()));
+        return Err(bad(
+            "ranges",
+            format!("at most {max_beams} beams"),
+            n.to_string(),
+        ));
     }
     let span = s.angle_increment as f64 * n as f64;
     for (field, v, max) in [
@@ -255,13 +265,24 @@ fn check_scan(s: &msgs::LaserScan) -> Result<(), crate::msg::Invalid> {
         ("scan_time", s.scan_time as f64, 100.0),
     ] {
         if !(v.is_finite() && v.abs() <= max) {
-            return Err(bad(field, format!("a number within ±{max:?}"), format!("{v:?}")));
+            return Err(bad(
+                field,
+                format!("a number within ±{max:?}"),
+                format!("{v:?}"),
+            ));
         }
     }
     let max_range = crate::msg::limits::MAX_RANGE;
-    for (field, v) in [("range_min", s.range_min as f64), ("range_max", s.range_max as f64)] {
+    for (field, v) in [
+        ("range_min", s.range_min as f64),
+        ("range_max", s.range_max as f64),
+    ] {
         if !(v.is_finite() && (0.0..=max_range).contains(&v)) {
-            return Err(bad(field, format!("a number in [0, {max_range:?}] m"), format!("{v:?}")));
+            return Err(bad(
+                field,
+                format!("a number in [0, {max_range:?}] m"),
+                format!("{v:?}"),
+            ));
         }
     }
     Ok(())
