@@ -1009,7 +1009,8 @@ fn a_scan_of_thousands_of_marks_is_refused_in_bounded_memory() {
             err.contains("/perception/marks") && err.contains(&format!("found {n}")),
             "{err}"
         );
-        assert!(rss < 400 << 20, "{n} marks: peak RSS {} MB", rss >> 20);
+        let bound = (64 << 20) + 8 * std::fs::metadata(&path).unwrap().len();
+        assert!(rss < bound, "{n} marks: peak RSS {} MB", rss >> 20);
         eprintln!("{n} marks: refused, peak RSS {:.1} MB", rss as f64 / 1e6);
     }
 }
@@ -1250,8 +1251,8 @@ fn a_log_claiming_absurd_lengths_fails_cleanly_in_bounded_memory() {
             let err = one_line_error(&out);
             assert!(err.contains(&p.display().to_string()), "{what}: {err}");
         }
-        // The bound: 256 MB for the program, 8 times the file for its chunks.
-        let bound = (256 << 20) + 8 * size;
+        // The bound (docs/limits.md): 64 MiB for the program, a chunk of up to 8 times the file.
+        let bound = (64 << 20) + 8 * size;
         assert!(rss < bound, "{what}: peak RSS {} MB", rss >> 20);
         eprintln!(
             "{what}: exit {:?}, peak RSS {:.1} MB ({size} bytes)",
