@@ -454,12 +454,15 @@ fn corrupt_logs_and_mutated_scenarios_end_cleanly_under_a_memory_limit() {
     let dir = tempfile::tempdir().unwrap();
     let bytes = small_log();
     let mut runner = runner(runs);
+    let (replayed, ran) = (std::cell::Cell::new(0), std::cell::Cell::new(0));
     runner
         .run(&(damage(), 0..4usize, edits()), |(damage, k, edits)| {
             let log = dir.path().join("damaged.mcap");
             std::fs::write(&log, corrupt(bytes, &damage)).unwrap();
             let limit = std::time::Duration::from_secs(60);
-            assert_clean_end(&run_bounded(&["replay".as_ref(), log.as_os_str()], limit))?;
+            let out = run_bounded(&["replay".as_ref(), log.as_os_str()], limit);
+            replayed.set(replayed.get() + usize::from(out.status.success()));
+            assert_clean_end(&out)?;
             let (path, text) = &scenarios()[k];
             let mutated = apply(text, &edits, false).replace("duration = ", "duration = 0.5 #");
             let scenario = path.with_file_name(format!("fuzzed_{}.toml", std::process::id()));
@@ -472,7 +475,19 @@ fn corrupt_logs_and_mutated_scenarios_end_cleanly_under_a_memory_limit() {
                 "--out".as_ref(),
                 out.as_os_str(),
             ];
-            assert_clean_end(&run_bounded(&args, limit))
+            let out = run_bounded(&args, limit);
+            ran.set(ran.get() + usize::from(out.status.success()));
+            assert_clean_end(&out)
         })
         .unwrap();
+    // Some damage leaves a log that still replays, some mutations a scenario that still runs.
+    eprintln!(
+        "{runs} cases: {} damaged logs replayed, {} mutated scenarios ran",
+        replayed.get(),
+        ran.get()
+    );
+    assert!(
+        runs < 24 || (replayed.get() > 0 && ran.get() > 0),
+        "nothing ran to a summary"
+    );
 }
