@@ -155,18 +155,23 @@ fn four_billion_laps_run_without_unrolling_the_route() {
     let path = scenario(dir.path(), "", |t| {
         t.replace("[route]\n", "[route]\nlaps = 4294967295\n")
     });
-    let out = mjslam(&["run", path.to_str().unwrap()], dir.path());
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (stdout, _) = finite_success(&mjslam(&["run", path.to_str().unwrap()], dir.path()));
     assert!(stdout.contains("route not finished"), "{stdout}");
+}
+
+/// The output of a command that succeeded with a summary free of `inf` and `NaN`: stdout and
+/// stderr.
+fn finite_success(out: &Output) -> (String, String) {
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    );
+    assert!(out.status.success(), "{stderr}");
     assert!(
         !stdout.contains("NaN") && !stdout.contains("inf"),
         "{stdout}"
     );
+    (stdout, stderr)
 }
 
 #[test]
@@ -1187,22 +1192,13 @@ fn a_log_without_odometry_reports_absent_metrics_and_few_warnings() {
     }
     w.finish().unwrap();
     drop(w);
-    let out = mjslam(&["replay", cut.to_str().unwrap()], dir.path());
-    let (stdout, stderr) = (
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr),
-    );
-    assert!(out.status.success(), "{stderr}");
+    let (stdout, stderr) = finite_success(&mjslam(&["replay", cut.to_str().unwrap()], dir.path()));
     let warnings = stderr.lines().filter(|l| l.starts_with("warning:")).count();
     assert!(
         warnings <= 5 && stderr.contains("more gaps"),
         "{warnings} warnings: {stderr}"
     );
     assert!(stdout.contains("ATE RMSE             none"), "{stdout}");
-    assert!(
-        !stdout.contains("inf") && !stdout.contains("NaN"),
-        "{stdout}"
-    );
 }
 
 /// What a file claims against what it holds: a string length near 2³², a record length near
