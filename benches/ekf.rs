@@ -4,7 +4,10 @@
 //! `cargo bench --bench ekf`. The update is O(n²) (one pass over P, plus O(n) for S and K), so
 //! its ratio to one streaming pass of P should stay roughly constant as n grows. A scan of k
 //! observations costs one pass batched (`scan_update_batched`, the default) and k passes
-//! sequential (`scan_update_sequential`).
+//! sequential (`scan_update_sequential`). The `layout_*` benches run the sequential update,
+//! its mirror pass and the batched update with P's buffer laid out as the filter lays it out
+//! (capacities padded off multiples of 64) and as it did before (powers of two), side by side:
+//! `cargo bench --bench ekf -- layout` (results: `docs/ekf-layout.md`).
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, NewFeature, point};
@@ -138,4 +141,79 @@ fn scan_update_sequential(bencher: divan::Bencher, (n, k): (usize, usize)) {
                 let _ = ekf.update(*i, inn);
             }
         });
+}
+
+/// P's buffer as the filter lays it out (`grown_capacity`: doubled, padded off multiples of 64
+/// components), or as it did before: the next power of two from 16.
+#[derive(Debug, Clone, Copy)]
+enum Layout {
+    Padded,
+    PowerOfTwo,
+}
+
+/// A filter of `n` marks with its P in `layout`.
+fn laid_out(n: usize, layout: Layout) -> Ekf {
+    let mut ekf = filter(n);
+    let dim = ekf.state().len();
+    ekf.set_capacity(match layout {
+        Layout::Padded => {
+            let mut c = 3;
+            while c < dim {
+                c = mjslam::slam::ekf::grown_capacity(c, dim.min(c + 1));
+            }
+            c
+        }
+        Layout::PowerOfTwo => dim.next_power_of_two().max(16),
+    });
+    ekf
+}
+
+/// Maps of 48, 198, 382, 498 and 1000 marks: states of 99, 399, 767 (Victoria Park's map
+/// reaches it), 999 and 2003 components, each in both layouts.
+const LAYOUTS: [(usize, Layout); 10] = [
+    (48, Layout::PowerOfTwo),
+    (48, Layout::Padded),
+    (198, Layout::PowerOfTwo),
+    (198, Layout::Padded),
+    (382, Layout::PowerOfTwo),
+    (382, Layout::Padded),
+    (498, Layout::PowerOfTwo),
+    (498, Layout::Padded),
+    (1000, Layout::PowerOfTwo),
+    (1000, Layout::Padded),
+];
+
+/// Ten sequential updates (the iterated EKF's, localization's, `update = "sequential"`): ten
+/// passes over P, each with its mirror pass.
+#[divan::bench(args = LAYOUTS, sample_count = 20)]
+fn layout_sequential_update(bencher: divan::Bencher, (n, layout): (usize, Layout)) {
+    let base = laid_out(n, layout);
+    let obs = innovations(&base, 10);
+    bencher
+        .with_inputs(|| base.clone())
+        .bench_local_refs(|ekf| {
+            for (i, inn) in &obs {
+                let _ = ekf.update(*i, inn);
+            }
+        });
+}
+
+/// The mirror pass alone: P's lower triangle from its upper one (a row-wise walk of the
+/// buffer's columns).
+#[divan::bench(args = LAYOUTS, sample_count = 20)]
+fn layout_mirror_pass(bencher: divan::Bencher, (n, layout): (usize, Layout)) {
+    let base = laid_out(n, layout);
+    bencher
+        .with_inputs(|| base.clone())
+        .bench_local_refs(|ekf| ekf.mirror_upper_triangle());
+}
+
+/// A scan of ten observations in one batched update (the default).
+#[divan::bench(args = LAYOUTS, sample_count = 20)]
+fn layout_batched_update(bencher: divan::Bencher, (n, layout): (usize, Layout)) {
+    let base = laid_out(n, layout);
+    let obs = innovations(&base, 10);
+    bencher
+        .with_inputs(|| base.clone())
+        .bench_local_refs(|ekf| ekf.update_batch(&obs));
 }

@@ -259,8 +259,9 @@ pub mod limits {
     /// The smallest variance of an observation (m², rad²): σ = 10⁻¹⁰, below any sensor's; a
     /// smaller one makes the filter's NIS overflow.
     pub const MIN_VARIANCE: f64 = 1e-20;
-    /// The largest state of the filter (pose, features and radius offsets): P then takes
-    /// 8192² × 8 bytes = 512 MiB, its largest buffer (the EKF grows it by doubling). A map that
+    /// The largest state of the filter (pose, features and radius offsets): P's buffer then
+    /// takes 8200² × 8 bytes = 513 MiB, its largest (the EKF grows it by doubling, padded off
+    /// multiples of 64 components). A map that
     /// would grow further takes no new feature: the observation is dropped and counted, and the
     /// run goes on with the map it has (4094 points or lines; 2730 points with radius offsets).
     pub const MAX_STATE: usize = 8192;

@@ -492,10 +492,9 @@ impl std::fmt::Display for Record {
             writeln!(
                 f,
                 "map full             {} observations not mapped: the state holds at most {} \
-                 numbers (P: {} MiB)",
+                 numbers",
                 self.refused_for_size,
                 crate::msg::limits::MAX_STATE,
-                (crate::msg::limits::MAX_STATE * crate::msg::limits::MAX_STATE * 8) >> 20
             )?;
         }
         for delta in [1.0, 5.0] {

@@ -168,6 +168,26 @@ pub struct Ekf {
     true_pose: Option<Pose2>,
 }
 
+/// The capacity P's buffer grows to from `current` when the state needs `needed`
+/// components: about double, padded off multiples of 64 (see [`padded`]), and never past
+/// [`crate::msg::limits::MAX_STATE`] plus that padding (the state itself stops there).
+pub fn grown_capacity(current: usize, needed: usize) -> usize {
+    let limit = padded(crate::msg::limits::MAX_STATE);
+    padded((2 * current).max(needed).max(16)).min(limit).max(needed)
+}
+
+/// `c` rounded up to a multiple of 8 components (64 bytes, a cache line), and 8 more when that
+/// is a multiple of 64: the column stride of P in bytes is then never a multiple of 512, so a
+/// pass along a row of P (one element per column) spreads over the cache's sets. Power-of-two
+/// strides (the buffer's doubling from 16 gave 512, 1024, 2048 components) put every element
+/// of such a pass in one set of a set-associative cache and evict each other: the mirror pass
+/// of the sequential update took 1.31 ms at stride 1024 against 0.35 ms at stride 800 for a
+/// state of 767 (issue "Victoria Park against GTSAM", measured in `benches/ekf.rs`).
+pub fn padded(c: usize) -> usize {
+    let c = c.div_ceil(8) * 8;
+    if c.is_multiple_of(64) { c + 8 } else { c }
+}
+
 /// What [`Ekf::update_batch`] and [`Ekf::batch_increment`] share: `Wᵀ` (2k × n), `L⁻¹ ν` and
 /// each measurement's NIS.
 type BatchTerms = (DMatrix<f64>, DVector<f64>, Vec<f64>);
@@ -261,6 +281,33 @@ impl Ekf {
     /// How many state components P's buffer holds without growing.
     pub fn capacity(&self) -> usize {
         self.p.nrows()
+    }
+
+    /// P's lower triangle from its upper one: the last pass of an update, which writes the upper
+    /// triangle only. A walk along rows of the buffer (one element per column), so its cost
+    /// depends on the buffer's column stride ([`padded`]).
+    pub fn mirror_upper_triangle(&mut self) {
+        let n = self.x.len();
+        self.p
+            .view_mut((0, 0), (n, n))
+            .fill_lower_triangle_with_upper_triangle();
+    }
+
+    /// Moves P into a buffer of `capacity` components (at least the state's size): the same
+    /// filter, another layout (its column stride). For benchmarks of the layout; the filter
+    /// itself grows its buffer by [`grown_capacity`].
+    pub fn set_capacity(&mut self, capacity: usize) {
+        assert!(
+            capacity >= self.x.len(),
+            "a buffer of {capacity} for a state of {}",
+            self.x.len()
+        );
+        // What the old buffer holds of the state (`augment` grows the state first).
+        let n = self.x.len().min(self.p.nrows());
+        let mut p = DMatrix::zeros(capacity, capacity);
+        p.view_mut((0, 0), (n, n))
+            .copy_from(&self.p.view((0, 0), (n, n)));
+        self.p = p;
     }
 
     pub fn features(&self) -> &[Feature] {
@@ -420,9 +467,7 @@ impl Ekf {
                 self.p[(r, c)] -= k[(r, 0)] * a0 + k[(r, 1)] * a1;
             }
         }
-        self.p
-            .view_mut((0, 0), (n, n))
-            .fill_lower_triangle_with_upper_triangle();
+        self.mirror_upper_triangle();
         self.normalize_feature_blocks();
         Ok(nis)
     }
@@ -578,12 +623,7 @@ impl Ekf {
         self.x = x;
         if n + d > self.p.nrows() {
             // Double the buffer (amortized O(1) copies of P per feature).
-            let cap = (2 * self.p.nrows()).max(n + d).max(16);
-            let mut grown = DMatrix::zeros(cap, cap);
-            grown
-                .view_mut((0, 0), (n, n))
-                .copy_from(&self.p.view((0, 0), (n, n)));
-            self.p = grown;
+            self.set_capacity(grown_capacity(self.p.nrows(), n + d));
         }
         let p = &mut self.p;
         // The new rows and columns (the buffer may hold a removed feature's there).
@@ -723,9 +763,7 @@ impl Ekf {
                 self.p[(row, col)] -= k[(row, 0)] * a0 + k[(row, 1)] * a1;
             }
         }
-        self.p
-            .view_mut((0, 0), (n, n))
-            .fill_lower_triangle_with_upper_triangle();
+        self.mirror_upper_triangle();
         let (obs, seen, extent) = {
             let fj = &self.features[j];
             (fj.observations, fj.last_seen_ns, fj.extent)
@@ -810,8 +848,10 @@ mod tests {
                 capacities.push(ekf.capacity());
             }
         }
-        // 203 components in buffers of 3, 16, 32, …, 256: five growths for 100 features.
-        assert_eq!(capacities, vec![3, 16, 32, 64, 128, 256]);
+        // 203 components in buffers of 3, 16, 32, then doubled and padded off multiples of 64
+        // (64 → 72, 144, 288): five growths for 100 features.
+        assert_eq!(capacities, vec![3, 16, 32, 72, 144, 288]);
+        assert!(capacities.iter().all(|c| !(8 * c).is_multiple_of(512)));
         let n = ekf.state().len();
         assert_eq!(ekf.covariance().shape(), (n, n));
         // Removing feature 40 is dropping its rows and columns, exactly; then a new feature
