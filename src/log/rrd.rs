@@ -85,7 +85,7 @@ pub const SLOTS: u64 = 10;
 /// ...and every this many simulated seconds (the slots' round) the round's samples are logged
 /// once more, as one strip on an entity of its own, so the slots can be reused: a path's
 /// entities are the slots, the tail and one per [`BLOCK_S`] (a recording's memory while it is
-/// written, and the viewer's, grow with the number of entities; see [`PathPieces`]).
+/// written, and the viewer's, grow with the number of entities; see `PathPieces`).
 pub const BLOCK_S: u64 = PIECE_S * SLOTS;
 
 /// Ellipses are drawn with this many segments (on screen they are small).

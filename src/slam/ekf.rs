@@ -173,7 +173,9 @@ pub struct Ekf {
 /// [`crate::msg::limits::MAX_STATE`] plus that padding (the state itself stops there).
 pub fn grown_capacity(current: usize, needed: usize) -> usize {
     let limit = padded(crate::msg::limits::MAX_STATE);
-    padded((2 * current).max(needed).max(16)).min(limit).max(needed)
+    padded((2 * current).max(needed).max(16))
+        .min(limit)
+        .max(needed)
 }
 
 /// `c` rounded up to a multiple of 8 components (64 bytes, a cache line), and 8 more when that
