@@ -1040,7 +1040,18 @@ fn replay_dataset(
         let p = out.join(name);
         std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
     };
-    write("slam.tum", &to_tum(&rec.stamps_ns, &rec.slam))?;
+    // Each pose after the update of the sightings taken there, where there are any (a
+    // dataset's sightings come at the pose an increment reached): the step's estimate, not the
+    // prediction before it.
+    let updated: std::collections::BTreeMap<u64, mjslam::geometry::Pose2> =
+        rec.steps.iter().map(|s| (s.stamp_ns, s.pose)).collect();
+    let slam_path: Vec<mjslam::geometry::Pose2> = rec
+        .stamps_ns
+        .iter()
+        .zip(&rec.slam)
+        .map(|(t, p)| *updated.get(t).unwrap_or(p))
+        .collect();
+    write("slam.tum", &to_tum(&rec.stamps_ns, &slam_path))?;
     write("odometry.tum", &to_tum(&rec.stamps_ns, &rec.odometry))?;
     let mut csv = String::from("id,x_m,y_m,cov_xx,cov_xy,cov_yy,observations\n");
     for f in &map {

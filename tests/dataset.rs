@@ -133,6 +133,52 @@ fn replay_dataset_writes_map_trajectories_and_figure() {
     assert_eq!((png.width(), png.height()), (1000, 1000));
 }
 
+/// `slam.tum` holds each pose after its sightings' update, not the prediction before it: an
+/// increment 0.1 m too long with a loose covariance, then a precise sighting of a known tree,
+/// puts the second pose back within 1 cm of where it is (the prediction is 0.1 m off).
+#[test]
+fn a_dataset_replay_writes_the_updated_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("mine.txt");
+    // The tree at (3, 0.5): seen from (0.5, 0) after an exact increment, then from (1, 0) after
+    // one that claims 0.6 m.
+    let sighting = |x: f64| {
+        let (dx, dy) = (3.0 - x, 0.5f64);
+        (dx.hypot(dy), dy.atan2(dx))
+    };
+    let (r1, b1) = sighting(0.5);
+    let (r2, b2) = sighting(1.0);
+    std::fs::write(
+        &data,
+        format!(
+            "# mjslam dataset 1\nODOM 1 0.5 0 0  1e-8 0 0 1e-8 0 1e-8\nRB 1 {r1} {b1} 1e-8 0 1e-8 tree\n\
+             ODOM 2 0.6 0 0  0.09 0 0 1e-8 0 1e-8\nRB 2 {r2} {b2} 1e-8 0 1e-8 tree\n"
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        .args(["replay", "--dataset"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let tum = mjslam::eval::tum::read_tum(&out.join("slam.tum")).unwrap();
+    let (t, last) = tum.last().copied().unwrap();
+    assert!((t - 2.0).abs() < 1e-9, "{tum:?}");
+    assert!(
+        (last.x - 1.0).abs() < 0.01 && last.y.abs() < 0.01,
+        "{last:?}"
+    );
+    let odometry = mjslam::eval::tum::read_tum(&out.join("odometry.tum")).unwrap();
+    assert!(
+        (odometry.last().unwrap().1.x - 1.1).abs() < 1e-9,
+        "{odometry:?}"
+    );
+}
+
 #[test]
 fn mjslam_format_maps_a_landmark_where_it_is() {
     // Straight ahead at 0.5 m a step, a landmark at (4, 1) seen with exact ranges and bearings
