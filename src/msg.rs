@@ -252,6 +252,8 @@ pub mod limits {
     pub const MAX_MOUNT: f64 = 10.0;
     /// The largest |x|, |y| of a pose read from a log, a dataset or a bag, m.
     pub const MAX_COORDINATE: f64 = 1e6;
+    /// The most beams of one laser scan.
+    pub const MAX_BEAMS: usize = 100_000;
     /// The most marks, and the most lines, of one scan.
     pub const MAX_OBSERVATIONS: usize = 1000;
     /// The largest entry of a de-skew's shared-error terms (`g`, `Σ`) and of a radius gain.
@@ -347,12 +349,22 @@ fn check_sensor(sensor: &crate::geometry::Pose2) -> Result<(), Invalid> {
 }
 
 fn check_count(field: &str, n: usize) -> Result<(), Invalid> {
-    if n <= limits::MAX_OBSERVATIONS {
+    check_count_of(field, n, limits::MAX_OBSERVATIONS, "")
+}
+
+/// At most `max` (`what`) in one scan.
+fn check_count_of(field: &str, n: usize, max: usize, what: &str) -> Result<(), Invalid> {
+    if n <= max {
         Ok(())
     } else {
+        let what = if what.is_empty() {
+            String::new()
+        } else {
+            format!(" {what}")
+        };
         Err(invalid(
             field,
-            format!("at most {} in one scan", limits::MAX_OBSERVATIONS),
+            format!("at most {max}{what} in one scan"),
             n.to_string(),
         ))
     }
@@ -382,6 +394,47 @@ impl OdometryDelta {
             ));
         }
         check_covariance("covariance", &self.covariance, true)
+    }
+}
+
+impl LaserScan {
+    /// That the scan is a planar lidar's ([`limits`]): at most [`limits::MAX_BEAMS`] beams,
+    /// angles within ±100 rad (the beams spanning at most that), at most 1000 s between beams,
+    /// range limits in [0, [`limits::MAX_RANGE`]] m, and every range a distance in that span,
+    /// `+inf` (nothing hit) or NaN (a lost return).
+    pub fn check(&self) -> Result<(), Invalid> {
+        check_count_of("ranges", self.ranges.len(), limits::MAX_BEAMS, "beams")?;
+        let span = self.angle_increment * self.ranges.len() as f64;
+        bounded("angle_min", self.angle_min, 100.0, " rad")?;
+        bounded("angle_increment × beams", span, 100.0, " rad")?;
+        // At most 1000 s (a scenario's slowest lidar, 1 mHz).
+        bounded("time_increment", self.time_increment, 1000.0, " s")?;
+        bounded("scan_time", self.scan_time, 1000.0, " s")?;
+        let range = |field: &str, v: f64| {
+            if v.is_finite() && (0.0..=limits::MAX_RANGE).contains(&v) {
+                Ok(())
+            } else {
+                Err(invalid(
+                    field,
+                    format!("a distance in [0, {:?}] m", limits::MAX_RANGE),
+                    format!("{v:?}"),
+                ))
+            }
+        };
+        range("range_min", self.range_min)?;
+        range("range_max", self.range_max)?;
+        for (i, &r) in self.ranges.iter().enumerate() {
+            if !(r.is_nan() || r == f64::INFINITY) {
+                range(&format!("ranges[{i}]"), r).map_err(|e| Invalid {
+                    expected: format!("{}, inf or NaN", e.expected),
+                    ..e
+                })?;
+            }
+        }
+        for (i, &a) in self.angles.iter().flatten().enumerate() {
+            bounded(&format!("angles[{i}]"), a, 100.0, " rad")?;
+        }
+        Ok(())
     }
 }
 

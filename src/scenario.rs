@@ -845,7 +845,7 @@ impl Scenario {
 pub const MAX_DURATION: f64 = 604_800.0;
 /// The shortest physics step, s: time is kept in integer nanoseconds of steps.
 pub const MIN_TIMESTEP: f64 = 1e-5;
-/// The most beams of a lidar (of a scan read from a log).
+/// The most beams of a scenario's lidar.
 pub const MAX_BEAMS: u32 = 100_000;
 /// The fastest stage rate, Hz.
 pub const MAX_RATE: f64 = 1e5;

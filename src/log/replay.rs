@@ -326,31 +326,6 @@ impl Replayer<'_> {
             topics::LIDAR_SCAN => {
                 let s: fg::LaserScan = self.proto(topic, ns, data)?;
                 let n = s.ranges.len();
-                if n > crate::scenario::MAX_BEAMS as usize {
-                    bail!(
-                        "{}: ranges: expected at most {} beams, found {n}",
-                        self.at(topic, ns),
-                        crate::scenario::MAX_BEAMS
-                    );
-                }
-                // A range is a return's distance, +inf (nothing hit) or NaN (a lost return).
-                let max_range = crate::msg::limits::MAX_RANGE;
-                if let Some((i, r)) = s.ranges.iter().enumerate().find(|(_, r)| {
-                    r.is_finite() && !(0.0..=max_range).contains(*r) || **r == f64::NEG_INFINITY
-                }) {
-                    bail!(
-                        "{}: ranges[{i}]: expected a distance in [0, {max_range:?}] m, inf or NaN, found {r:?}",
-                        self.at(topic, ns)
-                    );
-                }
-                for (field, v) in [("start_angle", s.start_angle), ("end_angle", s.end_angle)] {
-                    if !(v.is_finite() && v.abs() <= 100.0) {
-                        bail!(
-                            "{}: {field}: expected an angle within ±100 rad, found {v:?}",
-                            self.at(topic, ns)
-                        );
-                    }
-                }
                 let increment = if n > 1 {
                     (s.end_angle - s.start_angle) / (n - 1) as f64
                 } else {
@@ -373,6 +348,8 @@ impl Replayer<'_> {
                     scan_time: 1.0 / scenario.lidar.rate,
                     angles: None,
                 };
+                scan.check()
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
                 sink.scan(&scan, &[]);
             }
             topics::MARKS => {

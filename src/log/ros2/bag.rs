@@ -122,15 +122,9 @@ pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
             ));
         } else if topic == scan_topic {
             let s: msgs::LaserScan = from_cdr(&m.data).map_err(bad)?;
-            check_scan(&s).map_err(|e| {
-                anyhow::anyhow!(
-                    "{at}: {topic}, message {k} (log time {} ns): {e}",
-                    m.log_time
-                )
-            })?;
             scan_frame.get_or_insert_with(|| s.header.frame_id.clone());
             let ns = stamp(&s.header, topic, k, &at)?;
-            scans.push(LaserScan {
+            let scan = LaserScan {
                 stamp_ns: ns,
                 angle_min: s.angle_min as f64,
                 angle_increment: s.angle_increment as f64,
@@ -152,7 +146,14 @@ pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
                 time_increment: s.time_increment as f64,
                 scan_time: s.scan_time as f64,
                 angles: None,
-            });
+            };
+            scan.check().map_err(|e| {
+                anyhow::anyhow!(
+                    "{at}: {topic}, message {k} (log time {} ns): {e}",
+                    m.log_time
+                )
+            })?;
+            scans.push(scan);
         } else if topic == "/tf_static" && schema == "tf2_msgs/msg/TFMessage" {
             if let Ok(tf) = from_cdr::<TfMessage>(&m.data) {
                 statics.extend(tf.transforms);
@@ -236,54 +237,4 @@ fn stamp(h: &msgs::Header, topic: &str, k: usize, at: &impl std::fmt::Display) -
             h.stamp.nanosec
         )
     })
-}
-
-/// That a scan's geometry is a lidar's: at most [`crate::scenario::MAX_BEAMS`] beams, angles
-/// within ±100 rad, an increment whose beams span at most a few turns, ranges up to
-/// [`crate::msg::limits::MAX_RANGE`] and times of at most a second per beam.
-fn check_scan(s: &msgs::LaserScan) -> Result<(), crate::msg::Invalid> {
-    let bad = |field: &str, expected: String, found: String| crate::msg::Invalid {
-        field: field.to_owned(),
-        expected,
-        found,
-    };
-    let n = s.ranges.len();
-    let max_beams = crate::scenario::MAX_BEAMS as usize;
-    if n > max_beams {
-        return Err(bad(
-            "ranges",
-            format!("at most {max_beams} beams"),
-            n.to_string(),
-        ));
-    }
-    let span = s.angle_increment as f64 * n as f64;
-    for (field, v, max) in [
-        ("angle_min", s.angle_min as f64, 100.0),
-        ("angle_max", s.angle_max as f64, 100.0),
-        ("angle_increment × beams", span, 100.0),
-        ("time_increment", s.time_increment as f64, 1.0),
-        ("scan_time", s.scan_time as f64, 100.0),
-    ] {
-        if !(v.is_finite() && v.abs() <= max) {
-            return Err(bad(
-                field,
-                format!("a number within ±{max:?}"),
-                format!("{v:?}"),
-            ));
-        }
-    }
-    let max_range = crate::msg::limits::MAX_RANGE;
-    for (field, v) in [
-        ("range_min", s.range_min as f64),
-        ("range_max", s.range_max as f64),
-    ] {
-        if !(v.is_finite() && (0.0..=max_range).contains(&v)) {
-            return Err(bad(
-                field,
-                format!("a number in [0, {max_range:?}] m"),
-                format!("{v:?}"),
-            ));
-        }
-    }
-    Ok(())
 }
