@@ -268,16 +268,18 @@ struct ReplayArgs {
     /// For a ROS 2 bag: the nav_msgs/msg/Odometry topic to predict with.
     #[arg(long, default_value = "/odom")]
     odom_topic: String,
-    /// The EKF's linearization for a dataset: standard (default), fej or oc.
+    /// The EKF's linearization for a dataset: standard, fej (the default without --scenario,
+    /// or standard when --iterations asks for more than 1) or oc.
     #[arg(long, requires = "dataset", value_enum)]
     linearization: Option<LinearizationArg>,
     /// Iterations of each update for a dataset (default 1: the EKF; more: the iterated EKF,
     /// `[slam] iterations`; with the standard linearization only).
     #[arg(long, requires = "dataset", value_name = "N")]
     iterations: Option<u32>,
-    /// Also solve the dataset by batch least squares (Gauss–Newton over every pose and
-    /// landmark; needs landmark ids) and compare the filter's final map with it; writes
-    /// batch_map.csv and batch.tum.
+    /// Also solve the dataset by batch least squares (Levenberg–Marquardt over every pose and
+    /// landmark, from the filter's estimate and from dead reckoning; needs landmark ids) and
+    /// compare the filter's final map with the lower-cost solution; writes batch_map.csv and
+    /// batch.tum.
     #[arg(long, requires = "dataset")]
     batch: bool,
     /// With --batch: a Huber cost instead of least squares, linear beyond this many standard
@@ -946,7 +948,15 @@ fn replay_dataset(
     {
         anyhow::bail!("--huber {k}: expected a positive number of standard deviations");
     }
+    // Without a scenario's [slam] table, a dataset is filtered with first-estimates Jacobians:
+    // on Victoria Park the standard EKF's map is 19 m RMS from the batch optimum with 2% of the
+    // optimum's trees inside its own 95% ellipses, FEJ's within 4 m with 86% (docs/victoria-park.md).
+    // An iterated update asks for the standard linearization.
+    let default_fej = slam.is_none() && args.iterations.is_none_or(|n| n <= 1);
     let mut cfg = slam.unwrap_or_default();
+    if default_fej {
+        cfg.linearization = mjslam::scenario::LinearizationMode::Fej;
+    }
     cfg.features = vec![FeatureKind::Point];
     if let Some(p) = args.outlier_gate {
         if !(p > 0.0 && p < 1.0) {
@@ -1096,7 +1106,7 @@ fn replay_dataset(
     );
     let mut wrote = "slam.tum, odometry.tum, map.csv and slam.png".to_owned();
     if args.batch {
-        use mjslam::slam::batch::{self, Input};
+        use mjslam::slam::batch::{Input, Problem, Start, Stop};
         let inputs: Vec<Input> = data
             .events
             .iter()
@@ -1105,10 +1115,81 @@ fn replay_dataset(
                 Event::Scan(s) => Input::Scan(s),
             })
             .collect();
-        let started = std::time::Instant::now();
-        let sol = batch::solve_robust(mjslam::geometry::Pose2::default(), &inputs, args.huber)
-            .map_err(|e| anyhow::anyhow!("{}: batch least squares: {e}", path.display()))?;
-        let batch_time = started.elapsed().as_secs_f64();
+        let batch_error = |e: mjslam::slam::batch::BatchError| {
+            anyhow::anyhow!("{}: batch least squares: {e}", path.display())
+        };
+        let problem =
+            Problem::new(mjslam::geometry::Pose2::default(), &inputs).map_err(batch_error)?;
+        // Two starts: the filter's estimate (each pose after its update, its final map) and
+        // dead reckoning; the lower cost is the reference.
+        let filter_map: std::collections::BTreeMap<String, nalgebra::Vector2<f64>> = map
+            .iter()
+            .filter_map(|f| {
+                let id = f.label.clone()?;
+                Some((id, nalgebra::Vector2::new(f.mean[0], f.mean[1])))
+            })
+            .collect();
+        let mut solutions = Vec::new();
+        for (name, start) in [
+            (
+                "from the filter's estimate",
+                Start::Given {
+                    poses: &slam_path,
+                    landmarks: &filter_map,
+                },
+            ),
+            ("from dead reckoning", Start::DeadReckoning),
+        ] {
+            let started = std::time::Instant::now();
+            let sol = problem.solve(start, args.huber).map_err(batch_error)?;
+            solutions.push((name, sol, started.elapsed().as_secs_f64()));
+        }
+        let best = solutions
+            .iter()
+            .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost))
+            .map(|s| s.1.cost)
+            .expect("two solutions");
+        let kind = if args.huber.is_some() {
+            "batch (Huber)      "
+        } else {
+            "batch least squares"
+        };
+        for (name, sol, time) in &solutions {
+            // A start whose iterations converged to a cost above another's stopped in a
+            // local minimum: it did not converge to the optimum.
+            let verdict = if sol.cost > best * (1.0 + 1e-6) {
+                let times = sol.cost / best;
+                match sol.stop {
+                    Stop::MaxIterations => {
+                        format!("not converged (iteration limit; {times:.1}× the lowest cost)")
+                    }
+                    _ => format!(
+                        "not converged to the optimum ({}, in a local minimum {times:.1}× the lowest cost)",
+                        sol.stop
+                    ),
+                }
+            } else {
+                sol.stop.to_string()
+            };
+            println!(
+                "{kind}  {name}: {verdict} after {} iterations in {time:.2} s; cost {:.1} over {} dof (mean {:.3})",
+                sol.iterations,
+                sol.cost,
+                sol.dof,
+                sol.cost / sol.dof.max(1) as f64
+            );
+        }
+        let (_, sol, _) = solutions
+            .iter()
+            .find(|s| s.1.cost == best)
+            .expect("the best");
+        if sol.stop != Stop::Converged {
+            eprintln!(
+                "warning: {}: the batch's best solution is {}; the comparison below is with it",
+                path.display(),
+                sol.stop
+            );
+        }
         let reference: std::collections::BTreeMap<String, ([f64; 2], [[f64; 2]; 2])> = sol
             .landmarks
             .iter()
@@ -1127,31 +1208,14 @@ fn replay_dataset(
             ));
         }
         write("batch_map.csv", &csv)?;
-        let stamps: Vec<u64> = std::iter::once(0)
-            .chain(data.events.iter().filter_map(|e| match e {
-                Event::Odometry(d) => Some(d.stamp_ns),
-                Event::Scan(_) => None,
-            }))
-            .collect();
-        write("batch.tum", &to_tum(&stamps, &sol.poses))?;
+        write("batch.tum", &to_tum(&rec.stamps_ns, &sol.poses))?;
         wrote.push_str(", batch_map.csv, batch.tum");
-        println!(
-            "batch {}  {} iterations in {batch_time:.2} s; cost {:.1} over {} dof (mean {:.3})",
-            if args.huber.is_some() {
-                "(Huber)      "
-            } else {
-                "least squares"
-            },
-            sol.iterations,
-            sol.cost,
-            sol.dof,
-            sol.cost / sol.dof.max(1) as f64
-        );
         match mjslam::eval::maps::compare(&map, &reference) {
             Some(c) => println!(
-                "EKF map vs batch     {} landmarks: RMS {:.3} m, max {:.3} m; batch inside the EKF's 95% ellipse {:.0}%, inside both ellipses combined {:.0}%",
+                "EKF map vs batch     {} landmarks: RMS {:.3} m ({:.3} m after a rigid alignment), max {:.3} m; batch inside the EKF's 95% ellipse {:.0}%, inside both ellipses combined {:.0}%",
                 c.common,
                 c.rms,
+                c.rms_aligned,
                 c.max,
                 100.0 * c.inside_filter_95,
                 100.0 * c.inside_combined_95

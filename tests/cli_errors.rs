@@ -276,7 +276,7 @@ fn unwritable_log_and_unreadable_replay_are_named() {
 
 #[test]
 fn dataset_options_are_checked() {
-    let vp = common::repo().join("../shared/data/victoria_park.txt");
+    let vp = common::repo().join("data/victoria_park.txt");
     let dir = tempfile::tempdir().unwrap();
     for (args, expected) in [
         (

@@ -42,7 +42,7 @@ fn run(data: &dataset::Dataset) -> mjslam::Estimator {
 }
 
 fn victoria_park() -> std::path::PathBuf {
-    common::repo().join("../shared/data/victoria_park.txt")
+    common::repo().join("data/victoria_park.txt")
 }
 
 #[test]
