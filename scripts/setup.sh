@@ -4,7 +4,8 @@
 #                             ships libmujoco.so and the headers), into .mujoco/ (git-ignored)
 #   scripts/setup.sh --test   also the Python readers the tests check logs with (the mcap
 #                             reader, its protobuf decoder, rerun-sdk, evo, rosbags, MuJoCo's own
-#                             Python package), into .venv/ (git-ignored),
+#                             Python package, GTSAM as the batch solver's oracle), into .venv/
+#                             (git-ignored),
 #                             pinned in scripts/requirements-test.txt
 set -euo pipefail
 

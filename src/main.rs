@@ -268,8 +268,8 @@ struct ReplayArgs {
     /// For a ROS 2 bag: the nav_msgs/msg/Odometry topic to predict with.
     #[arg(long, default_value = "/odom")]
     odom_topic: String,
-    /// The EKF's linearization for a dataset: standard, fej (the default without --scenario,
-    /// or standard when --iterations asks for more than 1) or oc.
+    /// The EKF's linearization for a dataset: standard, fej or oc (the default without
+    /// --scenario, or standard when --iterations asks for more than 1).
     #[arg(long, requires = "dataset", value_enum)]
     linearization: Option<LinearizationArg>,
     /// Iterations of each update for a dataset (default 1: the EKF; more: the iterated EKF,
@@ -948,14 +948,15 @@ fn replay_dataset(
     {
         anyhow::bail!("--huber {k}: expected a positive number of standard deviations");
     }
-    // Without a scenario's [slam] table, a dataset is filtered with first-estimates Jacobians:
-    // on Victoria Park the standard EKF's map is 19 m RMS from the batch optimum with 2% of the
-    // optimum's trees inside its own 95% ellipses, FEJ's within 4 m with 86% (docs/victoria-park.md).
-    // An iterated update asks for the standard linearization.
-    let default_fej = slam.is_none() && args.iterations.is_none_or(|n| n <= 1);
+    // Without a scenario's [slam] table, a dataset is filtered with the observability-
+    // constrained linearization, the one measured consistent on Victoria Park: 93% of the batch
+    // optimum's trees inside its own 95% ellipses and 1.5 m RMS from them, against FEJ's 86%
+    // and 4.1 m and the standard EKF's 2% and 19 m (docs/victoria-park.md). An iterated
+    // update asks for the standard linearization.
+    let default_oc = slam.is_none() && args.iterations.is_none_or(|n| n <= 1);
     let mut cfg = slam.unwrap_or_default();
-    if default_fej {
-        cfg.linearization = mjslam::scenario::LinearizationMode::Fej;
+    if default_oc {
+        cfg.linearization = mjslam::scenario::LinearizationMode::Oc;
     }
     cfg.features = vec![FeatureKind::Point];
     if let Some(p) = args.outlier_gate {

@@ -360,8 +360,9 @@ fn batch_least_squares_is_consistent_on_its_own_noise_model() {
         let (start, odo, scans) = circle_dataset(seed, false);
         let sol = mjslam::slam::batch::solve(start, &inputs(&odo, &scans)).expect("solvable");
         assert!(
-            sol.iterations < 20,
-            "seed {seed}: {} iterations",
+            sol.iterations < 20 && sol.stop == mjslam::slam::batch::Stop::Converged,
+            "seed {seed}: {} after {} iterations",
+            sol.stop,
             sol.iterations
         );
         cost_ratio += sol.cost / sol.dof as f64 / 20.0;
@@ -372,7 +373,8 @@ fn batch_least_squares_is_consistent_on_its_own_noise_model() {
             count += 1;
         }
     }
-    // Measured (2026-12-15): cost/dof 0.993, landmark ANEES 1.95 over 240; 4–5 iterations.
+    // Measured (2026-12-22, Levenberg–Marquardt): cost/dof 0.992, landmark ANEES 1.95 over
+    // 240; 4–5 iterations, every one converged.
     assert!((cost_ratio - 1.0).abs() < 0.03, "cost / dof {cost_ratio}");
     let anees = nees / count as f64;
     let (lo, hi) = mjslam::eval::consistency::band(2, count, 0.95);

@@ -54,10 +54,11 @@ fn number(line: &str, after: &str) -> f64 {
 ///   by either cost function, and its landmarks are within 1 cm RMS of GTSAM's;
 /// - the start from dead reckoning does not reach that optimum in 100 iterations (nor does
 ///   GTSAM's from there: error 1.05e5), and the summary says so;
-/// - the filter (FEJ, the dataset default) against the optimum, computed by the oracle script
-///   (numpy, not mjslam): 4.11 m RMS, 3.06 m after a rigid alignment, 86% of the optimum's
-///   trees inside its own 95% ellipses (measured 2026-12-22: 4.112 m, 3.059 m, 130 of 151),
-///   held to ±0.05 m and ±3 trees, and printed so by the summary.
+/// - the filter (the observability-constrained EKF, the dataset default) against the optimum,
+///   computed by the oracle script (numpy, not mjslam): measured 2026-12-22 at 1.467 m RMS,
+///   0.963 m after a rigid alignment, 140 of the optimum's 151 trees (93%) inside its own 95%
+///   ellipses (issue 34's target: ≤ 2 m, ≥ 80%), held to ±0.05 m and ±3 trees, and printed
+///   so by the summary.
 #[test]
 fn victoria_park_batch_reaches_gtsams_optimum_and_the_filter_is_held_to_it() {
     let vp = common::repo().join("data/victoria_park.txt");
@@ -196,9 +197,9 @@ fn victoria_park_batch_reaches_gtsams_optimum_and_the_filter_is_held_to_it() {
         f["rms_aligned"].as_f64().unwrap(),
         f["inside_own_95"].as_f64().unwrap() * 151.0,
     );
-    assert!((frms - 4.112).abs() < 0.05, "RMS {frms} m");
-    assert!((faligned - 3.059).abs() < 0.05, "aligned {faligned} m");
-    assert!((inside - 130.0).abs() <= 3.0, "{inside} of 151 inside");
+    assert!((frms - 1.467).abs() < 0.05, "RMS {frms} m");
+    assert!((faligned - 0.963).abs() < 0.05, "aligned {faligned} m");
+    assert!((inside - 140.0).abs() <= 3.0, "{inside} of 151 inside");
     let summary = stdout
         .lines()
         .find(|l| l.starts_with("EKF map vs batch"))

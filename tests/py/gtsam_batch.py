@@ -6,8 +6,8 @@ Builds the factor graph with GTSAM's own loader (`gtsam.load2D`: BetweenFactor<P
 ODOMETRY record, BearingRangeFactor2D for each LANDMARK/BR record, the loader's noise models),
 holds the first pose at the origin with a NonlinearEquality (mjslam's gauge: x0 fixed), starts
 Levenberg-Marquardt from START (mjslam's filter estimate: a TUM file with one pose per
-trajectory pose, in the file's pose order, and a map.csv of `id,x_m,y_m,...`), and prints as
-JSON:
+trajectory pose, in the file's pose order, and a map.csv of `id,x_m,y_m,...`; START_TUM `-`
+starts from load2D's dead reckoning instead), and prints as JSON:
 
 - `error`: GTSAM's graph error (1/2 sum of squared whitened residuals) at its solution, its
   iterations and time, the solution's poses (x, y, theta) and landmarks by id;
@@ -82,7 +82,11 @@ def main():
     landmark_keys = sorted(
         {k for i in range(graph.size()) for k in graph.at(i).keys() if gtsam.Symbol(k).chr() == ord("l")}
     )
-    start = values_from(ids, read_tum(start_tum), read_map(start_map), landmark_keys)
+    if start_tum == "-":
+        # GTSAM's own start: load2D's dead reckoning.
+        start = gtsam.load2D(dataset)[1]
+    else:
+        start = values_from(ids, read_tum(start_tum), read_map(start_map), landmark_keys)
     ours = values_from(ids, read_tum(ours_tum), read_map(ours_map), landmark_keys)
 
     fixed = gtsam.NonlinearFactorGraph(graph)
