@@ -1,4 +1,4 @@
-//! The import rules of the module diagram (DESIGN.md, "Where things live"): every `crate::…`
+//! The import rules of the module diagram (docs/ARCHITECTURE.md, "Where things live"): every `crate::…`
 //! path under `src/` is read, and a path into a module the importing module may not use fails
 //! the test, naming the file and the line.
 
@@ -187,5 +187,50 @@ fn the_scan_finds_grouped_and_inline_paths_and_skips_comments() {
             (1, "sim".to_owned()),
             (3, "slam".to_owned())
         ]
+    );
+}
+
+/// The repository stands alone: no tracked file refers to the folder beside it that the
+/// project's design notes and data once came from (they are `docs/ARCHITECTURE.md` and
+/// `data/` now). A clone of the repository alone builds, tests and reads its docs.
+#[test]
+fn no_tracked_file_refers_to_a_folder_outside_the_repository() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::process::Command::new("git")
+        .arg("-C")
+        .arg(repo)
+        .args(["ls-files", "-z"])
+        .output()
+        .expect("git runs");
+    assert!(
+        out.status.success(),
+        "git ls-files: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Spelled in two halves, so that this file does not match itself.
+    let needle = format!("../{}", "shared");
+    let files: Vec<&[u8]> = out
+        .stdout
+        .split(|&b| b == 0)
+        .filter(|f| !f.is_empty())
+        .collect();
+    assert!(files.len() > 100, "{} tracked files", files.len());
+    let mut found = Vec::new();
+    for f in files {
+        let path = repo.join(String::from_utf8_lossy(f).as_ref());
+        let Ok(text) = std::fs::read(&path) else {
+            continue;
+        };
+        let text = String::from_utf8_lossy(&text);
+        for (n, line) in text.lines().enumerate() {
+            if line.contains(&needle) {
+                found.push(format!("{}:{}: {}", path.display(), n + 1, line.trim()));
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "paths outside the repository:\n{}",
+        found.join("\n")
     );
 }
