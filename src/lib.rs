@@ -27,6 +27,7 @@ pub mod hw;
 pub mod log;
 pub mod mission;
 pub mod msg;
+pub mod outputs;
 pub mod perception;
 pub mod plot;
 pub mod robot;

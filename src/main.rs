@@ -383,10 +383,7 @@ fn run(args: RunArgs) -> Result<()> {
     }
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-        let write = |name: &str, text: &str| {
-            let path = out.join(name);
-            std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
-        };
+        let write = |name: &str, text: &str| mjslam::outputs::write_file(out, name, text);
         write("scenario.resolved.toml", &resolved)?;
         write("summary.txt", &format!("{summary_text}\n"))?;
         if let Some(slam) = &summary.slam {
@@ -405,17 +402,10 @@ fn run(args: RunArgs) -> Result<()> {
         }
     }
     if let (Some(dir), Some(rec)) = (&args.tum, &summary.slam) {
-        for (name, poses) in [
-            ("truth.tum", &rec.truth),
-            ("odometry.tum", &rec.odometry),
-            ("slam.tum", &rec.slam),
-        ] {
-            let path = dir.join(name);
-            std::fs::write(&path, mjslam::eval::tum::to_tum(&rec.stamps_ns, poses))
-                .with_context(|| format!("writing {}", path.display()))?;
-        }
+        let wrote = mjslam::outputs::write_trajectories(dir, rec, None)?;
         println!(
-            "wrote truth.tum, odometry.tum and slam.tum in {}",
+            "wrote {} in {}",
+            mjslam::outputs::listed(&wrote),
             dir.display()
         );
     }
@@ -567,12 +557,8 @@ fn write_reports(
             r.anees_band.1
         );
     }
-    let write = |name: &str, text: String| {
-        let path = out.join(name);
-        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
-    };
-    write("report.json", serde_json::to_string_pretty(reports)?)?;
-    write("report.md", monte_carlo::markdown(reports))?;
+    mjslam::outputs::write_file(out, "report.json", &serde_json::to_string_pretty(reports)?)?;
+    mjslam::outputs::write_file(out, "report.md", &monte_carlo::markdown(reports))?;
     println!(
         "wrote report.json, report.md and the plots (ANEES, errors, NIS, ATE per scenario) in {}",
         out.display()
@@ -642,7 +628,7 @@ fn score(args: ScoreArgs) -> Result<()> {
 
 /// `replay BAG.mcap` of a ROS 2 bag: perception and the estimator on its scans and odometry,
 /// with the scenario's settings; no ground truth.
-fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
+fn replay_ros2(args: &ReplayArgs, path: &std::path::Path, file: std::fs::File) -> Result<()> {
     use mjslam::geometry::Pose2;
     use mjslam::log::ros2::bag::{self, BagEvent};
     use mjslam::msg::{LineScan, OdometryDelta, PointScan};
@@ -658,7 +644,13 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
     let s = &scenario.scenario;
     let cfg = s.slam.clone().expect("checked by replay: a [slam] table");
     let robot = mjslam::robot::RobotDescription::load(&scenario.robot_path)?;
-    let data = bag::read(path, &args.scan_topic, &args.odom_topic)?;
+    let data = {
+        use std::io::Seek;
+        let mut file = file;
+        file.rewind()
+            .with_context(|| format!("reading {}", path.display()))?;
+        bag::read_from(file, path, &args.scan_topic, &args.odom_topic)?
+    };
     let sensor = data.laser_mount.unwrap_or(Pose2::new(
         robot.lidar_position[0],
         robot.lidar_position[1],
@@ -852,37 +844,16 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
     rec.truth_known = false;
     let map = rec.final_map().to_vec();
     let count = |k| map.iter().filter(|f| f.kind == k).count();
-    let write = |name: &str, text: &str| {
-        let p = out.join(name);
-        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
-    };
-    use mjslam::eval::tum::to_tum;
-    write("slam.tum", &to_tum(&rec.stamps_ns, &rec.slam))?;
-    write("odometry.tum", &to_tum(&rec.stamps_ns, &rec.odometry))?;
-    let mut csv =
-        String::from("kind,uid,x_or_rho,y_or_phi,cov_00,cov_01,cov_11,observations,confirmed\n");
-    for f in &map {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{}\n",
-            match f.kind {
-                FeatureKind::Point => "point",
-                FeatureKind::Line => "line",
-            },
-            f.uid,
-            f.mean[0],
-            f.mean[1],
-            f.covariance[0][0],
-            f.covariance[0][1],
-            f.covariance[1][1],
-            f.observations,
-            f.confirmed
-        ));
-    }
-    write("map.csv", &csv)?;
-    mjslam::plot::slam_figure(
+    let wrote = mjslam::outputs::write(
+        &out,
         &rec,
-        &format!("{stem}: EKF SLAM on {} (no ground truth)", args.scan_topic),
-        &out.join("slam.png"),
+        &mjslam::outputs::Outputs {
+            figure: Some(format!(
+                "{stem}: EKF SLAM on {} (no ground truth)",
+                args.scan_topic
+            )),
+            ..Default::default()
+        },
     )?;
     let odometry = rec.last.map_or(Pose2::default(), |l| l[1]);
     let slam = rec.last.map_or(Pose2::default(), |l| l[2]);
@@ -927,7 +898,8 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path) -> Result<()> {
         println!("{report}");
     }
     println!(
-        "wrote slam.tum, odometry.tum, map.csv and slam.png in {}",
+        "wrote {} in {}",
+        mjslam::outputs::listed(&wrote),
         out.display()
     );
     Ok(())
@@ -941,7 +913,6 @@ fn replay_dataset(
 ) -> Result<()> {
     use mjslam::eval::tum::to_tum;
     use mjslam::log::dataset::{self, Event};
-    use mjslam::truth::{ObservationTruth, TrueMap};
     let data = dataset::read(path)?;
     if let Some(k) = args.huber
         && !(k.is_finite() && k > 0.0)
@@ -949,16 +920,14 @@ fn replay_dataset(
         anyhow::bail!("--huber {k}: expected a positive number of standard deviations");
     }
     // Without a scenario's [slam] table, a dataset is filtered with the observability-
-    // constrained linearization, the one measured consistent on Victoria Park: 93% of the batch
-    // optimum's trees inside its own 95% ellipses and 1.5 m RMS from them, against FEJ's 86%
-    // and 4.1 m and the standard EKF's 2% and 19 m (docs/victoria-park.md). An iterated
-    // update asks for the standard linearization.
-    let default_oc = slam.is_none() && args.iterations.is_none_or(|n| n <= 1);
-    let mut cfg = slam.unwrap_or_default();
-    if default_oc {
-        cfg.linearization = mjslam::scenario::LinearizationMode::Oc;
+    // constrained linearization (`dataset::settings`); an iterated update asks for the
+    // standard one.
+    let iterated = args.iterations.is_some_and(|n| n > 1);
+    let from_scenario = slam.is_some();
+    let mut cfg = dataset::settings(slam);
+    if iterated && !from_scenario {
+        cfg.linearization = mjslam::scenario::LinearizationMode::Standard;
     }
-    cfg.features = vec![FeatureKind::Point];
     if let Some(p) = args.outlier_gate {
         if !(p > 0.0 && p < 1.0) {
             anyhow::bail!("--outlier-gate {p}: expected a probability strictly between 0 and 1");
@@ -994,50 +963,12 @@ fn replay_dataset(
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&stem));
     writable_folder(&out)?;
-    let mut est = mjslam::Estimator::new(
-        mjslam::geometry::Pose2::default(),
-        &cfg,
-        &TrueMap::default(),
-    );
-    let mut odometry = mjslam::geometry::Pose2::default();
-    // A dataset has no truth: the odometry stands in where the estimator wants one, and the
-    // record's truth is dropped before anything is written.
-    est.on_odometry(0, None, odometry, odometry)?;
-    let started = std::time::Instant::now();
-    let (mut predictions, mut sightings) = (0usize, 0usize);
-    for e in &data.events {
-        match e {
-            Event::Odometry(d) => {
-                odometry = odometry.oplus(&mjslam::geometry::Pose2::new(d.dx, d.dy, d.dtheta));
-                est.on_odometry(d.stamp_ns, Some(d), odometry, odometry)
-                    .map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: t = {} s: {e}",
-                            path.display(),
-                            d.stamp_ns as f64 * 1e-9
-                        )
-                    })?;
-                predictions += 1;
-            }
-            Event::Scan(scan) => {
-                sightings += scan.marks.len();
-                let truth = ObservationTruth {
-                    stamp_ns: scan.stamp_ns,
-                    marks: vec![None; scan.marks.len()],
-                    lines: Vec::new(),
-                };
-                est.on_scan(scan.stamp_ns, Some(scan.clone()), None, truth, &mut NoSink)
-                    .map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: t = {} s: {e}",
-                            path.display(),
-                            scan.stamp_ns as f64 * 1e-9
-                        )
-                    })?;
-            }
-        }
-    }
-    let filter_time = started.elapsed().as_secs_f64();
+    let dataset::Filtered {
+        estimator: est,
+        predictions,
+        sightings,
+        seconds: filter_time,
+    } = dataset::filter(&data, &cfg, path)?;
     let p = est.slam().ekf().covariance().clone_owned();
     let asymmetry = (&p - p.transpose()).abs().max();
     let least_eigenvalue = p.clone().symmetric_eigenvalues().min();
@@ -1047,10 +978,7 @@ fn replay_dataset(
     for f in &map {
         *labels.entry(f.label.as_deref().unwrap_or("")).or_default() += 1;
     }
-    let write = |name: &str, text: &str| {
-        let p = out.join(name);
-        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
-    };
+    let write = |name: &str, text: &str| mjslam::outputs::write_file(&out, name, text);
     // Each pose after the update of the sightings taken there, where there are any (a
     // dataset's sightings come at the pose an increment reached): the step's estimate, not the
     // prediction before it.
@@ -1062,29 +990,17 @@ fn replay_dataset(
         .zip(&rec.slam)
         .map(|(t, p)| *updated.get(t).unwrap_or(p))
         .collect();
-    write("slam.tum", &to_tum(&rec.stamps_ns, &slam_path))?;
-    write("odometry.tum", &to_tum(&rec.stamps_ns, &rec.odometry))?;
-    let mut csv = String::from("id,x_m,y_m,cov_xx,cov_xy,cov_yy,observations\n");
-    for f in &map {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{}\n",
-            f.label.as_deref().unwrap_or(""),
-            f.mean[0],
-            f.mean[1],
-            f.covariance[0][0],
-            f.covariance[0][1],
-            f.covariance[1][1],
-            f.observations
-        ));
-    }
-    write("map.csv", &csv)?;
     rec.truth_known = false;
     rec.truth.clear();
     rec.nees.clear();
-    mjslam::plot::slam_figure(
+    let mut wrote = mjslam::outputs::write(
+        &out,
         &rec,
-        &format!("{stem}: EKF SLAM ({} landmarks)", map.len()),
-        &out.join("slam.png"),
+        &mjslam::outputs::Outputs {
+            figure: Some(format!("{stem}: EKF SLAM ({} landmarks)", map.len())),
+            slam: Some(slam_path.clone()),
+            ..Default::default()
+        },
     )?;
     println!(
         "dataset {}: {} odometry increments, {predictions} predictions, {sightings} sightings of {} landmarks",
@@ -1105,7 +1021,6 @@ fn replay_dataset(
         "covariance           {n}×{n}, asymmetry {asymmetry:.1e}, least eigenvalue {least_eigenvalue:.2e}",
         n = p.nrows()
     );
-    let mut wrote = "slam.tum, odometry.tum, map.csv and slam.png".to_owned();
     if args.batch {
         use mjslam::slam::batch::{Input, Problem, Start, Stop};
         let inputs: Vec<Input> = data
@@ -1201,16 +1116,35 @@ fn replay_dataset(
                 )
             })
             .collect();
-        let mut csv = String::from("id,x_m,y_m,cov_xx,cov_xy,cov_yy\n");
-        for (id, (m, c)) in &reference {
-            csv.push_str(&format!(
-                "{id},{},{},{},{},{}\n",
-                m[0], m[1], c[0][0], c[0][1], c[1][1]
-            ));
+        // The batch's map in map.csv's layout: a point per landmark, its sightings counted.
+        let mut sightings_of: std::collections::BTreeMap<&str, u32> = Default::default();
+        for e in &data.events {
+            if let Event::Scan(s) = e {
+                for m in &s.marks {
+                    *sightings_of
+                        .entry(m.id.as_deref().unwrap_or(""))
+                        .or_default() += 1;
+                }
+            }
         }
-        write("batch_map.csv", &csv)?;
+        let batch_map: Vec<mjslam::estimate::FeatureEstimate> = reference
+            .iter()
+            .enumerate()
+            .map(|(j, (id, (m, c)))| mjslam::estimate::FeatureEstimate {
+                uid: j as u64,
+                kind: FeatureKind::Point,
+                mean: *m,
+                covariance: *c,
+                observations: sightings_of.get(id.as_str()).copied().unwrap_or(0),
+                confirmed: true,
+                label: Some(id.clone()),
+                extent: None,
+                radius_offset: None,
+            })
+            .collect();
+        write("batch_map.csv", &mjslam::outputs::map_csv(&batch_map))?;
         write("batch.tum", &to_tum(&rec.stamps_ns, &sol.poses))?;
-        wrote.push_str(", batch_map.csv, batch.tum");
+        wrote.extend(["batch_map.csv", "batch.tum"]);
         match mjslam::eval::maps::compare(&map, &reference) {
             Some(c) => println!(
                 "EKF map vs batch     {} landmarks: RMS {:.3} m ({:.3} m after a rigid alignment), max {:.3} m; batch inside the EKF's 95% ellipse {:.0}%, inside both ellipses combined {:.0}%",
@@ -1224,7 +1158,11 @@ fn replay_dataset(
             None => println!("EKF map vs batch     no landmark in common"),
         }
     }
-    println!("wrote {wrote} in {}", out.display());
+    println!(
+        "wrote {} in {}",
+        mjslam::outputs::listed(&wrote),
+        out.display()
+    );
     Ok(())
 }
 
@@ -1246,8 +1184,12 @@ fn replay(args: ReplayArgs) -> Result<()> {
         (Some(log), None) => log.clone(),
         (None, None) => anyhow::bail!("replay: expected an MCAP log or --dataset FILE"),
     };
-    if mjslam::log::ros2::bag::profile(&log).as_deref() == Some("ros2") {
-        return replay_ros2(&args, &log);
+    // The log is opened once: its header's profile tells a ROS 2 bag from an mjslam log, and
+    // the same file is then read from its start.
+    let mut file =
+        std::fs::File::open(&log).with_context(|| format!("reading {}", log.display()))?;
+    if mjslam::log::ros2::bag::profile_of(&mut file).as_deref() == Some("ros2") {
+        return replay_ros2(&args, &log, file);
     }
     if args.out.is_some() {
         anyhow::bail!(
@@ -1257,7 +1199,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
     }
     let stop = stop_on_signals();
     let mut sinks = args.logs.sinks("replay")?;
-    let r = mjslam::log::replay::replay_with(&log, slam.as_ref(), &mut sinks, &stop, false)?;
+    let r = mjslam::log::replay::replay_file(file, &log, slam.as_ref(), &mut sinks, &stop, false)?;
     for w in r.warning.iter().chain(&r.notes) {
         eprintln!("warning: {w}");
     }

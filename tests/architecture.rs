@@ -61,6 +61,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         ],
     ),
     ("plot", &["geometry", "truth", "estimate", "eval", "run"]),
+    ("outputs", &["geometry", "estimate", "run", "eval", "plot"]),
 ];
 
 /// The module a source file belongs to: `src/sim/world.rs` → `sim`, `src/run.rs` → `run`.

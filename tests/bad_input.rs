@@ -13,7 +13,7 @@ use mjslam::run::{NoSink, RunStart, Sink};
 use mjslam::scenario::Gate;
 
 fn mjslam(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    common::mjslam()
         .args(args)
         .current_dir(cwd)
         .output()
@@ -304,11 +304,7 @@ fn worlds_may_include_sibling_files_and_meshes() {
         )
     });
     let out = run_world(dir.path(), &path, None);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out);
     assert!(
         !dir.path().join("MUJOCO_LOG.TXT").exists(),
         "MuJoCo wrote its log into the current folder"
@@ -770,11 +766,7 @@ fn robot_numbers_the_arithmetic_cannot_carry_are_refused_against_the_urdf() {
         )
     });
     let out = run_world(dir.path(), &two_rows, Some(&robot));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out);
 }
 
 /// The tick counts are a counter's: an increment across the counter's wrap is the few ticks

@@ -4,7 +4,6 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 
 /// A scenario whose model paths are absolute, so it can live in a temporary folder.
 fn scenario_text(world: &Path, robot: &Path) -> String {
@@ -27,7 +26,7 @@ fn shipped() -> (std::path::PathBuf, std::path::PathBuf) {
 /// Runs `mjslam run <scenario>`; returns stderr after checking the exit and the one-line shape.
 fn run_fails(scenario: &Path) -> String {
     let out_dir = tempfile::tempdir().expect("temp dir");
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("run")
         .arg(scenario)
         .arg("--out")
@@ -251,7 +250,7 @@ fn slam_settings_are_checked() {
 #[test]
 fn unwritable_log_and_unreadable_replay_are_named() {
     let scenario = common::repo().join("scenarios/two_rows.toml");
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("run")
         .arg(&scenario)
         .args(["--mcap", "/nonexistent/dir/run.mcap"])
@@ -262,7 +261,7 @@ fn unwritable_log_and_unreadable_replay_are_named() {
     assert_has(&err, &["creating /nonexistent/dir/run.mcap"]);
 
     let (_d, garbage) = common::temp_file("garbage.mcap", "not an mcap file\n");
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("replay")
         .arg(&garbage)
         .output()
@@ -292,7 +291,7 @@ fn dataset_options_are_checked() {
             ],
         ),
     ] {
-        let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        let out = common::mjslam()
             .args(["replay", "--dataset"])
             .arg(&vp)
             .arg("--out")

@@ -4,12 +4,10 @@
 
 mod common;
 
-use std::process::Command;
-
 #[test]
 fn run_writes_figure_and_sigma_table() {
     let out = tempfile::tempdir().expect("temp dir");
-    let status = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let status = common::mjslam()
         .arg("run")
         .arg(common::repo().join("scenarios/two_rows.toml"))
         .arg("--out")
@@ -17,11 +15,7 @@ fn run_writes_figure_and_sigma_table() {
         .output()
         .expect("the binary runs");
     let stdout = String::from_utf8_lossy(&status.stdout);
-    assert!(
-        status.status.success(),
-        "{}",
-        String::from_utf8_lossy(&status.stderr)
-    );
+    common::assert_ok(&status);
     for line in [
         "ATE RMSE",
         "SLAM final error",
@@ -72,7 +66,7 @@ fn run_writes_figure_and_sigma_table() {
 #[test]
 fn sweep_prints_the_table_and_writes_a_map_per_cell() {
     let out = tempfile::tempdir().expect("temp dir");
-    let run = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let run = common::mjslam()
         .arg("sweep")
         .arg(common::repo().join("scenarios/office.toml"))
         .args([
@@ -88,11 +82,7 @@ fn sweep_prints_the_table_and_writes_a_map_per_cell() {
         .output()
         .expect("the binary runs");
     let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    common::assert_ok(&run);
     let rows: Vec<&str> = stdout.lines().filter(|l| l.starts_with("D² <")).collect();
     assert_eq!(rows.len(), 4, "one row per cell:\n{stdout}");
     for name in ["d2_0.7_min0", "d2_0.7_min5", "d2_5.99_min0", "d2_5.99_min5"] {
@@ -114,7 +104,7 @@ fn sweep_prints_the_table_and_writes_a_map_per_cell() {
 
 #[test]
 fn sweep_without_lines_is_refused() {
-    let run = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let run = common::mjslam()
         .arg("sweep")
         .arg(common::repo().join("scenarios/two_rows.toml"))
         .args(["--chi2", "0.7"])
@@ -132,28 +122,20 @@ fn sweep_without_lines_is_refused() {
 fn replay_prints_the_runs_summary_from_its_log() {
     let dir = tempfile::tempdir().expect("temp dir");
     let mcap = dir.path().join("run.mcap");
-    let run = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let run = common::mjslam()
         .arg("run")
         .arg(common::repo().join("scenarios/two_rows.toml"))
         .args(["--duration", "40", "--mcap"])
         .arg(&mcap)
         .output()
         .expect("the binary runs");
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let replay = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    common::assert_ok(&run);
+    let replay = common::mjslam()
         .arg("replay")
         .arg(&mcap)
         .output()
         .expect("the binary runs");
-    assert!(
-        replay.status.success(),
-        "{}",
-        String::from_utf8_lossy(&replay.stderr)
-    );
+    common::assert_ok(&replay);
     let (online, offline) = (
         String::from_utf8_lossy(&run.stdout).into_owned(),
         String::from_utf8_lossy(&replay.stdout).into_owned(),
@@ -175,7 +157,7 @@ fn replay_prints_the_runs_summary_from_its_log() {
         );
     let fej = dir.path().join("fej.toml");
     std::fs::write(&fej, text).unwrap();
-    let other = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let other = common::mjslam()
         .arg("replay")
         .arg(&mcap)
         .arg("--scenario")

@@ -4,41 +4,16 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 
 use mjslam::geometry::Pose2;
 use mjslam::log::dataset::{self, Event};
-use mjslam::run::NoSink;
-use mjslam::scenario::SlamSettings;
-use mjslam::truth::{ObservationTruth, TrueMap};
 
-/// The estimator over a dataset; returns it before `finish`.
+/// The estimator over a dataset by the product's own path (`dataset::filter` with the
+/// dataset settings `mjslam replay --dataset` uses); returns it before `finish`.
 fn run(data: &dataset::Dataset) -> mjslam::Estimator {
-    let mut est = mjslam::Estimator::new(
-        Pose2::default(),
-        &SlamSettings::default(),
-        &TrueMap::default(),
-    );
-    let mut odo = Pose2::default();
-    est.on_odometry(0, None, odo, odo).unwrap();
-    for e in &data.events {
-        match e {
-            Event::Odometry(d) => {
-                odo = odo.oplus(&Pose2::new(d.dx, d.dy, d.dtheta));
-                est.on_odometry(d.stamp_ns, Some(d), odo, odo).unwrap();
-            }
-            Event::Scan(s) => {
-                let t = ObservationTruth {
-                    stamp_ns: s.stamp_ns,
-                    marks: vec![None; s.marks.len()],
-                    lines: Vec::new(),
-                };
-                est.on_scan(s.stamp_ns, Some(s.clone()), None, t, &mut NoSink)
-                    .unwrap();
-            }
-        }
-    }
-    est
+    dataset::filter(data, &dataset::settings(None), Path::new("the dataset"))
+        .expect("the dataset filters")
+        .estimator
 }
 
 fn victoria_park() -> std::path::PathBuf {
@@ -102,7 +77,7 @@ fn victoria_park_maps_every_tree_once_with_a_symmetric_psd_covariance() {
 fn replay_dataset_writes_map_trajectories_and_figure() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("vp");
-    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let o = common::mjslam()
         .args(["replay", "--dataset"])
         .arg(victoria_park())
         .arg("--out")
@@ -111,7 +86,7 @@ fn replay_dataset_writes_map_trajectories_and_figure() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o);
     assert!(
         stdout.contains("151 features (0 landmarks mapped more than once)"),
         "{stdout}"
@@ -157,14 +132,14 @@ fn a_dataset_replay_writes_the_updated_poses() {
     )
     .unwrap();
     let out = dir.path().join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let o = common::mjslam()
         .args(["replay", "--dataset"])
         .arg(&data)
         .arg("--out")
         .arg(&out)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o);
     let tum = mjslam::eval::tum::read_tum(&out.join("slam.tum")).unwrap();
     let (t, last) = tum.last().copied().unwrap();
     assert!((t - 2.0).abs() < 1e-9, "{tum:?}");

@@ -22,7 +22,7 @@ fn two_rows(dir: &std::path::Path, expect: &str) -> std::path::PathBuf {
 
 /// `mjslam eval SCENARIO --runs RUNS --duration DURATION`, for the caller to add to.
 fn eval_command(scenario: &std::path::Path, runs: usize, duration: u32) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_mjslam"));
+    let mut c = common::mjslam();
     c.arg("eval").arg(scenario).args([
         "--runs",
         &runs.to_string(),
@@ -38,7 +38,7 @@ fn eval(scenario: &std::path::Path, out: &std::path::Path, jobs: &str) -> serde_
         .arg(out)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o);
     for f in [
         "report.json",
         "report.md",
@@ -70,17 +70,17 @@ fn the_report_is_the_same_on_one_thread_or_two_and_run_i_is_seed_plus_i() {
             .arg(&parts)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        common::assert_ok(&o);
     }
     let merged = dir.path().join("merged");
-    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let o = common::mjslam()
         .args(["eval", "merge"])
         .args((0..3).map(|i| parts.join(format!("partial-{i}-of-3.json"))))
         .arg("--out")
         .arg(&merged)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o);
     assert!(
         read(&a) == read(&merged),
         "3 shards merged differ from one process"
@@ -137,7 +137,7 @@ fn the_report_is_the_same_on_one_thread_or_two_and_run_i_is_seed_plus_i() {
 fn eval_refuses_what_it_cannot_evaluate() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = common::repo().join("scenarios/two_rows.toml");
-    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let o = common::mjslam()
         .args(["eval", scenario.to_str().unwrap(), "--runs", "1", "--out"])
         .arg(dir.path())
         .output()
@@ -159,7 +159,7 @@ fn an_impossible_limit_fails_the_evaluation_and_its_junit_testcase() {
         "[expect]\nate_max = 1e-6\nwrong_associations_max = 0\n",
     );
     let junit = dir.path().join("junit.xml");
-    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let o = common::mjslam()
         .args([
             "eval",
             scenario.to_str().unwrap(),
@@ -186,11 +186,7 @@ fn an_impossible_limit_fails_the_evaluation_and_its_junit_testcase() {
         .arg(&junit)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out);
     let cases: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let cases = cases.as_array().unwrap();
     assert_eq!(cases.len(), 2, "{cases:?}");

@@ -22,7 +22,7 @@ fn read_back(
 ) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join(format!("{name}.xml"));
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("export-mjcf")
         .arg(&mission.scenario.path)
         .arg(&model)
@@ -182,7 +182,7 @@ fn the_exported_model_steps_the_simulator_s_physics() {
 #[test]
 fn glass_is_named_where_the_rangefinders_and_the_lidar_part() {
     let dir = tempfile::tempdir().unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("export-mjcf")
         .arg(common::repo().join("scenarios/realistic.toml"))
         .arg(dir.path().join("sub/realistic.xml"))

@@ -3,7 +3,6 @@
 //! graph built by its own loader `load2D`) and by `mjslam replay --dataset … --batch`.
 
 use std::collections::BTreeMap;
-use std::process::Command;
 
 use mjslam::geometry::Pose2;
 use mjslam::log::dataset::{self, Event};
@@ -12,15 +11,21 @@ use nalgebra::Vector2;
 
 mod common;
 
+/// A map.csv's points by label (its layout: `mjslam::outputs`).
 fn read_map(path: &std::path::Path) -> BTreeMap<String, Vector2<f64>> {
     let text = std::fs::read_to_string(path).unwrap();
-    text.lines()
-        .skip(1)
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("kind,uid,label,x_or_rho,y_or_phi,cov_00,cov_01,cov_11,observations,confirmed")
+    );
+    lines
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f[0], "point", "{l}");
             (
-                f[0].to_owned(),
-                Vector2::new(f[1].parse().unwrap(), f[2].parse().unwrap()),
+                f[2].to_owned(),
+                Vector2::new(f[3].parse().unwrap(), f[4].parse().unwrap()),
             )
         })
         .collect()
@@ -64,7 +69,7 @@ fn victoria_park_batch_reaches_gtsams_optimum_and_the_filter_is_held_to_it() {
     let vp = common::repo().join("data/victoria_park.txt");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path();
-    let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let o = common::mjslam()
         .args(["replay", "--dataset"])
         .arg(&vp)
         .arg("--batch")
@@ -73,7 +78,7 @@ fn victoria_park_batch_reaches_gtsams_optimum_and_the_filter_is_held_to_it() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o);
     let g = common::python(
         "gtsam_batch.py",
         &[

@@ -12,15 +12,7 @@ use mjslam::scenario::{self, Perturbation};
 use mjslam::sim::World;
 
 /// A closed room whose inner faces are the planes x = 2.0, x = -1.5, y = 1.2, y = -1.8.
-const ROOM: &str = r#"<mujoco model="room">
-  <worldbody>
-    <geom name="floor" type="plane" size="5 5 0.1"/>
-    <geom name="wall_east" type="box" pos="2.1 0 0.5" size="0.1 3 0.5"/>
-    <geom name="wall_west" type="box" pos="-1.6 0 0.5" size="0.1 3 0.5"/>
-    <geom name="wall_north" type="box" pos="0 1.3 0.5" size="3 0.1 0.5"/>
-    <geom name="wall_south" type="box" pos="0 -1.9 0.5" size="3 0.1 0.5"/>
-  </worldbody>
-</mujoco>"#;
+const ROOM: &str = include_str!("worlds/room_lidar.xml");
 
 /// Distance from `o` along world bearing `phi` to the first of the room's walls.
 fn room_distance(o: [f64; 2], phi: f64) -> f64 {
@@ -119,16 +111,7 @@ fn an_outage_stops_the_scans_and_only_for_its_time() {
 }
 
 /// The room with a glass pane (geom group 4) standing 1 m in front of its east wall.
-const GLASS_ROOM: &str = r#"<mujoco model="glass room">
-  <worldbody>
-    <geom name="floor" type="plane" size="5 5 0.1"/>
-    <geom name="wall_east" type="box" pos="2.1 0 0.5" size="0.1 3 0.5"/>
-    <geom name="wall_west" type="box" pos="-1.6 0 0.5" size="0.1 3 0.5"/>
-    <geom name="wall_north" type="box" pos="0 1.3 0.5" size="3 0.1 0.5"/>
-    <geom name="wall_south" type="box" pos="0 -1.9 0.5" size="3 0.1 0.5"/>
-    <geom name="glass" type="box" pos="1.0 0 0.5" size="0.01 0.5 0.5" group="4" rgba="0.6 0.8 0.9 0.3"/>
-  </worldbody>
-</mujoco>"#;
+const GLASS_ROOM: &str = include_str!("worlds/glass_room.xml");
 
 #[test]
 fn the_lidar_sees_through_glass_to_the_wall_behind() {
@@ -293,29 +276,7 @@ fn in_a_mission_mixed_pixels_appear_only_at_depth_discontinuities() {
 /// from 1 m on, at the side of a plane it can see, and a wall), with the geoms
 /// `mj_multiRay` leaves out: glass (group 4), a transparent geom and one of a transparent
 /// material.
-const SHAPES: &str = r#"<mujoco model="shapes">
-  <asset>
-    <material name="clear" rgba="1 1 1 0"/>
-  </asset>
-  <worldbody>
-    <geom name="floor" type="plane" size="6 6 0.1"/>
-    <geom name="wall" type="plane" pos="0 4.5 0.5" zaxis="0 -1 0" size="4 1 0.1"/>
-    <geom name="ramp" type="plane" pos="0 -3.5 0.1" euler="-8 0 0" size="3 2 0.1" contype="0" conaffinity="0"/>
-    <geom name="box" type="box" pos="2 0.5 0.3" euler="10 20 30" size="0.3 0.2 0.4"/>
-    <geom name="cylinder" type="cylinder" pos="-1.5 1 0.3" euler="30 0 15" size="0.2 0.4"/>
-    <geom name="capsule" type="capsule" pos="0.5 -2 0.3" euler="0 80 20" size="0.1 0.5"/>
-    <geom name="sphere" type="sphere" pos="-2 -1.5 0.25" size="0.35"/>
-    <geom name="ellipsoid" type="ellipsoid" pos="1.5 2.5 0.3" euler="0 0 40" size="0.5 0.2 0.3"/>
-    <geom name="thin" type="cylinder" pos="-0.7 2.2 0.3" size="0.01 0.5"/>
-    <geom name="glass" type="box" pos="3 -1 0.5" size="0.01 0.8 0.5" group="4" rgba="0.6 0.8 0.9 0.3"/>
-    <geom name="ghost" type="box" pos="-3 1 0.5" size="0.2 0.2 0.5" rgba="1 0 0 0"/>
-    <geom name="clear" type="box" pos="-3 -2.5 0.5" size="0.2 0.2 0.5" material="clear"/>
-    <body name="crate" pos="3.5 2 0.3">
-      <freejoint/>
-      <geom type="box" size="0.25 0.25 0.25" euler="0 0 25"/>
-    </body>
-  </worldbody>
-</mujoco>"#;
+const SHAPES: &str = include_str!("worlds/shapes.xml");
 
 /// The lidar's own cull (`World::cast_rays`) answers what MuJoCo's `mj_multiRay` answers, bit
 /// for bit: in every shipped world, from each of its route's waypoints, with the robot driven

@@ -208,12 +208,7 @@ fn degenerate_scans_give_no_lines() {
 }
 
 /// One wall, x = 2 (its face towards the robot), 6 m long.
-const ONE_WALL: &str = r#"<mujoco model="one_wall">
-  <worldbody>
-    <geom name="floor" type="plane" size="10 10 0.1"/>
-    <geom name="wall" type="box" pos="2.05 0.5 0.5" size="0.05 3 0.5"/>
-  </worldbody>
-</mujoco>"#;
+const ONE_WALL: &str = include_str!("worlds/one_wall.xml");
 
 #[test]
 fn extraction_covariance_matches_the_scatter_of_500_scans() {

@@ -331,11 +331,7 @@ fn rrd_is_loaded_by_rerun_sdk_with_every_entity() {
         .arg(&rrd)
         .output()
         .expect("the rerun CLI runs");
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stderr)
-    );
+    common::assert_ok(&verify);
     let r = python("read_rrd.py", &rrd);
     let steps = capture.steps.len() as u64;
     assert_eq!(steps, 201);
@@ -579,7 +575,7 @@ fn same_seed_same_rrd_content_and_another_seed_differs() {
     let scenario = common::repo().join("scenarios/two_rows.toml");
     let run = |name: &str, seed: &str| {
         let rrd = dir.path().join(name);
-        let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        let o = common::mjslam()
             .args([
                 "run",
                 scenario.to_str().unwrap(),
@@ -592,7 +588,7 @@ fn same_seed_same_rrd_content_and_another_seed_differs() {
             .arg(&rrd)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        common::assert_ok(&o);
         rrd
     };
     let (a, b, c) = (run("a.rrd", "7"), run("b.rrd", "7"), run("c.rrd", "8"));
@@ -627,14 +623,14 @@ fn rrd_without_its_footer_is_the_same_recording_and_optimize_adds_one() {
     let scenario = common::repo().join("scenarios/two_rows.toml");
     let run = |name: &str, extra: &[&str]| {
         let rrd = dir.path().join(name);
-        let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        let o = common::mjslam()
             .args(["run", scenario.to_str().unwrap(), "--duration", "15"])
             .arg("--rrd")
             .arg(&rrd)
             .args(extra)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        common::assert_ok(&o);
         rrd
     };
     let (with, without) = (
@@ -658,17 +654,13 @@ fn rrd_without_its_footer_is_the_same_recording_and_optimize_adds_one() {
         String::from_utf8_lossy(&strict.stderr)
     );
     let loose = rerun(&["rrd", "verify", "--check-footers=false"], &[&without]);
-    assert!(
-        loose.status.success(),
-        "{}",
-        String::from_utf8_lossy(&loose.stderr)
-    );
+    common::assert_ok(&loose);
     let optimized = dir.path().join("optimized.rrd");
     let o = rerun(
         &["rrd", "optimize", "-o", optimized.to_str().unwrap()],
         &[&without],
     );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_ok(&o);
     common::assert_rrd_verifies(&optimized, "optimized");
     // Without a footer the file is smaller by it.
     let size = |p: &Path| std::fs::metadata(p).unwrap().len();
@@ -1017,7 +1009,7 @@ fn connect_streams_the_run_to_a_rerun_server_and_fails_fast_without_one() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = common::repo().join("scenarios/two_rows.toml");
     let mjslam = |url: &str| {
-        Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        common::mjslam()
             .args(["run", scenario.to_str().unwrap(), "--duration", "10"])
             .args(["--connect", url])
             .stdout(std::process::Stdio::piped())
@@ -1089,13 +1081,13 @@ fn rrd_grows_linearly_with_the_mission() {
     let scenario = common::repo().join("scenarios/loop.toml");
     let size = |secs: &str| {
         let rrd = dir.path().join(format!("loop_{secs}.rrd"));
-        let o = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        let o = common::mjslam()
             .args(["run", scenario.to_str().unwrap(), "--duration", secs])
             .arg("--rrd")
             .arg(&rrd)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        common::assert_ok(&o);
         std::fs::metadata(&rrd).unwrap().len() as f64
     };
     let (t, t2) = (size("60"), size("120"));

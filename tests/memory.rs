@@ -5,12 +5,10 @@
 
 mod common;
 
-use std::process::Command;
-
 /// Peak RSS (MB) of `mjslam run office_long --duration <secs>`, as its summary reports it.
 fn peak_mb(secs: u32, extra: &[&str]) -> f64 {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("run")
         .arg(common::repo().join("scenarios/office_long.toml"))
         .args(["--duration", &secs.to_string()])
@@ -19,11 +17,7 @@ fn peak_mb(secs: u32, extra: &[&str]) -> f64 {
         .output()
         .expect("the binary runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out);
     let line = stdout
         .lines()
         .find_map(|l| l.strip_prefix("peak memory (RSS)"))

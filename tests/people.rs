@@ -105,15 +105,8 @@ fn the_logs_draw_the_walkers_where_they_walk() {
     let scenario = common::repo().join("scenarios/people.toml");
     let walkers = common::scenario("people.toml").scenario.walkers.clone();
     let run = |args: &[&std::ffi::OsStr]| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
-            .args(args)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let out = common::mjslam().args(args).output().unwrap();
+        common::assert_ok(&out);
     };
     let (mcap, rrd) = (dir.path().join("run.mcap"), dir.path().join("run.rrd"));
     let (mcap2, rrd2) = (

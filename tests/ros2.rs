@@ -7,13 +7,12 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 
 use serde_json::Value;
 
 /// `mjslam run two_rows` with `args`; its metrics.json.
 fn run(dir: &Path, args: &[&str]) -> Value {
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("run")
         .arg(common::repo().join("scenarios/two_rows.toml"))
         .args(["--duration", "30", "--out"])
@@ -21,11 +20,7 @@ fn run(dir: &Path, args: &[&str]) -> Value {
         .args(args)
         .output()
         .expect("the binary runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out);
     serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
 }
 
@@ -145,7 +140,7 @@ fn replaying_a_ros2_bag_maps_the_office_walls_from_scan_and_odom_alone() {
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("office.mcap");
     let office = common::repo().join("scenarios/office.toml");
-    let status = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let status = common::mjslam()
         .arg("run")
         .arg(&office)
         .args(["--mcap-profile", "ros2", "--mcap"])
@@ -154,7 +149,7 @@ fn replaying_a_ros2_bag_maps_the_office_walls_from_scan_and_odom_alone() {
         .unwrap();
     assert!(status.status.success());
     let out = dir.path().join("replayed");
-    let replay = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let replay = common::mjslam()
         .arg("replay")
         .arg(&bag)
         .args([
@@ -170,11 +165,7 @@ fn replaying_a_ros2_bag_maps_the_office_walls_from_scan_and_odom_alone() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&replay.stdout);
-    assert!(
-        replay.status.success(),
-        "{}",
-        String::from_utf8_lossy(&replay.stderr)
-    );
+    common::assert_ok(&replay);
     assert!(stdout.contains("laser mount from /tf_static"), "{stdout}");
     // The bag's odometry carries its covariance: the model is not needed.
     assert!(stdout.contains("(0 without a covariance"), "{stdout}");
@@ -188,13 +179,15 @@ fn replaying_a_ros2_bag_maps_the_office_walls_from_scan_and_odom_alone() {
 /// wall or a wall's second line.
 fn walls_matched(map_csv: &Path) -> Result<usize, String> {
     let csv = std::fs::read_to_string(map_csv).unwrap();
-    let lines: Vec<(f64, f64)> = csv
-        .lines()
-        .skip(1)
+    let mut rows = csv.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (rho, phi) = (column("x_or_rho"), column("y_or_phi"));
+    let lines: Vec<(f64, f64)> = rows
         .filter(|l| l.starts_with("line,"))
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            (f[2].parse().unwrap(), f[3].parse().unwrap())
+            (f[rho].parse().unwrap(), f[phi].parse().unwrap())
         })
         .collect();
     let walls = office_walls();
@@ -235,20 +228,16 @@ fn a_rotating_lidars_bag_is_de_skewed_on_replay_with_the_bags_odometry() {
     std::fs::write(&plain, &skewed).unwrap();
     std::fs::write(&deskew, format!("{skewed}\n[perception]\ndeskew = true\n")).unwrap();
     let bag = dir.path().join("skew.mcap");
-    let status = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let status = common::mjslam()
         .arg("run")
         .arg(&plain)
         .args(["--mcap-profile", "ros2", "--mcap"])
         .arg(&bag)
         .output()
         .unwrap();
-    assert!(
-        status.status.success(),
-        "{}",
-        String::from_utf8_lossy(&status.stderr)
-    );
+    common::assert_ok(&status);
     let replay = |scenario: &Path, out: &Path| {
-        let r = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        let r = common::mjslam()
             .arg("replay")
             .arg(&bag)
             .arg("--scenario")
@@ -257,7 +246,7 @@ fn a_rotating_lidars_bag_is_de_skewed_on_replay_with_the_bags_odometry() {
             .arg(out)
             .output()
             .unwrap();
-        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        common::assert_ok(&r);
         String::from_utf8_lossy(&r.stdout).into_owned()
     };
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
@@ -291,7 +280,7 @@ fn a_bag_without_the_topics_or_with_other_types_on_them_is_a_one_line_error() {
     );
     let office = common::repo().join("scenarios/office.toml");
     let replay = |args: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+        let out = common::mjslam()
             .arg("replay")
             .arg(&bag)
             .args(args)
@@ -370,7 +359,7 @@ fn odometry_stamped_back_in_time_is_a_one_line_error() {
         &[],
     );
     sink.finish(None).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("replay")
         .arg(&bag)
         .arg("--scenario")

@@ -95,15 +95,7 @@ fn de_skewing_with_the_odometry_gives_back_the_instant_lidars_map() {
 }
 
 /// A room 8 m × 8 m around the origin: the east wall's inner face is the plane x = 3.
-const ROOM: &str = r#"<mujoco model="room">
-  <worldbody>
-    <geom name="floor" type="plane" size="10 10 0.1"/>
-    <geom name="wall_east" type="box" pos="3.1 0 0.5" size="0.1 4 0.5"/>
-    <geom name="wall_west" type="box" pos="-4.1 0 0.5" size="0.1 4 0.5"/>
-    <geom name="wall_north" type="box" pos="0 4.1 0.5" size="4 0.1 0.5"/>
-    <geom name="wall_south" type="box" pos="0 -4.1 0.5" size="4 0.1 0.5"/>
-  </worldbody>
-</mujoco>"#;
+const ROOM: &str = include_str!("worlds/room_skew.xml");
 
 #[test]
 fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_beams() {

@@ -65,11 +65,7 @@ fn evo(truth: &Path, estimate: &Path) -> serde_json::Value {
         .args(["1", "5"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out);
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -79,7 +75,7 @@ fn run_writes_tum_files_that_score_and_evo_read_to_the_same_ate_and_rpe() {
     let scenario = common::repo().join("scenarios/two_rows.toml");
     let (log, tum_dir) = (dir.path().join("run.mcap"), dir.path().join("tum"));
     let out_dir = dir.path().join("out");
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .args(["run", scenario.to_str().unwrap(), "--duration", "40"])
         .arg("--mcap")
         .arg(&log)
@@ -89,11 +85,7 @@ fn run_writes_tum_files_that_score_and_evo_read_to_the_same_ate_and_rpe() {
         .arg(&out_dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out);
     for name in ["truth.tum", "odometry.tum", "slam.tum"] {
         assert!(tum_dir.join(name).is_file(), "{name}");
     }
@@ -131,7 +123,7 @@ fn run_writes_tum_files_that_score_and_evo_read_to_the_same_ate_and_rpe() {
             > 2.0 * slam["rpe"]["5.0"]["translation"].as_f64().unwrap(),
         "{odometry} vs {slam}"
     );
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("score")
         .arg(&log)
         .arg("--trajectory")
@@ -139,18 +131,14 @@ fn run_writes_tum_files_that_score_and_evo_read_to_the_same_ate_and_rpe() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_ok(&out);
     // The truth against itself.
     assert!(
         stdout.contains("ATE RMSE             0.000000 m"),
         "{stdout}"
     );
     // `score` on the run's own SLAM path prints evo's RPE.
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("score")
         .arg(&log)
         .arg("--trajectory")
@@ -169,7 +157,7 @@ fn run_writes_tum_files_that_score_and_evo_read_to_the_same_ate_and_rpe() {
     // A trajectory of another time span pairs with nothing: one clear line.
     let late = dir.path().join("late.tum");
     std::fs::write(&late, "1000.0 0 0 0 0 0 0 1\n").unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let out = common::mjslam()
         .arg("score")
         .arg(&log)
         .arg("--trajectory")

@@ -86,7 +86,29 @@ pub fn replay_with(
     stop: &Arc<AtomicBool>,
     keep_steps: bool,
 ) -> Result<Replay> {
-    let opened = std::fs::File::open(path).and_then(|f| Ok((f.metadata()?.len(), f)));
+    match std::fs::File::open(path) {
+        Ok(file) => replay_file(file, path, slam, sink, stop, keep_steps),
+        Err(e) => {
+            let _ = sink.finish(None);
+            Err(anyhow::Error::new(e).context(format!("reading {}", path.display())))
+        }
+    }
+}
+
+/// [`replay_with`] from the log already open as `file` (read from its start; `path` names it
+/// in errors), so that a caller that looked at the file first opens it once.
+pub fn replay_file(
+    mut file: std::fs::File,
+    path: &Path,
+    slam: Option<&SlamSettings>,
+    sink: &mut dyn Sink,
+    stop: &Arc<AtomicBool>,
+    keep_steps: bool,
+) -> Result<Replay> {
+    use std::io::Seek;
+    let opened = file
+        .rewind()
+        .and_then(|()| Ok((file.metadata()?.len(), file)));
     let result = match opened {
         Ok((size, file)) => {
             let source = std::io::BufReader::new(file);

@@ -13,6 +13,24 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The mjslam binary as a command to add arguments to: every test runs the CLI through here.
+pub fn mjslam() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
+}
+
+/// Asserts that a run of the binary succeeded, showing its exit status and stderr if not;
+/// returns its stdout as text.
+#[track_caller]
+pub fn assert_ok(o: &std::process::Output) -> String {
+    assert!(
+        o.status.success(),
+        "mjslam failed ({}): {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
 pub fn robot() -> RobotDescription {
     RobotDescription::load(&repo().join("models/diffbot.urdf")).expect("the shipped URDF loads")
 }
@@ -74,7 +92,7 @@ pub fn long_logged_run(dir: &std::path::Path) -> (PathBuf, PathBuf, std::process
     let scenario = dir.join("long.toml");
     std::fs::write(&scenario, text).expect("write the scenario");
     let (mcap, rrd) = (dir.join("run.mcap"), dir.join("run.rrd"));
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
+    let child = mjslam()
         .arg("run")
         .arg(&scenario)
         .arg("--mcap")

@@ -6,7 +6,7 @@ Builds the factor graph with GTSAM's own loader (`gtsam.load2D`: BetweenFactor<P
 ODOMETRY record, BearingRangeFactor2D for each LANDMARK/BR record, the loader's noise models),
 holds the first pose at the origin with a NonlinearEquality (mjslam's gauge: x0 fixed), starts
 Levenberg-Marquardt from START (mjslam's filter estimate: a TUM file with one pose per
-trajectory pose, in the file's pose order, and a map.csv of `id,x_m,y_m,...`; START_TUM `-`
+trajectory pose, in the file's pose order, and a map.csv in mjslam's layout, `kind,uid,label,x_or_rho,y_or_phi,cov_00,...`; START_TUM `-`
 starts from load2D's dead reckoning instead), and prints as JSON:
 
 - `error`: GTSAM's graph error (1/2 sum of squared whitened residuals) at its solution, its
@@ -58,7 +58,7 @@ def read_map(path):
     out = {}
     with open(path) as f:
         for row in csv.DictReader(f):
-            out[row["id"]] = row
+            out[row["label"]] = row
     return out
 
 
@@ -71,7 +71,7 @@ def values_from(ids, poses, landmarks, keys):
     for key in keys:
         name = gtsam.DefaultKeyFormatter(key)
         row = landmarks[name[1:]]
-        v.insert(key, np.array([float(row["x_m"]), float(row["y_m"])]))
+        v.insert(key, np.array([float(row["x_or_rho"]), float(row["y_or_phi"])]))
     return v
 
 
@@ -108,8 +108,8 @@ def main():
     for key in landmark_keys:
         name = gtsam.DefaultKeyFormatter(key)[1:]
         row = filt[name]
-        m = np.array([float(row["x_m"]), float(row["y_m"])])
-        c = np.array([[float(row["cov_xx"]), float(row["cov_xy"])], [float(row["cov_xy"]), float(row["cov_yy"])]])
+        m = np.array([float(row["x_or_rho"]), float(row["y_or_phi"])])
+        c = np.array([[float(row["cov_00"]), float(row["cov_01"])], [float(row["cov_01"]), float(row["cov_11"])]])
         g = result.atPoint2(key)
         d = g - m
         inside += float(d @ np.linalg.solve(c, d)) < -2.0 * math.log(0.05)

@@ -43,13 +43,14 @@ pub struct Bag {
 /// The profile of an MCAP file's header, if it is an MCAP file: from the file's first MiB
 /// (the header record comes first; a larger one is no header of a readable file).
 pub fn profile(path: &Path) -> Option<String> {
+    profile_of(&mut std::fs::File::open(path).ok()?)
+}
+
+/// [`profile`] of an open file, read from where it stands (the caller rewinds it to read on).
+pub fn profile_of(file: &mut impl std::io::Read) -> Option<String> {
     use std::io::Read;
     let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .ok()?
-        .take(1 << 20)
-        .read_to_end(&mut bytes)
-        .ok()?;
+    file.take(1 << 20).read_to_end(&mut bytes).ok()?;
     let mut reader = mcap::read::LinearReader::new(&bytes).ok()?;
     match reader.next()?.ok()? {
         mcap::records::Record::Header(h) => Some(h.profile),
@@ -62,8 +63,22 @@ const ODOMETRY: &str = "nav_msgs/msg/Odometry";
 
 /// Reads `scan_topic` and `odom_topic` of the bag at `path`.
 pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    read_from(file, path, scan_topic, odom_topic)
+}
+
+/// [`read`] from the bag already open as `file` (from its start; `path` names it in errors).
+pub fn read_from(
+    mut file: std::fs::File,
+    path: &Path,
+    scan_topic: &str,
+    odom_topic: &str,
+) -> Result<Bag> {
+    use std::io::Read;
     let at = path.display();
-    let bytes = std::fs::read(path).with_context(|| format!("reading {at}"))?;
+    let mut bytes = Vec::new();
+    file.read_to_end(&mut bytes)
+        .with_context(|| format!("reading {at}"))?;
     let stream =
         mcap::MessageStream::new(&bytes).with_context(|| format!("{at}: not a readable MCAP"))?;
     let mut topics: std::collections::BTreeMap<String, String> = Default::default();

@@ -1,0 +1,117 @@
+//! The files a run leaves in its output folder, written by one function for every command
+//! (`run --out`, `replay` of a ROS 2 bag or a dataset): the trajectories as TUM files, the
+//! final map as one CSV layout, the metrics, the figure.
+//!
+//! `map.csv` has one row per feature of the final map:
+//!
+//! ```text
+//! kind,uid,label,x_or_rho,y_or_phi,cov_00,cov_01,cov_11,observations,confirmed
+//! point,3,tree-17,11.61,-3.07,0.032,-0.0025,0.084,26,true
+//! ```
+//!
+//! `kind` is `point` (x, y in m) or `line` (ρ in m, φ in rad, the polar line of the world
+//! frame); `label` is the landmark's id where the source has one (empty otherwise); the
+//! covariance is of the two coordinates.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use crate::estimate::FeatureEstimate;
+use crate::geometry::{FeatureKind, Pose2};
+use crate::run::Record;
+
+/// What to write besides the trajectories and the map.
+#[derive(Debug, Clone, Default)]
+pub struct Outputs {
+    /// The figure's title; no figure without one.
+    pub figure: Option<String>,
+    /// `metrics.json`'s content.
+    pub metrics: Option<serde_json::Value>,
+    /// The estimated poses to write as `slam.tum` instead of the record's (one per stamp):
+    /// e.g. each pose after its scan's update.
+    pub slam: Option<Vec<Pose2>>,
+}
+
+/// The final map in `map.csv`'s layout (the module's doc).
+pub fn map_csv(map: &[FeatureEstimate]) -> String {
+    let mut csv = String::from(
+        "kind,uid,label,x_or_rho,y_or_phi,cov_00,cov_01,cov_11,observations,confirmed\n",
+    );
+    for f in map {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{}",
+            match f.kind {
+                FeatureKind::Point => "point",
+                FeatureKind::Line => "line",
+            },
+            f.uid,
+            f.label.as_deref().unwrap_or(""),
+            f.mean[0],
+            f.mean[1],
+            f.covariance[0][0],
+            f.covariance[0][1],
+            f.covariance[1][1],
+            f.observations,
+            f.confirmed
+        );
+    }
+    csv
+}
+
+/// Writes `text` as `dir/name`; the error names the file.
+pub fn write_file(dir: &Path, name: &str, text: &str) -> Result<()> {
+    let p = dir.join(name);
+    std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+}
+
+/// Writes into `dir` the record's `truth.tum` (where the truth is known), `odometry.tum` and
+/// `slam.tum` (`slam` instead of the record's estimate when given); returns the names written.
+pub fn write_trajectories(
+    dir: &Path,
+    rec: &Record,
+    slam: Option<&[Pose2]>,
+) -> Result<Vec<&'static str>> {
+    use crate::eval::tum::to_tum;
+    let mut wrote = Vec::new();
+    if rec.truth_known && !rec.truth.is_empty() {
+        write_file(dir, "truth.tum", &to_tum(&rec.stamps_ns, &rec.truth))?;
+        wrote.push("truth.tum");
+    }
+    write_file(dir, "odometry.tum", &to_tum(&rec.stamps_ns, &rec.odometry))?;
+    write_file(
+        dir,
+        "slam.tum",
+        &to_tum(&rec.stamps_ns, slam.unwrap_or(&rec.slam)),
+    )?;
+    wrote.extend(["odometry.tum", "slam.tum"]);
+    Ok(wrote)
+}
+
+/// Writes into `dir` the trajectories ([`write_trajectories`]), `map.csv`, and what `outputs`
+/// asks for (`metrics.json`, `slam.png`); returns the names written, in that order.
+pub fn write(dir: &Path, rec: &Record, outputs: &Outputs) -> Result<Vec<&'static str>> {
+    let mut wrote = write_trajectories(dir, rec, outputs.slam.as_deref())?;
+    write_file(dir, "map.csv", &map_csv(rec.final_map()))?;
+    wrote.push("map.csv");
+    if let Some(m) = &outputs.metrics {
+        write_file(dir, "metrics.json", &serde_json::to_string_pretty(m)?)?;
+        wrote.push("metrics.json");
+    }
+    if let Some(title) = &outputs.figure {
+        crate::plot::slam_figure(rec, title, &dir.join("slam.png"))?;
+        wrote.push("slam.png");
+    }
+    Ok(wrote)
+}
+
+/// "a, b and c".
+pub fn listed(names: &[&str]) -> String {
+    match names {
+        [] => String::new(),
+        [one] => (*one).to_owned(),
+        [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
+    }
+}
