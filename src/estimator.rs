@@ -1,6 +1,6 @@
 //! The estimator's side of a run: SLAM fed with messages only, through one feeding path.
 //!
-//! `mission` drives it online from the simulated hardware; `log::replay` drives it from a
+//! `mission` drives it online from the simulated hardware; `replay` drives it from a
 //! recorded MCAP. Both hand it the same messages in the same order through [`Estimator::on_odometry`]
 //! and [`Estimator::on_scan`], so a replay with the same settings reproduces the online estimate
 //! bit for bit. It also keeps the run's [`Record`] (paths, steps, the observations' truth) for
@@ -155,6 +155,23 @@ impl Estimator {
         self.rec
             .push_sample(stamp_ns, truth, odometry, self.slam.pose());
         self.last_truth = truth;
+        Ok(())
+    }
+
+    /// [`Self::on_odometry`] and what a run's sink records of it: the odometry (its increment
+    /// and pose) and the estimate after the prediction. Every route feeds odometry this way
+    /// (the mission, the replays of an MCAP log, a ROS 2 bag and a dataset).
+    pub fn odometry(
+        &mut self,
+        stamp_ns: u64,
+        delta: Option<&OdometryDelta>,
+        truth: Pose2,
+        odometry: Pose2,
+        sink: &mut dyn Sink,
+    ) -> Result<(), Invalid> {
+        self.on_odometry(stamp_ns, delta, truth, odometry)?;
+        sink.odometry(stamp_ns, delta, &odometry);
+        sink.slam_pose(stamp_ns, &self.pose(), &self.pose_covariance());
         Ok(())
     }
 

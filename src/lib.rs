@@ -2,19 +2,25 @@
 //!
 //! A differential-drive robot ([`robot`]) drives through a MuJoCo world ([`sim`]); a simulated
 //! hardware layer ([`hw`]) turns the physics into the messages a real robot gives ([`msg`]);
-//! [`perception`] finds marks and lines in the scans; the EKF SLAM ([`slam`]) estimates pose and
-//! map from those messages alone, fed by the [`estimator`]; [`mission`] runs the loop a
-//! [`scenario`] describes, handing everything to the [`run`]'s sinks ([`log`]: MCAP, rerun);
-//! [`eval`] scores a run's [`run::Record`] against the simulator's [`truth`].
+//! [`perception`] finds marks and lines in the scans (its [`perception::front`] end is every
+//! route's); the EKF SLAM ([`slam`]) estimates pose and map from those messages alone, fed by
+//! the [`estimator`]; [`mission`] runs the loop a [`scenario`] describes, handing everything to
+//! the [`run`]'s sinks ([`log`]: MCAP, rerun); [`replay`] feeds the estimator from a recording
+//! instead ([`source`]: a ROS 2 bag, a dataset; or an mjslam MCAP log); [`eval`] scores a run's
+//! [`run::Record`] against the simulator's [`truth`]; [`outputs`] writes a run's files.
+//! `docs/ARCHITECTURE.md` draws the modules and what each may use.
 //!
-//! A mission in a few lines (needs MuJoCo, as the tests do):
+//! A mission from Rust: the first seconds of the two_rows route, its ATE printed (needs
+//! MuJoCo, as the tests do; run from the repository's root):
 //!
-//! ```no_run
+//! ```
 //! use mjslam::{LoadedScenario, Mission, NoSink};
-//! let scenario = LoadedScenario::load("scenarios/two_rows.toml".as_ref())?;
+//! let mut scenario = LoadedScenario::load("scenarios/two_rows.toml".as_ref())?;
+//! scenario.scenario.duration = 5.0;
 //! let summary = Mission::new(scenario)?.run(&mut NoSink)?;
 //! let record = summary.slam.as_ref().expect("two_rows has a [slam] table");
 //! println!("SLAM ATE {:.3} m, odometry {:.3} m", record.slam_ate(), record.odometry_ate());
+//! assert!(record.slam_ate() < 0.05, "{} m", record.slam_ate());
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 
@@ -30,11 +36,13 @@ pub mod msg;
 pub mod outputs;
 pub mod perception;
 pub mod plot;
+pub mod replay;
 pub mod robot;
 pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod slam;
+pub mod source;
 pub mod truth;
 
 pub use estimate::Step;

@@ -9,9 +9,6 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use mjslam::eval::sweep;
 use mjslam::geometry::FeatureKind;
-use mjslam::log::background::Background;
-use mjslam::log::mcap::McapSink;
-use mjslam::log::rrd::RrdSink;
 use mjslam::mission::Mission;
 use mjslam::run::{NoSink, Sink, Tee};
 use mjslam::scenario::{Gate, LoadedScenario, SlamMode};
@@ -211,40 +208,17 @@ enum McapProfile {
 }
 
 impl LogArgs {
-    /// The sinks asked for; files are created now, so a bad path fails before the run.
+    /// The sinks asked for (`log::Logs::sinks`).
     fn sinks(&self, role: &'static str) -> Result<Tee> {
-        // Each on its own thread, beside the simulation (log::background).
-        let mut tee = Tee::default();
-        if let Some(p) = &self.mcap {
-            let name = p.display().to_string();
-            let sink: Box<dyn mjslam::run::Sink> = match self.mcap_profile {
-                McapProfile::Foxglove => Box::new(Background::spawn(&name, McapSink::create(p)?)?),
-                McapProfile::Ros2 => Box::new(Background::spawn(
-                    &name,
-                    mjslam::log::ros2::Ros2Sink::create(p)?,
-                )?),
-            };
-            tee.sinks.push(sink);
+        mjslam::log::Logs {
+            mcap: self.mcap.clone(),
+            ros2: self.mcap_profile == McapProfile::Ros2,
+            rrd: self.rrd.clone(),
+            rrd_no_footer: self.rrd_no_footer,
+            connect: self.connect.clone(),
+            spawn: self.spawn,
         }
-        use mjslam::log::rrd::Target;
-        let mut rrd = |target: Target, name: String| -> Result<()> {
-            let mut sink = RrdSink::new(target.clone(), role)?;
-            if self.rrd_no_footer && matches!(target, Target::File(_)) {
-                sink = sink.without_footer();
-            }
-            tee.sinks.push(Box::new(Background::spawn(&name, sink)?));
-            Ok(())
-        };
-        if let Some(p) = &self.rrd {
-            rrd(Target::File(p.clone()), p.display().to_string())?;
-        }
-        if let Some(url) = &self.connect {
-            rrd(Target::Connect(url.clone()), url.clone())?;
-        }
-        if self.spawn {
-            rrd(Target::Spawn, "the spawned viewer".into())?;
-        }
-        Ok(tee)
+        .sinks(role)
     }
 }
 
@@ -255,7 +229,7 @@ struct ReplayArgs {
     log: Option<PathBuf>,
     /// Run the estimator on a recorded dataset instead: GTSAM's planar text format (e.g.
     /// Victoria Park: ODOMETRY / LANDMARK / BR lines) or mjslam's (ODOM / RB lines); see
-    /// `src/log/dataset.rs`. Writes the map, the trajectories (TUM) and a PNG to --out.
+    /// `src/source/dataset.rs`. Writes the map, the trajectories (TUM) and a PNG to --out.
     #[arg(long, value_name = "FILE")]
     dataset: Option<PathBuf>,
     /// Where a dataset's or a ROS 2 bag's results go (default out/<its name>).
@@ -382,22 +356,13 @@ fn run(args: RunArgs) -> Result<()> {
         println!("{report}");
     }
     if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-        let write = |name: &str, text: &str| mjslam::outputs::write_file(out, name, text);
-        write("scenario.resolved.toml", &resolved)?;
-        write("summary.txt", &format!("{summary_text}\n"))?;
-        if let Some(slam) = &summary.slam {
-            write("sigma.csv", &slam.sigma_csv())?;
-            let metrics =
-                mjslam::eval::monte_carlo::RunResult::of(0, mission.scenario.scenario.seed, slam)
-                    .metrics;
-            write("metrics.json", &serde_json::to_string_pretty(&metrics)?)?;
-            let title = format!(
-                "{} (seed {})",
-                args.scenario.display(),
-                mission.scenario.scenario.seed
-            );
-            mjslam::plot::slam_figure(slam, &title, &out.join("slam.png"))?;
+        let title = format!(
+            "{} (seed {})",
+            args.scenario.display(),
+            mission.scenario.scenario.seed
+        );
+        let seed = mission.scenario.scenario.seed;
+        if mjslam::outputs::write_run(out, &resolved, &summary_text, &summary, seed, &title)? {
             println!("wrote {}", out.join("slam.png").display());
         }
     }
@@ -418,18 +383,7 @@ fn run(args: RunArgs) -> Result<()> {
 fn eval(args: EvalArgs) -> Result<()> {
     use mjslam::eval::monte_carlo::{self, Partial};
     if let Some(EvalCommand::Merge(m)) = &args.command {
-        let mut parts = Vec::new();
-        for p in &m.parts {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let part: Vec<Partial> = serde_json::from_str(&text).with_context(|| {
-                format!(
-                    "{}: not a partial result of `mjslam eval --shard`",
-                    p.display()
-                )
-            })?;
-            parts.extend(part);
-        }
+        let parts = monte_carlo::read_partials(&m.parts)?;
         writable_folder(&m.out)?;
         let reports = monte_carlo::merge(&parts)?;
         return write_reports(&reports, &m.out, m.junit.as_deref());
@@ -525,114 +479,51 @@ fn parse_shard(text: &str) -> Result<(usize, usize)> {
     }
 }
 
-/// Writes report.json, report.md, the ANEES plots and the JUnit file; fails naming every limit
-/// not met.
+/// Writes the reports (`outputs::write_reports`), prints what it wrote; fails naming every
+/// limit not met.
 fn write_reports(
     reports: &[mjslam::eval::monte_carlo::ScenarioReport],
     out: &std::path::Path,
     junit: Option<&std::path::Path>,
 ) -> Result<()> {
-    use mjslam::eval::monte_carlo;
-    for r in reports {
-        let stem = std::path::Path::new(&r.scenario)
-            .file_stem()
-            .unwrap_or_default()
-            .to_string_lossy()
-            .into_owned();
-        mjslam::plot::anees_figure(r, &out.join(format!("{stem}_anees.png")))?;
-        mjslam::plot::errors_figure(r, &out.join(format!("{stem}_errors.png")))?;
-        mjslam::plot::ate_figure(r, &out.join(format!("{stem}_ate.png")))?;
-        if !r.plot.nis.is_empty() {
-            mjslam::plot::nis_figure(r, &out.join(format!("{stem}_nis.png")))?;
-        }
-        println!(
-            "eval: {}: {} runs; ATE {:.3} m (max {:.3}); pose ANEES in its band at {:.0}% of steps (mean {:.2}, band [{:.2}, {:.2}])",
-            r.scenario,
-            r.runs,
-            r.metrics["ate"].mean,
-            r.metrics["ate"].max,
-            100.0 * r.anees_in_band,
-            r.anees_mean,
-            r.anees_band.0,
-            r.anees_band.1
+    let written = mjslam::outputs::write_reports(reports, out, junit)?;
+    println!("{}", written.lines.join("\n"));
+    if !written.failed.is_empty() {
+        anyhow::bail!(
+            "{} limit(s) not met: {}",
+            written.failed.len(),
+            written.failed.join("; ")
         );
-    }
-    mjslam::outputs::write_file(out, "report.json", &serde_json::to_string_pretty(reports)?)?;
-    mjslam::outputs::write_file(out, "report.md", &monte_carlo::markdown(reports))?;
-    println!(
-        "wrote report.json, report.md and the plots (ANEES, errors, NIS, ATE per scenario) in {}",
-        out.display()
-    );
-    if let Some(path) = junit {
-        std::fs::write(path, monte_carlo::junit(reports)?)
-            .with_context(|| format!("--junit: writing {}", path.display()))?;
-        println!("wrote {}", path.display());
-    }
-    let failed: Vec<String> = reports
-        .iter()
-        .flat_map(|r| {
-            r.limits
-                .iter()
-                .filter(|l| !l.passed)
-                .map(move |l| format!("{}: {}", r.scenario, l.describe()))
-        })
-        .collect();
-    if !failed.is_empty() {
-        anyhow::bail!("{} limit(s) not met: {}", failed.len(), failed.join("; "));
     }
     Ok(())
 }
 
 fn score(args: ScoreArgs) -> Result<()> {
-    use mjslam::eval::tum;
     if let Some(bad) = args.delta.iter().find(|d| !(d.is_finite() && **d > 0.0)) {
         anyhow::bail!("--delta: expected path lengths above 0 m, found {bad:?}");
     }
-    let estimate = tum::read_tum(&args.trajectory)?;
-    let truth = mjslam::log::replay::true_path(&args.log)?;
-    let pairs = tum::associate(&truth, &estimate, args.max_dt);
-    if pairs.is_empty() {
-        anyhow::bail!(
-            "{}: none of its {} poses is within {} s of a true pose of {} ({} of them, t = {:.3}–{:.3} s)",
-            args.trajectory.display(),
-            estimate.len(),
-            args.max_dt,
-            args.log.display(),
-            truth.len(),
-            truth.first().map_or(0.0, |t| t.0 as f64 * 1e-9),
-            truth.last().map_or(0.0, |t| t.0 as f64 * 1e-9)
-        );
-    }
-    let (est, tru): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
-    println!(
-        "ATE RMSE             {:.6} m over {} poses ({} of {} estimated poses paired within {} s; no alignment: the map frame is the start frame)",
-        mjslam::eval::ate_rmse(&est, &tru),
-        est.len(),
-        est.len(),
-        estimate.len(),
-        args.max_dt
-    );
-    for &delta in &args.delta {
-        match mjslam::eval::rpe(&est, &tru, delta) {
-            Some(e) => println!(
-                "RPE over {delta} m       translation {:.6} m, rotation {:.6} rad over {} pairs (evo_rpe --delta {delta} --delta_unit m --pairs_from_reference)",
-                e.translation, e.rotation, e.pairs
-            ),
-            None => {
-                println!("RPE over {delta} m       none: the true path is shorter than {delta} m")
-            }
-        }
-    }
+    let estimate = mjslam::eval::tum::read_tum(&args.trajectory)?;
+    let truth = mjslam::replay::mcap::true_path(&args.log)?;
+    let log = args.log.display().to_string();
+    let scored = mjslam::eval::tum::score(&estimate, &truth, &log, args.max_dt, &args.delta)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.trajectory.display()))?;
+    println!("{scored}");
     Ok(())
+}
+
+/// The folder a replay of `path` writes its files into: --out, or out/<its name>.
+fn replay_out(args: &ReplayArgs, path: &std::path::Path) -> Result<PathBuf> {
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(mjslam::replay::stem(path)));
+    writable_folder(&out)?;
+    Ok(out)
 }
 
 /// `replay BAG.mcap` of a ROS 2 bag: perception and the estimator on its scans and odometry,
 /// with the scenario's settings; no ground truth.
 fn replay_ros2(args: &ReplayArgs, path: &std::path::Path, file: std::fs::File) -> Result<()> {
-    use mjslam::geometry::Pose2;
-    use mjslam::log::ros2::bag::{self, BagEvent};
-    use mjslam::msg::{LineScan, OdometryDelta, PointScan};
-    use mjslam::truth::{ObservationTruth, TrueMap};
     let Some(scenario_path) = &args.scenario else {
         anyhow::bail!(
             "{}: a ROS 2 bag; give --scenario FILE for the robot, the perception and the [slam] \
@@ -641,259 +532,26 @@ fn replay_ros2(args: &ReplayArgs, path: &std::path::Path, file: std::fs::File) -
         );
     };
     let scenario = LoadedScenario::load(scenario_path)?;
-    let s = &scenario.scenario;
-    let cfg = s.slam.clone().expect("checked by replay: a [slam] table");
-    let robot = mjslam::robot::RobotDescription::load(&scenario.robot_path)?;
-    let data = {
-        use std::io::Seek;
-        let mut file = file;
-        file.rewind()
-            .with_context(|| format!("reading {}", path.display()))?;
-        bag::read_from(file, path, &args.scan_topic, &args.odom_topic)?
-    };
-    let sensor = data.laser_mount.unwrap_or(Pose2::new(
-        robot.lidar_position[0],
-        robot.lidar_position[1],
-        robot.lidar_yaw,
-    ));
-    let detector = mjslam::perception::marks::MarkDetector::new(&s.marks, &s.lidar);
-    let extractor = mjslam::perception::lines::LineExtractor::new(&s.lines, &s.lidar);
-    let stem = path
-        .file_stem()
-        .unwrap_or_default()
-        .to_string_lossy()
-        .into_owned();
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(&stem));
-    writable_folder(&out)?;
+    let out = replay_out(args, path)?;
     let mut sinks = args.logs.sinks("replay")?;
-    // Every odometry message as an increment from the one before, its covariance from the
-    // message's twist covariance (over its interval) or, where the bag has none, from the
-    // scenario's odometry model.
-    let odoms: Vec<bag::OdomSample> = data
-        .events
-        .iter()
-        .filter_map(|e| match e {
-            BagEvent::Odometry(o) => Some(*o),
-            BagEvent::Scan(_) => None,
-        })
-        .collect();
-    // The bag's odometry messages per scan: the readings between two of the filter's updates.
-    let scans_in_bag = data.events.len() - odoms.len();
-    let model = mjslam::hw::odometry::Odometry::new(&robot, &s.encoders, Pose2::default())
-        .with_readings_per_update(
-            (odoms.len() as f64 / scans_in_bag.max(1) as f64)
-                .round()
-                .max(1.0) as u32,
-        );
-    let mut modelled = 0usize;
-    let deltas: Vec<OdometryDelta> = odoms
-        .windows(2)
-        .map(|w| {
-            let (prev, o) = (w[0], w[1]);
-            let d = prev.pose.inverse().0.oplus(&o.pose);
-            let dt = o.stamp_ns.saturating_sub(prev.stamp_ns) as f64 * 1e-9;
-            let c = o.twist_covariance;
-            let given = (0..3).all(|i| c[i][i].is_finite() && c[i][i] > 0.0 && c[i][i] < 1e5);
-            let covariance = if given && dt > 0.0 {
-                c.map(|row| row.map(|v| v * dt * dt))
-            } else {
-                modelled += 1;
-                let ds = d.x.hypot(d.y).copysign(d.x);
-                let half = 0.5 * robot.track() * d.theta;
-                model
-                    .delta(ds - half, ds + half, prev.stamp_ns, o.stamp_ns)
-                    .covariance
-            };
-            OdometryDelta {
-                start_ns: prev.stamp_ns,
-                stamp_ns: o.stamp_ns,
-                dx: d.x,
-                dy: d.y,
-                dtheta: d.theta,
-                covariance,
-            }
-        })
-        .collect();
-    // For de-skewing a rotating lidar's scans (`[perception] deskew`): the odometry's poses and
-    // its increments' covariances over the whole bag.
-    let poses: Vec<(u64, Pose2)> = odoms.iter().map(|o| (o.stamp_ns, o.pose)).collect();
-    let increments: Vec<(u64, u64, [[f64; 3]; 3])> = deltas
-        .iter()
-        .map(|d| (d.start_ns, d.stamp_ns, d.covariance))
-        .collect();
-    let deskew = s.perception.deskew;
-    let mut est: Option<mjslam::Estimator> = None;
-    let (mut readings, mut scans, mut deskewed) = (0usize, 0usize, 0usize);
-    let started = std::time::Instant::now();
-    for e in &data.events {
-        match e {
-            BagEvent::Odometry(o) => {
-                readings += 1;
-                if readings == 1 {
-                    let mut e = mjslam::Estimator::new(o.pose, &cfg, &TrueMap::default());
-                    sinks.start(&mjslam::run::RunStart {
-                        scenario_toml: scenario.resolved_toml()?,
-                        scenario_path: scenario_path.display().to_string(),
-                        start: o.pose,
-                        sensor,
-                        truth: TrueMap::default(),
-                        encoders: Vec::new(),
-                    });
-                    // No truth: the odometry stands in where the estimator wants one.
-                    e.on_odometry(o.stamp_ns, None, o.pose, o.pose)?;
-                    est = Some(e);
-                    continue;
-                }
-                let est = est.as_mut().expect("made at the first odometry");
-                let delta = &deltas[readings - 2];
-                est.on_odometry(o.stamp_ns, Some(delta), o.pose, o.pose)
-                    .map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: {}: the increment to the message stamped {:.9} s: {e}",
-                            path.display(),
-                            args.odom_topic,
-                            o.stamp_ns as f64 * 1e-9
-                        )
-                    })?;
-                sinks.odometry(o.stamp_ns, Some(delta), &o.pose);
-                sinks.slam_pose(o.stamp_ns, &est.pose(), &est.pose_covariance());
-            }
-            BagEvent::Scan(raw) => {
-                let Some(est) = est.as_mut() else {
-                    continue; // before the first odometry: no pose to map from
-                };
-                scans += 1;
-                sinks.scan(raw, &[]);
-                // De-skewed into the lidar's frame at the scan's stamp (its first beam), where
-                // the estimator is; each observation then carries the odometry's error from
-                // there to its beams.
-                let skewed = deskew && raw.time_increment > 0.0;
-                deskewed += usize::from(skewed);
-                let scan = if skewed {
-                    mjslam::perception::deskew(
-                        raw,
-                        |t| mjslam::perception::pose_at(&poses, t),
-                        raw.stamp_ns,
-                        &sensor,
-                    )
-                } else {
-                    raw.clone()
-                };
-                let error = skewed.then_some(mjslam::perception::DeskewError {
-                    raw,
-                    reference_ns: raw.stamp_ns,
-                    increments: &increments,
-                    sensor,
-                });
-                let marks = est.uses(FeatureKind::Point).then(|| PointScan {
-                    stamp_ns: scan.stamp_ns,
-                    sensor,
-                    marks: detector
-                        .detect(&scan)
-                        .into_iter()
-                        .map(|d| {
-                            let mut obs = d.obs;
-                            if let Some(e) = &error {
-                                e.mark(&mut obs, &d.beams);
-                            }
-                            obs
-                        })
-                        .collect(),
-                });
-                let lines = est.uses(FeatureKind::Line).then(|| LineScan {
-                    stamp_ns: scan.stamp_ns,
-                    sensor,
-                    lines: extractor
-                        .extract(&scan)
-                        .into_iter()
-                        .map(|g| {
-                            let mut obs = g.obs;
-                            if let Some(e) = &error {
-                                e.line(&mut obs, &g.beams);
-                            }
-                            obs
-                        })
-                        .collect(),
-                });
-                let truth = ObservationTruth {
-                    stamp_ns: scan.stamp_ns,
-                    marks: vec![None; marks.as_ref().map_or(0, |m| m.marks.len())],
-                    lines: vec![None; lines.as_ref().map_or(0, |l| l.lines.len())],
-                };
-                est.on_scan(scan.stamp_ns, marks, lines, truth, &mut sinks)
-                    .map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: {}: the perception of the scan stamped {:.9} s: {e}",
-                            path.display(),
-                            args.scan_topic,
-                            scan.stamp_ns as f64 * 1e-9
-                        )
-                    })?;
-            }
-        }
-    }
-    let Some(est) = est else {
-        anyhow::bail!("{}: no odometry on {}", path.display(), args.odom_topic);
+    let topics = mjslam::replay::bag::Topics {
+        scan: args.scan_topic.clone(),
+        odometry: args.odom_topic.clone(),
     };
-    let wall = started.elapsed().as_secs_f64();
-    sinks.finish(None)?;
-    let mut rec = est.finish();
-    rec.truth_known = false;
-    let map = rec.final_map().to_vec();
-    let count = |k| map.iter().filter(|f| f.kind == k).count();
+    let run = mjslam::replay::bag::replay(file, path, &scenario, &topics, &mut sinks)?;
     let wrote = mjslam::outputs::write(
         &out,
-        &rec,
+        &run.record,
         &mjslam::outputs::Outputs {
             figure: Some(format!(
-                "{stem}: EKF SLAM on {} (no ground truth)",
+                "{}: EKF SLAM on {} (no ground truth)",
+                mjslam::replay::stem(path),
                 args.scan_topic
             )),
             ..Default::default()
         },
     )?;
-    let odometry = rec.last.map_or(Pose2::default(), |l| l[1]);
-    let slam = rec.last.map_or(Pose2::default(), |l| l[2]);
-    println!(
-        "ROS 2 bag {}: {readings} odometry messages on {} ({modelled} without a covariance: \
-         the scenario's model), {scans} scans on {} ({deskewed} de-skewed; frame `{}`, laser \
-         mount {})",
-        path.display(),
-        args.odom_topic,
-        args.scan_topic,
-        data.scan_frame,
-        if data.laser_mount.is_some() {
-            "from /tf_static"
-        } else {
-            "from the scenario's robot"
-        }
-    );
-    println!(
-        "map                  {} marks, {} lines",
-        count(FeatureKind::Point),
-        count(FeatureKind::Line)
-    );
-    println!(
-        "final pose           SLAM ({:.3}, {:.3}, {:.2}°), odometry ({:.3}, {:.3}, {:.2}°): {:.3} m apart",
-        slam.x,
-        slam.y,
-        slam.theta.to_degrees(),
-        odometry.x,
-        odometry.y,
-        odometry.theta.to_degrees(),
-        slam.distance(&odometry)
-    );
-    println!(
-        "mean NIS             {:.2} over {} updates (2 dof: expected {})",
-        rec.mean_nis(),
-        rec.updates(),
-        rec.expected_nis()
-            .map_or("2".to_owned(), |e| format!("{e:.2} under the gates"))
-    );
-    println!("filter time          {wall:.2} s");
+    println!("{}", run.summary(path, &topics));
     if let Some(report) = sinks.report() {
         println!("{report}");
     }
@@ -911,256 +569,29 @@ fn replay_dataset(
     path: &std::path::Path,
     slam: Option<mjslam::scenario::SlamSettings>,
 ) -> Result<()> {
-    use mjslam::eval::tum::to_tum;
-    use mjslam::log::dataset::{self, Event};
-    let data = dataset::read(path)?;
-    if let Some(k) = args.huber
-        && !(k.is_finite() && k > 0.0)
-    {
-        anyhow::bail!("--huber {k}: expected a positive number of standard deviations");
-    }
-    // Without a scenario's [slam] table, a dataset is filtered with the observability-
-    // constrained linearization (`dataset::settings`); an iterated update asks for the
-    // standard one.
-    let iterated = args.iterations.is_some_and(|n| n > 1);
-    let from_scenario = slam.is_some();
-    let mut cfg = dataset::settings(slam);
-    if iterated && !from_scenario {
-        cfg.linearization = mjslam::scenario::LinearizationMode::Standard;
-    }
-    if let Some(p) = args.outlier_gate {
-        if !(p > 0.0 && p < 1.0) {
-            anyhow::bail!("--outlier-gate {p}: expected a probability strictly between 0 and 1");
-        }
-        cfg.identified_gate = Some(mjslam::scenario::Gate::Probability(p));
-    }
-    if let Some(l) = args.linearization {
-        use mjslam::scenario::LinearizationMode as M;
-        cfg.linearization = match l {
+    use mjslam::scenario::LinearizationMode as M;
+    let options = mjslam::replay::dataset::Options {
+        linearization: args.linearization.map(|l| match l {
             LinearizationArg::Standard => M::Standard,
             LinearizationArg::Fej => M::Fej,
             LinearizationArg::Oc => M::Oc,
-        };
+        }),
+        iterations: args.iterations,
+        outlier_gate: args.outlier_gate,
+        batch: args.batch,
+        huber: args.huber,
+    };
+    let cfg = options.settings(slam)?;
+    let out = replay_out(args, path)?;
+    let stem = mjslam::replay::stem(path);
+    let run = mjslam::replay::dataset::replay(path, &cfg, &options, &out, &stem)?;
+    for w in &run.warnings {
+        eprintln!("warning: {w}");
     }
-    if let Some(n) = args.iterations {
-        if !(1..=50).contains(&n) {
-            anyhow::bail!("--iterations {n}: expected a whole number in [1, 50]");
-        }
-        if n > 1 && cfg.linearization != mjslam::scenario::LinearizationMode::Standard {
-            anyhow::bail!(
-                "--iterations {n}: expected 1 with a linearization other than standard (FEJ and OC fix the Jacobians the iterations would move)"
-            );
-        }
-        cfg.iterations = n;
-    }
-    let stem = path
-        .file_stem()
-        .unwrap_or_default()
-        .to_string_lossy()
-        .into_owned();
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(&stem));
-    writable_folder(&out)?;
-    let dataset::Filtered {
-        estimator: est,
-        predictions,
-        sightings,
-        seconds: filter_time,
-    } = dataset::filter(&data, &cfg, path)?;
-    let p = est.slam().ekf().covariance().clone_owned();
-    let asymmetry = (&p - p.transpose()).abs().max();
-    let least_eigenvalue = p.clone().symmetric_eigenvalues().min();
-    let mut rec = est.finish();
-    let map = rec.final_map().to_vec();
-    let mut labels: std::collections::BTreeMap<&str, usize> = Default::default();
-    for f in &map {
-        *labels.entry(f.label.as_deref().unwrap_or("")).or_default() += 1;
-    }
-    let write = |name: &str, text: &str| mjslam::outputs::write_file(&out, name, text);
-    // Each pose after the update of the sightings taken there, where there are any (a
-    // dataset's sightings come at the pose an increment reached): the step's estimate, not the
-    // prediction before it.
-    let updated: std::collections::BTreeMap<u64, mjslam::geometry::Pose2> =
-        rec.steps.iter().map(|s| (s.stamp_ns, s.pose)).collect();
-    let slam_path: Vec<mjslam::geometry::Pose2> = rec
-        .stamps_ns
-        .iter()
-        .zip(&rec.slam)
-        .map(|(t, p)| *updated.get(t).unwrap_or(p))
-        .collect();
-    rec.truth_known = false;
-    rec.truth.clear();
-    rec.nees.clear();
-    let mut wrote = mjslam::outputs::write(
-        &out,
-        &rec,
-        &mjslam::outputs::Outputs {
-            figure: Some(format!("{stem}: EKF SLAM ({} landmarks)", map.len())),
-            slam: Some(slam_path.clone()),
-            ..Default::default()
-        },
-    )?;
-    println!(
-        "dataset {}: {} odometry increments, {predictions} predictions, {sightings} sightings of {} landmarks",
-        path.display(),
-        data.events
-            .iter()
-            .filter(|e| matches!(e, Event::Odometry(_)))
-            .count(),
-        data.landmarks.len()
-    );
-    println!(
-        "map                  {} features ({} landmarks mapped more than once)",
-        map.len(),
-        labels.values().filter(|&&n| n > 1).count()
-    );
-    println!("filter time          {filter_time:.3} s");
-    println!(
-        "covariance           {n}×{n}, asymmetry {asymmetry:.1e}, least eigenvalue {least_eigenvalue:.2e}",
-        n = p.nrows()
-    );
-    if args.batch {
-        use mjslam::slam::batch::{Input, Problem, Start, Stop};
-        let inputs: Vec<Input> = data
-            .events
-            .iter()
-            .map(|e| match e {
-                Event::Odometry(d) => Input::Odometry(d),
-                Event::Scan(s) => Input::Scan(s),
-            })
-            .collect();
-        let batch_error = |e: mjslam::slam::batch::BatchError| {
-            anyhow::anyhow!("{}: batch least squares: {e}", path.display())
-        };
-        let problem =
-            Problem::new(mjslam::geometry::Pose2::default(), &inputs).map_err(batch_error)?;
-        // Two starts: the filter's estimate (each pose after its update, its final map) and
-        // dead reckoning; the lower cost is the reference.
-        let filter_map: std::collections::BTreeMap<String, nalgebra::Vector2<f64>> = map
-            .iter()
-            .filter_map(|f| {
-                let id = f.label.clone()?;
-                Some((id, nalgebra::Vector2::new(f.mean[0], f.mean[1])))
-            })
-            .collect();
-        let mut solutions = Vec::new();
-        for (name, start) in [
-            (
-                "from the filter's estimate",
-                Start::Given {
-                    poses: &slam_path,
-                    landmarks: &filter_map,
-                },
-            ),
-            ("from dead reckoning", Start::DeadReckoning),
-        ] {
-            let started = std::time::Instant::now();
-            let sol = problem.solve(start, args.huber).map_err(batch_error)?;
-            solutions.push((name, sol, started.elapsed().as_secs_f64()));
-        }
-        let best = solutions
-            .iter()
-            .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost))
-            .map(|s| s.1.cost)
-            .expect("two solutions");
-        let kind = if args.huber.is_some() {
-            "batch (Huber)      "
-        } else {
-            "batch least squares"
-        };
-        for (name, sol, time) in &solutions {
-            // A start whose iterations converged to a cost above another's stopped in a
-            // local minimum: it did not converge to the optimum.
-            let verdict = if sol.cost > best * (1.0 + 1e-6) {
-                let times = sol.cost / best;
-                match sol.stop {
-                    Stop::MaxIterations => {
-                        format!("not converged (iteration limit; {times:.1}× the lowest cost)")
-                    }
-                    _ => format!(
-                        "not converged to the optimum ({}, in a local minimum {times:.1}× the lowest cost)",
-                        sol.stop
-                    ),
-                }
-            } else {
-                sol.stop.to_string()
-            };
-            println!(
-                "{kind}  {name}: {verdict} after {} iterations in {time:.2} s; cost {:.1} over {} dof (mean {:.3})",
-                sol.iterations,
-                sol.cost,
-                sol.dof,
-                sol.cost / sol.dof.max(1) as f64
-            );
-        }
-        let (_, sol, _) = solutions
-            .iter()
-            .find(|s| s.1.cost == best)
-            .expect("the best");
-        if sol.stop != Stop::Converged {
-            eprintln!(
-                "warning: {}: the batch's best solution is {}; the comparison below is with it",
-                path.display(),
-                sol.stop
-            );
-        }
-        let reference: std::collections::BTreeMap<String, ([f64; 2], [[f64; 2]; 2])> = sol
-            .landmarks
-            .iter()
-            .map(|(id, (m, c))| {
-                (
-                    id.clone(),
-                    ([m.x, m.y], [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]),
-                )
-            })
-            .collect();
-        // The batch's map in map.csv's layout: a point per landmark, its sightings counted.
-        let mut sightings_of: std::collections::BTreeMap<&str, u32> = Default::default();
-        for e in &data.events {
-            if let Event::Scan(s) = e {
-                for m in &s.marks {
-                    *sightings_of
-                        .entry(m.id.as_deref().unwrap_or(""))
-                        .or_default() += 1;
-                }
-            }
-        }
-        let batch_map: Vec<mjslam::estimate::FeatureEstimate> = reference
-            .iter()
-            .enumerate()
-            .map(|(j, (id, (m, c)))| mjslam::estimate::FeatureEstimate {
-                uid: j as u64,
-                kind: FeatureKind::Point,
-                mean: *m,
-                covariance: *c,
-                observations: sightings_of.get(id.as_str()).copied().unwrap_or(0),
-                confirmed: true,
-                label: Some(id.clone()),
-                extent: None,
-                radius_offset: None,
-            })
-            .collect();
-        write("batch_map.csv", &mjslam::outputs::map_csv(&batch_map))?;
-        write("batch.tum", &to_tum(&rec.stamps_ns, &sol.poses))?;
-        wrote.extend(["batch_map.csv", "batch.tum"]);
-        match mjslam::eval::maps::compare(&map, &reference) {
-            Some(c) => println!(
-                "EKF map vs batch     {} landmarks: RMS {:.3} m ({:.3} m after a rigid alignment), max {:.3} m; batch inside the EKF's 95% ellipse {:.0}%, inside both ellipses combined {:.0}%",
-                c.common,
-                c.rms,
-                c.rms_aligned,
-                c.max,
-                100.0 * c.inside_filter_95,
-                100.0 * c.inside_combined_95
-            ),
-            None => println!("EKF map vs batch     no landmark in common"),
-        }
-    }
+    println!("{}", run.lines.join("\n"));
     println!(
         "wrote {} in {}",
-        mjslam::outputs::listed(&wrote),
+        mjslam::outputs::listed(&run.wrote),
         out.display()
     );
     Ok(())
@@ -1188,7 +619,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
     // the same file is then read from its start.
     let mut file =
         std::fs::File::open(&log).with_context(|| format!("reading {}", log.display()))?;
-    if mjslam::log::ros2::bag::profile_of(&mut file).as_deref() == Some("ros2") {
+    if mjslam::replay::is_ros2_bag(&mut file) {
         return replay_ros2(&args, &log, file);
     }
     if args.out.is_some() {
@@ -1199,7 +630,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
     }
     let stop = stop_on_signals();
     let mut sinks = args.logs.sinks("replay")?;
-    let r = mjslam::log::replay::replay_file(file, &log, slam.as_ref(), &mut sinks, &stop, false)?;
+    let r = mjslam::replay::mcap::replay_file(file, &log, slam.as_ref(), &mut sinks, &stop, false)?;
     for w in r.warning.iter().chain(&r.notes) {
         eprintln!("warning: {w}");
     }
@@ -1260,23 +691,8 @@ fn sweep(args: SweepArgs) -> Result<()> {
         Ok(summary.slam.expect("a SLAM scenario"))
     })?;
     print!("{}", sweep::table(&cells));
-    let stem = args
-        .scenario
-        .file_stem()
-        .unwrap_or_default()
-        .to_string_lossy();
-    for c in &cells {
-        let title = format!(
-            "{stem}: {}, min_observations {}, {} bad lines",
-            c.label(),
-            c.min_observations,
-            c.record.spurious_lines()
-        );
-        mjslam::plot::slam_figure(&c.record, &title, &args.out.join(c.figure_name()))?;
-    }
-    let csv = args.out.join("sweep.csv");
-    std::fs::write(&csv, sweep::csv(&cells))
-        .with_context(|| format!("writing {}", csv.display()))?;
+    let stem = mjslam::replay::stem(&args.scenario);
+    let csv = mjslam::outputs::write_sweep(&cells, &args.out, &stem)?;
     println!(
         "wrote {} and one map per cell in {}",
         csv.display(),

@@ -21,10 +21,8 @@ use crate::hw::encoders::Encoders;
 use crate::hw::lidar::Lidar;
 use crate::hw::noise_rng;
 use crate::hw::odometry::Odometry;
-use crate::msg::{LineScan, PointScan};
-use crate::perception::lines::LineExtractor;
-use crate::perception::marks::MarkDetector;
-use crate::perception::pose_at;
+use crate::msg::{LineScan, PointObs, PointScan};
+use crate::perception::front::{FrontEnd, OdometryTrail};
 use crate::robot::RobotDescription;
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
@@ -82,8 +80,8 @@ pub struct Mission {
     encoders: Encoders,
     odometry: Odometry,
     lidar: Lidar,
-    detector: MarkDetector,
-    extractor: LineExtractor,
+    /// Perception: raw scans to the estimator's observations.
+    front: FrontEnd,
     /// The world's true map, and the labels of detections (for scoring and logs only).
     labeller: Labeller,
     estimator: Option<Estimator>,
@@ -107,6 +105,11 @@ impl Mission {
         let s = &scenario.scenario;
         let robot = RobotDescription::load(&scenario.robot_path)?;
         let start = Pose2::new(s.start[0], s.start[1], s.start[2]);
+        let sensor = Pose2::new(
+            robot.lidar_position[0],
+            robot.lidar_position[1],
+            robot.lidar_yaw,
+        );
         let world = World::load(
             &scenario.world_path,
             &robot,
@@ -146,8 +149,7 @@ impl Mission {
             odometry: Odometry::new(&robot, &s.encoders, start)
                 .with_readings_per_update((s.encoders.rate / s.lidar.rate).round().max(1.0) as u32),
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
-            detector: MarkDetector::new(&s.marks, &s.lidar),
-            extractor: LineExtractor::new(&s.lines, &s.lidar),
+            front: FrontEnd::new(s, sensor),
             estimator: s
                 .slam
                 .as_ref()
@@ -162,11 +164,7 @@ impl Mission {
                 },
                 start,
             ),
-            sensor: Pose2::new(
-                robot.lidar_position[0],
-                robot.lidar_position[1],
-                robot.lidar_yaw,
-            ),
+            sensor,
             stop: Arc::new(AtomicBool::new(false)),
             walkers,
             open_scan: None,
@@ -337,7 +335,6 @@ impl Mission {
         let ticks = self.encoders.read(&truth);
         sink.wheel_ticks(&ticks);
         let delta = self.odometry.update(&ticks);
-        sink.odometry(now, delta.as_ref(), &self.odometry.pose());
         self.odometry_trail.push_back((now, self.odometry.pose()));
         if let Some(d) = &delta {
             self.increment_trail
@@ -350,16 +347,17 @@ impl Mission {
         while self.increment_trail.front().is_some_and(|e| old(e.1)) {
             self.increment_trail.pop_front();
         }
-        if let Some(est) = &mut self.estimator {
-            est.on_odometry(now, delta.as_ref(), truth.pose, self.odometry.pose())
+        match &mut self.estimator {
+            Some(est) => est
+                .odometry(now, delta.as_ref(), truth.pose, self.odometry.pose(), sink)
                 .map_err(|e| {
                     anyhow::anyhow!(
                         "{}: the odometry increment at t = {:.3} s: {e}",
                         self.scenario.robot_path.display(),
                         now as f64 * 1e-9
                     )
-                })?;
-            sink.slam_pose(now, &est.pose(), &est.pose_covariance());
+                })?,
+            None => sink.odometry(now, delta.as_ref(), &self.odometry.pose()),
         }
         Ok(())
     }
@@ -412,30 +410,24 @@ impl Mission {
         let Some(est) = &mut self.estimator else {
             return Ok(());
         };
-        let deskew = self.scenario.scenario.perception.deskew && raw.time_increment > 0.0;
-        let trail: &[(u64, Pose2)] = self.odometry_trail.make_contiguous();
-        let scan = if deskew {
-            crate::perception::deskew(&raw, |t| pose_at(trail, t), now, &self.sensor)
-        } else {
-            raw.clone()
+        // De-skewed to `now` (when the lidar rotates), with the odometry of the last second.
+        let trail = OdometryTrail {
+            poses: self.odometry_trail.make_contiguous(),
+            increments: self.increment_trail.make_contiguous(),
         };
-        // De-skewed, an observation also carries the odometry's error from its beams' mean time
-        // to now, which the scan's observations share (`msg::SharedError`: a joint update takes
-        // the cross-covariances).
-        let increments: &[(u64, u64, [[f64; 3]; 3])] = self.increment_trail.make_contiguous();
-        let error = deskew.then_some(crate::perception::DeskewError {
-            raw: &raw,
-            reference_ns: now,
-            increments,
-            sensor: self.sensor,
-        });
+        let seen = self.front.perceive(
+            &raw,
+            now,
+            trail,
+            est.uses(FeatureKind::Point),
+            est.uses(FeatureKind::Line),
+        );
         let truth_pose = self.world.truth().pose;
         let mut truth = ObservationTruth {
             stamp_ns: now,
             ..ObservationTruth::default()
         };
-        let marks = est.uses(FeatureKind::Point).then(|| {
-            let detections = self.detector.detect(&scan);
+        let marks = seen.marks.map(|detections| {
             truth.marks = detections
                 .iter()
                 .map(|d| self.labeller.mark(hits, &d.beams))
@@ -448,20 +440,17 @@ impl Mission {
                     .into_iter()
                     .zip(&truth.marks)
                     .map(|(d, id)| {
-                        let mut obs = d.obs;
-                        if let Some(e) = &error {
-                            e.mark(&mut obs, &d.beams);
-                        }
                         // Distinguishable marks: the detector reads the mark's identity (the
                         // lecture's colour), the simulator's geom name.
-                        obs.id = if known { id.clone() } else { None };
-                        obs
+                        PointObs {
+                            id: if known { id.clone() } else { None },
+                            ..d.obs
+                        }
                     })
                     .collect(),
             }
         });
-        let lines = est.uses(FeatureKind::Line).then(|| {
-            let segments = self.extractor.extract(&scan);
+        let lines = seen.lines.map(|segments| {
             truth.lines = segments
                 .iter()
                 .map(|seg| {
@@ -472,16 +461,7 @@ impl Mission {
             LineScan {
                 stamp_ns: now,
                 sensor: self.sensor,
-                lines: segments
-                    .into_iter()
-                    .map(|seg| {
-                        let mut obs = seg.obs;
-                        if let Some(e) = &error {
-                            e.line(&mut obs, &seg.beams);
-                        }
-                        obs
-                    })
-                    .collect(),
+                lines: segments.into_iter().map(|seg| seg.obs).collect(),
             }
         });
         est.on_scan(now, marks, lines, truth, sink).map_err(|e| {

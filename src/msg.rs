@@ -12,6 +12,17 @@ pub struct WheelTicks {
     pub right: i64,
 }
 
+/// An odometry pose as a robot's driver publishes it (a ROS 2 `nav_msgs/msg/Odometry`): the
+/// pose in the odometry frame and the twist's planar covariance (x, y, yaw; from the message's
+/// 6×6, per second²). Consecutive poses become [`OdometryDelta`]s
+/// (`hw::odometry::increments_from_poses`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryPose {
+    pub stamp_ns: u64,
+    pub pose: crate::geometry::Pose2,
+    pub twist_covariance: [[f64; 3]; 3],
+}
+
 /// The robot's motion between two encoder readings, in the robot frame at the earlier reading,
 /// with its covariance (row-major 3×3, order Δx, Δy, Δθ; m and rad).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]

@@ -115,3 +115,117 @@ pub fn listed(names: &[&str]) -> String {
         [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
     }
 }
+
+/// What [`write_reports`] wrote and found.
+pub struct Reports {
+    /// A line per scenario and a line per file written.
+    pub lines: Vec<String>,
+    /// The limits not met, each as `scenario: limit`.
+    pub failed: Vec<String>,
+}
+
+/// Writes an evaluation's `report.json`, `report.md`, the ANEES, errors, ATE and NIS plots of
+/// each scenario into `out`, and the JUnit file to `junit` when asked.
+pub fn write_reports(
+    reports: &[crate::eval::monte_carlo::ScenarioReport],
+    out: &Path,
+    junit: Option<&Path>,
+) -> Result<Reports> {
+    use crate::eval::monte_carlo;
+    let mut lines = Vec::new();
+    for r in reports {
+        let stem = Path::new(&r.scenario)
+            .file_stem()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
+        crate::plot::anees_figure(r, &out.join(format!("{stem}_anees.png")))?;
+        crate::plot::errors_figure(r, &out.join(format!("{stem}_errors.png")))?;
+        crate::plot::ate_figure(r, &out.join(format!("{stem}_ate.png")))?;
+        if !r.plot.nis.is_empty() {
+            crate::plot::nis_figure(r, &out.join(format!("{stem}_nis.png")))?;
+        }
+        lines.push(format!(
+            "eval: {}: {} runs; ATE {:.3} m (max {:.3}); pose ANEES in its band at {:.0}% of steps (mean {:.2}, band [{:.2}, {:.2}])",
+            r.scenario,
+            r.runs,
+            r.metrics["ate"].mean,
+            r.metrics["ate"].max,
+            100.0 * r.anees_in_band,
+            r.anees_mean,
+            r.anees_band.0,
+            r.anees_band.1
+        ));
+    }
+    write_file(out, "report.json", &serde_json::to_string_pretty(reports)?)?;
+    write_file(out, "report.md", &monte_carlo::markdown(reports))?;
+    lines.push(format!(
+        "wrote report.json, report.md and the plots (ANEES, errors, NIS, ATE per scenario) in {}",
+        out.display()
+    ));
+    if let Some(path) = junit {
+        std::fs::write(path, monte_carlo::junit(reports)?)
+            .with_context(|| format!("--junit: writing {}", path.display()))?;
+        lines.push(format!("wrote {}", path.display()));
+    }
+    let failed = reports
+        .iter()
+        .flat_map(|r| {
+            r.limits
+                .iter()
+                .filter(|l| !l.passed)
+                .map(move |l| format!("{}: {}", r.scenario, l.describe()))
+        })
+        .collect();
+    Ok(Reports { lines, failed })
+}
+
+/// A mission's `--out` folder: the resolved scenario, the summary's text and, for a run with
+/// an estimate, `sigma.csv`, `metrics.json` and the map figure `slam.png` titled `title`.
+/// Returns whether it drew the figure.
+pub fn write_run(
+    out: &Path,
+    resolved_toml: &str,
+    summary_text: &str,
+    summary: &crate::run::Summary,
+    seed: u64,
+    title: &str,
+) -> Result<bool> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_file(out, "scenario.resolved.toml", resolved_toml)?;
+    write_file(out, "summary.txt", &format!("{summary_text}\n"))?;
+    let Some(slam) = &summary.slam else {
+        return Ok(false);
+    };
+    write_file(out, "sigma.csv", &slam.sigma_csv())?;
+    let metrics = crate::eval::monte_carlo::RunResult::of(0, seed, slam).metrics;
+    write_file(
+        out,
+        "metrics.json",
+        &serde_json::to_string_pretty(&metrics)?,
+    )?;
+    crate::plot::slam_figure(slam, title, &out.join("slam.png"))?;
+    Ok(true)
+}
+
+/// A sweep's `sweep.csv` and one map figure per cell into `out` (titles from the scenario's
+/// `stem`); returns the CSV's path.
+pub fn write_sweep(
+    cells: &[crate::eval::sweep::Cell],
+    out: &Path,
+    stem: &str,
+) -> Result<std::path::PathBuf> {
+    for c in cells {
+        let title = format!(
+            "{stem}: {}, min_observations {}, {} bad lines",
+            c.label(),
+            c.min_observations,
+            c.record.spurious_lines()
+        );
+        crate::plot::slam_figure(&c.record, &title, &out.join(c.figure_name()))?;
+    }
+    let csv = out.join("sweep.csv");
+    std::fs::write(&csv, crate::eval::sweep::csv(cells))
+        .with_context(|| format!("writing {}", csv.display()))?;
+    Ok(csv)
+}

@@ -50,6 +50,11 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ),
     (
         "log",
+        &["geometry", "msg", "truth", "estimate", "run", "scenario"],
+    ),
+    ("source", &["geometry", "msg", "log"]),
+    (
+        "replay",
         &[
             "geometry",
             "msg",
@@ -57,7 +62,15 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "estimate",
             "run",
             "scenario",
+            "robot",
+            "hw",
+            "perception",
+            "slam",
             "estimator",
+            "source",
+            "log",
+            "eval",
+            "outputs",
         ],
     ),
     ("plot", &["geometry", "truth", "estimate", "eval", "run"]),

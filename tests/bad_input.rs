@@ -418,9 +418,9 @@ fn two_rows_log(path: &Path) {
     sink.finish(Some(&summary.end)).unwrap();
 }
 
-fn replay(path: &Path) -> anyhow::Result<mjslam::log::replay::Replay> {
+fn replay(path: &Path) -> anyhow::Result<mjslam::replay::mcap::Replay> {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    mjslam::log::replay::replay(path, None, &mut NoSink, &stop)
+    mjslam::replay::mcap::replay(path, None, &mut NoSink, &stop)
 }
 
 /// The chunks of an MCAP file: (offset, length) of each chunk record.

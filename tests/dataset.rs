@@ -6,12 +6,13 @@ mod common;
 use std::path::Path;
 
 use mjslam::geometry::Pose2;
-use mjslam::log::dataset::{self, Event};
+use mjslam::replay::dataset::{filter, settings};
+use mjslam::source::{Input, dataset};
 
 /// The estimator over a dataset by the product's own path (`dataset::filter` with the
 /// dataset settings `mjslam replay --dataset` uses); returns it before `finish`.
 fn run(data: &dataset::Dataset) -> mjslam::Estimator {
-    dataset::filter(data, &dataset::settings(None), Path::new("the dataset"))
+    filter(data, &settings(None), Path::new("the dataset"))
         .expect("the dataset filters")
         .estimator
 }
@@ -26,14 +27,14 @@ fn victoria_park_maps_every_tree_once_with_a_symmetric_psd_covariance() {
     let odometry = data
         .events
         .iter()
-        .filter(|e| matches!(e, Event::Odometry(_)))
+        .filter(|e| matches!(e, Input::Odometry(_)))
         .count();
     let sightings: usize = data
         .events
         .iter()
         .map(|e| match e {
-            Event::Scan(s) => s.marks.len(),
-            Event::Odometry(_) => 0,
+            Input::Marks(s) => s.marks.len(),
+            _ => 0,
         })
         .sum();
     // What the file holds (data/README.md): 6968 odometry records, 3640 sightings of 151 trees.

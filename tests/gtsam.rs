@@ -5,8 +5,8 @@
 use std::collections::BTreeMap;
 
 use mjslam::geometry::Pose2;
-use mjslam::log::dataset::{self, Event};
-use mjslam::slam::batch::{Input, Problem};
+use mjslam::slam::batch::Problem;
+use mjslam::source::dataset;
 use nalgebra::Vector2;
 
 mod common;
@@ -94,14 +94,7 @@ fn victoria_park_batch_reaches_gtsams_optimum_and_the_filter_is_held_to_it() {
     assert_eq!(g["constraint_error"].as_f64(), Some(0.0), "x0 held");
 
     let data = dataset::read(&vp).unwrap();
-    let inputs: Vec<Input> = data
-        .events
-        .iter()
-        .map(|e| match e {
-            Event::Odometry(d) => Input::Odometry(d),
-            Event::Scan(s) => Input::Scan(s),
-        })
-        .collect();
+    let inputs = mjslam::replay::dataset::batch_inputs(&data.events);
     let problem = Problem::new(Pose2::default(), &inputs).unwrap();
     let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
 

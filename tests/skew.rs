@@ -278,3 +278,105 @@ fn de_skewed_scans_keep_the_filter_honest_over_ten_runs() {
         landmarks.band
     );
 }
+
+/// What a run gives its sinks that the perception front end works from and gives out.
+#[derive(Default)]
+struct Perception {
+    scans: Vec<mjslam::msg::LaserScan>,
+    poses: Vec<(u64, mjslam::geometry::Pose2)>,
+    increments: Vec<(u64, u64, [[f64; 3]; 3])>,
+    marks: Vec<mjslam::msg::PointScan>,
+    lines: Vec<mjslam::msg::LineScan>,
+}
+
+impl Sink for Perception {
+    fn scan(&mut self, scan: &mjslam::msg::LaserScan, _: &[mjslam::truth::BeamTruth]) {
+        self.scans.push(scan.clone());
+    }
+    fn odometry(
+        &mut self,
+        stamp_ns: u64,
+        delta: Option<&mjslam::msg::OdometryDelta>,
+        pose: &mjslam::geometry::Pose2,
+    ) {
+        self.poses.push((stamp_ns, *pose));
+        if let Some(d) = delta {
+            self.increments.push((d.start_ns, d.stamp_ns, d.covariance));
+        }
+    }
+    fn marks(&mut self, marks: &mjslam::msg::PointScan) {
+        self.marks.push(marks.clone());
+    }
+    fn lines(&mut self, lines: &mjslam::msg::LineScan) {
+        self.lines.push(lines.clone());
+    }
+}
+
+/// One front end for every route: a mission's observations of its rotating lidar's scans are
+/// what the ROS 2 bag replay's route (`replay::bag::observe`) makes of the same raw scans and
+/// odometry messages, bit for bit (de-skewed to the same instant: a mission's is the step that
+/// cast the last beam, a bag's the scan's stamp). Marks as well as lines: the corridor loop's
+/// walls and poles (`mixed`, driven up its west corridor past both poles), its lidar made to
+/// rotate.
+#[test]
+fn a_mission_and_the_bag_replay_make_the_same_observations_of_the_same_scan() {
+    let mut s = common::scenario("mixed.toml");
+    s.scenario.duration = 8.0;
+    s.scenario.start = [-5.0, -3.0, std::f64::consts::FRAC_PI_2];
+    s.scenario.route.waypoints = vec![[-5.0, 3.0]];
+    s.scenario.lidar.skew = true;
+    s.scenario.perception.deskew = true;
+    let sensor = {
+        let r = common::robot();
+        mjslam::geometry::Pose2::new(r.lidar_position[0], r.lidar_position[1], r.lidar_yaw)
+    };
+    let front = mjslam::perception::front::FrontEnd::new(&s.scenario, sensor);
+    let mut seen = Perception::default();
+    Mission::new(s).unwrap().run(&mut seen).unwrap();
+    assert_eq!(seen.lines.len(), seen.scans.len(), "a line scan per scan");
+    let trail = mjslam::perception::front::OdometryTrail {
+        poses: &seen.poses,
+        increments: &seen.increments,
+    };
+    let (mut deskewed, mut lines, mut marks) = (0, 0, 0);
+    for (k, raw) in seen.scans.iter().enumerate() {
+        let recorded_lines = &seen.lines[k];
+        let recorded_marks = &seen.marks[k];
+        let reference = recorded_lines.stamp_ns;
+        let (m, l, was) = mjslam::replay::bag::observe(&front, raw, reference, trail, [true, true]);
+        deskewed += usize::from(was);
+        let (m, l) = (m.unwrap(), l.unwrap());
+        // Bit for bit: the Debug form prints every f64 so that it reads back exactly.
+        assert_eq!(
+            format!("{:?}", l),
+            format!("{:?}", recorded_lines),
+            "scan {k}: lines"
+        );
+        let unlabelled = mjslam::msg::PointScan {
+            marks: recorded_marks
+                .marks
+                .iter()
+                .map(|o| mjslam::msg::PointObs {
+                    id: None,
+                    ..o.clone()
+                })
+                .collect(),
+            ..recorded_marks.clone()
+        };
+        assert_eq!(
+            format!("{:?}", m),
+            format!("{:?}", unlabelled),
+            "scan {k}: marks"
+        );
+        lines += l.lines.len();
+        marks += m.marks.len();
+    }
+    // The property is about de-skewed scans with something in them.
+    assert_eq!(deskewed, seen.scans.len());
+    assert!(seen.scans.len() >= 70, "{} scans", seen.scans.len());
+    eprintln!(
+        "{} scans, {deskewed} de-skewed: {lines} lines, {marks} marks",
+        seen.scans.len()
+    );
+    assert!(lines >= 200 && marks >= 100, "{lines} lines, {marks} marks");
+}

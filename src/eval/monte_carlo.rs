@@ -621,3 +621,22 @@ pub fn markdown(reports: &[ScenarioReport]) -> String {
     }
     out
 }
+
+/// Reads the partial results of `mjslam eval --shard` runs, in order; a file that is not one
+/// is an error naming it.
+pub fn read_partials(paths: &[std::path::PathBuf]) -> anyhow::Result<Vec<Partial>> {
+    use anyhow::Context;
+    let mut parts = Vec::new();
+    for p in paths {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        let part: Vec<Partial> = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{}: not a partial result of `mjslam eval --shard`",
+                p.display()
+            )
+        })?;
+        parts.extend(part);
+    }
+    Ok(parts)
+}

@@ -3,7 +3,7 @@
 use nalgebra::{Matrix2, Matrix2x3, Matrix3};
 
 use crate::geometry::Pose2;
-use crate::msg::{OdometryDelta, WheelTicks};
+use crate::msg::{OdometryDelta, OdometryPose, WheelTicks};
 use crate::robot::RobotDescription;
 use crate::scenario;
 
@@ -134,5 +134,42 @@ impl Odometry {
             dtheta: dth,
             covariance: [0, 1, 2].map(|i| [0, 1, 2].map(|j| cov[(i, j)])),
         }
+    }
+
+    /// Every odometry pose after the first as the increment from the one before (a robot's
+    /// driver that publishes poses, as a ROS 2 bag's `/odom`), with its covariance from the
+    /// pose's twist covariance over its interval or, where that is missing or implausible (not
+    /// positive and below 1e5 on its diagonal), from this model as if the wheels had made the
+    /// motion. Also returns how many increments took the model's covariance.
+    pub fn increments_from_poses(&self, poses: &[OdometryPose]) -> (Vec<OdometryDelta>, usize) {
+        let mut modelled = 0usize;
+        let deltas = poses
+            .windows(2)
+            .map(|w| {
+                let (prev, o) = (w[0], w[1]);
+                let d = prev.pose.inverse().0.oplus(&o.pose);
+                let dt = o.stamp_ns.saturating_sub(prev.stamp_ns) as f64 * 1e-9;
+                let c = o.twist_covariance;
+                let given = (0..3).all(|i| c[i][i].is_finite() && c[i][i] > 0.0 && c[i][i] < 1e5);
+                let covariance = if given && dt > 0.0 {
+                    c.map(|row| row.map(|v| v * dt * dt))
+                } else {
+                    modelled += 1;
+                    let ds = d.x.hypot(d.y).copysign(d.x);
+                    let half = 0.5 * self.track * d.theta;
+                    self.delta(ds - half, ds + half, prev.stamp_ns, o.stamp_ns)
+                        .covariance
+                };
+                OdometryDelta {
+                    start_ns: prev.stamp_ns,
+                    stamp_ns: o.stamp_ns,
+                    dx: d.x,
+                    dy: d.y,
+                    dtheta: d.theta,
+                    covariance,
+                }
+            })
+            .collect();
+        (deltas, modelled)
     }
 }

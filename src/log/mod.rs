@@ -1,16 +1,13 @@
-//! Run logs: MCAP ([`mcap`]) for Foxglove and for replay, rerun recordings ([`rrd`]), and
-//! [`replay`], which re-runs the estimator from an MCAP's sensor channels alone; [`dataset`]
-//! reads recorded datasets (GTSAM's planar format, and a plain one of ours) as messages.
+//! Run logs: MCAP ([`mcap`]) for Foxglove and for replay (`replay::mcap` reads it), a ROS 2
+//! bag ([`ros2`]), rerun recordings ([`rrd`]).
 //!
 //! Every format is a [`crate::run::Sink`]; [`crate::run::Tee`] hands each message to all the
 //! enabled ones, so a run without `--mcap` / `--rrd` pays nothing. The CLI runs each file
 //! sink on a thread of its own ([`background::Background`]), beside the simulation.
 
 pub mod background;
-pub mod dataset;
 pub mod mcap;
 pub mod proto;
-pub mod replay;
 pub mod ros2;
 pub mod rrd;
 
@@ -18,6 +15,61 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::Pose2;
 use crate::msg::OdometryDelta;
+
+/// The logs a command writes: an MCAP (Foxglove's schemas, or a ROS 2 bag), a rerun
+/// recording, a stream to a rerun viewer.
+#[derive(Debug, Clone, Default)]
+pub struct Logs {
+    /// The MCAP file.
+    pub mcap: Option<std::path::PathBuf>,
+    /// The MCAP as a ROS 2 bag ([`ros2`]) instead of Foxglove's profile ([`mcap`]).
+    pub ros2: bool,
+    /// The rerun recording (.rrd).
+    pub rrd: Option<std::path::PathBuf>,
+    /// The .rrd without rerun's footer ([`rrd::RrdSink::without_footer`]).
+    pub rrd_no_footer: bool,
+    /// A running rerun viewer to stream to (its gRPC URL).
+    pub connect: Option<String>,
+    /// Start the rerun viewer found on PATH and stream to it.
+    pub spawn: bool,
+}
+
+impl Logs {
+    /// The sinks asked for, each on a thread of its own beside the simulation
+    /// ([`background`]); files are created now, so a bad path fails before the run. `role`
+    /// names the recording in rerun ("run", "replay").
+    pub fn sinks(&self, role: &'static str) -> anyhow::Result<crate::run::Tee> {
+        use background::Background;
+        let mut tee = crate::run::Tee::default();
+        if let Some(p) = &self.mcap {
+            let name = p.display().to_string();
+            let sink: Box<dyn crate::run::Sink> = if self.ros2 {
+                Box::new(Background::spawn(&name, ros2::Ros2Sink::create(p)?)?)
+            } else {
+                Box::new(Background::spawn(&name, mcap::McapSink::create(p)?)?)
+            };
+            tee.sinks.push(sink);
+        }
+        let mut rrd = |target: rrd::Target, name: String| -> anyhow::Result<()> {
+            let mut sink = rrd::RrdSink::new(target.clone(), role)?;
+            if self.rrd_no_footer && matches!(target, rrd::Target::File(_)) {
+                sink = sink.without_footer();
+            }
+            tee.sinks.push(Box::new(Background::spawn(&name, sink)?));
+            Ok(())
+        };
+        if let Some(p) = &self.rrd {
+            rrd(rrd::Target::File(p.clone()), p.display().to_string())?;
+        }
+        if let Some(url) = &self.connect {
+            rrd(rrd::Target::Connect(url.clone()), url.clone())?;
+        }
+        if self.spawn {
+            rrd(rrd::Target::Spawn, "the spawned viewer".into())?;
+        }
+        Ok(tee)
+    }
+}
 
 /// One encoder reading's odometry: the increment since the previous reading (none at the first)
 /// and the odometry-only pose after it. On the MCAP's `/odometry` in protobuf ([`proto`]); the

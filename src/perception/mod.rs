@@ -2,6 +2,7 @@
 //! sensor frame, on the scan alone ([`crate::msg::LaserScan`]), and give observations with
 //! covariances ([`crate::msg::LineObs`], [`crate::msg::PointObs`]).
 
+pub mod front;
 pub mod lines;
 pub mod marks;
 

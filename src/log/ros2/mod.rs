@@ -19,7 +19,6 @@
 //! Covariances are over (x, y, z, roll, pitch, yaw); z, roll and pitch, which a planar robot
 //! does not estimate, get a variance of 1e6 on the diagonal, as ROS 2's planar drivers do.
 
-pub mod bag;
 pub mod msgs;
 
 use std::collections::BTreeMap;

@@ -16,11 +16,11 @@ use anyhow::{Context, Result, bail};
 use foxglove::Decode;
 use foxglove::messages as fg;
 
-use super::OdometryRecord;
-use super::mcap as topics;
 use crate::estimate::Step;
 use crate::estimator::Estimator;
 use crate::geometry::{FeatureKind, Pose2, wrap_angle};
+use crate::log::OdometryRecord;
+use crate::log::mcap as topics;
 use crate::msg::{Invalid, LaserScan, LineScan, PointScan, WheelTicks, check_pose};
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Scenario, SlamSettings};
@@ -325,11 +325,11 @@ impl Replayer<'_> {
                 let o: OdometryRecord = if encoding == "json" {
                     self.json(topic, ns, data)?
                 } else {
-                    super::proto::decode(data)
+                    crate::log::proto::decode(data)
                         .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?
                 };
                 // JSON had no NaN or infinity; protobuf has them, and the estimate must not.
-                if let Some((field, v)) = super::proto::non_finite(&o) {
+                if let Some((field, v)) = crate::log::proto::non_finite(&o) {
                     bail!(
                         "{}: {field} is {v}, expected a finite number",
                         self.at(topic, ns)
@@ -339,11 +339,9 @@ impl Replayer<'_> {
                     .map_err(|e| anyhow::anyhow!("{}: {e}", self.at(topic, ns)))?;
                 let at = self.at(topic, ns);
                 let est = self.est.as_mut().expect("built at the start");
-                est.on_odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose)
+                est.odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose, sink)
                     .map_err(|e| anyhow::anyhow!("{at}: delta.{e}"))?;
                 self.last_odometry = o.pose;
-                sink.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose);
-                sink.slam_pose(o.stamp_ns, &est.pose(), &est.pose_covariance());
             }
             topics::LIDAR_SCAN => {
                 let s: fg::LaserScan = self.proto(topic, ns, data)?;

@@ -34,94 +34,18 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
+use super::Input;
 use crate::geometry::Pose2;
 use crate::msg::{OdometryDelta, PointObs, PointScan, limits};
-
-/// One message of a dataset, in file order.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Event {
-    Odometry(OdometryDelta),
-    Scan(PointScan),
-}
 
 /// A dataset read from a file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
-    pub events: Vec<Event>,
+    /// Odometry increments ([`Input::Odometry`]) and scans of sightings ([`Input::Marks`]),
+    /// in file order.
+    pub events: Vec<Input>,
     /// The distinct landmark ids sighted.
     pub landmarks: std::collections::BTreeSet<String>,
-}
-
-/// The estimator's settings for a dataset: `scenario`'s `[slam]` table when given, else the
-/// defaults with the observability-constrained linearization, the one measured closest to
-/// consistent on Victoria Park (docs/victoria-park.md); points only either way.
-pub fn settings(scenario: Option<crate::scenario::SlamSettings>) -> crate::scenario::SlamSettings {
-    let given = scenario.is_some();
-    let mut cfg = scenario.unwrap_or_default();
-    if !given {
-        cfg.linearization = crate::scenario::LinearizationMode::Oc;
-    }
-    cfg.features = vec![crate::geometry::FeatureKind::Point];
-    cfg
-}
-
-/// A dataset filtered: the estimator after its last message, and what it was fed.
-pub struct Filtered {
-    pub estimator: crate::estimator::Estimator,
-    pub predictions: usize,
-    pub sightings: usize,
-    /// Wall time of the filter, s.
-    pub seconds: f64,
-}
-
-/// Feeds a dataset's messages, in order, to an estimator started at the origin with `cfg`
-/// (the path every dataset replay takes, `mjslam replay --dataset` and the tests alike). A
-/// dataset has no truth: the odometry stands in where the estimator wants one. An invalid
-/// message is an error naming `path` and its time.
-pub fn filter(
-    data: &Dataset,
-    cfg: &crate::scenario::SlamSettings,
-    path: &Path,
-) -> Result<Filtered> {
-    use crate::truth::{ObservationTruth, TrueMap};
-    let mut est = crate::estimator::Estimator::new(Pose2::default(), cfg, &TrueMap::default());
-    let mut odometry = Pose2::default();
-    est.on_odometry(0, None, odometry, odometry)?;
-    let started = std::time::Instant::now();
-    let (mut predictions, mut sightings) = (0usize, 0usize);
-    let at = |stamp_ns: u64| format!("{}: t = {} s", path.display(), stamp_ns as f64 * 1e-9);
-    for e in &data.events {
-        match e {
-            Event::Odometry(d) => {
-                odometry = odometry.oplus(&Pose2::new(d.dx, d.dy, d.dtheta));
-                est.on_odometry(d.stamp_ns, Some(d), odometry, odometry)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", at(d.stamp_ns)))?;
-                predictions += 1;
-            }
-            Event::Scan(scan) => {
-                sightings += scan.marks.len();
-                let truth = ObservationTruth {
-                    stamp_ns: scan.stamp_ns,
-                    marks: vec![None; scan.marks.len()],
-                    lines: Vec::new(),
-                };
-                est.on_scan(
-                    scan.stamp_ns,
-                    Some(scan.clone()),
-                    None,
-                    truth,
-                    &mut crate::run::NoSink,
-                )
-                .map_err(|e| anyhow::anyhow!("{}: {e}", at(scan.stamp_ns)))?;
-            }
-        }
-    }
-    Ok(Filtered {
-        estimator: est,
-        predictions,
-        sightings,
-        seconds: started.elapsed().as_secs_f64(),
-    })
 }
 
 /// Reads a dataset, telling the format by its first record (see the module's doc).
@@ -174,7 +98,7 @@ fn clip(s: &str) -> String {
 
 #[derive(Default)]
 struct Builder {
-    events: Vec<Event>,
+    events: Vec<Input>,
     landmarks: std::collections::BTreeSet<String>,
     /// GTSAM: the latest pose's id, and how many odometry records led to it.
     pose: usize,
@@ -214,7 +138,7 @@ fn seconds_to_ns(t: f64) -> Result<u64> {
 impl Builder {
     fn flush_scan(&mut self) {
         if let Some((stamp_ns, marks)) = self.scan.take() {
-            self.events.push(Event::Scan(PointScan {
+            self.events.push(Input::Marks(PointScan {
                 stamp_ns,
                 sensor: Pose2::default(),
                 marks,
@@ -240,7 +164,7 @@ impl Builder {
         };
         delta.check()?;
         self.flush_scan();
-        self.events.push(Event::Odometry(delta));
+        self.events.push(Input::Odometry(delta));
         self.last_ns = stamp_ns;
         Ok(())
     }

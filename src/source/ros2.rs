@@ -7,30 +7,17 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use super::msgs::{self, TfMessage, from_cdr};
+use super::Input;
 use crate::geometry::Pose2;
-use crate::msg::LaserScan;
-
-/// One odometry message: the pose in its frame and the twist's planar covariance
-/// (x, y, yaw; from the message's 6×6).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct OdomSample {
-    pub stamp_ns: u64,
-    pub pose: Pose2,
-    pub twist_covariance: [[f64; 3]; 3],
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub enum BagEvent {
-    Odometry(OdomSample),
-    Scan(LaserScan),
-}
+use crate::log::ros2::msgs::{self, TfMessage, from_cdr};
+use crate::msg::{LaserScan, OdometryPose};
 
 /// What `replay` needs of a bag.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bag {
-    /// Odometry and scans by stamp (odometry first at equal stamps).
-    pub events: Vec<BagEvent>,
+    /// Odometry poses ([`Input::OdometryPose`]) and scans ([`Input::Scan`]) by stamp (odometry
+    /// first at equal stamps).
+    pub events: Vec<Input>,
     /// The scans' frame (their `header.frame_id`).
     pub scan_frame: String,
     /// `base_link → <scan frame>` from `/tf_static`, when the bag has it (the odometry's
@@ -129,10 +116,10 @@ pub fn read_from(
             })?;
             odoms.push((
                 stamp(&o.header, topic, k, &at)?,
-                OdomSample {
+                OdometryPose {
                     stamp_ns: 0,
                     pose,
-                    twist_covariance: super::covariance3(&o.twist.covariance),
+                    twist_covariance: crate::log::ros2::covariance3(&o.twist.covariance),
                 },
             ));
         } else if topic == scan_topic {
@@ -173,7 +160,7 @@ pub fn read_from(
             if let Ok(tf) = from_cdr::<TfMessage>(&m.data) {
                 statics.extend(tf.transforms);
             }
-        } else if topic == super::RUN_START
+        } else if topic == crate::log::ros2::RUN_START
             && let Ok(r) = from_cdr::<msgs::Record>(&m.data)
         {
             run_start = Some(r.json);
@@ -221,17 +208,13 @@ pub fn read_from(
             let tr = &t.transform;
             Pose2::new(tr.translation.x, tr.translation.y, tr.rotation.to_yaw())
         });
-    let mut events: Vec<(u64, u8, BagEvent)> = odoms
+    let mut events: Vec<(u64, u8, Input)> = odoms
         .into_iter()
         .map(|(ns, mut o)| {
             o.stamp_ns = ns;
-            (ns, 0, BagEvent::Odometry(o))
+            (ns, 0, Input::OdometryPose(o))
         })
-        .chain(
-            scans
-                .into_iter()
-                .map(|s| (s.stamp_ns, 1, BagEvent::Scan(s))),
-        )
+        .chain(scans.into_iter().map(|s| (s.stamp_ns, 1, Input::Scan(s))))
         .collect();
     events.sort_by_key(|e| (e.0, e.1));
     Ok(Bag {

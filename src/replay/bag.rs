@@ -1,0 +1,267 @@
+//! `mjslam replay BAG.mcap --scenario S`: the estimator on a ROS 2 bag from any robot, its
+//! scans through the same perception front end as a mission's (`perception::front`), its
+//! odometry poses as increments (`hw::odometry`), with the scenario's robot, perception and
+//! `[slam]` settings. A bag has no ground truth.
+
+use std::path::Path;
+
+use anyhow::Result;
+
+use crate::estimator::Estimator;
+use crate::geometry::{FeatureKind, Pose2};
+use crate::msg::{LineScan, OdometryDelta, OdometryPose, PointScan};
+use crate::perception::front::{FrontEnd, OdometryTrail};
+use crate::run::{Record, RunStart, Sink};
+use crate::scenario::LoadedScenario;
+use crate::source::{Input, ros2};
+use crate::truth::{ObservationTruth, TrueMap};
+
+/// Which topics of a bag to read.
+#[derive(Debug, Clone)]
+pub struct Topics {
+    pub scan: String,
+    pub odometry: String,
+}
+
+/// A bag replayed: the estimator's record and what it was fed.
+pub struct BagRun {
+    /// The estimator's record (`truth_known` false).
+    pub record: Record,
+    /// Odometry messages, and how many of their increments took the scenario's odometry
+    /// model's covariance (the bag's was missing or implausible).
+    pub readings: usize,
+    pub modelled: usize,
+    /// Scans, and how many were de-skewed.
+    pub scans: usize,
+    pub deskewed: usize,
+    /// The scans' frame, and whether the laser's mount came from the bag's `/tf_static` (else
+    /// from the scenario's robot).
+    pub scan_frame: String,
+    pub mount_from_tf: bool,
+    /// Wall time of the filter, s.
+    pub seconds: f64,
+}
+
+/// Replays the bag open as `file` (its `path` names it in errors) with `scenario`'s settings
+/// (it has a `[slam]` table), handing everything to `sink` and finishing it.
+pub fn replay(
+    file: std::fs::File,
+    path: &Path,
+    scenario: &LoadedScenario,
+    topics: &Topics,
+    sink: &mut dyn Sink,
+) -> Result<BagRun> {
+    let s = &scenario.scenario;
+    let Some(cfg) = s.slam.clone() else {
+        anyhow::bail!(
+            "{}: has no [slam] table to replay with",
+            scenario.path.display()
+        );
+    };
+    let robot = crate::robot::RobotDescription::load(&scenario.robot_path)?;
+    let data = {
+        use std::io::Seek;
+        let mut file = file;
+        anyhow::Context::with_context(file.rewind(), || format!("reading {}", path.display()))?;
+        ros2::read_from(file, path, &topics.scan, &topics.odometry)?
+    };
+    let sensor = data.laser_mount.unwrap_or(Pose2::new(
+        robot.lidar_position[0],
+        robot.lidar_position[1],
+        robot.lidar_yaw,
+    ));
+    let front = FrontEnd::new(s, sensor);
+    let odoms: Vec<OdometryPose> = data
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Input::OdometryPose(o) => Some(*o),
+            _ => None,
+        })
+        .collect();
+    // The bag's odometry messages per scan: the readings between two of the filter's updates.
+    let scans_in_bag = data.events.len() - odoms.len();
+    let model = crate::hw::odometry::Odometry::new(&robot, &s.encoders, Pose2::default())
+        .with_readings_per_update(
+            (odoms.len() as f64 / scans_in_bag.max(1) as f64)
+                .round()
+                .max(1.0) as u32,
+        );
+    let (deltas, modelled) = model.increments_from_poses(&odoms);
+    // For de-skewing a rotating lidar's scans: the odometry's poses and its increments'
+    // covariances over the whole bag.
+    let poses: Vec<(u64, Pose2)> = odoms.iter().map(|o| (o.stamp_ns, o.pose)).collect();
+    let increments: Vec<(u64, u64, [[f64; 3]; 3])> = deltas
+        .iter()
+        .map(|d| (d.start_ns, d.stamp_ns, d.covariance))
+        .collect();
+    let trail = OdometryTrail {
+        poses: &poses,
+        increments: &increments,
+    };
+    let mut est: Option<Estimator> = None;
+    let (mut readings, mut scans, mut deskewed) = (0usize, 0usize, 0usize);
+    let started = std::time::Instant::now();
+    for e in &data.events {
+        match e {
+            Input::OdometryPose(o) => {
+                readings += 1;
+                let delta: Option<&OdometryDelta> = (readings > 1).then(|| &deltas[readings - 2]);
+                let est = match &mut est {
+                    Some(est) => est,
+                    None => {
+                        sink.start(&RunStart {
+                            scenario_toml: scenario.resolved_toml()?,
+                            scenario_path: scenario.path.display().to_string(),
+                            start: o.pose,
+                            sensor,
+                            truth: TrueMap::default(),
+                            encoders: Vec::new(),
+                        });
+                        est.insert(Estimator::new(o.pose, &cfg, &TrueMap::default()))
+                    }
+                };
+                // No truth: the odometry stands in where the estimator wants one.
+                est.odometry(o.stamp_ns, delta, o.pose, o.pose, sink)
+                    .map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {}: the increment to the message stamped {:.9} s: {e}",
+                            path.display(),
+                            topics.odometry,
+                            o.stamp_ns as f64 * 1e-9
+                        )
+                    })?;
+            }
+            Input::Scan(raw) => {
+                let Some(est) = est.as_mut() else {
+                    continue; // before the first odometry: no pose to map from
+                };
+                scans += 1;
+                sink.scan(raw, &[]);
+                // De-skewed into the lidar's frame at the scan's stamp (its first beam), where
+                // the estimator is.
+                let (marks, lines, was_deskewed) = observe(
+                    &front,
+                    raw,
+                    raw.stamp_ns,
+                    trail,
+                    [est.uses(FeatureKind::Point), est.uses(FeatureKind::Line)],
+                );
+                deskewed += usize::from(was_deskewed);
+                let stamp_ns = raw.stamp_ns;
+                let truth = ObservationTruth {
+                    stamp_ns,
+                    marks: vec![None; marks.as_ref().map_or(0, |m| m.marks.len())],
+                    lines: vec![None; lines.as_ref().map_or(0, |l| l.lines.len())],
+                };
+                est.on_scan(stamp_ns, marks, lines, truth, sink)
+                    .map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {}: the perception of the scan stamped {:.9} s: {e}",
+                            path.display(),
+                            topics.scan,
+                            stamp_ns as f64 * 1e-9
+                        )
+                    })?;
+            }
+            Input::Odometry(_) | Input::Marks(_) => {}
+        }
+    }
+    let Some(est) = est else {
+        anyhow::bail!("{}: no odometry on {}", path.display(), topics.odometry);
+    };
+    let seconds = started.elapsed().as_secs_f64();
+    sink.finish(None)?;
+    let mut record = est.finish();
+    record.truth_known = false;
+    Ok(BagRun {
+        record,
+        readings,
+        modelled,
+        scans,
+        deskewed,
+        scan_frame: data.scan_frame,
+        mount_from_tf: data.laser_mount.is_some(),
+        seconds,
+    })
+}
+
+/// A scan's observations as a replay gives them to the estimator: marks and lines (those of
+/// `[points, lines]` asked for) from the front end, de-skewed to `reference_ns` with the
+/// odometry `trail` where the lidar rotates, stamped `reference_ns`; and whether it was
+/// de-skewed. (No ids: a bag's marks carry none.)
+pub fn observe(
+    front: &FrontEnd,
+    raw: &crate::msg::LaserScan,
+    reference_ns: u64,
+    trail: OdometryTrail<'_>,
+    [points, lines]: [bool; 2],
+) -> (Option<PointScan>, Option<LineScan>, bool) {
+    let seen = front.perceive(raw, reference_ns, trail, points, lines);
+    let sensor = front.sensor();
+    let marks = seen.marks.map(|found| PointScan {
+        stamp_ns: reference_ns,
+        sensor,
+        marks: found.into_iter().map(|d| d.obs).collect(),
+    });
+    let lines = seen.lines.map(|found| LineScan {
+        stamp_ns: reference_ns,
+        sensor,
+        lines: found.into_iter().map(|s| s.obs).collect(),
+    });
+    (marks, lines, seen.deskewed)
+}
+
+impl BagRun {
+    /// The replay's summary: what was read, the map, the final poses, the NIS, the time.
+    pub fn summary(&self, path: &Path, topics: &Topics) -> String {
+        let rec = &self.record;
+        let map = rec.final_map();
+        let count = |k| map.iter().filter(|f| f.kind == k).count();
+        let odometry = rec.last.map_or(Pose2::default(), |l| l[1]);
+        let slam = rec.last.map_or(Pose2::default(), |l| l[2]);
+        [
+            format!(
+                "ROS 2 bag {}: {} odometry messages on {} ({} without a covariance: the \
+                 scenario's model), {} scans on {} ({} de-skewed; frame `{}`, laser mount {})",
+                path.display(),
+                self.readings,
+                topics.odometry,
+                self.modelled,
+                self.scans,
+                topics.scan,
+                self.deskewed,
+                self.scan_frame,
+                if self.mount_from_tf {
+                    "from /tf_static"
+                } else {
+                    "from the scenario's robot"
+                }
+            ),
+            format!(
+                "map                  {} marks, {} lines",
+                count(FeatureKind::Point),
+                count(FeatureKind::Line)
+            ),
+            format!(
+                "final pose           SLAM ({:.3}, {:.3}, {:.2}°), odometry ({:.3}, {:.3}, {:.2}°): {:.3} m apart",
+                slam.x,
+                slam.y,
+                slam.theta.to_degrees(),
+                odometry.x,
+                odometry.y,
+                odometry.theta.to_degrees(),
+                slam.distance(&odometry)
+            ),
+            format!(
+                "mean NIS             {:.2} over {} updates (2 dof: expected {})",
+                rec.mean_nis(),
+                rec.updates(),
+                rec.expected_nis()
+                    .map_or("2".to_owned(), |e| format!("{e:.2} under the gates"))
+            ),
+            format!("filter time          {:.2} s", self.seconds),
+        ]
+        .join("\n")
+    }
+}
