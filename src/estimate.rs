@@ -10,7 +10,9 @@ use crate::msg::Outcome;
 /// One SLAM step (one scan).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Step {
+    /// Time of the scan, ns.
     pub stamp_ns: u64,
+    /// The robot's pose after the step's updates, in the map frame (m, rad).
     pub pose: Pose2,
     /// Row-major 3×3 (x, y, θ).
     pub pose_covariance: [[f64; 3]; 3],
@@ -20,17 +22,22 @@ pub struct Step {
     pub features: Vec<FeatureEstimate>,
     /// What became of each observation of the scan: marks first, then lines.
     pub associations: Vec<Association>,
+    /// The step's figures against the truth and its own uncertainty.
     pub metrics: StepMetrics,
 }
 
 /// One feature of the map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct FeatureEstimate {
+    /// A number that stays with the feature while others come and go.
     pub uid: u64,
     /// `point` (x, y) or `line` (ρ, φ).
     pub kind: FeatureKind,
+    /// The mean: (x, y) of a point, m; (ρ, φ) of a line, m and rad, in the map frame.
     pub mean: [f64; 2],
+    /// Its covariance, row-major 2×2 in the order of `mean`.
     pub covariance: [[f64; 2]; 2],
+    /// How many observations were associated with it so far.
     pub observations: u32,
     /// Seen `min_observations` times: takes part in updates.
     pub confirmed: bool,
@@ -62,6 +69,7 @@ pub struct Association {
     pub kind: FeatureKind,
     /// Index of the observation in its scan's list.
     pub index: usize,
+    /// The decision, with the feature it concerns.
     pub outcome: Outcome,
     /// D² = νᵀS⁻¹ν at association time: to the feature it went to, or to the nearest feature
     /// when it was dropped or started a new one (none: no feature to compare with). The update's
@@ -70,6 +78,7 @@ pub struct Association {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+/// What one step shows about the estimate: its error against the truth (where the run has one), its uncertainty, its map.
 pub struct StepMetrics {
     /// SLAM position error against the truth at this step, m.
     pub position_error: f64,
@@ -89,6 +98,7 @@ pub struct StepMetrics {
     pub feature_sigma_before: Vec<(u64, f64)>,
     /// Mean NIS of this step's updates (none: null).
     pub nis: Option<f64>,
+    /// Features in the map after the step.
     pub map_size: usize,
     /// NEES of the pose against the truth, `eᵀ P⁻¹ e` (3 dof; none while P is singular, at the
     /// start).

@@ -113,10 +113,12 @@ impl Estimator {
         self.rec.history = keep;
     }
 
+    /// Whether the settings use features of `kind` (`[slam] features`).
     pub fn uses(&self, kind: FeatureKind) -> bool {
         self.cfg.features.contains(&kind)
     }
 
+    /// The `[slam]` settings the estimator was built with.
     pub fn settings(&self) -> &scenario::SlamSettings {
         &self.cfg
     }
@@ -126,6 +128,7 @@ impl Estimator {
         &self.slam
     }
 
+    /// The current pose estimate (m, rad).
     pub fn pose(&self) -> Pose2 {
         self.slam.pose()
     }
@@ -355,6 +358,7 @@ impl Estimator {
             .collect()
     }
 
+    /// Ends the run: the record of every path, step and score.
     pub fn finish(mut self) -> Record {
         let p = arr3(&self.slam.ekf().pose_covariance());
         self.rec.final_pose_covariance = position_block(&p);

@@ -48,8 +48,11 @@ impl FeatureKind {
 /// A planar pose: position (m) and heading (rad) of a frame in its parent frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Pose2 {
+    /// m.
     pub x: f64,
+    /// m.
     pub y: f64,
+    /// Heading, rad.
     pub theta: f64,
 }
 
@@ -74,6 +77,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 }
 
 impl Pose2 {
+    /// A pose (x, y in m, θ in rad, kept as given).
     pub const fn new(x: f64, y: f64, theta: f64) -> Self {
         Self { x, y, theta }
     }

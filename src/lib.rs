@@ -1,14 +1,16 @@
 //! mjslam: a MuJoCo testbed for EKF SLAM.
 //!
-//! A differential-drive robot ([`robot`]) drives through a MuJoCo world ([`sim`]); a simulated
-//! hardware layer ([`hw`]) turns the physics into the messages a real robot gives ([`msg`]);
-//! [`perception`] finds marks and lines in the scans (its [`perception::front`] end is every
-//! route's); the EKF SLAM ([`slam`]) estimates pose and map from those messages alone, fed by
+//! A differential-drive robot (`robot`) drives through a MuJoCo world (`sim`); a simulated
+//! hardware layer (`hw`) turns the physics into the messages a real robot gives ([`msg`]);
+//! `perception` finds marks and lines in the scans (its `perception::front` end is every
+//! route's); the EKF SLAM (`slam`) estimates pose and map from those messages alone, fed by
 //! the [`estimator`]; [`mission`] runs the loop a [`scenario`] describes, handing everything to
 //! the [`run`]'s sinks ([`log`]: MCAP, rerun); [`replay`] feeds the estimator from a recording
 //! instead ([`source`]: a ROS 2 bag, a dataset; or an mjslam MCAP log); [`eval`] scores a run's
 //! [`run::Record`] against the simulator's [`truth`]; [`outputs`] writes a run's files.
-//! `docs/ARCHITECTURE.md` draws the modules and what each may use.
+//! `docs/ARCHITECTURE.md` draws the modules and what each may use. The inner parts (`robot`,
+//! `sim`, `hw`, `perception`, `slam`, `control`, `plot`) are public for the tests only and
+//! hidden here: they are no API.
 //!
 //! A mission from Rust: the first seconds of the two_rows route, its ATE printed (needs
 //! MuJoCo, as the tests do; run from the repository's root):
@@ -24,26 +26,41 @@
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 
-pub mod control;
+#![warn(missing_docs)]
+
+// The library's surface: what a user of the testbed needs to load a scenario, run a mission or
+// a replay, receive its messages (`run::Sink`), and score and write the results.
 pub mod estimate;
 pub mod estimator;
 pub mod eval;
 pub mod geometry;
-pub mod hw;
 pub mod log;
 pub mod mission;
 pub mod msg;
 pub mod outputs;
-pub mod perception;
-pub mod plot;
 pub mod replay;
-pub mod robot;
 pub mod run;
 pub mod scenario;
-pub mod sim;
-pub mod slam;
 pub mod source;
 pub mod truth;
+
+// The testbed's inner parts. Public only for the tests and benchmarks, which check them one by
+// one (Jacobians against finite differences, the physics, the extractors): hidden from the
+// documentation, and not an API; they change without notice.
+#[doc(hidden)]
+pub mod control;
+#[doc(hidden)]
+pub mod hw;
+#[doc(hidden)]
+pub mod perception;
+#[doc(hidden)]
+pub mod plot;
+#[doc(hidden)]
+pub mod robot;
+#[doc(hidden)]
+pub mod sim;
+#[doc(hidden)]
+pub mod slam;
 
 pub use estimate::Step;
 pub use estimator::Estimator;

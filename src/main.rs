@@ -703,56 +703,10 @@ fn sweep(args: SweepArgs) -> Result<()> {
 
 fn export_mjcf(args: ExportMjcfArgs) -> Result<()> {
     let loaded = LoadedScenario::load(&args.scenario)?;
-    let s = &loaded.scenario;
-    let robot = mjslam::robot::RobotDescription::load(&loaded.robot_path)?;
-    let lidar = mjslam::hw::lidar::Lidar::new(&s.lidar, mjslam::hw::noise_rng(s.seed, 0));
-    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let glass = mjslam::sim::export_mjcf(
-        &loaded.world_path,
-        &robot,
-        &s.perturbation,
-        s.physics.timestep,
-        &mjslam::sim::mjcf::LidarRing {
-            start: s.start,
-            bearings: lidar.bearings(),
-        },
-        &args.out,
-    )?;
-    let n = lidar.bearings().len();
-    println!(
-        "wrote {}: {} with the robot {} at ({}, {}, {} rad); its lidar {} rangefinders {}..{} \
-         (one per beam, along the site's z axis, distance in m or -1 for no hit; mjslam's scan \
-         reports returns outside [{}, {}] m as +inf and adds its noise)",
-        args.out.display(),
-        loaded.world_path.display(),
-        loaded.robot_path.display(),
-        s.start[0],
-        s.start[1],
-        s.start[2],
-        n,
-        mjslam::sim::mjcf::beam_name(0),
-        mjslam::sim::mjcf::beam_name(n.saturating_sub(1)),
-        s.lidar.min_range,
-        s.lidar.max_range
-    );
-    println!(
-        "open it with: python -m mujoco.viewer --mjcf {}",
-        args.out.display()
-    );
-    if !glass.is_empty() {
-        eprintln!(
-            "note: the world's glass geoms ({}) are invisible to mjslam's lidar but not to MuJoCo's \
-             rangefinders, which read every visible geom outside the lidar's body",
-            glass.join(", ")
-        );
-    }
-    if s.lidar.skew {
-        eprintln!(
-            "note: the scenario's lidar is rotating (lidar.skew): mjslam casts each beam at its \
-             own instant, MuJoCo's sensors read every beam at once"
-        );
+    let exported = mjslam::mission::export_mjcf(&loaded, &args.out)?;
+    println!("{}", exported.lines.join("\n"));
+    for note in &exported.notes {
+        eprintln!("note: {note}");
     }
     Ok(())
 }
@@ -779,7 +733,7 @@ fn writable_folder(dir: &std::path::Path) -> Result<()> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    mjslam::sim::route_mujoco_messages();
+    mjslam::mission::route_mujoco_messages();
     let result = match cli.command {
         Command::Run(args) => run(args),
         Command::Sweep(args) => sweep(args),

@@ -26,6 +26,7 @@ use crate::perception::front::{FrontEnd, OdometryTrail};
 use crate::robot::RobotDescription;
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
+pub use crate::sim::route_mujoco_messages;
 use crate::sim::{Labeller, World};
 use crate::truth::{BeamTruth, GroundTruth, ObservationTruth};
 
@@ -74,8 +75,11 @@ struct Motion {
 
 /// A mission ready to run.
 pub struct Mission {
+    /// The scenario as loaded (with any overrides applied).
     pub scenario: LoadedScenario,
+    /// The robot as its URDF describes it (what the estimator believes; the true robot is this with the scenario's `[perturbation]`).
     pub robot: RobotDescription,
+    /// The MuJoCo world the robot drives in.
     pub world: World,
     encoders: Encoders,
     odometry: Odometry,
@@ -491,6 +495,77 @@ impl Mission {
         self.world.set_command(cmd);
         true
     }
+}
+
+/// What [`export_mjcf`] wrote, and what a user of the file should know.
+pub struct Exported {
+    /// What was written, and how to open it.
+    pub lines: Vec<String>,
+    /// Where MuJoCo's rangefinders differ from mjslam's lidar for this scenario.
+    pub notes: Vec<String>,
+}
+
+/// Writes the scenario's composed model (its world, the robot as the URDF and the scenario's
+/// perturbation make it, the lidar as a ring of MuJoCo rangefinders) as one MJCF file at `out`
+/// (`mjslam export-mjcf`).
+pub fn export_mjcf(loaded: &LoadedScenario, out: &std::path::Path) -> Result<Exported> {
+    use anyhow::Context;
+    let s = &loaded.scenario;
+    let robot = RobotDescription::load(&loaded.robot_path)?;
+    let lidar = Lidar::new(&s.lidar, noise_rng(s.seed, 0));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let glass = crate::sim::export_mjcf(
+        &loaded.world_path,
+        &robot,
+        &s.perturbation,
+        s.physics.timestep,
+        &crate::sim::mjcf::LidarRing {
+            start: s.start,
+            bearings: lidar.bearings(),
+        },
+        out,
+    )?;
+    let n = lidar.bearings().len();
+    let lines = vec![
+        format!(
+            "wrote {}: {} with the robot {} at ({}, {}, {} rad); its lidar {} rangefinders {}..{} \
+             (one per beam, along the site's z axis, distance in m or -1 for no hit; mjslam's scan \
+             reports returns outside [{}, {}] m as +inf and adds its noise)",
+            out.display(),
+            loaded.world_path.display(),
+            loaded.robot_path.display(),
+            s.start[0],
+            s.start[1],
+            s.start[2],
+            n,
+            crate::sim::mjcf::beam_name(0),
+            crate::sim::mjcf::beam_name(n.saturating_sub(1)),
+            s.lidar.min_range,
+            s.lidar.max_range
+        ),
+        format!(
+            "open it with: python -m mujoco.viewer --mjcf {}",
+            out.display()
+        ),
+    ];
+    let mut notes = Vec::new();
+    if !glass.is_empty() {
+        notes.push(format!(
+            "the world's glass geoms ({}) are invisible to mjslam's lidar but not to MuJoCo's \
+             rangefinders, which read every visible geom outside the lidar's body",
+            glass.join(", ")
+        ));
+    }
+    if s.lidar.skew {
+        notes.push(
+            "the scenario's lidar is rotating (lidar.skew): mjslam casts each beam at its own \
+             instant, MuJoCo's sensors read every beam at once"
+                .to_owned(),
+        );
+    }
+    Ok(Exported { lines, notes })
 }
 
 #[cfg(test)]

@@ -7,8 +7,11 @@ use serde::{Deserialize, Serialize};
 /// Cumulative encoder counts of both wheels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct WheelTicks {
+    /// Time of the reading, ns.
     pub stamp_ns: u64,
+    /// Cumulative ticks of the left wheel since the start.
     pub left: i64,
+    /// Cumulative ticks of the right wheel.
     pub right: i64,
 }
 
@@ -18,8 +21,11 @@ pub struct WheelTicks {
 /// (`hw::odometry::increments_from_poses`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OdometryPose {
+    /// Time of the message's header, ns.
     pub stamp_ns: u64,
+    /// The pose in the odometry frame (m, rad).
     pub pose: crate::geometry::Pose2,
+    /// The twist's covariance (x, y, yaw; per s²), row-major 3×3.
     pub twist_covariance: [[f64; 3]; 3],
 }
 
@@ -31,9 +37,13 @@ pub struct OdometryDelta {
     pub start_ns: u64,
     /// Time of the later reading.
     pub stamp_ns: u64,
+    /// Forward motion, m.
     pub dx: f64,
+    /// Sideways motion (left positive), m.
     pub dy: f64,
+    /// Rotation, rad.
     pub dtheta: f64,
+    /// Row-major 3×3 covariance of (Δx, Δy, Δθ).
     pub covariance: [[f64; 3]; 3],
 }
 
@@ -46,11 +56,17 @@ pub struct OdometryDelta {
 /// return was lost (a dropout).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LaserScan {
+    /// Time of the first beam, ns.
     pub stamp_ns: u64,
+    /// Bearing of the first beam in the sensor frame, rad.
     pub angle_min: f64,
+    /// Bearing step between beams, rad.
     pub angle_increment: f64,
+    /// Shortest range the lidar reports, m.
     pub range_min: f64,
+    /// Longest range the lidar reports, m.
     pub range_max: f64,
+    /// One range per beam, m (`+inf`: no hit; `NaN`: a lost return).
     pub ranges: Vec<f64>,
     /// Time between beams, s (0: an instant scan).
     #[serde(default)]
@@ -104,7 +120,9 @@ impl LaserScan {
 /// Left and right wheel angular-velocity commands, rad/s.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct WheelCommand {
+    /// Left wheel, rad/s.
     pub left: f64,
+    /// Right wheel, rad/s.
     pub right: f64,
 }
 
@@ -112,8 +130,11 @@ pub struct WheelCommand {
 /// their covariance (row-major 2×2, order range, bearing; m and rad).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PointObs {
+    /// Distance to the mark's centre, m.
     pub range: f64,
+    /// Bearing of the centre in the sensor frame, rad.
     pub bearing: f64,
+    /// Row-major 2×2 covariance of (range, bearing).
     pub covariance: [[f64; 2]; 2],
     /// The mark's identity when marks are distinguishable (the lecture's "different colours");
     /// `None` when correspondence is unknown.
@@ -179,8 +200,11 @@ impl SharedError {
 /// The marks found in one scan, taken at `stamp_ns` by a sensor at `sensor` in the robot frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PointScan {
+    /// Time the marks are observed at, ns (a de-skewed scan's reference instant).
     pub stamp_ns: u64,
+    /// The lidar's mount in the robot frame.
     pub sensor: crate::geometry::Pose2,
+    /// The marks, in detection order.
     pub marks: Vec<PointObs>,
 }
 
@@ -189,10 +213,15 @@ pub struct PointScan {
 /// (the first and last of its returns projected on the line), m.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LineObs {
+    /// Distance from the sensor to the line, m (≥ 0).
     pub rho: f64,
+    /// Direction of the line's normal in the sensor frame, rad.
     pub alpha: f64,
+    /// Row-major 2×2 covariance of (ρ, α).
     pub covariance: [[f64; 2]; 2],
+    /// The segment's first end point in the sensor frame, m.
     pub start: [f64; 2],
+    /// The segment's last end point, m.
     pub end: [f64; 2],
     /// In a de-skewed scan, the error this observation shares with the scan's others.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -202,8 +231,11 @@ pub struct LineObs {
 /// The lines found in one scan, taken at `stamp_ns` by a sensor at `sensor` in the robot frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LineScan {
+    /// Time the lines are observed at, ns (a de-skewed scan's reference instant).
     pub stamp_ns: u64,
+    /// The lidar's mount in the robot frame.
     pub sensor: crate::geometry::Pose2,
+    /// The lines, in extraction order.
     pub lines: Vec<LineObs>,
 }
 
@@ -213,14 +245,28 @@ pub struct LineScan {
 #[serde(rename_all = "snake_case", tag = "decision")]
 pub enum Outcome {
     /// Associated with the feature and used in an update with this NIS (νᵀS⁻¹ν).
-    Updated { feature: u64, nis: f64 },
+    Updated {
+        /// The feature's uid.
+        feature: u64,
+        /// The update's NIS.
+        nis: f64,
+    },
     /// Associated with a feature not yet confirmed (`min_observations`): counted, not used.
-    Counted { feature: u64 },
+    Counted {
+        /// The feature's uid.
+        feature: u64,
+    },
     /// Started a new feature.
-    New { feature: u64 },
+    New {
+        /// The new feature's uid.
+        feature: u64,
+    },
     /// Associated with the feature, but the update was refused: its innovation covariance S was
     /// not positive definite. Nothing changed.
-    Rejected { feature: u64 },
+    Rejected {
+        /// The feature's uid.
+        feature: u64,
+    },
     /// Points: between the association gate and the new-feature gate, or lost a contest for a
     /// feature to a closer observation of the same scan. Lines: between the line gates.
     /// Localization: matched no map line.
@@ -284,8 +330,11 @@ pub mod limits {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{field}: expected {expected}, found {found}")]
 pub struct Invalid {
+    /// The message's field, e.g. `ranges[3]`.
     pub field: String,
+    /// What the bounds allow.
     pub expected: String,
+    /// What the message holds.
     pub found: String,
 }
 

@@ -17,6 +17,10 @@
 //! ground) are the URDF's: [`crate::robot`]; what may enter the estimator from any source:
 //! [`crate::msg::limits`].
 
+// Not all of this module's public items are documented yet (the library surface's docs are
+// being filled in, module by module: issue "One way in").
+#![allow(missing_docs)]
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};

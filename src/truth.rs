@@ -11,6 +11,7 @@ use crate::geometry::{Pose2, line_coordinate, normalize_line, wrap_angle};
 /// The simulator's truth about the robot at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GroundTruth {
+    /// Time, ns.
     pub stamp_ns: u64,
     /// Planar pose of the base (axle midpoint) in the world.
     pub pose: Pose2,
@@ -51,13 +52,16 @@ pub struct BeamTruth {
 pub struct TrueFace {
     /// `geom.+x`, `geom.-y`, …: the geom's name and the face's outward axis.
     pub name: String,
+    /// The face's first corner in the world, m.
     pub start: [f64; 2],
+    /// Its other corner, m.
     pub end: [f64; 2],
     /// The outward unit normal.
     pub normal: [f64; 2],
 }
 
 impl TrueFace {
+    /// The face's length, m.
     pub fn length(&self) -> f64 {
         (self.end[0] - self.start[0]).hypot(self.end[1] - self.start[1])
     }
@@ -82,7 +86,9 @@ impl TrueFace {
 pub struct TrueLine {
     /// The first face's name, e.g. `wall_north.-y`.
     pub name: String,
+    /// Distance of the line from the world's origin, m (≥ 0).
     pub rho: f64,
+    /// Direction of its normal in the world, rad.
     pub phi: f64,
     /// The faces on it.
     pub faces: Vec<TrueFace>,
@@ -142,6 +148,7 @@ pub fn group_faces(faces: &[TrueFace]) -> (Vec<TrueLine>, Vec<usize>) {
 pub struct TrueMap {
     /// Pole name → (x, y), m.
     pub marks: BTreeMap<String, [f64; 2]>,
+    /// The world's lines (walls and box faces merged where collinear).
     pub lines: Vec<TrueLine>,
 }
 
@@ -150,7 +157,10 @@ pub struct TrueMap {
 /// true line's name for a line; none when a detection has no single true origin.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ObservationTruth {
+    /// Time of the scan, ns.
     pub stamp_ns: u64,
+    /// Each mark's true pole, in the observations' order.
     pub marks: Vec<Option<String>>,
+    /// Each line's true line, in the observations' order.
     pub lines: Vec<Option<String>>,
 }

@@ -248,3 +248,89 @@ fn no_tracked_file_refers_to_a_folder_outside_the_repository() {
         found.join("\n")
     );
 }
+
+/// The library's surface: the modules `lib.rs` documents. The others are `#[doc(hidden)]`,
+/// public for the tests only.
+const SURFACE: &[&str] = &[
+    "estimate",
+    "estimator",
+    "eval",
+    "geometry",
+    "log",
+    "mission",
+    "msg",
+    "outputs",
+    "replay",
+    "run",
+    "scenario",
+    "source",
+    "truth",
+];
+
+/// The modules `lib.rs` declares, each with whether it is hidden from the documentation.
+fn declared_modules() -> Vec<(String, bool)> {
+    let lib = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("src/lib.rs"))
+        .expect("readable lib.rs");
+    let mut hidden_next = false;
+    let mut out = Vec::new();
+    for line in lib.lines().map(str::trim) {
+        if line == "#[doc(hidden)]" {
+            hidden_next = true;
+        } else if let Some(name) = line
+            .strip_prefix("pub mod ")
+            .and_then(|r| r.strip_suffix(';'))
+        {
+            out.push((name.to_owned(), hidden_next));
+            hidden_next = false;
+        } else if !line.is_empty() && !line.starts_with("//") {
+            hidden_next = false;
+        }
+    }
+    out
+}
+
+/// `main.rs` is a thin command line over the library's surface: every `mjslam::…` path it
+/// names is into a documented module (or a re-export at the crate's root), none into the
+/// hidden inner parts; and what `lib.rs` hides is exactly what is not in [`SURFACE`].
+#[test]
+fn the_command_line_uses_only_the_librarys_documented_surface() {
+    let declared = declared_modules();
+    assert!(
+        declared.len() >= 15,
+        "lib.rs modules not found: {declared:?}"
+    );
+    for (name, hidden) in &declared {
+        assert_eq!(
+            *hidden,
+            !SURFACE.contains(&name.as_str()),
+            "src/lib.rs: `{name}` is {}: SURFACE and lib.rs disagree",
+            if *hidden { "hidden" } else { "documented" }
+        );
+    }
+    let modules: Vec<&str> = declared.iter().map(|(n, _)| n.as_str()).collect();
+    let main = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/main.rs");
+    let text = std::fs::read_to_string(&main).expect("readable main.rs");
+    let mut uses = 0;
+    let mut broken = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let code = line.split("//").next().unwrap_or("");
+        for (i, _) in code.match_indices("mjslam::") {
+            let name: String = code[i + "mjslam::".len()..]
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            uses += 1;
+            if modules.contains(&name.as_str()) && !SURFACE.contains(&name.as_str()) {
+                broken.push(format!(
+                    "src/main.rs:{}: uses `mjslam::{name}`, a hidden inner module",
+                    k + 1
+                ));
+            }
+        }
+    }
+    assert!(
+        uses > 20,
+        "only {uses} mjslam:: paths in main.rs: the scan is broken"
+    );
+    assert!(broken.is_empty(), "\n{}", broken.join("\n"));
+}

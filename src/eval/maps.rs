@@ -14,6 +14,7 @@ pub struct MapComparison {
     pub common: usize,
     /// RMS and largest distance between the two positions, m.
     pub rms: f64,
+    /// Largest distance between the two positions, m.
     pub max: f64,
     /// RMS distance after the rigid motion (rotation and translation, least squares) that
     /// best lays the filter's map onto the reference, m: the map's shape apart from where its

@@ -66,6 +66,7 @@ pub fn ate_rmse(estimate: &[Pose2], truth: &[Pose2]) -> f64 {
 pub struct Rpe {
     /// Δ, m.
     pub delta: f64,
+    /// Pose pairs Δ apart along the true path that the errors are over.
     pub pairs: usize,
     /// RMSE of the relative translation error, m.
     pub translation: f64,
@@ -237,6 +238,7 @@ impl Record {
         self.slam_errors.rmse()
     }
 
+    /// ATE RMSE of dead reckoning (the odometry alone), m.
     pub fn odometry_ate(&self) -> f64 {
         self.odometry_errors.rmse()
     }
@@ -347,6 +349,7 @@ impl Record {
             .collect()
     }
 
+    /// Mean distance of the mapped point features from their true marks, m ([`Self::map_errors`]; 0 without any).
     pub fn mean_map_error(&self) -> f64 {
         let e = self.map_errors();
         if e.is_empty() {

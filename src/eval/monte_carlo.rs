@@ -7,6 +7,10 @@
 //! alone (`mjslam run … --seed S`). Results are gathered in run order, so a report does not
 //! depend on how many threads produced it.
 
+// Not all of this module's public items are documented yet (the library surface's docs are
+// being filled in, module by module: issue "One way in").
+#![allow(missing_docs)]
+
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 

@@ -2,6 +2,10 @@
 //! min_observations, one run per cell, scored as the lab scores it ("bad lines": lines that
 //! stand for no wall, plus every copy of a wall beyond the first).
 
+// Not all of this module's public items are documented yet (the library surface's docs are
+// being filled in, module by module: issue "One way in").
+#![allow(missing_docs)]
+
 use std::fmt::Write as _;
 
 use rayon::prelude::*;

@@ -122,6 +122,46 @@ pub fn associate(
     out
 }
 
+/// Scores an `estimate` (TUM poses, s) against the `truth` (ns; `truth_name` names it): the ATE over the poses paired
+/// within `max_dt` s (no alignment: the map frame is the start frame) and the RPE over each
+/// path length of `deltas`, as `mjslam score` prints them. An error when no pose pairs.
+pub fn score(
+    estimate: &[(f64, Pose2)],
+    truth: &[(u64, Pose2)],
+    truth_name: &str,
+    max_dt: f64,
+    deltas: &[f64],
+) -> std::result::Result<String, String> {
+    let pairs = associate(truth, estimate, max_dt);
+    if pairs.is_empty() {
+        return Err(format!(
+            "none of its {} poses is within {max_dt} s of a true pose of {truth_name} ({} of them, t = {:.3}–{:.3} s)",
+            estimate.len(),
+            truth.len(),
+            truth.first().map_or(0.0, |t| t.0 as f64 * 1e-9),
+            truth.last().map_or(0.0, |t| t.0 as f64 * 1e-9)
+        ));
+    }
+    let (est, tru): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
+    let mut lines = vec![format!(
+        "ATE RMSE             {:.6} m over {} poses ({} of {} estimated poses paired within {max_dt} s; no alignment: the map frame is the start frame)",
+        super::ate_rmse(&est, &tru),
+        est.len(),
+        est.len(),
+        estimate.len(),
+    )];
+    for &delta in deltas {
+        lines.push(match super::rpe(&est, &tru, delta) {
+            Some(e) => format!(
+                "RPE over {delta} m       translation {:.6} m, rotation {:.6} rad over {} pairs (evo_rpe --delta {delta} --delta_unit m --pairs_from_reference)",
+                e.translation, e.rotation, e.pairs
+            ),
+            None => format!("RPE over {delta} m       none: the true path is shorter than {delta} m"),
+        });
+    }
+    Ok(lines.join("\n"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,44 +215,4 @@ mod tests {
         assert_eq!(pairs[0].1.x, 0.0);
         assert_eq!(pairs[1].1.x, 3.0);
     }
-}
-
-/// Scores an `estimate` (TUM poses, s) against the `truth` (ns; `truth_name` names it): the ATE over the poses paired
-/// within `max_dt` s (no alignment: the map frame is the start frame) and the RPE over each
-/// path length of `deltas`, as `mjslam score` prints them. An error when no pose pairs.
-pub fn score(
-    estimate: &[(f64, Pose2)],
-    truth: &[(u64, Pose2)],
-    truth_name: &str,
-    max_dt: f64,
-    deltas: &[f64],
-) -> std::result::Result<String, String> {
-    let pairs = associate(truth, estimate, max_dt);
-    if pairs.is_empty() {
-        return Err(format!(
-            "none of its {} poses is within {max_dt} s of a true pose of {truth_name} ({} of them, t = {:.3}–{:.3} s)",
-            estimate.len(),
-            truth.len(),
-            truth.first().map_or(0.0, |t| t.0 as f64 * 1e-9),
-            truth.last().map_or(0.0, |t| t.0 as f64 * 1e-9)
-        ));
-    }
-    let (est, tru): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
-    let mut lines = vec![format!(
-        "ATE RMSE             {:.6} m over {} poses ({} of {} estimated poses paired within {max_dt} s; no alignment: the map frame is the start frame)",
-        super::ate_rmse(&est, &tru),
-        est.len(),
-        est.len(),
-        estimate.len(),
-    )];
-    for &delta in deltas {
-        lines.push(match super::rpe(&est, &tru, delta) {
-            Some(e) => format!(
-                "RPE over {delta} m       translation {:.6} m, rotation {:.6} rad over {} pairs (evo_rpe --delta {delta} --delta_unit m --pairs_from_reference)",
-                e.translation, e.rotation, e.pairs
-            ),
-            None => format!("RPE over {delta} m       none: the true path is shorter than {delta} m"),
-        });
-    }
-    Ok(lines.join("\n"))
 }

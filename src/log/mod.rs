@@ -76,8 +76,11 @@ impl Logs {
 /// serde form reads the JSON of logs written before 2026-12-21.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OdometryRecord {
+    /// Time of the reading, ns.
     pub stamp_ns: u64,
+    /// The increment since the previous reading (none at the first).
     pub delta: Option<OdometryDelta>,
+    /// The odometry-only pose after it.
     pub pose: Pose2,
 }
 

@@ -48,11 +48,31 @@
 //! and a crash (not an interrupt, which finishes the file) loses at most the last [`CUT_S`]
 //! simulated seconds of it.
 
+// Not all of this module's public items are documented yet (the library surface's docs are
+// being filled in, module by module: issue "One way in").
+#![allow(missing_docs)]
+
 use std::net::ToSocketAddrs;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+
+/// Rerun's SDK under the names of the `rerun` facade crate, which is not a dependency: the
+/// facade's other parts (the client of rerun's data platform with its authentication, the chunk
+/// store, the entity database: ~70 crates) are nothing a writer of recordings uses. The SDK is
+/// the facade's `sdk` feature, the same crates at the same version (0.36.3).
+mod rerun {
+    pub use re_sdk::{
+        AsComponents, RecordingStream, RecordingStreamBuilder, RecordingStreamError,
+        RecordingStreamResult, SerializedComponentBatch, SerializedComponentColumn, SpawnOptions,
+        blueprint, external, log, sink, spawn,
+    };
+    pub use re_sdk_types::archetypes::{LineStrips2D, Points2D, Scalars, SeriesLines, Transform3D};
+    pub use re_sdk_types::components::Radius;
+    pub use re_sdk_types::datatypes::{Angle, RotationAxisAngle};
+}
+
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{Blueprint, BlueprintActivation, Horizontal, Spatial2DView, TimePanel};
 use rerun::blueprint::{BlueprintPanel, SelectionPanel, TimeSeriesView, Vertical};

@@ -19,7 +19,9 @@ use crate::truth::{ObservationTruth, TrueMap};
 /// Which topics of a bag to read.
 #[derive(Debug, Clone)]
 pub struct Topics {
+    /// The `sensor_msgs/msg/LaserScan` topic.
     pub scan: String,
+    /// The `nav_msgs/msg/Odometry` topic.
     pub odometry: String,
 }
 
@@ -30,13 +32,16 @@ pub struct BagRun {
     /// Odometry messages, and how many of their increments took the scenario's odometry
     /// model's covariance (the bag's was missing or implausible).
     pub readings: usize,
+    /// Increments whose covariance is the scenario's odometry model's.
     pub modelled: usize,
     /// Scans, and how many were de-skewed.
     pub scans: usize,
+    /// Scans de-skewed (a rotating lidar's, with `[perception] deskew`).
     pub deskewed: usize,
     /// The scans' frame, and whether the laser's mount came from the bag's `/tf_static` (else
     /// from the scenario's robot).
     pub scan_frame: String,
+    /// Whether the laser's mount came from `/tf_static` (else from the scenario's robot).
     pub mount_from_tf: bool,
     /// Wall time of the filter, s.
     pub seconds: f64,

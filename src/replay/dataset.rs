@@ -30,8 +30,11 @@ pub fn settings(scenario: Option<crate::scenario::SlamSettings>) -> crate::scena
 
 /// A dataset filtered: the estimator after its last message, and what it was fed.
 pub struct Filtered {
+    /// The estimator after the last message.
     pub estimator: crate::estimator::Estimator,
+    /// Odometry increments predicted with.
     pub predictions: usize,
+    /// Sightings observed.
     pub sightings: usize,
     /// Wall time of the filter, s.
     pub seconds: f64,
@@ -99,8 +102,11 @@ pub struct Options {
 
 /// A dataset replayed: the summary's lines, warnings, and the files written.
 pub struct DatasetRun {
+    /// The summary, a line each.
     pub lines: Vec<String>,
+    /// What the user should know (e.g. the batch did not converge).
     pub warnings: Vec<String>,
+    /// The files written into the output folder.
     pub wrote: Vec<&'static str>,
 }
 

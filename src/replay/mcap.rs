@@ -28,6 +28,7 @@ use crate::truth::ObservationTruth;
 
 /// What a replay produced.
 pub struct Replay {
+    /// The replayed run's summary (against the log's truth).
     pub summary: Summary,
     /// The replayed estimate, one per SLAM step (empty unless kept: [`replay_with`]).
     pub steps: Vec<Step>,
@@ -50,6 +51,7 @@ pub struct Replay {
 pub struct Comparison {
     /// SLAM steps replayed, and recorded in the log.
     pub replayed: usize,
+    /// SLAM steps the log recorded.
     pub recorded: usize,
     /// Recorded steps whose replayed step differs (pose, covariance, or the map where the log
     /// has it).

@@ -28,6 +28,7 @@ pub trait Sink {
     fn true_pose(&mut self, _stamp_ns: u64, _pose: &Pose2) {}
     /// Where the world's walkers are (at the lidar's rate, in a world that has any).
     fn walkers(&mut self, _stamp_ns: u64, _walkers: &[crate::truth::WalkerTruth]) {}
+    /// Each encoder reading's cumulative ticks.
     fn wheel_ticks(&mut self, _ticks: &WheelTicks) {}
     /// Every encoder reading: the increment since the previous one (none at the first) and the
     /// odometry-only pose after it.
@@ -74,20 +75,30 @@ pub trait Sink {
 pub enum Message {
     /// [`Sink::truth`] and [`Sink::true_pose`].
     Truth,
+    /// [`Sink::walkers`].
     Walkers,
+    /// [`Sink::wheel_ticks`].
     WheelTicks,
+    /// [`Sink::odometry`].
     Odometry,
+    /// [`Sink::slam_pose`].
     SlamPose,
+    /// [`Sink::scan`]'s scan.
     Scan,
     /// The per-beam truth [`Sink::scan`] gets beside its scan.
     BeamTruth,
+    /// [`Sink::marks`].
     Marks,
+    /// [`Sink::lines`].
     Lines,
+    /// [`Sink::observation_truth`].
     ObservationTruth,
+    /// [`Sink::slam_step`].
     SlamStep,
 }
 
 impl Message {
+    /// Every kind, in declaration order.
     pub const ALL: [Message; 11] = [
         Message::Truth,
         Message::Walkers,
@@ -110,6 +121,7 @@ impl Sink for NoSink {}
 /// Hands everything to every sink it holds.
 #[derive(Default)]
 pub struct Tee {
+    /// The sinks, each handed every message in turn.
     pub sinks: Vec<Box<dyn Sink>>,
 }
 
@@ -193,6 +205,7 @@ pub struct RunStart {
     pub scenario_toml: String,
     /// Where the scenario came from.
     pub scenario_path: String,
+    /// The robot's start pose in the world (the map frame's origin for the estimate).
     pub start: Pose2,
     /// The lidar in the robot frame.
     pub sensor: Pose2,
@@ -209,16 +222,23 @@ pub struct RunStart {
 pub struct RunEnd {
     /// Distance the robot truly drove, m.
     pub distance: f64,
+    /// Simulated time at the end, s.
     pub sim_time: f64,
+    /// Physics steps taken.
     pub steps: u64,
+    /// Waypoints the follower reached (over every lap).
     pub waypoints_reached: u64,
+    /// Whether the route was driven to its end.
     pub route_done: bool,
+    /// The robot's true pose at the end.
     pub final_truth: Pose2,
+    /// The odometry-only pose at the end.
     pub final_odometry: Pose2,
     /// Largest chassis tilt seen, rad.
     pub max_tilt: f64,
     /// MuJoCo warnings raised, (kind, count).
     pub warnings: Vec<(String, i32)>,
+    /// Whether the run was stopped early (a signal, or a log cut short).
     pub interrupted: bool,
 }
 
@@ -239,8 +259,11 @@ pub struct Record {
     pub truth_known: bool,
     /// History: the encoder readings' stamps and the three paths at each.
     pub stamps_ns: Vec<u64>,
+    /// History: the true path.
     pub truth: Vec<Pose2>,
+    /// History: the odometry path.
     pub odometry: Vec<Pose2>,
+    /// History: the SLAM path (each encoder reading's prediction or update).
     pub slam: Vec<Pose2>,
     /// History: one per scan, in order, without the map: each step's `features` and
     /// `metrics.feature_sigma_before` are empty here (the logs and sinks get them whole).
@@ -272,6 +295,7 @@ pub struct Record {
     pub last: Option<[Pose2; 3]>,
     /// ATE of the SLAM and the odometry paths, over every encoder reading.
     pub slam_errors: tally::PathErrors,
+    /// ATE of the odometry path.
     pub odometry_errors: tally::PathErrors,
     /// The SLAM path's RPE over 1 m and 5 m of true path.
     pub rpe: [tally::RelativeErrors; 2],
@@ -427,7 +451,9 @@ impl Record {
 /// What a run reports at the end.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Summary {
+    /// How the run ended.
     pub end: RunEnd,
+    /// Wall time of the run, s.
     pub wall_time: f64,
     /// The SLAM run's record, when the scenario has a `[slam]` table.
     pub slam: Option<Record>,
@@ -439,8 +465,11 @@ pub struct Summary {
 /// total wall time (association, updates, augmentation; not perception), s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepTime {
+    /// The smallest map size of the bin.
     pub from: usize,
+    /// Steps taken with a map of that size.
     pub steps: u64,
+    /// Their total wall time, s.
     pub seconds: f64,
 }
 
@@ -468,6 +497,7 @@ impl Summary {
         .map(|(name, _)| name)
     }
 
+    /// Simulated seconds per wall-clock second.
     pub fn real_time_factor(&self) -> f64 {
         self.end.sim_time / self.wall_time.max(1e-9)
     }

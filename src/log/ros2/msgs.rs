@@ -3,6 +3,10 @@
 //! themselves, as the MCAP's `ros2msg` schemas carry them, are in `msgs/*.msg` (written by
 //! `scripts/gen-ros2-msgs` from the ROS 2 Humble type store of `rosbags`).
 
+// The fields are the ROS 2 messages' own, in their `.msg` order and under their names; their
+// meaning is the ROS 2 definition's (`msgs/*.msg`).
+#![allow(missing_docs)]
+
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
 
