@@ -503,7 +503,7 @@ fn score(args: ScoreArgs) -> Result<()> {
         anyhow::bail!("--delta: expected path lengths above 0 m, found {bad:?}");
     }
     let estimate = mjslam::eval::tum::read_tum(&args.trajectory)?;
-    let truth = mjslam::replay::mcap::true_path(&args.log)?;
+    let truth = mjslam::source::mcap::true_path(&args.log)?;
     let log = args.log.display().to_string();
     let scored = mjslam::eval::tum::score(&estimate, &truth, &log, args.max_dt, &args.delta)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.trajectory.display()))?;

@@ -52,7 +52,12 @@ const ALLOWED: &[(&str, &[&str])] = &[
         "log",
         &["geometry", "msg", "truth", "estimate", "run", "scenario"],
     ),
-    ("source", &["geometry", "msg", "log"]),
+    (
+        "source",
+        &[
+            "geometry", "msg", "truth", "estimate", "run", "scenario", "log",
+        ],
+    ),
     (
         "replay",
         &[

@@ -231,6 +231,29 @@ fn malformed_datasets_are_one_line_errors_naming_file_and_line() {
         );
         assert_eq!(msg.lines().count(), 1, "{msg}");
     }
+    // The error is typed: the file, the line and the field a program can act on.
+    let e = dataset::parse(
+        "# mjslam dataset 1\nODOM 1 0.1 0 0 1 0 0 1 0 1\nODOM 2 1e308 0 0 1 0 0 1 0 1\n",
+        Path::new("bad.txt"),
+    )
+    .unwrap_err();
+    assert_eq!(e.file, Path::new("bad.txt"));
+    assert!(
+        matches!(&e.place, mjslam::source::Place::Line { number: 3, text } if text.starts_with("ODOM 2 1e308")),
+        "{:?}",
+        e.place
+    );
+    assert!(
+        matches!(&e.problem, mjslam::source::Problem::Invalid(i) if i.field == "dx" && i.found == "1e308"),
+        "{:?}",
+        e.problem
+    );
+    let missing = dataset::read(Path::new("no/such/dataset.txt")).unwrap_err();
+    assert!(
+        matches!(&missing.problem, mjslam::source::Problem::Read(io) if io.kind() == std::io::ErrorKind::NotFound)
+            && missing.to_string().starts_with("no/such/dataset.txt: "),
+        "{missing}"
+    );
 }
 
 /// Landmarks of the synthetic datasets below: 12 round the origin at 16 and 24 m.

@@ -826,6 +826,32 @@ fn a_log_with_json_odometry_from_before_the_protobuf_replays_bit_for_bit() {
             nan.display()
         )
     );
+    // The log as a source: its records up to the bad one, which is a typed error naming the
+    // file, the topic and the time.
+    let mut odometry = 0;
+    let mut error = None;
+    for r in mjslam::source::mcap::open(&nan).unwrap() {
+        match r {
+            Ok(mjslam::source::mcap::Record::Odometry(_)) => odometry += 1,
+            Ok(_) => {}
+            Err(e) => error = Some(e),
+        }
+    }
+    assert_eq!(odometry, 999);
+    let e = error.expect("the bad record is an error");
+    assert_eq!(e.file, nan);
+    assert_eq!(
+        e.place,
+        mjslam::source::Place::Message {
+            topic: topics::ODOMETRY.into(),
+            index: None,
+            log_time_ns: t
+        }
+    );
+    assert!(
+        matches!(&e.problem, mjslam::source::Problem::Format(s) if s.contains("delta.dy is NaN")),
+        "{e}"
+    );
 }
 
 #[test]

@@ -324,6 +324,14 @@ fn a_bag_without_the_topics_or_with_other_types_on_them_is_a_one_line_error() {
     );
     let e = replay(&[]);
     assert!(e.contains("b.mcap") && e.contains("--scenario"), "{e}");
+    // From the library, the same errors are typed: the file, the place, the problem.
+    let e = mjslam::source::ros2::read(&bag, "/scan", "/ground_truth/pose").unwrap_err();
+    assert!(
+        e.file == bag
+            && e.place == mjslam::source::Place::File
+            && matches!(&e.problem, mjslam::source::Problem::Format(s) if s.starts_with("/ground_truth/pose is of type")),
+        "{e:?}"
+    );
 }
 
 #[test]

@@ -14,7 +14,7 @@ use mjslam::run::Sink;
 
 /// The ATE of a TUM trajectory against a log's truth, as `score` computes it.
 fn score(log: &Path, trajectory: &Path) -> (f64, usize) {
-    let truth = mjslam::replay::mcap::true_path(log).unwrap();
+    let truth = mjslam::source::mcap::true_path(log).unwrap();
     let est = tum::read_tum(trajectory).unwrap();
     let (e, t): (Vec<Pose2>, Vec<Pose2>) = tum::associate(&truth, &est, 0.01).into_iter().unzip();
     (ate_rmse(&e, &t), e.len())

@@ -32,9 +32,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
-
-use super::Input;
+use super::{Error, Input, Place, Problem, clip};
 use crate::geometry::Pose2;
 use crate::msg::{OdometryDelta, PointObs, PointScan, limits};
 
@@ -49,14 +47,13 @@ pub struct Dataset {
 }
 
 /// Reads a dataset, telling the format by its first record (see the module's doc).
-pub fn read(path: &Path) -> Result<Dataset> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading the dataset {}", path.display()))?;
+pub fn read(path: &Path) -> std::result::Result<Dataset, Error> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
     parse(&text, path)
 }
 
 /// Parses a dataset's text (`path` names it in errors).
-pub fn parse(text: &str, path: &Path) -> Result<Dataset> {
+pub fn parse(text: &str, path: &Path) -> std::result::Result<Dataset, Error> {
     let mjslam = text
         .lines()
         .next()
@@ -67,20 +64,26 @@ pub fn parse(text: &str, path: &Path) -> Result<Dataset> {
         if line.is_empty() {
             continue;
         }
-        let at = || format!("{}:{}", path.display(), n + 1);
         let r = if mjslam {
             b.mjslam_line(line)
         } else {
             b.gtsam_line(line)
         };
-        r.with_context(|| format!("{}: `{}`", at(), clip(line)))?;
+        r.map_err(|problem| Error {
+            file: path.to_owned(),
+            place: Place::Line {
+                number: n + 1,
+                text: clip(line),
+            },
+            problem,
+        })?;
     }
     b.flush_scan();
     if b.events.is_empty() {
-        bail!(
-            "{}: no ODOMETRY/LANDMARK/BR (GTSAM) or ODOM/RB (mjslam) records",
-            path.display()
-        );
+        return Err(Error::file(
+            path,
+            "no ODOMETRY/LANDMARK/BR (GTSAM) or ODOM/RB (mjslam) records",
+        ));
     }
     Ok(Dataset {
         events: b.events,
@@ -88,12 +91,14 @@ pub fn parse(text: &str, path: &Path) -> Result<Dataset> {
     })
 }
 
-fn clip(s: &str) -> String {
-    if s.chars().count() > 60 {
-        format!("{}…", s.chars().take(60).collect::<String>())
-    } else {
-        s.to_owned()
-    }
+/// A line's result.
+type Result<T> = std::result::Result<T, Problem>;
+
+/// Returns a [`Problem::Format`] from the function.
+macro_rules! bail {
+    ($($t:tt)*) => {
+        return Err(Problem::Format(format!($($t)*)))
+    };
 }
 
 #[derive(Default)]
@@ -125,7 +130,7 @@ fn numbers(fields: &[&str], count: usize, what: &str) -> Result<Vec<f64>> {
 fn index(field: Option<&&str>, what: &str) -> Result<usize> {
     field
         .and_then(|f| f.parse::<usize>().ok())
-        .with_context(|| format!("expected {what} (a non-negative integer)"))
+        .ok_or_else(|| Problem::Format(format!("expected {what} (a non-negative integer)")))
 }
 
 fn seconds_to_ns(t: f64) -> Result<u64> {

@@ -5,9 +5,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
-
-use super::Input;
+use super::{Error, Input, Place, Problem};
 use crate::geometry::Pose2;
 use crate::log::ros2::msgs::{self, TfMessage, from_cdr};
 use crate::msg::{LaserScan, OdometryPose};
@@ -49,8 +47,8 @@ const LASER_SCAN: &str = "sensor_msgs/msg/LaserScan";
 const ODOMETRY: &str = "nav_msgs/msg/Odometry";
 
 /// Reads `scan_topic` and `odom_topic` of the bag at `path`.
-pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag> {
-    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+pub fn read(path: &Path, scan_topic: &str, odom_topic: &str) -> Result<Bag, Error> {
+    let file = std::fs::File::open(path).map_err(|e| Error::file(path, e))?;
     read_from(file, path, scan_topic, odom_topic)
 }
 
@@ -60,22 +58,25 @@ pub fn read_from(
     path: &Path,
     scan_topic: &str,
     odom_topic: &str,
-) -> Result<Bag> {
+) -> Result<Bag, Error> {
     use std::io::Read;
-    let at = path.display();
     let mut bytes = Vec::new();
     file.read_to_end(&mut bytes)
-        .with_context(|| format!("reading {at}"))?;
-    let stream =
-        mcap::MessageStream::new(&bytes).with_context(|| format!("{at}: not a readable MCAP"))?;
+        .map_err(|e| Error::file(path, e))?;
+    let stream = mcap::MessageStream::new(&bytes).map_err(|e| Error::file(path, e))?;
     let mut topics: std::collections::BTreeMap<String, String> = Default::default();
     let (mut odoms, mut scans) = (Vec::new(), Vec::new());
     let (mut scan_frame, mut base_frame) = (None::<String>, None::<String>);
     let mut statics: Vec<msgs::TransformStamped> = Vec::new();
     let mut run_start = None;
     for (k, m) in stream.enumerate() {
-        let m = m.with_context(|| format!("{at}: message {k}"))?;
+        let m = m.map_err(|e| Error::new(path, Place::Part(format!("message {k}")), e))?;
         let topic = m.channel.topic.as_str();
+        let place = || Place::Message {
+            topic: topic.to_owned(),
+            index: Some(k),
+            log_time_ns: m.log_time,
+        };
         let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
         topics
             .entry(topic.to_owned())
@@ -88,19 +89,29 @@ pub fn read_from(
                 ODOMETRY
             };
             if schema != expected {
-                bail!("{at}: {topic} is of type `{schema}`, expected `{expected}`");
+                return Err(Error::file(
+                    path,
+                    format!("{topic} is of type `{schema}`, expected `{expected}`"),
+                ));
             }
             if m.channel.message_encoding != "cdr" {
-                bail!(
-                    "{at}: {topic} is encoded as `{}`, expected `cdr` (a ROS 2 bag)",
-                    m.channel.message_encoding
-                );
+                return Err(Error::file(
+                    path,
+                    format!(
+                        "{topic} is encoded as `{}`, expected `cdr` (a ROS 2 bag)",
+                        m.channel.message_encoding
+                    ),
+                ));
             }
         }
         let bad = |e: cdr::Error| {
-            anyhow::anyhow!(
-                "{at}: {topic}, message {k} (log time {} ns): not a valid `{schema}` ({e})",
-                m.log_time
+            Error::new(
+                path,
+                place(),
+                Problem::Decode {
+                    schema: schema.to_owned(),
+                    reason: e.to_string(),
+                },
             )
         };
         if topic == odom_topic {
@@ -108,14 +119,9 @@ pub fn read_from(
             base_frame.get_or_insert_with(|| o.child_frame_id.clone());
             let p = &o.pose.pose;
             let pose = Pose2::new(p.position.x, p.position.y, p.orientation.to_yaw());
-            crate::msg::check_pose("pose.pose", &pose).map_err(|e| {
-                anyhow::anyhow!(
-                    "{at}: {topic}, message {k} (log time {} ns): {e}",
-                    m.log_time
-                )
-            })?;
+            crate::msg::check_pose("pose.pose", &pose).map_err(|e| Error::new(path, place(), e))?;
             odoms.push((
-                stamp(&o.header, topic, k, &at)?,
+                stamp(&o.header).map_err(|e| Error::new(path, place(), e))?,
                 OdometryPose {
                     stamp_ns: 0,
                     pose,
@@ -125,7 +131,7 @@ pub fn read_from(
         } else if topic == scan_topic {
             let s: msgs::LaserScan = from_cdr(&m.data).map_err(bad)?;
             scan_frame.get_or_insert_with(|| s.header.frame_id.clone());
-            let ns = stamp(&s.header, topic, k, &at)?;
+            let ns = stamp(&s.header).map_err(|e| Error::new(path, place(), e))?;
             let scan = LaserScan {
                 stamp_ns: ns,
                 angle_min: s.angle_min as f64,
@@ -149,12 +155,7 @@ pub fn read_from(
                 scan_time: s.scan_time as f64,
                 angles: None,
             };
-            scan.check().map_err(|e| {
-                anyhow::anyhow!(
-                    "{at}: {topic}, message {k} (log time {} ns): {e}",
-                    m.log_time
-                )
-            })?;
+            scan.check().map_err(|e| Error::new(path, place(), e))?;
             scans.push(scan);
         } else if topic == "/tf_static" && schema == "tf2_msgs/msg/TFMessage" {
             if let Ok(tf) = from_cdr::<TfMessage>(&m.data) {
@@ -175,14 +176,17 @@ pub fn read_from(
     };
     for (topic, n) in [(scan_topic, scans.len()), (odom_topic, odoms.len())] {
         if n == 0 {
-            bail!(
-                "{at}: no messages on {topic}; the bag has: {}",
-                if topics.is_empty() {
-                    "no messages".to_owned()
-                } else {
-                    listing()
-                }
-            );
+            return Err(Error::file(
+                path,
+                format!(
+                    "no messages on {topic}; the bag has: {}",
+                    if topics.is_empty() {
+                        "no messages".to_owned()
+                    } else {
+                        listing()
+                    }
+                ),
+            ));
         }
     }
     for (topic, stamps) in [
@@ -190,13 +194,17 @@ pub fn read_from(
         (scan_topic, scans.iter().map(|s| s.stamp_ns).collect()),
     ] {
         if let Some(i) = stamps.windows(2).position(|w| w[1] < w[0]) {
-            bail!(
-                "{at}: {topic}: message {} is stamped {:.9} s, before the one before it ({:.9} s): \
-                 expected stamps that do not go back",
-                i + 1,
-                stamps[i + 1] as f64 * 1e-9,
-                stamps[i] as f64 * 1e-9
-            );
+            return Err(Error::new(
+                path,
+                Place::Part(topic.to_owned()),
+                format!(
+                    "message {} is stamped {:.9} s, before the one before it ({:.9} s): \
+                     expected stamps that do not go back",
+                    i + 1,
+                    stamps[i + 1] as f64 * 1e-9,
+                    stamps[i] as f64 * 1e-9
+                ),
+            ));
         }
     }
     let scan_frame = scan_frame.unwrap_or_default();
@@ -226,13 +234,12 @@ pub fn read_from(
 }
 
 /// A header's stamp in ns; an error for a stamp before 1970.
-fn stamp(h: &msgs::Header, topic: &str, k: usize, at: &impl std::fmt::Display) -> Result<u64> {
+fn stamp(h: &msgs::Header) -> Result<u64, Problem> {
     let ns = h.stamp.ns();
     u64::try_from(ns).map_err(|_| {
-        anyhow::anyhow!(
-            "{at}: {topic}, message {k}: negative stamp {}.{:09} s",
-            h.stamp.sec,
-            h.stamp.nanosec
-        )
+        Problem::Format(format!(
+            "expected a stamp after 1970, found {}.{:09} s",
+            h.stamp.sec, h.stamp.nanosec
+        ))
     })
 }
