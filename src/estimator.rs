@@ -16,6 +16,7 @@ use crate::scenario::{self, Correspondence, Gate, InitializationMode, SlamMode};
 use crate::slam::{Gates, Initialization, Linearization, MapLine, Params, Slam};
 use crate::truth::{ObservationTruth, TrueMap};
 
+internal! {
 /// The filter's parameters from a scenario's `[slam]` table: the gates' probabilities turned
 /// into D² thresholds (χ²₂ quantiles).
 pub fn params(cfg: &scenario::SlamSettings) -> Params {
@@ -53,6 +54,7 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
         duplicate_gate: cfg.duplicate_confidence.map(|c| Gate::Probability(c).d2()),
         iterations: cfg.iterations,
     }
+}
 }
 
 /// SLAM plus its record.
@@ -123,9 +125,11 @@ impl Estimator {
         &self.cfg
     }
 
-    /// The filter itself (for checks of its covariance).
-    pub fn slam(&self) -> &Slam {
-        &self.slam
+    internal! {
+        /// The filter itself (for checks of its covariance).
+        pub fn slam(&self) -> &Slam {
+            &self.slam
+        }
     }
 
     /// The current pose estimate (m, rad).

@@ -9,8 +9,8 @@
 //! instead ([`source`]: a ROS 2 bag, a dataset; or an mjslam MCAP log); [`eval`] scores a run's
 //! [`run::Record`] against the simulator's [`truth`]; [`outputs`] writes a run's files.
 //! `docs/ARCHITECTURE.md` draws the modules and what each may use. The inner parts (`robot`,
-//! `sim`, `hw`, `perception`, `slam`, `control`, `plot`) are public for the tests only and
-//! hidden here: they are no API.
+//! `sim`, `hw`, `perception`, `slam`, `control`, `plot`) are private to the crate (public only
+//! to its own tests, through the `internals` feature): they are no API.
 //!
 //! A mission from Rust: the first seconds of the two_rows route, its ATE printed (needs
 //! MuJoCo, as the tests do; run from the repository's root):
@@ -28,6 +28,20 @@
 
 #![warn(missing_docs)]
 
+/// An item public to the crate's own tests and benchmarks (the `internals` feature, which only
+/// the crate's dev-dependency on itself turns on), private to the crate otherwise.
+macro_rules! internal {
+    ($(#[$meta:meta])* pub $($item:tt)*) => {
+        #[cfg(feature = "internals")]
+        $(#[$meta])*
+        #[doc(hidden)]
+        pub $($item)*
+        #[cfg(not(feature = "internals"))]
+        $(#[$meta])*
+        pub(crate) $($item)*
+    };
+}
+
 // The library's surface: what a user of the testbed needs to load a scenario, run a mission or
 // a replay, receive its messages (`run::Sink`), and score and write the results.
 pub mod estimate;
@@ -44,23 +58,16 @@ pub mod scenario;
 pub mod source;
 pub mod truth;
 
-// The testbed's inner parts. Public only for the tests and benchmarks, which check them one by
-// one (Jacobians against finite differences, the physics, the extractors): hidden from the
-// documentation, and not an API; they change without notice.
-#[doc(hidden)]
-pub mod control;
-#[doc(hidden)]
-pub mod hw;
-#[doc(hidden)]
-pub mod perception;
-#[doc(hidden)]
-pub mod plot;
-#[doc(hidden)]
-pub mod robot;
-#[doc(hidden)]
-pub mod sim;
-#[doc(hidden)]
-pub mod slam;
+// The testbed's inner parts, private to the crate. The tests and benchmarks check them one by
+// one (Jacobians against finite differences, the physics, the extractors), through the
+// `internals` feature: they are no API and change without notice.
+internal! { pub mod control; }
+internal! { pub mod hw; }
+internal! { pub mod perception; }
+internal! { pub mod plot; }
+internal! { pub mod robot; }
+internal! { pub mod sim; }
+internal! { pub mod slam; }
 
 pub use estimate::Step;
 pub use estimator::Estimator;

@@ -77,10 +77,17 @@ struct Motion {
 pub struct Mission {
     /// The scenario as loaded (with any overrides applied).
     pub scenario: LoadedScenario,
-    /// The robot as its URDF describes it (what the estimator believes; the true robot is this with the scenario's `[perturbation]`).
+    /// The robot as its URDF describes it (what the estimator believes; the true robot is this
+    /// with the scenario's `[perturbation]`). Public to the crate's tests only.
+    #[cfg(feature = "internals")]
     pub robot: RobotDescription,
-    /// The MuJoCo world the robot drives in.
+    #[cfg(not(feature = "internals"))]
+    pub(crate) robot: RobotDescription,
+    /// The MuJoCo world the robot drives in. Public to the crate's tests only.
+    #[cfg(feature = "internals")]
     pub world: World,
+    #[cfg(not(feature = "internals"))]
+    pub(crate) world: World,
     encoders: Encoders,
     odometry: Odometry,
     lidar: Lidar,

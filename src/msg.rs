@@ -168,7 +168,7 @@ pub struct RadiusGain {
 /// ```
 ///
 /// and their joint update takes that as the off-diagonal block of the measurement noise
-/// ([`crate::slam::Ekf::update_batch`]). The observation's own covariance already holds
+/// (`crate::slam::Ekf::update_batch`). The observation's own covariance already holds
 /// `g_j Σ(t_j) g_jᵀ`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SharedError {

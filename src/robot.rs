@@ -107,6 +107,7 @@ impl RobotDescription {
     }
 
     /// Mean nominal wheel radius, m.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn wheel_radius(&self) -> f64 {
         0.5 * (self.left_wheel.radius + self.right_wheel.radius)
     }

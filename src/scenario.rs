@@ -14,12 +14,11 @@
 //! covariance is positive definite. Numbers beyond these overflow the noise models (a slip of
 //! 1e150 m/√m squares to infinity) or the integer clock (a step under 0.5 ns rounds to none).
 //! The robot's own ranges (wheel radius, track, encoder resolution, how its parts stand on the
-//! ground) are the URDF's: [`crate::robot`]; what may enter the estimator from any source:
+//! ground) are the URDF's: `crate::robot`; what may enter the estimator from any source:
 //! [`crate::msg::limits`].
 
 // Not all of this module's public items are documented yet (the library surface's docs are
 // being filled in, module by module: issue "One way in").
-#![allow(missing_docs)]
 
 use std::path::{Path, PathBuf};
 
@@ -28,28 +27,49 @@ use thiserror::Error;
 
 use crate::geometry::FeatureKind;
 
+/// A scenario that cannot be read, parsed, written or run: the file, the key, what was expected.
 #[derive(Debug, Error)]
 pub enum ScenarioError {
+    /// The file cannot be read.
     #[error("{path}: cannot read the scenario: {cause}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The reason.
         cause: std::io::Error,
     },
+    /// The TOML does not parse, or does not fit the scenario's tables.
     #[error("{path}:{line}:{column}: {key}{message}")]
     Parse {
+        /// The file.
         path: PathBuf,
+        /// The line, from 1.
         line: usize,
+        /// The column, from 1.
         column: usize,
+        /// The key the error is about (`key: `), or empty.
         key: String,
+        /// The parser's words.
         message: String,
     },
+    /// The resolved scenario cannot be written as TOML.
     #[error("{path}: cannot write the resolved scenario as TOML: {message}")]
-    Serialize { path: PathBuf, message: String },
+    Serialize {
+        /// The file named.
+        path: PathBuf,
+        /// The serializer's words.
+        message: String,
+    },
+    /// A value outside its range.
     #[error("{path}: {key}: expected {expected}, found {found}")]
     Invalid {
+        /// The file.
         path: PathBuf,
+        /// The key, e.g. `lidar.rate`.
         key: String,
+        /// What the key allows.
         expected: String,
+        /// What the file holds.
         found: String,
     },
 }
@@ -71,15 +91,21 @@ pub struct Scenario {
     /// Start pose of the robot in the world, `[x, y, θ]` in m, m, rad (default `[0, 0, 0]`).
     #[serde(default)]
     pub start: [f64; 3],
+    /// `[physics]`: the time step.
     #[serde(default)]
     pub physics: Physics,
+    /// `[perturbation]`: how the true robot differs from its URDF (what the estimator believes).
     #[serde(default)]
     pub perturbation: Perturbation,
+    /// `[route]`: the waypoints and how the robot follows them.
     pub route: Route,
+    /// `[control]`: the follower's gains and the pose it steers by.
     #[serde(default)]
     pub control: Control,
+    /// `[encoders]`: the wheel encoders' resolution, rate and noise.
     #[serde(default)]
     pub encoders: Encoders,
+    /// `[lidar]`: the lidar's beams, range, rate, noise and timing.
     #[serde(default)]
     pub lidar: Lidar,
     /// Mark (pole) detection in the scans (defaults as documented on [`Marks`]).
@@ -203,6 +229,7 @@ pub struct Expect {
     pub precision_min: Option<f64>,
 }
 
+/// `[physics]`: how MuJoCo steps the world.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Physics {
@@ -280,8 +307,10 @@ pub struct Control {
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum PoseSource {
+    /// The wheel odometry (dead reckoning).
     #[default]
     Odometry,
+    /// The simulator's true pose (an oracle: no robot has it).
     GroundTruth,
     /// The EKF SLAM estimate (needs a `[slam]` table).
     Slam,
@@ -696,6 +725,7 @@ impl Default for SlamSettings {
 pub struct LoadedScenario {
     /// The scenario file.
     pub path: PathBuf,
+    /// The scenario as read (with any overrides applied).
     pub scenario: Scenario,
     /// `scenario.world`, resolved.
     pub world_path: PathBuf,

@@ -272,7 +272,8 @@ const SURFACE: &[&str] = &[
     "truth",
 ];
 
-/// The modules `lib.rs` declares, each with whether it is hidden from the documentation.
+/// The modules `lib.rs` declares, each with whether it is an inner one: declared through
+/// `internal!` (private to the crate, public to its tests) or hidden from the documentation.
 fn declared_modules() -> Vec<(String, bool)> {
     let lib = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("src/lib.rs"))
         .expect("readable lib.rs");
@@ -281,6 +282,12 @@ fn declared_modules() -> Vec<(String, bool)> {
     for line in lib.lines().map(str::trim) {
         if line == "#[doc(hidden)]" {
             hidden_next = true;
+        } else if let Some(name) = line
+            .strip_prefix("internal! { pub mod ")
+            .and_then(|r| r.strip_suffix("; }"))
+        {
+            out.push((name.to_owned(), true));
+            hidden_next = false;
         } else if let Some(name) = line
             .strip_prefix("pub mod ")
             .and_then(|r| r.strip_suffix(';'))
@@ -296,7 +303,7 @@ fn declared_modules() -> Vec<(String, bool)> {
 
 /// `main.rs` is a thin command line over the library's surface: every `mjslam::…` path it
 /// names is into a documented module (or a re-export at the crate's root), none into the
-/// hidden inner parts; and what `lib.rs` hides is exactly what is not in [`SURFACE`].
+/// inner parts; and what `lib.rs` keeps inner is exactly what is not in [`SURFACE`].
 #[test]
 fn the_command_line_uses_only_the_librarys_documented_surface() {
     let declared = declared_modules();

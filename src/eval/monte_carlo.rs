@@ -9,7 +9,6 @@
 
 // Not all of this module's public items are documented yet (the library surface's docs are
 // being filled in, module by module: issue "One way in").
-#![allow(missing_docs)]
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -30,6 +29,7 @@ pub fn seed_of(base: u64, i: usize) -> u64 {
 /// What one run measured.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunMetrics {
+    /// The run's seed ([`seed_of`]).
     pub seed: u64,
     /// SLAM ATE RMSE (position, no alignment), m.
     pub ate: f64,
@@ -42,16 +42,22 @@ pub struct RunMetrics {
     /// SLAM RPE (see [`super::Rpe`]) over 1 m and 5 m of true path: translation RMSE (m) and
     /// rotation RMSE (rad); none when the path is too short for a pair.
     pub rpe_translation_1m: Option<f64>,
+    /// SLAM RPE rotation RMSE over 1 m of true path, rad.
     pub rpe_rotation_1m: Option<f64>,
+    /// SLAM RPE translation RMSE over 5 m of true path, m.
     pub rpe_translation_5m: Option<f64>,
+    /// SLAM RPE rotation RMSE over 5 m of true path, rad.
     pub rpe_rotation_5m: Option<f64>,
     /// Mean |Δρ| (m) and |Δφ| (rad) of the line features from their true lines (none without
     /// line features).
     pub line_rho_error: Option<f64>,
+    /// Mean |Δφ| of the line features from their true lines, rad.
     pub line_phi_error: Option<f64>,
     /// Mean NIS of the updates (2 dof).
     pub mean_nis: f64,
+    /// Observations associated with the feature of their true identity.
     pub right_associations: usize,
+    /// Observations associated with a feature of another identity.
     pub wrong_associations: usize,
     /// Observations dropped although their true feature was mapped and confirmed.
     pub missed: usize,
@@ -62,14 +68,18 @@ pub struct RunMetrics {
     /// Association precision and recall against the true identities (see
     /// [`super::AssociationScore`]).
     pub precision: f64,
+    /// Association recall (see [`super::AssociationScore`]).
     pub recall: f64,
 }
 
 /// Mean, standard deviation (N − 1) and largest value of a metric over the runs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
+    /// Mean over the runs.
     pub mean: f64,
+    /// Standard deviation over the runs (N − 1).
     pub std: f64,
+    /// Largest value.
     pub max: f64,
 }
 
@@ -89,7 +99,9 @@ impl Spread {
 /// The evaluation of one scenario over its runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioReport {
+    /// The scenario's file name.
     pub scenario: String,
+    /// Runs evaluated.
     pub runs: usize,
     /// The 95% band of the pose ANEES over `runs` runs (3 dof).
     pub anees_band: (f64, f64),
@@ -108,6 +120,7 @@ pub struct ScenarioReport {
     pub nis: BTreeMap<FeatureKind, ChiSquareMean>,
     /// The scenario's `[expect]` limits, each with what was measured.
     pub limits: Vec<Limit>,
+    /// Each run's metrics, in run order.
     pub per_run: Vec<RunMetrics>,
     /// What the plots draw beyond the above (not in report.json).
     #[serde(skip)]
@@ -117,7 +130,9 @@ pub struct ScenarioReport {
 /// The samples a report's plots draw: every run's error trace and every update's NIS.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PlotData {
+    /// Each run's error trace.
     pub traces: Vec<Vec<TracePoint>>,
+    /// Every update's NIS, by the observation's kind.
     pub nis: BTreeMap<FeatureKind, Vec<f64>>,
 }
 
@@ -126,8 +141,12 @@ pub struct PlotData {
 pub struct Limit {
     /// The key of `[expect]`, e.g. `ate_max`.
     pub name: String,
+    /// The limit's value.
     pub limit: f64,
+    /// What the runs measured: the worst run's value (for the ANEES limit, the share of steps
+    /// inside the band).
     pub measured: f64,
+    /// Whether the measurement is within the limit.
     pub passed: bool,
 }
 
@@ -231,7 +250,9 @@ pub fn junit(reports: &[ScenarioReport]) -> anyhow::Result<String> {
 pub struct RunResult {
     /// The run's index (its seed is the scenario's plus this).
     pub index: usize,
+    /// What the run measured.
     pub metrics: RunMetrics,
+    /// The pose NEES at every step: (time, ns; NEES, 3 dof).
     pub nees: Vec<(u64, f64)>,
     /// NIS of every update, by the observation's kind (2 dof each).
     pub nis: BTreeMap<FeatureKind, Vec<f64>>,
@@ -264,8 +285,11 @@ pub struct TracePoint {
 /// share its pose error, so it is a summary rather than an exact test.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ChiSquareMean {
+    /// Degrees of freedom of each value.
     pub dof: u32,
+    /// Values averaged.
     pub count: usize,
+    /// Their mean.
     pub mean: f64,
     /// The D² every value was below, if any.
     #[serde(default)]
@@ -273,7 +297,9 @@ pub struct ChiSquareMean {
     /// The mean of a consistent filter's values: `dof`, or the truncated mean under `gate`.
     #[serde(default)]
     pub expected: f64,
+    /// The 95% band of the mean ([`band`], or the gated band).
     pub band: (f64, f64),
+    /// Whether the mean is inside the band.
     pub inside: bool,
 }
 
@@ -414,12 +440,15 @@ pub fn shard_indices(runs: usize, i: usize, n: usize) -> Vec<usize> {
 /// process would have written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Partial {
+    /// The scenario's file name.
     pub scenario: String,
+    /// The scenario's `[expect]` limits.
     pub expect: Option<Expect>,
     /// Runs of the whole evaluation.
     pub runs: usize,
     /// `(i, n)`: shard i of n.
     pub shard: (usize, usize),
+    /// The shard's runs.
     pub results: Vec<RunResult>,
 }
 

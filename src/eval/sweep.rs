@@ -4,7 +4,6 @@
 
 // Not all of this module's public items are documented yet (the library surface's docs are
 // being filled in, module by module: issue "One way in").
-#![allow(missing_docs)]
 
 use std::fmt::Write as _;
 
@@ -54,8 +53,11 @@ pub fn run(
 
 /// One cell of the study: its settings and its run.
 pub struct Cell {
+    /// The line association gate of the cell.
     pub gate: Gate,
+    /// The observations a line needs before it is confirmed.
     pub min_observations: u32,
+    /// The cell's run.
     pub record: Record,
 }
 
@@ -70,13 +72,16 @@ pub struct CellScore {
     pub walls_seen: usize,
     /// Of those, the walls mapped exactly once.
     pub walls_mapped_once: usize,
+    /// SLAM ATE RMSE, m.
     pub slam_ate: f64,
+    /// Odometry's ATE RMSE, m.
     pub odometry_ate: f64,
     /// Mean |Δρ| (m) and |Δφ| (degrees) of the lines with a true line.
     pub line_error: (f64, f64),
 }
 
 impl Cell {
+    /// What the study measures of the cell's run.
     pub fn score(&self) -> CellScore {
         let rec = &self.record;
         let nearest = rec.nearest_true_lines();

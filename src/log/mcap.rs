@@ -34,7 +34,6 @@
 
 // Not all of this module's public items are documented yet (the library surface's docs are
 // being filled in, module by module: issue "One way in").
-#![allow(missing_docs)]
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -53,21 +52,38 @@ use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
 use crate::run::{Message, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
 
+/// The run's start (JSON, `mjslam.RunStart`): the resolved scenario, the start pose, the lidar's mount, the true map, the encoders; first in every log.
 pub const RUN_START: &str = "/run/start";
+/// The simulator's true base pose (protobuf `foxglove.PoseInFrame`), at every physics step.
 pub const TRUTH_POSE: &str = "/truth/pose";
+/// What the simulator knew of one scan's observations (JSON): the true feature behind each, written after the scan's marks and lines.
 pub const TRUTH_OBSERVATIONS: &str = "/truth/observations";
+/// The encoders' counts (JSON, `mjslam.WheelTicks`).
 pub const WHEEL_TICKS: &str = "/wheel_ticks";
+/// Each odometry reading (protobuf, `mjslam.OdometryRecord`): the increment with its covariance and the odometry-only pose.
 pub const ODOMETRY: &str = "/odometry";
+/// The odometry-only pose for display (protobuf `foxglove.PoseInFrame`), every [`ODOMETRY_POSE_PERIOD_NS`].
 pub const ODOMETRY_POSE: &str = "/odometry/pose";
+/// The raw laser scan (protobuf `foxglove.LaserScan`).
 pub const LIDAR_SCAN: &str = "/lidar/scan";
+/// The marks perception found in a scan, with their covariances (JSON, `mjslam.PointScan`).
 pub const MARKS: &str = "/perception/marks";
+/// The lines perception extracted from a scan, with their covariances (JSON, `mjslam.LineScan`).
 pub const LINES: &str = "/perception/lines";
+/// The estimated pose (protobuf `foxglove.PoseInFrame`) after each prediction and update.
 pub const SLAM_POSE: &str = "/slam/pose";
+/// The estimate after each scan (JSON, `mjslam.StepLog`): pose and covariance, the associations, the map when it is due.
 pub const SLAM_STEP: &str = "/slam/step";
+/// The frames `world → base_link` (the estimate in a run with SLAM, else the truth) and
+/// `base_link → lidar` (protobuf `foxglove.FrameTransforms`), for Foxglove.
 pub const TF: &str = "/tf";
+/// The world's geometry for Foxglove's 3D panel (protobuf `foxglove.SceneUpdate`).
 pub const SCENE_WORLD: &str = "/scene/world";
+/// The estimated map with its 95% ellipses, for Foxglove (protobuf `foxglove.SceneUpdate`).
 pub const SCENE_MAP: &str = "/scene/map";
+/// The walkers' true positions and sizes (JSON), where the scenario has walkers.
 pub const TRUTH_WALKERS: &str = "/truth/walkers";
+/// The walkers for Foxglove's 3D panel (protobuf `foxglove.SceneUpdate`).
 pub const SCENE_WALKERS: &str = "/scene/walkers";
 
 /// `/odometry/pose` is written this often, ns of simulated time: it repeats `/odometry`'s pose
@@ -77,6 +93,7 @@ pub const ODOMETRY_POSE_PERIOD_NS: u64 = 100_000_000;
 
 /// The world is re-sent this often, ns of simulated time.
 const WORLD_PERIOD_NS: u64 = 5_000_000_000;
+/// The run's end (JSON, `mjslam.RunEnd`): distance, time, waypoints, the final poses, the warnings; last in a log that was finished.
 pub const RUN_END: &str = "/run/end";
 
 /// Chunks of at most 256 KiB, and one at least every simulated second ([`FLUSH_PERIOD_NS`]),
@@ -255,6 +272,7 @@ pub struct McapSink {
 }
 
 impl McapSink {
+    /// A log at `path` (created or replaced), written as the run goes.
     pub fn create(path: &Path) -> Result<Self> {
         let mut sink = Self {
             file: McapFile::create(path, "")?,

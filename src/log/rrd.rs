@@ -50,7 +50,6 @@
 
 // Not all of this module's public items are documented yet (the library surface's docs are
 // being filled in, module by module: issue "One way in").
-#![allow(missing_docs)]
 
 use std::net::ToSocketAddrs;
 use std::path::{Path, PathBuf};
@@ -87,6 +86,7 @@ use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan};
 use crate::run::{Message, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, TrueMap};
 
+/// The timeline of simulated time (seconds since the run started).
 pub const TIMELINE: &str = "sim_time";
 /// A second timeline: how many scans the run has had (step through a run scan by scan).
 pub const SCAN_TIMELINE: &str = "scan";
@@ -120,32 +120,32 @@ const PATH_SEND_NS: u64 = 100_000_000;
 const SECOND_NS: u64 = 1_000_000_000;
 
 /// Colours (RGBA): `slam.png`'s, lightened for a dark background.
-pub const TRUTH: u32 = 0xF0F0F0FF;
-pub const WALLS: u32 = 0x9A9A9AFF;
-pub const ODOMETRY: u32 = 0xF58C28FF;
-pub const SLAM: u32 = 0x4A90FFFF;
-pub const MAP: u32 = 0xFF4D6AFF;
-pub const SCAN: u32 = 0x3CC83CFF;
-pub const PERCEPTION: u32 = 0xB48CFFFF;
+const TRUTH: u32 = 0xF0F0F0FF;
+const WALLS: u32 = 0x9A9A9AFF;
+const ODOMETRY: u32 = 0xF58C28FF;
+const SLAM: u32 = 0x4A90FFFF;
+const MAP: u32 = 0xFF4D6AFF;
+const SCAN: u32 = 0x3CC83CFF;
+const PERCEPTION: u32 = 0xB48CFFFF;
 /// The walkers (moving people, boxes): translucent gold discs.
-pub const WALKER: u32 = 0xE6C84CA0;
+const WALKER: u32 = 0xE6C84CA0;
 
 /// Draw orders: truth below, estimates above.
-pub mod order {
-    pub const WALLS: f32 = 10.0;
-    pub const TRUE_MARKS: f32 = 11.0;
-    pub const TRUTH_PATH: f32 = 12.0;
-    pub const TRUTH_ROBOT: f32 = 13.0;
-    pub const SCAN: f32 = 20.0;
-    pub const ODOMETRY_PATH: f32 = 22.0;
-    pub const ODOMETRY_ROBOT: f32 = 23.0;
-    pub const PERCEPTION: f32 = 25.0;
-    pub const MAP_LINES: f32 = 30.0;
-    pub const MAP_ELLIPSES: f32 = 31.0;
-    pub const MAP_MARKS: f32 = 32.0;
-    pub const SLAM_PATH: f32 = 40.0;
-    pub const SLAM_ELLIPSE: f32 = 41.0;
-    pub const SLAM_ROBOT: f32 = 42.0;
+mod order {
+    pub(super) const WALLS: f32 = 10.0;
+    pub(super) const TRUE_MARKS: f32 = 11.0;
+    pub(super) const TRUTH_PATH: f32 = 12.0;
+    pub(super) const TRUTH_ROBOT: f32 = 13.0;
+    pub(super) const SCAN: f32 = 20.0;
+    pub(super) const ODOMETRY_PATH: f32 = 22.0;
+    pub(super) const ODOMETRY_ROBOT: f32 = 23.0;
+    pub(super) const PERCEPTION: f32 = 25.0;
+    pub(super) const MAP_LINES: f32 = 30.0;
+    pub(super) const MAP_ELLIPSES: f32 = 31.0;
+    pub(super) const MAP_MARKS: f32 = 32.0;
+    pub(super) const SLAM_PATH: f32 = 40.0;
+    pub(super) const SLAM_ELLIPSE: f32 = 41.0;
+    pub(super) const SLAM_ROBOT: f32 = 42.0;
 }
 
 /// Where the recording goes.
@@ -555,6 +555,9 @@ impl Chunk {
     }
 }
 
+/// The rerun recording of a run (`--rrd`, `--connect`, `--spawn`): a [`Sink`] that draws
+/// the world, the truth, the odometry, the scans, the perception and the estimate, with their
+/// plots, on the timelines [`TIMELINE`] and [`SCAN_TIMELINE`].
 pub struct RrdSink {
     target: Target,
     role: &'static str,

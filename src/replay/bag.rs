@@ -191,6 +191,7 @@ pub fn replay(
     })
 }
 
+internal! {
 /// A scan's observations as a replay gives them to the estimator: marks and lines (those of
 /// `[points, lines]` asked for) from the front end, de-skewed to `reference_ns` with the
 /// odometry `trail` where the lidar rotates, stamped `reference_ns`; and whether it was
@@ -215,6 +216,7 @@ pub fn observe(
         lines: found.into_iter().map(|s| s.obs).collect(),
     });
     (marks, lines, seen.deskewed)
+}
 }
 
 impl BagRun {

@@ -9,7 +9,6 @@
 
 // Not all of this module's public items are documented yet (the library surface's docs are
 // being filled in, module by module: issue "One way in").
-#![allow(missing_docs)]
 
 use std::collections::BTreeMap;
 
@@ -65,6 +64,7 @@ pub struct PathErrors {
 }
 
 impl PathErrors {
+    /// One sample: the estimate against the truth at the same time.
     pub fn push(&mut self, estimate: &Pose2, truth: &Pose2) {
         self.sum_sq += estimate.distance(truth).powi(2);
         self.samples += 1;
@@ -100,6 +100,7 @@ pub struct RelativeErrors {
 }
 
 impl RelativeErrors {
+    /// Relative errors over stretches of `delta` m of the true path.
     pub fn new(delta: f64) -> Self {
         Self {
             delta,
@@ -112,6 +113,7 @@ impl RelativeErrors {
         }
     }
 
+    /// One sample: the estimate against the truth at the same time.
     pub fn push(&mut self, estimate: &Pose2, truth: &Pose2) {
         let Some((q, p)) = self.anchor else {
             self.anchor = Some((*truth, *estimate));
@@ -131,6 +133,7 @@ impl RelativeErrors {
         }
     }
 
+    /// The stretch's length, m.
     pub fn delta(&self) -> f64 {
         self.delta
     }
@@ -161,10 +164,12 @@ pub struct Thinned<T> {
 }
 
 impl<T> Thinned<T> {
+    /// At most about `cap` items kept, evenly spread over those offered.
     pub fn new(cap: usize) -> Self {
         Self::weighted(cap, usize::MAX)
     }
 
+    /// [`Self::new`], and at most about `weight_cap` in the kept items' summed weights.
     pub fn weighted(cap: usize, weight_cap: usize) -> Self {
         Self {
             items: Vec::new(),
@@ -182,6 +187,8 @@ impl<T> Thinned<T> {
         self.push_weighted(item, 1);
     }
 
+    /// Offers `item` of `weight`: kept if it falls on the stride (which doubles, dropping
+    /// every other kept item, when a cap is reached).
     pub fn push_weighted(&mut self, item: T, weight: usize) {
         let k = self.offered;
         self.offered += 1;
@@ -209,6 +216,7 @@ impl<T> Thinned<T> {
         }
     }
 
+    /// The items kept, in the order offered.
     pub fn items(&self) -> &[T] {
         &self.items
     }
@@ -218,6 +226,7 @@ impl<T> Thinned<T> {
         self.stride
     }
 
+    /// The last item kept.
     pub fn last(&self) -> Option<&T> {
         self.items.last()
     }
@@ -227,6 +236,7 @@ impl<T> Thinned<T> {
 /// observations and the map before it (see [`Self::step`]).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct AssociationTally {
+    /// The scores so far.
     pub score: AssociationScore,
     /// The true identity of the observation that created each feature, by uid.
     pub created: BTreeMap<u64, Option<String>>,
@@ -311,11 +321,14 @@ impl AssociationTally {
 /// Running sums of a statistic's values: count and mean.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Mean {
+    /// Values pushed.
     pub count: u64,
+    /// Their sum.
     pub sum: f64,
 }
 
 impl Mean {
+    /// One value.
     pub fn push(&mut self, v: f64) {
         self.count += 1;
         self.sum += v;

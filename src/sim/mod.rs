@@ -6,4 +6,4 @@ pub mod mjcf;
 mod world;
 
 pub use label::Labeller;
-pub use world::{SimError, World, export_mjcf, route_mujoco_messages, take_mujoco_warnings};
+pub use world::{World, export_mjcf, route_mujoco_messages};

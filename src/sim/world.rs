@@ -27,25 +27,18 @@ pub enum SimError {
 
 /// The file MuJoCo is working on, for its messages (see [`route_mujoco_messages`]).
 static MUJOCO_CONTEXT: Mutex<Option<PathBuf>> = Mutex::new(None);
-/// MuJoCo's warnings since the last [`take_mujoco_warnings`], at most [`MAX_WARNINGS`].
-static MUJOCO_WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
-const MAX_WARNINGS: usize = 100;
 
 /// Routes MuJoCo's messages through mjslam's error path instead of MuJoCo's own handler, which
 /// prints several lines and writes `MUJOCO_LOG.TXT` into the current folder: an error becomes
 /// one line `error: FILE: MuJoCo: …` (MuJoCo then ends the process with status 1, as it must),
-/// a warning is kept for [`take_mujoco_warnings`].
+/// a warning is not printed (MuJoCo counts each kind in `mjData.warning`, which the run's
+/// summary reports: `World::warnings`).
 ///
 /// Call it once at the start of the program, before any thread uses MuJoCo (the `mjslam` binary
 /// does).
 pub fn route_mujoco_messages() {
     // SAFETY: called at program start, before any other thread exists or uses MuJoCo.
     unsafe { mujoco_rs::logging::set_log_handler(on_mujoco_message) }
-}
-
-/// MuJoCo's warnings since the last call (with [`route_mujoco_messages`]).
-pub fn take_mujoco_warnings() -> Vec<String> {
-    std::mem::take(&mut *MUJOCO_WARNINGS.lock().unwrap_or_else(|e| e.into_inner()))
 }
 
 fn on_mujoco_message(m: &mujoco_rs::wrappers::mj_logging::MjLogMessage) {
@@ -74,12 +67,6 @@ fn on_mujoco_message(m: &mujoco_rs::wrappers::mj_logging::MjLogMessage) {
                 "error: {}",
                 crate::scenario::one_line(&format!("{context}MuJoCo: {text}"), 2000)
             );
-        }
-        MjtLogLevel::mjLOG_WARNING => {
-            let mut w = MUJOCO_WARNINGS.lock().unwrap_or_else(|e| e.into_inner());
-            if w.len() < MAX_WARNINGS {
-                w.push(text);
-            }
         }
         _ => {}
     }
@@ -485,6 +472,7 @@ impl World {
 
     /// The same rays cast by MuJoCo's `mj_multiRay` alone: the reference [`World::cast_rays`]
     /// is held to in the tests.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn cast_rays_by_mujoco(&mut self, bearings: &[f64], max_range: f64) -> Vec<BeamTruth> {
         let fan = self.fan.take();
         let hits = self.cast_rays(bearings, max_range);
@@ -526,11 +514,13 @@ impl World {
 
     /// The whole state's positions (MuJoCo's qpos: the world's free bodies', then the robot's
     /// base and wheels), for handing the state to another copy of the model.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn qpos(&self) -> &[f64] {
         self.data.qpos()
     }
 
     /// Every mocap body's (walker's) position, by mocap index.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn mocap_positions(&self) -> Vec<[f64; 3]> {
         self.data.mocap_pos().to_vec()
     }

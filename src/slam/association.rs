@@ -263,6 +263,7 @@ impl Slam {
     }
 
     /// Search nodes JCBB has visited so far (its cost).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn jcbb_nodes(&self) -> u64 {
         self.jcbb_nodes.get()
     }

@@ -105,6 +105,7 @@ pub struct Solution {
     pub cost: f64,
     pub dof: usize,
     /// The cost at the start.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // read by the tests
     pub initial_cost: f64,
     /// Linearizations (accepted steps, and the last one tried).
     pub iterations: usize,
@@ -112,6 +113,7 @@ pub struct Solution {
     pub stop: Stop,
 }
 
+#[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
 impl Solution {
     /// GTSAM's `NonlinearFactorGraph::error` of the same graph: F / 2.
     pub fn error(&self) -> f64 {
@@ -269,6 +271,7 @@ fn weight(q: f64, huber: Option<f64>) -> f64 {
 
 /// Solves the recording by batch least squares from the odometry's dead reckoning (and each
 /// landmark's first sighting) as the starting point, with `start` as x₀.
+#[cfg_attr(not(feature = "internals"), allow(dead_code))] // the tests' reference
 pub fn solve(start: Pose2, inputs: &[Input<'_>]) -> Result<Solution, BatchError> {
     solve_robust(start, inputs, None)
 }
@@ -277,6 +280,7 @@ pub fn solve(start: Pose2, inputs: &[Input<'_>]) -> Result<Solution, BatchError>
 /// e = √(rᵀ Ω r) exceeds k = `huber` costs 2k·e − k² instead of e² (linear, not quadratic, in
 /// its size), by iteratively reweighted least squares (its Ω scaled by k/e at each iteration;
 /// Huber 1964, e.g. Hartley & Zisserman §A6.8). `cost` is then the Huber cost.
+#[cfg_attr(not(feature = "internals"), allow(dead_code))] // the tests' reference
 pub fn solve_robust(
     start: Pose2,
     inputs: &[Input<'_>],
@@ -343,11 +347,13 @@ impl Problem {
     }
 
     /// x₀ … x_N by dead reckoning.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn dead_reckoning(&self) -> &[Pose2] {
         &self.dead_reckoning
     }
 
     /// The landmarks' ids.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn landmark_ids(&self) -> impl Iterator<Item = &str> {
         self.ids.keys().map(String::as_str)
     }
@@ -360,6 +366,7 @@ impl Problem {
 
     /// F (least squares: χ²) at poses x₀ … x_N and landmarks by id (a landmark missing from
     /// `landmarks` is taken at its first sighting).
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn cost(
         &self,
         poses: &[Pose2],

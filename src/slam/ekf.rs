@@ -281,6 +281,7 @@ impl Ekf {
     }
 
     /// How many state components P's buffer holds without growing.
+    #[cfg_attr(not(feature = "internals"), allow(dead_code))] // for the tests
     pub fn capacity(&self) -> usize {
         self.p.nrows()
     }

@@ -127,6 +127,7 @@ pub fn joint_d2(ekf: &Ekf, set: &[Candidate]) -> Option<f64> {
 /// right set fails the linearized test; at its own estimate it does not (README "JCBB").
 /// Everything by 2×2 and 2×3 blocks of P, as [`joint_d2`]: O(k²) a step for k pairings. None
 /// when S is not positive definite.
+#[cfg_attr(not(feature = "internals"), allow(dead_code))] // the tests' reference
 pub fn joint_d2_iterated(
     ekf: &Ekf,
     set: &[Candidate],

@@ -26,7 +26,7 @@ use nalgebra::{Matrix2, Matrix3, Vector2};
 use crate::geometry::Pose2;
 use crate::msg::OdometryDelta;
 pub use ekf::{
-    Ekf, Feature, FeatureKind, Initialization, Innovation, Linearization, NewFeature, UpdateError,
+    Ekf, FeatureKind, Initialization, Innovation, Linearization, NewFeature, UpdateError,
 };
 
 /// How one kind of feature is associated and confirmed.

@@ -21,7 +21,6 @@
 
 // Not all of this module's public items are documented yet (the library surface's docs are
 // being filled in, module by module: issue "One way in").
-#![allow(missing_docs)]
 
 pub mod msgs;
 
@@ -39,20 +38,35 @@ use crate::run::{Message, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
 use msgs::*;
 
+/// The laser scan (`sensor_msgs/msg/LaserScan`).
 pub const SCAN: &str = "/scan";
+/// The wheel odometry (`nav_msgs/msg/Odometry`), with the increment's covariance as the twist's.
 pub const ODOM: &str = "/odom";
+/// The wheels' angles from the encoders (`sensor_msgs/msg/JointState`).
 pub const JOINT_STATES: &str = "/joint_states";
+/// `odom → base_link` from the odometry and `map → odom` from the estimate (`tf2_msgs/msg/TFMessage`).
 pub const TF: &str = "/tf";
+/// `base_link → laser`, the lidar's mount (`tf2_msgs/msg/TFMessage`).
 pub const TF_STATIC: &str = "/tf_static";
+/// The simulator's true pose (`geometry_msgs/msg/PoseWithCovarianceStamped`).
 pub const GROUND_TRUTH_POSE: &str = "/ground_truth/pose";
+/// The estimated pose with its covariance (`geometry_msgs/msg/PoseWithCovarianceStamped`).
 pub const SLAM_POSE: &str = "/slam/pose";
+/// The estimated map with its ellipses (`visualization_msgs/msg/MarkerArray`).
 pub const SLAM_MAP: &str = "/slam/map";
+/// The true map (`visualization_msgs/msg/MarkerArray`).
 pub const GROUND_TRUTH_MAP: &str = "/ground_truth/map";
+/// mjslam's run start as JSON in a string message, for `replay` of the bag.
 pub const RUN_START: &str = "/mjslam/run_start";
+/// mjslam's observation truth as JSON in a string message.
 pub const OBSERVATION_TRUTH: &str = "/mjslam/observation_truth";
+/// mjslam's marks as JSON in a string message.
 pub const MARKS: &str = "/mjslam/marks";
+/// mjslam's lines as JSON in a string message.
 pub const LINES: &str = "/mjslam/lines";
+/// mjslam's estimate after each scan as JSON in a string message.
 pub const SLAM_STEP: &str = "/mjslam/slam_step";
+/// mjslam's run end as JSON in a string message.
 pub const RUN_END: &str = "/mjslam/run_end";
 
 /// Variance for the dimensions a planar robot does not estimate (z, roll, pitch).
@@ -77,6 +91,7 @@ pub struct Ros2Sink {
 }
 
 impl Ros2Sink {
+    /// A ROS 2 bag at `path` (created or replaced), written as the run goes.
     pub fn create(path: &Path) -> Result<Self> {
         let mut sink = Self {
             file: McapFile::create(path, "ros2")?,
