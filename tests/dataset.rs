@@ -244,13 +244,13 @@ fn malformed_datasets_are_one_line_errors_naming_file_and_line() {
         e.place
     );
     assert!(
-        matches!(&e.problem, mjslam::source::Problem::Invalid(i) if i.field == "dx" && i.found == "1e308"),
+        matches!(&*e.problem, mjslam::source::Problem::Invalid(i) if i.field == "dx" && i.found == "1e308"),
         "{:?}",
         e.problem
     );
     let missing = dataset::read(Path::new("no/such/dataset.txt")).unwrap_err();
     assert!(
-        matches!(&missing.problem, mjslam::source::Problem::Read(io) if io.kind() == std::io::ErrorKind::NotFound)
+        matches!(&*missing.problem, mjslam::source::Problem::Read(io) if io.kind() == std::io::ErrorKind::NotFound)
             && missing.to_string().starts_with("no/such/dataset.txt: "),
         "{missing}"
     );

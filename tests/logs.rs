@@ -849,7 +849,7 @@ fn a_log_with_json_odometry_from_before_the_protobuf_replays_bit_for_bit() {
         }
     );
     assert!(
-        matches!(&e.problem, mjslam::source::Problem::Format(s) if s.contains("delta.dy is NaN")),
+        matches!(&*e.problem, mjslam::source::Problem::Format(s) if s.contains("delta.dy is NaN")),
         "{e}"
     );
 }

@@ -329,7 +329,7 @@ fn a_bag_without_the_topics_or_with_other_types_on_them_is_a_one_line_error() {
     assert!(
         e.file == bag
             && e.place == mjslam::source::Place::File
-            && matches!(&e.problem, mjslam::source::Problem::Format(s) if s.starts_with("/ground_truth/pose is of type")),
+            && matches!(&*e.problem, mjslam::source::Problem::Format(s) if s.starts_with("/ground_truth/pose is of type")),
         "{e:?}"
     );
 }

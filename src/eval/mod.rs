@@ -6,6 +6,7 @@
 pub mod consistency;
 pub mod maps;
 pub mod monte_carlo;
+pub mod paired;
 pub mod sweep;
 pub mod tum;
 

@@ -56,19 +56,17 @@ fn on_mujoco_message(m: &mujoco_rs::wrappers::mj_logging::MjLogMessage) {
     .split_whitespace()
     .collect::<Vec<_>>()
     .join(" ");
-    match m.level() {
-        MjtLogLevel::mjLOG_ERROR => {
-            let context = MUJOCO_CONTEXT
-                .lock()
-                .ok()
-                .and_then(|c| c.as_ref().map(|p| format!("{}: ", p.display())))
-                .unwrap_or_default();
-            eprintln!(
-                "error: {}",
-                crate::scenario::one_line(&format!("{context}MuJoCo: {text}"), 2000)
-            );
-        }
-        _ => {}
+    // Warnings are counted by kind in mjData.warning, which the summary reports.
+    if m.level() == MjtLogLevel::mjLOG_ERROR {
+        let context = MUJOCO_CONTEXT
+            .lock()
+            .ok()
+            .and_then(|c| c.as_ref().map(|p| format!("{}: ", p.display())))
+            .unwrap_or_default();
+        eprintln!(
+            "error: {}",
+            crate::scenario::one_line(&format!("{context}MuJoCo: {text}"), 2000)
+        );
     }
 }
 

@@ -69,13 +69,12 @@ pub fn parse(text: &str, path: &Path) -> std::result::Result<Dataset, Error> {
         } else {
             b.gtsam_line(line)
         };
-        r.map_err(|problem| Error {
-            file: path.to_owned(),
-            place: Place::Line {
+        r.map_err(|problem| {
+            let place = Place::Line {
                 number: n + 1,
                 text: clip(line),
-            },
-            problem,
+            };
+            Error::new(path, place, problem)
         })?;
     }
     b.flush_scan();

@@ -392,10 +392,10 @@ pub fn record_limit(size: u64) -> usize {
 pub fn true_path(path: &Path) -> Result<Vec<(u64, Pose2)>, Error> {
     let mut out: Vec<(u64, Pose2)> = Vec::new();
     for r in open(path)?.only(&[topics::TRUTH_POSE]) {
-        if let Record::TruthPose { stamp_ns, pose } = r? {
-            if out.last().is_none_or(|(t, _)| *t < stamp_ns) {
-                out.push((stamp_ns, pose));
-            }
+        if let Record::TruthPose { stamp_ns, pose } = r?
+            && out.last().is_none_or(|(t, _)| *t < stamp_ns)
+        {
+            out.push((stamp_ns, pose));
         }
     }
     if out.is_empty() {

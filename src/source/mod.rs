@@ -36,8 +36,8 @@ pub struct Error {
     pub file: PathBuf,
     /// Where in it.
     pub place: Place,
-    /// What was wrong there.
-    pub problem: Problem,
+    /// What was wrong there (boxed: an error stays small to pass around).
+    pub problem: Box<Problem>,
 }
 
 impl Error {
@@ -46,7 +46,7 @@ impl Error {
         Error {
             file: file.to_owned(),
             place,
-            problem: problem.into(),
+            problem: Box::new(problem.into()),
         }
     }
 
