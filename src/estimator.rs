@@ -6,13 +6,14 @@
 //! bit for bit. It also keeps the run's [`Record`] (paths, steps, the observations' truth) for
 //! `eval` to score.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 use crate::estimate::{Association, FeatureEstimate, Step, StepMetrics};
 use crate::geometry::{FeatureKind, Pose2, arr2, arr3, position_block, sigma_major, wrap_angle};
 use crate::msg::{Invalid, LineScan, OdometryDelta, Outcome, PointScan};
 use crate::run::{Record, Sink};
 use crate::scenario::{self, Correspondence, Gate, InitializationMode, SlamMode};
+use crate::seam;
 use crate::slam::{Gates, Initialization, Linearization, MapLine, Params, Slam};
 use crate::truth::{ObservationTruth, TrueMap};
 
@@ -57,9 +58,11 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
 }
 }
 
-/// SLAM plus its record.
+/// The testbed's side of an estimator: it feeds the estimator ([`crate::seam::Estimator`],
+/// here the EKF SLAM) the messages, scores its outputs against the truth it keeps to itself,
+/// measures its step time, and keeps the run's record.
 pub struct Estimator {
-    slam: Slam,
+    est: Box<dyn seam::Estimator>,
     cfg: scenario::SlamSettings,
     rec: Record,
     last_truth: Pose2,
@@ -67,10 +70,17 @@ pub struct Estimator {
     timing: std::collections::BTreeMap<usize, (u64, f64)>,
 }
 
-impl Estimator {
-    /// SLAM (or localization on the true lines) from `start`.
-    pub fn new(start: Pose2, cfg: &scenario::SlamSettings, truth: &TrueMap) -> Self {
-        let slam = match cfg.mode {
+/// The EKF SLAM behind the seam.
+struct Ekf {
+    slam: Slam,
+    /// The "ideal" linearization: the filter is handed the true pose (an oracle).
+    ideal: bool,
+}
+
+impl Ekf {
+    /// SLAM (or localization on the true lines: the map it is given) from `start`.
+    fn new(start: Pose2, cfg: &scenario::SlamSettings, truth: &TrueMap) -> Self {
+        let mut slam = match cfg.mode {
             SlamMode::Slam => Slam::new(start, params(cfg)),
             SlamMode::Localization => {
                 let map: Vec<MapLine> = truth
@@ -85,10 +95,10 @@ impl Estimator {
                 Slam::localization(start, params(cfg), &map)
             }
         };
-        let mut slam = slam;
-        if cfg.linearization == scenario::LinearizationMode::Ideal {
+        let ideal = cfg.linearization == scenario::LinearizationMode::Ideal;
+        if ideal {
             // The reference linearization: the simulator's truth (the marks by name, which
-            // are the ids of known correspondence; the pose at each reading, below).
+            // are the ids of known correspondence; the pose at each reading, as an oracle).
             slam.set_truth(
                 start,
                 truth
@@ -97,10 +107,192 @@ impl Estimator {
                     .map(|(k, m)| (k.clone(), nalgebra::Vector2::new(m[0], m[1]))),
             );
         }
+        Ekf { slam, ideal }
+    }
+}
+
+impl seam::Oracle for Ekf {
+    fn true_pose(&mut self, pose: Pose2) {
+        self.slam.set_truth(pose, []);
+    }
+}
+
+impl seam::Estimator for Ekf {
+    fn odometry(&mut self, delta: &OdometryDelta) {
+        self.slam.predict(delta);
+    }
+
+    fn scan(
+        &mut self,
+        _stamp_ns: u64,
+        marks: Option<&PointScan>,
+        lines: Option<&LineScan>,
+    ) -> seam::ScanReport {
+        let mut report = seam::ScanReport::default();
+        let mut observe = |kind, outcomes: Vec<Outcome>, d2: &[Option<f64>]| {
+            for (index, outcome) in outcomes.into_iter().enumerate() {
+                let d2 = d2.get(index).copied().flatten();
+                report.decisions.push(Association {
+                    kind,
+                    index,
+                    outcome,
+                    d2,
+                });
+            }
+        };
+        let mut gates = Vec::new();
+        if let Some(marks) = marks {
+            let o = self.slam.observe_points(marks);
+            // An unidentified mark is updated only under the association gate, an identified one
+            // under `identified_gate` if set (else whatever its D²): the NIS of gated updates is
+            // χ² truncated at the gate (eval::consistency::gated_moments).
+            let updated = |with_id: bool| {
+                o.iter()
+                    .zip(&marks.marks)
+                    .any(|(o, m)| matches!(o, Outcome::Updated { .. }) && m.id.is_some() == with_id)
+            };
+            let params = self.slam.params();
+            let gate = if updated(false) {
+                // JCBB takes candidates up to the new-feature gate and lets the joint test
+                // decide: its NIS is at most truncated there (approximately: the joint test also
+                // shapes it).
+                Some(match params.association {
+                    crate::slam::Association::Jcbb => params.points.new,
+                    crate::slam::Association::NearestNeighbour => params.points.accept,
+                })
+            } else {
+                params.identified_gate.filter(|_| updated(true))
+            };
+            if let Some(gate) = gate {
+                gates.push((FeatureKind::Point, gate));
+            }
+            observe(FeatureKind::Point, o, self.slam.last_d2());
+        }
+        if let Some(lines) = lines {
+            let o = self.slam.observe_lines(lines);
+            if o.iter().any(|o| matches!(o, Outcome::Updated { .. })) {
+                gates.push((FeatureKind::Line, self.slam.params().lines.accept));
+            }
+            observe(FeatureKind::Line, o, self.slam.last_d2());
+        }
+        report.gates = gates;
+        report.refused_for_size = self.slam.refused_for_size();
+        report.removed = self.slam.take_removed();
+        report.fused = self.slam.take_fused();
+        report
+    }
+
+    fn pose(&self) -> Pose2 {
+        self.slam.pose()
+    }
+
+    fn pose_covariance(&self) -> Option<[[f64; 3]; 3]> {
+        Some(arr3(&self.slam.ekf().pose_covariance()))
+    }
+
+    fn map(&self) -> Vec<FeatureEstimate> {
+        let ekf = self.slam.ekf();
+        ekf.features()
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let m = ekf.feature(i);
+                FeatureEstimate {
+                    uid: f.uid,
+                    kind: f.kind,
+                    mean: [m.x, m.y],
+                    covariance: arr2(&ekf.feature_covariance(i)),
+                    observations: f.observations,
+                    confirmed: self.slam.confirmed(i),
+                    label: f.label.clone(),
+                    extent: f.extent,
+                    radius_offset: ekf
+                        .radius_offset(i)
+                        .map(|(d, var)| [d, var.max(0.0).sqrt()]),
+                }
+            })
+            .collect()
+    }
+
+    fn oracle(&mut self) -> Option<&mut dyn seam::Oracle> {
+        if self.ideal { Some(self) } else { None }
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
+/// Dead reckoning behind the seam: each increment compounded onto the pose, `x⁺ = x ⊕ u`, and
+/// its covariance propagated, `P⁺ = J1 P J1ᵀ + J2 Q J2ᵀ` (the EKF's prediction without a map).
+/// Its path is the odometry's own, bit for bit, when the odometry hands one increment per
+/// reading.
+struct DeadReckoning {
+    pose: Pose2,
+    p: Matrix3<f64>,
+}
+
+impl seam::Estimator for DeadReckoning {
+    fn odometry(&mut self, delta: &OdometryDelta) {
+        let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
+        let (next, j1, j2) = self.pose.compose(&u);
+        let q = Matrix3::from(delta.covariance).transpose();
+        self.p = j1 * self.p * j1.transpose() + j2 * q * j2.transpose();
+        self.pose = next;
+    }
+
+    fn scan(&mut self, _: u64, _: Option<&PointScan>, _: Option<&LineScan>) -> seam::ScanReport {
+        seam::ScanReport::default()
+    }
+
+    fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
+    fn pose_covariance(&self) -> Option<[[f64; 3]; 3]> {
+        Some(arr3(&self.p))
+    }
+
+    fn map(&self) -> Vec<FeatureEstimate> {
+        Vec::new()
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
+impl Estimator {
+    /// The EKF SLAM (or localization on the true lines) from `start`, with the `[slam]`
+    /// settings; `truth` is the world's true map, for scoring (and the map a localization is
+    /// given, and an "ideal" linearization's marks).
+    pub fn new(start: Pose2, cfg: &scenario::SlamSettings, truth: &TrueMap) -> Self {
+        Self::of_kind(scenario::EstimatorKind::Ekf, start, cfg, truth)
+    }
+
+    /// [`Self::new`] with the estimator `kind` (`[estimator]`), fed what the `[slam]` settings
+    /// say it observes.
+    pub fn of_kind(
+        kind: scenario::EstimatorKind,
+        start: Pose2,
+        cfg: &scenario::SlamSettings,
+        truth: &TrueMap,
+    ) -> Self {
+        let est: Box<dyn seam::Estimator> = match kind {
+            scenario::EstimatorKind::Ekf => Box::new(Ekf::new(start, cfg, truth)),
+            scenario::EstimatorKind::Odometry => Box::new(DeadReckoning {
+                pose: start,
+                p: Matrix3::zeros(),
+            }),
+        };
         Self {
-            slam,
+            est,
             cfg: cfg.clone(),
             rec: Record {
+                estimator: match kind {
+                    scenario::EstimatorKind::Ekf => String::new(),
+                    other => other.name().to_owned(),
+                },
                 true_map: truth.clone(),
                 ..Record::default()
             },
@@ -128,18 +320,23 @@ impl Estimator {
     internal! {
         /// The filter itself (for checks of its covariance).
         pub fn slam(&self) -> &Slam {
-            &self.slam
+            &self
+                .est
+                .as_any()
+                .downcast_ref::<Ekf>()
+                .expect("the EKF")
+                .slam
         }
     }
 
     /// The current pose estimate (m, rad).
     pub fn pose(&self) -> Pose2 {
-        self.slam.pose()
+        self.est.pose()
     }
 
-    /// The pose's covariance (x, y, θ).
+    /// The pose's covariance (x, y, θ); zero where the estimator has none.
     pub fn pose_covariance(&self) -> [[f64; 3]; 3] {
-        arr3(&self.slam.ekf().pose_covariance())
+        self.est.pose_covariance().unwrap_or_default()
     }
 
     /// An encoder reading: predicts with its increment (none at the first reading) and records
@@ -154,13 +351,13 @@ impl Estimator {
     ) -> Result<(), Invalid> {
         if let Some(delta) = delta {
             delta.check()?;
-            if self.cfg.linearization == scenario::LinearizationMode::Ideal {
-                self.slam.set_truth(truth, []);
+            if let Some(oracle) = self.est.oracle() {
+                oracle.true_pose(truth);
             }
-            self.slam.predict(delta);
+            self.est.odometry(delta);
         }
         self.rec
-            .push_sample(stamp_ns, truth, odometry, self.slam.pose());
+            .push_sample(stamp_ns, truth, odometry, self.est.pose());
         self.last_truth = truth;
         Ok(())
     }
@@ -215,70 +412,27 @@ impl Estimator {
             sink.lines(l);
         }
         sink.observation_truth(&truth);
-        let n = self.slam.ekf().features().len();
-        let started = std::time::Instant::now();
         let step = self.step(stamp_ns, marks.as_ref(), lines.as_ref());
-        let t = self.timing.entry(n / 100).or_default();
-        t.0 += 1;
-        t.1 += started.elapsed().as_secs_f64();
         sink.slam_step(&step);
         self.rec.push_step(&step, truth);
         Ok(step)
     }
 
+    /// The estimator's step on one scan, scored: its decisions, pose and map, with the errors
+    /// against the truth.
     fn step(&mut self, stamp_ns: u64, marks: Option<&PointScan>, lines: Option<&LineScan>) -> Step {
+        let started = std::time::Instant::now();
+        let before = self.est.map();
         let robot_sigma_before = self.robot_sigma();
-        let feature_sigma_before = self.features().iter().map(|f| (f.uid, f.sigma())).collect();
-        let mut associations = Vec::new();
-        let mut observe = |kind, outcomes: Vec<Outcome>, d2: &[Option<f64>]| {
-            for (index, outcome) in outcomes.into_iter().enumerate() {
-                let d2 = d2.get(index).copied().flatten();
-                associations.push(Association {
-                    kind,
-                    index,
-                    outcome,
-                    d2,
-                });
-            }
-        };
-        if let Some(marks) = marks {
-            let o = self.slam.observe_points(marks);
-            // An unidentified mark is updated only under the association gate, an identified one
-            // under `identified_gate` if set (else whatever its D²): the NIS of gated updates is
-            // χ² truncated at the gate (eval::consistency::gated_moments).
-            let updated = |with_id: bool| {
-                o.iter()
-                    .zip(&marks.marks)
-                    .any(|(o, m)| matches!(o, Outcome::Updated { .. }) && m.id.is_some() == with_id)
-            };
-            let params = self.slam.params();
-            let gate = if updated(false) {
-                // JCBB takes candidates up to the new-feature gate and lets the joint test
-                // decide: its NIS is at most truncated there (approximately: the joint test also
-                // shapes it).
-                Some(match params.association {
-                    crate::slam::Association::Jcbb => params.points.new,
-                    crate::slam::Association::NearestNeighbour => params.points.accept,
-                })
-            } else {
-                params.identified_gate.filter(|_| updated(true))
-            };
-            if let Some(gate) = gate {
-                self.rec.nis_gates.insert(FeatureKind::Point, gate);
-            }
-            observe(FeatureKind::Point, o, self.slam.last_d2());
+        let feature_sigma_before = before.iter().map(|f| (f.uid, f.sigma())).collect();
+        let report = self.est.scan(stamp_ns, marks, lines);
+        for (kind, gate) in report.gates {
+            self.rec.nis_gates.insert(kind, gate);
         }
-        if let Some(lines) = lines {
-            let o = self.slam.observe_lines(lines);
-            if o.iter().any(|o| matches!(o, Outcome::Updated { .. })) {
-                let gate = self.slam.params().lines.accept;
-                self.rec.nis_gates.insert(FeatureKind::Line, gate);
-            }
-            observe(FeatureKind::Line, o, self.slam.last_d2());
-        }
-        self.rec.refused_for_size = self.slam.refused_for_size();
-        self.rec.removed.extend(self.slam.take_removed());
-        self.rec.fused.extend(self.slam.take_fused());
+        self.rec.refused_for_size = report.refused_for_size;
+        self.rec.removed.extend(report.removed);
+        self.rec.fused.extend(report.fused);
+        let associations = report.decisions;
         let nis: Vec<f64> = associations
             .iter()
             .filter_map(|a| match a.outcome {
@@ -286,8 +440,8 @@ impl Estimator {
                 _ => None,
             })
             .collect();
-        let pose = self.slam.pose();
-        let p = self.slam.ekf().pose_covariance();
+        let pose = self.est.pose();
+        let p = Matrix3::from(self.pose_covariance()).transpose();
         // NEES of the pose against the truth (3 dof); none while P is still singular (the start).
         let e = Vector3::new(
             pose.x - self.last_truth.x,
@@ -298,7 +452,10 @@ impl Estimator {
             .try_inverse()
             .filter(|_| p.determinant() > 1e-30)
             .map(|inv| (e.transpose() * inv * e)[(0, 0)]);
-        let features = self.features();
+        let features = self.est.map();
+        let t = self.timing.entry(before.len() / 100).or_default();
+        t.0 += 1;
+        t.1 += started.elapsed().as_secs_f64();
         Step {
             stamp_ns,
             pose,
@@ -321,32 +478,8 @@ impl Estimator {
 
     /// The robot's position σ (major axis), m.
     fn robot_sigma(&self) -> f64 {
-        let p = self.slam.ekf().pose_covariance();
-        sigma_major(&p.fixed_view::<2, 2>(0, 0).into_owned())
-    }
-
-    fn features(&self) -> Vec<FeatureEstimate> {
-        let ekf = self.slam.ekf();
-        ekf.features()
-            .iter()
-            .enumerate()
-            .map(|(i, f)| {
-                let m = ekf.feature(i);
-                FeatureEstimate {
-                    uid: f.uid,
-                    kind: f.kind,
-                    mean: [m.x, m.y],
-                    covariance: arr2(&ekf.feature_covariance(i)),
-                    observations: f.observations,
-                    confirmed: self.slam.confirmed(i),
-                    label: f.label.clone(),
-                    extent: f.extent,
-                    radius_offset: ekf
-                        .radius_offset(i)
-                        .map(|(d, var)| [d, var.max(0.0).sqrt()]),
-                }
-            })
-            .collect()
+        let p = self.pose_covariance();
+        sigma_major(&nalgebra::Matrix2::new(p[0][0], p[0][1], p[1][0], p[1][1]))
     }
 
     /// Ends the run: its record.
@@ -364,7 +497,7 @@ impl Estimator {
 
     /// Ends the run: the record of every path, step and score.
     pub fn finish(mut self) -> Record {
-        let p = arr3(&self.slam.ekf().pose_covariance());
+        let p = self.pose_covariance();
         self.rec.final_pose_covariance = position_block(&p);
         self.rec
     }

@@ -3,8 +3,8 @@
 //! A differential-drive robot (`robot`) drives through a MuJoCo world (`sim`); a simulated
 //! hardware layer (`hw`) turns the physics into the messages a real robot gives ([`msg`]);
 //! `perception` finds marks and lines in the scans (its `perception::front` end is every
-//! route's); the EKF SLAM (`slam`) estimates pose and map from those messages alone, fed by
-//! the [`estimator`]; [`mission`] runs the loop a [`scenario`] describes, handing everything to
+//! route's); an estimator behind the [`seam`] (the EKF SLAM, `slam`, or dead reckoning)
+//! estimates pose and map from those messages alone, fed and scored by the [`estimator`]; [`mission`] runs the loop a [`scenario`] describes, handing everything to
 //! the [`run`]'s sinks ([`log`]: MCAP, rerun); [`replay`] feeds the estimator from a recording
 //! instead ([`source`]: a ROS 2 bag, a dataset; or an mjslam MCAP log); [`eval`] scores a run's
 //! [`run::Record`] against the simulator's [`truth`]; [`outputs`] writes a run's files.
@@ -55,6 +55,7 @@ pub mod outputs;
 pub mod replay;
 pub mod run;
 pub mod scenario;
+pub mod seam;
 pub mod source;
 pub mod truth;
 

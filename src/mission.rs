@@ -161,10 +161,10 @@ impl Mission {
                 .with_readings_per_update((s.encoders.rate / s.lidar.rate).round().max(1.0) as u32),
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
             front: FrontEnd::new(s, sensor),
-            estimator: s
-                .slam
-                .as_ref()
-                .map(|cfg| Estimator::new(start, cfg, labeller.true_map())),
+            estimator: s.slam.as_ref().map(|cfg| {
+                let kind = s.estimator.as_ref().map(|e| e.kind);
+                Estimator::of_kind(kind.unwrap_or_default(), start, cfg, labeller.true_map())
+            }),
             labeller,
             follower: Follower::new(
                 &s.route,

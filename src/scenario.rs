@@ -125,6 +125,10 @@ pub struct Scenario {
     /// The EKF SLAM; without this table the mission runs on odometry alone.
     #[serde(default)]
     pub slam: Option<SlamSettings>,
+    /// `[estimator]`: which estimator the run tests, fed what `[slam]` says it observes (the
+    /// EKF of `[slam]` without this table).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<EstimatorSettings>,
     /// Accuracy limits `mjslam eval` holds the runs of this scenario to (none by default).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub expect: Option<Expect>,
@@ -227,6 +231,37 @@ pub struct Expect {
     pub wrong_associations_max: Option<u64>,
     /// Smallest association precision of a run (right over right + wrong), 0–1.
     pub precision_min: Option<f64>,
+}
+
+/// `[estimator]`: the estimator behind the seam ([`crate::seam`]).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorSettings {
+    /// Which estimator (default `"ekf"`).
+    #[serde(default)]
+    pub kind: EstimatorKind,
+}
+
+/// The built-in estimators.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorKind {
+    /// The EKF SLAM with the `[slam]` settings.
+    #[default]
+    Ekf,
+    /// Dead reckoning: the odometry's increments compounded, with their covariance propagated;
+    /// no map. The baseline every estimator should beat.
+    Odometry,
+}
+
+impl EstimatorKind {
+    /// The name the scenario and the summaries use.
+    pub fn name(self) -> &'static str {
+        match self {
+            EstimatorKind::Ekf => "ekf",
+            EstimatorKind::Odometry => "odometry",
+        }
+    }
 }
 
 /// `[physics]`: how MuJoCo steps the world.
@@ -802,6 +837,14 @@ impl Scenario {
         }
         s.lines.validate(&c)?;
         s.marks.validate(&c)?;
+        if s.estimator.is_some() && s.slam.is_none() {
+            return Err(c.invalid(
+                "estimator",
+                "a [slam] table with it (what the estimator observes: its features and \
+                 correspondence)",
+                "no [slam] table".into(),
+            ));
+        }
         if let Some(r) = s.marks.radius_std
             && s.slam.as_ref().map(|c| c.association) == Some(AssociationMode::Jcbb)
         {

@@ -20,10 +20,12 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("hw", &["geometry", "msg", "truth", "scenario", "robot"]),
     ("perception", &["geometry", "msg", "scenario"]),
     ("slam", &["geometry", "msg"]),
+    // The estimator seam: what crosses it holds no truth (see the test below).
+    ("seam", &["geometry", "msg", "estimate"]),
     (
         "estimator",
         &[
-            "geometry", "slam", "msg", "truth", "estimate", "run", "scenario",
+            "geometry", "slam", "msg", "truth", "estimate", "run", "scenario", "seam",
         ],
     ),
     (
@@ -268,6 +270,7 @@ const SURFACE: &[&str] = &[
     "replay",
     "run",
     "scenario",
+    "seam",
     "source",
     "truth",
 ];
@@ -345,4 +348,33 @@ fn the_command_line_uses_only_the_librarys_documented_surface() {
         "only {uses} mjslam:: paths in main.rs: the scan is broken"
     );
     assert!(broken.is_empty(), "\n{}", broken.join("\n"));
+}
+
+/// No ground truth crosses the estimator seam: nothing `seam` may use, directly or through the
+/// modules it uses, holds the simulator's truth or reaches the simulator, the run's record or
+/// the scoring. (The diagram is checked against every file's imports above, so this holds for
+/// the code, not just the table.)
+#[test]
+fn no_truth_type_is_reachable_from_the_estimator_seam() {
+    let allowed: BTreeMap<&str, &[&str]> = ALLOWED.iter().copied().collect();
+    let mut reach = vec!["seam"];
+    let mut i = 0;
+    while i < reach.len() {
+        for m in allowed[reach[i]].iter() {
+            if !reach.contains(m) {
+                reach.push(m);
+            }
+        }
+        i += 1;
+    }
+    for forbidden in ["truth", "sim", "run", "eval", "mission", "estimator", "log"] {
+        assert!(
+            !reach.contains(&forbidden),
+            "the seam reaches `{forbidden}`: {reach:?}"
+        );
+    }
+    assert!(
+        reach.contains(&"msg") && reach.contains(&"estimate"),
+        "{reach:?}"
+    );
 }

@@ -436,6 +436,11 @@ impl std::fmt::Display for Record {
     /// The run's scores; a score with no samples says so instead of printing a number.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let (slam_ate, odo_ate) = (self.slam_ate(), self.odometry_ate());
+        if !self.estimator.is_empty() {
+            // The EKF's summaries stay as they were; another estimator is named (its rows are
+            // still labelled SLAM: the estimate under test).
+            writeln!(f, "estimator            {}", self.estimator)?;
+        }
         if self.last.is_some() {
             let (pos, head) = self.final_error();
             writeln!(

@@ -190,7 +190,8 @@ impl Replayer<'_> {
                 self.path.display()
             ),
         };
-        let mut est = Estimator::new(run.start, &cfg, &run.truth);
+        let kind = s.estimator.as_ref().map(|e| e.kind).unwrap_or_default();
+        let mut est = Estimator::of_kind(kind, run.start, &cfg, &run.truth);
         // The record's history (every step's associations and truth, every path sample) is
         // kept with the steps only: without, the replay's memory does not grow with the log.
         est.keep_history(self.keep_steps);

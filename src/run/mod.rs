@@ -252,6 +252,8 @@ pub struct RunEnd {
 /// need; `mjslam run` keeps none unless `--tum` asks for the paths.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Record {
+    /// The estimator the run tested (`[estimator] kind`; empty: the EKF, as before the table).
+    pub estimator: String,
     /// Whether the history fields (`stamps_ns` … `nees`) are filled.
     pub history: bool,
     /// Whether the "true" poses are the truth (false for recorded data without any: a dataset
@@ -331,6 +333,7 @@ pub const SIGMA_ENTRIES: usize = 1 << 20;
 impl Default for Record {
     fn default() -> Self {
         Self {
+            estimator: String::new(),
             history: true,
             truth_known: true,
             stamps_ns: Vec::new(),

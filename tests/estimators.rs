@@ -1,0 +1,80 @@
+//! The estimators behind the seam (`mjslam::seam`), chosen by a scenario's `[estimator]` table,
+//! in the closed loop and scored by the testbed.
+
+mod common;
+
+use mjslam::mission::Mission;
+use mjslam::run::NoSink;
+use mjslam::scenario::{EstimatorKind, EstimatorSettings};
+
+/// Dead reckoning through the seam is the odometry: its path is the odometry's bit for bit, so
+/// its ATE is the run's odometry ATE exactly, and its covariance is what the increments'
+/// covariances propagate to — growing with the distance, never shrinking (no update).
+#[test]
+fn the_odometry_estimator_is_the_odometry_bit_for_bit() {
+    let mut s = common::scenario("two_rows.toml");
+    s.scenario.duration = 30.0;
+    s.scenario.estimator = Some(EstimatorSettings {
+        kind: EstimatorKind::Odometry,
+    });
+    let summary = Mission::new(s).unwrap().run(&mut NoSink).unwrap();
+    let rec = summary.slam.as_ref().expect("a record");
+    assert!(rec.odometry.len() > 2000, "{} samples", rec.odometry.len());
+    assert_eq!(rec.slam, rec.odometry, "the paths differ");
+    assert_eq!(rec.slam_ate().to_bits(), rec.odometry_ate().to_bits());
+    assert!(rec.odometry_ate() > 0.005, "{} m", rec.odometry_ate());
+    // No map, no association.
+    let last = rec.steps.last().expect("steps");
+    assert!(last.features.is_empty() && last.associations.is_empty());
+    // The position σ only grows, from zero.
+    let sigma: Vec<f64> = rec.steps.iter().map(|s| s.metrics.robot_sigma).collect();
+    assert!(sigma.windows(2).all(|w| w[1] >= w[0]), "σ shrank");
+    assert!(sigma[0] < 0.01 && *sigma.last().unwrap() > 2.0 * sigma[0].max(1e-4));
+    let text = summary.to_string();
+    assert!(text.contains("estimator            odometry"), "{text}");
+}
+
+/// The EKF is the estimator without the table, and names no estimator in its summary (the
+/// summaries of every shipped scenario stay as they were).
+#[test]
+fn without_the_table_the_ekf_runs_and_its_summary_is_unchanged() {
+    let mut s = common::scenario("two_rows.toml");
+    s.scenario.duration = 20.0;
+    let mut with_table = s.clone();
+    with_table.scenario.estimator = Some(EstimatorSettings {
+        kind: EstimatorKind::Ekf,
+    });
+    let a = Mission::new(s).unwrap().run(&mut NoSink).unwrap();
+    let b = Mission::new(with_table).unwrap().run(&mut NoSink).unwrap();
+    let (ra, rb) = (a.slam.as_ref().unwrap(), b.slam.as_ref().unwrap());
+    assert_eq!(ra.slam, rb.slam);
+    assert!(!ra.final_map().is_empty());
+    assert!(!a.to_string().contains("estimator "), "{a}");
+}
+
+#[test]
+fn an_estimator_table_without_slam_is_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(common::repo().join("scenarios/two_rows.toml")).unwrap();
+    let start = text.find("[slam]").expect("two_rows has [slam]");
+    let end = text[start + 1..]
+        .find("\n[")
+        .map_or(text.len(), |k| start + 1 + k + 1);
+    let models = common::repo().join("models");
+    let edited = format!(
+        "{}{}\n[estimator]\nkind = \"odometry\"\n",
+        &text[..start],
+        &text[end..]
+    )
+    .replace("\"../models", &format!("\"{}", models.display()));
+    let path = dir.path().join("no_slam.toml");
+    std::fs::write(&path, edited).unwrap();
+    let e = match mjslam::LoadedScenario::load(&path) {
+        Err(e) => format!("{e:#}"),
+        Ok(_) => panic!("loaded without [slam]"),
+    };
+    assert!(
+        e.contains("no_slam.toml") && e.contains("estimator") && e.contains("[slam]"),
+        "{e}"
+    );
+}
