@@ -278,13 +278,14 @@ impl Estimator {
         cfg: &scenario::SlamSettings,
         truth: &TrueMap,
     ) -> Self {
-        let est: Box<dyn seam::Estimator> = match kind {
+        let mut est: Box<dyn seam::Estimator> = match kind {
             scenario::EstimatorKind::Ekf => Box::new(Ekf::new(start, cfg, truth)),
             scenario::EstimatorKind::Odometry => Box::new(DeadReckoning {
                 pose: start,
                 p: Matrix3::zeros(),
             }),
         };
+        let oracle = est.oracle().is_some();
         Self {
             est,
             cfg: cfg.clone(),
@@ -293,6 +294,7 @@ impl Estimator {
                     scenario::EstimatorKind::Ekf => String::new(),
                     other => other.name().to_owned(),
                 },
+                oracle,
                 true_map: truth.clone(),
                 ..Record::default()
             },

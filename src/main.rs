@@ -101,6 +101,10 @@ struct RunArgs {
     /// Override the scenario's slam.mode: `slam`, or `localization` on the true wall lines.
     #[arg(long, value_enum)]
     mode: Option<Mode>,
+    /// Override the scenario's estimator (`[estimator] kind`): `ekf`, the EKF of [slam], or
+    /// `odometry`, dead reckoning (the baseline).
+    #[arg(long, value_enum)]
+    estimator: Option<EstimatorArg>,
     /// Write the true, odometry and SLAM paths to truth.tum, odometry.tum and slam.tum in this
     /// folder (TUM format, one pose per encoder reading; needs a [slam] table).
     #[arg(long)]
@@ -133,6 +137,9 @@ struct EvalArgs {
     /// Override each scenario's duration, s.
     #[arg(long)]
     duration: Option<f64>,
+    /// Override each scenario's estimator (`[estimator] kind`): `ekf` or `odometry`.
+    #[arg(long, value_enum)]
+    estimator: Option<EstimatorArg>,
     /// Also write the scenarios' [expect] limits as JUnit XML (a test case per scenario × limit).
     #[arg(long)]
     junit: Option<PathBuf>,
@@ -287,6 +294,27 @@ enum Mode {
     Localization,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum EstimatorArg {
+    Ekf,
+    Odometry,
+}
+
+/// `--estimator`: the scenario's `[estimator]` replaced (it needs a [slam] table).
+fn set_estimator(scenario: &mut LoadedScenario, kind: Option<EstimatorArg>) -> Result<()> {
+    use mjslam::scenario::{EstimatorKind, EstimatorSettings};
+    if let Some(kind) = kind {
+        scenario.scenario.estimator = Some(EstimatorSettings {
+            kind: match kind {
+                EstimatorArg::Ekf => EstimatorKind::Ekf,
+                EstimatorArg::Odometry => EstimatorKind::Odometry,
+            },
+        });
+        scenario.validate().context("--estimator")?;
+    }
+    Ok(())
+}
+
 /// Loads a scenario and applies the overrides every command shares.
 fn load(
     path: &std::path::Path,
@@ -306,6 +334,7 @@ fn load(
 
 fn run(args: RunArgs) -> Result<()> {
     let mut scenario = load(&args.scenario, args.seed, args.duration)?;
+    set_estimator(&mut scenario, args.estimator)?;
     if let Some(mode) = args.mode {
         let Some(slam) = scenario.scenario.slam.as_mut() else {
             anyhow::bail!(
@@ -400,7 +429,8 @@ fn eval(args: EvalArgs) -> Result<()> {
         .scenarios
         .iter()
         .map(|p| {
-            let s = load(p, None, args.duration)?;
+            let mut s = load(p, None, args.duration)?;
+            set_estimator(&mut s, args.estimator)?;
             if s.scenario.slam.is_none() {
                 anyhow::bail!(
                     "{}: has no [slam] table, so there is no estimate to evaluate",

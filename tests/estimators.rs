@@ -78,3 +78,60 @@ fn an_estimator_table_without_slam_is_refused_naming_the_key() {
         "{e}"
     );
 }
+
+/// The "ideal" linearization needs the truth: through the seam it is an oracle, handed the
+/// true pose by the testbed, and its summary says so. (The truth reaches it: its estimate is
+/// not the standard linearization's.)
+#[test]
+fn the_ideal_linearization_is_an_oracle_and_its_summary_says_so() {
+    let run = |linearization| {
+        let mut s = common::scenario("two_rows.toml");
+        s.scenario.duration = 20.0;
+        s.scenario.slam.as_mut().unwrap().linearization = linearization;
+        Mission::new(s).unwrap().run(&mut NoSink).unwrap()
+    };
+    use mjslam::scenario::LinearizationMode;
+    let ideal = run(LinearizationMode::Ideal);
+    let standard = run(LinearizationMode::Standard);
+    let (ri, rs) = (
+        ideal.slam.as_ref().unwrap(),
+        standard.slam.as_ref().unwrap(),
+    );
+    assert!(ri.oracle && !rs.oracle);
+    assert_ne!(ri.slam, rs.slam, "the oracle's truth changed nothing");
+    assert!(
+        ideal
+            .to_string()
+            .contains("estimator            ekf, an ORACLE: handed the true pose"),
+        "{ideal}"
+    );
+    assert!(!standard.to_string().contains("estimator "), "{standard}");
+}
+
+/// `--estimator` on `run` overrides the scenario's table.
+#[test]
+fn run_with_the_estimator_option_tests_that_estimator() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = common::mjslam()
+        .args([
+            "run",
+            "scenarios/two_rows.toml",
+            "--duration",
+            "10",
+            "--estimator",
+            "odometry",
+        ])
+        .current_dir(common::repo())
+        .arg("--out")
+        .arg(dir.path().join("o"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("estimator            odometry"), "{stdout}");
+    assert!(stdout.contains("ratio 1.00"), "{stdout}");
+}

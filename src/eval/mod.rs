@@ -436,10 +436,22 @@ impl std::fmt::Display for Record {
     /// The run's scores; a score with no samples says so instead of printing a number.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let (slam_ate, odo_ate) = (self.slam_ate(), self.odometry_ate());
-        if !self.estimator.is_empty() {
+        if !self.estimator.is_empty() || self.oracle {
             // The EKF's summaries stay as they were; another estimator is named (its rows are
-            // still labelled SLAM: the estimate under test).
-            writeln!(f, "estimator            {}", self.estimator)?;
+            // still labelled SLAM: the estimate under test), and an oracle is flagged.
+            let name = if self.estimator.is_empty() {
+                "ekf"
+            } else {
+                &self.estimator
+            };
+            if self.oracle {
+                writeln!(
+                    f,
+                    "estimator            {name}, an ORACLE: handed the true pose (a reference, not a robot's filter)"
+                )?;
+            } else {
+                writeln!(f, "estimator            {name}")?;
+            }
         }
         if self.last.is_some() {
             let (pos, head) = self.final_error();

@@ -254,6 +254,9 @@ pub struct RunEnd {
 pub struct Record {
     /// The estimator the run tested (`[estimator] kind`; empty: the EKF, as before the table).
     pub estimator: String,
+    /// Whether the estimator was an oracle, handed the truth (`seam::Oracle`: the EKF's
+    /// "ideal" linearization): a reference, not a robot's filter.
+    pub oracle: bool,
     /// Whether the history fields (`stamps_ns` … `nees`) are filled.
     pub history: bool,
     /// Whether the "true" poses are the truth (false for recorded data without any: a dataset
@@ -334,6 +337,7 @@ impl Default for Record {
     fn default() -> Self {
         Self {
             estimator: String::new(),
+            oracle: false,
             history: true,
             truth_known: true,
             stamps_ns: Vec::new(),
