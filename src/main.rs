@@ -473,7 +473,22 @@ fn eval(args: EvalArgs) -> Result<()> {
             indices.len(),
             started.elapsed().as_secs_f64()
         );
+        let kind = s
+            .scenario
+            .estimator
+            .as_ref()
+            .map(|e| e.kind)
+            .unwrap_or_default();
+        let ideal = s.scenario.slam.as_ref().map(|c| c.linearization)
+            == Some(mjslam::scenario::LinearizationMode::Ideal);
         parts.push(Partial {
+            estimator: match kind {
+                mjslam::scenario::EstimatorKind::Ekf if ideal => {
+                    "ekf, an ORACLE (handed the true pose)".to_owned()
+                }
+                mjslam::scenario::EstimatorKind::Ekf => String::new(),
+                k => k.name().to_owned(),
+            },
             scenario: s.path.display().to_string(),
             expect: s.scenario.expect.clone(),
             runs: args.runs,

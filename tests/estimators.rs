@@ -135,3 +135,42 @@ fn run_with_the_estimator_option_tests_that_estimator() {
     assert!(stdout.contains("estimator            odometry"), "{stdout}");
     assert!(stdout.contains("ratio 1.00"), "{stdout}");
 }
+
+/// `eval --estimator odometry` names the estimator in report.md and report.json (an EKF
+/// report names none, as before); dead reckoning fails two_rows' [expect] limits, as it should.
+#[test]
+fn eval_names_the_estimator_in_its_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let eval = |extra: &[&str], out: &str| {
+        common::mjslam()
+            .args([
+                "eval",
+                "scenarios/two_rows.toml",
+                "--runs",
+                "2",
+                "--duration",
+                "10",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(dir.path().join(out))
+            .current_dir(common::repo())
+            .output()
+            .unwrap()
+    };
+    let o = eval(&["--estimator", "odometry"], "odo");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("ate_ratio_max"), "{stderr}");
+    let md = std::fs::read_to_string(dir.path().join("odo/report.md")).unwrap();
+    assert!(md.contains("2 runs of the estimator odometry."), "{md}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("odo/report.json")).unwrap())
+            .unwrap();
+    assert_eq!(json[0]["estimator"], "odometry", "{json}");
+    eval(&[], "ekf");
+    let md = std::fs::read_to_string(dir.path().join("ekf/report.md")).unwrap();
+    assert!(md.contains("2 runs. Pose ANEES"), "{md}");
+    let json = std::fs::read_to_string(dir.path().join("ekf/report.json")).unwrap();
+    assert!(!json.contains("\"estimator\""), "{json}");
+}

@@ -101,6 +101,10 @@ impl Spread {
 pub struct ScenarioReport {
     /// The scenario's file name.
     pub scenario: String,
+    /// The estimator the runs tested, when not the EKF, or the EKF flagged as an oracle
+    /// ([`Partial::estimator`]).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub estimator: String,
     /// Runs evaluated.
     pub runs: usize,
     /// The 95% band of the pose ANEES over `runs` runs (3 dof).
@@ -450,6 +454,10 @@ pub struct Partial {
     pub shard: (usize, usize),
     /// The shard's runs.
     pub results: Vec<RunResult>,
+    /// The estimator the runs tested, when not the EKF (`[estimator] kind`, `--estimator`), or
+    /// the EKF flagged as an oracle.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub estimator: String,
 }
 
 /// Merges shards into one report per scenario, in the order the scenarios first appear;
@@ -477,7 +485,10 @@ pub fn merge(parts: &[Partial]) -> anyhow::Result<Vec<ScenarioReport>> {
                     "{name}: the shards hold runs {indices:?}, expected each of 0..{runs} once"
                 );
             }
-            Ok(report(name, mine[0].expect.as_ref(), &results))
+            Ok(ScenarioReport {
+                estimator: mine[0].estimator.clone(),
+                ..report(name, mine[0].expect.as_ref(), &results)
+            })
         })
         .collect()
 }
@@ -572,6 +583,7 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
     let anees_in_band = fraction_inside(&anees, anees_band);
     ScenarioReport {
         scenario: scenario.to_owned(),
+        estimator: String::new(),
         runs,
         anees_band,
         anees_in_band,
@@ -599,10 +611,15 @@ pub fn markdown(reports: &[ScenarioReport]) -> String {
     for r in reports {
         let _ = write!(
             out,
-            "\n## {}\n\n{} runs. Pose ANEES (3 dof) inside its 95% band [{:.2}, {:.2}] at {:.0}% of \
+            "\n## {}\n\n{} runs{}. Pose ANEES (3 dof) inside its 95% band [{:.2}, {:.2}] at {:.0}% of \
              the steps, mean {:.2}.\n\n| metric | mean | σ | max |\n|---|---|---|---|\n",
             r.scenario,
             r.runs,
+            if r.estimator.is_empty() {
+                String::new()
+            } else {
+                format!(" of the estimator {}", r.estimator)
+            },
             r.anees_band.0,
             r.anees_band.1,
             100.0 * r.anees_in_band,
