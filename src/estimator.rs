@@ -12,8 +12,11 @@ use crate::estimate::{Association, FeatureEstimate, Step, StepMetrics};
 use crate::geometry::{FeatureKind, Pose2, arr2, arr3, position_block, sigma_major, wrap_angle};
 use crate::msg::{Invalid, LineScan, OdometryDelta, Outcome, PointScan};
 use crate::run::{Record, Sink};
-use crate::scenario::{self, Correspondence, Gate, InitializationMode, SlamMode};
+use crate::scenario::{
+    self, Correspondence, EstimatorKind, EstimatorSettings, Gate, InitializationMode, SlamMode,
+};
 use crate::seam;
+use crate::slam::fastslam::{self, FastSlam};
 use crate::slam::{Gates, Initialization, Linearization, MapLine, Params, Slam};
 use crate::truth::{ObservationTruth, TrueMap};
 
@@ -223,6 +226,62 @@ impl seam::Estimator for Ekf {
     }
 }
 
+/// FastSLAM 2.0 behind the seam ([`crate::slam::fastslam`]): marks only.
+impl seam::Estimator for FastSlam {
+    fn odometry(&mut self, delta: &OdometryDelta) {
+        self.predict(delta);
+    }
+
+    fn scan(
+        &mut self,
+        _stamp_ns: u64,
+        marks: Option<&PointScan>,
+        _lines: Option<&LineScan>,
+    ) -> seam::ScanReport {
+        let mut report = seam::ScanReport::default();
+        if let Some(marks) = marks {
+            for (index, (outcome, d2)) in self.observe_points(marks).into_iter().enumerate() {
+                report.decisions.push(Association {
+                    kind: FeatureKind::Point,
+                    index,
+                    outcome,
+                    d2,
+                });
+            }
+        }
+        report
+    }
+
+    fn pose(&self) -> Pose2 {
+        FastSlam::pose(self)
+    }
+
+    fn pose_covariance(&self) -> Option<[[f64; 3]; 3]> {
+        Some(arr3(&FastSlam::pose_covariance(self)))
+    }
+
+    fn map(&self) -> Vec<FeatureEstimate> {
+        FastSlam::map(self)
+            .into_iter()
+            .map(|m| FeatureEstimate {
+                uid: m.uid,
+                kind: FeatureKind::Point,
+                mean: [m.mean.x, m.mean.y],
+                covariance: arr2(&m.covariance),
+                observations: m.observations,
+                confirmed: true,
+                label: m.label,
+                extent: None,
+                radius_offset: None,
+            })
+            .collect()
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
 /// Dead reckoning behind the seam: each increment compounded onto the pose, `x⁺ = x ⊕ u`, and
 /// its covariance propagated, `P⁺ = J1 P J1ᵀ + J2 Q J2ᵀ` (the EKF's prediction without a map).
 /// Its path is the odometry's own, bit for bit, when the odometry hands one increment per
@@ -236,7 +295,7 @@ impl seam::Estimator for DeadReckoning {
     fn odometry(&mut self, delta: &OdometryDelta) {
         let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
         let (next, j1, j2) = self.pose.compose(&u);
-        let q = Matrix3::from(delta.covariance).transpose();
+        let q = crate::geometry::mat3(&delta.covariance);
         self.p = j1 * self.p * j1.transpose() + j2 * q * j2.transpose();
         self.pose = next;
     }
@@ -267,32 +326,44 @@ impl Estimator {
     /// settings; `truth` is the world's true map, for scoring (and the map a localization is
     /// given, and an "ideal" linearization's marks).
     pub fn new(start: Pose2, cfg: &scenario::SlamSettings, truth: &TrueMap) -> Self {
-        Self::of_kind(scenario::EstimatorKind::Ekf, start, cfg, truth)
+        Self::of_kind(&EstimatorSettings::default(), 0, start, cfg, truth)
     }
 
-    /// [`Self::new`] with the estimator `kind` (`[estimator]`), fed what the `[slam]` settings
-    /// say it observes.
+    /// [`Self::new`] with the estimator of `settings` (`[estimator]`), fed what the `[slam]`
+    /// settings say it observes; `seed` is the scenario's (FastSLAM's draws, unless its
+    /// settings give their own).
     pub fn of_kind(
-        kind: scenario::EstimatorKind,
+        settings: &EstimatorSettings,
+        seed: u64,
         start: Pose2,
         cfg: &scenario::SlamSettings,
         truth: &TrueMap,
     ) -> Self {
-        let mut est: Box<dyn seam::Estimator> = match kind {
-            scenario::EstimatorKind::Ekf => Box::new(Ekf::new(start, cfg, truth)),
-            scenario::EstimatorKind::Odometry => Box::new(DeadReckoning {
+        let mut est: Box<dyn seam::Estimator> = match settings.kind {
+            EstimatorKind::Ekf => Box::new(Ekf::new(start, cfg, truth)),
+            EstimatorKind::Odometry => Box::new(DeadReckoning {
                 pose: start,
                 p: Matrix3::zeros(),
             }),
+            EstimatorKind::Fastslam => {
+                let p = params(cfg);
+                let fast = fastslam::Params {
+                    particles: settings.particles(),
+                    resample_below: settings.resample_below(),
+                    accept: p.points.accept,
+                    new: p.points.new,
+                };
+                Box::new(FastSlam::new(start, fast, settings.seed.unwrap_or(seed)))
+            }
         };
         let oracle = est.oracle().is_some();
         Self {
             est,
             cfg: cfg.clone(),
             rec: Record {
-                estimator: match kind {
-                    scenario::EstimatorKind::Ekf => String::new(),
-                    other => other.name().to_owned(),
+                estimator: match settings.kind {
+                    EstimatorKind::Ekf => String::new(),
+                    _ => settings.label(),
                 },
                 oracle,
                 true_map: truth.clone(),
@@ -443,7 +514,7 @@ impl Estimator {
             })
             .collect();
         let pose = self.est.pose();
-        let p = Matrix3::from(self.pose_covariance()).transpose();
+        let p = crate::geometry::mat3(&self.pose_covariance());
         // NEES of the pose against the truth (3 dof); none while P is still singular (the start).
         let e = Vector3::new(
             pose.x - self.last_truth.x,

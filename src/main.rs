@@ -11,7 +11,7 @@ use mjslam::eval::sweep;
 use mjslam::geometry::FeatureKind;
 use mjslam::mission::Mission;
 use mjslam::run::{NoSink, Sink, Tee};
-use mjslam::scenario::{Gate, LoadedScenario, SlamMode};
+use mjslam::scenario::{EstimatorSpec, Gate, LoadedScenario, SlamMode};
 
 /// mimalloc: the log writers free on their threads what the simulation allocated on its own,
 /// and glibc's allocator then makes the simulation wait on its arena's lock (50-140 waits a
@@ -101,10 +101,11 @@ struct RunArgs {
     /// Override the scenario's slam.mode: `slam`, or `localization` on the true wall lines.
     #[arg(long, value_enum)]
     mode: Option<Mode>,
-    /// Override the scenario's estimator (`[estimator] kind`): `ekf`, the EKF of [slam], or
-    /// `odometry`, dead reckoning (the baseline).
-    #[arg(long, value_enum)]
-    estimator: Option<EstimatorArg>,
+    /// Override the scenario's estimator (`[estimator]`): `ekf` (the EKF of [slam]),
+    /// `ekf:standard|fej|oc` (with that linearization), `odometry` (dead reckoning, the
+    /// baseline), `fastslam` or `fastslam:M` (FastSLAM 2.0 with M particles, default 100).
+    #[arg(long, value_name = "ESTIMATOR")]
+    estimator: Option<EstimatorSpec>,
     /// Write the true, odometry and SLAM paths to truth.tum, odometry.tum and slam.tum in this
     /// folder (TUM format, one pose per encoder reading; needs a [slam] table).
     #[arg(long)]
@@ -137,9 +138,11 @@ struct EvalArgs {
     /// Override each scenario's duration, s.
     #[arg(long)]
     duration: Option<f64>,
-    /// Override each scenario's estimator (`[estimator] kind`): `ekf` or `odometry`.
-    #[arg(long, value_enum)]
-    estimator: Option<EstimatorArg>,
+    /// The estimators to evaluate, comma-separated (default: each scenario's own): `ekf`,
+    /// `ekf:standard|fej|oc`, `odometry`, `fastslam`, `fastslam:M`. Several run on the same
+    /// seeds and the report puts them side by side, with paired comparisons.
+    #[arg(long, value_name = "ESTIMATORS", value_delimiter = ',')]
+    estimator: Vec<EstimatorSpec>,
     /// Also write the scenarios' [expect] limits as JUnit XML (a test case per scenario × limit).
     #[arg(long)]
     junit: Option<PathBuf>,
@@ -271,6 +274,11 @@ struct ReplayArgs {
     /// probability as an outlier (e.g. 0.9999) instead of updating with it (default: use all).
     #[arg(long, requires = "dataset", value_name = "PROBABILITY")]
     outlier_gate: Option<f64>,
+    /// For an mjslam log: run this estimator on the recorded run instead of the recorded one
+    /// (open loop: the robot drove by the recorded estimate): `ekf`, `ekf:standard|fej|oc`,
+    /// `odometry`, `fastslam`, `fastslam:M`.
+    #[arg(long, value_name = "ESTIMATOR")]
+    estimator: Option<EstimatorSpec>,
     /// Re-run with this scenario's [slam] settings instead of the recorded ones (the sensor
     /// data stay the recorded ones). For a ROS 2 bag, required: its robot (the laser's mount
     /// when the bag's /tf_static lacks it, the odometry model), [lidar] range noise, [marks],
@@ -294,22 +302,10 @@ enum Mode {
     Localization,
 }
 
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum EstimatorArg {
-    Ekf,
-    Odometry,
-}
-
 /// `--estimator`: the scenario's `[estimator]` replaced (it needs a [slam] table).
-fn set_estimator(scenario: &mut LoadedScenario, kind: Option<EstimatorArg>) -> Result<()> {
-    use mjslam::scenario::{EstimatorKind, EstimatorSettings};
-    if let Some(kind) = kind {
-        scenario.scenario.estimator = Some(EstimatorSettings {
-            kind: match kind {
-                EstimatorArg::Ekf => EstimatorKind::Ekf,
-                EstimatorArg::Odometry => EstimatorKind::Odometry,
-            },
-        });
+fn set_estimator(scenario: &mut LoadedScenario, spec: Option<&EstimatorSpec>) -> Result<()> {
+    if let Some(spec) = spec {
+        spec.apply(&mut scenario.scenario);
         scenario.validate().context("--estimator")?;
     }
     Ok(())
@@ -334,7 +330,7 @@ fn load(
 
 fn run(args: RunArgs) -> Result<()> {
     let mut scenario = load(&args.scenario, args.seed, args.duration)?;
-    set_estimator(&mut scenario, args.estimator)?;
+    set_estimator(&mut scenario, args.estimator.as_ref())?;
     if let Some(mode) = args.mode {
         let Some(slam) = scenario.scenario.slam.as_mut() else {
             anyhow::bail!(
@@ -424,29 +420,43 @@ fn eval(args: EvalArgs) -> Result<()> {
         );
     }
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
-    // Every scenario is checked before any runs.
-    let scenarios = args
-        .scenarios
-        .iter()
-        .map(|p| {
+    // Every scenario, with every estimator asked for, is checked before any runs.
+    let specs: Vec<Option<&EstimatorSpec>> = if args.estimator.is_empty() {
+        vec![None]
+    } else {
+        args.estimator.iter().map(Some).collect()
+    };
+    let several = specs.len() > 1;
+    let mut scenarios = Vec::new();
+    for p in &args.scenarios {
+        for spec in &specs {
             let mut s = load(p, None, args.duration)?;
-            set_estimator(&mut s, args.estimator)?;
             if s.scenario.slam.is_none() {
                 anyhow::bail!(
                     "{}: has no [slam] table, so there is no estimate to evaluate",
                     p.display()
                 );
             }
-            Ok(s)
-        })
-        .collect::<Result<Vec<_>>>()?;
+            set_estimator(&mut s, *spec)?;
+            let label = monte_carlo::estimator_label(
+                &s.scenario,
+                spec.filter(|_| several).map(|e| e.name.as_str()),
+            );
+            scenarios.push((s, label));
+        }
+    }
     writable_folder(&args.out)?;
     let jobs = args.jobs.unwrap_or_else(rayon::current_num_threads).max(1);
     let (i, n) = shard.unwrap_or((0, 1));
     let mut parts = Vec::new();
-    for s in &scenarios {
+    for (k, (s, label)) in scenarios.iter().enumerate() {
         let started = std::time::Instant::now();
         let indices = monte_carlo::shard_indices(args.runs, i, n);
+        let name = if label.is_empty() {
+            s.path.display().to_string()
+        } else {
+            format!("{} ({label})", s.path.display())
+        };
         // A bar on a terminal (indicatif hides it otherwise); a line per scenario either way.
         let bar = indicatif::ProgressBar::new(indices.len() as u64).with_style(
             indicatif::ProgressStyle::with_template(
@@ -455,7 +465,7 @@ fn eval(args: EvalArgs) -> Result<()> {
             .expect("a valid template")
             .progress_chars("=> "),
         );
-        bar.set_prefix(s.path.display().to_string());
+        bar.set_prefix(name.clone());
         let results = monte_carlo::run_many(
             s,
             &indices,
@@ -468,29 +478,16 @@ fn eval(args: EvalArgs) -> Result<()> {
         )?;
         bar.finish_and_clear();
         eprintln!(
-            "eval: {}: {} runs in {:.1} s on {jobs} threads",
-            s.path.display(),
+            "eval: {name}: {} runs in {:.1} s on {jobs} threads",
             indices.len(),
             started.elapsed().as_secs_f64()
         );
-        let kind = s
-            .scenario
-            .estimator
-            .as_ref()
-            .map(|e| e.kind)
-            .unwrap_or_default();
-        let ideal = s.scenario.slam.as_ref().map(|c| c.linearization)
-            == Some(mjslam::scenario::LinearizationMode::Ideal);
         parts.push(Partial {
-            estimator: match kind {
-                mjslam::scenario::EstimatorKind::Ekf if ideal => {
-                    "ekf, an ORACLE (handed the true pose)".to_owned()
-                }
-                mjslam::scenario::EstimatorKind::Ekf => String::new(),
-                k => k.name().to_owned(),
-            },
+            estimator: label.clone(),
             scenario: s.path.display().to_string(),
-            expect: s.scenario.expect.clone(),
+            // With several estimators the scenario's [expect] limits judge the first only
+            // (the one under test); the others are there to be compared with.
+            expect: s.scenario.expect.clone().filter(|_| k % specs.len() == 0),
             runs: args.runs,
             shard: (i, n),
             results,
@@ -656,6 +653,10 @@ fn replay(args: ReplayArgs) -> Result<()> {
         None => None,
     };
     let log = match (&args.log, &args.dataset) {
+        (_, Some(_)) if args.estimator.is_some() => anyhow::bail!(
+            "--estimator: a dataset is replayed by the EKF only (for now); --estimator is for \
+             mjslam logs"
+        ),
         (_, Some(dataset)) => return replay_dataset(&args, dataset, slam),
         (Some(log), None) => log.clone(),
         (None, None) => anyhow::bail!("replay: expected an MCAP log or --dataset FILE"),
@@ -664,7 +665,15 @@ fn replay(args: ReplayArgs) -> Result<()> {
     // the same file is then read from its start.
     let mut file =
         std::fs::File::open(&log).with_context(|| format!("reading {}", log.display()))?;
-    if mjslam::replay::is_ros2_bag(&mut file) {
+    let bag = mjslam::replay::is_ros2_bag(&mut file);
+    if bag && let Some(spec) = &args.estimator {
+        anyhow::bail!(
+            "--estimator {}: a ROS 2 bag is replayed by the EKF only (for now); --estimator is \
+             for mjslam logs",
+            spec.name
+        );
+    }
+    if bag {
         return replay_ros2(&args, &log, file);
     }
     if args.out.is_some() {
@@ -675,7 +684,17 @@ fn replay(args: ReplayArgs) -> Result<()> {
     }
     let stop = stop_on_signals();
     let mut sinks = args.logs.sinks("replay")?;
-    let r = mjslam::replay::mcap::replay_file(file, &log, slam.as_ref(), &mut sinks, &stop, false)?;
+    let r = mjslam::replay::mcap::replay_file(
+        file,
+        &log,
+        mjslam::replay::mcap::With {
+            slam: slam.as_ref(),
+            estimator: args.estimator.as_ref(),
+        },
+        &mut sinks,
+        &stop,
+        false,
+    )?;
     for w in r.warning.iter().chain(&r.notes) {
         eprintln!("warning: {w}");
     }

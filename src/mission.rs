@@ -162,8 +162,8 @@ impl Mission {
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
             front: FrontEnd::new(s, sensor),
             estimator: s.slam.as_ref().map(|cfg| {
-                let kind = s.estimator.as_ref().map(|e| e.kind);
-                Estimator::of_kind(kind.unwrap_or_default(), start, cfg, labeller.true_map())
+                let settings = s.estimator.clone().unwrap_or_default();
+                Estimator::of_kind(&settings, s.seed, start, cfg, labeller.true_map())
             }),
             labeller,
             follower: Follower::new(

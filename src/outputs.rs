@@ -133,12 +133,19 @@ pub fn write_reports(
 ) -> Result<Reports> {
     use crate::eval::monte_carlo;
     let mut lines = Vec::new();
-    for r in reports {
-        let stem = Path::new(&r.scenario)
+    let stem_of = |r: &monte_carlo::ScenarioReport| {
+        Path::new(&r.scenario)
             .file_stem()
             .unwrap_or_default()
             .to_string_lossy()
-            .into_owned();
+            .into_owned()
+    };
+    for r in reports {
+        // One estimator's figures: the scenario's name, with the estimator's when named.
+        let mut stem = stem_of(r);
+        if !r.estimator.is_empty() {
+            stem = format!("{stem}_{}", file_safe(&r.estimator));
+        }
         crate::plot::anees_figure(r, &out.join(format!("{stem}_anees.png")))?;
         crate::plot::errors_figure(r, &out.join(format!("{stem}_errors.png")))?;
         crate::plot::ate_figure(r, &out.join(format!("{stem}_ate.png")))?;
@@ -146,8 +153,13 @@ pub fn write_reports(
             crate::plot::nis_figure(r, &out.join(format!("{stem}_nis.png")))?;
         }
         lines.push(format!(
-            "eval: {}: {} runs; ATE {:.3} m (max {:.3}); pose ANEES in its band at {:.0}% of steps (mean {:.2}, band [{:.2}, {:.2}])",
+            "eval: {}{}: {} runs; ATE {:.3} m (max {:.3}); pose ANEES in its band at {:.0}% of steps (mean {:.2}, band [{:.2}, {:.2}])",
             r.scenario,
+            if r.estimator.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", r.estimator)
+            },
             r.runs,
             r.metrics["ate"].mean,
             r.metrics["ate"].max,
@@ -157,10 +169,39 @@ pub fn write_reports(
             r.anees_band.1
         ));
     }
+    // Several estimators on one scenario: their figures side by side, and the paired
+    // comparisons.
+    let mut side_by_side = false;
+    let mut done: Vec<&str> = Vec::new();
+    for r in reports {
+        let mine: Vec<&monte_carlo::ScenarioReport> =
+            reports.iter().filter(|o| o.scenario == r.scenario).collect();
+        if mine.len() < 2 || done.contains(&r.scenario.as_str()) {
+            continue;
+        }
+        done.push(&r.scenario);
+        let stem = stem_of(r);
+        crate::plot::estimators_anees_figure(&mine, &out.join(format!("{stem}_estimators_anees.png")))?;
+        crate::plot::estimators_ate_figure(&mine, &out.join(format!("{stem}_estimators_ate.png")))?;
+        side_by_side = true;
+    }
     write_file(out, "report.json", &serde_json::to_string_pretty(reports)?)?;
     write_file(out, "report.md", &monte_carlo::markdown(reports))?;
+    if side_by_side {
+        let comparisons = monte_carlo::comparisons(reports);
+        write_file(out, "comparisons.json", &serde_json::to_string_pretty(&comparisons)?)?;
+        for c in &comparisons {
+            lines.push(format!("eval: {}: {}", c.scenario, c.verdict));
+        }
+    }
     lines.push(format!(
-        "wrote report.json, report.md and the plots (ANEES, errors, NIS, ATE per scenario) in {}",
+        "wrote report.json, report.md{} and the plots (ANEES, errors, NIS, ATE per scenario{}) in {}",
+        if side_by_side { ", comparisons.json" } else { "" },
+        if side_by_side {
+            " and estimator; the estimators side by side"
+        } else {
+            ""
+        },
         out.display()
     ));
     if let Some(path) = junit {
@@ -178,6 +219,18 @@ pub fn write_reports(
         })
         .collect();
     Ok(Reports { lines, failed })
+}
+
+/// A name as a file name's part: letters, digits and `-`, the rest as `_` (`fastslam M=100`
+/// → `fastslam_M_100`).
+fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' })
+        .collect::<String>()
+        .split('_')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("_")
 }
 
 /// A mission's `--out` folder: the resolved scenario, the summary's text and, for a run with

@@ -415,6 +415,176 @@ pub fn anees_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Pa
     Ok(())
 }
 
+/// Colours of estimators side by side, in the order of the report.
+const PALETTE: [RGBColor; 6] = [
+    SLAM,
+    ESTIMATE,
+    RGBColor(40, 160, 80),
+    ODOMETRY,
+    RGBColor(130, 60, 180),
+    RGBColor(90, 90, 90),
+];
+
+fn estimator_name(r: &crate::eval::monte_carlo::ScenarioReport) -> String {
+    if r.estimator.is_empty() {
+        "ekf".to_owned()
+    } else {
+        r.estimator.clone()
+    }
+}
+
+/// Several estimators' pose ANEES over time on one scenario (same seeds), on a log scale
+/// (one inconsistent estimator's hundreds would flatten the others'), with the 95% band.
+pub fn estimators_anees_figure(
+    reports: &[&crate::eval::monte_carlo::ScenarioReport],
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 520)).into_drawing_area();
+    let draw = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {}: {e}", path.display());
+    root.fill(&WHITE).map_err(draw)?;
+    let first = reports[0];
+    let (lo, hi) = first.anees_band;
+    let t_end = reports
+        .iter()
+        .filter_map(|r| r.anees.last().map(|a| a.0))
+        .fold(1e-3, f64::max);
+    let values = || reports.iter().flat_map(|r| r.anees.iter().map(|a| a.1));
+    let top = values().filter(|v| v.is_finite()).fold(hi, f64::max).min(1e6) * 1.5;
+    let bottom = values()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold(lo, f64::min)
+        .max(1e-3)
+        / 1.5;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "{}: pose ANEES over {} runs per estimator, same seeds (log scale)",
+                first.scenario, first.runs
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(16)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_end, (bottom..top).log_scale())
+        .map_err(draw)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("ANEES (3 dof)")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(draw)?;
+    let grey = RGBColor(120, 120, 120);
+    for (v, label) in [(lo, "95% band"), (hi, "")] {
+        let s = chart
+            .draw_series(LineSeries::new([(0.0, v), (t_end, v)], grey.stroke_width(2)))
+            .map_err(draw)?;
+        if !label.is_empty() {
+            s.label(label).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(2))
+            });
+        }
+    }
+    for (k, r) in reports.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        let inside = format!(
+            "{} ({:.0}% in band, mean {:.2})",
+            estimator_name(r),
+            100.0 * r.anees_in_band,
+            r.anees_mean
+        );
+        for (i, part) in segments(&r.anees, |a| a.0).into_iter().enumerate() {
+            let s = chart
+                .draw_series(LineSeries::new(
+                    part.iter()
+                        .filter(|a| a.1.is_finite())
+                        .map(|&(t, a)| (t, a.clamp(bottom, top))),
+                    colour.stroke_width(2),
+                ))
+                .map_err(draw)?;
+            if i == 0 {
+                s.label(inside.clone()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(draw)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Several estimators' ATE per run on one scenario: a group of bars per seed, one bar per
+/// estimator.
+pub fn estimators_ate_figure(
+    reports: &[&crate::eval::monte_carlo::ScenarioReport],
+    path: &Path,
+) -> Result<()> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 450)).into_drawing_area();
+    let draw = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {}: {e}", path.display());
+    root.fill(&WHITE).map_err(draw)?;
+    let runs = reports.iter().map(|r| r.per_run.len()).max().unwrap_or(0);
+    let top = reports
+        .iter()
+        .flat_map(|r| r.per_run.iter().map(|m| m.ate))
+        .filter(|v| v.is_finite())
+        .fold(1e-3, f64::max)
+        * 1.15;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{}: ATE RMSE per run and estimator", reports[0].scenario),
+            ("sans-serif", 18),
+        )
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(-0.5..runs as f64 - 0.5, 0.0..top)
+        .map_err(draw)?;
+    chart
+        .configure_mesh()
+        .x_desc("run (seed = scenario seed + run)")
+        .y_desc("ATE RMSE (m)")
+        .label_style(("sans-serif", 13))
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .draw()
+        .map_err(draw)?;
+    let width = 0.8 / reports.len() as f64;
+    for (k, r) in reports.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        let label = format!(
+            "{} (mean {:.3} m)",
+            estimator_name(r),
+            r.metrics.get("ate").map_or(f64::NAN, |s| s.mean)
+        );
+        chart
+            .draw_series(r.per_run.iter().enumerate().map(|(i, m)| {
+                let x = i as f64 - 0.4 + k as f64 * width;
+                Rectangle::new(
+                    [(x, 0.0), (x + width * 0.9, m.ate.min(top))],
+                    colour.filled(),
+                )
+            }))
+            .map_err(draw)?
+            .label(label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], colour.filled()));
+    }
+    legend(&mut chart).map_err(draw)?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
 /// The x, y and θ errors of every run against time (thin blue lines), each between its own
 /// ±2σ (thin red lines): a consistent filter keeps about 95% of the blue inside the red.
 pub fn errors_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path) -> Result<()> {

@@ -240,6 +240,93 @@ pub struct EstimatorSettings {
     /// Which estimator (default `"ekf"`).
     #[serde(default)]
     pub kind: EstimatorKind,
+    /// `fastslam`: number of particles (default 100).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub particles: Option<usize>,
+    /// `fastslam`: resample when the effective sample size falls below this fraction of the
+    /// particles (default 0.5; 0: never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resample_below: Option<f64>,
+    /// `fastslam`: the seed of its random draws (default: the scenario's `seed`; the stream is
+    /// its own, independent of the sensors' noise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+}
+
+impl EstimatorSettings {
+    /// The settings of `kind` with every default.
+    pub fn of(kind: EstimatorKind) -> Self {
+        Self {
+            kind,
+            ..Self::default()
+        }
+    }
+
+    /// FastSLAM's number of particles (`particles`, default 100).
+    pub fn particles(&self) -> usize {
+        self.particles.unwrap_or(100)
+    }
+
+    /// FastSLAM's resampling threshold (`resample_below`, default 0.5).
+    pub fn resample_below(&self) -> f64 {
+        self.resample_below.unwrap_or(0.5)
+    }
+
+    /// What names the estimator in summaries and reports: its kind, with FastSLAM's
+    /// particles (`fastslam M=100`).
+    pub fn label(&self) -> String {
+        match self.kind {
+            EstimatorKind::Fastslam => format!("fastslam M={}", self.particles()),
+            other => other.name().to_owned(),
+        }
+    }
+
+    fn validate(&self, c: &Check, slam: Option<&SlamSettings>) -> Result<(), ScenarioError> {
+        if self.kind != EstimatorKind::Fastslam {
+            for (key, set) in [
+                ("estimator.particles", self.particles.is_some()),
+                ("estimator.resample_below", self.resample_below.is_some()),
+                ("estimator.seed", self.seed.is_some()),
+            ] {
+                if set {
+                    return Err(c.invalid(
+                        key,
+                        "unset unless estimator.kind = \"fastslam\"",
+                        format!("set with kind = {:?}", self.kind.name()),
+                    ));
+                }
+            }
+        }
+        if let Some(m) = self.particles
+            && !(1..=100_000).contains(&m)
+        {
+            return Err(c.invalid(
+                "estimator.particles",
+                "a number of particles in [1, 100000]",
+                m.to_string(),
+            ));
+        }
+        if let Some(r) = self.resample_below {
+            c.non_negative("estimator.resample_below", r, 1.0, " (a fraction)")?;
+        }
+        if self.kind == EstimatorKind::Fastslam
+            && let Some(slam) = slam
+            && slam.features != [FeatureKind::Point]
+        {
+            return Err(c.invalid(
+                "slam.features",
+                "[\"points\"] with estimator.kind = \"fastslam\" (it maps point marks only)",
+                format!(
+                    "{:?}",
+                    slam.features
+                        .iter()
+                        .map(|f| format!("{}s", f.name()))
+                        .collect::<Vec<_>>()
+                ),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// The built-in estimators.
@@ -252,6 +339,9 @@ pub enum EstimatorKind {
     /// Dead reckoning: the odometry's increments compounded, with their covariance propagated;
     /// no map. The baseline every estimator should beat.
     Odometry,
+    /// FastSLAM 2.0 over point marks (`crate::slam::fastslam`), with `[slam]`'s gates for
+    /// unknown correspondence.
+    Fastslam,
 }
 
 impl EstimatorKind {
@@ -260,6 +350,82 @@ impl EstimatorKind {
         match self {
             EstimatorKind::Ekf => "ekf",
             EstimatorKind::Odometry => "odometry",
+            EstimatorKind::Fastslam => "fastslam",
+        }
+    }
+}
+
+/// An estimator as the command line names it (`--estimator`): `ekf`, `ekf:standard`,
+/// `ekf:fej`, `ekf:oc` (the EKF with that `[slam] linearization`), `odometry`, `fastslam` or
+/// `fastslam:M` (M particles).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimatorSpec {
+    /// The spec as written: what names the estimator in an evaluation's report.
+    pub name: String,
+    /// The `[estimator]` table it stands for.
+    pub settings: EstimatorSettings,
+    /// The `[slam] linearization` it replaces, for `ekf:…`.
+    pub linearization: Option<LinearizationMode>,
+}
+
+impl std::str::FromStr for EstimatorSpec {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let (kind, option) = match text.split_once(':') {
+            Some((k, o)) => (k, Some(o)),
+            None => (text, None),
+        };
+        let expected = "expected ekf, ekf:standard, ekf:fej, ekf:oc, odometry, fastslam or \
+                        fastslam:M (M particles, 1 to 100000)";
+        let bad = || format!("`{text}`: {expected}");
+        let mut spec = EstimatorSpec {
+            name: text.to_owned(),
+            settings: EstimatorSettings::default(),
+            linearization: None,
+        };
+        match (kind, option) {
+            ("ekf", None) => {}
+            ("ekf", Some(l)) => {
+                spec.linearization = Some(match l {
+                    "standard" => LinearizationMode::Standard,
+                    "fej" => LinearizationMode::Fej,
+                    "oc" => LinearizationMode::Oc,
+                    _ => return Err(bad()),
+                })
+            }
+            ("odometry", None) => spec.settings.kind = EstimatorKind::Odometry,
+            ("fastslam", m) => {
+                spec.settings.kind = EstimatorKind::Fastslam;
+                if let Some(m) = m {
+                    match m.parse::<usize>() {
+                        Ok(m) if (1..=100_000).contains(&m) => spec.settings.particles = Some(m),
+                        _ => return Err(bad()),
+                    }
+                }
+            }
+            _ => return Err(bad()),
+        }
+        Ok(spec)
+    }
+}
+
+impl EstimatorSpec {
+    /// The scenario with this estimator: its `[estimator]` table replaced (FastSLAM's seed and
+    /// resampling threshold kept when the scenario set them), and for `ekf:…` its
+    /// `[slam] linearization`.
+    pub fn apply(&self, s: &mut Scenario) {
+        let mut settings = self.settings.clone();
+        if let Some(old) = &s.estimator
+            && old.kind == settings.kind
+        {
+            settings.seed = old.seed;
+            settings.resample_below = old.resample_below;
+            settings.particles = settings.particles.or(old.particles);
+        }
+        s.estimator = Some(settings);
+        if let (Some(l), Some(slam)) = (self.linearization, s.slam.as_mut()) {
+            slam.linearization = l;
         }
     }
 }
@@ -844,6 +1010,9 @@ impl Scenario {
                  correspondence)",
                 "no [slam] table".into(),
             ));
+        }
+        if let Some(e) = &s.estimator {
+            e.validate(&c, s.slam.as_ref())?;
         }
         if let Some(r) = s.marks.radius_std
             && s.slam.as_ref().map(|c| c.association) == Some(AssociationMode::Jcbb)

@@ -420,7 +420,7 @@ fn two_rows_log(path: &Path) {
 
 fn replay(path: &Path) -> anyhow::Result<mjslam::replay::mcap::Replay> {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    mjslam::replay::mcap::replay(path, None, &mut NoSink, &stop)
+    mjslam::replay::mcap::replay(path, Default::default(), &mut NoSink, &stop)
 }
 
 /// The chunks of an MCAP file: (offset, length) of each chunk record.

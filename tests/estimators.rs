@@ -14,9 +14,7 @@ use mjslam::scenario::{EstimatorKind, EstimatorSettings};
 fn the_odometry_estimator_is_the_odometry_bit_for_bit() {
     let mut s = common::scenario("two_rows.toml");
     s.scenario.duration = 30.0;
-    s.scenario.estimator = Some(EstimatorSettings {
-        kind: EstimatorKind::Odometry,
-    });
+    s.scenario.estimator = Some(EstimatorSettings::of(EstimatorKind::Odometry));
     let summary = Mission::new(s).unwrap().run(&mut NoSink).unwrap();
     let rec = summary.slam.as_ref().expect("a record");
     assert!(rec.odometry.len() > 2000, "{} samples", rec.odometry.len());
@@ -41,9 +39,7 @@ fn without_the_table_the_ekf_runs_and_its_summary_is_unchanged() {
     let mut s = common::scenario("two_rows.toml");
     s.scenario.duration = 20.0;
     let mut with_table = s.clone();
-    with_table.scenario.estimator = Some(EstimatorSettings {
-        kind: EstimatorKind::Ekf,
-    });
+    with_table.scenario.estimator = Some(EstimatorSettings::of(EstimatorKind::Ekf));
     let a = Mission::new(s).unwrap().run(&mut NoSink).unwrap();
     let b = Mission::new(with_table).unwrap().run(&mut NoSink).unwrap();
     let (ra, rb) = (a.slam.as_ref().unwrap(), b.slam.as_ref().unwrap());
@@ -102,7 +98,7 @@ fn the_ideal_linearization_is_an_oracle_and_its_summary_says_so() {
     assert!(
         ideal
             .to_string()
-            .contains("estimator            ekf, an ORACLE: handed the true pose"),
+            .contains("estimator            ekf, an ORACLE (handed the true pose): a reference"),
         "{ideal}"
     );
     assert!(!standard.to_string().contains("estimator "), "{standard}");

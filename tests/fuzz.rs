@@ -306,7 +306,7 @@ fn corrupt_logs_replay_to_finite_estimates_or_one_line_errors() {
         .run(&damage(), |damage| {
             let data = corrupt(bytes, &damage);
             let mut sink = NoSink;
-            match mjslam::replay::mcap::replay_bytes(&data, path, None, &mut sink) {
+            match mjslam::replay::mcap::replay_bytes(&data, path, Default::default(), &mut sink) {
                 Ok(r) => {
                     for s in &r.steps {
                         prop_assert!(s.pose.x.is_finite() && s.pose.y.is_finite());

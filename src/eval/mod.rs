@@ -447,7 +447,8 @@ impl std::fmt::Display for Record {
             if self.oracle {
                 writeln!(
                     f,
-                    "estimator            {name}, an ORACLE: handed the true pose (a reference, not a robot's filter)"
+                    "estimator            {name}, {}: a reference, not a robot's filter",
+                    monte_carlo::ORACLE
                 )?;
             } else {
                 writeln!(f, "estimator            {name}")?;

@@ -70,6 +70,9 @@ pub struct RunMetrics {
     pub precision: f64,
     /// Association recall (see [`super::AssociationScore`]).
     pub recall: f64,
+    /// The run's mean pose NEES (3 dof) over its steps (none without a covariance).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_nees: Option<f64>,
 }
 
 /// Mean, standard deviation (N − 1) and largest value of a metric over the runs.
@@ -369,6 +372,10 @@ impl RunResult {
                 spurious_features: r.spurious_features(),
                 precision: score.precision(),
                 recall: score.recall(),
+                mean_nees: {
+                    let nees: Vec<f64> = r.steps.iter().filter_map(|s| s.metrics.nees).collect();
+                    (!nees.is_empty()).then(|| nees.iter().sum::<f64>() / nees.len() as f64)
+                },
             },
             nees: r
                 .steps
@@ -460,19 +467,46 @@ pub struct Partial {
     pub estimator: String,
 }
 
-/// Merges shards into one report per scenario, in the order the scenarios first appear;
+/// How an oracle is flagged beside its name, in summaries and reports.
+pub const ORACLE: &str = "an ORACLE (handed the true pose)";
+
+/// The name the reports give the estimator of `s`: `name` (an `--estimator` spec, when an
+/// evaluation compares several), else empty for the EKF (its reports stay as they were) and
+/// the kind otherwise (`fastslam M=100`); an EKF of ideal linearization is flagged as an oracle.
+pub fn estimator_label(s: &crate::scenario::Scenario, name: Option<&str>) -> String {
+    let settings = s.estimator.clone().unwrap_or_default();
+    let ekf = settings.kind == crate::scenario::EstimatorKind::Ekf;
+    let base = match name {
+        Some(n) => n.to_owned(),
+        None if ekf => String::new(),
+        None => settings.label(),
+    };
+    let ideal = s.slam.as_ref().map(|c| c.linearization)
+        == Some(crate::scenario::LinearizationMode::Ideal);
+    match (ekf && ideal, base.is_empty()) {
+        (true, true) => format!("ekf, {ORACLE}"),
+        (true, false) => format!("{base}, {ORACLE}"),
+        (false, _) => base,
+    }
+}
+
+/// Merges shards into one report per scenario and estimator, in the order the scenarios first appear;
 /// errors when a run is missing or given twice.
 pub fn merge(parts: &[Partial]) -> anyhow::Result<Vec<ScenarioReport>> {
-    let mut order: Vec<&str> = Vec::new();
+    let mut order: Vec<(&str, &str)> = Vec::new();
     for p in parts {
-        if !order.contains(&p.scenario.as_str()) {
-            order.push(&p.scenario);
+        let key = (p.scenario.as_str(), p.estimator.as_str());
+        if !order.contains(&key) {
+            order.push(key);
         }
     }
     order
         .iter()
-        .map(|name| {
-            let mine: Vec<&Partial> = parts.iter().filter(|p| p.scenario == *name).collect();
+        .map(|&(name, estimator)| {
+            let mine: Vec<&Partial> = parts
+                .iter()
+                .filter(|p| p.scenario == name && p.estimator == estimator)
+                .collect();
             let runs = mine[0].runs;
             let mut results: Vec<RunResult> = mine
                 .iter()
@@ -481,8 +515,13 @@ pub fn merge(parts: &[Partial]) -> anyhow::Result<Vec<ScenarioReport>> {
             results.sort_by_key(|r| r.index);
             let indices: Vec<usize> = results.iter().map(|r| r.index).collect();
             if indices != (0..runs).collect::<Vec<_>>() || mine.iter().any(|p| p.runs != runs) {
+                let of = if estimator.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({estimator})")
+                };
                 anyhow::bail!(
-                    "{name}: the shards hold runs {indices:?}, expected each of 0..{runs} once"
+                    "{name}{of}: the shards hold runs {indices:?}, expected each of 0..{runs} once"
                 );
             }
             Ok(ScenarioReport {
@@ -666,6 +705,190 @@ pub fn markdown(reports: &[ScenarioReport]) -> String {
                     l.limit,
                     if l.passed { "pass" } else { "**FAIL**" }
                 );
+            }
+        }
+    }
+    out.push_str(&side_by_side(reports));
+    out
+}
+
+/// What a paired comparison compares, with the scale and unit its verdict shows it in.
+pub const COMPARED: [(&str, &str, f64, &str); 5] = [
+    ("ate", "ATE", 1e3, "mm"),
+    ("final_error", "final error", 1e3, "mm"),
+    ("map_error", "map error", 1e3, "mm"),
+    ("mean_nees", "mean pose NEES", 1.0, ""),
+    ("wrong_associations", "wrong associations", 1.0, ""),
+];
+
+/// One metric of two estimators on one scenario, compared seed by seed
+/// ([`super::paired::compare`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    /// The scenario's file name.
+    pub scenario: String,
+    /// The two estimators (`a − b`).
+    pub a: String,
+    /// The second estimator.
+    pub b: String,
+    /// The metric (a [`RunMetrics`] field, see [`COMPARED`]).
+    pub metric: String,
+    /// Seeds both have the metric for.
+    pub runs: usize,
+    /// Mean of the per-seed differences `a − b`, in the metric's unit.
+    pub mean: f64,
+    /// Its bootstrap 95% interval.
+    pub interval: (f64, f64),
+    /// The verdict in words.
+    pub verdict: String,
+}
+
+/// A metric of a run by its [`COMPARED`] name.
+fn metric_of(m: &RunMetrics, name: &str) -> f64 {
+    match name {
+        "ate" => m.ate,
+        "final_error" => m.final_error,
+        "map_error" => m.map_error,
+        "mean_nees" => m.mean_nees.unwrap_or(f64::NAN),
+        "wrong_associations" => m.wrong_associations as f64,
+        _ => f64::NAN,
+    }
+}
+
+/// Every pair of estimators evaluated on the same scenario, compared metric by metric on the
+/// seeds they share ([`COMPARED`]; a metric no run of either has, such as the map error of
+/// dead reckoning, is left out). The bootstrap's seed is fixed: the same reports give the same
+/// comparisons.
+pub fn comparisons(reports: &[ScenarioReport]) -> Vec<Comparison> {
+    let mut out = Vec::new();
+    for (i, a) in reports.iter().enumerate() {
+        for b in reports[i + 1..].iter().filter(|b| b.scenario == a.scenario) {
+            let name = |r: &ScenarioReport| {
+                if r.estimator.is_empty() {
+                    "ekf".to_owned()
+                } else {
+                    r.estimator.clone()
+                }
+            };
+            let (na, nb) = (name(a), name(b));
+            for (k, (metric, words, scale, unit)) in COMPARED.iter().enumerate() {
+                // Pair run by run on the seed.
+                let (xa, xb): (Vec<f64>, Vec<f64>) = a
+                    .per_run
+                    .iter()
+                    .filter_map(|ra| {
+                        let rb = b.per_run.iter().find(|rb| rb.seed == ra.seed)?;
+                        Some((metric_of(ra, metric), metric_of(rb, metric)))
+                    })
+                    .unzip();
+                // A metric an estimator does not have (dead reckoning's map error and
+                // associations) is not compared.
+                let associates = |r: &ScenarioReport| {
+                    r.per_run
+                        .iter()
+                        .any(|m| m.right_associations + m.wrong_associations > 0)
+                };
+                let absent = |x: &[f64]| x.iter().all(|v| !v.is_finite() || *v == 0.0);
+                let missing = match *metric {
+                    "map_error" => absent(&xa) || absent(&xb),
+                    "wrong_associations" => !associates(a) || !associates(b),
+                    _ => false,
+                };
+                if missing {
+                    continue;
+                }
+                let Some(p) = super::paired::compare(&xa, &xb, 0x5eed + k as u64) else {
+                    continue;
+                };
+                let same = xa.iter().zip(&xb).all(|(x, y)| x == y);
+                out.push(Comparison {
+                    scenario: a.scenario.clone(),
+                    verdict: if same {
+                        format!("{words}: the same for {na} and {nb} on every seed")
+                    } else {
+                        p.verdict(words, &na, &nb, (*scale, unit))
+                    },
+                    a: na.clone(),
+                    b: nb.clone(),
+                    metric: (*metric).to_owned(),
+                    runs: p.runs,
+                    mean: p.mean,
+                    interval: p.interval,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// The estimators of one scenario side by side, and their paired comparisons, as Markdown
+/// (empty when every scenario has one estimator).
+pub fn side_by_side(reports: &[ScenarioReport]) -> String {
+    let comparisons = comparisons(reports);
+    let mut out = String::new();
+    let mut scenarios: Vec<&str> = Vec::new();
+    for r in reports {
+        if !scenarios.contains(&r.scenario.as_str()) {
+            scenarios.push(&r.scenario);
+        }
+    }
+    for scenario in scenarios {
+        let mine: Vec<&ScenarioReport> =
+            reports.iter().filter(|r| r.scenario == scenario).collect();
+        if mine.len() < 2 {
+            continue;
+        }
+        let name = |r: &ScenarioReport| {
+            if r.estimator.is_empty() {
+                "ekf".to_owned()
+            } else {
+                r.estimator.clone()
+            }
+        };
+        let _ = write!(
+            out,
+            "\n## {scenario}: the estimators side by side\n\n{} runs each, on the same seeds. \
+             Means over the runs; the pose ANEES's 95% band is [{:.2}, {:.2}].\n\n| metric |",
+            mine[0].runs, mine[0].anees_band.0, mine[0].anees_band.1
+        );
+        for r in &mine {
+            let _ = write!(out, " {} |", name(r));
+        }
+        out.push_str("\n|---|");
+        out.push_str(&"---|".repeat(mine.len()));
+        out.push('\n');
+        let mut row = |label: &str, f: &dyn Fn(&ScenarioReport) -> String| {
+            let _ = write!(out, "| {label} |");
+            for r in &mine {
+                let _ = write!(out, " {} |", f(r));
+            }
+            out.push('\n');
+        };
+        let mean = |m: &'static str| {
+            move |r: &ScenarioReport| {
+                r.metrics
+                    .get(m)
+                    .map_or("–".to_owned(), |s| format!("{:.4}", s.mean))
+            }
+        };
+        row("ATE (m)", &mean("ate"));
+        row("final error (m)", &mean("final_error"));
+        row("map error (m)", &mean("map_error"));
+        row("pose ANEES, steps in band", &|r| {
+            format!("{:.0}%", 100.0 * r.anees_in_band)
+        });
+        row("pose ANEES, mean", &|r| format!("{:.2}", r.anees_mean));
+        row("wrong associations", &mean("wrong_associations"));
+        row("precision", &mean("precision"));
+        row("recall", &mean("recall"));
+        let mine: Vec<&Comparison> = comparisons.iter().filter(|c| c.scenario == scenario).collect();
+        if !mine.is_empty() {
+            out.push_str(
+                "\nPaired comparisons (per-seed differences a − b, their mean and bootstrap 95% \
+                 interval):\n\n",
+            );
+            for c in mine {
+                let _ = writeln!(out, "- {}", c.verdict);
             }
         }
     }

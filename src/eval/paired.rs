@@ -40,7 +40,12 @@ impl Paired {
             self.interval.0 * scale,
             self.interval.1 * scale,
         );
-        let numbers = format!("{m:+.1} {unit} [{lo:+.1}, {hi:+.1}]");
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
+        let numbers = format!("{m:+.1}{unit} [{lo:+.1}, {hi:+.1}]");
         if !self.detected() {
             format!("{metric}: no difference detected between {a} and {b} ({numbers})")
         } else if self.mean < 0.0 {

@@ -21,9 +21,30 @@ use crate::geometry::{FeatureKind, Pose2};
 use crate::log::mcap as topics;
 use crate::msg::{LineScan, PointScan};
 use crate::run::{RunEnd, RunStart, Sink, Summary};
-use crate::scenario::{Scenario, SlamSettings};
+use crate::scenario::{EstimatorSpec, Scenario, SlamSettings};
 use crate::source::mcap::{self as source, Log, Record, Start};
 use crate::source::{Error, Problem};
+
+/// What a replay uses instead of what the log recorded (default: nothing, the recorded run's
+/// settings and estimator).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct With<'a> {
+    /// `[slam]` settings that replace the recorded ones.
+    pub slam: Option<&'a SlamSettings>,
+    /// The estimator that replaces the recorded one (`replay --estimator`): any estimator on
+    /// a recorded run, open loop (the robot drove by the recorded one).
+    pub estimator: Option<&'a EstimatorSpec>,
+}
+
+impl<'a> With<'a> {
+    /// Only `[slam]` settings replaced (none: the recorded ones).
+    pub fn slam(slam: Option<&'a SlamSettings>) -> Self {
+        Self {
+            slam,
+            estimator: None,
+        }
+    }
+}
 
 /// What a replay produced.
 pub struct Replay {
@@ -64,16 +85,16 @@ impl Comparison {
     }
 }
 
-/// Replays `path` through the estimator with the recorded SLAM settings, or `slam` instead;
+/// Replays `path` through the recorded estimator with the recorded SLAM settings, or what `with` gives;
 /// everything replayed is also handed to `sink`. `stop` ends it early (Ctrl-C). Keeps every
 /// step, replayed and recorded ([`replay_with`] without them).
 pub fn replay(
     path: &Path,
-    slam: Option<&SlamSettings>,
+    with: With<'_>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
 ) -> Result<Replay> {
-    replay_with(path, slam, sink, stop, true)
+    replay_with(path, with, sink, stop, true)
 }
 
 /// [`replay`], keeping the steps, and the record's history ([`crate::run::Record::history`]),
@@ -82,13 +103,13 @@ pub fn replay(
 /// the steps come.
 pub fn replay_with(
     path: &Path,
-    slam: Option<&SlamSettings>,
+    with: With<'_>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
     keep_steps: bool,
 ) -> Result<Replay> {
     match source::open(path) {
-        Ok(log) => replay_log(log, slam, sink, stop, keep_steps),
+        Ok(log) => replay_log(log, with, sink, stop, keep_steps),
         Err(e) => {
             let _ = sink.finish(None);
             Err(e.into())
@@ -101,13 +122,13 @@ pub fn replay_with(
 pub fn replay_file(
     file: std::fs::File,
     path: &Path,
-    slam: Option<&SlamSettings>,
+    with: With<'_>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
     keep_steps: bool,
 ) -> Result<Replay> {
     match source::from_file(file, path) {
-        Ok(log) => replay_log(log, slam, sink, stop, keep_steps),
+        Ok(log) => replay_log(log, with, sink, stop, keep_steps),
         Err(e) => {
             let _ = sink.finish(None);
             Err(e.into())
@@ -119,13 +140,13 @@ pub fn replay_file(
 pub fn replay_bytes(
     bytes: &[u8],
     path: &Path,
-    slam: Option<&SlamSettings>,
+    with: With<'_>,
     sink: &mut dyn Sink,
 ) -> Result<Replay> {
     let stop = Arc::new(AtomicBool::new(false));
     replay_log(
         Log::new(bytes, bytes.len() as u64, path),
-        slam,
+        with,
         sink,
         &stop,
         true,
@@ -135,12 +156,12 @@ pub fn replay_bytes(
 /// [`replay_with`] of a log being read.
 pub fn replay_log<R: std::io::Read>(
     log: Log<R>,
-    slam: Option<&SlamSettings>,
+    with: With<'_>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
     keep_steps: bool,
 ) -> Result<Replay> {
-    let result = replay_records(log, slam, sink, stop, keep_steps);
+    let result = replay_records(log, with, sink, stop, keep_steps);
     if result.is_err() {
         // What was replayed so far still reaches the output logs.
         let _ = sink.finish(None);
@@ -151,8 +172,8 @@ pub fn replay_log<R: std::io::Read>(
 /// The replay's state between records.
 struct Replayer<'a> {
     path: &'a Path,
-    /// SLAM settings that replace the recorded ones.
-    slam: Option<&'a SlamSettings>,
+    /// What replaces the recorded settings.
+    with: With<'a>,
     est: Option<Estimator>,
     scenario: Option<Scenario>,
     truth_pose: Pose2,
@@ -179,35 +200,39 @@ impl Replayer<'_> {
     /// The run's start: the estimator built from the recorded settings (or the replacement
     /// ones).
     fn start(&mut self, start: Start, sink: &mut dyn Sink) -> Result<()> {
-        let Start { run, scenario: s } = start;
-        let cfg = match (self.slam, &s.slam) {
-            (Some(cfg), _) => cfg.clone(),
-            (None, Some(cfg)) => cfg.clone(),
-            (None, None) => bail!(
+        let Start { run, scenario } = start;
+        let mut s = scenario.clone();
+        if let Some(slam) = self.with.slam {
+            s.slam = Some(slam.clone());
+        }
+        if let Some(spec) = self.with.estimator {
+            spec.apply(&mut s);
+            s.validate_values(self.path)
+                .map_err(|e| anyhow::anyhow!("--estimator {}: {e}", spec.name))?;
+        }
+        let cfg = match &s.slam {
+            Some(cfg) => cfg.clone(),
+            None => bail!(
                 "{}: the run had no [slam] table, so its log holds no marks or lines to \
                  replay; give SLAM settings (--scenario with a [slam] table) — the \
                  perception is not in the log either",
                 self.path.display()
             ),
         };
-        let kind = s.estimator.as_ref().map(|e| e.kind).unwrap_or_default();
-        let mut est = Estimator::of_kind(kind, run.start, &cfg, &run.truth);
+        let settings = s.estimator.clone().unwrap_or_default();
+        let mut est = Estimator::of_kind(&settings, s.seed, run.start, &cfg, &run.truth);
         // The record's history (every step's associations and truth, every path sample) is
         // kept with the steps only: without, the replay's memory does not grow with the log.
         est.keep_history(self.keep_steps);
         self.est = Some(est);
         self.truth_pose = run.start;
         self.last_odometry = run.start;
-        let scenario_toml = Scenario {
-            slam: Some(cfg),
-            ..s.clone()
-        }
-        .to_toml(self.path)?;
+        let scenario_toml = s.to_toml(self.path)?;
         sink.start(&RunStart {
             scenario_toml,
             ..run
         });
-        self.scenario = Some(s);
+        self.scenario = Some(scenario);
         Ok(())
     }
 
@@ -328,7 +353,7 @@ impl Replayer<'_> {
 
 fn replay_records<R: std::io::Read>(
     mut log: Log<R>,
-    slam: Option<&SlamSettings>,
+    with: With<'_>,
     sink: &mut dyn Sink,
     stop: &Arc<AtomicBool>,
     keep_steps: bool,
@@ -337,7 +362,7 @@ fn replay_records<R: std::io::Read>(
     let path = log.path().to_owned();
     let mut r = Replayer {
         path: &path,
-        slam,
+        with,
         est: None,
         scenario: None,
         truth_pose: Pose2::default(),

@@ -12,6 +12,7 @@
 //! Jacobians of one pairing under the filter's linearization.
 
 pub mod batch;
+pub mod fastslam;
 pub mod ekf;
 pub mod jcbb;
 pub mod line;
