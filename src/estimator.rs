@@ -71,6 +71,9 @@ pub struct Estimator {
     last_truth: Pose2,
     /// Steps and their wall time by map size / 100.
     timing: std::collections::BTreeMap<usize, (u64, f64)>,
+    /// The last scan's features started out of sight of its decisions (see
+    /// [`seam::ScanReport::started`]).
+    started: Vec<(u64, usize)>,
 }
 
 /// The EKF SLAM behind the seam.
@@ -240,7 +243,9 @@ impl seam::Estimator for FastSlam {
     ) -> seam::ScanReport {
         let mut report = seam::ScanReport::default();
         if let Some(marks) = marks {
-            for (index, (outcome, d2)) in self.observe_points(marks).into_iter().enumerate() {
+            let decisions = self.observe_points(marks);
+            report.started = self.started().to_vec();
+            for (index, (outcome, d2)) in decisions.into_iter().enumerate() {
                 report.decisions.push(Association {
                     kind: FeatureKind::Point,
                     index,
@@ -371,6 +376,7 @@ impl Estimator {
             },
             last_truth: start,
             timing: Default::default(),
+            started: Vec::new(),
         }
     }
 
@@ -486,6 +492,10 @@ impl Estimator {
         }
         sink.observation_truth(&truth);
         let step = self.step(stamp_ns, marks.as_ref(), lines.as_ref());
+        for (uid, index) in std::mem::take(&mut self.started) {
+            let t = truth.marks.get(index).cloned().flatten();
+            self.rec.associations.created.entry(uid).or_insert(t);
+        }
         sink.slam_step(&step);
         self.rec.push_step(&step, truth);
         Ok(step)
@@ -499,6 +509,7 @@ impl Estimator {
         let robot_sigma_before = self.robot_sigma();
         let feature_sigma_before = before.iter().map(|f| (f.uid, f.sigma())).collect();
         let report = self.est.scan(stamp_ns, marks, lines);
+        self.started = report.started;
         for (kind, gate) in report.gates {
             self.rec.nis_gates.insert(kind, gate);
         }

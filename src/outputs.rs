@@ -174,14 +174,19 @@ pub fn write_reports(
     let mut side_by_side = false;
     let mut done: Vec<&str> = Vec::new();
     for r in reports {
-        let mine: Vec<&monte_carlo::ScenarioReport> =
-            reports.iter().filter(|o| o.scenario == r.scenario).collect();
+        let mine: Vec<&monte_carlo::ScenarioReport> = reports
+            .iter()
+            .filter(|o| o.scenario == r.scenario)
+            .collect();
         if mine.len() < 2 || done.contains(&r.scenario.as_str()) {
             continue;
         }
         done.push(&r.scenario);
         let stem = stem_of(r);
-        crate::plot::estimators_anees_figure(&mine, &out.join(format!("{stem}_estimators_anees.png")))?;
+        crate::plot::estimators_anees_figure(
+            &mine,
+            &out.join(format!("{stem}_estimators_anees.png")),
+        )?;
         crate::plot::estimators_ate_figure(&mine, &out.join(format!("{stem}_estimators_ate.png")))?;
         side_by_side = true;
     }
@@ -189,7 +194,11 @@ pub fn write_reports(
     write_file(out, "report.md", &monte_carlo::markdown(reports))?;
     if side_by_side {
         let comparisons = monte_carlo::comparisons(reports);
-        write_file(out, "comparisons.json", &serde_json::to_string_pretty(&comparisons)?)?;
+        write_file(
+            out,
+            "comparisons.json",
+            &serde_json::to_string_pretty(&comparisons)?,
+        )?;
         for c in &comparisons {
             lines.push(format!("eval: {}: {}", c.scenario, c.verdict));
         }
@@ -225,7 +234,13 @@ pub fn write_reports(
 /// → `fastslam_M_100`).
 fn file_safe(name: &str) -> String {
     name.chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect::<String>()
         .split('_')
         .filter(|p| !p.is_empty())

@@ -535,21 +535,26 @@ pub fn estimators_ate_figure(
     let draw = |e: DrawingAreaErrorKind<_>| anyhow!("drawing {}: {e}", path.display());
     root.fill(&WHITE).map_err(draw)?;
     let runs = reports.iter().map(|r| r.per_run.len()).max().unwrap_or(0);
-    let top = reports
-        .iter()
-        .flat_map(|r| r.per_run.iter().map(|m| m.ate))
-        .filter(|v| v.is_finite())
-        .fold(1e-3, f64::max)
-        * 1.15;
+    let ates = || {
+        reports
+            .iter()
+            .flat_map(|r| r.per_run.iter().map(|m| m.ate))
+            .filter(|v| v.is_finite() && *v > 0.0)
+    };
+    let top = ates().fold(1e-3, f64::max) * 1.5;
+    let bottom = ates().fold(top / 10.0, f64::min) / 1.5;
     let mut chart = ChartBuilder::on(&root)
         .caption(
-            format!("{}: ATE RMSE per run and estimator", reports[0].scenario),
+            format!(
+                "{}: ATE RMSE per run and estimator (log scale)",
+                reports[0].scenario
+            ),
             ("sans-serif", 18),
         )
         .margin(14)
         .x_label_area_size(40)
         .y_label_area_size(55)
-        .build_cartesian_2d(-0.5..runs as f64 - 0.5, 0.0..top)
+        .build_cartesian_2d(-0.5..runs as f64 - 0.5, (bottom..top).log_scale())
         .map_err(draw)?;
     chart
         .configure_mesh()
@@ -571,7 +576,7 @@ pub fn estimators_ate_figure(
             .draw_series(r.per_run.iter().enumerate().map(|(i, m)| {
                 let x = i as f64 - 0.4 + k as f64 * width;
                 Rectangle::new(
-                    [(x, 0.0), (x + width * 0.9, m.ate.min(top))],
+                    [(x, bottom), (x + width * 0.9, m.ate.clamp(bottom, top))],
                     colour.filled(),
                 )
             }))
@@ -579,7 +584,14 @@ pub fn estimators_ate_figure(
             .label(label)
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], colour.filled()));
     }
-    legend(&mut chart).map_err(draw)?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(draw)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())

@@ -31,6 +31,11 @@ pub struct ScanReport {
     pub fused: Vec<(u64, u64)>,
     /// Observations refused so far because the map is full.
     pub refused_for_size: u64,
+    /// Features this scan's marks started that the decisions do not show: `(uid, index of the
+    /// mark)`. A particle filter's other hypotheses start features its reported one did not;
+    /// when one of them is reported later, the testbed still knows which observation (and so
+    /// which true mark) started it.
+    pub started: Vec<(u64, usize)>,
 }
 
 /// An estimator in the testbed's loop.

@@ -717,7 +717,8 @@ fn assert_same_estimates(a: &[StepLog], b: &[StepLog]) {
 
 fn replay_steps(path: &Path) -> mjslam::replay::mcap::Replay {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    mjslam::replay::mcap::replay(path, Default::default(), &mut mjslam::run::NoSink, &stop).expect("replays")
+    mjslam::replay::mcap::replay(path, Default::default(), &mut mjslam::run::NoSink, &stop)
+        .expect("replays")
 }
 
 #[test]
@@ -864,8 +865,13 @@ fn replay_with_other_settings_gives_the_alternative_run() {
     slam.line_new_gate = None;
     slam.line_min_observations = 0;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let alt =
-        mjslam::replay::mcap::replay(&path, mjslam::replay::mcap::With::slam(Some(&slam)), &mut mjslam::run::NoSink, &stop).unwrap();
+    let alt = mjslam::replay::mcap::replay(
+        &path,
+        mjslam::replay::mcap::With::slam(Some(&slam)),
+        &mut mjslam::run::NoSink,
+        &stop,
+    )
+    .unwrap();
     let same = replay_steps(&path);
     let lines =
         |r: &mjslam::replay::mcap::Replay| r.summary.slam.as_ref().unwrap().final_map().len();
@@ -903,9 +909,14 @@ fn truncated_logs_replay_up_to_the_last_complete_chunk() {
     let garbage = dir.path().join("garbage.mcap");
     std::fs::write(&garbage, b"this is not an mcap file at all").unwrap();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let e = mjslam::replay::mcap::replay(&garbage, Default::default(), &mut mjslam::run::NoSink, &stop)
-        .err()
-        .expect("an error");
+    let e = mjslam::replay::mcap::replay(
+        &garbage,
+        Default::default(),
+        &mut mjslam::run::NoSink,
+        &stop,
+    )
+    .err()
+    .expect("an error");
     let msg = format!("{e:#}");
     assert!(msg.contains("garbage.mcap") && msg.contains("not"), "{msg}");
 }

@@ -481,8 +481,8 @@ pub fn estimator_label(s: &crate::scenario::Scenario, name: Option<&str>) -> Str
         None if ekf => String::new(),
         None => settings.label(),
     };
-    let ideal = s.slam.as_ref().map(|c| c.linearization)
-        == Some(crate::scenario::LinearizationMode::Ideal);
+    let ideal =
+        s.slam.as_ref().map(|c| c.linearization) == Some(crate::scenario::LinearizationMode::Ideal);
     match (ekf && ideal, base.is_empty()) {
         (true, true) => format!("ekf, {ORACLE}"),
         (true, false) => format!("{base}, {ORACLE}"),
@@ -881,7 +881,10 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
         row("wrong associations", &mean("wrong_associations"));
         row("precision", &mean("precision"));
         row("recall", &mean("recall"));
-        let mine: Vec<&Comparison> = comparisons.iter().filter(|c| c.scenario == scenario).collect();
+        let mine: Vec<&Comparison> = comparisons
+            .iter()
+            .filter(|c| c.scenario == scenario)
+            .collect();
         if !mine.is_empty() {
             out.push_str(
                 "\nPaired comparisons (per-seed differences a − b, their mean and bootstrap 95% \

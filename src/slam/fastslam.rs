@@ -169,6 +169,8 @@ pub struct FastSlam {
     next_uid: u64,
     /// The particle whose map and decisions are reported.
     best: usize,
+    /// The last scan's marks that started a mark in some particle: `(uid, observation)`.
+    started: Vec<(u64, usize)>,
     resamplings: u64,
 }
 
@@ -203,6 +205,7 @@ impl FastSlam {
             labels: BTreeMap::new(),
             next_uid: 0,
             best: 0,
+            started: Vec::new(),
             resamplings: 0,
         }
     }
@@ -240,6 +243,7 @@ impl FastSlam {
         model: &impl Model,
         obs: &[Obs],
     ) -> Vec<(Outcome, Option<f64>)> {
+        self.started.clear();
         if obs.is_empty() {
             return Vec::new();
         }
@@ -281,6 +285,21 @@ impl FastSlam {
             .max_by(|&a, &b| self.particles[a].weight.total_cmp(&self.particles[b].weight))
             .unwrap_or(0);
         let chosen = std::mem::take(&mut decisions[self.best]);
+        let mut started: Vec<(u64, usize)> = decisions
+            .iter()
+            .flat_map(|d| d.iter().enumerate())
+            .filter_map(|(j, (o, _))| match o {
+                Outcome::New { feature } => Some((*feature, j)),
+                _ => None,
+            })
+            .chain(chosen.iter().enumerate().filter_map(|(j, (o, _))| match o {
+                Outcome::New { feature } => Some((*feature, j)),
+                _ => None,
+            }))
+            .collect();
+        started.sort_unstable();
+        started.dedup();
+        self.started = started;
         let ess = 1.0 / self.particles.iter().map(|p| p.weight * p.weight).sum::<f64>();
         if ess < self.params.resample_below * self.particles.len() as f64 {
             self.resample();
@@ -360,6 +379,12 @@ impl FastSlam {
                 label: self.labels.get(&m.uid).cloned(),
             })
             .collect()
+    }
+
+    /// The last scan's observations that started a mark in some particle, `(uid, index)`:
+    /// the reported (best) particle's among them.
+    pub fn started(&self) -> &[(u64, usize)] {
+        &self.started
     }
 
     /// The effective sample size, `1 / Σ wᵢ²`.
