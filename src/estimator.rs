@@ -10,7 +10,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::estimate::{Association, FeatureEstimate, Step, StepMetrics};
 use crate::geometry::{FeatureKind, Pose2, arr2, arr3, position_block, sigma_major, wrap_angle};
-use crate::msg::{Invalid, LineScan, OdometryDelta, Outcome, PointScan};
+use crate::msg::{Invalid, LaserScan, LineScan, OdometryDelta, Outcome, PointScan};
 use crate::run::{Record, Sink};
 use crate::scenario::{
     self, Correspondence, EstimatorKind, EstimatorSettings, Gate, InitializationMode, SlamMode,
@@ -344,7 +344,7 @@ impl Estimator {
         cfg: &scenario::SlamSettings,
         truth: &TrueMap,
     ) -> Self {
-        let mut est: Box<dyn seam::Estimator> = match settings.kind {
+        let est: Box<dyn seam::Estimator> = match settings.kind {
             EstimatorKind::Ekf => Box::new(Ekf::new(start, cfg, truth)),
             EstimatorKind::Odometry => Box::new(DeadReckoning {
                 pose: start,
@@ -361,15 +361,30 @@ impl Estimator {
                 Box::new(FastSlam::new(start, fast, settings.seed.unwrap_or(seed)))
             }
         };
+        let name = match settings.kind {
+            EstimatorKind::Ekf => String::new(),
+            _ => settings.label(),
+        };
+        Self::custom(est, &name, cfg, start, truth)
+    }
+
+    /// A user's estimator behind the seam, named `name` in summaries and reports, fed what
+    /// the `[slam]` settings say it observes; `truth` is the world's true map, for scoring
+    /// only (it never reaches `est`).
+    pub fn custom(
+        est: Box<dyn seam::Estimator>,
+        name: &str,
+        cfg: &scenario::SlamSettings,
+        start: Pose2,
+        truth: &TrueMap,
+    ) -> Self {
+        let mut est = est;
         let oracle = est.oracle().is_some();
         Self {
             est,
             cfg: cfg.clone(),
             rec: Record {
-                estimator: match settings.kind {
-                    EstimatorKind::Ekf => String::new(),
-                    _ => settings.label(),
-                },
+                estimator: name.to_owned(),
                 oracle,
                 true_map: truth.clone(),
                 ..Record::default()
@@ -378,6 +393,11 @@ impl Estimator {
             timing: Default::default(),
             started: Vec::new(),
         }
+    }
+
+    /// A raw laser scan, handed to the estimator before the scan's observations.
+    pub fn on_laser(&mut self, scan: &LaserScan) {
+        self.est.laser(scan);
     }
 
     /// Whether the record keeps the run's history besides its tallies ([`Record::history`]; on

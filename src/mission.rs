@@ -26,6 +26,7 @@ use crate::perception::front::{FrontEnd, OdometryTrail};
 use crate::robot::RobotDescription;
 use crate::run::{RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
+use crate::seam;
 pub use crate::sim::route_mujoco_messages;
 use crate::sim::{Labeller, World};
 use crate::truth::{BeamTruth, GroundTruth, ObservationTruth};
@@ -111,8 +112,48 @@ pub struct Mission {
 }
 
 impl Mission {
-    /// Loads the robot and the world of a scenario.
+    /// Loads the robot and the world of a scenario, with the estimator its `[estimator]` table
+    /// names.
     pub fn new(scenario: LoadedScenario) -> Result<Self> {
+        Self::build(scenario, None)
+    }
+
+    /// [`Self::new`] with your estimator in the loop instead of the scenario's: `make` builds
+    /// it from what the robot's software knows at the start ([`seam::Description`]). It is fed
+    /// what the `[slam]` table says it observes (the scenario needs one), scored against the
+    /// truth like the built-ins, named `name` in the summary; with `[control] steer_by =
+    /// "slam"` the robot steers by its estimate.
+    pub fn with_estimator(
+        scenario: LoadedScenario,
+        name: &str,
+        make: impl FnOnce(&seam::Description) -> Box<dyn seam::Estimator>,
+    ) -> Result<Self> {
+        if scenario.scenario.slam.is_none() {
+            anyhow::bail!(
+                "{}: an estimator in the loop needs a [slam] table (what it observes: its \
+                 features and correspondence)",
+                scenario.path.display()
+            );
+        }
+        let make: Box<dyn FnOnce(&seam::Description) -> Box<dyn seam::Estimator> + '_> =
+            Box::new(make);
+        Self::build(scenario, Some((name, make)))
+    }
+
+    /// The robot and sensors as the estimator is told they are: the URDF's, the scenario's
+    /// stated noise figures and grants.
+    pub fn description(&self) -> seam::Description {
+        describe(&self.scenario.scenario, &self.robot, self.sensor)
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn build(
+        scenario: LoadedScenario,
+        custom: Option<(
+            &str,
+            Box<dyn FnOnce(&seam::Description) -> Box<dyn seam::Estimator> + '_>,
+        )>,
+    ) -> Result<Self> {
         let s = &scenario.scenario;
         let robot = RobotDescription::load(&scenario.robot_path)?;
         let start = Pose2::new(s.start[0], s.start[1], s.start[2]);
@@ -161,9 +202,15 @@ impl Mission {
                 .with_readings_per_update((s.encoders.rate / s.lidar.rate).round().max(1.0) as u32),
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
             front: FrontEnd::new(s, sensor),
-            estimator: s.slam.as_ref().map(|cfg| {
-                let settings = s.estimator.clone().unwrap_or_default();
-                Estimator::of_kind(&settings, s.seed, start, cfg, labeller.true_map())
+            estimator: s.slam.as_ref().map(|cfg| match custom {
+                Some((name, make)) => {
+                    let est = make(&describe(s, &robot, sensor));
+                    Estimator::custom(est, name, cfg, start, labeller.true_map())
+                }
+                None => {
+                    let settings = s.estimator.clone().unwrap_or_default();
+                    Estimator::of_kind(&settings, s.seed, start, cfg, labeller.true_map())
+                }
             }),
             labeller,
             follower: Follower::new(
@@ -421,6 +468,7 @@ impl Mission {
         let Some(est) = &mut self.estimator else {
             return Ok(());
         };
+        est.on_laser(&raw);
         // De-skewed to `now` (when the lidar rotates), with the odometry of the last second.
         let trail = OdometryTrail {
             poses: self.odometry_trail.make_contiguous(),
@@ -598,5 +646,46 @@ mod tests {
         let mut s = Schedule::hz(100.0);
         let n = (0..250u64).filter(|&k| s.due(k * 4_000_000)).count();
         assert_eq!(n, 100);
+    }
+}
+
+/// The robot and sensors of `s` as the estimator believes them (see [`seam::Description`]).
+fn describe(
+    s: &crate::scenario::Scenario,
+    robot: &RobotDescription,
+    mount: Pose2,
+) -> seam::Description {
+    let slam = s.slam.clone().unwrap_or_default();
+    let marks = slam.features.contains(&FeatureKind::Point);
+    seam::Description {
+        start: Pose2::new(s.start[0], s.start[1], s.start[2]),
+        robot: seam::RobotBelief {
+            name: robot.name.clone(),
+            wheel_radius: [robot.left_wheel.radius, robot.right_wheel.radius],
+            track: robot.track(),
+            ticks_per_revolution: [
+                robot.left_wheel.ticks_per_revolution,
+                robot.right_wheel.ticks_per_revolution,
+            ],
+        },
+        encoders: seam::EncoderBelief {
+            rate: s.encoders.rate,
+            slip_std: s.encoders.slip_std,
+            lateral_slip_std: s.encoders.lateral_slip_std,
+            tick_noise_std: s.encoders.tick_noise_std,
+        },
+        lidar: seam::LidarBelief {
+            mount,
+            rate: s.lidar.rate,
+            beams: s.lidar.beams,
+            fov: s.lidar.fov_deg.to_radians(),
+            range: [s.lidar.min_range, s.lidar.max_range],
+            range_noise_std: s.lidar.range_noise_std,
+            range_noise_per_m: s.lidar.range_noise_per_m,
+            rotating: s.lidar.skew,
+        },
+        features: slam.features.clone(),
+        known_correspondence: slam.correspondence == Correspondence::Known,
+        mark_radius: marks.then_some(s.marks.radius),
     }
 }

@@ -13,9 +13,81 @@
 //! not a robot's filter) says so through [`Estimator::oracle`]: the testbed then hands it the
 //! true pose before each prediction, and flags the run.
 
+use serde::{Deserialize, Serialize};
+
 use crate::estimate::{Association, FeatureEstimate};
-use crate::geometry::Pose2;
-use crate::msg::{LineScan, OdometryDelta, PointScan};
+use crate::geometry::{FeatureKind, Pose2};
+use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan};
+
+/// What an estimator is told before the first message: the robot and its sensors as the
+/// robot's software believes them (the URDF's nominal figures and the sensors' stated noise,
+/// not the perturbed truth), and what the scenario grants.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Description {
+    /// The pose the map frame is anchored at: the robot's start (m, rad).
+    pub start: Pose2,
+    /// The robot as its URDF describes it.
+    pub robot: RobotBelief,
+    /// The wheel encoders and their odometry.
+    pub encoders: EncoderBelief,
+    /// The lidar.
+    pub lidar: LidarBelief,
+    /// The observations the estimator is given with each scan: `point` (marks), `line`.
+    pub features: Vec<FeatureKind>,
+    /// Whether marks carry their identity (known correspondence).
+    pub known_correspondence: bool,
+    /// The radius the mark detector assumes for a pole, m (marks only).
+    pub mark_radius: Option<f64>,
+}
+
+/// The robot's geometry as its URDF states it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct RobotBelief {
+    /// The URDF's robot name.
+    pub name: String,
+    /// Left and right wheel radius, m.
+    pub wheel_radius: [f64; 2],
+    /// Distance between the wheels' contact points, m.
+    pub track: f64,
+    /// Encoder resolution, ticks per wheel revolution (left, right).
+    pub ticks_per_revolution: [u32; 2],
+}
+
+/// The encoders' rate and the odometry's stated error model (the figures its covariance is
+/// computed from).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct EncoderBelief {
+    /// Readings per second, Hz.
+    pub rate: f64,
+    /// Wheel slip, m per √m of wheel travel (1σ).
+    pub slip_std: f64,
+    /// Sideways skid, m per √(m/s² · s) of lateral acceleration (1σ).
+    pub lateral_slip_std: f64,
+    /// Tick noise, ticks (1σ).
+    pub tick_noise_std: f64,
+}
+
+/// The lidar as its data sheet and its mount state it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct LidarBelief {
+    /// Its mount in the robot frame.
+    pub mount: Pose2,
+    /// Scans per second, Hz.
+    pub rate: f64,
+    /// Beams per scan.
+    pub beams: u32,
+    /// Field of view, rad.
+    pub fov: f64,
+    /// Shortest and longest range it reports, m.
+    pub range: [f64; 2],
+    /// Range noise: σ = `range_noise_std + range_noise_per_m · r`, m.
+    pub range_noise_std: f64,
+    /// Range noise growing with the range, m per m.
+    pub range_noise_per_m: f64,
+    /// Whether the beams are cast over the scan period (a rotating lidar: each beam's time is
+    /// in the scan's `time_increment`) rather than at one instant.
+    pub rotating: bool,
+}
 
 /// What an estimator says after a scan, beyond its pose and map.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -43,6 +115,11 @@ pub trait Estimator {
     /// Predicts with an odometry increment (checked against [`crate::msg::limits`] by the
     /// testbed first).
     fn odometry(&mut self, delta: &OdometryDelta);
+
+    /// A raw laser scan as the lidar gave it (the beams' times in `time_increment` when the
+    /// lidar rotates), before the testbed's perception turns it into the observations of the
+    /// next [`Self::scan`]. A feature-based estimator can ignore it (the default).
+    fn laser(&mut self, _scan: &LaserScan) {}
 
     /// One scan's observations: marks, then lines (checked first; kinds the scenario does not
     /// use are not given). Returns the decisions.

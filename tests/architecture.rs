@@ -47,6 +47,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "hw",
             "perception",
             "estimator",
+            "seam",
             "control",
         ],
     ),

@@ -170,3 +170,92 @@ fn eval_names_the_estimator_in_its_report() {
     let json = std::fs::read_to_string(dir.path().join("ekf/report.json")).unwrap();
     assert!(!json.contains("\"estimator\""), "{json}");
 }
+
+#[allow(dead_code)]
+#[path = "../examples/own_estimator.rs"]
+mod own;
+
+/// A user's estimator through `Mission::with_estimator` (examples/own_estimator.rs, dead
+/// reckoning written outside the crate): told the robot as its URDF and the scenario state it,
+/// handed every raw scan, scored like a built-in: its path is the built-in `odometry`
+/// estimator's bit for bit, and the summary names it.
+#[test]
+fn a_users_estimator_runs_in_the_loop_and_is_scored_like_the_built_ins() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::{Arc, Mutex};
+
+    struct Counting(own::DeadReckoning, Arc<AtomicUsize>);
+    impl mjslam::seam::Estimator for Counting {
+        fn odometry(&mut self, d: &mjslam::msg::OdometryDelta) {
+            self.0.odometry(d)
+        }
+        fn laser(&mut self, s: &mjslam::msg::LaserScan) {
+            self.1.fetch_add(1, Ordering::Relaxed);
+            self.0.laser(s)
+        }
+        fn scan(
+            &mut self,
+            t: u64,
+            m: Option<&mjslam::msg::PointScan>,
+            l: Option<&mjslam::msg::LineScan>,
+        ) -> mjslam::seam::ScanReport {
+            self.0.scan(t, m, l)
+        }
+        fn pose(&self) -> mjslam::geometry::Pose2 {
+            self.0.pose()
+        }
+        fn pose_covariance(&self) -> Option<[[f64; 3]; 3]> {
+            self.0.pose_covariance()
+        }
+        fn map(&self) -> Vec<mjslam::estimate::FeatureEstimate> {
+            self.0.map()
+        }
+        fn as_any(&self) -> &dyn std::any::Any {
+            self
+        }
+    }
+
+    let mut s = common::scenario("two_rows.toml");
+    s.scenario.duration = 30.0;
+    let scans = Arc::new(AtomicUsize::new(0));
+    let told = Arc::new(Mutex::new(None));
+    let (c, t) = (scans.clone(), told.clone());
+    let mine = Mission::with_estimator(s.clone(), "my dead reckoning", move |d| {
+        *t.lock().unwrap() = Some(d.clone());
+        Box::new(Counting(own::DeadReckoning::new(d), c))
+    })
+    .unwrap()
+    .run(&mut NoSink)
+    .unwrap();
+    s.scenario.estimator = Some(EstimatorSettings::of(EstimatorKind::Odometry));
+    let builtin = Mission::new(s).unwrap().run(&mut NoSink).unwrap();
+    let (a, b) = (mine.slam.as_ref().unwrap(), builtin.slam.as_ref().unwrap());
+    assert!(a.slam.len() > 2000);
+    assert_eq!(
+        a.slam, b.slam,
+        "the user's dead reckoning differs from the built-in"
+    );
+    assert_eq!(a.slam_ate().to_bits(), b.slam_ate().to_bits());
+    assert!(
+        mine.to_string()
+            .contains("estimator            my dead reckoning"),
+        "{mine}"
+    );
+    // 30 s of a 10 Hz lidar.
+    let n = scans.load(Ordering::Relaxed);
+    assert!((299..=301).contains(&n), "{n} raw scans");
+    // What it was told: models/diffbot.urdf's wheels and track, two_rows.toml's lidar and grants.
+    let d = told.lock().unwrap().clone().expect("described");
+    assert_eq!(d.robot.wheel_radius, [0.05, 0.05]);
+    assert!((d.robot.track - 0.30).abs() < 1e-12, "{}", d.robot.track);
+    assert_eq!(d.robot.ticks_per_revolution, [2048, 2048]);
+    assert_eq!(
+        (d.lidar.beams, d.lidar.rate, d.lidar.range[1]),
+        (360, 10.0, 8.0)
+    );
+    assert_eq!(d.lidar.range_noise_std, 0.01);
+    assert_eq!((d.encoders.rate, d.encoders.slip_std), (100.0, 0.004));
+    assert!(d.known_correspondence && d.mark_radius == Some(0.08));
+    assert_eq!(d.features, [mjslam::geometry::FeatureKind::Point]);
+    assert_eq!((d.start.x, d.start.y, d.start.theta), (-1.5, 2.5, 0.0));
+}

@@ -143,6 +143,7 @@ pub fn replay(
                 };
                 scans += 1;
                 sink.scan(raw, &[]);
+                est.on_laser(raw);
                 // De-skewed into the lidar's frame at the scan's stamp (its first beam), where
                 // the estimator is.
                 let (marks, lines, was_deskewed) = observe(

@@ -265,7 +265,12 @@ impl Replayer<'_> {
                     })?;
                 self.last_odometry = o.pose;
             }
-            Record::Scan(scan) => sink.scan(&scan, &[]),
+            Record::Scan(scan) => {
+                sink.scan(&scan, &[]);
+                if let Some(est) = &mut self.est {
+                    est.on_laser(&scan);
+                }
+            }
             Record::Marks(m) => {
                 self.marks = Some(m);
                 self.mark_scans += 1;
