@@ -422,7 +422,7 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(40, 160, 80),
     ODOMETRY,
     RGBColor(130, 60, 180),
-    RGBColor(90, 90, 90),
+    RGBColor(0, 150, 170),
 ];
 
 fn estimator_name(r: &crate::eval::monte_carlo::ScenarioReport) -> String {
@@ -459,8 +459,14 @@ pub fn estimators_anees_figure(
     let mut chart = ChartBuilder::on(&root)
         .caption(
             format!(
-                "{}: pose ANEES over {} runs per estimator, same seeds (log scale)",
-                first.scenario, first.runs
+                "{}: pose ANEES over {} runs per estimator, same seeds (log scale){}",
+                first.scenario,
+                first.runs,
+                if values().any(|v| v > top) {
+                    format!("; above {top:.0} drawn at the top")
+                } else {
+                    String::new()
+                }
             ),
             ("sans-serif", 20),
         )

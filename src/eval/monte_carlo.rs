@@ -619,6 +619,14 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
             metrics.insert(name.to_owned(), Spread::of(&v));
         }
     }
+    // Precision and recall of no association at all are no score: left out (dead reckoning).
+    if per_run
+        .iter()
+        .all(|m| m.right_associations + m.wrong_associations + m.missed == 0)
+    {
+        metrics.remove("precision");
+        metrics.remove("recall");
+    }
     let anees_in_band = fraction_inside(&anees, anees_band);
     ScenarioReport {
         scenario: scenario.to_owned(),
@@ -873,14 +881,30 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
         };
         row("ATE (m)", &mean("ate"));
         row("final error (m)", &mean("final_error"));
-        row("map error (m)", &mean("map_error"));
+        // What an estimator does not do (dead reckoning maps and associates nothing) shows as
+        // "–", not as a perfect score.
+        let associates = |r: &ScenarioReport| {
+            r.per_run
+                .iter()
+                .any(|m| m.right_associations + m.wrong_associations > 0)
+        };
+        let if_associates = |m: &'static str| {
+            move |r: &ScenarioReport| {
+                if associates(r) {
+                    mean(m)(r)
+                } else {
+                    "–".to_owned()
+                }
+            }
+        };
+        row("map error (m)", &if_associates("map_error"));
         row("pose ANEES, steps in band", &|r| {
             format!("{:.0}%", 100.0 * r.anees_in_band)
         });
         row("pose ANEES, mean", &|r| format!("{:.2}", r.anees_mean));
-        row("wrong associations", &mean("wrong_associations"));
-        row("precision", &mean("precision"));
-        row("recall", &mean("recall"));
+        row("wrong associations", &if_associates("wrong_associations"));
+        row("precision", &if_associates("precision"));
+        row("recall", &if_associates("recall"));
         let mine: Vec<&Comparison> = comparisons
             .iter()
             .filter(|c| c.scenario == scenario)
