@@ -111,6 +111,9 @@ pub struct Mission {
     increment_trail: std::collections::VecDeque<(u64, u64, [[f64; 3]; 3])>,
 }
 
+/// A builder of a user's estimator from what the robot's software knows at the start.
+type MakeEstimator<'a> = Box<dyn FnOnce(&seam::Description) -> Box<dyn seam::Estimator> + 'a>;
+
 impl Mission {
     /// Loads the robot and the world of a scenario, with the estimator its `[estimator]` table
     /// names.
@@ -135,8 +138,7 @@ impl Mission {
                 scenario.path.display()
             );
         }
-        let make: Box<dyn FnOnce(&seam::Description) -> Box<dyn seam::Estimator> + '_> =
-            Box::new(make);
+        let make: MakeEstimator<'_> = Box::new(make);
         Self::build(scenario, Some((name, make)))
     }
 
@@ -146,14 +148,7 @@ impl Mission {
         describe(&self.scenario.scenario, &self.robot, self.sensor)
     }
 
-    #[allow(clippy::type_complexity)]
-    fn build(
-        scenario: LoadedScenario,
-        custom: Option<(
-            &str,
-            Box<dyn FnOnce(&seam::Description) -> Box<dyn seam::Estimator> + '_>,
-        )>,
-    ) -> Result<Self> {
+    fn build(scenario: LoadedScenario, custom: Option<(&str, MakeEstimator<'_>)>) -> Result<Self> {
         let s = &scenario.scenario;
         let robot = RobotDescription::load(&scenario.robot_path)?;
         let start = Pose2::new(s.start[0], s.start[1], s.start[2]);
@@ -623,32 +618,6 @@ pub fn export_mjcf(loaded: &LoadedScenario, out: &std::path::Path) -> Result<Exp
     Ok(Exported { lines, notes })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::Schedule;
-
-    #[test]
-    fn schedule_fires_on_the_first_step_at_or_after_each_period() {
-        // 30 Hz on 2 ms steps: the period 33.333 ms rounds to 33 333 333 ns, so the stage
-        // fires at 0, 34, 68, 100 ms (the first step at or after 0, 33.3, 66.7, 100 ms).
-        let mut s = Schedule::hz(30.0);
-        let fired: Vec<u64> = (0..=50u64)
-            .map(|k| k * 2_000_000)
-            .filter(|&t| s.due(t))
-            .collect();
-        assert_eq!(fired, vec![0, 34_000_000, 68_000_000, 100_000_000], "{s:?}");
-    }
-
-    #[test]
-    fn schedule_keeps_its_rate_when_steps_are_coarser() {
-        // 100 Hz on 4 ms steps cannot fire every 10 ms exactly; it fires at 0, 12, 20, 32, 40 …
-        // and so keeps 100 firings per simulated second on average.
-        let mut s = Schedule::hz(100.0);
-        let n = (0..250u64).filter(|&k| s.due(k * 4_000_000)).count();
-        assert_eq!(n, 100);
-    }
-}
-
 /// The robot and sensors of `s` as the estimator believes them (see [`seam::Description`]).
 fn describe(
     s: &crate::scenario::Scenario,
@@ -687,5 +656,31 @@ fn describe(
         features: slam.features.clone(),
         known_correspondence: slam.correspondence == Correspondence::Known,
         mark_radius: marks.then_some(s.marks.radius),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Schedule;
+
+    #[test]
+    fn schedule_fires_on_the_first_step_at_or_after_each_period() {
+        // 30 Hz on 2 ms steps: the period 33.333 ms rounds to 33 333 333 ns, so the stage
+        // fires at 0, 34, 68, 100 ms (the first step at or after 0, 33.3, 66.7, 100 ms).
+        let mut s = Schedule::hz(30.0);
+        let fired: Vec<u64> = (0..=50u64)
+            .map(|k| k * 2_000_000)
+            .filter(|&t| s.due(t))
+            .collect();
+        assert_eq!(fired, vec![0, 34_000_000, 68_000_000, 100_000_000], "{s:?}");
+    }
+
+    #[test]
+    fn schedule_keeps_its_rate_when_steps_are_coarser() {
+        // 100 Hz on 4 ms steps cannot fire every 10 ms exactly; it fires at 0, 12, 20, 32, 40 …
+        // and so keeps 100 firings per simulated second on average.
+        let mut s = Schedule::hz(100.0);
+        let n = (0..250u64).filter(|&k| s.due(k * 4_000_000)).count();
+        assert_eq!(n, 100);
     }
 }
