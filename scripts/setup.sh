@@ -4,8 +4,9 @@
 #                             ships libmujoco.so and the headers), into .mujoco/ (git-ignored)
 #   scripts/setup.sh --test   also the Python readers the tests check logs with (the mcap
 #                             reader, its protobuf decoder, rerun-sdk, evo, rosbags, MuJoCo's own
-#                             Python package, GTSAM as the batch solver's oracle), into .venv/
-#                             (git-ignored),
+#                             Python package, GTSAM as the batch solver's oracle, pytest and
+#                             jsonschema for the estimator package) and the repository's own
+#                             estimator package (python/), into .venv/ (git-ignored),
 #                             pinned in scripts/requirements-test.txt
 set -euo pipefail
 
@@ -16,7 +17,12 @@ dest="$root/.mujoco/$version"
 install_venv() {
     local venv="$root/.venv" req="$root/scripts/requirements-test.txt"
     local stamp="$venv/.mjslam-requirements"
-    if [ -x "$venv/bin/python" ] && [ -f "$stamp" ] && cmp -s "$req" "$stamp"; then
+    # The requirements and the repository's own Python package (python/), which is installed
+    # into the venv too: a change to either reinstalls.
+    local want
+    want=$(cat "$req"; cd "$root" && find python -type f \( -name '*.py' -o -name '*.toml' \) \
+        -not -path '*/__pycache__/*' | LC_ALL=C sort | xargs sha256sum)
+    if [ -x "$venv/bin/python" ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
         return 0
     fi
     echo "setup: installing the test tools into $venv (pip: $(tr '\n' ' ' < "$req"))" >&2
@@ -30,7 +36,13 @@ install_venv() {
         echo "setup: error: could not install the test tools from PyPI (see pip's output above)" >&2
         exit 1
     fi
-    cp "$req" "$stamp"
+    if ! "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps "$root/python" \
+            >"$venv/pip.log" 2>&1; then
+        cat "$venv/pip.log" >&2
+        echo "setup: error: could not install the estimator package python/ into $venv" >&2
+        exit 1
+    fi
+    printf '%s' "$want" > "$stamp"
 }
 
 if [ "${1:-}" = "--test" ]; then

@@ -61,6 +61,17 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
 }
 }
 
+/// Why the testbed refused a message or the estimator failed on one.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    /// A message outside its bounds: refused before it reached the estimator.
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
+    /// The estimator failed ([`seam::Estimator::failure`]): the run cannot go on.
+    #[error("{0}")]
+    Estimator(String),
+}
+
 /// The testbed's side of an estimator: it feeds the estimator ([`crate::seam::Estimator`],
 /// here the EKF SLAM) the messages, scores its outputs against the truth it keeps to itself,
 /// measures its step time, and keeps the run's record.
@@ -331,19 +342,22 @@ impl Estimator {
     /// settings; `truth` is the world's true map, for scoring (and the map a localization is
     /// given, and an "ideal" linearization's marks).
     pub fn new(start: Pose2, cfg: &scenario::SlamSettings, truth: &TrueMap) -> Self {
-        Self::of_kind(&EstimatorSettings::default(), 0, start, cfg, truth)
+        Self::of_kind(&EstimatorSettings::default(), 0, start, cfg, truth, None)
+            .expect("the EKF always starts")
     }
 
     /// [`Self::new`] with the estimator of `settings` (`[estimator]`), fed what the `[slam]`
     /// settings say it observes; `seed` is the scenario's (FastSLAM's draws, unless its
-    /// settings give their own).
+    /// settings give their own). A process estimator is started with `description` (what it
+    /// is told at the start; without one it cannot be started); the error is its failure's.
     pub fn of_kind(
         settings: &EstimatorSettings,
         seed: u64,
         start: Pose2,
         cfg: &scenario::SlamSettings,
         truth: &TrueMap,
-    ) -> Self {
+        description: Option<&seam::Description>,
+    ) -> Result<Self, String> {
         let est: Box<dyn seam::Estimator> = match settings.kind {
             EstimatorKind::Ekf => Box::new(Ekf::new(start, cfg, truth)),
             EstimatorKind::Odometry => Box::new(DeadReckoning {
@@ -360,12 +374,22 @@ impl Estimator {
                 };
                 Box::new(FastSlam::new(start, fast, settings.seed.unwrap_or(seed)))
             }
+            EstimatorKind::Process => {
+                let description = description.ok_or(
+                    "a process estimator needs what the robot's software is told at the start; \
+                     a replay does not have it (yet)",
+                )?;
+                let argv = settings.command.clone().unwrap_or_default();
+                let p = crate::process::Process::spawn(&argv, description, settings.timeout())?;
+                let name = p.name().to_owned();
+                return Ok(Self::custom(Box::new(p), &name, cfg, start, truth));
+            }
         };
         let name = match settings.kind {
             EstimatorKind::Ekf => String::new(),
             _ => settings.label(),
         };
-        Self::custom(est, &name, cfg, start, truth)
+        Ok(Self::custom(est, &name, cfg, start, truth))
     }
 
     /// A user's estimator behind the seam, named `name` in summaries and reports, fed what
@@ -447,13 +471,16 @@ impl Estimator {
         delta: Option<&OdometryDelta>,
         truth: Pose2,
         odometry: Pose2,
-    ) -> Result<(), Invalid> {
+    ) -> Result<(), StepError> {
         if let Some(delta) = delta {
             delta.check()?;
             if let Some(oracle) = self.est.oracle() {
                 oracle.true_pose(truth);
             }
             self.est.odometry(delta);
+            if let Some(f) = self.est.failure() {
+                return Err(StepError::Estimator(f));
+            }
         }
         self.rec
             .push_sample(stamp_ns, truth, odometry, self.est.pose());
@@ -471,7 +498,7 @@ impl Estimator {
         truth: Pose2,
         odometry: Pose2,
         sink: &mut dyn Sink,
-    ) -> Result<(), Invalid> {
+    ) -> Result<(), StepError> {
         self.on_odometry(stamp_ns, delta, truth, odometry)?;
         sink.odometry(stamp_ns, delta, &odometry);
         sink.slam_pose(stamp_ns, &self.pose(), &self.pose_covariance());
@@ -490,7 +517,7 @@ impl Estimator {
         lines: Option<LineScan>,
         truth: ObservationTruth,
         sink: &mut dyn Sink,
-    ) -> Result<Step, Invalid> {
+    ) -> Result<Step, StepError> {
         let mut marks = marks.filter(|_| self.uses(FeatureKind::Point));
         let lines = lines.filter(|_| self.uses(FeatureKind::Line));
         if let Some(m) = &marks {
@@ -512,6 +539,9 @@ impl Estimator {
         }
         sink.observation_truth(&truth);
         let step = self.step(stamp_ns, marks.as_ref(), lines.as_ref());
+        if let Some(f) = self.est.failure() {
+            return Err(StepError::Estimator(f));
+        }
         for (uid, index) in std::mem::take(&mut self.started) {
             let t = truth.marks.get(index).cloned().flatten();
             self.rec.associations.created.entry(uid).or_insert(t);

@@ -3,7 +3,8 @@
 //! A differential-drive robot (`robot`) drives through a MuJoCo world (`sim`); a simulated
 //! hardware layer (`hw`) turns the physics into the messages a real robot gives ([`msg`]);
 //! `perception` finds marks and lines in the scans (its `perception::front` end is every
-//! route's); an estimator behind the [`seam`] (the EKF SLAM, `slam`, or dead reckoning)
+//! route's); an estimator behind the [`seam`] (the EKF SLAM, `slam`, FastSLAM, dead reckoning, yours in
+//! Rust, or one in a child process speaking the [`protocol`], [`process`])
 //! estimates pose and map from those messages alone, fed and scored by the [`estimator`]; [`mission`] runs the loop a [`scenario`] describes, handing everything to
 //! the [`run`]'s sinks ([`log`]: MCAP, rerun); [`replay`] feeds the estimator from a recording
 //! instead ([`source`]: a ROS 2 bag, a dataset; or an mjslam MCAP log); [`eval`] scores a run's
@@ -52,6 +53,8 @@ pub mod log;
 pub mod mission;
 pub mod msg;
 pub mod outputs;
+pub mod process;
+pub mod protocol;
 pub mod replay;
 pub mod run;
 pub mod scenario;

@@ -104,8 +104,16 @@ struct RunArgs {
     /// Override the scenario's estimator (`[estimator]`): `ekf` (the EKF of [slam]),
     /// `ekf:standard|fej|oc` (with that linearization), `odometry` (dead reckoning, the
     /// baseline), `fastslam` or `fastslam:M` (FastSLAM 2.0 with M particles, default 100).
-    #[arg(long, value_name = "ESTIMATOR")]
+    #[arg(long, value_name = "ESTIMATOR", conflicts_with = "estimator_cmd")]
     estimator: Option<EstimatorSpec>,
+    /// Run this estimator in a child process instead (the process protocol, src/protocol.rs),
+    /// e.g. "python3 examples/estimators/odometry.py".
+    #[arg(long, value_name = "COMMAND", value_parser = EstimatorSpec::process)]
+    estimator_cmd: Option<EstimatorSpec>,
+    /// How long a process estimator may take to answer a scan, s (default 5; `[estimator]
+    /// timeout`).
+    #[arg(long, value_name = "SECONDS")]
+    estimator_timeout: Option<f64>,
     /// Write the true, odometry and SLAM paths to truth.tum, odometry.tum and slam.tum in this
     /// folder (TUM format, one pose per encoder reading; needs a [slam] table).
     #[arg(long)]
@@ -143,6 +151,10 @@ struct EvalArgs {
     /// seeds and the report puts them side by side, with paired comparisons.
     #[arg(long, value_name = "ESTIMATORS", value_delimiter = ',')]
     estimator: Vec<EstimatorSpec>,
+    /// Also evaluate this estimator in a child process (the process protocol), after those of
+    /// --estimator, e.g. "python3 examples/estimators/odometry.py".
+    #[arg(long, value_name = "COMMAND", value_parser = EstimatorSpec::process)]
+    estimator_cmd: Option<EstimatorSpec>,
     /// Also write the scenarios' [expect] limits as JUnit XML (a test case per scenario × limit).
     #[arg(long)]
     junit: Option<PathBuf>,
@@ -330,7 +342,21 @@ fn load(
 
 fn run(args: RunArgs) -> Result<()> {
     let mut scenario = load(&args.scenario, args.seed, args.duration)?;
-    set_estimator(&mut scenario, args.estimator.as_ref())?;
+    set_estimator(
+        &mut scenario,
+        args.estimator.as_ref().or(args.estimator_cmd.as_ref()),
+    )?;
+    if let Some(t) = args.estimator_timeout {
+        use mjslam::scenario::EstimatorKind;
+        match &mut scenario.scenario.estimator {
+            Some(e) if e.kind == EstimatorKind::Process => e.timeout = Some(t),
+            _ => anyhow::bail!(
+                "--estimator-timeout: for a process estimator only (--estimator-cmd, or \
+                 [estimator] kind = \"process\")"
+            ),
+        }
+        scenario.validate().context("--estimator-timeout")?;
+    }
     if let Some(mode) = args.mode {
         let Some(slam) = scenario.scenario.slam.as_mut() else {
             anyhow::bail!(
@@ -421,11 +447,16 @@ fn eval(args: EvalArgs) -> Result<()> {
     }
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     // Every scenario, with every estimator asked for, is checked before any runs.
-    let specs: Vec<Option<&EstimatorSpec>> = if args.estimator.is_empty() {
-        vec![None]
-    } else {
-        args.estimator.iter().map(Some).collect()
-    };
+    let specs: Vec<Option<&EstimatorSpec>> =
+        if args.estimator.is_empty() && args.estimator_cmd.is_none() {
+            vec![None]
+        } else {
+            args.estimator
+                .iter()
+                .chain(&args.estimator_cmd)
+                .map(Some)
+                .collect()
+        };
     let several = specs.len() > 1;
     let mut scenarios = Vec::new();
     for p in &args.scenarios {
@@ -782,6 +813,8 @@ fn stop_on_signals() -> Arc<AtomicBool> {
     let flag = stop.clone();
     // Fails only when a handler is already installed (never: once per process).
     let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
+    // A process estimator waiting for its child gives up on the signal too.
+    mjslam::process::interrupt_with(stop.clone());
     stop
 }
 

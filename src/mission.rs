@@ -15,7 +15,7 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 
 use crate::control::{Drive, Follower};
-use crate::estimator::Estimator;
+use crate::estimator::{Estimator, StepError};
 use crate::geometry::{FeatureKind, Pose2};
 use crate::hw::encoders::Encoders;
 use crate::hw::lidar::Lidar;
@@ -191,22 +191,41 @@ impl Mission {
                     Ok((w.clone(), *m))
                 })
                 .collect::<Result<Vec<_>>>()?;
+        let estimator = match (s.slam.as_ref(), custom) {
+            (None, _) => None,
+            (Some(cfg), Some((name, make))) => {
+                let est = make(&describe(s, &robot, sensor));
+                Some(Estimator::custom(
+                    est,
+                    name,
+                    cfg,
+                    start,
+                    labeller.true_map(),
+                ))
+            }
+            (Some(cfg), None) => {
+                let settings = s.estimator.clone().unwrap_or_default();
+                let d = describe(s, &robot, sensor);
+                Some(
+                    Estimator::of_kind(
+                        &settings,
+                        s.seed,
+                        start,
+                        cfg,
+                        labeller.true_map(),
+                        Some(&d),
+                    )
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", scenario.path.display()))?,
+                )
+            }
+        };
         Ok(Self {
             encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, ENCODER_STREAM)),
             odometry: Odometry::new(&robot, &s.encoders, start)
                 .with_readings_per_update((s.encoders.rate / s.lidar.rate).round().max(1.0) as u32),
             lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
             front: FrontEnd::new(s, sensor),
-            estimator: s.slam.as_ref().map(|cfg| match custom {
-                Some((name, make)) => {
-                    let est = make(&describe(s, &robot, sensor));
-                    Estimator::custom(est, name, cfg, start, labeller.true_map())
-                }
-                None => {
-                    let settings = s.estimator.clone().unwrap_or_default();
-                    Estimator::of_kind(&settings, s.seed, start, cfg, labeller.true_map())
-                }
-            }),
+            estimator,
             labeller,
             follower: Follower::new(
                 &s.route,
@@ -403,12 +422,13 @@ impl Mission {
         match &mut self.estimator {
             Some(est) => est
                 .odometry(now, delta.as_ref(), truth.pose, self.odometry.pose(), sink)
-                .map_err(|e| {
-                    anyhow::anyhow!(
+                .map_err(|e| match e {
+                    StepError::Estimator(f) => anyhow::anyhow!(f),
+                    StepError::Invalid(e) => anyhow::anyhow!(
                         "{}: the odometry increment at t = {:.3} s: {e}",
                         self.scenario.robot_path.display(),
                         now as f64 * 1e-9
-                    )
+                    ),
                 })?,
             None => sink.odometry(now, delta.as_ref(), &self.odometry.pose()),
         }
@@ -518,13 +538,15 @@ impl Mission {
                 lines: segments.into_iter().map(|seg| seg.obs).collect(),
             }
         });
-        est.on_scan(now, marks, lines, truth, sink).map_err(|e| {
-            anyhow::anyhow!(
-                "{}: the perception of the scan at t = {:.3} s: {e}",
-                self.world.path().display(),
-                now as f64 * 1e-9
-            )
-        })?;
+        est.on_scan(now, marks, lines, truth, sink)
+            .map_err(|e| match e {
+                StepError::Estimator(f) => anyhow::anyhow!(f),
+                StepError::Invalid(e) => anyhow::anyhow!(
+                    "{}: the perception of the scan at t = {:.3} s: {e}",
+                    self.world.path().display(),
+                    now as f64 * 1e-9
+                ),
+            })?;
         Ok(())
     }
 

@@ -251,6 +251,13 @@ pub struct EstimatorSettings {
     /// its own, independent of the sensors' noise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
+    /// `process`: the estimator's command line, program first (relative paths from the
+    /// scenario's folder are not resolved: they are the working directory's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<Vec<String>>,
+    /// `process`: how long the estimator may take to answer a scan, s (default 5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timeout: Option<f64>,
 }
 
 impl EstimatorSettings {
@@ -277,11 +284,56 @@ impl EstimatorSettings {
     pub fn label(&self) -> String {
         match self.kind {
             EstimatorKind::Fastslam => format!("fastslam M={}", self.particles()),
+            EstimatorKind::Process => {
+                // The script an interpreter runs, else the program: `python3 x/ekf.py` → ekf.py.
+                let argv = self.command.clone().unwrap_or_default();
+                let script = argv.iter().skip(1).find(|a| {
+                    [".py", ".js", ".rb", ".jl", ".R", ".sh", ".lua", ".m"]
+                        .iter()
+                        .any(|e| a.ends_with(e))
+                });
+                let name = script.or(argv.first()).map_or("process", String::as_str);
+                std::path::Path::new(name)
+                    .file_name()
+                    .map_or_else(|| name.to_owned(), |n| n.to_string_lossy().into_owned())
+            }
             other => other.name().to_owned(),
         }
     }
 
+    /// A process estimator's answer timeout (`timeout`, default 5 s).
+    pub fn timeout(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.timeout.unwrap_or(5.0))
+    }
+
     fn validate(&self, c: &Check, slam: Option<&SlamSettings>) -> Result<(), ScenarioError> {
+        if self.kind != EstimatorKind::Process {
+            for (key, set) in [
+                ("estimator.command", self.command.is_some()),
+                ("estimator.timeout", self.timeout.is_some()),
+            ] {
+                if set {
+                    return Err(c.invalid(
+                        key,
+                        "unset unless estimator.kind = \"process\"",
+                        format!("set with kind = {:?}", self.kind.name()),
+                    ));
+                }
+            }
+        } else if self
+            .command
+            .as_ref()
+            .is_none_or(|c| c.is_empty() || c[0].is_empty())
+        {
+            return Err(c.invalid(
+                "estimator.command",
+                "the estimator's command line, e.g. [\"python3\", \"my_estimator.py\"]",
+                format!("{:?}", self.command),
+            ));
+        }
+        if let Some(t) = self.timeout {
+            c.positive("estimator.timeout", t, 3600.0, " s")?;
+        }
         if self.kind != EstimatorKind::Fastslam {
             for (key, set) in [
                 ("estimator.particles", self.particles.is_some()),
@@ -342,6 +394,9 @@ pub enum EstimatorKind {
     /// FastSLAM 2.0 over point marks (`crate::slam::fastslam`), with `[slam]`'s gates for
     /// unknown correspondence.
     Fastslam,
+    /// An estimator in a child process (`command`), speaking the process protocol
+    /// (`crate::protocol`).
+    Process,
 }
 
 impl EstimatorKind {
@@ -351,6 +406,7 @@ impl EstimatorKind {
             EstimatorKind::Ekf => "ekf",
             EstimatorKind::Odometry => "odometry",
             EstimatorKind::Fastslam => "fastslam",
+            EstimatorKind::Process => "process",
         }
     }
 }
@@ -411,6 +467,25 @@ impl std::str::FromStr for EstimatorSpec {
 }
 
 impl EstimatorSpec {
+    /// A process estimator from its command line as a shell would split it
+    /// (`--estimator-cmd "python3 my_estimator.py --fast"`), named by its program's file.
+    pub fn process(command: &str) -> Result<Self, String> {
+        let argv = shlex::split(command)
+            .filter(|a| !a.is_empty())
+            .ok_or_else(|| {
+                format!("`{command}`: expected a command line, e.g. \"python3 my_estimator.py\"")
+            })?;
+        let settings = EstimatorSettings {
+            command: Some(argv),
+            ..EstimatorSettings::of(EstimatorKind::Process)
+        };
+        Ok(Self {
+            name: settings.label(),
+            settings,
+            linearization: None,
+        })
+    }
+
     /// The scenario with this estimator: its `[estimator]` table replaced (FastSLAM's seed and
     /// resampling threshold kept when the scenario set them), and for `ekf:…` its
     /// `[slam] linearization`.

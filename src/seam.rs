@@ -139,6 +139,13 @@ pub trait Estimator {
     /// The current map: every feature with its uid, kind, mean and covariance.
     fn map(&self) -> Vec<FeatureEstimate>;
 
+    /// Why the estimator can go on no longer, once it cannot (a process estimator that died,
+    /// hung or answered nonsense): one line naming the estimator, the step and the field. The
+    /// testbed asks after every message and ends the run with it, its logs finished.
+    fn failure(&self) -> Option<String> {
+        None
+    }
+
     /// The estimator as an oracle, when it needs the truth (see the module's doc).
     fn oracle(&mut self) -> Option<&mut dyn Oracle> {
         None

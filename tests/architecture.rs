@@ -22,6 +22,12 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("slam", &["geometry", "msg"]),
     // The estimator seam: what crosses it holds no truth (see the test below).
     ("seam", &["geometry", "msg", "estimate"]),
+    // The seam over a pipe: its messages, and the child process behind the seam.
+    ("protocol", &["geometry", "msg", "estimate", "seam"]),
+    (
+        "process",
+        &["geometry", "msg", "estimate", "seam", "protocol"],
+    ),
     (
         "estimator",
         &[
@@ -48,6 +54,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "perception",
             "estimator",
             "seam",
+            "process",
             "control",
         ],
     ),

@@ -220,7 +220,8 @@ impl Replayer<'_> {
             ),
         };
         let settings = s.estimator.clone().unwrap_or_default();
-        let mut est = Estimator::of_kind(&settings, s.seed, run.start, &cfg, &run.truth);
+        let mut est = Estimator::of_kind(&settings, s.seed, run.start, &cfg, &run.truth, None)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", self.path.display()))?;
         // The record's history (every step's associations and truth, every path sample) is
         // kept with the steps only: without, the replay's memory does not grow with the log.
         est.keep_history(self.keep_steps);
@@ -259,9 +260,12 @@ impl Replayer<'_> {
             Record::Odometry(o) => {
                 let est = self.est.as_mut().expect("built at the start");
                 est.odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose, sink)
-                    .map_err(|mut e| {
-                        e.field = format!("delta.{}", e.field);
-                        at(e.into())
+                    .map_err(|e| match e {
+                        crate::estimator::StepError::Invalid(mut e) => {
+                            e.field = format!("delta.{}", e.field);
+                            anyhow::Error::from(at(e.into()))
+                        }
+                        crate::estimator::StepError::Estimator(f) => anyhow::anyhow!(f),
                     })?;
                 self.last_odometry = o.pose;
             }

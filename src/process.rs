@@ -1,0 +1,540 @@
+//! An estimator in a child process, behind the seam: the testbed's side of the process
+//! protocol ([`crate::protocol`]).
+//!
+//! The child is started with its argv, in a process group of its own (a Ctrl-C at the terminal
+//! reaches the testbed, which then ends the run and the child, not the child behind its back);
+//! its stderr is passed through line by line, prefixed with its command's name. Whatever goes
+//! wrong on the child's side — it cannot be started, exits or dies by a signal, does not answer
+//! within the step's timeout, writes something that is not JSON, a message of the wrong type,
+//! a number that is not finite, or a covariance that is not symmetric positive semi-definite —
+//! becomes one error line naming the estimator, the step and the field
+//! ([`seam::Estimator::failure`]); the run then ends with its logs finished. The child is
+//! killed (if still running) and reaped when the estimator is dropped.
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use nalgebra::{Matrix2, Matrix3};
+
+use crate::estimate::{Association, FeatureEstimate};
+use crate::geometry::{FeatureKind, Pose2};
+use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan};
+use crate::protocol::{self, Decision, Estimate, FromEstimator, Provides, ToEstimator};
+use crate::seam::{self, Description, ScanReport};
+
+/// How long the child may take to answer `start` (an interpreter importing its libraries).
+pub const START_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// The flag a signal handler sets (Ctrl-C, SIGTERM): an estimator waiting for its child's
+/// answer gives up when it is set, so a hung child cannot hold the testbed past a signal.
+static INTERRUPT: std::sync::Mutex<Option<Arc<AtomicBool>>> = std::sync::Mutex::new(None);
+
+/// Makes every process estimator stop waiting for its child once `flag` is set (the command
+/// line's signal handler's flag).
+pub fn interrupt_with(flag: Arc<AtomicBool>) {
+    *INTERRUPT.lock().unwrap_or_else(|e| e.into_inner()) = Some(flag);
+}
+
+fn interrupted() -> bool {
+    INTERRUPT
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .as_ref()
+        .is_some_and(|f| f.load(Ordering::Relaxed))
+}
+
+/// One line of the child's stdout, or how it ended.
+enum Line {
+    Text(String),
+    End,
+}
+
+/// An estimator in a child process.
+pub struct Process {
+    /// What names it in errors: its hello's name, else its command.
+    name: String,
+    child: Child,
+    stdin: Option<std::io::BufWriter<ChildStdin>>,
+    lines: Receiver<Line>,
+    threads: Vec<JoinHandle<()>>,
+    timeout: Duration,
+    provides: Provides,
+    laser: bool,
+    /// The last estimate carried forward with the odometry since.
+    pose: Pose2,
+    p: Matrix3<f64>,
+    map: Vec<FeatureEstimate>,
+    /// Scans answered so far.
+    scans: u64,
+    failure: Option<String>,
+}
+
+impl Process {
+    /// Starts `argv` and makes the handshake: the protocol's `start` with `description`, the
+    /// estimator's `hello`. `timeout` bounds each later answer.
+    pub fn spawn(
+        argv: &[String],
+        description: &Description,
+        timeout: Duration,
+    ) -> Result<Self, String> {
+        let command = argv.first().ok_or("an empty command")?;
+        // Named by its program until its hello names it.
+        let label = std::path::Path::new(command)
+            .file_name()
+            .map_or_else(|| command.clone(), |n| n.to_string_lossy().into_owned());
+        let mut cmd = Command::new(command);
+        cmd.args(&argv[1..])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        #[cfg(unix)]
+        std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        let mut child = cmd
+            .spawn()
+            .map_err(|e| format!("estimator `{}`: could not start it: {e}", shown(argv)))?;
+        let (tx, lines) = mpsc::channel();
+        let stdout = child.stdout.take().expect("piped");
+        let mut threads = vec![std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                match line {
+                    Ok(l) => {
+                        if tx.send(Line::Text(l)).is_err() {
+                            return;
+                        }
+                    }
+                    Err(_) => break,
+                }
+            }
+            let _ = tx.send(Line::End);
+        })];
+        let stderr = child.stderr.take().expect("piped");
+        let prefix = Arc::new(std::sync::Mutex::new(label.clone()));
+        let shown_as = prefix.clone();
+        threads.push(std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let name = shown_as.lock().map(|n| n.clone()).unwrap_or_default();
+                eprintln!("[{name}] {line}");
+            }
+        }));
+        let mut process = Process {
+            name: label,
+            stdin: child.stdin.take().map(std::io::BufWriter::new),
+            child,
+            lines,
+            threads,
+            timeout,
+            provides: Provides::default(),
+            laser: false,
+            pose: description.start,
+            p: Matrix3::zeros(),
+            map: Vec::new(),
+            scans: 0,
+            failure: None,
+        };
+        process.send(&ToEstimator::Start {
+            protocol: protocol::VERSION,
+            description: description.clone(),
+        });
+        match process.receive("the start", START_TIMEOUT) {
+            Some(FromEstimator::Hello {
+                protocol: version,
+                name,
+                provides,
+                laser,
+                ..
+            }) => {
+                if version != protocol::VERSION {
+                    process.fail(
+                        "the start",
+                        &format!(
+                            "hello.protocol: expected {}, found {version}",
+                            protocol::VERSION
+                        ),
+                    );
+                } else {
+                    if !name.trim().is_empty() {
+                        if let Ok(mut p) = prefix.lock() {
+                            p.clone_from(&name);
+                        }
+                        process.name = name;
+                    }
+                    process.provides = provides;
+                    process.laser = laser;
+                }
+            }
+            Some(FromEstimator::Estimate(_)) => {
+                process.fail("the start", "expected a `hello` message, found `estimate`")
+            }
+            None => {}
+        }
+        match process.failure.take() {
+            Some(f) => Err(f),
+            None => Ok(process),
+        }
+    }
+
+    /// Its name (its hello's).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn fail(&mut self, place: &str, problem: &str) {
+        if self.failure.is_none() {
+            self.failure = Some(format!("estimator `{}`: {place}: {problem}", self.name));
+        }
+    }
+
+    /// Writes one message (a broken pipe shows when the answer does not come).
+    fn send(&mut self, m: &ToEstimator) {
+        if self.failure.is_some() {
+            return;
+        }
+        if let Some(w) = &mut self.stdin {
+            let text = serde_json::to_string(m).expect("messages serialize");
+            let _ = writeln!(w, "{text}");
+        }
+    }
+
+    /// The child's next message, within `timeout`; None (and the failure set) otherwise.
+    fn receive(&mut self, place: &str, timeout: Duration) -> Option<FromEstimator> {
+        if self.failure.is_some() {
+            return None;
+        }
+        if let Some(w) = &mut self.stdin {
+            let _ = w.flush();
+        }
+        // In slices, so that a signal ends the wait.
+        let started = std::time::Instant::now();
+        let slice = Duration::from_millis(50);
+        let received = loop {
+            let left = timeout.saturating_sub(started.elapsed());
+            match self.lines.recv_timeout(left.min(slice)) {
+                Err(RecvTimeoutError::Timeout) if !left.is_zero() && !interrupted() => continue,
+                Err(RecvTimeoutError::Timeout) if interrupted() => {
+                    self.fail(
+                        place,
+                        "interrupted while waiting for its answer; it was killed",
+                    );
+                    let _ = self.child.kill();
+                    return None;
+                }
+                r => break r,
+            }
+        };
+        let line = match received {
+            Ok(Line::Text(l)) => l,
+            Ok(Line::End) | Err(RecvTimeoutError::Disconnected) => {
+                let how = self.ended();
+                self.fail(place, &how);
+                return None;
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                self.fail(
+                    place,
+                    &format!(
+                        "no answer within {:.1} s (a hang?); it was killed",
+                        timeout.as_secs_f64()
+                    ),
+                );
+                let _ = self.child.kill();
+                return None;
+            }
+        };
+        match serde_json::from_str::<FromEstimator>(&line) {
+            Ok(m) => Some(m),
+            Err(e) => {
+                let problem = if ["NaN", "Infinity"].iter().any(|t| line.contains(t)) {
+                    format!(
+                        "a number that is not finite (NaN or Infinity) in `{}`",
+                        clip(&line)
+                    )
+                } else if serde_json::from_str::<serde_json::Value>(&line).is_err() {
+                    format!("not JSON ({e}): `{}`", clip(&line))
+                } else {
+                    format!("not a protocol message ({e}): `{}`", clip(&line))
+                };
+                self.fail(place, &problem);
+                None
+            }
+        }
+    }
+
+    /// How the child ended, once its stdout closed.
+    fn ended(&mut self) -> String {
+        // It may still be closing: give it a moment.
+        for _ in 0..50 {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                #[cfg(unix)]
+                if let Some(signal) = std::os::unix::process::ExitStatusExt::signal(&status) {
+                    return format!("it was killed by signal {signal}");
+                }
+                return format!("it exited ({status}) without answering");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        "it closed its stdout without answering".to_owned()
+    }
+
+    fn place(&self, stamp_ns: u64) -> String {
+        format!(
+            "scan {} (t = {:.3} s)",
+            self.scans + 1,
+            stamp_ns as f64 * 1e-9
+        )
+    }
+
+    /// Checks an estimate and takes it; the failure set when it does not hold.
+    fn take(&mut self, e: Estimate, place: &str, marks: usize, lines: usize) -> Vec<Association> {
+        if let Err(problem) = check(&e, self.provides, marks, lines) {
+            self.fail(place, &problem);
+            return Vec::new();
+        }
+        self.pose = e.pose;
+        self.p = e
+            .covariance
+            .map_or_else(Matrix3::zeros, |c| crate::geometry::mat3(&c));
+        if let Some(map) = &e.map {
+            self.map = map.iter().map(protocol::Feature::estimate).collect();
+        }
+        e.decisions
+            .unwrap_or_default()
+            .into_iter()
+            .map(
+                |Decision {
+                     kind,
+                     index,
+                     outcome,
+                 }| Association {
+                    kind,
+                    index,
+                    outcome,
+                    d2: None,
+                },
+            )
+            .collect()
+    }
+}
+
+/// What an estimate must hold: finite numbers, symmetric positive semi-definite covariances,
+/// decisions on observations that exist, each once.
+fn check(e: &Estimate, provides: Provides, marks: usize, lines: usize) -> Result<(), String> {
+    let finite = |what: &str, v: &[f64]| {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(format!("{what}: a number that is not finite"))
+        }
+    };
+    finite("estimate.pose", &[e.pose.x, e.pose.y, e.pose.theta])?;
+    for (what, promised, given) in [
+        ("covariance", provides.covariance, e.covariance.is_some()),
+        ("map", provides.map, e.map.is_some()),
+        ("decisions", provides.decisions, e.decisions.is_some()),
+    ] {
+        if promised && !given {
+            return Err(format!(
+                "estimate.{what}: missing, and hello said it provides it"
+            ));
+        }
+    }
+    if let Some(c) = &e.covariance {
+        finite("estimate.covariance", c.as_flattened())?;
+        let m = crate::geometry::mat3(c);
+        psd(
+            "estimate.covariance",
+            &m,
+            m.transpose(),
+            m.symmetric_eigenvalues().min(),
+        )?;
+    }
+    for (i, f) in e.map.iter().flatten().enumerate() {
+        let what = format!("estimate.map[{i}]");
+        finite(&what, &[f.mean[0], f.mean[1]])?;
+        finite(&format!("{what}.covariance"), f.covariance.as_flattened())?;
+        let m = crate::geometry::mat2(&f.covariance);
+        psd(
+            &format!("{what}.covariance"),
+            &m,
+            m.transpose(),
+            m.symmetric_eigenvalues().min(),
+        )?;
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for (i, d) in e.decisions.iter().flatten().enumerate() {
+        let count = match d.kind {
+            FeatureKind::Point => marks,
+            FeatureKind::Line => lines,
+        };
+        if d.index >= count {
+            return Err(format!(
+                "estimate.decisions[{i}].index: {} names no {} of the scan (it has {count})",
+                d.index,
+                d.kind.name()
+            ));
+        }
+        if !seen.insert((d.kind, d.index)) {
+            return Err(format!(
+                "estimate.decisions[{i}]: a second decision on {} {}",
+                d.kind.name(),
+                d.index
+            ));
+        }
+        if let crate::msg::Outcome::Updated { nis, .. } = d.outcome {
+            finite(&format!("estimate.decisions[{i}].nis"), &[nis])?;
+        }
+    }
+    Ok(())
+}
+
+/// Symmetric (to rounding) and no eigenvalue below zero (to rounding).
+fn psd<M>(what: &str, m: &M, t: M, least: f64) -> Result<(), String>
+where
+    M: std::ops::Sub<Output = M> + Clone + Norm,
+{
+    let scale = m.norm().max(1e-300);
+    if (m.clone() - t).norm() > 1e-9 * scale {
+        return Err(format!("{what}: not symmetric"));
+    }
+    if least < -1e-9 * scale {
+        return Err(format!(
+            "{what}: not positive semi-definite (an eigenvalue {least:.3e})"
+        ));
+    }
+    Ok(())
+}
+
+/// The Frobenius norm of the small matrices `psd` checks.
+trait Norm {
+    fn norm(&self) -> f64;
+}
+
+impl Norm for Matrix3<f64> {
+    fn norm(&self) -> f64 {
+        nalgebra::Matrix::norm(self)
+    }
+}
+
+impl Norm for Matrix2<f64> {
+    fn norm(&self) -> f64 {
+        nalgebra::Matrix::norm(self)
+    }
+}
+
+/// The command as a user would type it.
+fn shown(argv: &[String]) -> String {
+    shlex::try_join(argv.iter().map(String::as_str)).unwrap_or_else(|_| argv.join(" "))
+}
+
+/// A line cut to a readable length.
+fn clip(line: &str) -> String {
+    let mut s: String = line.chars().take(120).collect();
+    if s.len() < line.len() {
+        s.push('…');
+    }
+    s
+}
+
+impl seam::Estimator for Process {
+    fn odometry(&mut self, delta: &OdometryDelta) {
+        self.send(&ToEstimator::Odometry { delta: *delta });
+        // Carried forward until the next estimate.
+        let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
+        let (next, j1, j2) = self.pose.compose(&u);
+        let q = crate::geometry::mat3(&delta.covariance);
+        self.p = j1 * self.p * j1.transpose() + j2 * q * j2.transpose();
+        self.pose = next;
+    }
+
+    fn laser(&mut self, scan: &LaserScan) {
+        if self.laser {
+            self.send(&ToEstimator::Laser { scan: scan.clone() });
+        }
+    }
+
+    fn scan(
+        &mut self,
+        stamp_ns: u64,
+        marks: Option<&PointScan>,
+        lines: Option<&LineScan>,
+    ) -> ScanReport {
+        let place = self.place(stamp_ns);
+        self.send(&ToEstimator::Scan {
+            stamp_ns,
+            marks: marks.cloned(),
+            lines: lines.cloned(),
+        });
+        let decisions = match self.receive(&place, self.timeout) {
+            Some(FromEstimator::Estimate(e)) => {
+                let (m, l) = (
+                    marks.map_or(0, |m| m.marks.len()),
+                    lines.map_or(0, |l| l.lines.len()),
+                );
+                self.take(e, &place, m, l)
+            }
+            Some(FromEstimator::Hello { .. }) => {
+                self.fail(&place, "expected an `estimate` message, found `hello`");
+                Vec::new()
+            }
+            None => Vec::new(),
+        };
+        self.scans += 1;
+        ScanReport {
+            decisions,
+            ..ScanReport::default()
+        }
+    }
+
+    fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
+    fn pose_covariance(&self) -> Option<[[f64; 3]; 3]> {
+        self.provides
+            .covariance
+            .then(|| crate::geometry::arr3(&self.p))
+    }
+
+    fn map(&self) -> Vec<FeatureEstimate> {
+        self.map.clone()
+    }
+
+    fn failure(&self) -> Option<String> {
+        self.failure.clone()
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
+impl Drop for Process {
+    /// `end`, then a moment to exit, then kill; always reaped.
+    fn drop(&mut self) {
+        if self.failure.is_none() {
+            self.send(&ToEstimator::End);
+        }
+        if let Some(mut w) = self.stdin.take() {
+            let _ = w.flush();
+        }
+        let mut exited = false;
+        for _ in 0..50 {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                exited = true;
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if !exited {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}

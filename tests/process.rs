@@ -1,0 +1,303 @@
+//! An estimator in a child process (`--estimator-cmd`, src/process.rs): in the closed loop like
+//! the built-ins, and every way it can fail reported as its failure — one line naming the
+//! estimator, the step and the field — with the run's logs finished and the child gone.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+const MISBEHAVE: &str = "tests/estimators/misbehave.py";
+
+/// `mjslam run two_rows` with a process estimator, an MCAP log and the child's pid file.
+fn run_with(command: &str, extra: &[&str], dir: &Path) -> (std::process::Output, PathBuf) {
+    let mcap = dir.join("run.mcap");
+    let o = common::mjslam()
+        .args(["run", "scenarios/two_rows.toml", "--duration", "20"])
+        .args(["--estimator-cmd", command, "--mcap"])
+        .arg(&mcap)
+        .args(extra)
+        .current_dir(common::repo())
+        .output()
+        .unwrap();
+    (o, mcap)
+}
+
+/// A failure: exit status 1, one error line with each of `expected`, the log readable to its
+/// end, the child no longer running.
+fn fails(mode: &str, expected: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let pidfile = dir.path().join("pid");
+    let command = format!("python3 {MISBEHAVE} {mode} {}", pidfile.display());
+    let (o, mcap) = run_with(&command, &["--estimator-timeout", "1"], dir.path());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{mode}: {stderr}");
+    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(errors.len(), 1, "{mode}: {stderr}");
+    for e in expected {
+        assert!(
+            errors[0].contains(e),
+            "{mode}: expected `{e}` in: {}",
+            errors[0]
+        );
+    }
+    // The log is finished: it reads to its end, with the run's start and the odometry so far.
+    let log = mjslam::source::mcap::open(&mcap).unwrap_or_else(|e| panic!("{mode}: {e}"));
+    let mut odometry = 0;
+    let mut warning = None;
+    let mut log = log;
+    for r in log.by_ref() {
+        let r = r.unwrap_or_else(|e| panic!("{mode}: {e}"));
+        if matches!(r, mjslam::source::mcap::Record::Odometry(_)) {
+            odometry += 1;
+        }
+    }
+    if let Some(w) = log.warning() {
+        warning = Some(w.to_owned());
+    }
+    assert!(warning.is_none(), "{mode}: {warning:?}");
+    assert!(odometry > 0, "{mode}: no odometry in the log");
+    // The child is gone (killed if it hung, reaped by the testbed).
+    let pid = std::fs::read_to_string(&pidfile).unwrap();
+    assert!(
+        !Path::new(&format!("/proc/{}", pid.trim())).exists(),
+        "{mode}: the estimator (pid {pid}) is still there"
+    );
+}
+
+#[test]
+fn an_estimator_that_cannot_start_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let (o, _) = run_with("no-such-estimator-anywhere --x", &[], dir.path());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("estimator `no-such-estimator-anywhere --x`: could not start it"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+}
+
+#[test]
+fn an_estimator_that_exits_is_reported_with_its_status() {
+    fails(
+        "exit",
+        &[
+            "estimator `misbehaving`",
+            "scan 1 (t = ",
+            "exited",
+            "exit status: 3",
+        ],
+    );
+}
+
+#[test]
+fn an_estimator_killed_by_a_signal_is_reported_with_it() {
+    fails(
+        "signal",
+        &["estimator `misbehaving`", "scan 1", "killed by signal 9"],
+    );
+}
+
+#[test]
+fn an_estimator_that_hangs_is_killed_after_its_timeout() {
+    fails(
+        "hang",
+        &[
+            "estimator `misbehaving`",
+            "scan 1",
+            "no answer within 1.0 s",
+            "killed",
+        ],
+    );
+}
+
+#[test]
+fn an_estimator_that_hangs_at_the_start_ends_with_a_signal_to_the_testbed() {
+    let dir = tempfile::tempdir().unwrap();
+    let pidfile = dir.path().join("pid");
+    // The start has its own, longer timeout (interpreters import their libraries, 60 s): a
+    // signal to the testbed ends the wait at once.
+    let child = common::mjslam()
+        .args([
+            "run",
+            "scenarios/two_rows.toml",
+            "--duration",
+            "20",
+            "--estimator-cmd",
+        ])
+        .arg(format!(
+            "python3 {MISBEHAVE} hang-at-start {}",
+            pidfile.display()
+        ))
+        .current_dir(common::repo())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    while !pidfile.exists() && t.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let pid = std::fs::read_to_string(&pidfile).unwrap();
+    // SIGTERM to the testbed: it ends, and takes the estimator with it.
+    unsafe_kill(child.id(), 15);
+    let killed = std::time::Instant::now();
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{stderr}");
+    assert!(
+        killed.elapsed().as_secs_f64() < 5.0,
+        "{:?} after SIGTERM",
+        killed.elapsed()
+    );
+    assert!(stderr.contains("the start: interrupted"), "{stderr}");
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    assert!(
+        !Path::new(&format!("/proc/{}", pid.trim())).exists(),
+        "the estimator (pid {pid}) outlived the testbed"
+    );
+}
+
+/// `kill PID SIGNAL` through the system's `kill` (no unsafe code in the tests).
+fn unsafe_kill(pid: u32, signal: i32) {
+    let ok = std::process::Command::new("kill")
+        .arg(format!("-{signal}"))
+        .arg(pid.to_string())
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -{signal} {pid}");
+}
+
+#[test]
+fn an_estimator_that_writes_no_json_is_quoted() {
+    fails(
+        "malformed",
+        &[
+            "estimator `misbehaving`",
+            "scan 1",
+            "not JSON",
+            "this is not json",
+        ],
+    );
+}
+
+#[test]
+fn an_estimator_that_answers_with_the_wrong_message_is_told_which() {
+    fails(
+        "wrong-type",
+        &["scan 1", "expected an `estimate` message, found `hello`"],
+    );
+}
+
+#[test]
+fn an_estimator_that_writes_a_nan_is_refused() {
+    fails("nan", &["scan 1", "not finite"]);
+}
+
+#[test]
+fn a_covariance_that_is_not_positive_semi_definite_is_refused_naming_the_field() {
+    fails(
+        "not-psd",
+        &["scan 1", "estimate.covariance: not positive semi-definite"],
+    );
+    fails(
+        "not-symmetric",
+        &["scan 1", "estimate.covariance: not symmetric"],
+    );
+}
+
+#[test]
+fn a_decision_on_an_observation_that_does_not_exist_is_refused() {
+    fails(
+        "bad-index",
+        &["estimate.decisions[0].index: 99 names no point"],
+    );
+}
+
+#[test]
+fn an_output_the_hello_promised_must_come() {
+    fails(
+        "no-covariance",
+        &["estimate.covariance: missing, and hello said it provides it"],
+    );
+}
+
+/// SIGTERM to the testbed during a run: it ends the run, finishes the log and reaps the child.
+#[test]
+fn the_testbed_stopped_by_sigterm_takes_its_estimator_with_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let pidfile = dir.path().join("pid");
+    let mcap = dir.path().join("run.mcap");
+    let child = common::mjslam()
+        .args(["run", "scenarios/two_rows.toml", "--estimator-cmd"])
+        .arg(format!("python3 {MISBEHAVE} slow {}", pidfile.display()))
+        .arg("--mcap")
+        .arg(&mcap)
+        .current_dir(common::repo())
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let pid = std::fs::read_to_string(&pidfile).expect("the estimator started");
+    unsafe_kill(child.id(), 15);
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert!(
+        !Path::new(&format!("/proc/{}", pid.trim())).exists(),
+        "the estimator (pid {pid}) outlived the testbed"
+    );
+    let records = mjslam::source::mcap::open(&mcap)
+        .unwrap()
+        .filter(|r| r.is_ok())
+        .count();
+    assert!(records > 100, "{records} records");
+}
+
+/// The smallest estimator (examples/estimators/odometry.py) in the loop: dead reckoning in
+/// Python gives the built-in odometry estimator's path (its compose is the testbed's, to the
+/// bit), and two runs give byte-identical logs.
+#[test]
+fn odometry_py_is_the_built_in_dead_reckoning_and_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, estimator: &[&str]| {
+        let mcap = dir.path().join(name);
+        let out = common::assert_ok(
+            &common::mjslam()
+                .args(["run", "scenarios/two_rows.toml", "--duration", "30"])
+                .args(estimator)
+                .arg("--mcap")
+                .arg(&mcap)
+                .current_dir(common::repo())
+                .output()
+                .unwrap(),
+        );
+        (out, std::fs::read(&mcap).unwrap())
+    };
+    let py = ["--estimator-cmd", "python3 examples/estimators/odometry.py"];
+    let (a, log_a) = run("a.mcap", &py);
+    let (_, log_b) = run("b.mcap", &py);
+    assert!(
+        log_a == log_b,
+        "two runs of a deterministic estimator differ"
+    );
+    let (builtin, _) = run("c.mcap", &["--estimator", "odometry"]);
+    let ate = |text: &str| -> String {
+        text.lines()
+            .find(|l| l.starts_with("ATE RMSE"))
+            .unwrap_or_default()
+            .to_owned()
+    };
+    assert!(a.contains("estimator            odometry.py"), "{a}");
+    assert_eq!(ate(&a), ate(&builtin), "{a}\n{builtin}");
+    let nees = |text: &str| -> String {
+        text.lines()
+            .find(|l| l.starts_with("mean pose NEES"))
+            .unwrap_or_default()
+            .to_owned()
+    };
+    assert_eq!(nees(&a), nees(&builtin), "{a}\n{builtin}");
+}
