@@ -459,11 +459,11 @@ pub fn estimators_anees_figure(
     let mut chart = ChartBuilder::on(&root)
         .caption(
             format!(
-                "{}: pose ANEES over {} runs per estimator, same seeds (log scale){}",
+                "{}: pose ANEES, {} runs per estimator on the same seeds{}",
                 first.scenario,
                 first.runs,
                 if values().any(|v| v > top) {
-                    format!("; above {top:.0} drawn at the top")
+                    format!(" (above {:.0e} at the top)", top)
                 } else {
                     String::new()
                 }
@@ -496,10 +496,10 @@ pub fn estimators_anees_figure(
     for (k, r) in reports.iter().enumerate() {
         let colour = PALETTE[k % PALETTE.len()];
         let inside = format!(
-            "{} ({:.0}% in band, mean {:.2})",
+            "{} ({:.0}% in band, mean {})",
             estimator_name(r),
             100.0 * r.anees_in_band,
-            r.anees_mean
+            crate::eval::monte_carlo::compact(r.anees_mean)
         );
         for (i, part) in segments(&r.anees, |a| a.0).into_iter().enumerate() {
             let s = chart

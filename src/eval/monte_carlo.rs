@@ -720,6 +720,16 @@ pub fn markdown(reports: &[ScenarioReport]) -> String {
     out
 }
 
+/// A number with two decimals, or in powers of ten from 10⁵ on (an inconsistent estimator's
+/// ANEES runs to 10¹⁵).
+pub fn compact(x: f64) -> String {
+    if x.abs() >= 1e5 {
+        format!("{x:.2e}")
+    } else {
+        format!("{x:.2}")
+    }
+}
+
 /// What a paired comparison compares, with the scale and unit its verdict shows it in.
 pub const COMPARED: [(&str, &str, f64, &str); 5] = [
     ("ate", "ATE", 1e3, "mm"),
@@ -901,7 +911,7 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
         row("pose ANEES, steps in band", &|r| {
             format!("{:.0}%", 100.0 * r.anees_in_band)
         });
-        row("pose ANEES, mean", &|r| format!("{:.2}", r.anees_mean));
+        row("pose ANEES, mean", &|r| compact(r.anees_mean));
         row("wrong associations", &if_associates("wrong_associations"));
         row("precision", &if_associates("precision"));
         row("recall", &if_associates("recall"));

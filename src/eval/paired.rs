@@ -45,7 +45,15 @@ impl Paired {
         } else {
             format!(" {unit}")
         };
-        let numbers = format!("{m:+.1}{unit} [{lo:+.1}, {hi:+.1}]");
+        // Huge differences (an inconsistent estimator's NEES) in powers of ten.
+        let f = |x: f64| {
+            if x.abs() >= 1e5 {
+                format!("{x:+.2e}")
+            } else {
+                format!("{x:+.1}")
+            }
+        };
+        let numbers = format!("{}{unit} [{}, {}]", f(m), f(lo), f(hi));
         if !self.detected() {
             format!("{metric}: no difference detected between {a} and {b} ({numbers})")
         } else if self.mean < 0.0 {
