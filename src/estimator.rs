@@ -380,7 +380,12 @@ impl Estimator {
                      a replay does not have it (yet)",
                 )?;
                 let argv = settings.command.clone().unwrap_or_default();
-                let p = crate::process::Process::spawn(&argv, description, settings.timeout())?;
+                let p = crate::process::Process::spawn(
+                    &argv,
+                    &settings.label(),
+                    description,
+                    settings.timeout(),
+                )?;
                 let name = p.name().to_owned();
                 return Ok(Self::custom(Box::new(p), &name, cfg, start, truth));
             }

@@ -76,17 +76,16 @@ pub struct Process {
 
 impl Process {
     /// Starts `argv` and makes the handshake: the protocol's `start` with `description`, the
-    /// estimator's `hello`. `timeout` bounds each later answer.
+    /// estimator's `hello`. `timeout` bounds each later answer; `label` names it until its
+    /// hello does.
     pub fn spawn(
         argv: &[String],
+        label: &str,
         description: &Description,
         timeout: Duration,
     ) -> Result<Self, String> {
         let command = argv.first().ok_or("an empty command")?;
-        // Named by its program until its hello names it.
-        let label = std::path::Path::new(command)
-            .file_name()
-            .map_or_else(|| command.clone(), |n| n.to_string_lossy().into_owned());
+        let label = label.to_owned();
         let mut cmd = Command::new(command);
         cmd.args(&argv[1..])
             .stdin(Stdio::piped())

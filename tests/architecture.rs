@@ -31,7 +31,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     (
         "estimator",
         &[
-            "geometry", "slam", "msg", "truth", "estimate", "run", "scenario", "seam",
+            "geometry", "slam", "msg", "truth", "estimate", "run", "scenario", "seam", "process",
         ],
     ),
     (
@@ -275,6 +275,8 @@ const SURFACE: &[&str] = &[
     "mission",
     "msg",
     "outputs",
+    "process",
+    "protocol",
     "replay",
     "run",
     "scenario",

@@ -301,3 +301,51 @@ fn odometry_py_is_the_built_in_dead_reckoning_and_deterministic() {
     };
     assert_eq!(nees(&a), nees(&builtin), "{a}\n{builtin}");
 }
+
+/// examples/estimators/ekf_marks.py, an EKF over marks in numpy written from the lecture's
+/// equations, in the loop on two_rows beside the built-in EKF, 20 runs on the same seeds: its
+/// ATE within 25% of the built-in's, and its pose ANEES inside the 95% band at 80% of the steps
+/// or more (the same model, so it must be as honest).
+#[test]
+fn ekf_marks_py_in_the_loop_is_as_good_and_as_honest_as_the_built_in_ekf() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let python = common::venv("python");
+    let cmd = format!("{} examples/estimators/ekf_marks.py", python.display());
+    let o = common::mjslam()
+        .args([
+            "eval",
+            "scenarios/two_rows.toml",
+            "--runs",
+            "20",
+            "--estimator",
+            "ekf",
+        ])
+        .args(["--estimator-cmd", &cmd, "--out"])
+        .arg(&out)
+        .current_dir(common::repo())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let reports: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("report.json"))
+            .unwrap_or_else(|e| panic!("{e}: {stderr}")),
+    )
+    .unwrap();
+    assert_eq!(reports[1]["estimator"], "ekf_marks.py", "{stderr}");
+    let ate = |k: usize| reports[k]["metrics"]["ate"]["mean"].as_f64().unwrap();
+    let (builtin, python) = (ate(0), ate(1));
+    assert!(
+        (python - builtin).abs() <= 0.25 * builtin,
+        "ATE: ekf_marks.py {python:.4} m, the built-in EKF {builtin:.4} m"
+    );
+    let in_band = reports[1]["anees_in_band"].as_f64().unwrap();
+    assert!(
+        in_band >= 0.8,
+        "ekf_marks.py's ANEES in band at {in_band} of the steps"
+    );
+    let wrong = reports[1]["metrics"]["wrong_associations"]["max"]
+        .as_f64()
+        .unwrap();
+    assert_eq!(wrong, 0.0);
+}
