@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""EKF SLAM over distinguishable marks seen by range and bearing, in numpy: the lecture's
-filter (../shared/seeds, "EKF SLAM over distinguishable marks"), written from its equations,
-as a process estimator for the testbed.
+"""EKF SLAM over distinguishable marks seen by range and bearing, in numpy: the filter of the
+lecture mjslam comes from ("EKF SLAM over distinguishable marks"), written from its equations
+(not from the testbed's Rust), as a process estimator for the testbed.
 
     mjslam run scenarios/two_rows.toml --estimator-cmd "python3 examples/estimators/ekf_marks.py"
 

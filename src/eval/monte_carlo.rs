@@ -908,10 +908,21 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
             }
         };
         row("map error (m)", &if_associates("map_error"));
+        // An estimator without a covariance has no NEES: "–", not 0%.
         row("pose ANEES, steps in band", &|r| {
-            format!("{:.0}%", 100.0 * r.anees_in_band)
+            if r.anees.is_empty() {
+                "–".to_owned()
+            } else {
+                format!("{:.0}%", 100.0 * r.anees_in_band)
+            }
         });
-        row("pose ANEES, mean", &|r| compact(r.anees_mean));
+        row("pose ANEES, mean", &|r| {
+            if r.anees.is_empty() {
+                "–".to_owned()
+            } else {
+                compact(r.anees_mean)
+            }
+        });
         row("wrong associations", &if_associates("wrong_associations"));
         row("precision", &if_associates("precision"));
         row("recall", &if_associates("recall"));
