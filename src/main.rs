@@ -152,9 +152,9 @@ struct EvalArgs {
     #[arg(long, value_name = "ESTIMATORS", value_delimiter = ',')]
     estimator: Vec<EstimatorSpec>,
     /// Also evaluate this estimator in a child process (the process protocol), after those of
-    /// --estimator, e.g. "python3 examples/estimators/odometry.py".
+    /// --estimator, e.g. "python3 examples/estimators/odometry.py" (repeat for several).
     #[arg(long, value_name = "COMMAND", value_parser = EstimatorSpec::process)]
-    estimator_cmd: Option<EstimatorSpec>,
+    estimator_cmd: Vec<EstimatorSpec>,
     /// Also write the scenarios' [expect] limits as JUnit XML (a test case per scenario × limit).
     #[arg(long)]
     junit: Option<PathBuf>,
@@ -448,7 +448,7 @@ fn eval(args: EvalArgs) -> Result<()> {
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     // Every scenario, with every estimator asked for, is checked before any runs.
     let specs: Vec<Option<&EstimatorSpec>> =
-        if args.estimator.is_empty() && args.estimator_cmd.is_none() {
+        if args.estimator.is_empty() && args.estimator_cmd.is_empty() {
             vec![None]
         } else {
             args.estimator

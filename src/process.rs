@@ -441,6 +441,11 @@ fn clip(line: &str) -> String {
 impl seam::Estimator for Process {
     fn odometry(&mut self, delta: &OdometryDelta) {
         self.send(&ToEstimator::Odometry { delta: *delta });
+        // Sent at once: the child works on it while the simulation goes on (on another core),
+        // instead of on a burst of them while the testbed waits for the scan's answer.
+        if let Some(w) = &mut self.stdin {
+            let _ = w.flush();
+        }
         // Carried forward until the next estimate.
         let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
         let (next, j1, j2) = self.pose.compose(&u);

@@ -349,3 +349,62 @@ fn ekf_marks_py_in_the_loop_is_as_good_and_as_honest_as_the_built_in_ekf() {
         .unwrap();
     assert_eq!(wrong, 0.0);
 }
+
+/// GTSAM's iSAM2 in the loop (examples/estimators/isam2_marks.py), in one `mjslam eval` beside
+/// the EKF, FastSLAM, the numpy EKF and dead reckoning, 20 runs of two_rows on the same seeds:
+/// the smoother's ATE is no worse than the EKF's — the paired comparison does not find it
+/// higher (each estimator steers its own robot, so the routes and the means differ run by run:
+/// measured, iSAM2 0.0285 m and the EKF 0.0262 m, the difference's interval around 0) — and
+/// its ANEES is reported beside the others', inside the band at most steps.
+#[test]
+fn isam2_in_the_loop_is_no_worse_than_the_ekf_in_a_five_estimator_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let python = common::venv("python");
+    let cmd = |script: &str| format!("{} examples/estimators/{script}", python.display());
+    let o = common::mjslam()
+        .args(["eval", "scenarios/two_rows.toml", "--runs", "20"])
+        .args(["--estimator", "ekf,fastslam:100,odometry"])
+        .args(["--estimator-cmd", &cmd("ekf_marks.py")])
+        .args(["--estimator-cmd", &cmd("isam2_marks.py")])
+        .arg("--out")
+        .arg(&out)
+        .current_dir(common::repo())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let md =
+        std::fs::read_to_string(out.join("report.md")).unwrap_or_else(|e| panic!("{e}: {stderr}"));
+    assert!(
+        md.contains("| metric | ekf | fastslam:100 | odometry | ekf_marks.py | isam2_marks.py |"),
+        "{md}"
+    );
+    let reports: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let comparisons: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("comparisons.json")).unwrap())
+            .unwrap();
+    let c = comparisons
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["a"] == "ekf" && c["b"] == "isam2_marks.py" && c["metric"] == "ate")
+        .expect("the EKF against iSAM2 on ATE");
+    let upper = c["interval"][1].as_f64().unwrap();
+    assert!(
+        upper >= 0.0,
+        "the EKF's ATE is lower than iSAM2's: {}",
+        c["verdict"]
+    );
+    let anees = reports[4]["anees"].as_array().unwrap();
+    assert!(anees.len() > 500, "iSAM2's ANEES has {} steps", anees.len());
+    let in_band = reports[4]["anees_in_band"].as_f64().unwrap();
+    assert!(
+        in_band >= 0.8,
+        "iSAM2's ANEES in band at {in_band} of the steps"
+    );
+    assert!(
+        md.contains("odometry higher ATE than isam2_marks.py"),
+        "{md}"
+    );
+}

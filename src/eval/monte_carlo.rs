@@ -907,7 +907,14 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
                 }
             }
         };
-        row("map error (m)", &if_associates("map_error"));
+        // The map error of an estimator that maps, with or without decisions.
+        row("map error (m)", &|r| {
+            if associates(r) || r.per_run.iter().any(|m| m.map_error > 0.0) {
+                mean("map_error")(r)
+            } else {
+                "–".to_owned()
+            }
+        });
         // An estimator without a covariance has no NEES: "–", not 0%.
         row("pose ANEES, steps in band", &|r| {
             if r.anees.is_empty() {

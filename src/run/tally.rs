@@ -309,11 +309,16 @@ impl AssociationTally {
     }
 
     /// The true mark or line of a feature: its own label where it has one (localization's map
-    /// lines), else the truth of the observation that created it.
+    /// lines), else the truth of the observation that created it; a mark whose creation the
+    /// estimator did not report (it gives no decisions) by its label, the id of known
+    /// correspondence it was started with.
     pub fn truth_of(&self, uid: u64, label: Option<&String>, kind: FeatureKind) -> Option<String> {
         match (kind, label) {
             (FeatureKind::Line, Some(l)) => Some(l.clone()),
-            _ => self.created.get(&uid).cloned().flatten(),
+            _ => match self.created.get(&uid) {
+                Some(t) => t.clone(),
+                None => label.cloned(),
+            },
         }
     }
 }
