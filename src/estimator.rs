@@ -641,3 +641,38 @@ impl Estimator {
         self.rec
     }
 }
+
+/// What an estimator is told at the start of a run of `s` ([`seam::Description`]): the robot as
+/// its URDF describes it (`robot`), the lidar at `mount`, the sensors' stated figures and what
+/// the scenario grants.
+pub fn describe(
+    s: &scenario::Scenario,
+    robot: seam::RobotBelief,
+    mount: Pose2,
+) -> seam::Description {
+    let slam = s.slam.clone().unwrap_or_default();
+    let marks = slam.features.contains(&FeatureKind::Point);
+    seam::Description {
+        start: Pose2::new(s.start[0], s.start[1], s.start[2]),
+        robot,
+        encoders: seam::EncoderBelief {
+            rate: s.encoders.rate,
+            slip_std: s.encoders.slip_std,
+            lateral_slip_std: s.encoders.lateral_slip_std,
+            tick_noise_std: s.encoders.tick_noise_std,
+        },
+        lidar: seam::LidarBelief {
+            mount,
+            rate: s.lidar.rate,
+            beams: s.lidar.beams,
+            fov: s.lidar.fov_deg.to_radians(),
+            range: [s.lidar.min_range, s.lidar.max_range],
+            range_noise_std: s.lidar.range_noise_std,
+            range_noise_per_m: s.lidar.range_noise_per_m,
+            rotating: s.lidar.skew,
+        },
+        features: slam.features.clone(),
+        known_correspondence: slam.correspondence == Correspondence::Known,
+        mark_radius: marks.then_some(s.marks.radius),
+    }
+}

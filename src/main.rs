@@ -289,8 +289,12 @@ struct ReplayArgs {
     /// For an mjslam log: run this estimator on the recorded run instead of the recorded one
     /// (open loop: the robot drove by the recorded estimate): `ekf`, `ekf:standard|fej|oc`,
     /// `odometry`, `fastslam`, `fastslam:M`.
-    #[arg(long, value_name = "ESTIMATOR")]
+    #[arg(long, value_name = "ESTIMATOR", conflicts_with = "estimator_cmd")]
     estimator: Option<EstimatorSpec>,
+    /// For an mjslam log: run this estimator in a child process on the recorded run (the
+    /// process protocol; it is told the robot from the run's URDF).
+    #[arg(long, value_name = "COMMAND", value_parser = EstimatorSpec::process)]
+    estimator_cmd: Option<EstimatorSpec>,
     /// Re-run with this scenario's [slam] settings instead of the recorded ones (the sensor
     /// data stay the recorded ones). For a ROS 2 bag, required: its robot (the laser's mount
     /// when the bag's /tf_static lacks it, the odometry model), [lidar] range noise, [marks],
@@ -684,7 +688,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
         None => None,
     };
     let log = match (&args.log, &args.dataset) {
-        (_, Some(_)) if args.estimator.is_some() => anyhow::bail!(
+        (_, Some(_)) if args.estimator.is_some() || args.estimator_cmd.is_some() => anyhow::bail!(
             "--estimator: a dataset is replayed by the EKF only (for now); --estimator is for \
              mjslam logs"
         ),
@@ -697,7 +701,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
     let mut file =
         std::fs::File::open(&log).with_context(|| format!("reading {}", log.display()))?;
     let bag = mjslam::replay::is_ros2_bag(&mut file);
-    if bag && let Some(spec) = &args.estimator {
+    if bag && let Some(spec) = args.estimator.as_ref().or(args.estimator_cmd.as_ref()) {
         anyhow::bail!(
             "--estimator {}: a ROS 2 bag is replayed by the EKF only (for now); --estimator is \
              for mjslam logs",
@@ -720,7 +724,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
         &log,
         mjslam::replay::mcap::With {
             slam: slam.as_ref(),
-            estimator: args.estimator.as_ref(),
+            estimator: args.estimator.as_ref().or(args.estimator_cmd.as_ref()),
         },
         &mut sinks,
         &stop,

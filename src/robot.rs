@@ -101,6 +101,19 @@ pub struct RobotDescription {
 }
 
 impl RobotDescription {
+    /// The robot as the estimator is told it ([`crate::seam::RobotBelief`]).
+    pub fn belief(&self) -> crate::seam::RobotBelief {
+        crate::seam::RobotBelief {
+            name: self.name.clone(),
+            wheel_radius: [self.left_wheel.radius, self.right_wheel.radius],
+            track: self.track(),
+            ticks_per_revolution: [
+                self.left_wheel.ticks_per_revolution,
+                self.right_wheel.ticks_per_revolution,
+            ],
+        }
+    }
+
     /// Distance between the two wheel contact points, m.
     pub fn track(&self) -> f64 {
         (self.left_wheel.position[1] - self.right_wheel.position[1]).abs()

@@ -15,7 +15,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("estimate", &["geometry", "msg"]),
     ("run", &["geometry", "msg", "truth", "estimate"]),
     ("scenario", &["geometry"]),
-    ("robot", &["geometry", "scenario"]),
+    ("robot", &["geometry", "scenario", "seam"]),
     ("sim", &["geometry", "msg", "truth", "scenario", "robot"]),
     ("hw", &["geometry", "msg", "truth", "scenario", "robot"]),
     ("perception", &["geometry", "msg", "scenario"]),

@@ -408,3 +408,46 @@ fn isam2_in_the_loop_is_no_worse_than_the_ekf_in_a_five_estimator_report() {
         "{md}"
     );
 }
+
+/// `replay LOG` of a run with a process estimator runs the recorded command again and gives
+/// the closed-loop run's estimate bit for bit (the estimator is deterministic); `replay LOG
+/// --estimator-cmd …` runs another one on the recorded run.
+#[test]
+fn a_process_estimators_run_replays_to_the_bit_and_takes_another_estimator() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("run.mcap");
+    let python = common::venv("python");
+    let cmd = format!("{} examples/estimators/ekf_marks.py", python.display());
+    common::assert_ok(
+        &common::mjslam()
+            .args(["run", "scenarios/two_rows.toml", "--duration", "30"])
+            .args(["--estimator-cmd", &cmd, "--mcap"])
+            .arg(&log)
+            .current_dir(common::repo())
+            .output()
+            .unwrap(),
+    );
+    let replay = |extra: &[&str]| {
+        common::assert_ok(
+            &common::mjslam()
+                .arg("replay")
+                .arg(&log)
+                .args(extra)
+                .current_dir(common::repo())
+                .output()
+                .unwrap(),
+        )
+    };
+    let same = replay(&[]);
+    assert!(
+        same.contains("the estimate is the recorded one, bit for bit"),
+        "{same}"
+    );
+    assert!(same.contains("estimator            ekf_marks.py"), "{same}");
+    let other = replay(&["--estimator-cmd", "python3 examples/estimators/odometry.py"]);
+    assert!(
+        other.contains("estimator            odometry.py"),
+        "{other}"
+    );
+    assert!(!other.contains("bit for bit"), "{other}");
+}

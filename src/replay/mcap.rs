@@ -220,8 +220,33 @@ impl Replayer<'_> {
             ),
         };
         let settings = s.estimator.clone().unwrap_or_default();
-        let mut est = Estimator::of_kind(&settings, s.seed, run.start, &cfg, &run.truth, None)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", self.path.display()))?;
+        // A process estimator is told what the robot's software knows: the robot from the
+        // run's URDF (where the recorded scenario names it), the rest from the log.
+        let description = if settings.kind == crate::scenario::EstimatorKind::Process {
+            let base = Path::new(&run.scenario_path)
+                .parent()
+                .unwrap_or(Path::new("."));
+            let urdf = base.join(&s.robot);
+            let robot = crate::robot::RobotDescription::load(&urdf).map_err(|e| {
+                anyhow::anyhow!(
+                    "{}: a process estimator is told the robot's URDF, and the run's cannot be \
+                     read: {e}",
+                    self.path.display()
+                )
+            })?;
+            Some(crate::estimator::describe(&s, robot.belief(), run.sensor))
+        } else {
+            None
+        };
+        let mut est = Estimator::of_kind(
+            &settings,
+            s.seed,
+            run.start,
+            &cfg,
+            &run.truth,
+            description.as_ref(),
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", self.path.display()))?;
         // The record's history (every step's associations and truth, every path sample) is
         // kept with the steps only: without, the replay's memory does not grow with the log.
         est.keep_history(self.keep_steps);
