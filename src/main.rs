@@ -411,8 +411,15 @@ fn run(args: RunArgs) -> Result<()> {
         println!("{report}");
     }
     if let Some(out) = &args.out {
+        // The estimator named when it is not the EKF (as the summary names it).
+        let estimator = summary
+            .slam
+            .as_ref()
+            .map(|r| r.estimator.clone())
+            .filter(|e| !e.is_empty())
+            .map_or_else(String::new, |e| format!(", {e}"));
         let title = format!(
-            "{} (seed {})",
+            "{} (seed {}{estimator})",
             args.scenario.display(),
             mission.scenario.scenario.seed
         );
