@@ -82,9 +82,6 @@ pub struct Estimator {
     last_truth: Pose2,
     /// Steps and their wall time by map size / 100.
     timing: std::collections::BTreeMap<usize, (u64, f64)>,
-    /// The last scan's features started out of sight of its decisions (see
-    /// [`seam::ScanReport::started`]).
-    started: Vec<(u64, usize)>,
 }
 
 /// The EKF SLAM behind the seam.
@@ -309,11 +306,7 @@ struct DeadReckoning {
 
 impl seam::Estimator for DeadReckoning {
     fn odometry(&mut self, delta: &OdometryDelta) {
-        let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
-        let (next, j1, j2) = self.pose.compose(&u);
-        let q = crate::geometry::mat3(&delta.covariance);
-        self.p = j1 * self.p * j1.transpose() + j2 * q * j2.transpose();
-        self.pose = next;
+        (self.pose, self.p) = delta.compound(&self.pose, &self.p);
     }
 
     fn scan(&mut self, _: u64, _: Option<&PointScan>, _: Option<&LineScan>) -> seam::ScanReport {
@@ -376,8 +369,8 @@ impl Estimator {
             }
             EstimatorKind::Process => {
                 let description = description.ok_or(
-                    "a process estimator needs what the robot's software is told at the start; \
-                     a replay does not have it (yet)",
+                    "a process estimator is started with what the robot's software is told (a \
+                     description of the robot), and none was given",
                 )?;
                 let argv = settings.command.clone().unwrap_or_default();
                 let p = crate::process::Process::spawn(
@@ -401,13 +394,12 @@ impl Estimator {
     /// the `[slam]` settings say it observes; `truth` is the world's true map, for scoring
     /// only (it never reaches `est`).
     pub fn custom(
-        est: Box<dyn seam::Estimator>,
+        mut est: Box<dyn seam::Estimator>,
         name: &str,
         cfg: &scenario::SlamSettings,
         start: Pose2,
         truth: &TrueMap,
     ) -> Self {
-        let mut est = est;
         let oracle = est.oracle().is_some();
         Self {
             est,
@@ -420,7 +412,6 @@ impl Estimator {
             },
             last_truth: start,
             timing: Default::default(),
-            started: Vec::new(),
         }
     }
 
@@ -543,11 +534,11 @@ impl Estimator {
             sink.lines(l);
         }
         sink.observation_truth(&truth);
-        let step = self.step(stamp_ns, marks.as_ref(), lines.as_ref());
+        let (step, started) = self.step(stamp_ns, marks.as_ref(), lines.as_ref());
         if let Some(f) = self.est.failure() {
             return Err(StepError::Estimator(f));
         }
-        for (uid, index) in std::mem::take(&mut self.started) {
+        for (uid, index) in started {
             let t = truth.marks.get(index).cloned().flatten();
             self.rec.associations.created.entry(uid).or_insert(t);
         }
@@ -557,14 +548,19 @@ impl Estimator {
     }
 
     /// The estimator's step on one scan, scored: its decisions, pose and map, with the errors
-    /// against the truth.
-    fn step(&mut self, stamp_ns: u64, marks: Option<&PointScan>, lines: Option<&LineScan>) -> Step {
+    /// against the truth; and the features its report says were started out of sight of its
+    /// decisions ([`seam::ScanReport::started`]).
+    fn step(
+        &mut self,
+        stamp_ns: u64,
+        marks: Option<&PointScan>,
+        lines: Option<&LineScan>,
+    ) -> (Step, Vec<(u64, usize)>) {
         let started = std::time::Instant::now();
         let before = self.est.map();
         let robot_sigma_before = self.robot_sigma();
         let feature_sigma_before = before.iter().map(|f| (f.uid, f.sigma())).collect();
         let report = self.est.scan(stamp_ns, marks, lines);
-        self.started = report.started;
         for (kind, gate) in report.gates {
             self.rec.nis_gates.insert(kind, gate);
         }
@@ -595,7 +591,7 @@ impl Estimator {
         let t = self.timing.entry(before.len() / 100).or_default();
         t.0 += 1;
         t.1 += started.elapsed().as_secs_f64();
-        Step {
+        let step = Step {
             stamp_ns,
             pose,
             pose_covariance: arr3(&p),
@@ -612,7 +608,8 @@ impl Estimator {
                 nees,
             },
             features,
-        }
+        };
+        (step, report.started)
     }
 
     /// The robot's position σ (major axis), m.
@@ -621,7 +618,6 @@ impl Estimator {
         sigma_major(&nalgebra::Matrix2::new(p[0][0], p[0][1], p[1][0], p[1][1]))
     }
 
-    /// Ends the run: its record.
     /// The steps' wall time so far by map size.
     pub fn step_time(&self) -> Vec<crate::run::StepTime> {
         self.timing

@@ -441,6 +441,19 @@ fn check_shared(s: &Option<SharedError>) -> Result<(), Invalid> {
 }
 
 impl OdometryDelta {
+    /// Dead reckoning's step: the increment compounded onto `pose`, `x⁺ = x ⊕ u`, and the
+    /// pose's covariance `p` (x, y, θ) propagated, `P⁺ = J1 P J1ᵀ + J2 Q J2ᵀ`.
+    pub fn compound(
+        &self,
+        pose: &crate::geometry::Pose2,
+        p: &nalgebra::Matrix3<f64>,
+    ) -> (crate::geometry::Pose2, nalgebra::Matrix3<f64>) {
+        let u = crate::geometry::Pose2::new(self.dx, self.dy, self.dtheta);
+        let (next, j1, j2) = pose.compose(&u);
+        let q = crate::geometry::mat3(&self.covariance);
+        (next, j1 * p * j1.transpose() + j2 * q * j2.transpose())
+    }
+
     /// That the increment is one a robot can make ([`limits`]), with a covariance that is one.
     pub fn check(&self) -> Result<(), Invalid> {
         bounded("dx", self.dx, limits::MAX_INCREMENT, " m")?;

@@ -300,9 +300,17 @@ fn draw_robot_uncertainty(chart: &mut Chart, rec: &Record, k: f64) -> DrawResult
 fn legend<'a, 'b: 'a>(
     chart: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
 ) -> DrawResult {
+    legend_at(chart, SeriesLabelPosition::UpperRight)
+}
+
+/// The series' legend at `position`, on any axes (the log-scale figures' too).
+fn legend_at<'a, 'b: 'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, Y>>,
+    position: SeriesLabelPosition,
+) -> DrawResult {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
@@ -425,14 +433,6 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(0, 150, 170),
 ];
 
-fn estimator_name(r: &crate::eval::monte_carlo::ScenarioReport) -> String {
-    if r.estimator.is_empty() {
-        "ekf".to_owned()
-    } else {
-        r.estimator.clone()
-    }
-}
-
 /// Several estimators' pose ANEES over time on one scenario (same seeds), on a log scale
 /// (one inconsistent estimator's hundreds would flatten the others'), with the 95% band.
 pub fn estimators_anees_figure(
@@ -497,7 +497,7 @@ pub fn estimators_anees_figure(
         let colour = PALETTE[k % PALETTE.len()];
         let inside = format!(
             "{} ({:.0}% in band, mean {})",
-            estimator_name(r),
+            r.estimator_name(),
             100.0 * r.anees_in_band,
             crate::eval::monte_carlo::compact(r.anees_mean)
         );
@@ -517,14 +517,7 @@ pub fn estimators_anees_figure(
             }
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(draw)?;
+    legend_at(&mut chart, SeriesLabelPosition::UpperLeft).map_err(draw)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
@@ -575,7 +568,7 @@ pub fn estimators_ate_figure(
         let colour = PALETTE[k % PALETTE.len()];
         let label = format!(
             "{} (mean {:.3} m)",
-            estimator_name(r),
+            r.estimator_name(),
             r.metrics.get("ate").map_or(f64::NAN, |s| s.mean)
         );
         chart
@@ -590,14 +583,7 @@ pub fn estimators_ate_figure(
             .label(label)
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], colour.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(draw)?;
+    legend_at(&mut chart, SeriesLabelPosition::UpperRight).map_err(draw)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())

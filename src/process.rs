@@ -19,7 +19,7 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use nalgebra::{Matrix2, Matrix3};
+use nalgebra::Matrix3;
 
 use crate::estimate::{Association, FeatureEstimate};
 use crate::geometry::{FeatureKind, Pose2};
@@ -342,25 +342,15 @@ fn check(e: &Estimate, provides: Provides, marks: usize, lines: usize) -> Result
         }
     }
     if let Some(c) = &e.covariance {
-        finite("estimate.covariance", c.as_flattened())?;
-        let m = crate::geometry::mat3(c);
-        psd(
-            "estimate.covariance",
-            &m,
-            m.transpose(),
-            m.symmetric_eigenvalues().min(),
-        )?;
+        covariance("estimate.covariance", 3, c.as_flattened())?;
     }
     for (i, f) in e.map.iter().flatten().enumerate() {
         let what = format!("estimate.map[{i}]");
         finite(&what, &[f.mean[0], f.mean[1]])?;
-        finite(&format!("{what}.covariance"), f.covariance.as_flattened())?;
-        let m = crate::geometry::mat2(&f.covariance);
-        psd(
+        covariance(
             &format!("{what}.covariance"),
-            &m,
-            m.transpose(),
-            m.symmetric_eigenvalues().min(),
+            2,
+            f.covariance.as_flattened(),
         )?;
     }
     let mut seen = std::collections::BTreeSet::new();
@@ -390,38 +380,24 @@ fn check(e: &Estimate, provides: Provides, marks: usize, lines: usize) -> Result
     Ok(())
 }
 
-/// Symmetric (to rounding) and no eigenvalue below zero (to rounding).
-fn psd<M>(what: &str, m: &M, t: M, least: f64) -> Result<(), String>
-where
-    M: std::ops::Sub<Output = M> + Clone + Norm,
-{
+/// A covariance: `n`×`n` (`rows` row-major), finite, symmetric to rounding, and no eigenvalue
+/// below zero beyond rounding.
+fn covariance(what: &str, n: usize, rows: &[f64]) -> Result<(), String> {
+    if !rows.iter().all(|x| x.is_finite()) {
+        return Err(format!("{what}: a number that is not finite"));
+    }
+    let m = nalgebra::DMatrix::from_row_slice(n, n, rows);
     let scale = m.norm().max(1e-300);
-    if (m.clone() - t).norm() > 1e-9 * scale {
+    if (&m - m.transpose()).norm() > 1e-9 * scale {
         return Err(format!("{what}: not symmetric"));
     }
+    let least = m.symmetric_eigenvalues().min();
     if least < -1e-9 * scale {
         return Err(format!(
             "{what}: not positive semi-definite (an eigenvalue {least:.3e})"
         ));
     }
     Ok(())
-}
-
-/// The Frobenius norm of the small matrices `psd` checks.
-trait Norm {
-    fn norm(&self) -> f64;
-}
-
-impl Norm for Matrix3<f64> {
-    fn norm(&self) -> f64 {
-        nalgebra::Matrix::norm(self)
-    }
-}
-
-impl Norm for Matrix2<f64> {
-    fn norm(&self) -> f64 {
-        nalgebra::Matrix::norm(self)
-    }
 }
 
 /// The command as a user would type it.
@@ -447,11 +423,7 @@ impl seam::Estimator for Process {
             let _ = w.flush();
         }
         // Carried forward until the next estimate.
-        let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
-        let (next, j1, j2) = self.pose.compose(&u);
-        let q = crate::geometry::mat3(&delta.covariance);
-        self.p = j1 * self.p * j1.transpose() + j2 * q * j2.transpose();
-        self.pose = next;
+        (self.pose, self.p) = delta.compound(&self.pose, &self.p);
     }
 
     fn laser(&mut self, scan: &LaserScan) {

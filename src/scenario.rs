@@ -307,23 +307,47 @@ impl EstimatorSettings {
     }
 
     fn validate(&self, c: &Check, slam: Option<&SlamSettings>) -> Result<(), ScenarioError> {
-        if self.kind != EstimatorKind::Process {
-            for (key, set) in [
-                ("estimator.command", self.command.is_some()),
-                ("estimator.timeout", self.timeout.is_some()),
-            ] {
-                if set {
-                    return Err(c.invalid(
-                        key,
-                        "unset unless estimator.kind = \"process\"",
-                        format!("set with kind = {:?}", self.kind.name()),
-                    ));
-                }
+        // Each kind's own keys, refused with another kind.
+        for (key, set, owner) in [
+            (
+                "estimator.command",
+                self.command.is_some(),
+                EstimatorKind::Process,
+            ),
+            (
+                "estimator.timeout",
+                self.timeout.is_some(),
+                EstimatorKind::Process,
+            ),
+            (
+                "estimator.particles",
+                self.particles.is_some(),
+                EstimatorKind::Fastslam,
+            ),
+            (
+                "estimator.resample_below",
+                self.resample_below.is_some(),
+                EstimatorKind::Fastslam,
+            ),
+            (
+                "estimator.seed",
+                self.seed.is_some(),
+                EstimatorKind::Fastslam,
+            ),
+        ] {
+            if set && self.kind != owner {
+                return Err(c.invalid(
+                    key,
+                    &format!("unset unless estimator.kind = {:?}", owner.name()),
+                    format!("set with kind = {:?}", self.kind.name()),
+                ));
             }
-        } else if self
-            .command
-            .as_ref()
-            .is_none_or(|c| c.is_empty() || c[0].is_empty())
+        }
+        if self.kind == EstimatorKind::Process
+            && self
+                .command
+                .as_ref()
+                .is_none_or(|c| c.is_empty() || c[0].is_empty())
         {
             return Err(c.invalid(
                 "estimator.command",
@@ -333,21 +357,6 @@ impl EstimatorSettings {
         }
         if let Some(t) = self.timeout {
             c.positive("estimator.timeout", t, 3600.0, " s")?;
-        }
-        if self.kind != EstimatorKind::Fastslam {
-            for (key, set) in [
-                ("estimator.particles", self.particles.is_some()),
-                ("estimator.resample_below", self.resample_below.is_some()),
-                ("estimator.seed", self.seed.is_some()),
-            ] {
-                if set {
-                    return Err(c.invalid(
-                        key,
-                        "unset unless estimator.kind = \"fastslam\"",
-                        format!("set with kind = {:?}", self.kind.name()),
-                    ));
-                }
-            }
         }
         if let Some(m) = self.particles
             && !(1..=100_000).contains(&m)

@@ -179,16 +179,7 @@ fn replay_runs_another_estimator_on_a_recorded_run() {
             .output()
             .unwrap(),
     );
-    let replay = |extra: &[&str]| {
-        common::assert_ok(
-            &common::mjslam()
-                .arg("replay")
-                .arg(&log)
-                .args(extra)
-                .output()
-                .unwrap(),
-        )
-    };
+    let replay = |extra: &[&str]| common::replay(&log, extra);
     let same = replay(&[]);
     assert!(
         same.contains("the estimate is the recorded one, bit for bit"),

@@ -427,17 +427,7 @@ fn a_process_estimators_run_replays_to_the_bit_and_takes_another_estimator() {
             .output()
             .unwrap(),
     );
-    let replay = |extra: &[&str]| {
-        common::assert_ok(
-            &common::mjslam()
-                .arg("replay")
-                .arg(&log)
-                .args(extra)
-                .current_dir(common::repo())
-                .output()
-                .unwrap(),
-        )
-    };
+    let replay = |extra: &[&str]| common::replay(&log, extra);
     let same = replay(&[]);
     assert!(
         same.contains("the estimate is the recorded one, bit for bit"),

@@ -134,6 +134,25 @@ pub struct ScenarioReport {
     pub plot: PlotData,
 }
 
+impl ScenarioReport {
+    /// The estimator's name as reports side by side show it (`ekf` for the unnamed EKF).
+    pub fn estimator_name(&self) -> String {
+        if self.estimator.is_empty() {
+            "ekf".to_owned()
+        } else {
+            self.estimator.clone()
+        }
+    }
+
+    /// Whether any run associated an observation (dead reckoning does not): without, there is
+    /// no association score to show or compare.
+    pub fn associates(&self) -> bool {
+        self.per_run
+            .iter()
+            .any(|m| m.right_associations + m.wrong_associations > 0)
+    }
+}
+
 /// The samples a report's plots draw: every run's error trace and every update's NIS.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PlotData {
@@ -781,14 +800,7 @@ pub fn comparisons(reports: &[ScenarioReport]) -> Vec<Comparison> {
     let mut out = Vec::new();
     for (i, a) in reports.iter().enumerate() {
         for b in reports[i + 1..].iter().filter(|b| b.scenario == a.scenario) {
-            let name = |r: &ScenarioReport| {
-                if r.estimator.is_empty() {
-                    "ekf".to_owned()
-                } else {
-                    r.estimator.clone()
-                }
-            };
-            let (na, nb) = (name(a), name(b));
+            let (na, nb) = (a.estimator_name(), b.estimator_name());
             for (k, (metric, words, scale, unit)) in COMPARED.iter().enumerate() {
                 // Pair run by run on the seed.
                 let (xa, xb): (Vec<f64>, Vec<f64>) = a
@@ -801,15 +813,10 @@ pub fn comparisons(reports: &[ScenarioReport]) -> Vec<Comparison> {
                     .unzip();
                 // A metric an estimator does not have (dead reckoning's map error and
                 // associations) is not compared.
-                let associates = |r: &ScenarioReport| {
-                    r.per_run
-                        .iter()
-                        .any(|m| m.right_associations + m.wrong_associations > 0)
-                };
                 let absent = |x: &[f64]| x.iter().all(|v| !v.is_finite() || *v == 0.0);
                 let missing = match *metric {
                     "map_error" => absent(&xa) || absent(&xb),
-                    "wrong_associations" => !associates(a) || !associates(b),
+                    "wrong_associations" => !a.associates() || !b.associates(),
                     _ => false,
                 };
                 if missing {
@@ -856,13 +863,6 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
         if mine.len() < 2 {
             continue;
         }
-        let name = |r: &ScenarioReport| {
-            if r.estimator.is_empty() {
-                "ekf".to_owned()
-            } else {
-                r.estimator.clone()
-            }
-        };
         let _ = write!(
             out,
             "\n## {scenario}: the estimators side by side\n\n{} runs each, on the same seeds. \
@@ -870,7 +870,7 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
             mine[0].runs, mine[0].anees_band.0, mine[0].anees_band.1
         );
         for r in &mine {
-            let _ = write!(out, " {} |", name(r));
+            let _ = write!(out, " {} |", r.estimator_name());
         }
         out.push_str("\n|---|");
         out.push_str(&"---|".repeat(mine.len()));
@@ -893,14 +893,9 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
         row("final error (m)", &mean("final_error"));
         // What an estimator does not do (dead reckoning maps and associates nothing) shows as
         // "–", not as a perfect score.
-        let associates = |r: &ScenarioReport| {
-            r.per_run
-                .iter()
-                .any(|m| m.right_associations + m.wrong_associations > 0)
-        };
         let if_associates = |m: &'static str| {
             move |r: &ScenarioReport| {
-                if associates(r) {
+                if r.associates() {
                     mean(m)(r)
                 } else {
                     "–".to_owned()
@@ -909,7 +904,7 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
         };
         // The map error of an estimator that maps, with or without decisions.
         row("map error (m)", &|r| {
-            if associates(r) || r.per_run.iter().any(|m| m.map_error > 0.0) {
+            if r.associates() || r.per_run.iter().any(|m| m.map_error > 0.0) {
                 mean("map_error")(r)
             } else {
                 "–".to_owned()

@@ -212,12 +212,8 @@ impl FastSlam {
 
     /// Carries every particle forward by an odometry increment and its covariance.
     pub fn predict(&mut self, delta: &OdometryDelta) {
-        let u = Pose2::new(delta.dx, delta.dy, delta.dtheta);
-        let q = crate::geometry::mat3(&delta.covariance);
         for p in &mut self.particles {
-            let (next, j1, j2) = p.pose.compose(&u);
-            p.sigma = j1 * p.sigma * j1.transpose() + j2 * q * j2.transpose();
-            p.pose = next;
+            (p.pose, p.sigma) = delta.compound(&p.pose, &p.sigma);
         }
     }
 
@@ -284,7 +280,7 @@ impl FastSlam {
         self.best = (0..self.particles.len())
             .max_by(|&a, &b| self.particles[a].weight.total_cmp(&self.particles[b].weight))
             .unwrap_or(0);
-        let chosen = std::mem::take(&mut decisions[self.best]);
+        // Every particle's new marks (the best one's among them), each once.
         let mut started: Vec<(u64, usize)> = decisions
             .iter()
             .flat_map(|d| d.iter().enumerate())
@@ -292,16 +288,12 @@ impl FastSlam {
                 Outcome::New { feature } => Some((*feature, j)),
                 _ => None,
             })
-            .chain(chosen.iter().enumerate().filter_map(|(j, (o, _))| match o {
-                Outcome::New { feature } => Some((*feature, j)),
-                _ => None,
-            }))
             .collect();
         started.sort_unstable();
         started.dedup();
         self.started = started;
-        let ess = 1.0 / self.particles.iter().map(|p| p.weight * p.weight).sum::<f64>();
-        if ess < self.params.resample_below * self.particles.len() as f64 {
+        let chosen = std::mem::take(&mut decisions[self.best]);
+        if self.effective_sample_size() < self.params.resample_below * self.particles.len() as f64 {
             self.resample();
         }
         chosen
@@ -388,7 +380,6 @@ impl FastSlam {
     }
 
     /// The effective sample size, `1 / Σ wᵢ²`.
-    #[cfg_attr(not(feature = "internals"), allow(dead_code))]
     pub fn effective_sample_size(&self) -> f64 {
         1.0 / self.particles.iter().map(|p| p.weight * p.weight).sum::<f64>()
     }

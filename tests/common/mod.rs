@@ -31,6 +31,19 @@ pub fn assert_ok(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
+/// `mjslam replay LOG EXTRA…` from the repository's root, which must succeed: its stdout.
+pub fn replay(log: &std::path::Path, extra: &[&str]) -> String {
+    assert_ok(
+        &mjslam()
+            .arg("replay")
+            .arg(log)
+            .args(extra)
+            .current_dir(repo())
+            .output()
+            .unwrap(),
+    )
+}
+
 pub fn robot() -> RobotDescription {
     RobotDescription::load(&repo().join("models/diffbot.urdf")).expect("the shipped URDF loads")
 }
