@@ -317,6 +317,16 @@ fn legend_at<'a, 'b: 'a, X: Ranged, Y: Ranged>(
         .draw()
 }
 
+/// A run axis' tick label: the run's number, none between runs (a few runs' axis has ticks at
+/// halves, which `{:.0}` would label twice with the same run).
+fn run_label(x: &f64) -> String {
+    if (x - x.round()).abs() < 1e-6 {
+        format!("{:.0}", x.round().abs())
+    } else {
+        String::new()
+    }
+}
+
 fn bounds(v: &[f64]) -> (f64, f64) {
     let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -560,7 +570,7 @@ pub fn estimators_ate_figure(
         .x_desc("run (seed = scenario seed + run)")
         .y_desc("ATE RMSE (m)")
         .label_style(("sans-serif", 13))
-        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_label_formatter(&run_label)
         .draw()
         .map_err(draw)?;
     let width = 0.8 / reports.len() as f64;
@@ -803,7 +813,7 @@ pub fn ate_figure(report: &crate::eval::monte_carlo::ScenarioReport, path: &Path
         .x_desc("run (seed = scenario seed + run)")
         .y_desc("ATE RMSE (m)")
         .label_style(("sans-serif", 13))
-        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_label_formatter(&run_label)
         .draw()
         .map_err(draw)?;
     chart
