@@ -22,6 +22,7 @@
 
 use std::path::{Path, PathBuf};
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -75,7 +76,7 @@ pub enum ScenarioError {
 }
 
 /// A runnable mission.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
     /// MJCF world file (walls, poles, floor), relative to the scenario file. Required.
@@ -141,7 +142,7 @@ pub struct Scenario {
 /// A moving body: the world's mocap body `body` walks `waypoints` at `speed`, there and back
 /// again for the whole run, starting at the first. Its geoms are solid to the lidar only if the
 /// world makes them so (e.g. `contype="0" conaffinity="0"`: seen, not collided with).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Walker {
     /// The name of a `<body mocap="true">` of the world.
@@ -207,7 +208,7 @@ impl Walker {
 }
 
 /// Scan preprocessing.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Perception {
     /// De-skew each scan with the odometry before extracting marks and lines: every beam's
@@ -220,7 +221,7 @@ pub struct Perception {
 /// Accuracy limits for `mjslam eval` (each optional): the evaluation fails, naming the limit and
 /// the measured value, when one is not met. Limits on a run hold for every run (the worst one is
 /// compared).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Expect {
     /// Largest SLAM ATE RMSE of a run, m.
@@ -238,7 +239,7 @@ pub struct Expect {
 }
 
 /// `[estimator]`: the estimator behind the seam ([`crate::seam`]).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorSettings {
     /// Which estimator (default `"ekf"`).
@@ -395,7 +396,7 @@ impl EstimatorSettings {
 }
 
 /// The built-in estimators.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum EstimatorKind {
     /// The EKF SLAM with the `[slam]` settings.
@@ -541,7 +542,7 @@ impl EstimatorSpec {
 }
 
 /// `[physics]`: how MuJoCo steps the world.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Physics {
     /// Physics time step, s (default 0.002).
@@ -556,7 +557,7 @@ impl Default for Physics {
 
 /// Differences between the true (simulated) robot and its nominal URDF: the source of
 /// odometry's systematic error.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Perturbation {
     /// True left wheel radius over nominal (default 1.0; 1.005 is +0.5%).
@@ -578,7 +579,7 @@ impl Default for Perturbation {
 }
 
 /// The route the waypoint follower drives.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Route {
     /// Waypoints `[x, y]` in the world frame, m, driven in order. Required, at least one.
@@ -594,7 +595,7 @@ fn one() -> u32 {
 }
 
 /// The waypoint follower (pure pursuit).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Control {
     /// Control rate, Hz (default 20).
@@ -615,7 +616,7 @@ pub struct Control {
 }
 
 /// Where the follower's pose comes from.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PoseSource {
     /// The wheel odometry (dead reckoning).
@@ -644,7 +645,7 @@ impl Default for Control {
 /// Wheel encoders. The odometry's covariance model uses the same numbers (the sensor's data
 /// sheet), so the estimator's belief is honest about the random part of the error; the
 /// perturbation above is the part it does not know.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Encoders {
     /// Rate of `WheelTicks` messages, Hz (default 100).
@@ -682,7 +683,7 @@ impl Default for Encoders {
 /// noise density 0.008 °/s/√Hz, in-run bias stability 8 °/h; accelerometer in-run bias
 /// stability 13 µg. The other figures are not on that list and are this crate's assumptions
 /// for a factory-calibrated MEMS IMU of that class (see each key).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Imu {
     /// Readings per second, Hz (default 250). Its period must be a whole number of physics
@@ -712,7 +713,7 @@ impl Default for Imu {
 macro_rules! imu_sensor {
     ($(#[$doc:meta])* $name:ident, $unit:literal, [$nd:expr, $bi:expr, $tc:expr, $rw:expr, $tb:expr, $sf:expr, $ma:expr]) => {
         $(#[$doc])*
-        #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+        #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, JsonSchema)]
         #[serde(deny_unknown_fields, default)]
         pub struct $name {
             #[doc = concat!("White noise density, ", $unit, "/√Hz: the angle (velocity) random walk, the Allan deviation at τ = 1 s. A datasheet's °/√h is this in °/s/√Hz × 60; µg/√Hz × 9.80665e-6 is m/s²/√Hz.")]
@@ -802,7 +803,7 @@ imu_sensor!(
 );
 
 /// The planar lidar.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Lidar {
     /// Scan rate, Hz (default 10).
@@ -868,7 +869,7 @@ impl Default for Lidar {
 }
 
 /// Finding marks (poles) in a scan: clusters of returns of about a pole's size.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Marks {
     /// Only poles whose centre is within this range are reported, m (default 2.5): the
@@ -927,7 +928,7 @@ impl Default for Marks {
 }
 
 /// Split-and-merge line extraction (see `perception::lines`).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Lines {
     /// Neighbouring returns further apart than this start a new run, m (default 0.25).
@@ -965,19 +966,19 @@ impl Default for Lines {
 }
 
 /// What the estimator does with its map.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SlamMode {
     /// Build the map while localizing in it.
     #[default]
     Slam,
     /// EKF localization on the true map of wall lines read from the world (the lab's baseline):
-    /// no augmentation. Needs `features` to include `lines`.
+    /// no augmentation. Needs `features` to include `"lines"`.
     Localization,
 }
 
 /// A χ² association threshold for lines, given either way the literature does.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Gate {
     /// The gate's probability: the χ²₂ quantile at this confidence, 0–1 (0.99 → D² < 9.21).
@@ -1010,7 +1011,7 @@ impl Gate {
 }
 
 /// Whether the estimator is told which mark it sees.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Correspondence {
     /// Every mark is distinguishable (the lecture's "different colours"): the id comes with it.
@@ -1021,7 +1022,7 @@ pub enum Correspondence {
 }
 
 /// How a new feature's covariance is initialized.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum InitializationMode {
     /// From the inverse observation model's Jacobians, with cross-covariances (the lab).
@@ -1032,7 +1033,7 @@ pub enum InitializationMode {
 }
 
 /// What the EKF's prediction is made of (`[slam] motion`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 pub enum MotionMode {
     /// The wheel odometry's increments alone (the lab's).
     #[default]
@@ -1045,7 +1046,7 @@ pub enum MotionMode {
 }
 
 /// Where the EKF's Jacobians are evaluated (see `slam::Linearization`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LinearizationMode {
     /// At the latest estimate (the lecture's and the lab's EKF).
@@ -1061,7 +1062,7 @@ pub enum LinearizationMode {
 }
 
 /// How a scan's observations update the filter (see `slam::Update`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum UpdateMode {
     /// All of a scan's accepted observations in one update.
@@ -1072,7 +1073,7 @@ pub enum UpdateMode {
 }
 
 /// How marks without ids are associated (see `slam::Association`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum AssociationMode {
     /// Nearest neighbour under the gates.
@@ -1082,8 +1083,24 @@ pub enum AssociationMode {
     Jcbb,
 }
 
+/// A feature kind as a scenario file may spell it (the schema's view of [`FeatureKind`], whose
+/// serde aliases schemars does not see).
+#[derive(JsonSchema)]
+#[serde(rename_all = "snake_case")]
+#[allow(dead_code)]
+enum FeatureName {
+    /// Point marks (poles), seen by range and bearing.
+    Points,
+    /// Lines (walls), seen as (ρ, α).
+    Lines,
+    /// The same as `points`.
+    Point,
+    /// The same as `lines`.
+    Line,
+}
+
 /// The EKF SLAM's settings (the `[slam]` table).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SlamSettings {
     /// `known` (default) or `unknown` data association.
@@ -1128,7 +1145,9 @@ pub struct SlamSettings {
     pub large_variance: f64,
     /// `slam` (default) or `localization`.
     pub mode: SlamMode,
-    /// The feature kinds used: `"points"` (marks), `"lines"` (walls) (default `["points"]`).
+    /// The feature kinds used: `"points"` (marks), `"lines"` (walls), in the singular too
+    /// (default `["point"]`).
+    #[schemars(with = "Vec<FeatureName>")]
     pub features: Vec<FeatureKind>,
     /// Lines: a map line is associated when its D² is the smallest and below this gate; an
     /// unmatched line starts a new feature (the lab). `{ probability = 0.99 }` (default) or

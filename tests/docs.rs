@@ -96,3 +96,265 @@ fn the_link_check_reports_a_broken_link_and_image_and_nothing_else() {
     assert_eq!(bad.len(), 2, "{bad:?}");
     assert!(bad[0].ends_with("missing.md") && bad[1].ends_with("figures/none.png"));
 }
+
+/// The scenario reference (docs/src/scenarios/reference.md): every key of a scenario file with
+/// its type, default and description, rendered from the JSON Schema that schemars derives from
+/// the scenario's types (their doc comments are the descriptions, their `Default`s the
+/// defaults), so the page cannot drift from the parser. Regenerate it after changing
+/// `src/scenario.rs`: `MJSLAM_WRITE_DOCS=1 cargo test --test docs`.
+mod reference {
+    use serde_json::{Map, Value};
+
+    const INTRO: &str = "\
+<!-- Generated from the scenario types (src/scenario.rs) by tests/docs.rs: do not edit. -->
+<!-- Regenerate: MJSLAM_WRITE_DOCS=1 cargo test --test docs -->
+
+# Scenario reference
+
+Every key a scenario file may hold, table by table, with its type, its default and what it
+means, generated from the types the parser reads ([`src/scenario.rs`](../../../src/scenario.rs))
+so that it cannot drift from them. A file names only what it changes; an unknown key is an
+error, and so is a value outside its range (the ranges are in the parser's messages and in the
+module documentation of `src/scenario.rs`). Relative paths are the scenario file's folder's.
+The same schema as a file for editors that check TOML against one (Taplo, Even Better TOML):
+[`schemas/scenario.schema.json`](../../../schemas/scenario.schema.json).
+";
+
+    /// Markdown of a doc comment: one line, rustdoc's intra-doc brackets dropped, pipes
+    /// escaped for a table cell.
+    fn text(s: &str) -> String {
+        let one = s.split_whitespace().collect::<Vec<_>>().join(" ");
+        let mut out = String::new();
+        let mut rest = one.as_str();
+        // [`X`] and [`X`](path) become `X`.
+        while let Some(i) = rest.find("[`") {
+            out.push_str(&rest[..i]);
+            let after = &rest[i + 1..];
+            match after.find("`]") {
+                Some(j) => {
+                    out.push_str(&after[..j + 1]);
+                    rest = &after[j + 2..];
+                    if rest.starts_with('(') {
+                        if let Some(k) = rest.find(')') {
+                            rest = &rest[k + 1..];
+                        }
+                    }
+                }
+                None => {
+                    out.push_str("[`");
+                    rest = after.get(1..).unwrap_or_default();
+                }
+            }
+        }
+        out.push_str(rest);
+        out.replace('|', "\\|")
+    }
+
+    fn description(v: &Value) -> String {
+        v.get("description").and_then(Value::as_str).map(text).unwrap_or_default()
+    }
+
+    /// The definition a `$ref` (or an `anyOf` of a `$ref` and null) names.
+    fn target(v: &Value) -> Option<&str> {
+        if let Some(r) = v.get("$ref").and_then(Value::as_str) {
+            return r.strip_prefix("#/$defs/");
+        }
+        v.get("anyOf")?.as_array()?.iter().find_map(target)
+    }
+
+    fn is_table(defs: &Map<String, Value>, name: &str) -> bool {
+        defs[name].get("properties").is_some()
+    }
+
+    fn toml(v: &Value) -> String {
+        match v {
+            Value::Null => "none".into(),
+            Value::String(s) => format!("`\"{s}\"`"),
+            Value::Object(m) => {
+                let inner: Vec<String> = m
+                    .iter()
+                    .map(|(k, v)| format!("{k} = {}", toml(v).trim_matches('`')))
+                    .collect();
+                format!("`{{ {} }}`", inner.join(", "))
+            }
+            Value::Array(a) => {
+                let items: Vec<String> =
+                    a.iter().map(|v| toml(v).trim_matches('`').to_string()).collect();
+                format!("`[{}]`", items.join(", "))
+            }
+            other => format!("`{other}`"),
+        }
+    }
+
+    /// A value's type as a reader writes it in TOML.
+    fn kind(defs: &Map<String, Value>, v: &Value) -> String {
+        if let Some(name) = target(v) {
+            let d = &defs[name];
+            if is_table(defs, name) {
+                return format!("table ({})", name);
+            }
+            if let Some(alts) = d.get("oneOf").and_then(Value::as_array) {
+                let forms: Vec<String> = alts
+                    .iter()
+                    .map(|a| {
+                        if let Some(c) = a.get("const") {
+                            format!("`{c}`")
+                        } else if let Some(e) = a.get("enum").and_then(Value::as_array) {
+                            e.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(" \\| ")
+                        } else if let Some(p) = a.get("properties").and_then(Value::as_object) {
+                            let (k, t) = p.iter().next().unwrap();
+                            format!("`{{ {k} = {} }}`", kind(defs, t))
+                        } else {
+                            "?".into()
+                        }
+                    })
+                    .collect();
+                return forms.join(" \\| ");
+            }
+            if let Some(e) = d.get("enum").and_then(Value::as_array) {
+                return e.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(" \\| ");
+            }
+        }
+        let types: Vec<&str> = match v.get("type") {
+            Some(Value::String(t)) => vec![t.as_str()],
+            Some(Value::Array(a)) => a.iter().filter_map(Value::as_str).collect(),
+            _ => vec![],
+        };
+        let main = types.iter().find(|t| **t != "null").copied().unwrap_or("?");
+        match main {
+            "array" => {
+                let item = v.get("items").map(|i| kind(defs, i)).unwrap_or_default();
+                match (v.get("minItems"), v.get("maxItems")) {
+                    (Some(a), Some(b)) if a == b => format!("[{item}; {a}]"),
+                    _ => format!("array of {item}"),
+                }
+            }
+            "boolean" => "bool".into(),
+            "integer" => "integer".into(),
+            "number" => "number".into(),
+            "string" => "string".into(),
+            other => other.into(),
+        }
+    }
+
+    /// One table's section, then its sub-tables' in key order.
+    fn section(
+        defs: &Map<String, Value>,
+        path: &str,
+        heading: &str,
+        def: &Value,
+        out: &mut String,
+    ) {
+        let props = def["properties"].as_object().unwrap();
+        let required: Vec<&str> = def
+            .get("required")
+            .and_then(Value::as_array)
+            .map(|r| r.iter().filter_map(Value::as_str).collect())
+            .unwrap_or_default();
+        out.push_str(&format!("\n## {heading}\n\n"));
+        let about = description(def);
+        if !about.is_empty() {
+            out.push_str(&about);
+            out.push_str("\n\n");
+        }
+        out.push_str("| key | type | default | what |\n|---|---|---|---|\n");
+        let mut tables = Vec::new();
+        let mut values = Vec::new();
+        for (key, p) in props {
+            let default = if required.contains(&key.as_str()) {
+                "required".to_string()
+            } else {
+                match p.get("default") {
+                    Some(Value::Object(_)) if target(p).is_some_and(|n| is_table(defs, n)) => {
+                        "(its table's)".into()
+                    }
+                    Some(d) => toml(d),
+                    None => "none".into(),
+                }
+            };
+            let ty = match target(p) {
+                Some(name) if is_table(defs, name) => {
+                    let sub = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+                    let array = p.get("type").is_some_and(|t| t == "array");
+                    tables.push((sub.clone(), name.to_string(), array));
+                    let h = if array { format!("[[{sub}]]") } else { format!("[{sub}]") };
+                    format!("table [`{h}`](#{})", anchor(&h))
+                }
+                Some(name) => {
+                    if defs[name].get("oneOf").is_some_and(|a| {
+                        a.as_array().unwrap().iter().any(|x| x.get("description").is_some())
+                    }) {
+                        values.push((key.clone(), name.to_string()));
+                    }
+                    kind(defs, p)
+                }
+                None => match p.get("items").and_then(target) {
+                    Some(name) if is_table(defs, name) => {
+                        let sub = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+                        tables.push((sub.clone(), name.to_string(), true));
+                        let h = format!("[[{sub}]]");
+                        format!("tables [`{h}`](#{})", anchor(&h))
+                    }
+                    _ => kind(defs, p),
+                },
+            };
+            out.push_str(&format!("| `{key}` | {ty} | {default} | {} |\n", description(p)));
+        }
+        for (key, name) in values {
+            out.push_str(&format!("\n`{key}`:\n\n"));
+            for alt in defs[&name]["oneOf"].as_array().unwrap() {
+                let shown = if let Some(c) = alt.get("const") {
+                    format!("`{c}`")
+                } else if let Some(e) = alt.get("enum").and_then(Value::as_array) {
+                    e.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(", ")
+                } else if let Some(p) = alt.get("properties").and_then(Value::as_object) {
+                    let (k, t) = p.iter().next().unwrap();
+                    format!("`{{ {k} = {} }}`", kind(defs, t))
+                } else {
+                    continue;
+                };
+                out.push_str(&format!("- {shown}: {}\n", description(alt)));
+            }
+        }
+        for (sub, name, array) in tables {
+            let h = if array { format!("[[{sub}]]") } else { format!("[{sub}]") };
+            section(defs, &sub, &format!("`{h}`"), &defs[&name], out);
+        }
+    }
+
+    /// The anchor mdBook gives a heading of inline code `h`.
+    fn anchor(h: &str) -> String {
+        h.chars()
+            .filter(|c| c.is_alphanumeric() || matches!(c, '_' | '-' | ' '))
+            .map(|c| if c == ' ' { '-' } else { c })
+            .collect::<String>()
+            .to_lowercase()
+    }
+
+    pub fn markdown() -> String {
+        let schema = serde_json::to_value(schemars::schema_for!(mjslam::scenario::Scenario)).unwrap();
+        let defs = schema["$defs"].as_object().unwrap();
+        let mut out = String::from(INTRO);
+        section(defs, "", "The file's top level", &schema, &mut out);
+        out
+    }
+}
+
+const REFERENCE: &str = "docs/src/scenarios/reference.md";
+
+#[test]
+fn the_scenario_reference_is_what_the_types_give() {
+    let text = reference::markdown();
+    let file = common::repo().join(REFERENCE);
+    if std::env::var_os("MJSLAM_WRITE_DOCS").is_some() {
+        std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+        std::fs::write(&file, &text).unwrap();
+    }
+    let committed = std::fs::read_to_string(&file)
+        .unwrap_or_else(|e| panic!("{REFERENCE}: {e} (MJSLAM_WRITE_DOCS=1 writes it)"));
+    assert!(
+        committed == text,
+        "{REFERENCE} is not what the scenario's types give: regenerate it with \
+         MJSLAM_WRITE_DOCS=1 cargo test --test docs"
+    );
+}
