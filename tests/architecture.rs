@@ -182,8 +182,8 @@ fn every_module_imports_only_what_the_diagram_allows() {
     let mut checked = 0;
     for file in &files {
         let module = module_of(&src, file);
-        if module == "main" || module == "lib" {
-            continue; // the CLI and the crate root may use everything
+        if module == "main" || module == "cli" || module == "lib" {
+            continue; // the CLI (main.rs and its arguments) and the crate root may use everything
         }
         let Some(ok) = allowed.get(module.as_str()) else {
             broken.push(format!(
@@ -321,9 +321,9 @@ fn declared_modules() -> Vec<(String, bool)> {
     out
 }
 
-/// `main.rs` is a thin command line over the library's surface: every `mjslam::…` path it
-/// names is into a documented module (or a re-export at the crate's root), none into the
-/// inner parts; and what `lib.rs` keeps inner is exactly what is not in [`SURFACE`].
+/// `main.rs` (with its arguments, `cli.rs`) is a thin command line over the library's surface:
+/// every `mjslam::…` path it names is into a documented module (or a re-export at the crate's
+/// root), none into the inner parts; and what `lib.rs` keeps inner is exactly what is not in [`SURFACE`].
 #[test]
 fn the_command_line_uses_only_the_librarys_documented_surface() {
     let declared = declared_modules();
@@ -340,29 +340,31 @@ fn the_command_line_uses_only_the_librarys_documented_surface() {
         );
     }
     let modules: Vec<&str> = declared.iter().map(|(n, _)| n.as_str()).collect();
-    let main = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/main.rs");
-    let text = std::fs::read_to_string(&main).expect("readable main.rs");
     let mut uses = 0;
     let mut broken = Vec::new();
-    for (k, line) in text.lines().enumerate() {
-        let code = line.split("//").next().unwrap_or("");
-        for (i, _) in code.match_indices("mjslam::") {
-            let name: String = code[i + "mjslam::".len()..]
-                .chars()
-                .take_while(|c| c.is_alphanumeric() || *c == '_')
-                .collect();
-            uses += 1;
-            if modules.contains(&name.as_str()) && !SURFACE.contains(&name.as_str()) {
-                broken.push(format!(
-                    "src/main.rs:{}: uses `mjslam::{name}`, a hidden inner module",
-                    k + 1
-                ));
+    for file in ["src/main.rs", "src/cli.rs"] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+        let text = std::fs::read_to_string(&path).expect("readable main.rs and cli.rs");
+        for (k, line) in text.lines().enumerate() {
+            let code = line.split("//").next().unwrap_or("");
+            for (i, _) in code.match_indices("mjslam::") {
+                let name: String = code[i + "mjslam::".len()..]
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
+                uses += 1;
+                if modules.contains(&name.as_str()) && !SURFACE.contains(&name.as_str()) {
+                    broken.push(format!(
+                        "{file}:{}: uses `mjslam::{name}`, a hidden inner module",
+                        k + 1
+                    ));
+                }
             }
         }
     }
     assert!(
         uses > 20,
-        "only {uses} mjslam:: paths in main.rs: the scan is broken"
+        "only {uses} mjslam:: paths in main.rs and cli.rs: the scan is broken"
     );
     assert!(broken.is_empty(), "\n{}", broken.join("\n"));
 }

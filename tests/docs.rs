@@ -134,10 +134,10 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
                 Some(j) => {
                     out.push_str(&after[..j + 1]);
                     rest = &after[j + 2..];
-                    if rest.starts_with('(') {
-                        if let Some(k) = rest.find(')') {
-                            rest = &rest[k + 1..];
-                        }
+                    if rest.starts_with('(')
+                        && let Some(k) = rest.find(')')
+                    {
+                        rest = &rest[k + 1..];
                     }
                 }
                 None => {
@@ -151,7 +151,10 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
     }
 
     fn description(v: &Value) -> String {
-        v.get("description").and_then(Value::as_str).map(text).unwrap_or_default()
+        v.get("description")
+            .and_then(Value::as_str)
+            .map(text)
+            .unwrap_or_default()
     }
 
     /// The definition a `$ref` (or an `anyOf` of a `$ref` and null) names.
@@ -178,8 +181,10 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
                 format!("`{{ {} }}`", inner.join(", "))
             }
             Value::Array(a) => {
-                let items: Vec<String> =
-                    a.iter().map(|v| toml(v).trim_matches('`').to_string()).collect();
+                let items: Vec<String> = a
+                    .iter()
+                    .map(|v| toml(v).trim_matches('`').to_string())
+                    .collect();
                 format!("`[{}]`", items.join(", "))
             }
             other => format!("`{other}`"),
@@ -200,7 +205,10 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
                         if let Some(c) = a.get("const") {
                             format!("`{c}`")
                         } else if let Some(e) = a.get("enum").and_then(Value::as_array) {
-                            e.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(" \\| ")
+                            e.iter()
+                                .map(|c| format!("`{c}`"))
+                                .collect::<Vec<_>>()
+                                .join(" \\| ")
                         } else if let Some(p) = a.get("properties").and_then(Value::as_object) {
                             let (k, t) = p.iter().next().unwrap();
                             format!("`{{ {k} = {} }}`", kind(defs, t))
@@ -212,7 +220,11 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
                 return forms.join(" \\| ");
             }
             if let Some(e) = d.get("enum").and_then(Value::as_array) {
-                return e.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(" \\| ");
+                return e
+                    .iter()
+                    .map(|c| format!("`{c}`"))
+                    .collect::<Vec<_>>()
+                    .join(" \\| ");
             }
         }
         let types: Vec<&str> = match v.get("type") {
@@ -274,15 +286,26 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
             };
             let ty = match target(p) {
                 Some(name) if is_table(defs, name) => {
-                    let sub = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+                    let sub = if path.is_empty() {
+                        key.clone()
+                    } else {
+                        format!("{path}.{key}")
+                    };
                     let array = p.get("type").is_some_and(|t| t == "array");
                     tables.push((sub.clone(), name.to_string(), array));
-                    let h = if array { format!("[[{sub}]]") } else { format!("[{sub}]") };
+                    let h = if array {
+                        format!("[[{sub}]]")
+                    } else {
+                        format!("[{sub}]")
+                    };
                     format!("table [`{h}`](#{})", anchor(&h))
                 }
                 Some(name) => {
                     if defs[name].get("oneOf").is_some_and(|a| {
-                        a.as_array().unwrap().iter().any(|x| x.get("description").is_some())
+                        a.as_array()
+                            .unwrap()
+                            .iter()
+                            .any(|x| x.get("description").is_some())
                     }) {
                         values.push((key.clone(), name.to_string()));
                     }
@@ -290,7 +313,11 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
                 }
                 None => match p.get("items").and_then(target) {
                     Some(name) if is_table(defs, name) => {
-                        let sub = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+                        let sub = if path.is_empty() {
+                            key.clone()
+                        } else {
+                            format!("{path}.{key}")
+                        };
                         tables.push((sub.clone(), name.to_string(), true));
                         let h = format!("[[{sub}]]");
                         format!("tables [`{h}`](#{})", anchor(&h))
@@ -298,7 +325,10 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
                     _ => kind(defs, p),
                 },
             };
-            out.push_str(&format!("| `{key}` | {ty} | {default} | {} |\n", description(p)));
+            out.push_str(&format!(
+                "| `{key}` | {ty} | {default} | {} |\n",
+                description(p)
+            ));
         }
         for (key, name) in values {
             out.push_str(&format!("\n`{key}`:\n\n"));
@@ -306,7 +336,10 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
                 let shown = if let Some(c) = alt.get("const") {
                     format!("`{c}`")
                 } else if let Some(e) = alt.get("enum").and_then(Value::as_array) {
-                    e.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(", ")
+                    e.iter()
+                        .map(|c| format!("`{c}`"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 } else if let Some(p) = alt.get("properties").and_then(Value::as_object) {
                     let (k, t) = p.iter().next().unwrap();
                     format!("`{{ {k} = {} }}`", kind(defs, t))
@@ -317,7 +350,11 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
             }
         }
         for (sub, name, array) in tables {
-            let h = if array { format!("[[{sub}]]") } else { format!("[{sub}]") };
+            let h = if array {
+                format!("[[{sub}]]")
+            } else {
+                format!("[{sub}]")
+            };
             section(defs, &sub, &format!("`{h}`"), &defs[&name], out);
         }
     }
@@ -332,7 +369,8 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
     }
 
     pub fn markdown() -> String {
-        let schema = serde_json::to_value(schemars::schema_for!(mjslam::scenario::Scenario)).unwrap();
+        let schema =
+            serde_json::to_value(schemars::schema_for!(mjslam::scenario::Scenario)).unwrap();
         let defs = schema["$defs"].as_object().unwrap();
         let mut out = String::from(INTRO);
         section(defs, "", "The file's top level", &schema, &mut out);
@@ -356,5 +394,259 @@ fn the_scenario_reference_is_what_the_types_give() {
         committed == text,
         "{REFERENCE} is not what the scenario's types give: regenerate it with \
          MJSLAM_WRITE_DOCS=1 cargo test --test docs"
+    );
+}
+
+/// The command line's own parser, the binary's `src/cli.rs` (the same clap types).
+#[allow(dead_code, unreachable_pub)]
+#[path = "../src/cli.rs"]
+mod cli;
+
+/// The `mjslam …` command lines of a document: each line of a code block that starts with
+/// `mjslam ` or `scripts/dev mjslam ` (a trailing `# comment` and `\` continuations handled),
+/// whole commands to be parsed (`true`), and each inline code span that does, a piece of prose
+/// whose subcommand and flags are checked (`false`). Each as (line number, the words after
+/// `mjslam`, whole).
+fn command_lines(text: &str) -> Vec<(usize, String, bool)> {
+    use pulldown_cmark::{CodeBlockKind, Event, Parser, Tag, TagEnd};
+    let line_of = |offset: usize| text[..offset].matches('\n').count() + 1;
+    let command = |s: &str| -> Option<String> {
+        let s = s.trim().trim_start_matches("$ ");
+        let s = s.strip_prefix("scripts/dev ").unwrap_or(s);
+        let rest = s.strip_prefix("mjslam ")?;
+        // A `#` that starts a shell comment (after a space, outside quotes: none here quote one).
+        let rest = match rest.find(" #") {
+            Some(i) => &rest[..i],
+            None => rest,
+        };
+        Some(rest.trim().to_string())
+    };
+    let mut out = Vec::new();
+    let mut in_block = false;
+    let mut shell = false;
+    for (event, range) in Parser::new(text).into_offset_iter() {
+        match event {
+            Event::Start(Tag::CodeBlock(kind)) => {
+                in_block = true;
+                shell = match kind {
+                    CodeBlockKind::Fenced(lang) => {
+                        matches!(lang.as_ref(), "" | "sh" | "bash" | "shell" | "console")
+                    }
+                    CodeBlockKind::Indented => true,
+                };
+            }
+            Event::End(TagEnd::CodeBlock) => in_block = false,
+            Event::Text(t) if in_block && shell => {
+                let first = line_of(range.start);
+                let joined = t.replace("\\\n", " ");
+                for (n, l) in (first..).zip(joined.lines()) {
+                    if let Some(c) = command(l) {
+                        out.push((n, c, true));
+                    }
+                }
+            }
+            Event::Code(c) if !in_block => {
+                if let Some(cmd) = command(&c) {
+                    out.push((line_of(range.start), cmd, false));
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Why `mjslam ARGS` does not parse with today's CLI, if it does not: a whole command line is
+/// parsed; of a piece of prose (`mjslam run … --mode localization`, placeholders and all) the
+/// subcommand must exist and each `--flag` be one of its options.
+fn parse_error(args: &str, whole: bool) -> Option<String> {
+    use clap::{CommandFactory, Parser};
+    let words = match shlex::split(args) {
+        Some(w) => w,
+        None => return Some("unbalanced quotes".into()),
+    };
+    if !whole {
+        let root = cli::Cli::command();
+        let mut cmd = match words.first().and_then(|w| root.find_subcommand(w)) {
+            Some(c) => c.clone(),
+            None => return Some(format!("no subcommand {:?}", words.first())),
+        };
+        if let Some(sub) = words.get(1).and_then(|w| cmd.find_subcommand(w)) {
+            cmd = sub.clone();
+        }
+        let longs: Vec<String> = cmd
+            .get_arguments()
+            .filter_map(|a| a.get_long().map(str::to_string))
+            .chain(["help".to_string()])
+            .collect();
+        for w in &words {
+            if let Some(flag) = w.strip_prefix("--") {
+                let flag = flag.split('=').next().unwrap_or_default();
+                if !flag.is_empty() && !longs.iter().any(|l| l == flag) {
+                    return Some(format!("`{}` has no flag --{flag}", cmd.get_name()));
+                }
+            }
+        }
+        return None;
+    }
+    let argv = std::iter::once("mjslam".to_string()).chain(words);
+    match cli::Cli::try_parse_from(argv) {
+        Ok(_) => None,
+        Err(e) => Some(e.to_string().lines().next().unwrap_or_default().to_string()),
+    }
+}
+
+/// Every `mjslam …` line in README.md and docs/ parses with the current command line (clap's
+/// `try_parse_from` on the binary's own argument types): a flag renamed or removed, or a
+/// subcommand gone, fails here, naming the document and the line.
+#[test]
+fn every_mjslam_command_in_the_docs_parses_with_the_current_cli() {
+    let mut checked = 0;
+    let mut bad = Vec::new();
+    for d in documents() {
+        let text = std::fs::read_to_string(&d).unwrap();
+        for (line, args, whole) in command_lines(&text) {
+            checked += 1;
+            if let Some(e) = parse_error(&args, whole) {
+                bad.push(format!("{}:{line}: mjslam {args}\n    {e}", d.display()));
+            }
+        }
+    }
+    assert!(
+        checked >= 20,
+        "only {checked} command lines found: is the scan seeing them?"
+    );
+    assert!(
+        bad.is_empty(),
+        "command lines the CLI does not take:\n{}",
+        bad.join("\n")
+    );
+}
+
+/// The check fails where it should: a removed flag in prose, a bad value and an unknown
+/// subcommand in a code block are reported; a good line with a comment and a continuation, and
+/// a synopsis in prose, are not.
+#[test]
+fn the_command_check_reports_a_removed_flag_and_nothing_else() {
+    let text = "Run `mjslam run SCENARIO --no-such-flag` or `mjslam eval … [--runs N]`.\n\n\
+                ```sh\nscripts/dev mjslam run scenarios/office.toml --seed 7 \\\n    \
+                --duration 60  # fine\nmjslam run x.toml --seed seven\nmjslam frobnicate x\n```\n";
+    let lines = command_lines(text);
+    assert_eq!(lines.len(), 5, "{lines:?}");
+    let bad: Vec<_> = lines
+        .iter()
+        .filter_map(|(n, a, w)| parse_error(a, *w).map(|e| (*n, e)))
+        .collect();
+    assert_eq!(bad.len(), 3, "{bad:?}");
+    assert!(bad[0].1.contains("--no-such-flag"), "{bad:?}");
+    assert!(bad[1].1.contains("seven"), "{bad:?}");
+    assert!(bad[2].1.contains("frobnicate"), "{bad:?}");
+}
+
+/// The repository paths a document names in code (inline or in a block): every word that
+/// starts with one of the repository's folders (`scenarios/`, `models/`, `data/`, …), trailing
+/// punctuation dropped; words with a pattern in them (`*`, `{a,b}`, `<name>`, `…`) are not paths.
+/// Each as (line number, path).
+fn named_paths(text: &str) -> Vec<(usize, String)> {
+    use pulldown_cmark::{Event, Parser};
+    const ROOTS: &[&str] = &[
+        "scenarios/",
+        "models/",
+        "data/",
+        "examples/",
+        "scripts/",
+        "schemas/",
+        "python/",
+        "src/",
+        "tests/",
+        "benches/",
+        "docs/",
+        "vendor/",
+        ".ci/",
+    ];
+    let line_of = |offset: usize| text[..offset].matches('\n').count() + 1;
+    let mut out = Vec::new();
+    let mut in_block = false;
+    for (event, range) in Parser::new(text).into_offset_iter() {
+        let (code, first) = match event {
+            Event::Start(pulldown_cmark::Tag::CodeBlock(_)) => {
+                in_block = true;
+                continue;
+            }
+            Event::End(pulldown_cmark::TagEnd::CodeBlock) => {
+                in_block = false;
+                continue;
+            }
+            Event::Text(t) if in_block => (t, line_of(range.start)),
+            Event::Code(c) => (c, line_of(range.start)),
+            _ => continue,
+        };
+        for (k, l) in code.lines().enumerate() {
+            for w in
+                l.split(|c: char| c.is_whitespace() || matches!(c, '"' | '\'' | '`' | '(' | '='))
+            {
+                let w = w.trim_end_matches([',', '.', ';', ':', ')', ']']);
+                let w = w.strip_prefix("./").unwrap_or(w);
+                if !ROOTS.iter().any(|r| w.starts_with(r))
+                    || w.contains(['*', '{', '<', '…', '$', '|', '['])
+                {
+                    continue;
+                }
+                out.push((first + k, w.to_string()));
+            }
+        }
+    }
+    out
+}
+
+/// Every scenario, model, data file, script, example or source path the docs name in code
+/// exists (from the repository's root, or from the document's folder).
+#[test]
+fn every_repository_path_the_docs_name_exists() {
+    let repo = common::repo();
+    let mut checked = 0;
+    let mut bad = Vec::new();
+    for d in documents() {
+        let text = std::fs::read_to_string(&d).unwrap();
+        for (line, path) in named_paths(&text) {
+            checked += 1;
+            if !repo.join(&path).exists() && !d.parent().unwrap().join(&path).exists() {
+                bad.push(format!("{}:{line}: {path}", d.display()));
+            }
+        }
+    }
+    assert!(
+        checked >= 50,
+        "only {checked} paths found: is the scan seeing them?"
+    );
+    assert!(
+        bad.is_empty(),
+        "paths that name no file:\n{}",
+        bad.join("\n")
+    );
+}
+
+/// The path check fails where it should: a missing scenario in a code block and a missing
+/// model in inline code are reported; an existing path, an output folder and a pattern are not.
+#[test]
+fn the_path_check_reports_a_missing_path_and_nothing_else() {
+    let text = "See `models/worlds/nowhere.xml` and `scenarios/office.toml`, `scenarios/*.toml`.\n\n\
+                ```sh\nmjslam run scenarios/gone.toml --out out/x\n```\n";
+    let paths: Vec<String> = named_paths(text).into_iter().map(|(_, p)| p).collect();
+    assert_eq!(
+        paths,
+        [
+            "models/worlds/nowhere.xml",
+            "scenarios/office.toml",
+            "scenarios/gone.toml"
+        ]
+    );
+    let missing: Vec<_> = paths
+        .iter()
+        .filter(|p| !common::repo().join(p).exists())
+        .collect();
+    assert_eq!(
+        missing,
+        ["models/worlds/nowhere.xml", "scenarios/gone.toml"]
     );
 }

@@ -97,6 +97,12 @@ print(json.dumps({"files": len(files), "bad": bad,
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(r["files"].as_u64().unwrap() >= 15, "{r}");
     assert_eq!(r["bad"], serde_json::json!([]), "{r}");
-    assert!(r["typo"].as_u64().unwrap() >= 1, "an unknown key passed: {r}");
-    assert!(r["wrong"].as_u64().unwrap() >= 1, "a string duration passed: {r}");
+    assert!(
+        r["typo"].as_u64().unwrap() >= 1,
+        "an unknown key passed: {r}"
+    );
+    assert!(
+        r["wrong"].as_u64().unwrap() >= 1,
+        "a string duration passed: {r}"
+    );
 }
