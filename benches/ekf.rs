@@ -7,7 +7,7 @@
 //! sequential (`scan_update_sequential`). The `layout_*` benches run the sequential update,
 //! its mirror pass and the batched update with P's buffer laid out as the filter lays it out
 //! (capacities padded off multiples of 64) and as it did before (powers of two), side by side:
-//! `cargo bench --bench ekf -- layout` (results: `docs/ekf-layout.md`).
+//! `cargo bench --bench ekf -- layout` (results: `docs/src/ekf-layout.md`).
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::slam::{Ekf, FeatureKind, Initialization, Innovation, NewFeature, point};

@@ -3,7 +3,7 @@
 //! dead reckoning, with a Python process that does no work (`benches/null_estimator.py`: it
 //! parses nothing), and with `examples/estimators/odometry.py` (the package's loop, the
 //! covariance in pure Python). Compare the three within one run of
-//! `cargo bench --bench process` (results: docs/protocol.md).
+//! `cargo bench --bench process` (results: docs/src/protocol.md).
 
 use mjslam::mission::Mission;
 use mjslam::run::NoSink;

@@ -9,7 +9,7 @@
 //! the [`run`]'s sinks ([`log`]: MCAP, rerun); [`replay`] feeds the estimator from a recording
 //! instead ([`source`]: a ROS 2 bag, a dataset; or an mjslam MCAP log); [`eval`] scores a run's
 //! [`run::Record`] against the simulator's [`truth`]; [`outputs`] writes a run's files.
-//! `docs/ARCHITECTURE.md` draws the modules and what each may use. The inner parts (`robot`,
+//! `docs/src/architecture.md` draws the modules and what each may use. The inner parts (`robot`,
 //! `sim`, `hw`, `perception`, `slam`, `control`, `plot`) are private to the crate (public only
 //! to its own tests, through the `internals` feature): they are no API.
 //!

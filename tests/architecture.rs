@@ -1,4 +1,4 @@
-//! The import rules of the module diagram (docs/ARCHITECTURE.md, "Where things live"): every `crate::…`
+//! The import rules of the module diagram (docs/src/architecture.md, "Where things live"): every `crate::…`
 //! path under `src/` is read, and a path into a module the importing module may not use fails
 //! the test, naming the file and the line.
 
@@ -226,7 +226,7 @@ fn the_scan_finds_grouped_and_inline_paths_and_skips_comments() {
 }
 
 /// The repository stands alone: no tracked file refers to the folder beside it that the
-/// project's design notes and data once came from (they are `docs/ARCHITECTURE.md` and
+/// project's design notes and data once came from (they are `docs/src/architecture.md` and
 /// `data/` now). A clone of the repository alone builds, tests and reads its docs.
 #[test]
 fn no_tracked_file_refers_to_a_folder_outside_the_repository() {

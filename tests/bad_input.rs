@@ -1239,7 +1239,7 @@ fn a_log_claiming_absurd_lengths_fails_cleanly_in_bounded_memory() {
             let err = one_line_error(&out);
             assert!(err.contains(&p.display().to_string()), "{what}: {err}");
         }
-        // The bound (docs/limits.md): 64 MiB for the program, a chunk of up to 8 times the file.
+        // The bound (docs/src/limits.md): 64 MiB for the program, a chunk of up to 8 times the file.
         let bound = (64 << 20) + 8 * size;
         assert!(rss < bound, "{what}: peak RSS {} MB", rss >> 20);
         eprintln!(

@@ -371,7 +371,7 @@ fn a_run_with_an_imu_logs_it_on_imu_in_both_profiles_and_replays_to_the_bit() {
 /// filter on the wheels alone (`--estimator ekf:encoders,ekf:gyro`, one eval): the ATE at
 /// most half of the wheels-only one's (paired over the seeds: the interval of the difference
 /// below zero), and the pose ANEES inside its 95% band at ≥ 80% of the steps (the wheels
-/// alone: under half). Measured (docs/imu.md): ATE 2.2 against 89.5 mm (realistic office) and
+/// alone: under half). Measured (docs/src/imu.md): ATE 2.2 against 89.5 mm (realistic office) and
 /// 1.7 against 87.7 mm (slippery); ANEES in band at 81% and 94% of the steps against 47% and
 /// 46%.
 #[test]

@@ -17,7 +17,7 @@ use crate::source::dataset::Dataset;
 
 /// The estimator's settings for a dataset: `scenario`'s `[slam]` table when given, else the
 /// defaults with the observability-constrained linearization, the one measured closest to
-/// consistent on Victoria Park (docs/victoria-park.md); points only either way.
+/// consistent on Victoria Park (docs/src/results/victoria-park.md); points only either way.
 pub fn settings(scenario: Option<crate::scenario::SlamSettings>) -> crate::scenario::SlamSettings {
     let given = scenario.is_some();
     let mut cfg = scenario.unwrap_or_default();

@@ -559,7 +559,7 @@ struct Normal {
 /// Victoria Park it does better than Marquardt's λ·diag(H), which damps the stiff odometry
 /// directions as much as the soft ones: from the filter's estimate 11 iterations instead of 19,
 /// from dead reckoning a cost of 3.4e5 after 200 iterations instead of 6.5e7
-/// (docs/victoria-park.md).
+/// (docs/src/results/victoria-park.md).
 fn damped<const D: usize>(block: &SMatrix<f64, D, D>, lambda: f64) -> SMatrix<f64, D, D> {
     block + SMatrix::<f64, D, D>::identity() * lambda
 }

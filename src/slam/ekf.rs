@@ -1,5 +1,5 @@
 //! The EKF SLAM state: the robot pose followed by 2-parameter features in order of creation,
-//! with a dense symmetric covariance (docs/ARCHITECTURE.md, "Estimator rules"). A pole whose radius is
+//! with a dense symmetric covariance (docs/src/architecture.md, "Estimator rules"). A pole whose radius is
 //! uncertain (`[marks] radius_std`) carries a third component after its position, its radius
 //! offset δ from the radius the detector assumes ([`Feature::radius`]).
 //!
