@@ -903,7 +903,7 @@ pub struct Marks {
     /// The spread (σ) of the poles' radii about `radius`, m (default: unset). When set, the
     /// detector reports how its fitted centre moves with the radius, and the SLAM keeps each
     /// pole's radius offset in its state (prior N(0, radius_std²)), so that a pole thicker or
-    /// thinner than `radius` does not bias every sighting of it along the ray (README "The
+    /// thinner than `radius` does not bias every sighting of it along the ray (README of 18f6fbd "The
     /// forest"). Not with `radius_max` (the detector fits the radius itself then) nor with
     /// `[slam] association = "jcbb"`.
     pub radius_std: Option<f64>,

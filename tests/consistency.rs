@@ -394,7 +394,7 @@ fn late_mean(report: &mjslam::eval::monte_carlo::ScenarioReport, from: f64) -> f
 fn circle_long_in_mujoco_the_standard_ekf_turns_overconfident_and_fej_does_not() {
     // The positive control in closed loop (scenarios/circle_long.toml: noisy encoders, lidar at
     // 2 Hz), cut to RUNS runs of DURATION s, seeds 1..=RUNS (run i: the scenario's seed + i).
-    // Measured over 20 runs of the full 2 h (README "The positive control"): standard 6% of
+    // Measured over 20 runs of the full 2 h (README of 18f6fbd "The positive control"): standard 6% of
     // steps in band (mean 7.33), FEJ 91% (2.66), OC 93% (2.97). Here (8 runs of 20 min, band
     // [1.55, 4.92]): standard 37% (mean 5.22; 6.22 after 800 s, still climbing), FEJ 95% (2.57;
     // 2.55 after 800 s).
@@ -503,7 +503,7 @@ fn after_a_long_stretch_out_of_sight_the_iterated_update_keeps_the_filter_honest
     // scenarios/orchard.toml with the poles' ids given (so that only the update, not the
     // association, is tested), cut to 170 s, 8 runs (seeds 1-8), the EKF against 5 iterations.
     // After the loop out of sight and the lidar's outage, the first scan (150 s) sees a dozen
-    // poles with the pose uncertain by ±1.0 m along the rows. Measured over 20 runs (README
+    // poles with the pose uncertain by ±1.0 m along the rows. Measured over 20 runs (README of 18f6fbd
     // "Iterated EKF"): from 150 s to 170 s the EKF's ANEES is 740 (no step in band), the
     // iterated EKF's 3.06 (98% of steps); before the outage both 3.15.
     use mjslam::scenario::Correspondence;
@@ -540,7 +540,7 @@ fn after_a_long_stretch_out_of_sight_the_iterated_update_keeps_the_filter_honest
 fn in_the_orchard_nearest_neighbour_pairs_poles_wrong_after_the_outage_and_jcbb_does_not() {
     // The check: scenarios/orchard.toml, 20 seeds (1-20), unknown correspondence, the
     // associations scored against the simulator's ids; cut to 170 s (the outage ends at 150 s).
-    // Measured over the whole mission (README "JCBB"): nearest neighbour wrong on seeds 2, 8,
+    // Measured over the whole mission (README of 18f6fbd "JCBB"): nearest neighbour wrong on seeds 2, 8,
     // 18 and 20 (3, 3, 235, 1), JCBB on none (and on none of seeds 21-60); here the same.
     use mjslam::scenario::AssociationMode;
     let report = |association: AssociationMode| {

@@ -466,10 +466,22 @@ fn parse_error(args: &str, whole: bool) -> Option<String> {
         None => return Some("unbalanced quotes".into()),
     };
     if !whole {
+        // `mjslam …`, `mjslam ARGS`: the command line in general, no subcommand named.
+        if words
+            .first()
+            .is_none_or(|w| !w.chars().any(|c| c.is_ascii_lowercase()))
+        {
+            return None;
+        }
         let root = cli::Cli::command();
-        let mut cmd = match words.first().and_then(|w| root.find_subcommand(w)) {
-            Some(c) => c.clone(),
-            None => return Some(format!("no subcommand {:?}", words.first())),
+        let first = words.first().map(String::as_str).unwrap_or_default();
+        let mut cmd = if first.starts_with('-') {
+            root.clone() // `mjslam --help`: the flags of the command line itself
+        } else {
+            match root.find_subcommand(first) {
+                Some(c) => c.clone(),
+                None => return Some(format!("no subcommand {first:?}")),
+            }
         };
         if let Some(sub) = words.get(1).and_then(|w| cmd.find_subcommand(w)) {
             cmd = sub.clone();
@@ -477,7 +489,7 @@ fn parse_error(args: &str, whole: bool) -> Option<String> {
         let longs: Vec<String> = cmd
             .get_arguments()
             .filter_map(|a| a.get_long().map(str::to_string))
-            .chain(["help".to_string()])
+            .chain(["help".to_string(), "version".to_string()])
             .collect();
         for w in &words {
             if let Some(flag) = w.strip_prefix("--") {
@@ -492,6 +504,14 @@ fn parse_error(args: &str, whole: bool) -> Option<String> {
     let argv = std::iter::once("mjslam".to_string()).chain(words);
     match cli::Cli::try_parse_from(argv) {
         Ok(_) => None,
+        Err(e)
+            if matches!(
+                e.kind(),
+                clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion
+            ) =>
+        {
+            None
+        }
         Err(e) => Some(e.to_string().lines().next().unwrap_or_default().to_string()),
     }
 }
@@ -649,4 +669,115 @@ fn the_path_check_reports_a_missing_path_and_nothing_else() {
         missing,
         ["models/worlds/nowhere.xml", "scenarios/gone.toml"]
     );
+}
+
+/// The first Markdown table of a source file's module documentation (`//! |` lines), with
+/// rustdoc's intra-doc brackets dropped: what a book page shows between
+/// `<!-- generated from PATH … -->` and `<!-- end generated -->`.
+fn module_table(source: &str) -> String {
+    let mut out = String::new();
+    let mut started = false;
+    for line in source.lines() {
+        match line.strip_prefix("//! ") {
+            Some(l) if l.starts_with('|') => {
+                started = true;
+                out.push_str(&l.replace("[`", "`").replace("`]", "`"));
+                out.push('\n');
+            }
+            _ if started => break,
+            _ => {}
+        }
+    }
+    out
+}
+
+/// `text` with every generated block filled from its source (`repo`-relative), and the
+/// sources it names.
+fn fill_generated(text: &str, repo: &Path) -> (String, Vec<String>) {
+    const OPEN: &str = "<!-- generated from ";
+    const CLOSE: &str = "<!-- end generated -->";
+    let mut out = String::new();
+    let mut sources = Vec::new();
+    let mut rest = text;
+    while let Some(i) = rest.find(OPEN) {
+        let head_end = i + rest[i..].find("-->").expect("an unclosed marker") + 3;
+        let source = rest[i + OPEN.len()..head_end]
+            .split([':', ' '])
+            .next()
+            .unwrap()
+            .to_string();
+        let close = head_end
+            + rest[head_end..]
+                .find(CLOSE)
+                .expect("no end of a generated block");
+        let table = module_table(&std::fs::read_to_string(repo.join(&source)).unwrap());
+        assert!(
+            !table.is_empty(),
+            "{source}: no table in its module documentation"
+        );
+        out.push_str(&rest[..head_end]);
+        out.push('\n');
+        out.push_str(&table);
+        sources.push(source);
+        rest = &rest[close..];
+    }
+    out.push_str(rest);
+    (out, sources)
+}
+
+/// The book's tables of log topics and recording entities are the logging modules' own
+/// (`src/log/mcap.rs`, `src/log/ros2/mod.rs`, `src/log/rrd.rs`): a topic added to the code's
+/// table and not to the book fails here. `MJSLAM_WRITE_DOCS=1` rewrites the blocks.
+#[test]
+fn the_books_generated_tables_are_the_sources_own() {
+    let repo = common::repo();
+    let mut found = Vec::new();
+    let mut stale = Vec::new();
+    for d in documents() {
+        let text = std::fs::read_to_string(&d).unwrap();
+        let (filled, sources) = fill_generated(&text, &repo);
+        if sources.is_empty() {
+            continue;
+        }
+        if std::env::var_os("MJSLAM_WRITE_DOCS").is_some() && filled != text {
+            std::fs::write(&d, &filled).unwrap();
+        } else if filled != text {
+            stale.push(format!("{} (from {})", d.display(), sources.join(", ")));
+        }
+        found.extend(sources);
+    }
+    for s in ["src/log/mcap.rs", "src/log/ros2/mod.rs", "src/log/rrd.rs"] {
+        assert!(
+            found.iter().any(|f| f == s),
+            "no generated block from {s}: {found:?}"
+        );
+    }
+    assert!(
+        stale.is_empty(),
+        "generated blocks not what their sources say (MJSLAM_WRITE_DOCS=1 cargo test --test \
+         docs rewrites them):\n{}",
+        stale.join("\n")
+    );
+}
+
+/// A generated block goes stale when its source's table changes, and filling it again gives
+/// the source's table.
+#[test]
+fn a_generated_block_goes_stale_when_its_source_changes() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("m.rs"),
+        "//! Topics:\n//!\n//! | a | b |\n//! |---|---|\n//! | `/x` | [`X`] |\n//!\n//! More.\n",
+    )
+    .unwrap();
+    let page = "Before.\n\n<!-- generated from m.rs: regenerate -->\n| a | b |\n|---|---|\n<!-- end generated -->\n\nAfter.\n";
+    let (filled, sources) = fill_generated(page, dir.path());
+    assert_eq!(sources, ["m.rs"]);
+    assert_ne!(filled, page);
+    assert!(
+        filled.contains("| `/x` | `X` |\n<!-- end generated -->"),
+        "{filled}"
+    );
+    assert!(filled.starts_with("Before.") && filled.ends_with("After.\n"));
+    assert_eq!(fill_generated(&filled, dir.path()).0, filled);
 }

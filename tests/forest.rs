@@ -1,7 +1,7 @@
 //! The big world (scenarios/forest.toml, 1000 trunks): closed loop, unknown correspondence,
 //! scored against the simulator's truth on a CI-sized part of the route (the first lane, the
 //! turn and back along the second, 240 s: the trunks between the two lanes are seen from both).
-//! The full mission is measured in the README ("The forest").
+//! The full mission is measured in the README of 18f6fbd ("The forest").
 
 mod common;
 

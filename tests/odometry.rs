@@ -285,7 +285,7 @@ fn lateral_skid_in_a_turn_is_real_and_covered() {
         }
     }
     // The odometry places the robot further into the turn than it went: k = e / (a T), m/s per
-    // m/s² (README "Odometry": ~6 mm/s per m/s²).
+    // m/s² (README of 18f6fbd "Odometry": ~6 mm/s per m/s²).
     assert!(
         (0.002..0.015).contains(&skid_rate),
         "skid {skid_rate} m/s per m/s²"

@@ -48,7 +48,7 @@ fn the_realistic_office_with_everything_on_keeps_people_and_glass_out_of_the_map
     assert!(summary.end.route_done);
     let rec = summary.slam.unwrap();
     assert_eq!(rec.wrong_associations(), 0);
-    // The slip on the strip costs ~9 cm (README); the map still holds.
+    // The slip on the strip costs ~9 cm (README of 18f6fbd); the map still holds.
     assert!(
         rec.slam_ate() < 0.15 && rec.slam_ate() < 0.75 * rec.odometry_ate(),
         "ATE {:.4} m, odometry {:.4} m",
@@ -72,6 +72,6 @@ fn the_realistic_office_with_everything_on_keeps_people_and_glass_out_of_the_map
         mapped.len()
     );
     // Not asked: no spurious line. After the slip the map's newer walls are rotated ~20 mrad
-    // against the truth and some walls mapped twice (README: 8.9 duplicates a run), which the
+    // against the truth and some walls mapped twice (README of 18f6fbd: 8.9 duplicates a run), which the
     // scoring by distance to a true wall counts as spurious.
 }

@@ -237,7 +237,7 @@ fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_bea
 fn de_skewed_scans_keep_the_filter_honest_over_ten_runs() {
     // The office tour with the rotating lidar de-skewed, seeds 1-10 (run i: seed 1 + i). A
     // scan's observations share the odometry's error over the scan (msg::SharedError) and the
-    // update takes it as correlated noise. Measured over 20 runs (README "A rotating lidar"):
+    // update takes it as correlated noise. Measured over 20 runs (README of 18f6fbd "A rotating lidar"):
     // pose ANEES in band at 87% of steps, the lines' landmark ANEES 2.02 in its band; taking
     // each observation's de-skew error as its own gave 40% in band (mean 4.77). Here, 10 runs:
     // 89% (mean 2.90); without the cross-covariances in the update, the same 10 runs: 65%

@@ -187,8 +187,25 @@ impl Limit {
         };
         format!(
             "{}: measured {} {op} limit {}",
-            self.name, self.measured, self.limit
+            self.name,
+            significant(self.measured),
+            self.limit
         )
+    }
+}
+
+/// `x` to six significant digits, trailing zeros dropped (`0.003551862…` → `0.00355186`), so
+/// a measured value reads like the limit it is compared with.
+fn significant(x: f64) -> String {
+    if !x.is_finite() || x == 0.0 {
+        return x.to_string();
+    }
+    let digits = (5 - x.abs().log10().floor() as i32).clamp(0, 17) as usize;
+    let s = format!("{x:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
     }
 }
 
@@ -980,4 +997,17 @@ pub fn read_partials(paths: &[std::path::PathBuf]) -> anyhow::Result<Vec<Partial
         parts.extend(part);
     }
     Ok(parts)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_measured_value_is_shown_to_six_significant_digits() {
+        assert_eq!(super::significant(0.003551862232760677), "0.00355186");
+        assert_eq!(super::significant(0.7863890386689601), "0.786389");
+        assert_eq!(super::significant(0.85), "0.85");
+        assert_eq!(super::significant(12.0), "12");
+        assert_eq!(super::significant(1234567.0), "1234567");
+        assert_eq!(super::significant(0.0), "0");
+    }
 }

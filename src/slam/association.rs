@@ -216,7 +216,7 @@ impl Slam {
     /// JCBB over a scan's marks: every point feature individually inside the new-feature gate
     /// (not only the accept gate) is a candidate, and the joint test, at the accept gate's
     /// probability, decides: a pose error common to the scan's pairings can put each of them
-    /// beyond the individual 99% gate while the set passes χ²(2k) at 99% (README "JCBB"). With
+    /// beyond the individual 99% gate while the set passes χ²(2k) at 99% (README of 18f6fbd "JCBB"). With
     /// [`Params::iterations`] N > 1 the joint test is taken at each set's own estimate after up
     /// to N relinearizations ([`jcbb::joint_d2_iterated`]), as the iterated update is.
     pub(super) fn jcbb_points(

@@ -124,7 +124,7 @@ pub fn joint_d2(ekf: &Ekf, set: &[Candidate]) -> Option<f64> {
 /// Where the pose is off by a good fraction of the ranges (a return after a long stretch out of
 /// sight: 0.5 m at 1.5 m), the prior's linearization misplaces the predictions by more than the
 /// sensor's noise (the range of a pole abeam is second order in an along-track error) and the
-/// right set fails the linearized test; at its own estimate it does not (README "JCBB").
+/// right set fails the linearized test; at its own estimate it does not (README of 18f6fbd "JCBB").
 /// Everything by 2×2 and 2×3 blocks of P, as [`joint_d2`]: O(k²) a step for k pairings. None
 /// when S is not positive definite.
 #[cfg_attr(not(feature = "internals"), allow(dead_code))] // the tests' reference
