@@ -7,7 +7,8 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-/// Every Markdown file the check covers: README.md and docs/**/*.md.
+/// Every Markdown file the check covers: README.md, the Python package's and the data's, and
+/// docs/**/*.md.
 fn documents() -> Vec<PathBuf> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
         for e in std::fs::read_dir(dir).unwrap() {
@@ -20,10 +21,22 @@ fn documents() -> Vec<PathBuf> {
         }
     }
     let repo = common::repo();
-    let mut out = vec![repo.join("README.md")];
+    let mut out = vec![
+        repo.join("README.md"),
+        repo.join("python/README.md"),
+        repo.join("data/README.md"),
+    ];
     walk(&repo.join("docs"), &mut out);
     out.sort();
     out
+}
+
+/// The book's source folder (`…/docs/src`) if `file` is one of its pages.
+fn book_of(file: &Path) -> Option<PathBuf> {
+    let dir = file.parent()?.canonicalize().ok()?;
+    dir.ancestors()
+        .find(|a| a.ends_with("docs/src"))
+        .map(Path::to_path_buf)
 }
 
 /// The relative links and images of `text` (a document at `file`) that name no existing file,
@@ -46,6 +59,11 @@ fn broken(file: &Path, text: &str) -> Vec<String> {
         let full = file.parent().unwrap().join(path);
         if !full.exists() {
             out.push(format!("{}: {t}", file.display()));
+        } else if let Some(book) = book_of(file)
+            && !full.canonicalize().unwrap().starts_with(&book)
+        {
+            // The rendered book has only docs/src: a link out of it is broken there.
+            out.push(format!("{}: {t} (outside the book's docs/src)", file.display()));
         }
     }
     out
@@ -95,6 +113,13 @@ fn the_link_check_reports_a_broken_link_and_image_and_nothing_else() {
     let bad = broken(&file, text);
     assert_eq!(bad.len(), 2, "{bad:?}");
     assert!(bad[0].ends_with("missing.md") && bad[1].ends_with("figures/none.png"));
+    // A book page's link out of docs/src is broken in the rendered book.
+    let book = dir.path().join("docs/src");
+    std::fs::create_dir_all(&book).unwrap();
+    std::fs::write(book.join("page.md"), "x").unwrap();
+    let bad = broken(&book.join("ch.md"), "[in](page.md) [out](../../there.md)");
+    assert_eq!(bad.len(), 1, "{bad:?}");
+    assert!(bad[0].contains("outside the book"), "{bad:?}");
 }
 
 /// The scenario reference (docs/src/scenarios/reference.md): every key of a scenario file with
@@ -112,12 +137,12 @@ mod reference {
 # Scenario reference
 
 Every key a scenario file may hold, table by table, with its type, its default and what it
-means, generated from the types the parser reads ([`src/scenario.rs`](../../../src/scenario.rs))
+means, generated from the types the parser reads (`src/scenario.rs`)
 so that it cannot drift from them. A file names only what it changes; an unknown key is an
 error, and so is a value outside its range (the ranges are in the parser's messages and in the
 module documentation of `src/scenario.rs`). Relative paths are the scenario file's folder's.
 The same schema as a file for editors that check TOML against one (Taplo, Even Better TOML):
-[`schemas/scenario.schema.json`](../../../schemas/scenario.schema.json).
+`schemas/scenario.schema.json`.
 ";
 
     /// Markdown of a doc comment: one line, rustdoc's intra-doc brackets dropped, pipes
