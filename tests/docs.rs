@@ -31,6 +31,49 @@ fn documents() -> Vec<PathBuf> {
     out
 }
 
+/// The ids mdBook gives a page's headings (and a forge's Markdown, for these pages alike): the
+/// heading's text lower-cased, spaces as `-`, only letters, digits, `_` and `-` kept; a repeated
+/// id gets `-1`, `-2`, ….
+fn heading_ids(text: &str) -> Vec<String> {
+    use pulldown_cmark::{Event, Parser, Tag, TagEnd};
+    let mut ids: Vec<String> = Vec::new();
+    let mut current: Option<String> = None;
+    for event in Parser::new(text) {
+        match event {
+            Event::Start(Tag::Heading { .. }) => current = Some(String::new()),
+            Event::Text(t) | Event::Code(t) => {
+                if let Some(c) = current.as_mut() {
+                    c.push_str(&t);
+                }
+            }
+            Event::End(TagEnd::Heading(_)) => {
+                let heading = current.take().unwrap_or_default();
+                let base: String = heading
+                    .trim()
+                    .to_lowercase()
+                    .chars()
+                    .filter_map(|c| match c {
+                        ' ' => Some('-'),
+                        c if c.is_alphanumeric() || c == '_' || c == '-' => Some(c),
+                        _ => None,
+                    })
+                    .collect();
+                let n = ids
+                    .iter()
+                    .filter(|i| {
+                        **i == base
+                            || i.strip_prefix(&format!("{base}-"))
+                                .is_some_and(|r| r.parse::<u32>().is_ok())
+                    })
+                    .count();
+                ids.push(if n == 0 { base } else { format!("{base}-{n}") });
+            }
+            _ => {}
+        }
+    }
+    ids
+}
+
 /// The book's source folder (`…/docs/src`) if `file` is one of its pages.
 fn book_of(file: &Path) -> Option<PathBuf> {
     let dir = file.parent()?.canonicalize().ok()?;
@@ -52,18 +95,42 @@ fn broken(file: &Path, text: &str) -> Vec<String> {
             _ => continue,
         };
         let t = target.as_ref();
-        if t.is_empty() || t.starts_with('#') || t.contains("://") || t.starts_with("mailto:") {
+        if t.is_empty() || t.contains("://") || t.starts_with("mailto:") {
             continue;
         }
-        let path = t.split('#').next().unwrap_or_default();
-        let full = file.parent().unwrap().join(path);
+        let (path, anchor) = match t.split_once('#') {
+            Some((p, a)) => (p, Some(a)),
+            None => (t, None),
+        };
+        let full = if path.is_empty() {
+            file.to_path_buf()
+        } else {
+            file.parent().unwrap().join(path)
+        };
+        if path.is_empty() && !full.exists() {
+            continue; // a page under test that is not on disk: its own anchors are not checked
+        }
         if !full.exists() {
             out.push(format!("{}: {t}", file.display()));
+        } else if let Some(a) = anchor
+            && full.extension().is_some_and(|x| x == "md")
+            && !heading_ids(&if path.is_empty() {
+                text.to_string()
+            } else {
+                std::fs::read_to_string(&full).unwrap()
+            })
+            .iter()
+            .any(|id| id == a)
+        {
+            out.push(format!("{}: {t} (no such heading)", file.display()));
         } else if let Some(book) = book_of(file)
             && !full.canonicalize().unwrap().starts_with(&book)
         {
             // The rendered book has only docs/src: a link out of it is broken there.
-            out.push(format!("{}: {t} (outside the book's docs/src)", file.display()));
+            out.push(format!(
+                "{}: {t} (outside the book's docs/src)",
+                file.display()
+            ));
         }
     }
     out
@@ -105,14 +172,28 @@ fn every_relative_link_and_image_in_the_docs_resolves() {
 #[test]
 fn the_link_check_reports_a_broken_link_and_image_and_nothing_else() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("there.md"), "x").unwrap();
     let file = dir.path().join("doc.md");
-    let text = "[ok](there.md#part) [gone](missing.md) ![img](figures/none.png) \
-                [web](https://example.org/x) [here](#top)\n\n`[code](nowhere.md)`\n\n\
+    std::fs::write(
+        dir.path().join("there.md"),
+        "# Top\n\n## The lab's χ² study\n\n## `[slam]`\n",
+    )
+    .unwrap();
+    let text = "# Top\n\n[ok](there.md#the-labs-χ²-study) [table](there.md#slam) [gone](missing.md) \
+                ![img](figures/none.png) [web](https://example.org/x) [here](#top) \
+                [no heading](there.md#nowhere)\n\n`[code](nowhere.md)`\n\n\
                 ```\n[block](nowhere.md)\n```\n";
+    std::fs::write(&file, text).unwrap();
     let bad = broken(&file, text);
-    assert_eq!(bad.len(), 2, "{bad:?}");
+    assert_eq!(bad.len(), 3, "{bad:?}");
     assert!(bad[0].ends_with("missing.md") && bad[1].ends_with("figures/none.png"));
+    assert!(
+        bad[2].contains("there.md#nowhere (no such heading)"),
+        "{bad:?}"
+    );
+    assert_eq!(
+        heading_ids("# A b\n## A b\n## `x`: y's\n"),
+        ["a-b", "a-b-1", "x-ys"]
+    );
     // A book page's link out of docs/src is broken in the rendered book.
     let book = dir.path().join("docs/src");
     std::fs::create_dir_all(&book).unwrap();
