@@ -40,7 +40,7 @@ fn the_committed_schemas_are_the_generated_ones() {
             .unwrap_or_else(|e| panic!("{path}: {e} (MJSLAM_WRITE_SCHEMAS=1 writes it)"));
         assert!(
             committed == text,
-            "{path} is not what the protocol's types give: regenerate it with \
+            "{path} is not what the types give: regenerate it with \
              MJSLAM_WRITE_SCHEMAS=1 cargo test --test schemas"
         );
     }
