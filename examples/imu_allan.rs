@@ -6,7 +6,7 @@
 //! cargo run --release --example imu_allan -- [HOURS] [OUT_DIR]
 //! ```
 //!
-//! (defaults 8 h and `docs/src/imu`): prints σ_A at τ = 1 s and the curve's minimum against the
+//! (defaults 8 h and `out/imu_allan`): prints σ_A at τ = 1 s and the curve's minimum against the
 //! configured noise density and bias instability, and writes `gyro_allan.png` and
 //! `accel_allan.png`.
 
@@ -17,7 +17,7 @@ use mjslam::scenario;
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let hours: f64 = args.next().map_or(Ok(8.0), |a| a.parse())?;
-    let out = std::path::PathBuf::from(args.next().unwrap_or_else(|| "docs/src/imu".into()));
+    let out = std::path::PathBuf::from(args.next().unwrap_or_else(|| "out/imu_allan".into()));
     std::fs::create_dir_all(&out)?;
     let cfg = scenario::Imu::default();
     let n = (hours * 3600.0 * cfg.rate) as usize;
