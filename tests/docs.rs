@@ -297,6 +297,24 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
         }
     }
 
+    /// One alternative of a `oneOf` as a file writes it: a constant, a list of constants
+    /// (joined by `sep`) or a one-key table.
+    fn alternative(defs: &Map<String, Value>, a: &Value, sep: &str) -> Option<String> {
+        if let Some(c) = a.get("const") {
+            Some(format!("`{c}`"))
+        } else if let Some(e) = a.get("enum").and_then(Value::as_array) {
+            Some(
+                e.iter()
+                    .map(|c| format!("`{c}`"))
+                    .collect::<Vec<_>>()
+                    .join(sep),
+            )
+        } else {
+            let (k, t) = a.get("properties")?.as_object()?.iter().next()?;
+            Some(format!("`{{ {k} = {} }}`", kind(defs, t)))
+        }
+    }
+
     /// A value's type as a reader writes it in TOML.
     fn kind(defs: &Map<String, Value>, v: &Value) -> String {
         if let Some(name) = target(v) {
@@ -307,21 +325,7 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
             if let Some(alts) = d.get("oneOf").and_then(Value::as_array) {
                 let forms: Vec<String> = alts
                     .iter()
-                    .map(|a| {
-                        if let Some(c) = a.get("const") {
-                            format!("`{c}`")
-                        } else if let Some(e) = a.get("enum").and_then(Value::as_array) {
-                            e.iter()
-                                .map(|c| format!("`{c}`"))
-                                .collect::<Vec<_>>()
-                                .join(" \\| ")
-                        } else if let Some(p) = a.get("properties").and_then(Value::as_object) {
-                            let (k, t) = p.iter().next().unwrap();
-                            format!("`{{ {k} = {} }}`", kind(defs, t))
-                        } else {
-                            "?".into()
-                        }
-                    })
+                    .map(|a| alternative(defs, a, " \\| ").unwrap_or_else(|| "?".into()))
                     .collect();
                 return forms.join(" \\| ");
             }
@@ -397,13 +401,10 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
                     } else {
                         format!("{path}.{key}")
                     };
-                    let array = p.get("type").is_some_and(|t| t == "array");
-                    tables.push((sub.clone(), name.to_string(), array));
-                    let h = if array {
-                        format!("[[{sub}]]")
-                    } else {
-                        format!("[{sub}]")
-                    };
+                    // A `$ref` (or an optional one) names one table; arrays of tables are
+                    // the `items` arm below.
+                    tables.push((sub.clone(), name.to_string(), false));
+                    let h = format!("[{sub}]");
                     format!("table [`{h}`](#{})", anchor(&h))
                 }
                 Some(name) => {
@@ -439,17 +440,7 @@ The same schema as a file for editors that check TOML against one (Taplo, Even B
         for (key, name) in values {
             out.push_str(&format!("\n`{key}`:\n\n"));
             for alt in defs[&name]["oneOf"].as_array().unwrap() {
-                let shown = if let Some(c) = alt.get("const") {
-                    format!("`{c}`")
-                } else if let Some(e) = alt.get("enum").and_then(Value::as_array) {
-                    e.iter()
-                        .map(|c| format!("`{c}`"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                } else if let Some(p) = alt.get("properties").and_then(Value::as_object) {
-                    let (k, t) = p.iter().next().unwrap();
-                    format!("`{{ {k} = {} }}`", kind(defs, t))
-                } else {
+                let Some(shown) = alternative(defs, alt, ", ") else {
                     continue;
                 };
                 out.push_str(&format!("- {shown}: {}\n", description(alt)));
@@ -488,18 +479,11 @@ const REFERENCE: &str = "docs/src/scenarios/reference.md";
 
 #[test]
 fn the_scenario_reference_is_what_the_types_give() {
-    let text = reference::markdown();
-    let file = common::repo().join(REFERENCE);
-    if std::env::var_os("MJSLAM_WRITE_DOCS").is_some() {
-        std::fs::create_dir_all(file.parent().unwrap()).unwrap();
-        std::fs::write(&file, &text).unwrap();
-    }
-    let committed = std::fs::read_to_string(&file)
-        .unwrap_or_else(|e| panic!("{REFERENCE}: {e} (MJSLAM_WRITE_DOCS=1 writes it)"));
-    assert!(
-        committed == text,
-        "{REFERENCE} is not what the scenario's types give: regenerate it with \
-         MJSLAM_WRITE_DOCS=1 cargo test --test docs"
+    common::assert_generated(
+        REFERENCE,
+        &reference::markdown(),
+        "MJSLAM_WRITE_DOCS",
+        "cargo test --test docs",
     );
 }
 

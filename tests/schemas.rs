@@ -31,17 +31,11 @@ fn generated() -> Vec<(&'static str, String)> {
 #[test]
 fn the_committed_schemas_are_the_generated_ones() {
     for (path, text) in generated() {
-        let file = common::repo().join(path);
-        if std::env::var_os("MJSLAM_WRITE_SCHEMAS").is_some() {
-            std::fs::create_dir_all(file.parent().unwrap()).unwrap();
-            std::fs::write(&file, &text).unwrap();
-        }
-        let committed = std::fs::read_to_string(&file)
-            .unwrap_or_else(|e| panic!("{path}: {e} (MJSLAM_WRITE_SCHEMAS=1 writes it)"));
-        assert!(
-            committed == text,
-            "{path} is not what the types give: regenerate it with \
-             MJSLAM_WRITE_SCHEMAS=1 cargo test --test schemas"
+        common::assert_generated(
+            path,
+            &text,
+            "MJSLAM_WRITE_SCHEMAS",
+            "cargo test --test schemas",
         );
     }
 }

@@ -13,6 +13,24 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// A committed file generated from the code (`path`, from the repository's root) is `text`:
+/// with the environment variable `var` set it is written first; otherwise a difference fails,
+/// saying how to regenerate it (`var=1 command`).
+#[track_caller]
+pub fn assert_generated(path: &str, text: &str, var: &str, command: &str) {
+    let file = repo().join(path);
+    if std::env::var_os(var).is_some() {
+        std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+        std::fs::write(&file, text).unwrap();
+    }
+    let committed = std::fs::read_to_string(&file)
+        .unwrap_or_else(|e| panic!("{path}: {e} ({var}=1 {command} writes it)"));
+    assert!(
+        committed == text,
+        "{path} is not what the code gives today: regenerate it with {var}=1 {command}"
+    );
+}
+
 /// The mjslam binary as a command to add arguments to: every test runs the CLI through here.
 pub fn mjslam() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_mjslam"))
