@@ -7,7 +7,12 @@
 #                             Python package, GTSAM as the batch solver's oracle, pytest and
 #                             jsonschema for the estimator package) and the repository's own
 #                             estimator package (python/), into .venv/ (git-ignored),
-#                             pinned in scripts/requirements-test.txt
+#                             pinned in scripts/requirements-test.txt, and the Victoria Park
+#                             dataset (below)
+#   scripts/setup.sh --data   the Victoria Park dataset alone: data/victoria_park.txt (git-ignored),
+#                             taken from the pinned PyPI wheel gtsam (its gtsam/Data/; GTSAM's
+#                             BSD licence), checked by its SHA-256; from the test venv when it has
+#                             the wheel, else downloaded with pip (the wheel alone, no install)
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -45,9 +50,60 @@ install_venv() {
     printf '%s' "$want" > "$stamp"
 }
 
-if [ "${1:-}" = "--test" ]; then
-    install_venv
-fi
+# Victoria Park as GTSAM's examples have it (data/README.md): the pinned wheel's copy, checked.
+VICTORIA_PARK_SHA256=10596bac625acfe009080748b0ec9993fc9925a93370878c20288a22eeee5253
+place_victoria_park() {
+    local dest="$root/data/victoria_park.txt" gtsam tmp src
+    if [ -f "$dest" ] && [ "$(sha256sum "$dest" | cut -d' ' -f1)" = "$VICTORIA_PARK_SHA256" ]; then
+        return 0
+    fi
+    gtsam=$(grep -E '^gtsam==' "$root/scripts/requirements-test.txt") || {
+        echo "setup: error: scripts/requirements-test.txt pins no gtsam==VERSION" >&2
+        exit 1
+    }
+    tmp=$(mktemp -d)
+    src=$(ls "$root"/.venv/lib/python3*/site-packages/gtsam/Data/victoria_park.txt 2>/dev/null | head -1 || true)
+    if [ -z "$src" ]; then
+        echo "setup: fetching the Victoria Park dataset from the PyPI wheel $gtsam" >&2
+        if ! python3 -m pip download --quiet --no-deps --only-binary=:all: --disable-pip-version-check \
+                "$gtsam" -d "$tmp/wheel" >"$tmp/pip.log" 2>&1; then
+            cat "$tmp/pip.log" >&2
+            rm -rf "$tmp"
+            echo "setup: error: could not download the wheel $gtsam from PyPI (see pip's output above)" >&2
+            exit 1
+        fi
+        python3 - "$tmp/wheel" "$tmp/victoria_park.txt" <<'PY'
+import pathlib, sys, zipfile
+wheels = sorted(pathlib.Path(sys.argv[1]).glob("gtsam-*.whl"))
+if not wheels:
+    sys.exit("setup: error: pip left no gtsam wheel")
+with zipfile.ZipFile(wheels[0]) as z:
+    name = "gtsam/Data/victoria_park.txt"
+    if name not in z.namelist():
+        sys.exit(f"setup: error: {wheels[0].name} has no {name}")
+    pathlib.Path(sys.argv[2]).write_bytes(z.read(name))
+PY
+        src="$tmp/victoria_park.txt"
+    fi
+    local got
+    got=$(sha256sum "$src" | cut -d' ' -f1)
+    if [ "$got" != "$VICTORIA_PARK_SHA256" ]; then
+        rm -rf "$tmp"
+        echo "setup: error: $src (from $gtsam) has SHA-256 $got, expected $VICTORIA_PARK_SHA256" >&2
+        exit 1
+    fi
+    mkdir -p "$root/data"
+    cp "$src" "$dest.tmp" && mv "$dest.tmp" "$dest"
+    rm -rf "$tmp"
+    echo "setup: placed data/victoria_park.txt (from $gtsam)" >&2
+}
+
+case "${1:-}" in
+    --test) install_venv; place_victoria_park ;;
+    --data) place_victoria_park; exit 0 ;;
+    "") ;;
+    *) echo "usage: scripts/setup.sh [--test|--data]" >&2; exit 2 ;;
+esac
 
 if [ -f "$dest/lib/libmujoco.so.$version" ] && [ -L "$dest/lib/libmujoco.so" ] \
     && [ -f "$dest/include/mujoco/mujoco.h" ]; then

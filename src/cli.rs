@@ -288,7 +288,9 @@ pub struct ReplayArgs {
     #[arg(long, value_name = "ESTIMATOR", conflicts_with = "estimator_cmd")]
     pub estimator: Option<EstimatorSpec>,
     /// For an mjslam log: run this estimator in a child process on the recorded run (the
-    /// process protocol; it is told the robot from the run's URDF).
+    /// process protocol; it is told what the run's estimator was, from the log). A run whose
+    /// estimator was a process replays only with this flag: a replay never starts a command
+    /// named inside the log.
     #[arg(long, value_name = "COMMAND", value_parser = EstimatorSpec::process)]
     pub estimator_cmd: Option<EstimatorSpec>,
     /// Re-run with this scenario's [slam] settings instead of the recorded ones (the sensor

@@ -296,21 +296,7 @@ impl Ekf {
         truth: &TrueMap,
         description: Option<&seam::Description>,
     ) -> Result<Self, String> {
-        let mut slam = match cfg.mode {
-            SlamMode::Slam => Slam::new(start, params(cfg)),
-            SlamMode::Localization => {
-                let map: Vec<MapLine> = truth
-                    .lines
-                    .iter()
-                    .map(|l| MapLine {
-                        line: nalgebra::Vector2::new(l.rho, l.phi),
-                        label: Some(l.name.clone()),
-                        extent: l.extent(),
-                    })
-                    .collect();
-                Slam::localization(start, params(cfg), &map)
-            }
-        };
+        let mut slam = Slam::new(start, params(cfg));
         let ideal = cfg.linearization == scenario::LinearizationMode::Ideal;
         if ideal {
             // The reference linearization: the simulator's truth (the marks by name, which
@@ -338,6 +324,20 @@ impl Ekf {
                 Some(fusion)
             }
         };
+        if cfg.mode == SlamMode::Localization {
+            // The map it is given, the true lines, after the motion states (which go in
+            // before any feature).
+            let map: Vec<MapLine> = truth
+                .lines
+                .iter()
+                .map(|l| MapLine {
+                    line: nalgebra::Vector2::new(l.rho, l.phi),
+                    label: Some(l.name.clone()),
+                    extent: l.extent(),
+                })
+                .collect();
+            slam.localize_on(&map);
+        }
         Ok(Ekf { slam, ideal, gyro })
     }
 }

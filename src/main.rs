@@ -32,6 +32,25 @@ fn set_estimator(scenario: &mut LoadedScenario, spec: Option<&EstimatorSpec>) ->
     Ok(())
 }
 
+/// Says which program a process estimator runs before it is started: the exact command, and
+/// whether it came from the command line or the scenario the user named.
+fn announce_process(command: &str, scenario: &LoadedScenario, from_flag: bool) {
+    use mjslam::scenario::EstimatorKind;
+    if let Some(e) = &scenario.scenario.estimator
+        && e.kind == EstimatorKind::Process
+    {
+        let from = if from_flag {
+            "--estimator-cmd".to_owned()
+        } else {
+            format!("[estimator] command in {}", scenario.path.display())
+        };
+        eprintln!(
+            "{command}: the estimator is the process {} (from {from})",
+            e.shown_command()
+        );
+    }
+}
+
 /// Loads a scenario and applies the overrides every command shares.
 fn load(
     path: &std::path::Path,
@@ -80,6 +99,9 @@ fn run(args: RunArgs) -> Result<()> {
         scenario.validate().context("--mode")?;
     }
     let resolved = scenario.resolved_toml()?;
+    if scenario.scenario.slam.is_some() {
+        announce_process("run", &scenario, args.estimator_cmd.is_some());
+    }
     if args.tum.is_some() && scenario.scenario.slam.is_none() {
         anyhow::bail!(
             "--tum: {} has no [slam] table, so the run has no estimate to write",
@@ -213,6 +235,15 @@ fn eval(args: EvalArgs) -> Result<()> {
             .progress_chars("=> "),
         );
         bar.set_prefix(name.clone());
+        announce_process(
+            "eval",
+            s,
+            s.scenario.estimator.as_ref().is_some_and(|e| {
+                args.estimator_cmd
+                    .iter()
+                    .any(|c| c.settings.command == e.command)
+            }),
+        );
         let results = monte_carlo::run_many(
             s,
             &indices,
@@ -430,6 +461,12 @@ fn replay(args: ReplayArgs) -> Result<()> {
              for; --out is for --dataset and ROS 2 bags"
         );
     }
+    if let Some(spec) = &args.estimator_cmd {
+        eprintln!(
+            "replay: the estimator is the process {} (from --estimator-cmd)",
+            spec.settings.shown_command()
+        );
+    }
     let stop = stop_on_signals();
     let mut sinks = args.logs.sinks("replay")?;
     let r = mjslam::replay::mcap::replay_file(
@@ -490,6 +527,7 @@ fn sweep(args: SweepArgs) -> Result<()> {
             "give the thresholds: --chi2 0.3,0.7,2,5.99 (D²) or --gate-probability 0.5,0.99"
         );
     };
+    announce_process("sweep", &base, false);
     let plan = sweep::plan(&base, &gates, &args.min_obs).context("--chi2/--gate-probability")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

@@ -324,6 +324,8 @@ impl Mission {
             encoders: [&self.robot.left_wheel, &self.robot.right_wheel]
                 .map(|w| (w.joint.clone(), w.ticks_per_revolution))
                 .to_vec(),
+            // What the estimator is told, so that the log replays alone.
+            description: s.slam.is_some().then(|| self.description()),
         });
         let mut motion = Motion {
             start_z: self.world.truth().z,

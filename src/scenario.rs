@@ -306,6 +306,22 @@ impl EstimatorSettings {
         }
     }
 
+    /// A process estimator's command as a user can read it and check it: each argument in
+    /// backquotes as a shell would take it (`shlex`'s quoting, so `sh -c 'touch x'` reads
+    /// back as typed), control characters escaped, at most 400 characters; `(none)` without
+    /// one.
+    pub fn shown_command(&self) -> String {
+        let argv = self.command.clone().unwrap_or_default();
+        if argv.is_empty() {
+            return "(none)".to_owned();
+        }
+        let quoted: Vec<String> = argv
+            .iter()
+            .map(|a| shlex::try_quote(a).map_or_else(|_| format!("{a:?}"), |q| q.into_owned()))
+            .collect();
+        format!("`{}`", one_line(&quoted.join(" "), 400))
+    }
+
     /// A process estimator's answer timeout (`timeout`, default 5 s).
     pub fn timeout(&self) -> std::time::Duration {
         std::time::Duration::from_secs_f64(self.timeout.unwrap_or(5.0))

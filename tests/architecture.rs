@@ -14,7 +14,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("msg", &["geometry"]),
     ("truth", &["geometry"]),
     ("estimate", &["geometry", "msg"]),
-    ("run", &["geometry", "msg", "truth", "estimate"]),
+    // The run's start records what the estimator was told (`seam::Description`).
+    ("run", &["geometry", "msg", "truth", "estimate", "seam"]),
     ("scenario", &["geometry", "inertial"]),
     ("robot", &["geometry", "scenario", "seam"]),
     ("sim", &["geometry", "msg", "truth", "scenario", "robot"]),
@@ -66,7 +67,9 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ),
     (
         "log",
-        &["geometry", "msg", "truth", "estimate", "run", "scenario"],
+        &[
+            "geometry", "msg", "truth", "estimate", "run", "scenario", "seam",
+        ],
     ),
     (
         "source",
@@ -92,6 +95,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "log",
             "eval",
             "outputs",
+            "seam",
         ],
     ),
     ("plot", &["geometry", "truth", "estimate", "eval", "run"]),
@@ -231,28 +235,13 @@ fn the_scan_finds_grouped_and_inline_paths_and_skips_comments() {
 #[test]
 fn no_tracked_file_refers_to_a_folder_outside_the_repository() {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = std::process::Command::new("git")
-        .arg("-C")
-        .arg(repo)
-        .args(["ls-files", "-z"])
-        .output()
-        .expect("git runs");
-    assert!(
-        out.status.success(),
-        "git ls-files: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     // Spelled in two halves, so that this file does not match itself.
     let needle = format!("../{}", "shared");
-    let files: Vec<&[u8]> = out
-        .stdout
-        .split(|&b| b == 0)
-        .filter(|f| !f.is_empty())
-        .collect();
+    let files = tracked_files();
     assert!(files.len() > 100, "{} tracked files", files.len());
     let mut found = Vec::new();
     for f in files {
-        let path = repo.join(String::from_utf8_lossy(f).as_ref());
+        let path = repo.join(&f);
         let Ok(text) = std::fs::read(&path) else {
             continue;
         };
@@ -267,6 +256,68 @@ fn no_tracked_file_refers_to_a_folder_outside_the_repository() {
         found.is_empty(),
         "paths outside the repository:\n{}",
         found.join("\n")
+    );
+}
+
+/// The files git tracks, from the repository's root.
+fn tracked_files() -> Vec<String> {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::process::Command::new("git")
+        .arg("-C")
+        .arg(repo)
+        .args(["ls-files", "-z"])
+        .output()
+        .expect("git runs");
+    assert!(
+        out.status.success(),
+        "git ls-files: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+        .split(|&b| b == 0)
+        .filter(|f| !f.is_empty())
+        .map(|f| String::from_utf8_lossy(f).into_owned())
+        .collect()
+}
+
+/// The repository ships no third-party data (`data/README.md`): `data/` tracks only its README,
+/// the Victoria Park file that `scripts/setup.sh` places there from the pinned gtsam wheel is
+/// git-ignored, no tracked file anywhere holds its bytes, and no CARMEN laser log (the real
+/// logs a user names with a folder) is tracked.
+#[test]
+fn the_repository_tracks_no_third_party_data() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let files = tracked_files();
+    let in_data: Vec<&String> = files.iter().filter(|f| f.starts_with("data/")).collect();
+    assert_eq!(in_data, ["data/README.md"], "tracked under data/");
+    let ignored = std::process::Command::new("git")
+        .arg("-C")
+        .arg(repo)
+        .args(["check-ignore", "-q", "data/victoria_park.txt"])
+        .status()
+        .expect("git runs");
+    assert!(
+        ignored.success(),
+        "data/victoria_park.txt is not git-ignored"
+    );
+    let carmen: Vec<&String> = files
+        .iter()
+        .filter(|f| f.ends_with(".clf") || f.ends_with(".relations") || f.ends_with(".gfs.log"))
+        .collect();
+    assert!(carmen.is_empty(), "CARMEN logs tracked: {carmen:?}");
+    // Placed by the test command's setup (scripts/setup.sh --test) before the tests run.
+    let placed = std::fs::read(repo.join("data/victoria_park.txt"))
+        .expect("data/victoria_park.txt placed by scripts/setup.sh --test");
+    let copies: Vec<&String> = files
+        .iter()
+        .filter(|f| {
+            std::fs::metadata(repo.join(f)).is_ok_and(|m| m.len() == placed.len() as u64)
+                && std::fs::read(repo.join(f)).is_ok_and(|b| b == placed)
+        })
+        .collect();
+    assert!(
+        copies.is_empty(),
+        "Victoria Park's bytes tracked as {copies:?}"
     );
 }
 

@@ -531,6 +531,7 @@ fn a_recorded_scenario_out_of_range_is_an_error_on_replay() {
         sensor: Default::default(),
         truth: Default::default(),
         encoders: Vec::new(),
+        description: None,
     });
     sink.finish(None).unwrap();
     let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));
@@ -814,6 +815,7 @@ fn forged_log(path: &Path, write: impl FnOnce(&mut McapSink)) {
         sensor: Default::default(),
         truth: Default::default(),
         encoders: Vec::new(),
+        description: None,
     });
     write(&mut sink);
     sink.finish(None).unwrap();
@@ -1109,6 +1111,7 @@ fn errors_stay_one_line_whole_and_short_whatever_they_echo() {
         sensor: Default::default(),
         truth: Default::default(),
         encoders: Vec::new(),
+        description: None,
     });
     sink.finish(None).unwrap();
     let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));

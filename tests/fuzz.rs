@@ -491,3 +491,195 @@ fn corrupt_logs_and_mutated_scenarios_end_cleanly_under_a_memory_limit() {
         "nothing ran to a summary"
     );
 }
+
+/// One combination of the settings that change the estimator's state or the robot's path.
+#[derive(Debug, Clone)]
+struct Combination {
+    mode: mjslam::scenario::SlamMode,
+    motion: mjslam::scenario::MotionMode,
+    linearization: mjslam::scenario::LinearizationMode,
+    features: Vec<mjslam::geometry::FeatureKind>,
+    association: mjslam::scenario::AssociationMode,
+    kind: mjslam::scenario::EstimatorKind,
+    correspondence: mjslam::scenario::Correspondence,
+    imu: bool,
+    rotating: bool,
+}
+
+/// What became of a combination: it ran (a finite summary), or it was refused in one line when
+/// the scenario was checked (`validate`) or when the mission was built from it.
+enum Outcome {
+    Ran,
+    Refused(String),
+    RefusedAtBuild(String),
+}
+
+/// The settings of `c` on `base`, checked, built and run for one simulated second.
+fn run_combination(
+    base: &LoadedScenario,
+    c: &Combination,
+    python: &Path,
+) -> Result<Outcome, String> {
+    use mjslam::scenario::{EstimatorKind, EstimatorSettings};
+    let mut s = base.clone();
+    s.scenario.duration = 1.0;
+    s.scenario.lidar.skew = c.rotating;
+    s.scenario.imu = c.imu.then(Default::default);
+    let slam = s.scenario.slam.as_mut().expect("mixed.toml has [slam]");
+    slam.mode = c.mode;
+    slam.motion = c.motion;
+    slam.linearization = c.linearization;
+    slam.features = c.features.clone();
+    slam.association = c.association;
+    slam.correspondence = c.correspondence;
+    let mut settings = EstimatorSettings::of(c.kind);
+    if c.kind == EstimatorKind::Process {
+        let script = common::repo().join("examples/estimators/odometry.py");
+        settings.command = Some(vec![
+            python.display().to_string(),
+            script.display().to_string(),
+        ]);
+    }
+    s.scenario.estimator = Some(settings);
+    let one_line = |e: String| {
+        if e.contains('\n') || e.len() >= 2000 {
+            Err(format!("not one line: {e}"))
+        } else {
+            Ok(e)
+        }
+    };
+    if let Err(e) = s.validate() {
+        return one_line(e.to_string()).map(Outcome::Refused);
+    }
+    let mut mission = match Mission::new(s) {
+        Ok(m) => m,
+        Err(e) => return one_line(format!("{e:#}")).map(Outcome::RefusedAtBuild),
+    };
+    let summary = mission
+        .run(&mut NoSink)
+        .map_err(|e| format!("accepted, then the run failed: {e:#}"))?;
+    let text = summary.to_string();
+    if text.contains("NaN") || text.contains("inf") {
+        return Err(format!("a non-finite summary: {text}"));
+    }
+    Ok(Outcome::Ran)
+}
+
+/// Every combination of the settings that change the estimator's state or the robot's path —
+/// `[slam]` mode, motion, linearization, features, association and correspondence, the
+/// estimator's kind, an IMU or none, a rotating lidar or not — either runs a short mission to a
+/// finite summary or is refused in one line before it starts; never a panic. (Found by mutating
+/// the shipped scenarios: `slippery.toml` with `mode = "localization"` panicked in the EKF, its
+/// gyro's states put in after the map's lines.) A process estimator is told none of the EKF's
+/// own settings (linearization, association), so it runs with their defaults only: 96 of its
+/// combinations, not 768. 2 400 combinations on `mixed.toml` (marks and lines), one simulated
+/// second each.
+#[test]
+fn every_combination_of_the_estimators_settings_runs_or_is_refused_in_one_line() {
+    use mjslam::geometry::FeatureKind::{Line, Point};
+    use mjslam::scenario::{
+        AssociationMode, Correspondence, EstimatorKind, LinearizationMode, MotionMode, SlamMode,
+    };
+    use rayon::prelude::*;
+    let base = common::scenario("mixed.toml");
+    let python = common::venv("python");
+    let mut all = Vec::new();
+    for mode in [SlamMode::Slam, SlamMode::Localization] {
+        for motion in [MotionMode::Encoders, MotionMode::EncodersGyro] {
+            for linearization in [
+                LinearizationMode::Standard,
+                LinearizationMode::Fej,
+                LinearizationMode::Oc,
+                LinearizationMode::Ideal,
+            ] {
+                for features in [vec![Point], vec![Line], vec![Point, Line]] {
+                    for association in [AssociationMode::Nn, AssociationMode::Jcbb] {
+                        for kind in [
+                            EstimatorKind::Ekf,
+                            EstimatorKind::Odometry,
+                            EstimatorKind::Fastslam,
+                            EstimatorKind::Process,
+                        ] {
+                            for correspondence in [Correspondence::Known, Correspondence::Unknown] {
+                                for imu in [false, true] {
+                                    for rotating in [false, true] {
+                                        all.push(Combination {
+                                            mode,
+                                            motion,
+                                            linearization,
+                                            features: features.clone(),
+                                            association,
+                                            kind,
+                                            correspondence,
+                                            imu,
+                                            rotating,
+                                        });
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let combinations: Vec<Combination> = all
+        .into_iter()
+        .filter(|c| {
+            c.kind != EstimatorKind::Process
+                || (c.linearization == LinearizationMode::Standard
+                    && c.association == AssociationMode::Nn)
+        })
+        .collect();
+    assert_eq!(combinations.len(), 2400);
+    let outcomes: Vec<(Combination, Result<Outcome, String>)> = combinations
+        .into_par_iter()
+        .map(|c| {
+            let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                run_combination(&base, &c, &python)
+            }))
+            .unwrap_or_else(|panic| {
+                let what = panic
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_owned()))
+                    .unwrap_or_default();
+                Err(format!("panicked: {what}"))
+            });
+            (c, outcome)
+        })
+        .collect();
+    let mut failed = Vec::new();
+    let (mut ran, mut refused, mut at_build) = (0, 0, 0);
+    let mut reasons = std::collections::BTreeMap::<String, usize>::new();
+    for (c, o) in &outcomes {
+        match o {
+            Ok(Outcome::Ran) => ran += 1,
+            Ok(Outcome::Refused(e)) => {
+                refused += 1;
+                *reasons.entry(e.clone()).or_default() += 1;
+            }
+            Ok(Outcome::RefusedAtBuild(e)) => {
+                at_build += 1;
+                *reasons.entry(format!("at build: {e}")).or_default() += 1;
+            }
+            Err(e) => failed.push(format!("{c:?}: {e}")),
+        }
+    }
+    eprintln!("{ran} ran, {refused} refused when checked, {at_build} refused when built");
+    for (r, n) in &reasons {
+        eprintln!("  {n:5} × {r}");
+    }
+    assert!(
+        failed.is_empty(),
+        "{} of {} combinations failed:\n{}",
+        failed.len(),
+        outcomes.len(),
+        failed.join("\n")
+    );
+    assert!(
+        ran > outcomes.len() / 4,
+        "only {ran} of {} ran",
+        outcomes.len()
+    );
+}

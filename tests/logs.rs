@@ -743,6 +743,29 @@ fn rewrite_odometry(
     json: bool,
     mut f: impl FnMut(&mut OdometryRecord),
 ) -> usize {
+    rewrite(src, dst, topics::ODOMETRY, json, |data| {
+        let mut rec = mjslam::log::proto::decode(data).unwrap();
+        f(&mut rec);
+        if json {
+            serde_json::to_vec(&rec).unwrap()
+        } else {
+            let mut b = Vec::new();
+            mjslam::log::proto::encode(&rec, &mut b);
+            b
+        }
+    })
+}
+
+/// `src`'s log with every message on `topic` passed through `f` and written back (on a `json`
+/// channel if `json`, else on the channel's own encoding and schema); everything else copied as
+/// it is. Returns how many were rewritten.
+fn rewrite(
+    src: &Path,
+    dst: &Path,
+    topic_to_rewrite: &str,
+    json: bool,
+    mut f: impl FnMut(&[u8]) -> Vec<u8>,
+) -> usize {
     let bytes = std::fs::read(src).unwrap();
     let file = std::io::BufWriter::new(std::fs::File::create(dst).unwrap());
     let mut w = mcap::Writer::new(file).unwrap();
@@ -751,12 +774,12 @@ fn rewrite_odometry(
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let topic = m.channel.topic.as_str();
-        let odometry = topic == topics::ODOMETRY;
+        let odometry = topic == topic_to_rewrite;
         let id = *channels.entry(m.channel.id).or_insert_with(|| {
             let schema = m.channel.schema.as_ref().unwrap();
             let (encoding, schema_id) = if odometry && json {
                 let data = br#"{"type":"object"}"#;
-                let id = w.add_schema("mjslam.OdometryRecord", "jsonschema", data);
+                let id = w.add_schema(&schema.name, "jsonschema", data);
                 ("json", id.unwrap())
             } else {
                 let id = w.add_schema(&schema.name, &schema.encoding, &schema.data);
@@ -767,15 +790,7 @@ fn rewrite_odometry(
         });
         let data = if odometry {
             rewritten += 1;
-            let mut rec = mjslam::log::proto::decode(&m.data).unwrap();
-            f(&mut rec);
-            if json {
-                serde_json::to_vec(&rec).unwrap()
-            } else {
-                let mut b = Vec::new();
-                mjslam::log::proto::encode(&rec, &mut b);
-                b
-            }
+            f(&m.data)
         } else {
             m.data.to_vec()
         };
@@ -1132,5 +1147,200 @@ fn rrd_grows_linearly_with_the_mission() {
     assert!(
         t2 > 1.2 * t,
         "the longer run must hold more: {t} B vs {t2} B"
+    );
+}
+
+/// `src`'s log with its `/run/start` record passed through `f` (as JSON) and written back.
+fn rewrite_start(src: &Path, dst: &Path, mut f: impl FnMut(&mut Value)) {
+    let n = rewrite(src, dst, topics::RUN_START, false, |data| {
+        let mut v: Value = serde_json::from_slice(data).unwrap();
+        f(&mut v);
+        serde_json::to_vec(&v).unwrap()
+    });
+    assert_eq!(n, 1);
+}
+
+/// `mjslam ARGS…` with `dir` as the working directory.
+fn mjslam_in(dir: &Path, args: &[&std::ffi::OsStr]) -> std::process::Output {
+    common::mjslam()
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+/// A log is data: a log whose recorded scenario names a process estimator (here crafted to
+/// `sh -c 'touch MARKER'`) is not replayed by running that command. Without a flag the replay
+/// exits 1 with one line that shows the command and names the flag; with `--estimator-cmd` the
+/// given command runs instead, and with `--estimator ekf` the built-in one, which (the log's
+/// steps being the EKF's) is the recorded estimate bit for bit. The marker never appears.
+#[test]
+fn a_replay_runs_no_command_named_by_the_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    run_logged("two_rows.toml", 10.0, &path, None);
+    let marker = dir.path().join("MARKER");
+    let crafted = dir.path().join("crafted.mcap");
+    let touch = format!("touch {}", marker.display());
+    rewrite_start(&path, &crafted, |start| {
+        let mut scenario: toml::Table =
+            toml::from_str(start["scenario_toml"].as_str().unwrap()).unwrap();
+        let mut estimator = toml::Table::new();
+        estimator.insert("kind".into(), "process".into());
+        estimator.insert(
+            "command".into(),
+            toml::Value::Array(vec!["sh".into(), "-c".into(), touch.clone().into()]),
+        );
+        scenario.insert("estimator".into(), toml::Value::Table(estimator));
+        start["scenario_toml"] = Value::String(toml::to_string(&scenario).unwrap());
+    });
+    let repo = common::repo();
+    let o = mjslam_in(&repo, &["replay".as_ref(), crafted.as_os_str()]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert_eq!(
+        stderr,
+        format!(
+            "error: {}: the run's estimator was the process `sh -c 'touch {}'`; a replay runs no \
+             command named by a log: give the command to run with --estimator-cmd COMMAND (or a \
+             built-in estimator with --estimator)\n",
+            crafted.display(),
+            marker.display()
+        )
+    );
+    assert!(!marker.exists(), "the log's command ran");
+
+    let python = common::venv("python");
+    let odometry = format!(
+        "{} {}",
+        python.display(),
+        repo.join("examples/estimators/odometry.py").display()
+    );
+    let o = mjslam_in(
+        &repo,
+        &[
+            "replay".as_ref(),
+            crafted.as_os_str(),
+            "--estimator-cmd".as_ref(),
+            odometry.as_ref(),
+        ],
+    );
+    let out = common::assert_ok(&o);
+    assert!(out.contains("estimator            odometry.py"), "{out}");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains(&format!(
+            "replay: the estimator is the process `{odometry}` (from --estimator-cmd)"
+        )),
+        "{stderr}"
+    );
+    let o = mjslam_in(
+        &repo,
+        &[
+            "replay".as_ref(),
+            crafted.as_os_str(),
+            "--estimator".as_ref(),
+            "ekf".as_ref(),
+        ],
+    );
+    let out = common::assert_ok(&o);
+    assert!(
+        out.contains("the estimate is the recorded one, bit for bit"),
+        "{out}"
+    );
+    assert!(!marker.exists(), "the log's command ran");
+}
+
+/// A log holds what its replay needs: logs of two_rows (the EKF), slippery (the EKF fusing the
+/// gyro, told the IMU and the robot's track), two_rows with FastSLAM and with a process
+/// estimator, each copied alone into an empty folder and replayed with that folder as the
+/// working directory, are the recorded estimate bit for bit. A log written before the
+/// description was recorded (its `/run/start` without it) still replays where its URDF is
+/// found, saying so in one line, and elsewhere fails in one line naming the URDF.
+#[test]
+fn a_log_copied_alone_replays_bit_for_bit_from_any_folder() {
+    let repo = common::repo();
+    let python = common::venv("python");
+    let odometry = format!(
+        "{} {}",
+        python.display(),
+        repo.join("examples/estimators/odometry.py").display()
+    );
+    let runs: [(&str, &[&str], &[&str]); 4] = [
+        ("scenarios/two_rows.toml", &[], &[]),
+        ("scenarios/slippery.toml", &[], &[]),
+        ("scenarios/two_rows.toml", &["--estimator", "fastslam"], &[]),
+        (
+            "scenarios/two_rows.toml",
+            &["--estimator-cmd", &odometry],
+            &["--estimator-cmd", &odometry],
+        ),
+    ];
+    let made = tempfile::tempdir().unwrap();
+    for (k, (scenario, run_args, replay_args)) in runs.iter().enumerate() {
+        let log = made.path().join(format!("run{k}.mcap"));
+        common::assert_ok(
+            &common::mjslam()
+                .args(["run", scenario, "--duration", "15", "--mcap"])
+                .arg(&log)
+                .args(*run_args)
+                .current_dir(&repo)
+                .output()
+                .unwrap(),
+        );
+        let alone = tempfile::tempdir().unwrap();
+        std::fs::copy(&log, alone.path().join("copy.mcap")).unwrap();
+        let o = common::mjslam()
+            .args(["replay", "copy.mcap"])
+            .args(*replay_args)
+            .current_dir(alone.path())
+            .output()
+            .unwrap();
+        let out = common::assert_ok(&o);
+        assert!(
+            out.contains("the estimate is the recorded one, bit for bit"),
+            "{scenario} {run_args:?}: {out}"
+        );
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!stderr.contains("warning"), "{scenario}: {stderr}");
+    }
+
+    // slippery's log as it was written before 2026-12-25: no description in its start.
+    let old = made.path().join("old.mcap");
+    rewrite_start(&made.path().join("run1.mcap"), &old, |start| {
+        start
+            .as_object_mut()
+            .unwrap()
+            .remove("description")
+            .unwrap();
+    });
+    let o = mjslam_in(&repo, &["replay".as_ref(), old.as_os_str()]);
+    let out = common::assert_ok(&o);
+    assert!(
+        out.contains("the estimate is the recorded one, bit for bit"),
+        "{out}"
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let notes: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("warning"))
+        .collect();
+    assert_eq!(
+        notes,
+        [format!(
+            "warning: {}: a log written before logs recorded the robot's description \
+             (2026-12-25): the robot read from scenarios/../models/diffbot.urdf",
+            old.display()
+        )]
+    );
+    let elsewhere = tempfile::tempdir().unwrap();
+    let o = mjslam_in(elsewhere.path(), &["replay".as_ref(), old.as_os_str()]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("a log written before logs recorded the robot's description")
+            && stderr.contains("scenarios/../models/diffbot.urdf"),
+        "{stderr}"
     );
 }

@@ -70,11 +70,19 @@ fn an_estimator_that_cannot_start_is_named() {
     let (o, _) = run_with("no-such-estimator-anywhere --x", &[], dir.path());
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
-    assert!(
-        stderr.contains("estimator `no-such-estimator-anywhere --x`: could not start it"),
+    // The command the run starts, said before it starts it; then the error, in one line.
+    let lines: Vec<&str> = stderr.trim().lines().collect();
+    assert_eq!(
+        lines[0],
+        "run: the estimator is the process `no-such-estimator-anywhere --x` (from --estimator-cmd)",
         "{stderr}"
     );
-    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert_eq!(lines.len(), 2, "{stderr}");
+    assert!(
+        lines[1].starts_with("error: ")
+            && lines[1].contains("estimator `no-such-estimator-anywhere --x`: could not start it"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -447,26 +455,51 @@ fn isam2_in_the_loop_is_no_worse_than_the_ekf_in_a_five_estimator_report() {
     );
 }
 
-/// `replay LOG` of a run with a process estimator runs the recorded command again and gives
-/// the closed-loop run's estimate bit for bit (the estimator is deterministic); `replay LOG
-/// --estimator-cmd …` runs another one on the recorded run.
+/// `replay LOG` of a run with a process estimator runs no command the log names: it fails in
+/// one line that shows the recorded command. `run` said which command it started, and `replay
+/// LOG --estimator-cmd` with the same command gives the closed-loop run's estimate bit for bit
+/// (the estimator is deterministic); with another command, that one's estimate on the recorded
+/// run.
 #[test]
 fn a_process_estimators_run_replays_to_the_bit_and_takes_another_estimator() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("run.mcap");
     let python = common::venv("python");
     let cmd = format!("{} examples/estimators/ekf_marks.py", python.display());
-    common::assert_ok(
-        &common::mjslam()
-            .args(["run", "scenarios/two_rows.toml", "--duration", "30"])
-            .args(["--estimator-cmd", &cmd, "--mcap"])
-            .arg(&log)
-            .current_dir(common::repo())
-            .output()
-            .unwrap(),
+    let run = common::mjslam()
+        .args(["run", "scenarios/two_rows.toml", "--duration", "30"])
+        .args(["--estimator-cmd", &cmd, "--mcap"])
+        .arg(&log)
+        .current_dir(common::repo())
+        .output()
+        .unwrap();
+    common::assert_ok(&run);
+    let said = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        said.contains(&format!(
+            "run: the estimator is the process `{cmd}` (from --estimator-cmd)"
+        )),
+        "{said}"
+    );
+    let refused = common::mjslam()
+        .arg("replay")
+        .arg(&log)
+        .current_dir(common::repo())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{stderr}");
+    assert_eq!(
+        stderr,
+        format!(
+            "error: {}: the run's estimator was the process `{cmd}`; a replay runs no command \
+             named by a log: give the command to run with --estimator-cmd COMMAND (or a \
+             built-in estimator with --estimator)\n",
+            log.display()
+        )
     );
     let replay = |extra: &[&str]| common::replay(&log, extra);
-    let same = replay(&[]);
+    let same = replay(&["--estimator-cmd", &cmd]);
     assert!(
         same.contains("the estimate is the recorded one, bit for bit"),
         "{same}"

@@ -363,6 +363,7 @@ fn odometry_stamped_back_in_time_is_a_one_line_error() {
         sensor: Pose2::default(),
         truth: Default::default(),
         encoders: Vec::new(),
+        description: None,
     });
     for ns in [0, 20_000_000, 10_000_000] {
         sink.odometry(ns, None, &Pose2::default());

@@ -428,6 +428,8 @@ struct RunStartSchema {
     start: Pose2,
     sensor: Pose2,
     truth: serde_json::Value,
+    encoders: Vec<(String, u32)>,
+    description: Option<crate::seam::Description>,
 }
 
 fn timestamp(ns: u64) -> fg::Timestamp {

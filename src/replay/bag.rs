@@ -137,6 +137,9 @@ pub fn replay(
                 let est = match &mut est {
                     Some(est) => est,
                     None => {
+                        // What the robot's software is told (the IMU's figures for the
+                        // gyro's fusion), from the scenario.
+                        let description = crate::estimator::describe(s, robot.belief(), sensor);
                         sink.start(&RunStart {
                             scenario_toml: scenario.resolved_toml()?,
                             scenario_path: scenario.path.display().to_string(),
@@ -144,10 +147,8 @@ pub fn replay(
                             sensor,
                             truth: TrueMap::default(),
                             encoders: Vec::new(),
+                            description: Some(description.clone()),
                         });
-                        // What the robot's software is told (the IMU's figures for the
-                        // gyro's fusion), from the scenario.
-                        let description = crate::estimator::describe(s, robot.belief(), sensor);
                         est.insert(
                             Estimator::of_kind(
                                 &crate::scenario::EstimatorSettings::default(),

@@ -194,6 +194,8 @@ struct Replayer<'a> {
     /// Scans with marks and with lines in the log.
     mark_scans: usize,
     line_scans: usize,
+    /// What the user should know about the replay itself (beside the log's own notes).
+    notes: Vec<String>,
 }
 
 impl Replayer<'_> {
@@ -201,6 +203,19 @@ impl Replayer<'_> {
     /// ones).
     fn start(&mut self, start: Start, sink: &mut dyn Sink) -> Result<()> {
         let Start { run, scenario } = start;
+        // A log is data: a replay runs no program it names (only one the user gives).
+        if self.with.estimator.is_none()
+            && let Some(e) = &scenario.estimator
+            && e.kind == crate::scenario::EstimatorKind::Process
+        {
+            bail!(
+                "{}: the run's estimator was the process {}; a replay runs no command named by \
+                 a log: give the command to run with --estimator-cmd COMMAND (or a built-in \
+                 estimator with --estimator)",
+                self.path.display(),
+                e.shown_command()
+            );
+        }
         let mut s = scenario.clone();
         if let Some(slam) = self.with.slam {
             s.slam = Some(slam.clone());
@@ -220,29 +235,7 @@ impl Replayer<'_> {
             ),
         };
         let settings = s.estimator.clone().unwrap_or_default();
-        // A process estimator is told what the robot's software knows: the robot from the
-        // run's URDF (where the recorded scenario names it), the rest from the log.
-        // What the robot's software is told: a process estimator is, and the EKF fusing the
-        // gyro needs the IMU's figures and the robot's track.
-        let told = settings.kind == crate::scenario::EstimatorKind::Process
-            || (settings.kind == crate::scenario::EstimatorKind::Ekf
-                && cfg.motion == crate::scenario::MotionMode::EncodersGyro);
-        let description = if told {
-            let base = Path::new(&run.scenario_path)
-                .parent()
-                .unwrap_or(Path::new("."));
-            let urdf = base.join(&s.robot);
-            let robot = crate::robot::RobotDescription::load(&urdf).map_err(|e| {
-                anyhow::anyhow!(
-                    "{}: the estimator is told the robot's URDF, and the run's cannot be read: \
-                     {e}",
-                    self.path.display()
-                )
-            })?;
-            Some(crate::estimator::describe(&s, robot.belief(), run.sensor))
-        } else {
-            None
-        };
+        let description = self.description(&run, &s, &settings, &cfg)?;
         let mut est = Estimator::of_kind(
             &settings,
             s.seed,
@@ -261,10 +254,61 @@ impl Replayer<'_> {
         let scenario_toml = s.to_toml(self.path)?;
         sink.start(&RunStart {
             scenario_toml,
+            description,
             ..run
         });
         self.scenario = Some(scenario);
         Ok(())
+    }
+
+    /// What the replayed estimator is told: the description the log recorded (with the
+    /// replay's settings, when they replace the recorded ones: its features and grants). A log
+    /// written before the description was recorded (2026-12-25) has none: then the robot is read
+    /// from the URDF the recorded scenario names, where it is found, when the estimator needs it
+    /// (a process, or the EKF fusing the gyro), and a note says so.
+    fn description(
+        &mut self,
+        run: &RunStart,
+        s: &Scenario,
+        settings: &crate::scenario::EstimatorSettings,
+        cfg: &SlamSettings,
+    ) -> Result<Option<crate::seam::Description>> {
+        if let Some(recorded) = &run.description {
+            let replaced = self.with.slam.is_some() || self.with.estimator.is_some();
+            return Ok(Some(if replaced {
+                crate::estimator::describe(s, recorded.robot.clone(), recorded.lidar.mount)
+            } else {
+                recorded.clone()
+            }));
+        }
+        let told = settings.kind == crate::scenario::EstimatorKind::Process
+            || (settings.kind == crate::scenario::EstimatorKind::Ekf
+                && cfg.motion == crate::scenario::MotionMode::EncodersGyro);
+        if !told {
+            return Ok(None);
+        }
+        let base = Path::new(&run.scenario_path)
+            .parent()
+            .unwrap_or(Path::new("."));
+        let urdf = base.join(&s.robot);
+        let robot = crate::robot::RobotDescription::load(&urdf).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: a log written before logs recorded the robot's description (2026-12-25); \
+                 its estimator is told the robot's URDF, and the run's cannot be read: {e}",
+                self.path.display()
+            )
+        })?;
+        self.notes.push(format!(
+            "{}: a log written before logs recorded the robot's description (2026-12-25): the \
+             robot read from {}",
+            self.path.display(),
+            urdf.display()
+        ));
+        Ok(Some(crate::estimator::describe(
+            s,
+            robot.belief(),
+            run.sensor,
+        )))
     }
 
     /// One record after the start, in the order it was written; `at` names its place.
@@ -425,6 +469,7 @@ fn replay_records<R: std::io::Read>(
         end: None,
         mark_scans: 0,
         line_scans: 0,
+        notes: Vec::new(),
     };
     let mut interrupted = false;
     loop {
@@ -438,7 +483,8 @@ fn replay_records<R: std::io::Read>(
         }
     }
     let end = r.run_end(interrupted, log.last_ns());
-    let mut notes = log.notes();
+    let mut notes = std::mem::take(&mut r.notes);
+    notes.extend(log.notes());
     notes.extend(r.unused_features());
     let (Some(est), Some(scenario)) = (r.est.take(), r.scenario.take()) else {
         bail!(

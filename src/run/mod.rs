@@ -223,6 +223,12 @@ pub struct RunStart {
     /// `/joint_states`; empty in logs written before it was recorded).
     #[serde(default)]
     pub encoders: Vec<(String, u32)>,
+    /// What the estimator was told before the first message ([`crate::seam::Description`]:
+    /// the robot's nominal figures from its URDF, the sensors, the IMU), so that a replay needs
+    /// nothing but the log. `None` in logs written before it was recorded (2026-12-25), and in
+    /// a run without a `[slam]` table.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<crate::seam::Description>,
 }
 
 /// How a run ended (what a log keeps of it; the estimator's part is the [`Record`]).

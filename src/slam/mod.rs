@@ -164,10 +164,11 @@ impl Slam {
         }
     }
 
-    /// EKF localization: the same filter with the map fixed to `map` (zero covariance, never
-    /// grown).
-    pub fn localization(start: Pose2, params: Params, map: &[MapLine]) -> Self {
-        let mut slam = Self::new(start, params);
+    /// EKF localization from here on: the same filter with the map fixed to `map` (zero
+    /// covariance, never grown), put in after any motion-model states
+    /// ([`Self::add_motion_states`]), which go in before the first feature.
+    pub fn localize_on(&mut self, map: &[MapLine]) {
+        let slam = self;
         slam.localization = true;
         for l in map {
             let i = slam.ekf.augment(
@@ -185,7 +186,6 @@ impl Slam {
             slam.ekf.set_observations(i, u32::MAX);
             slam.ekf.touch(i, 0, Some(l.extent));
         }
-        slam
     }
 
     /// New features refused so far because the state would have outgrown [`MAX_STATE`].
