@@ -333,6 +333,41 @@ impl RobotDescription {
     }
 }
 
+/// That a robot as an estimator was told it (read from a log, not a URDF) has numbers a URDF
+/// could have given ([`WHEEL_RADIUS`], [`TRACK`], [`TICKS_PER_REVOLUTION`]): the field that is
+/// not, what was expected and what was found, otherwise.
+pub fn check_belief(robot: &crate::seam::RobotBelief) -> Result<(), String> {
+    let between = |what: &str, v: f64, (lo, hi): (f64, f64)| {
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(format!(
+                "robot.{what}: expected a number in [{lo}, {hi}] m, found {v:?}"
+            ))
+        }
+    };
+    for (side, r) in ["left", "right"].iter().zip(robot.wheel_radius) {
+        between(&format!("wheel_radius ({side})"), r, WHEEL_RADIUS)?;
+    }
+    between("track", robot.track, TRACK)?;
+    let (lo, hi) = TICKS_PER_REVOLUTION;
+    for (side, t) in ["left", "right"].iter().zip(robot.ticks_per_revolution) {
+        if !(lo..=hi).contains(&t) {
+            return Err(format!(
+                "robot.ticks_per_revolution ({side}): expected a whole number in [{lo}, {hi}], \
+                 found {t}"
+            ));
+        }
+    }
+    if robot.name.chars().count() > 200 {
+        return Err(format!(
+            "robot.name: expected at most 200 characters, found {}",
+            robot.name.chars().count()
+        ));
+    }
+    Ok(())
+}
+
 /// The wheel radius range, m: what the contacts at the physics step and the encoders' tick
 /// counts can carry (a 1e-300 m wheel turns its ticks into numbers beyond any counter).
 pub const WHEEL_RADIUS: (f64, f64) = (0.005, 1.0);

@@ -1256,7 +1256,8 @@ fn a_replay_runs_no_command_named_by_the_log() {
 /// estimator, each copied alone into an empty folder and replayed with that folder as the
 /// working directory, are the recorded estimate bit for bit. A log written before the
 /// description was recorded (its `/run/start` without it) still replays where its URDF is
-/// found, saying so in one line, and elsewhere fails in one line naming the URDF.
+/// found, saying so in one line, and elsewhere fails in one line naming the URDF. A recorded
+/// robot outside a URDF's ranges is refused in one line.
 #[test]
 fn a_log_copied_alone_replays_bit_for_bit_from_any_folder() {
     let repo = common::repo();
@@ -1342,5 +1343,21 @@ fn a_log_copied_alone_replays_bit_for_bit_from_any_folder() {
         stderr.contains("a log written before logs recorded the robot's description")
             && stderr.contains("scenarios/../models/diffbot.urdf"),
         "{stderr}"
+    );
+
+    // The recorded robot is checked as a URDF's would be: a crafted track is one line.
+    let crafted = made.path().join("crafted.mcap");
+    rewrite_start(&made.path().join("run1.mcap"), &crafted, |start| {
+        start["description"]["robot"]["track"] = serde_json::json!(1e308);
+    });
+    let o = mjslam_in(elsewhere.path(), &["replay".as_ref(), crafted.as_os_str()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        format!(
+            "error: {}: the /run/start record's description: robot.track: expected a number in \
+             [0.02, 5] m, found 1e308\n",
+            crafted.display()
+        )
     );
 }

@@ -261,8 +261,9 @@ impl Replayer<'_> {
         Ok(())
     }
 
-    /// What the replayed estimator is told: the description the log recorded (with the
-    /// replay's settings, when they replace the recorded ones: its features and grants). A log
+    /// What the replayed estimator is told: the robot the log's description recorded, the rest
+    /// from the recorded scenario (with the replay's settings, when they replace the recorded
+    /// ones: its features and grants). A log
     /// written before the description was recorded (2026-12-25) has none: then the robot is read
     /// from the URDF the recorded scenario names, where it is found, when the estimator needs it
     /// (a process, or the EKF fusing the gyro), and a note says so.
@@ -274,12 +275,22 @@ impl Replayer<'_> {
         cfg: &SlamSettings,
     ) -> Result<Option<crate::seam::Description>> {
         if let Some(recorded) = &run.description {
-            let replaced = self.with.slam.is_some() || self.with.estimator.is_some();
-            return Ok(Some(if replaced {
-                crate::estimator::describe(s, recorded.robot.clone(), recorded.lidar.mount)
-            } else {
-                recorded.clone()
-            }));
+            // Rebuilt from the recorded scenario (checked like any scenario) and the recorded
+            // robot (checked against a URDF's ranges here): for the recorded settings the very
+            // description the run's estimator was told, and nothing a crafted log could put in
+            // beside them.
+            crate::robot::check_belief(&recorded.robot).map_err(|e| {
+                anyhow::anyhow!(
+                    "{}: the {} record's description: {e}",
+                    self.path.display(),
+                    topics::RUN_START
+                )
+            })?;
+            return Ok(Some(crate::estimator::describe(
+                s,
+                recorded.robot.clone(),
+                run.sensor,
+            )));
         }
         let told = settings.kind == crate::scenario::EstimatorKind::Process
             || (settings.kind == crate::scenario::EstimatorKind::Ekf
