@@ -91,7 +91,7 @@ fn scan_of(slam: &Slam, lines: &[Vector2<f64>], stamp_ns: u64) -> LineScan {
 
 #[divan::bench(args = [50, 200], sample_count = 30)]
 fn slam_line_step(bencher: divan::Bencher, n: usize) {
-    let mut slam = Slam::new(Pose2::default(), mjslam::estimator::params(&slam_cfg()));
+    let mut slam = Slam::new(Pose2::default(), mjslam::harness::params(&slam_cfg()));
     let all: Vec<Vector2<f64>> = (0..n).map(|k| world_line(k, n)).collect();
     for (t, chunk) in all.chunks(10).enumerate() {
         let scan = scan_of(&slam, chunk, t as u64 * 100_000_000);

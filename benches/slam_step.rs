@@ -27,7 +27,7 @@ fn params() -> Params {
     Params {
         points: gates,
         lines: gates,
-        ..mjslam::estimator::params(&Default::default())
+        ..mjslam::harness::params(&Default::default())
     }
 }
 

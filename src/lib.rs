@@ -5,7 +5,7 @@
 //! `perception` finds marks and lines in the scans (its `perception::front` end is every
 //! route's); an estimator behind the [`seam`] (the EKF SLAM, `slam`, FastSLAM, dead reckoning, yours in
 //! Rust, or one in a child process speaking the [`protocol`], [`process`])
-//! estimates pose and map from those messages alone, fed and scored by the [`estimator`]; [`mission`] runs the loop a [`scenario`] describes, handing everything to
+//! estimates pose and map from those messages alone, fed and scored by the [`harness`]; [`mission`] runs the loop a [`scenario`] describes, handing everything to
 //! the [`run`]'s sinks ([`log`]: MCAP, rerun); [`replay`] feeds the estimator from a recording
 //! instead ([`source`]: a ROS 2 bag, a dataset; or an mjslam MCAP log); [`eval`] scores a run's
 //! [`run::Record`] against the simulator's [`truth`]; [`outputs`] writes a run's files.
@@ -46,9 +46,9 @@ macro_rules! internal {
 // The library's surface: what a user of the testbed needs to load a scenario, run a mission or
 // a replay, receive its messages (`run::Sink`), and score and write the results.
 pub mod estimate;
-pub mod estimator;
 pub mod eval;
 pub mod geometry;
+pub mod harness;
 pub mod inertial;
 pub mod log;
 pub mod mission;
@@ -75,9 +75,10 @@ internal! { pub mod sim; }
 internal! { pub mod slam; }
 
 pub use estimate::Step;
-pub use estimator::Estimator;
 pub use geometry::{FeatureKind, Pose2};
+pub use harness::Harness;
 pub use mission::Mission;
 pub use run::{NoSink, Record, RunEnd, RunStart, Sink, Summary, Tee};
 pub use scenario::{LoadedScenario, Scenario};
+pub use seam::Estimator;
 pub use truth::{GroundTruth, ObservationTruth, TrueMap};

@@ -16,8 +16,8 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 
 use crate::control::{Drive, Follower};
-use crate::estimator::{Estimator, StepError};
 use crate::geometry::{FeatureKind, Pose2};
+use crate::harness::{Harness, StepError};
 use crate::hw::encoders::Encoders;
 use crate::hw::imu::Imu;
 use crate::hw::lidar::Lidar;
@@ -106,7 +106,7 @@ pub struct Mission {
     front: FrontEnd,
     /// The world's true map, and the labels of detections (for scoring and logs only).
     labeller: Labeller,
-    estimator: Option<Estimator>,
+    estimator: Option<Harness>,
     follower: Follower,
     /// The lidar in the robot frame.
     sensor: Pose2,
@@ -206,27 +206,14 @@ impl Mission {
             (None, _) => None,
             (Some(cfg), Some((name, make))) => {
                 let est = make(&describe(s, &robot, sensor));
-                Some(Estimator::custom(
-                    est,
-                    name,
-                    cfg,
-                    start,
-                    labeller.true_map(),
-                ))
+                Some(Harness::custom(est, name, cfg, start, labeller.true_map()))
             }
             (Some(cfg), None) => {
                 let settings = s.estimator.clone().unwrap_or_default();
                 let d = describe(s, &robot, sensor);
                 Some(
-                    Estimator::of_kind(
-                        &settings,
-                        s.seed,
-                        start,
-                        cfg,
-                        labeller.true_map(),
-                        Some(&d),
-                    )
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", scenario.path.display()))?,
+                    Harness::of_kind(&settings, s.seed, start, cfg, labeller.true_map(), Some(&d))
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", scenario.path.display()))?,
                 )
             }
         };
@@ -392,8 +379,8 @@ impl Mission {
             step_time: self
                 .estimator
                 .as_ref()
-                .map_or_else(Vec::new, Estimator::step_time),
-            slam: self.estimator.take().map(Estimator::finish),
+                .map_or_else(Vec::new, Harness::step_time),
+            slam: self.estimator.take().map(Harness::finish),
         })
     }
 
@@ -626,7 +613,7 @@ impl Mission {
             PoseSource::Slam => self
                 .estimator
                 .as_ref()
-                .map_or_else(|| self.odometry.pose(), Estimator::pose),
+                .map_or_else(|| self.odometry.pose(), Harness::pose),
         };
         let cmd = self.follower.command(pose, dt);
         self.world.set_command(cmd);
@@ -711,7 +698,7 @@ fn describe(
     robot: &RobotDescription,
     mount: Pose2,
 ) -> seam::Description {
-    crate::estimator::describe(s, robot.belief(), mount)
+    crate::harness::describe(s, robot.belief(), mount)
 }
 
 #[cfg(test)]

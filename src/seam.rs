@@ -6,7 +6,7 @@
 //! gives back its pose (with its covariance if it has one), its map, and for each observation
 //! the decision it took. No ground truth crosses the seam: nothing in this module's types
 //! holds the simulator's truth (`tests/architecture.rs` checks that this module uses only
-//! `geometry`, `msg` and `estimate`). The testbed (`crate::estimator::Estimator`) scores the
+//! `geometry`, `msg` and `estimate`). The testbed (`crate::harness::Harness`) scores the
 //! outputs against the truth, measures the step time, and hands everything to the run's sinks.
 //!
 //! An estimator that needs the truth to work (the EKF's "ideal" linearization, a reference,

@@ -33,8 +33,9 @@ const ALLOWED: &[(&str, &[&str])] = &[
         "process",
         &["geometry", "msg", "estimate", "seam", "protocol"],
     ),
+    // The harness: the bench an estimator sits on (builds, feeds, scores and times it).
     (
-        "estimator",
+        "harness",
         &[
             "geometry", "inertial", "slam", "msg", "truth", "estimate", "run", "scenario", "seam",
             "process",
@@ -59,7 +60,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "sim",
             "hw",
             "perception",
-            "estimator",
+            "harness",
             "seam",
             "process",
             "control",
@@ -90,7 +91,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "hw",
             "perception",
             "slam",
-            "estimator",
+            "harness",
             "source",
             "log",
             "eval",
@@ -324,23 +325,8 @@ fn the_repository_tracks_no_third_party_data() {
 /// The library's surface: the modules `lib.rs` documents. The others are `#[doc(hidden)]`,
 /// public for the tests only.
 const SURFACE: &[&str] = &[
-    "estimate",
-    "estimator",
-    "eval",
-    "geometry",
-    "inertial",
-    "log",
-    "mission",
-    "msg",
-    "outputs",
-    "process",
-    "protocol",
-    "replay",
-    "run",
-    "scenario",
-    "seam",
-    "source",
-    "truth",
+    "estimate", "eval", "geometry", "harness", "inertial", "log", "mission", "msg", "outputs",
+    "process", "protocol", "replay", "run", "scenario", "seam", "source", "truth",
 ];
 
 /// The modules `lib.rs` declares, each with whether it is an inner one: declared through
@@ -437,7 +423,7 @@ fn no_truth_type_is_reachable_from_the_estimator_seam() {
         }
         i += 1;
     }
-    for forbidden in ["truth", "sim", "run", "eval", "mission", "estimator", "log"] {
+    for forbidden in ["truth", "sim", "run", "eval", "mission", "harness", "log"] {
         assert!(
             !reach.contains(&forbidden),
             "the seam reaches `{forbidden}`: {reach:?}"

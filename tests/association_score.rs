@@ -4,8 +4,8 @@
 
 use std::collections::BTreeMap;
 
-use mjslam::estimator::Estimator;
 use mjslam::geometry::Pose2;
+use mjslam::harness::Harness;
 use mjslam::msg::{PointObs, PointScan};
 use mjslam::run::NoSink;
 use mjslam::scenario::SlamSettings;
@@ -29,7 +29,7 @@ fn swapped_ids_are_false_positives_and_a_second_feature_a_duplicate() {
         marks: BTreeMap::from([("A".into(), [2.0, 0.0]), ("B".into(), [0.0, 2.0])]),
         lines: Vec::new(),
     };
-    let mut est = Estimator::new(Pose2::default(), &SlamSettings::default(), &truth);
+    let mut est = Harness::new(Pose2::default(), &SlamSettings::default(), &truth);
     let a = (2.0, 0.0);
     let b = (2.0, std::f64::consts::FRAC_PI_2);
     let mut step = |k: u64, ids: [(&str, (f64, f64), Option<&str>); 2]| {
@@ -72,7 +72,7 @@ fn a_dropped_observation_of_a_mapped_mark_is_missed() {
         correspondence: mjslam::scenario::Correspondence::Unknown,
         ..SlamSettings::default()
     };
-    let mut est = Estimator::new(Pose2::default(), &cfg, &truth);
+    let mut est = Harness::new(Pose2::default(), &cfg, &truth);
     // Seen at 2 m, then at 2.05 m: D² = 0.05² / (2 · 0.01²) = 12.5, between the gates
     // (9.21 and 18.4): dropped, although A is mapped and confirmed.
     for (k, range) in [(0u64, 2.0), (1, 2.0), (2, 2.05)] {
@@ -117,7 +117,7 @@ fn landmark_nees(runs: u64, reported: f64) -> Vec<f64> {
         // One independent stream per run, seeded by the run's index.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(run);
         let (nr, nb) = (Normal::new(0.0, sr).unwrap(), Normal::new(0.0, sb).unwrap());
-        let mut est = Estimator::new(Pose2::default(), &SlamSettings::default(), &truth);
+        let mut est = Harness::new(Pose2::default(), &SlamSettings::default(), &truth);
         for k in 0..10u64 {
             let stamp_ns = k * 100_000_000;
             est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default())
@@ -175,7 +175,7 @@ fn a_new_id_seen_twice_in_one_scan_makes_one_feature_that_later_scans_update() {
         marks: BTreeMap::from([("A".into(), [2.0, 0.0])]),
         lines: Vec::new(),
     };
-    let mut est = Estimator::new(Pose2::default(), &SlamSettings::default(), &truth);
+    let mut est = Harness::new(Pose2::default(), &SlamSettings::default(), &truth);
     for k in 0..3u64 {
         let stamp_ns = k * 100_000_000;
         est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default())

@@ -1021,7 +1021,7 @@ fn a_map_that_would_outgrow_the_state_bound_stops_there_and_counts_what_it_dropp
     use mjslam::msg::limits::MAX_STATE;
     let mut cfg = common::scenario("two_rows.toml").scenario.slam.unwrap();
     cfg.min_observations = 1;
-    let mut slam = mjslam::slam::Slam::new(Default::default(), mjslam::estimator::params(&cfg));
+    let mut slam = mjslam::slam::Slam::new(Default::default(), mjslam::harness::params(&cfg));
     let per_scan = 1000;
     let scans = 5;
     for s in 0..scans {

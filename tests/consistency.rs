@@ -27,7 +27,7 @@ fn params(linearization: Linearization) -> Params {
         points: gates,
         lines: gates,
         linearization,
-        ..mjslam::estimator::params(&Default::default())
+        ..mjslam::harness::params(&Default::default())
     }
 }
 

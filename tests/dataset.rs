@@ -11,7 +11,7 @@ use mjslam::source::{Input, dataset};
 
 /// The estimator over a dataset by the product's own path (`dataset::filter` with the
 /// dataset settings `mjslam replay --dataset` uses); returns it before `finish`.
-fn run(data: &dataset::Dataset) -> mjslam::Estimator {
+fn run(data: &dataset::Dataset) -> mjslam::Harness {
     filter(data, &settings(None), Path::new("the dataset"))
         .expect("the dataset filters")
         .estimator

@@ -167,7 +167,7 @@ fn mutated_scenarios_parse_to_values_in_range_or_one_line_errors() {
                 Ok(s) => {
                     // What is accepted builds the estimator's parameters, all finite.
                     if let Some(slam) = &s.scenario.slam {
-                        let p = mjslam::estimator::params(slam);
+                        let p = mjslam::harness::params(slam);
                         for g in [p.points, p.lines] {
                             prop_assert!(g.accept.is_finite() && g.new.is_finite(), "{p:?}");
                         }

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use crate::estimator::Estimator;
 use crate::geometry::{FeatureKind, Pose2};
+use crate::harness::Harness;
 use crate::msg::{LineScan, OdometryDelta, OdometryPose, PointScan};
 use crate::perception::front::{FrontEnd, OdometryTrail};
 use crate::run::{Record, RunStart, Sink};
@@ -126,7 +126,7 @@ pub fn replay(
         poses: &poses,
         increments: &increments,
     };
-    let mut est: Option<Estimator> = None;
+    let mut est: Option<Harness> = None;
     let (mut readings, mut scans, mut deskewed) = (0usize, 0usize, 0usize);
     let started = std::time::Instant::now();
     for e in &data.events {
@@ -139,7 +139,7 @@ pub fn replay(
                     None => {
                         // What the robot's software is told (the IMU's figures for the
                         // gyro's fusion), from the scenario.
-                        let description = crate::estimator::describe(s, robot.belief(), sensor);
+                        let description = crate::harness::describe(s, robot.belief(), sensor);
                         sink.start(&RunStart {
                             scenario_toml: scenario.resolved_toml()?,
                             scenario_path: scenario.path.display().to_string(),
@@ -150,7 +150,7 @@ pub fn replay(
                             description: Some(description.clone()),
                         });
                         est.insert(
-                            Estimator::of_kind(
+                            Harness::of_kind(
                                 &crate::scenario::EstimatorSettings::default(),
                                 s.seed,
                                 o.pose,

@@ -31,7 +31,7 @@ pub fn settings(scenario: Option<crate::scenario::SlamSettings>) -> crate::scena
 /// A dataset filtered: the estimator after its last message, and what it was fed.
 pub struct Filtered {
     /// The estimator after the last message.
-    pub estimator: crate::estimator::Estimator,
+    pub estimator: crate::harness::Harness,
     /// Odometry increments predicted with.
     pub predictions: usize,
     /// Sightings observed.
@@ -57,7 +57,7 @@ pub fn filter(
             path.display()
         );
     }
-    let mut est = crate::estimator::Estimator::new(Pose2::default(), cfg, &TrueMap::default());
+    let mut est = crate::harness::Harness::new(Pose2::default(), cfg, &TrueMap::default());
     let mut odometry = Pose2::default();
     est.odometry(0, None, odometry, odometry, &mut NoSink)?;
     let started = std::time::Instant::now();

@@ -16,8 +16,8 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 
 use crate::estimate::Step;
-use crate::estimator::Estimator;
 use crate::geometry::{FeatureKind, Pose2};
+use crate::harness::Harness;
 use crate::log::mcap as topics;
 use crate::msg::{LineScan, PointScan};
 use crate::run::{RunEnd, RunStart, Sink, Summary};
@@ -174,7 +174,7 @@ struct Replayer<'a> {
     path: &'a Path,
     /// What replaces the recorded settings.
     with: With<'a>,
-    est: Option<Estimator>,
+    est: Option<Harness>,
     scenario: Option<Scenario>,
     truth_pose: Pose2,
     last_truth: Option<Pose2>,
@@ -236,7 +236,7 @@ impl Replayer<'_> {
         };
         let settings = s.estimator.clone().unwrap_or_default();
         let description = self.description(&run, &s, &settings, &cfg)?;
-        let mut est = Estimator::of_kind(
+        let mut est = Harness::of_kind(
             &settings,
             s.seed,
             run.start,
@@ -286,7 +286,7 @@ impl Replayer<'_> {
                     topics::RUN_START
                 )
             })?;
-            return Ok(Some(crate::estimator::describe(
+            return Ok(Some(crate::harness::describe(
                 s,
                 recorded.robot.clone(),
                 run.sensor,
@@ -315,7 +315,7 @@ impl Replayer<'_> {
             self.path.display(),
             urdf.display()
         ));
-        Ok(Some(crate::estimator::describe(
+        Ok(Some(crate::harness::describe(
             s,
             robot.belief(),
             run.sensor,
@@ -345,19 +345,19 @@ impl Replayer<'_> {
             Record::Imu(r) => {
                 let est = self.est.as_mut().expect("built at the start");
                 est.imu(&r, sink).map_err(|e| match e {
-                    crate::estimator::StepError::Invalid(e) => anyhow::Error::from(at(e.into())),
-                    crate::estimator::StepError::Estimator(f) => anyhow::anyhow!(f),
+                    crate::harness::StepError::Invalid(e) => anyhow::Error::from(at(e.into())),
+                    crate::harness::StepError::Estimator(f) => anyhow::anyhow!(f),
                 })?;
             }
             Record::Odometry(o) => {
                 let est = self.est.as_mut().expect("built at the start");
                 est.odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose, sink)
                     .map_err(|e| match e {
-                        crate::estimator::StepError::Invalid(mut e) => {
+                        crate::harness::StepError::Invalid(mut e) => {
                             e.field = format!("delta.{}", e.field);
                             anyhow::Error::from(at(e.into()))
                         }
-                        crate::estimator::StepError::Estimator(f) => anyhow::anyhow!(f),
+                        crate::harness::StepError::Estimator(f) => anyhow::anyhow!(f),
                     })?;
                 self.last_odometry = o.pose;
             }

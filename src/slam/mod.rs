@@ -45,7 +45,7 @@ pub struct Gates {
 }
 
 /// The estimator's settings, in its own terms (built from a scenario's `[slam]` table at the
-/// edge, in `estimator.rs`).
+/// edge, in `harness/builtin.rs`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
     pub points: Gates,
