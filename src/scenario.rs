@@ -852,9 +852,52 @@ pub struct Lidar {
     /// (a stalled driver, a blinded sensor), e.g. `[[60.0, 75.0]]`; the odometry runs on
     /// (default none).
     pub outages: Vec<[f64; 2]>,
+    /// What the robot's software believes of its lidar (`[lidar.belief]`): the data sheet's
+    /// noise figures, which perception and the estimator are given, where the figures above are
+    /// the true lidar's that the simulation draws from (default: the true ones).
+    #[serde(skip_serializing_if = "LidarBelief::is_nominal")]
+    pub belief: LidarBelief,
+}
+
+/// `[lidar.belief]`: the lidar's noise as the robot's software believes it, like the robot's
+/// URDF against the true robot (`[perturbation]`). Each figure defaults to the true one, so a
+/// robot knows its lidar unless the scenario says otherwise.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct LidarBelief {
+    /// The range noise's standard deviation the software assumes, m (default: the true
+    /// `range_noise_std`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range_noise_std: Option<f64>,
+    /// The growth of the range noise with range the software assumes, m per m (default: the
+    /// true `range_noise_per_m`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range_noise_per_m: Option<f64>,
+}
+
+impl LidarBelief {
+    /// Whether the belief is the true lidar's (nothing stated).
+    pub fn is_nominal(&self) -> bool {
+        self == &Self::default()
+    }
 }
 
 impl Lidar {
+    /// The lidar as the robot's software believes it: these figures with the believed noise
+    /// ([`LidarBelief`]) in place of the true one. What perception and the estimator's
+    /// description are built from; the simulated lidar draws from the true figures.
+    pub fn believed(&self) -> Lidar {
+        Lidar {
+            range_noise_std: self.belief.range_noise_std.unwrap_or(self.range_noise_std),
+            range_noise_per_m: self
+                .belief
+                .range_noise_per_m
+                .unwrap_or(self.range_noise_per_m),
+            belief: LidarBelief::default(),
+            ..self.clone()
+        }
+    }
+
     /// The range noise's standard deviation at range `r`, m.
     pub fn range_sigma(&self, r: f64) -> f64 {
         self.range_noise_std + self.range_noise_per_m * r
@@ -880,6 +923,7 @@ impl Default for Lidar {
             mixed_pixels: 0.0,
             skew: false,
             outages: Vec::new(),
+            belief: LidarBelief::default(),
         }
     }
 }
@@ -1655,6 +1699,18 @@ impl Lidar {
             ));
         }
         c.non_negative("lidar.range_noise_std", self.range_noise_std, 10.0, " m")?;
+        c.non_negative(
+            "lidar.range_noise_per_m",
+            self.range_noise_per_m,
+            1.0,
+            " m per m",
+        )?;
+        if let Some(v) = self.belief.range_noise_std {
+            c.non_negative("lidar.belief.range_noise_std", v, 10.0, " m")?;
+        }
+        if let Some(v) = self.belief.range_noise_per_m {
+            c.non_negative("lidar.belief.range_noise_per_m", v, 1.0, " m per m")?;
+        }
         if !(0.0..=1.0).contains(&self.dropout_probability) {
             return Err(c.invalid(
                 "lidar.dropout_probability",

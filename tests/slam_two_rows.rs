@@ -137,18 +137,23 @@ fn unknown_correspondence_has_no_duplicates_and_no_wrong_association() {
     }
 }
 
+/// The 99% band of the mean of `n` NIS values of 2 dof each: their sum is χ² with 2n dof if
+/// the filter is consistent.
+fn nis_band(n: usize) -> (f64, f64) {
+    let chi2 = ChiSquared::new(2.0 * n as f64).unwrap();
+    (
+        chi2.inverse_cdf(0.005) / n as f64,
+        chi2.inverse_cdf(0.995) / n as f64,
+    )
+}
+
 #[test]
 fn innovation_statistics_are_honest() {
     for seed in SEEDS {
         let rec = run(seed, Correspondence::Known);
         let n = rec.nis().len();
         assert!(n > 1000, "seed {seed}: {n} updates");
-        // The sum of n NIS values of 2 dof each is χ² with 2n dof if the filter is consistent.
-        let chi2 = ChiSquared::new(2.0 * n as f64).unwrap();
-        let (lo, hi) = (
-            chi2.inverse_cdf(0.005) / n as f64,
-            chi2.inverse_cdf(0.995) / n as f64,
-        );
+        let (lo, hi) = nis_band(n);
         let mean = rec.mean_nis();
         assert!(
             (lo..=hi).contains(&mean),
@@ -159,5 +164,61 @@ fn innovation_statistics_are_honest() {
         // (measured 1.3–2.2 on these seeds, 3 expected).
         let nees = rec.nees.iter().sum::<f64>() / rec.nees.len() as f64;
         assert!(nees < 6.0, "seed {seed}: mean pose NEES {nees:.2} (3 dof)");
+    }
+}
+
+/// The scans' ranges, as the simulated lidar gives them (bits: a dropout is NaN).
+#[derive(Default)]
+struct Scans(Vec<Vec<u64>>);
+
+impl Sink for Scans {
+    fn scan(&mut self, scan: &mjslam::msg::LaserScan, _: &[mjslam::truth::BeamTruth]) {
+        self.0
+            .push(scan.ranges.iter().map(|r| r.to_bits()).collect());
+    }
+}
+
+/// The robot perceives with the lidar it believes it has (`[lidar.belief]`), as it believes its
+/// URDF: two_rows' true lidar (1 cm of range noise) with a data sheet that says 2.5 mm makes the
+/// marks' covariances too small and the mean NIS leaves its 99% χ² band upward; one that says
+/// 4 cm, downward (told the truth it is inside, here and in `innovation_statistics_are_honest`).
+/// The simulated lidar draws from the true figures whatever the belief (steered by the truth,
+/// the same scans bit for bit), and the estimator's description states the belief.
+#[test]
+fn the_robot_perceives_with_the_lidar_it_believes_it_has() {
+    let run = |believed: Option<f64>| {
+        let mut s = common::scenario("two_rows.toml");
+        s.scenario.seed = 1;
+        // Steered by the truth, so that the robot drives the same path whatever it believes.
+        s.scenario.control.steer_by = mjslam::scenario::PoseSource::GroundTruth;
+        s.scenario.lidar.belief.range_noise_std = believed;
+        let mut m = Mission::new(s).expect("mission loads");
+        let told = m.description().lidar.range_noise_std;
+        let mut scans = Scans::default();
+        let summary = m.run(&mut scans).expect("mission runs");
+        (summary.slam.expect("a SLAM record"), told, scans.0)
+    };
+    let (_, told, truth_scans) = run(None);
+    assert_eq!(told, 0.01);
+    for (believed, above) in [(0.01, None), (0.0025, Some(true)), (0.04, Some(false))] {
+        let (rec, told, scans) = run(Some(believed));
+        assert_eq!(told, believed);
+        assert!(
+            scans == truth_scans,
+            "the simulated scans changed with the belief"
+        );
+        let n = rec.nis().len();
+        assert!(n > 500, "{n} updates");
+        let (lo, hi) = nis_band(n);
+        let mean = rec.mean_nis();
+        let band = format!("believed {believed} m: mean NIS {mean:.3}, band [{lo:.3}, {hi:.3}]");
+        match above {
+            None => assert!((lo..=hi).contains(&mean), "{band}"),
+            Some(true) => assert!(mean > hi, "{band}"),
+            Some(false) => assert!(mean < lo, "{band}"),
+        }
+        eprintln!(
+            "believed {believed} m: mean NIS {mean:.3} over {n} updates, band [{lo:.3}, {hi:.3}]"
+        );
     }
 }

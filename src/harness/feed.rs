@@ -355,8 +355,9 @@ pub fn describe(
             beams: s.lidar.beams,
             fov: s.lidar.fov_deg.to_radians(),
             range: [s.lidar.min_range, s.lidar.max_range],
-            range_noise_std: s.lidar.range_noise_std,
-            range_noise_per_m: s.lidar.range_noise_per_m,
+            // What the robot's software believes of its lidar, not the true noise.
+            range_noise_std: s.lidar.believed().range_noise_std,
+            range_noise_per_m: s.lidar.believed().range_noise_per_m,
             rotating: s.lidar.skew,
         },
         features: slam.features.clone(),

@@ -40,11 +40,13 @@ pub struct OdometryTrail<'a> {
 }
 
 impl FrontEnd {
-    /// The front end of `scenario`'s perception, its lidar mounted at `sensor`.
+    /// The front end of `scenario`'s perception, its lidar mounted at `sensor`: built from the
+    /// lidar the robot's software believes it has (`[lidar.belief]`), not the true one.
     pub fn new(scenario: &Scenario, sensor: Pose2) -> Self {
+        let lidar = scenario.lidar.believed();
         Self {
-            detector: marks::MarkDetector::new(&scenario.marks, &scenario.lidar),
-            extractor: lines::LineExtractor::new(&scenario.lines, &scenario.lidar),
+            detector: marks::MarkDetector::new(&scenario.marks, &lidar),
+            extractor: lines::LineExtractor::new(&scenario.lines, &lidar),
             sensor,
             deskew: scenario.perception.deskew,
         }
