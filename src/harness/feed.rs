@@ -340,6 +340,8 @@ pub fn describe(
 ) -> seam::Description {
     let slam = s.slam.clone().unwrap_or_default();
     let marks = slam.features.contains(&FeatureKind::Point);
+    // What the robot's software believes of its lidar, not the true noise.
+    let lidar = s.lidar.believed();
     seam::Description {
         start: Pose2::new(s.start[0], s.start[1], s.start[2]),
         robot,
@@ -351,14 +353,13 @@ pub fn describe(
         },
         lidar: seam::LidarBelief {
             mount,
-            rate: s.lidar.rate,
-            beams: s.lidar.beams,
-            fov: s.lidar.fov_deg.to_radians(),
-            range: [s.lidar.min_range, s.lidar.max_range],
-            // What the robot's software believes of its lidar, not the true noise.
-            range_noise_std: s.lidar.believed().range_noise_std,
-            range_noise_per_m: s.lidar.believed().range_noise_per_m,
-            rotating: s.lidar.skew,
+            rate: lidar.rate,
+            beams: lidar.beams,
+            fov: lidar.fov_deg.to_radians(),
+            range: [lidar.min_range, lidar.max_range],
+            range_noise_std: lidar.range_noise_std,
+            range_noise_per_m: lidar.range_noise_per_m,
+            rotating: lidar.skew,
         },
         features: slam.features.clone(),
         known_correspondence: slam.correspondence == Correspondence::Known,
