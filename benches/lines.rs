@@ -42,7 +42,7 @@ fn office_scan(beams: u32) -> (LaserScan, scenario::Lidar) {
     };
     let mut lidar = Lidar::new(&cfg, noise_rng(1, 2));
     let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
-    (lidar.scan(0, &hits), cfg)
+    (lidar.read(0, &hits), cfg)
 }
 
 #[divan::bench(args = [360, 1080], sample_count = 50)]

@@ -26,7 +26,7 @@ use crate::hw::odometry::Odometry;
 use crate::msg::{LineScan, PointObs, PointScan};
 use crate::perception::front::{FrontEnd, OdometryTrail};
 use crate::robot::RobotDescription;
-use crate::run::{RunEnd, RunStart, Sink, Summary};
+use crate::run::{Event, Kind, OdometryReading, RunEnd, RunStart, Scan, Sink, Summary};
 use crate::scenario::{Correspondence, LoadedScenario, PoseSource};
 use crate::seam;
 pub use crate::sim::route_mujoco_messages;
@@ -302,7 +302,7 @@ impl Mission {
             .collect();
         let control_dt = 1.0 / s.control.rate;
         let started = Instant::now();
-        sink.start(&RunStart {
+        sink.event(&Event::Start(Box::new(RunStart {
             scenario_toml: self.scenario.resolved_toml()?,
             scenario_path: self.scenario.path.display().to_string(),
             start: Pose2::new(s.start[0], s.start[1], s.start[2]),
@@ -313,7 +313,7 @@ impl Mission {
                 .to_vec(),
             // What the estimator is told, so that the log replays alone.
             description: s.slam.is_some().then(|| self.description()),
-        });
+        })));
         let mut motion = Motion {
             start_z: self.world.truth().z,
             last: self.world.truth(),
@@ -329,7 +329,10 @@ impl Mission {
                 walkers[k].position = p;
             }
             if !walkers.is_empty() && walkers_due.due(now) {
-                sink.walkers(now, &walkers);
+                sink.event(&Event::Walkers {
+                    stamp_ns: now,
+                    walkers: walkers.clone(),
+                });
             }
             // The IMU first: an odometry increment ending now holds the reading of now.
             if imu_due.as_mut().is_some_and(|d| d.due(now)) {
@@ -349,7 +352,7 @@ impl Mission {
                 let hits = self
                     .world
                     .cast_rays(self.lidar.bearings(), self.lidar.max_range());
-                self.on_scan(now, now, &hits, sink)?;
+                self.on_scan(now, now, hits, sink)?;
             }
             if control_due.due(now) && !self.on_control(control_dt) {
                 break;
@@ -417,9 +420,9 @@ impl Mission {
         motion.distance += truth.pose.distance(&motion.last.pose);
         motion.max_tilt = motion.max_tilt.max(truth.tilt);
         motion.last = truth;
-        sink.truth(&truth);
+        self.feed(Event::Truth(truth), sink)?;
         let ticks = self.encoders.read(&truth);
-        sink.wheel_ticks(&ticks);
+        self.feed(Event::WheelTicks(ticks), sink)?;
         let delta = self.odometry.update(&ticks);
         let deskew_pose = match (&mut self.deskew_gyro, &delta) {
             (Some((gyro, pose)), Some(d)) => {
@@ -447,44 +450,25 @@ impl Mission {
         while self.increment_trail.front().is_some_and(|e| old(e.1)) {
             self.increment_trail.pop_front();
         }
-        match &mut self.estimator {
-            Some(est) => est
-                .odometry(now, delta.as_ref(), truth.pose, self.odometry.pose(), sink)
-                .map_err(|e| match e {
-                    StepError::Estimator(f) => anyhow::anyhow!(f),
-                    StepError::Invalid(e) => anyhow::anyhow!(
-                        "{}: the odometry increment at t = {:.3} s: {e}",
-                        self.scenario.robot_path.display(),
-                        now as f64 * 1e-9
-                    ),
-                })?,
-            None => sink.odometry(now, delta.as_ref(), &self.odometry.pose()),
-        }
-        Ok(())
+        let odometry = OdometryReading {
+            stamp_ns: now,
+            delta,
+            pose: self.odometry.pose(),
+        };
+        self.feed(Event::Odometry(odometry), sink)
     }
 
     /// An IMU reading: the simulator's true rates through the IMU's errors, to the sinks and
     /// the estimator.
     fn on_imu(&mut self, now: u64, sink: &mut dyn Sink) -> Result<()> {
-        let (Some(imu), Some((omega, force))) = (&mut self.imu, self.world.imu()) else {
+        let (Some(imu), Some((omega, force))) = (&mut self.imu, self.world.imu_truth()) else {
             return Ok(());
         };
         let reading = imu.read(now, omega, force);
         if let Some((gyro, _)) = &mut self.deskew_gyro {
             gyro.reading(reading.stamp_ns, reading.angular_velocity[2]);
         }
-        match &mut self.estimator {
-            Some(est) => est.imu(&reading, sink).map_err(|e| match e {
-                StepError::Estimator(f) => anyhow::anyhow!(f),
-                StepError::Invalid(e) => anyhow::anyhow!(
-                    "{}: the IMU reading at t = {:.3} s: {e}",
-                    self.scenario.path.display(),
-                    now as f64 * 1e-9
-                ),
-            })?,
-            None => sink.imu(&reading),
-        }
-        Ok(())
+        self.feed(Event::Imu(reading), sink)
     }
 
     /// Whether the lidar is in one of its outages at `now` ns (`[lidar] outages`).
@@ -515,7 +499,7 @@ impl Mission {
         }
         if hits.len() == n {
             let (first, hits) = self.open_scan.take().expect("open");
-            self.on_scan(first, now, &hits, sink)?;
+            self.on_scan(first, now, hits, sink)?;
         }
         Ok(())
     }
@@ -527,27 +511,25 @@ impl Mission {
         &mut self,
         first: u64,
         now: u64,
-        hits: &[BeamTruth],
+        hits: Vec<BeamTruth>,
         sink: &mut dyn Sink,
     ) -> Result<()> {
-        let raw = self.lidar.scan(first, hits);
-        sink.scan(&raw, hits);
-        let Some(est) = &mut self.estimator else {
-            return Ok(());
+        let raw = self.lidar.read(first, &hits);
+        let Some(est) = &self.estimator else {
+            let scan = Scan {
+                scan: raw,
+                truth: hits,
+            };
+            return self.feed(Event::Scan(Box::new(scan)), sink);
         };
-        est.on_laser(&raw);
+        let uses = [FeatureKind::Point, FeatureKind::Line].map(|k| est.uses(k));
+        let known = est.settings().correspondence == Correspondence::Known;
         // De-skewed to `now` (when the lidar rotates), with the odometry of the last second.
         let trail = OdometryTrail {
             poses: self.odometry_trail.make_contiguous(),
             increments: self.increment_trail.make_contiguous(),
         };
-        let seen = self.front.perceive(
-            &raw,
-            now,
-            trail,
-            est.uses(FeatureKind::Point),
-            est.uses(FeatureKind::Line),
-        );
+        let seen = self.front.perceive(&raw, now, trail, uses[0], uses[1]);
         let truth_pose = self.world.truth().pose;
         let mut truth = ObservationTruth {
             stamp_ns: now,
@@ -556,9 +538,8 @@ impl Mission {
         let marks = seen.marks.map(|detections| {
             truth.marks = detections
                 .iter()
-                .map(|d| self.labeller.mark(hits, &d.beams))
+                .map(|d| self.labeller.mark(&hits, &d.beams))
                 .collect();
-            let known = est.settings().correspondence == Correspondence::Known;
             PointScan {
                 stamp_ns: now,
                 sensor: self.sensor,
@@ -581,7 +562,7 @@ impl Mission {
                 .iter()
                 .map(|seg| {
                     self.labeller
-                        .line(hits, &seg.beams, &seg.obs, &truth_pose, &self.sensor)
+                        .line(&hits, &seg.beams, &seg.obs, &truth_pose, &self.sensor)
                 })
                 .collect();
             LineScan {
@@ -590,15 +571,46 @@ impl Mission {
                 lines: segments.into_iter().map(|seg| seg.obs).collect(),
             }
         });
-        est.on_scan(now, marks, lines, truth, sink)
-            .map_err(|e| match e {
-                StepError::Estimator(f) => anyhow::anyhow!(f),
-                StepError::Invalid(e) => anyhow::anyhow!(
-                    "{}: the perception of the scan at t = {:.3} s: {e}",
-                    self.world.path().display(),
-                    now as f64 * 1e-9
-                ),
-            })?;
+        let scan = Scan {
+            scan: raw,
+            truth: hits,
+        };
+        self.feed(Event::Scan(Box::new(scan)), sink)?;
+        if let Some(m) = marks {
+            self.feed(Event::Marks(Box::new(m)), sink)?;
+        }
+        if let Some(l) = lines {
+            self.feed(Event::Lines(Box::new(l)), sink)?;
+        }
+        self.feed(Event::ObservationTruth(Box::new(truth)), sink)
+    }
+
+    /// Hands `event` on: to the estimator's harness, which hands it and what the estimator
+    /// made of it to `sink`, or, without a `[slam]` table, to `sink` alone. What the harness
+    /// refuses is an error naming the file the message came from and its time.
+    fn feed(&mut self, event: Event, sink: &mut dyn Sink) -> Result<()> {
+        let Some(est) = &mut self.estimator else {
+            sink.event(&event);
+            return Ok(());
+        };
+        let (kind, stamp_ns) = (event.kind(), event.stamp_ns().unwrap_or(0));
+        est.feed(event, sink).map_err(|e| match e {
+            StepError::Estimator(f) => anyhow::anyhow!(f),
+            StepError::Invalid(e) => {
+                let (file, what) = match kind {
+                    Kind::Odometry => {
+                        (self.scenario.robot_path.as_path(), "the odometry increment")
+                    }
+                    Kind::Imu => (self.scenario.path.as_path(), "the IMU reading"),
+                    _ => (self.world.path(), "the perception of the scan"),
+                };
+                anyhow::anyhow!(
+                    "{}: {what} at t = {:.3} s: {e}",
+                    file.display(),
+                    stamp_ns as f64 * 1e-9
+                )
+            }
+        })?;
         Ok(())
     }
 

@@ -434,3 +434,136 @@ fn no_truth_type_is_reachable_from_the_estimator_seam() {
         "{reach:?}"
     );
 }
+
+/// The methods by which an estimator is fed (`seam::Estimator`'s and `seam::Oracle`'s that
+/// take a run's data), read from the trait itself.
+fn feeding_methods(seam: &str) -> Vec<String> {
+    let trait_body = |name: &str| {
+        let start = seam
+            .find(&format!("pub trait {name}"))
+            .unwrap_or_else(|| panic!("seam.rs declares `{name}`"));
+        let body = &seam[start..];
+        body[..body.find("\n}").expect("the trait's end")].to_owned()
+    };
+    let mut out = Vec::new();
+    for name in ["Estimator", "Oracle"] {
+        let body = trait_body(name);
+        for (i, _) in body.match_indices("fn ") {
+            let rest = &body[i + 3..];
+            let method: String = rest
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            // Its receiver and first argument: `(&mut self, …` over one or more lines.
+            let args: String = rest[method.len()..]
+                .chars()
+                .take_while(|&c| c != ')')
+                .filter(|c| !c.is_whitespace())
+                .collect();
+            if args.starts_with("(&mutself,") {
+                out.push(method);
+            }
+        }
+    }
+    out
+}
+
+/// Calls of `methods` in `text` (outside comments), as `line: text`.
+fn calls_of(text: &str, methods: &[String]) -> Vec<String> {
+    let mut found = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let code = line.find("//").map_or(line, |i| &line[..i]);
+        for m in methods {
+            if code.contains(&format!(".{m}(")) {
+                found.push(format!("{}: {}", k + 1, code.trim()));
+            }
+        }
+    }
+    found
+}
+
+/// One feeding call: the harness alone calls an estimator's feeding methods (those of the trait
+/// that take a run's data), behind `Harness::feed`; every route (the mission, the replays of an
+/// MCAP log, a ROS 2 bag, a dataset) hands it events. A second feeding loop anywhere else —
+/// `est.scan(…)` in a replay — fails here (the planted one below shows that it would).
+#[test]
+fn no_module_but_the_harness_feeds_an_estimator() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let seam = std::fs::read_to_string(src.join("seam.rs")).unwrap();
+    let methods = feeding_methods(&seam);
+    for m in ["odometry", "imu", "laser", "scan", "true_pose"] {
+        assert!(methods.contains(&m.to_owned()), "{m} in {methods:?}");
+    }
+    // The estimators behind the seam (the process, the built-in adapters in the harness)
+    // implement the methods; only the harness calls them.
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    let mut broken = Vec::new();
+    for file in &files {
+        let module = module_of(&src, file);
+        if module == "harness" {
+            continue;
+        }
+        let text = std::fs::read_to_string(file).unwrap();
+        for call in calls_of(&text, &methods) {
+            broken.push(format!("{}:{call}", file.display()));
+        }
+    }
+    assert!(
+        broken.is_empty(),
+        "an estimator fed outside the harness (feed it events with Harness::feed):\n{}",
+        broken.join("\n")
+    );
+    let planted = "for e in events {\n    est.odometry(&d); // predicted\n    est.scan(t, Some(&m), None);\n}";
+    assert_eq!(calls_of(planted, &methods).len(), 2, "{methods:?}");
+    // The harness has one public way in that takes a run's data.
+    let feed = std::fs::read_to_string(src.join("harness/feed.rs")).unwrap();
+    let ways_in: Vec<&str> = feed
+        .lines()
+        .filter(|l| l.trim_start().starts_with("pub fn ") && l.contains("Event"))
+        .collect();
+    assert_eq!(ways_in.len(), 1, "{ways_in:?}");
+    assert!(ways_in[0].contains("pub fn feed("), "{ways_in:?}");
+}
+
+/// Sinks take events, through one method: `run::Sink` has `event` and its bookkeeping
+/// (`wants`, `begin_finish`, `finish`, `report`) and nothing else; and a source has no
+/// vocabulary of its own: `source` declares no enum but its errors' (`Place`, `Problem`).
+#[test]
+fn sinks_take_events_and_sources_yield_them() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let run = std::fs::read_to_string(src.join("run/mod.rs")).unwrap();
+    let start = run.find("pub trait Sink").expect("run declares Sink");
+    let body = &run[start..];
+    let body = &body[..body.find("\n}").unwrap()];
+    let methods: Vec<String> = body
+        .lines()
+        .filter_map(|l| l.trim_start().strip_prefix("fn "))
+        .map(|r| {
+            r.chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect()
+        })
+        .collect();
+    assert_eq!(
+        methods,
+        ["event", "wants", "finish", "begin_finish", "report"],
+        "Sink's methods"
+    );
+    let mut files = Vec::new();
+    rust_files(&src.join("source"), &mut files);
+    let mut enums = Vec::new();
+    for file in &files {
+        for line in std::fs::read_to_string(file).unwrap().lines() {
+            if let Some(rest) = line.trim_start().strip_prefix("pub enum ") {
+                enums.push(rest.split_whitespace().next().unwrap().to_owned());
+            }
+        }
+    }
+    enums.sort();
+    assert_eq!(
+        enums,
+        ["Place", "Problem"],
+        "enums declared under src/source"
+    );
+}

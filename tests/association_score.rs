@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use mjslam::geometry::Pose2;
 use mjslam::harness::Harness;
 use mjslam::msg::{PointObs, PointScan};
-use mjslam::run::NoSink;
+use mjslam::run::{Event, NoSink};
 use mjslam::scenario::SlamSettings;
 use mjslam::truth::{ObservationTruth, TrueMap};
 
@@ -34,8 +34,7 @@ fn swapped_ids_are_false_positives_and_a_second_feature_a_duplicate() {
     let b = (2.0, std::f64::consts::FRAC_PI_2);
     let mut step = |k: u64, ids: [(&str, (f64, f64), Option<&str>); 2]| {
         let stamp_ns = k * 100_000_000;
-        est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default())
-            .unwrap();
+        reading(&mut est, stamp_ns);
         let scan = PointScan {
             stamp_ns,
             sensor: Pose2::default(),
@@ -46,8 +45,7 @@ fn swapped_ids_are_false_positives_and_a_second_feature_a_duplicate() {
             marks: ids.iter().map(|(.., t)| t.map(str::to_owned)).collect(),
             lines: Vec::new(),
         };
-        est.on_scan(stamp_ns, Some(scan), None, obs_truth, &mut NoSink)
-            .unwrap();
+        observe(&mut est, scan, obs_truth);
     };
     step(0, [("A", a, Some("A")), ("B", b, Some("B"))]); // two new marks
     step(1, [("B", a, Some("A")), ("A", b, Some("B"))]); // ids swapped: both wrong
@@ -77,8 +75,7 @@ fn a_dropped_observation_of_a_mapped_mark_is_missed() {
     // (9.21 and 18.4): dropped, although A is mapped and confirmed.
     for (k, range) in [(0u64, 2.0), (1, 2.0), (2, 2.05)] {
         let stamp_ns = k * 100_000_000;
-        est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default())
-            .unwrap();
+        reading(&mut est, stamp_ns);
         let scan = PointScan {
             stamp_ns,
             sensor: Pose2::default(),
@@ -89,8 +86,7 @@ fn a_dropped_observation_of_a_mapped_mark_is_missed() {
             marks: vec![Some("A".into())],
             lines: Vec::new(),
         };
-        est.on_scan(stamp_ns, Some(scan), None, t, &mut NoSink)
-            .unwrap();
+        observe(&mut est, scan, t);
     }
     let s = est.finish().association_score();
     assert_eq!((s.right, s.missed, s.dropped), (1, 1, 1), "{s:?}");
@@ -120,8 +116,7 @@ fn landmark_nees(runs: u64, reported: f64) -> Vec<f64> {
         let mut est = Harness::new(Pose2::default(), &SlamSettings::default(), &truth);
         for k in 0..10u64 {
             let stamp_ns = k * 100_000_000;
-            est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default())
-                .unwrap();
+            reading(&mut est, stamp_ns);
             let scan = PointScan {
                 stamp_ns,
                 sensor: Pose2::default(),
@@ -142,8 +137,7 @@ fn landmark_nees(runs: u64, reported: f64) -> Vec<f64> {
                 marks: marks.iter().map(|m| Some(m.0.to_owned())).collect(),
                 lines: Vec::new(),
             };
-            est.on_scan(stamp_ns, Some(scan), None, t, &mut NoSink)
-                .unwrap();
+            observe(&mut est, scan, t);
         }
         let nees = est
             .finish()
@@ -178,8 +172,7 @@ fn a_new_id_seen_twice_in_one_scan_makes_one_feature_that_later_scans_update() {
     let mut est = Harness::new(Pose2::default(), &SlamSettings::default(), &truth);
     for k in 0..3u64 {
         let stamp_ns = k * 100_000_000;
-        est.on_odometry(stamp_ns, None, Pose2::default(), Pose2::default())
-            .unwrap();
+        reading(&mut est, stamp_ns);
         // Two detections carry the id A (a mark read twice); both are of mark A.
         let scan = PointScan {
             stamp_ns,
@@ -191,8 +184,7 @@ fn a_new_id_seen_twice_in_one_scan_makes_one_feature_that_later_scans_update() {
             marks: vec![Some("A".into()); 2],
             lines: Vec::new(),
         };
-        est.on_scan(stamp_ns, Some(scan), None, t, &mut NoSink)
-            .unwrap();
+        observe(&mut est, scan, t);
     }
     let rec = est.finish();
     assert_eq!(rec.final_map().len(), 1, "{:?}", rec.final_map());
@@ -207,4 +199,21 @@ fn a_new_id_seen_twice_in_one_scan_makes_one_feature_that_later_scans_update() {
         .filter(|a| matches!(a.outcome, mjslam::msg::Outcome::Updated { .. }))
         .count();
     assert_eq!(updates, 2);
+}
+
+/// An encoder reading at `stamp_ns` with no increment, standing at the origin.
+fn reading(est: &mut Harness, stamp_ns: u64) {
+    let o = mjslam::run::OdometryReading {
+        stamp_ns,
+        delta: None,
+        pose: Pose2::default(),
+    };
+    est.feed(Event::Odometry(o), &mut NoSink).unwrap();
+}
+
+/// A scan's marks and their truth, observed.
+fn observe(est: &mut Harness, scan: PointScan, truth: ObservationTruth) {
+    est.feed(Event::Marks(Box::new(scan)), &mut NoSink).unwrap();
+    est.feed(Event::ObservationTruth(Box::new(truth)), &mut NoSink)
+        .unwrap();
 }

@@ -9,7 +9,7 @@ use std::process::{Command, Output};
 
 use mjslam::log::mcap::McapSink;
 use mjslam::mission::Mission;
-use mjslam::run::{NoSink, RunStart, Sink};
+use mjslam::run::{Event, NoSink, RunStart, Sink};
 use mjslam::scenario::Gate;
 
 fn mjslam(args: &[&str], cwd: &Path) -> Output {
@@ -524,7 +524,7 @@ fn a_recorded_scenario_out_of_range_is_an_error_on_replay() {
     let mut s = loaded.scenario.clone();
     s.slam.as_mut().unwrap().line_new_gate = Some(Gate::Probability(1.5));
     let mut sink = McapSink::create(&path).unwrap();
-    sink.start(&RunStart {
+    sink.event(&Event::Start(Box::new(RunStart {
         scenario_toml: s.to_toml(&loaded.path).unwrap(),
         scenario_path: "forged.toml".into(),
         start: Default::default(),
@@ -532,7 +532,7 @@ fn a_recorded_scenario_out_of_range_is_an_error_on_replay() {
         truth: Default::default(),
         encoders: Vec::new(),
         description: None,
-    });
+    })));
     sink.finish(None).unwrap();
     let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));
     assert!(
@@ -808,7 +808,7 @@ fn odometry_takes_an_increment_across_the_tick_counter_wrap() {
 fn forged_log(path: &Path, write: impl FnOnce(&mut McapSink)) {
     let loaded = common::scenario("two_rows.toml");
     let mut sink = McapSink::create(path).unwrap();
-    sink.start(&RunStart {
+    sink.event(&Event::Start(Box::new(RunStart {
         scenario_toml: loaded.scenario.to_toml(&loaded.path).unwrap(),
         scenario_path: "forged.toml".into(),
         start: Default::default(),
@@ -816,7 +816,7 @@ fn forged_log(path: &Path, write: impl FnOnce(&mut McapSink)) {
         truth: Default::default(),
         encoders: Vec::new(),
         description: None,
-    });
+    })));
     write(&mut sink);
     sink.finish(None).unwrap();
 }
@@ -859,16 +859,23 @@ fn huge_finite_values_and_false_covariances_in_a_log_are_refused_naming_the_mess
     use mjslam::msg::{OdometryDelta, PointScan};
     let dir = tempfile::tempdir().unwrap();
     let odometry = |d: OdometryDelta| {
-        move |s: &mut McapSink| s.odometry(d.stamp_ns, Some(&d), &Default::default())
+        move |s: &mut McapSink| {
+            s.event(&Event::Odometry(mjslam::run::OdometryReading {
+                stamp_ns: d.stamp_ns,
+                delta: Some(d),
+                pose: Default::default(),
+            }))
+        }
     };
     let scan = |m: PointScan| {
         move |s: &mut McapSink| {
-            s.marks(&m);
-            s.observation_truth(&mjslam::ObservationTruth {
+            let truth = mjslam::ObservationTruth {
                 stamp_ns: m.stamp_ns,
                 marks: vec![None; m.marks.len()],
                 lines: Vec::new(),
-            });
+            };
+            s.event(&Event::Marks(Box::new(m)));
+            s.event(&Event::ObservationTruth(Box::new(truth)));
         }
     };
     type Forge = Box<dyn FnOnce(&mut McapSink)>;
@@ -934,7 +941,12 @@ fn huge_finite_values_and_false_covariances_in_a_log_are_refused_naming_the_mess
             "marks[0].covariance",
         ),
         (
-            Box::new(|s: &mut McapSink| s.true_pose(5, &mjslam::Pose2::new(1e308, 0.0, 0.0))),
+            Box::new(|s: &mut McapSink| {
+                s.event(&Event::TruePose {
+                    stamp_ns: 5,
+                    pose: mjslam::Pose2::new(1e308, 0.0, 0.0),
+                })
+            }),
             "/truth/pose",
             "pose.x",
         ),
@@ -942,22 +954,25 @@ fn huge_finite_values_and_false_covariances_in_a_log_are_refused_naming_the_mess
             Box::new(|s: &mut McapSink| {
                 let scan =
                     mjslam::msg::LaserScan::instant(5, -1.0, 0.5, 0.1, 10.0, vec![1.0, 1e308, 2.0]);
-                s.scan(&scan, &[])
+                s.event(&Event::Scan(Box::new(mjslam::run::Scan {
+                    scan,
+                    truth: Vec::new(),
+                })))
             }),
             "/lidar/scan",
             "ranges[1]",
         ),
         (
             Box::new(|s: &mut McapSink| {
-                s.walkers(
-                    5,
-                    &[mjslam::truth::WalkerTruth {
+                s.event(&Event::Walkers {
+                    stamp_ns: 5,
+                    walkers: vec![mjslam::truth::WalkerTruth {
                         name: "w".into(),
                         position: [0.0, -7e300],
                         radius: 0.3,
                         height: 1.7,
                     }],
-                )
+                })
             }),
             "walkers",
             "walkers[0]",
@@ -995,12 +1010,13 @@ fn a_scan_of_thousands_of_marks_is_refused_in_bounded_memory() {
                     ..scan.marks[0].clone()
                 })
                 .collect();
-            s.marks(&scan);
-            s.observation_truth(&mjslam::ObservationTruth {
+            let truth = mjslam::ObservationTruth {
                 stamp_ns: scan.stamp_ns,
                 marks: vec![None; n],
                 lines: Vec::new(),
-            });
+            };
+            s.event(&Event::Marks(Box::new(scan)));
+            s.event(&Event::ObservationTruth(Box::new(truth)));
         });
         let (out, rss) = mjslam_limited(&["replay", path.to_str().unwrap()], dir.path(), 2 << 20);
         let err = one_line_error(&out);
@@ -1104,7 +1120,7 @@ fn errors_stay_one_line_whole_and_short_whatever_they_echo() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("garbage.mcap");
     let mut sink = McapSink::create(&path).unwrap();
-    sink.start(&RunStart {
+    sink.event(&Event::Start(Box::new(RunStart {
         scenario_toml: "duration = [[[\nnot toml at all\n\u{0}".into(),
         scenario_path: "garbage.toml".into(),
         start: Default::default(),
@@ -1112,7 +1128,7 @@ fn errors_stay_one_line_whole_and_short_whatever_they_echo() {
         truth: Default::default(),
         encoders: Vec::new(),
         description: None,
-    });
+    })));
     sink.finish(None).unwrap();
     let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));
     assert!(

@@ -7,7 +7,8 @@ use std::path::Path;
 
 use mjslam::geometry::Pose2;
 use mjslam::replay::dataset::{filter, settings};
-use mjslam::source::{Input, dataset};
+use mjslam::run::Event;
+use mjslam::source::dataset;
 
 /// The estimator over a dataset by the product's own path (`dataset::filter` with the
 /// dataset settings `mjslam replay --dataset` uses); returns it before `finish`.
@@ -27,13 +28,13 @@ fn victoria_park_maps_every_tree_once_with_a_symmetric_psd_covariance() {
     let odometry = data
         .events
         .iter()
-        .filter(|e| matches!(e, Input::Odometry(_)))
+        .filter(|e| matches!(e, Event::Odometry(o) if o.delta.is_some()))
         .count();
     let sightings: usize = data
         .events
         .iter()
         .map(|e| match e {
-            Input::Marks(s) => s.marks.len(),
+            Event::Marks(s) => s.marks.len(),
             _ => 0,
         })
         .sum();

@@ -871,3 +871,45 @@ fn a_generated_block_goes_stale_when_its_source_changes() {
     assert!(filled.starts_with("Before.") && filled.ends_with("After.\n"));
     assert_eq!(fill_generated(&filled, dir.path()).0, filled);
 }
+
+/// The code's shape on docs/src/structure.md is what `scripts/structure --summary` counts now,
+/// not figures typed once: a change that adds a long function or a large file, or feeds the
+/// harness from a new place, shows there. `MJSLAM_WRITE_DOCS=1` rewrites the block.
+#[test]
+fn the_books_structure_counts_are_the_scripts() {
+    const OPEN: &str = "<!-- structure: scripts/structure --summary -->";
+    const CLOSE: &str = "<!-- end structure -->";
+    let repo = common::repo();
+    let out = std::process::Command::new("python3")
+        .arg(repo.join("scripts/structure"))
+        .arg("--summary")
+        .output()
+        .expect("python3 runs scripts/structure");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let counts = String::from_utf8(out.stdout).unwrap();
+    // What the script counts holds numbers that could fail: the lists' lengths.
+    assert!(counts.contains("functions over 80 lines: "), "{counts}");
+    assert!(counts.contains("longest function: "), "{counts}");
+    let page = repo.join("docs/src/structure.md");
+    let text = std::fs::read_to_string(&page).unwrap();
+    let open = text.find(OPEN).expect("the page's structure block") + OPEN.len();
+    let close = open + text[open..].find(CLOSE).expect("its end");
+    let filled = format!(
+        "{}\n```text\n{counts}```\n{}",
+        &text[..open],
+        &text[close..]
+    );
+    if std::env::var_os("MJSLAM_WRITE_DOCS").is_some() {
+        std::fs::write(&page, &filled).unwrap();
+    } else {
+        assert!(
+            filled == text,
+            "{}: its structure block is not `scripts/structure --summary`'s output (MJSLAM_WRITE_DOCS=1 cargo test --test docs rewrites it):\n{counts}",
+            page.display()
+        );
+    }
+}

@@ -77,7 +77,7 @@ fn rangefinders_equal_the_scan(scenario: &str, walkers: &[[f64; 2]]) -> (f64, us
     let mut lidar = Lidar::new(&cfg, noise_rng(0, 0));
     let bearings = lidar.bearings().to_vec();
     let hits = mission.world.cast_rays(&bearings, cfg.max_range);
-    let scan = lidar.scan(0, &hits);
+    let scan = lidar.read(0, &hits);
     let on_walkers = hits
         .iter()
         .filter(|h| {

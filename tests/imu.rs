@@ -248,7 +248,7 @@ fn the_imu_on_the_simulated_robot_reads_its_true_motion() {
     for _ in 0..500 {
         world.step();
     }
-    let (_, f) = world.imu().expect("an IMU");
+    let (_, f) = world.imu_truth().expect("an IMU");
     assert!(
         f[0].abs() < 0.05 && f[1].abs() < 0.05 && (f[2] - 9.81).abs() < 0.05,
         "at rest: {f:?}"
@@ -262,7 +262,7 @@ fn the_imu_on_the_simulated_robot_reads_its_true_motion() {
         let (l, r) = if k < 2500 { (-5.0, 5.0) } else { (6.0, 9.0) };
         world.set_command(mjslam::msg::WheelCommand { left: l, right: r });
         world.step();
-        let (w, _) = world.imu().unwrap();
+        let (w, _) = world.imu_truth().unwrap();
         // MuJoCo's sensors are the step's start: the rate over the step just taken.
         integrated += w[2] * dt;
         let th = world.truth().pose.theta;
@@ -320,7 +320,7 @@ fn a_run_with_an_imu_logs_it_on_imu_in_both_profiles_and_replays_to_the_bit() {
     assert_eq!(r["/metrics/yaw_rate/odometry"]["times"], 1000, "{r}");
     let mut readings = Vec::new();
     for r in mjslam::source::mcap::open(&fox).unwrap() {
-        if let mjslam::source::mcap::Record::Imu(i) = r.unwrap() {
+        if let mjslam::run::Event::Imu(i) = r.unwrap() {
             readings.push(i);
         }
     }

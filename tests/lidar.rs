@@ -51,7 +51,7 @@ fn noise_free_ranges_match_geometry() {
         }
         let mut lidar = Lidar::new(&cfg, noise_rng(0, 2));
         let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
-        let scan = lidar.scan(world.time_ns(), &hits);
+        let scan = lidar.read(world.time_ns(), &hits);
         let pose = world.truth().pose;
         let origin = pose.transform_point([robot.lidar_position[0], robot.lidar_position[1]]);
         let mut worst: f64 = 0.0;
@@ -158,7 +158,7 @@ fn range_noise_grows_with_range_and_mixed_pixels_fall_between_the_surfaces() {
         .collect();
     let (mut near, mut far) = (Vec::new(), Vec::new());
     for _ in 0..200 {
-        let scan = lidar.scan(0, &hits);
+        let scan = lidar.read(0, &hits);
         for (i, r) in scan
             .ranges
             .iter()
@@ -192,7 +192,7 @@ fn range_noise_grows_with_range_and_mixed_pixels_fall_between_the_surfaces() {
     let scans = 2000;
     let mut mixed = [0usize; 100];
     for _ in 0..scans {
-        let scan = lidar.scan(0, &hits);
+        let scan = lidar.read(0, &hits);
         for (i, r) in scan.ranges.iter().enumerate() {
             let d = hits[i].distance;
             if r.is_finite() && (r - d).abs() > 1e-12 {

@@ -80,7 +80,7 @@ fn office_walls_found_once_accurately_and_never_bridged() {
         settle(&mut world);
         let mut lidar = Lidar::new(&lidar_cfg, noise_rng(0, 2));
         let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
-        let scan = lidar.scan(world.time_ns(), &hits);
+        let scan = lidar.read(world.time_ns(), &hits);
         let segments = extractor.extract(&scan);
         let sp = sensor_pose(&world);
         let faces: Vec<(TrueFace, SensorFace)> = world
@@ -238,7 +238,7 @@ fn extraction_covariance_matches_the_scatter_of_500_scans() {
     let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
     let (mut fits, mut predicted) = (Vec::new(), [0.0; 2]);
     for _ in 0..500 {
-        let scan = lidar.scan(0, &hits);
+        let scan = lidar.read(0, &hits);
         let segs = extractor.extract(&scan);
         assert_eq!(segs.len(), 1, "one wall, one line");
         let o = &segs[0].obs;

@@ -8,14 +8,14 @@ use std::path::Path;
 use std::process::Command;
 
 use mjslam::estimate::Step as StepLog;
-use mjslam::log::OdometryRecord;
 use mjslam::log::mcap::{self as topics, McapSink};
 use mjslam::log::rrd::RrdSink;
 use mjslam::mission::Mission;
 use mjslam::msg::Outcome;
 use mjslam::msg::{LineScan, OdometryDelta, PointScan};
-use mjslam::run::Sink;
+use mjslam::run::OdometryReading;
 use mjslam::run::Tee;
+use mjslam::run::{Event, Sink};
 use serde_json::Value;
 
 fn python(script: &str, arg: &Path) -> Value {
@@ -25,50 +25,56 @@ fn python(script: &str, arg: &Path) -> Value {
 /// Keeps what the estimator was given and what it produced, to compare with what is read back.
 #[derive(Default)]
 struct Capture {
-    odometry: Vec<OdometryRecord>,
+    odometry: Vec<OdometryReading>,
     marks: Vec<PointScan>,
     lines: Vec<LineScan>,
     steps: Vec<StepLog>,
 }
 
-impl Sink for Capture {
+impl Capture {
     fn odometry(
         &mut self,
         stamp_ns: u64,
         delta: Option<&OdometryDelta>,
         pose: &mjslam::geometry::Pose2,
     ) {
-        self.odometry.push(OdometryRecord {
+        self.odometry.push(OdometryReading {
             stamp_ns,
             delta: delta.copied(),
             pose: *pose,
         });
     }
+
     fn marks(&mut self, m: &PointScan) {
         self.marks.push(m.clone());
     }
+
     fn lines(&mut self, l: &LineScan) {
         self.lines.push(l.clone());
     }
+
     fn slam_step(&mut self, s: &StepLog) {
         self.steps.push(s.clone());
+    }
+}
+
+impl Sink for Capture {
+    fn event(&mut self, event: &Event) {
+        match event {
+            Event::Odometry(o) => self.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose),
+            Event::Marks(m) => self.marks(m),
+            Event::Lines(l) => self.lines(l),
+            Event::SlamStep(s) => self.slam_step(s),
+            _ => {}
+        }
     }
 }
 
 /// Shares a Capture between the Tee (which owns its sinks) and the test.
 struct Shared(std::rc::Rc<std::cell::RefCell<Capture>>);
 impl Sink for Shared {
-    fn odometry(&mut self, t: u64, d: Option<&OdometryDelta>, p: &mjslam::geometry::Pose2) {
-        self.0.borrow_mut().odometry(t, d, p);
-    }
-    fn marks(&mut self, m: &PointScan) {
-        self.0.borrow_mut().marks(m);
-    }
-    fn lines(&mut self, l: &LineScan) {
-        self.0.borrow_mut().lines(l);
-    }
-    fn slam_step(&mut self, s: &StepLog) {
-        self.0.borrow_mut().slam_step(s);
+    fn event(&mut self, e: &Event) {
+        self.0.borrow_mut().event(e);
     }
 }
 
@@ -94,41 +100,9 @@ fn run_logged(
     // The MCAP sink stays outside the Tee to read its counts afterwards.
     struct Both<'a>(&'a mut McapSink, &'a mut Tee);
     impl Sink for Both<'_> {
-        fn start(&mut self, s: &mjslam::run::RunStart) {
-            self.0.start(s);
-            self.1.start(s);
-        }
-        fn truth(&mut self, t: &mjslam::truth::GroundTruth) {
-            self.0.truth(t);
-            self.1.truth(t);
-        }
-        fn wheel_ticks(&mut self, t: &mjslam::msg::WheelTicks) {
-            self.0.wheel_ticks(t);
-            self.1.wheel_ticks(t);
-        }
-        fn odometry(&mut self, t: u64, d: Option<&OdometryDelta>, p: &mjslam::geometry::Pose2) {
-            self.0.odometry(t, d, p);
-            self.1.odometry(t, d, p);
-        }
-        fn scan(&mut self, s: &mjslam::msg::LaserScan, h: &[mjslam::truth::BeamTruth]) {
-            self.0.scan(s, h);
-            self.1.scan(s, h);
-        }
-        fn marks(&mut self, m: &PointScan) {
-            self.0.marks(m);
-            self.1.marks(m);
-        }
-        fn lines(&mut self, l: &LineScan) {
-            self.0.lines(l);
-            self.1.lines(l);
-        }
-        fn observation_truth(&mut self, t: &mjslam::truth::ObservationTruth) {
-            self.0.observation_truth(t);
-            self.1.observation_truth(t);
-        }
-        fn slam_step(&mut self, s: &StepLog) {
-            self.0.slam_step(s);
-            self.1.slam_step(s);
+        fn event(&mut self, e: &Event) {
+            self.0.event(e);
+            self.1.event(e);
         }
     }
     let summary = mission
@@ -735,13 +709,13 @@ fn replay_reproduces_the_online_estimate_bit_for_bit() {
 }
 
 /// `src`'s log with every `/odometry` message passed through `f` and written back, as the JSON
-/// `OdometryRecord` on a `json` channel (the form of logs before 2026-12-21) if `json`, else
+/// `OdometryReading` on a `json` channel (the form of logs before 2026-12-21) if `json`, else
 /// in protobuf as today; everything else copied as it is. Returns how many were rewritten.
 fn rewrite_odometry(
     src: &Path,
     dst: &Path,
     json: bool,
-    mut f: impl FnMut(&mut OdometryRecord),
+    mut f: impl FnMut(&mut OdometryReading),
 ) -> usize {
     rewrite(src, dst, topics::ODOMETRY, json, |data| {
         let mut rec = mjslam::log::proto::decode(data).unwrap();
@@ -848,7 +822,7 @@ fn a_log_with_json_odometry_from_before_the_protobuf_replays_bit_for_bit() {
     let mut error = None;
     for r in mjslam::source::mcap::open(&nan).unwrap() {
         match r {
-            Ok(mjslam::source::mcap::Record::Odometry(_)) => odometry += 1,
+            Ok(mjslam::run::Event::Odometry(_)) => odometry += 1,
             Ok(_) => {}
             Err(e) => error = Some(e),
         }

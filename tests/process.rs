@@ -47,7 +47,7 @@ fn fails(mode: &str, expected: &[&str]) {
     let mut log = log;
     for r in log.by_ref() {
         let r = r.unwrap_or_else(|e| panic!("{mode}: {e}"));
-        if matches!(r, mjslam::source::mcap::Record::Odometry(_)) {
+        if matches!(r, mjslam::run::Event::Odometry(_)) {
             odometry += 1;
         }
     }

@@ -352,11 +352,11 @@ fn a_bag_without_the_topics_or_with_other_types_on_them_is_a_one_line_error() {
 #[test]
 fn odometry_stamped_back_in_time_is_a_one_line_error() {
     use mjslam::geometry::Pose2;
-    use mjslam::run::Sink;
+    use mjslam::run::{Event, Sink};
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("back.mcap");
     let mut sink = mjslam::log::ros2::Ros2Sink::create(&bag).unwrap();
-    sink.start(&mjslam::run::RunStart {
+    sink.event(&Event::Start(Box::new(mjslam::run::RunStart {
         scenario_toml: String::new(),
         scenario_path: String::new(),
         start: Pose2::default(),
@@ -364,12 +364,16 @@ fn odometry_stamped_back_in_time_is_a_one_line_error() {
         truth: Default::default(),
         encoders: Vec::new(),
         description: None,
-    });
+    })));
     for ns in [0, 20_000_000, 10_000_000] {
-        sink.odometry(ns, None, &Pose2::default());
+        sink.event(&Event::Odometry(mjslam::run::OdometryReading {
+            stamp_ns: ns,
+            delta: None,
+            pose: Pose2::default(),
+        }));
     }
-    sink.scan(
-        &mjslam::msg::LaserScan {
+    sink.event(&Event::Scan(Box::new(mjslam::run::Scan {
+        scan: mjslam::msg::LaserScan {
             stamp_ns: 30_000_000,
             angle_min: 0.0,
             angle_increment: 0.1,
@@ -380,8 +384,8 @@ fn odometry_stamped_back_in_time_is_a_one_line_error() {
             scan_time: 0.1,
             angles: None,
         },
-        &[],
-    );
+        truth: Vec::new(),
+    })));
     sink.finish(None).unwrap();
     let out = common::mjslam()
         .arg("replay")

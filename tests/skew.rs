@@ -7,7 +7,7 @@
 mod common;
 
 use mjslam::mission::Mission;
-use mjslam::run::{NoSink, Sink};
+use mjslam::run::{Event, NoSink, Sink};
 
 /// The office tour's first `secs` seconds, seed 1, with the lidar rotating or not.
 fn office(secs: f64, skew: bool, deskew: bool) -> mjslam::run::Record {
@@ -24,13 +24,16 @@ fn office(secs: f64, skew: bool, deskew: bool) -> mjslam::run::Record {
 struct Timing(Vec<(u64, f64, f64, usize)>);
 
 impl Sink for Timing {
-    fn scan(&mut self, scan: &mjslam::msg::LaserScan, _: &[mjslam::truth::BeamTruth]) {
-        self.0.push((
-            scan.stamp_ns,
-            scan.time_increment,
-            scan.scan_time,
-            scan.ranges.len(),
-        ));
+    fn event(&mut self, event: &Event) {
+        if let Event::Scan(s) = event {
+            let scan = &s.scan;
+            self.0.push((
+                scan.stamp_ns,
+                scan.time_increment,
+                scan.scan_time,
+                scan.ranges.len(),
+            ));
+        }
     }
 }
 
@@ -138,7 +141,7 @@ fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_bea
     let (n, interval) = (lidar.bearings().len(), lidar.beam_interval_ns());
     let t0 = world.time_ns();
     let instant_hits = world.cast_rays(lidar.bearings(), lidar.max_range());
-    let instant = lidar.scan(t0, &instant_hits);
+    let instant = lidar.read(t0, &instant_hits);
     let mut hits = Vec::new();
     let mut poses = vec![(t0, world.truth().pose)];
     while hits.len() < n {
@@ -151,7 +154,7 @@ fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_bea
         world.step();
         poses.push((world.time_ns(), world.truth().pose));
     }
-    let skewed = lidar.scan(t0, &hits);
+    let skewed = lidar.read(t0, &hits);
     let (theta0, theta1) = (poses[0].1.theta, poses[poses.len() - 1].1.theta);
     let span = (poses[poses.len() - 1].0 - t0) as f64 * 1e-9;
     let omega = wrap_angle(theta1 - theta0) / span;
@@ -289,10 +292,11 @@ struct Perception {
     lines: Vec<mjslam::msg::LineScan>,
 }
 
-impl Sink for Perception {
+impl Perception {
     fn scan(&mut self, scan: &mjslam::msg::LaserScan, _: &[mjslam::truth::BeamTruth]) {
         self.scans.push(scan.clone());
     }
+
     fn odometry(
         &mut self,
         stamp_ns: u64,
@@ -304,11 +308,25 @@ impl Sink for Perception {
             self.increments.push((d.start_ns, d.stamp_ns, d.covariance));
         }
     }
+
     fn marks(&mut self, marks: &mjslam::msg::PointScan) {
         self.marks.push(marks.clone());
     }
+
     fn lines(&mut self, lines: &mjslam::msg::LineScan) {
         self.lines.push(lines.clone());
+    }
+}
+
+impl Sink for Perception {
+    fn event(&mut self, event: &Event) {
+        match event {
+            Event::Odometry(o) => self.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose),
+            Event::Scan(s) => self.scan(&s.scan, &s.truth),
+            Event::Marks(m) => self.marks(m),
+            Event::Lines(l) => self.lines(l),
+            _ => {}
+        }
     }
 }
 

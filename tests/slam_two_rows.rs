@@ -9,7 +9,7 @@ mod common;
 use mjslam::mission::Mission;
 use mjslam::msg::Outcome;
 use mjslam::run::Record as SlamRecord;
-use mjslam::run::{NoSink, Sink};
+use mjslam::run::{Event, NoSink, Sink};
 use mjslam::scenario::Correspondence;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
@@ -41,8 +41,10 @@ fn run_with(seed: u64, correspondence: Correspondence, sink: &mut dyn Sink) -> S
 struct Steps(Vec<mjslam::estimate::Step>);
 
 impl Sink for Steps {
-    fn slam_step(&mut self, s: &mjslam::estimate::Step) {
-        self.0.push(s.clone());
+    fn event(&mut self, event: &Event) {
+        if let Event::SlamStep(s) = event {
+            self.0.push((**s).clone());
+        }
     }
 }
 
@@ -172,9 +174,11 @@ fn innovation_statistics_are_honest() {
 struct Scans(Vec<Vec<u64>>);
 
 impl Sink for Scans {
-    fn scan(&mut self, scan: &mjslam::msg::LaserScan, _: &[mjslam::truth::BeamTruth]) {
-        self.0
-            .push(scan.ranges.iter().map(|r| r.to_bits()).collect());
+    fn event(&mut self, event: &Event) {
+        if let Event::Scan(s) = event {
+            self.0
+                .push(s.scan.ranges.iter().map(|r| r.to_bits()).collect());
+        }
     }
 }
 

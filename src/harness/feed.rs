@@ -1,19 +1,19 @@
-//! The testbed's side of an estimator: it feeds the estimator the messages, through one
-//! feeding path, scores its outputs against the truth it keeps to itself, measures its step
-//! time, and keeps the run's record.
+//! The testbed's side of an estimator: it feeds the estimator a run's events through one
+//! call ([`Harness::feed`]), scores its outputs against the truth it keeps to itself,
+//! measures its step time, and keeps the run's [`Record`] (paths, steps, the observations'
+//! truth) for `eval` to score.
 //!
-//! `mission` drives it online from the simulated hardware; `replay` drives it from a
-//! recorded MCAP. Both hand it the same messages in the same order through
-//! [`Harness::odometry`] and [`Harness::on_scan`], so a replay with the same settings
-//! reproduces the online estimate bit for bit. It also keeps the run's [`Record`] (paths,
-//! steps, the observations' truth) for `eval` to score.
+//! Every route hands it the same events in the same order: the mission makes them from the
+//! simulated hardware, the replays read them from an MCAP log, a ROS 2 bag (through the
+//! perception) or a dataset; so a replay with the same settings reproduces the online
+//! estimate bit for bit.
 
 use nalgebra::Vector3;
 
 use crate::estimate::{Step, StepMetrics};
 use crate::geometry::{FeatureKind, Pose2, arr3, position_block, sigma_major, wrap_angle};
-use crate::msg::{Invalid, LaserScan, LineScan, OdometryDelta, Outcome, PointScan};
-use crate::run::{Record, Sink};
+use crate::msg::{Invalid, LineScan, Outcome, PointScan};
+use crate::run::{Event, OdometryReading, Record, Sink};
 use crate::scenario::{self, Correspondence, EstimatorSettings};
 use crate::seam;
 use crate::slam::Slam;
@@ -40,6 +40,11 @@ pub struct Harness {
     cfg: scenario::SlamSettings,
     rec: Record,
     last_truth: Pose2,
+    /// Whether the run knows no truth (a bag, a dataset): the odometry stands in for it.
+    truth_unknown: bool,
+    /// The current scan's observations, until its [`Event::ObservationTruth`] comes.
+    marks: Option<Box<PointScan>>,
+    lines: Option<Box<LineScan>>,
     /// Steps and their wall time by map size / 100.
     timing: std::collections::BTreeMap<usize, (u64, f64)>,
 }
@@ -91,13 +96,19 @@ impl Harness {
                 ..Record::default()
             },
             last_truth: start,
+            truth_unknown: false,
+            marks: None,
+            lines: None,
             timing: Default::default(),
         }
     }
 
-    /// A raw laser scan, handed to the estimator before the scan's observations.
-    pub fn on_laser(&mut self, scan: &LaserScan) {
-        self.est.laser(scan);
+    /// A run that knows no truth (a ROS 2 bag, a dataset): the odometry stands in for it
+    /// where the harness wants one, and the record says so ([`Record::truth_known`]).
+    pub fn without_truth(mut self) -> Self {
+        self.truth_unknown = true;
+        self.rec.truth_known = false;
+        self
     }
 
     /// Whether the record keeps the run's history besides its tallies ([`Record::history`]; on
@@ -138,105 +149,152 @@ impl Harness {
         self.est.pose_covariance().unwrap_or_default()
     }
 
+    /// The one way into the estimator: an event of the run, in the run's order, handed on to
+    /// `sink` with what the estimator made of it. Every route feeds its events this way (the
+    /// mission, the replays of an MCAP log, a ROS 2 bag and a dataset), so the same events give
+    /// the same estimate bit for bit.
+    ///
+    /// - The truth ([`Event::Truth`], [`Event::TruePose`]) is kept for scoring, never shown to
+    ///   the estimator (but to an oracle, with the next increment).
+    /// - [`Event::Odometry`]: the estimator predicts with its increment (none at the first
+    ///   reading), the three paths are recorded, and the sink gets the odometry and the
+    ///   estimate after the prediction ([`Event::SlamPose`]).
+    /// - [`Event::Imu`] and a raw [`Event::Scan`] go to the estimator and the sink.
+    /// - [`Event::Marks`] and [`Event::Lines`] of the kinds the settings use are kept (with
+    ///   unknown correspondence the marks' ids withheld) and handed to the sink; the others are
+    ///   dropped. [`Event::ObservationTruth`], after them, is the moment the estimator observes
+    ///   the scan: the sink gets it and the step ([`Event::SlamStep`]), which is returned.
+    /// - A recorded estimate ([`Event::SlamPose`], [`Event::SlamStep`]) and a recorded end are
+    ///   not the estimator's to see: they go nowhere. An [`Event::OdometryPose`] reaches the
+    ///   estimator only as increments (`hw::odometry`): it is refused.
+    ///
+    /// A message outside its bounds ([`crate::msg`]'s checks) is refused, and nothing changes.
+    pub fn feed(&mut self, event: Event, sink: &mut dyn Sink) -> Result<Option<Step>, StepError> {
+        match event {
+            Event::Truth(t) => {
+                self.last_truth = t.pose;
+                sink.event(&Event::Truth(t));
+            }
+            Event::TruePose { stamp_ns, pose } => {
+                self.last_truth = pose;
+                sink.event(&Event::TruePose { stamp_ns, pose });
+            }
+            Event::Odometry(o) => {
+                self.on_odometry(&o)?;
+                sink.event(&Event::Odometry(o));
+                sink.event(&Event::SlamPose {
+                    stamp_ns: o.stamp_ns,
+                    pose: self.pose(),
+                    covariance: self.pose_covariance(),
+                });
+            }
+            Event::Imu(reading) => {
+                reading.check()?;
+                self.est.imu(&reading);
+                self.failed()?;
+                sink.event(&Event::Imu(reading));
+            }
+            Event::Scan(scan) => {
+                self.est.laser(&scan.scan);
+                self.failed()?;
+                sink.event(&Event::Scan(scan));
+            }
+            Event::Marks(mut marks) => {
+                if self.uses(FeatureKind::Point) {
+                    marks.check()?;
+                    if self.cfg.correspondence == Correspondence::Unknown {
+                        marks.marks.iter_mut().for_each(|m| m.id = None);
+                    }
+                    let event = Event::Marks(marks);
+                    sink.event(&event);
+                    let Event::Marks(marks) = event else {
+                        unreachable!("made above")
+                    };
+                    self.marks = Some(marks);
+                }
+            }
+            Event::Lines(lines) => {
+                if self.uses(FeatureKind::Line) {
+                    lines.check()?;
+                    let event = Event::Lines(lines);
+                    sink.event(&event);
+                    let Event::Lines(lines) = event else {
+                        unreachable!("made above")
+                    };
+                    self.lines = Some(lines);
+                }
+            }
+            Event::ObservationTruth(truth) => return self.on_scan(truth, sink).map(Some),
+            e @ (Event::Start(_) | Event::Walkers { .. } | Event::WheelTicks(_)) => {
+                sink.event(&e);
+            }
+            Event::SlamPose { .. } | Event::SlamStep(_) | Event::End(_) => {}
+            Event::OdometryPose(_) => {
+                return Err(StepError::Estimator(
+                    "an odometry pose reaches the estimator only as increments (from \
+                     hw::odometry); this route fed it whole"
+                        .into(),
+                ));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The estimator's failure, if it has failed.
+    fn failed(&self) -> Result<(), StepError> {
+        match self.est.failure() {
+            Some(f) => Err(StepError::Estimator(f)),
+            None => Ok(()),
+        }
+    }
+
     /// An encoder reading: predicts with its increment (none at the first reading) and records
     /// the three paths. An increment outside its bounds ([`OdometryDelta::check`]) is refused,
     /// and nothing changes.
-    pub fn on_odometry(
-        &mut self,
-        stamp_ns: u64,
-        delta: Option<&OdometryDelta>,
-        truth: Pose2,
-        odometry: Pose2,
-    ) -> Result<(), StepError> {
-        if let Some(delta) = delta {
+    fn on_odometry(&mut self, o: &OdometryReading) -> Result<(), StepError> {
+        if self.truth_unknown {
+            self.last_truth = o.pose;
+        }
+        let truth = self.last_truth;
+        if let Some(delta) = &o.delta {
             delta.check()?;
             if let Some(oracle) = self.est.oracle() {
                 oracle.true_pose(truth);
             }
             self.est.odometry(delta);
-            if let Some(f) = self.est.failure() {
-                return Err(StepError::Estimator(f));
-            }
+            self.failed()?;
         }
         self.rec
-            .push_sample(stamp_ns, truth, odometry, self.est.pose());
-        self.last_truth = truth;
+            .push_sample(o.stamp_ns, truth, o.pose, self.est.pose());
         Ok(())
     }
 
-    /// [`Self::on_odometry`] and what a run's sink records of it: the odometry (its increment
-    /// and pose) and the estimate after the prediction. Every route feeds odometry this way
-    /// (the mission, the replays of an MCAP log, a ROS 2 bag and a dataset).
-    pub fn odometry(
+    /// The scan's observations kept since the last scan, observed now: the step, scored, its
+    /// truth and the step handed to `sink`.
+    fn on_scan(
         &mut self,
-        stamp_ns: u64,
-        delta: Option<&OdometryDelta>,
-        truth: Pose2,
-        odometry: Pose2,
-        sink: &mut dyn Sink,
-    ) -> Result<(), StepError> {
-        self.on_odometry(stamp_ns, delta, truth, odometry)?;
-        sink.odometry(stamp_ns, delta, &odometry);
-        sink.slam_pose(stamp_ns, &self.pose(), &self.pose_covariance());
-        Ok(())
-    }
-
-    /// An IMU reading: checked ([`crate::msg::Imu::check`]; refused, nothing changes),
-    /// handed to the estimator and to `sink`.
-    pub fn imu(&mut self, reading: &crate::msg::Imu, sink: &mut dyn Sink) -> Result<(), StepError> {
-        reading.check()?;
-        self.est.imu(reading);
-        if let Some(f) = self.est.failure() {
-            return Err(StepError::Estimator(f));
-        }
-        sink.imu(reading);
-        Ok(())
-    }
-
-    /// One scan's observations, marks first, then lines: those of kinds the settings do not use
-    /// are ignored, and with unknown correspondence the marks' ids are withheld. Hands the
-    /// observations as used, their truth and the resulting step to `sink`, and returns the step.
-    /// Observations outside their bounds ([`PointScan::check`], [`LineScan::check`]) are
-    /// refused, and nothing changes.
-    pub fn on_scan(
-        &mut self,
-        stamp_ns: u64,
-        marks: Option<PointScan>,
-        lines: Option<LineScan>,
-        truth: ObservationTruth,
+        truth: Box<ObservationTruth>,
         sink: &mut dyn Sink,
     ) -> Result<Step, StepError> {
-        let mut marks = marks.filter(|_| self.uses(FeatureKind::Point));
-        let lines = lines.filter(|_| self.uses(FeatureKind::Line));
-        if let Some(m) = &marks {
-            m.check()?;
-        }
-        if let Some(l) = &lines {
-            l.check()?;
-        }
-        if self.cfg.correspondence == Correspondence::Unknown {
-            for m in marks.iter_mut().flat_map(|m| &mut m.marks) {
-                m.id = None;
-            }
-        }
-        if let Some(m) = &marks {
-            sink.marks(m);
-        }
-        if let Some(l) = &lines {
-            sink.lines(l);
-        }
-        sink.observation_truth(&truth);
-        let (step, started) = self.step(stamp_ns, marks.as_ref(), lines.as_ref());
-        if let Some(f) = self.est.failure() {
-            return Err(StepError::Estimator(f));
-        }
+        let (marks, lines) = (self.marks.take(), self.lines.take());
+        let event = Event::ObservationTruth(truth);
+        sink.event(&event);
+        let Event::ObservationTruth(truth) = event else {
+            unreachable!("made above")
+        };
+        let (step, started) = self.step(truth.stamp_ns, marks.as_deref(), lines.as_deref());
+        self.failed()?;
         for (uid, index) in started {
             let t = truth.marks.get(index).cloned().flatten();
             self.rec.associations.created.entry(uid).or_insert(t);
         }
-        sink.slam_step(&step);
-        self.rec.push_step(&step, truth);
-        Ok(step)
+        self.rec.push_step(&step, *truth);
+        let event = Event::SlamStep(Box::new(step));
+        sink.event(&event);
+        let Event::SlamStep(step) = event else {
+            unreachable!("made above")
+        };
+        Ok(*step)
     }
 
     /// The estimator's step on one scan, scored: its decisions, pose and map, with the errors

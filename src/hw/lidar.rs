@@ -70,7 +70,7 @@ impl Lidar {
     }
 
     /// Turns one ray per beam into a scan whose first beam was cast at `stamp_ns`.
-    pub fn scan(&mut self, stamp_ns: u64, hits: &[BeamTruth]) -> LaserScan {
+    pub fn read(&mut self, stamp_ns: u64, hits: &[BeamTruth]) -> LaserScan {
         debug_assert_eq!(hits.len(), self.bearings.len());
         let (min, max) = (self.cfg.min_range, self.cfg.max_range);
         let n_beams = hits.len();

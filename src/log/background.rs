@@ -16,11 +16,7 @@ use std::thread::JoinHandle;
 
 use anyhow::{Result, anyhow};
 
-use crate::estimate::Step;
-use crate::geometry::Pose2;
-use crate::msg::{Imu, LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
-use crate::run::{Message, RunEnd, RunStart, Sink};
-use crate::truth::{BeamTruth, GroundTruth, ObservationTruth};
+use crate::run::{Event, Kind, RunEnd, Sink};
 
 /// Messages handed over at a time (~2 simulated seconds of two_rows). Each hand-over may wake
 /// the writer: with batches of 128, two_rows with both logs made 2 021 futex calls and ~800
@@ -31,40 +27,29 @@ pub const BATCH: usize = 1024;
 /// 9 simulated seconds of two_rows, whose 100 Hz topics make ~450 messages a second).
 pub const QUEUE: usize = 4;
 
-enum Event {
-    Start(Box<RunStart>),
-    Truth(GroundTruth),
-    TruePose(u64, Pose2),
-    Walkers(u64, Vec<crate::truth::WalkerTruth>),
-    WheelTicks(WheelTicks),
-    Imu(Imu),
-    Odometry(u64, Option<OdometryDelta>, Pose2),
-    SlamPose(u64, Pose2, [[f64; 3]; 3]),
-    Scan(Box<(LaserScan, Vec<BeamTruth>)>),
-    Marks(Box<PointScan>),
-    Lines(Box<LineScan>),
-    ObservationTruth(Box<ObservationTruth>),
-    SlamStep(Box<Step>),
+/// What goes over to the writer: an event, or the end.
+enum Item {
+    Event(Event),
     Finish(Option<Box<RunEnd>>),
 }
 
 /// `S` on a thread of its own (see the module's documentation).
 pub struct Background<S: Sink + Send + 'static> {
     name: String,
-    queue: Option<SyncSender<Vec<Event>>>,
-    batch: Vec<Event>,
+    queue: Option<SyncSender<Vec<Item>>>,
+    batch: Vec<Item>,
     worker: Option<JoinHandle<(S, Result<()>)>>,
     /// The sink back from its thread, after `finish` (for its report).
     done: Option<S>,
-    /// The sink's [`Sink::wants`], by [`Message`]: what it does not use is not handed over
+    /// The sink's [`Sink::wants`], by [`Kind`]: what it does not use is not handed over
     /// (scans then go without their beams' truth).
-    wants: [bool; Message::ALL.len()],
+    wants: [bool; Kind::ALL.len()],
 }
 
 impl<S: Sink + Send + 'static> Background<S> {
     /// Moves `sink` to a new thread named after `name` (e.g. the file it writes).
     pub fn spawn(name: &str, sink: S) -> Result<Self> {
-        let wants = Message::ALL.map(|m| sink.wants(m));
+        let wants = Kind::ALL.map(|k| sink.wants(k));
         let (tx, rx) = sync_channel(QUEUE);
         let worker = std::thread::Builder::new()
             .name(format!("log {name}"))
@@ -83,19 +68,12 @@ impl<S: Sink + Send + 'static> Background<S> {
         })
     }
 
-    fn wanted(&self, message: Message) -> bool {
-        self.wants[message as usize]
+    fn wanted(&self, kind: Kind) -> bool {
+        self.wants[kind as usize]
     }
 
-    /// Queues the event `make` builds, if the sink wants this kind of message.
-    fn send_if(&mut self, message: Message, make: impl FnOnce() -> Event) {
-        if self.wanted(message) {
-            self.send(make());
-        }
-    }
-
-    fn send(&mut self, event: Event) {
-        self.batch.push(event);
+    fn send(&mut self, item: Item) {
+        self.batch.push(item);
         if self.batch.len() >= BATCH {
             self.hand_over();
         }
@@ -124,10 +102,14 @@ fn lower_priority() {
     }
 }
 
-fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Event>>) -> (S, Result<()>) {
-    for event in rx.iter().flatten() {
-        if let Some(result) = deliver(&mut sink, event) {
-            return (sink, result);
+fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Item>>) -> (S, Result<()>) {
+    for item in rx.iter().flatten() {
+        match item {
+            Item::Event(e) => sink.event(&e),
+            Item::Finish(end) => {
+                let result = sink.finish(end.as_deref());
+                return (sink, result);
+            }
         }
     }
     // The run side went away without finishing (it is being dropped): finish as interrupted
@@ -136,94 +118,21 @@ fn work<S: Sink>(mut sink: S, rx: Receiver<Vec<Event>>) -> (S, Result<()>) {
     (sink, result)
 }
 
-/// Hands one event to the sink; the sink's finish result once it is the end.
-fn deliver<S: Sink>(sink: &mut S, event: Event) -> Option<Result<()>> {
-    match event {
-        Event::Start(s) => sink.start(&s),
-        Event::Truth(t) => sink.truth(&t),
-        Event::TruePose(ns, p) => sink.true_pose(ns, &p),
-        Event::Walkers(ns, w) => sink.walkers(ns, &w),
-        Event::WheelTicks(t) => sink.wheel_ticks(&t),
-        Event::Imu(r) => sink.imu(&r),
-        Event::Odometry(ns, d, p) => sink.odometry(ns, d.as_ref(), &p),
-        Event::SlamPose(ns, p, c) => sink.slam_pose(ns, &p, &c),
-        Event::Scan(s) => sink.scan(&s.0, &s.1),
-        Event::Marks(m) => sink.marks(&m),
-        Event::Lines(l) => sink.lines(&l),
-        Event::ObservationTruth(t) => sink.observation_truth(&t),
-        Event::SlamStep(s) => sink.slam_step(&s),
-        Event::Finish(end) => return Some(sink.finish(end.as_deref())),
-    }
-    None
-}
-
 impl<S: Sink + Send + 'static> Sink for Background<S> {
-    fn start(&mut self, start: &RunStart) {
-        self.send(Event::Start(Box::new(start.clone())));
+    fn event(&mut self, event: &Event) {
+        if let Some(copy) = event.copy_for(|k| self.wanted(k)) {
+            self.send(Item::Event(copy));
+        }
     }
-    fn truth(&mut self, truth: &GroundTruth) {
-        self.send_if(Message::Truth, || Event::Truth(*truth));
-    }
-    fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
-        self.send_if(Message::Truth, || Event::TruePose(stamp_ns, *pose));
-    }
-    fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
-        self.send_if(Message::Walkers, || {
-            Event::Walkers(stamp_ns, walkers.to_vec())
-        });
-    }
-    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
-        self.send_if(Message::WheelTicks, || Event::WheelTicks(*ticks));
-    }
-    fn imu(&mut self, reading: &Imu) {
-        self.send_if(Message::Imu, || Event::Imu(*reading));
-    }
-    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
-        self.send_if(Message::Odometry, || {
-            Event::Odometry(stamp_ns, delta.copied(), *pose)
-        });
-    }
-    fn slam_pose(&mut self, stamp_ns: u64, pose: &Pose2, covariance: &[[f64; 3]; 3]) {
-        self.send_if(Message::SlamPose, || {
-            Event::SlamPose(stamp_ns, *pose, *covariance)
-        });
-    }
-    fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
-        let with_truth = self.wanted(Message::BeamTruth);
-        self.send_if(Message::Scan, || {
-            let truth = if with_truth {
-                truth.to_vec()
-            } else {
-                Vec::new()
-            };
-            Event::Scan(Box::new((scan.clone(), truth)))
-        });
-    }
-    fn wants(&self, message: Message) -> bool {
-        self.wanted(message)
-    }
-    fn marks(&mut self, marks: &PointScan) {
-        self.send_if(Message::Marks, || Event::Marks(Box::new(marks.clone())));
-    }
-    fn lines(&mut self, lines: &LineScan) {
-        self.send_if(Message::Lines, || Event::Lines(Box::new(lines.clone())));
-    }
-    fn observation_truth(&mut self, truth: &ObservationTruth) {
-        self.send_if(Message::ObservationTruth, || {
-            Event::ObservationTruth(Box::new(truth.clone()))
-        });
-    }
-    fn slam_step(&mut self, step: &Step) {
-        self.send_if(Message::SlamStep, || {
-            Event::SlamStep(Box::new(step.clone()))
-        });
+    fn wants(&self, kind: Kind) -> bool {
+        self.wanted(kind)
     }
     /// Hands the end over (once); the writer finishes its file while the run goes on.
     fn begin_finish(&mut self, end: Option<&RunEnd>) {
         if self.queue.is_none() {
             return;
         }
-        self.send(Event::Finish(end.map(|e| Box::new(e.clone()))));
+        self.send(Item::Finish(end.map(|e| Box::new(e.clone()))));
         self.hand_over();
         self.queue = None;
     }
@@ -267,6 +176,9 @@ impl<S: Sink + Send + 'static> Drop for Background<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::Pose2;
+    use crate::msg::{LaserScan, WheelTicks};
+    use crate::truth::BeamTruth;
 
     /// Records what it gets, and fails its finish when told to.
     #[derive(Default)]
@@ -276,29 +188,26 @@ mod tests {
         fail: bool,
         /// What it says it does not want, and what it got: the method, and for a scan the
         /// length of its beams' truth.
-        unwanted: Vec<Message>,
+        unwanted: Vec<Kind>,
         got: Vec<(&'static str, usize)>,
     }
 
     impl Sink for Probe {
-        fn true_pose(&mut self, ns: u64, p: &Pose2) {
-            self.poses.push((ns, *p));
-            self.got.push(("true_pose", 0));
+        fn event(&mut self, event: &Event) {
+            match event {
+                Event::TruePose { stamp_ns, pose } => {
+                    self.poses.push((*stamp_ns, *pose));
+                    self.got.push(("true_pose", 0));
+                }
+                Event::WheelTicks(_) => self.got.push(("wheel_ticks", 0)),
+                Event::SlamPose { .. } => self.got.push(("slam_pose", 0)),
+                Event::Scan(s) => self.got.push(("scan", s.truth.len())),
+                Event::ObservationTruth(_) => self.got.push(("observation_truth", 0)),
+                _ => {}
+            }
         }
-        fn wheel_ticks(&mut self, _ticks: &WheelTicks) {
-            self.got.push(("wheel_ticks", 0));
-        }
-        fn slam_pose(&mut self, _ns: u64, _pose: &Pose2, _covariance: &[[f64; 3]; 3]) {
-            self.got.push(("slam_pose", 0));
-        }
-        fn scan(&mut self, _scan: &LaserScan, truth: &[BeamTruth]) {
-            self.got.push(("scan", truth.len()));
-        }
-        fn observation_truth(&mut self, _truth: &ObservationTruth) {
-            self.got.push(("observation_truth", 0));
-        }
-        fn wants(&self, message: Message) -> bool {
-            !self.unwanted.contains(&message)
+        fn wants(&self, kind: Kind) -> bool {
+            !self.unwanted.contains(&kind)
         }
         fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
             self.finished = Some(end.map(|e| e.sim_time));
@@ -318,7 +227,10 @@ mod tests {
         let mut b = Background::spawn("probe", Probe::default()).unwrap();
         let n = 3 * (QUEUE * BATCH) as u64 + 7;
         for k in 0..n {
-            b.true_pose(k, &Pose2::new(k as f64, 0.0, 0.0));
+            b.event(&Event::TruePose {
+                stamp_ns: k,
+                pose: Pose2::new(k as f64, 0.0, 0.0),
+            });
         }
         let end = RunEnd {
             distance: 0.0,
@@ -363,19 +275,19 @@ mod tests {
             ("observation_truth", 0),
         ];
         type Got<'a> = &'a [(&'a str, usize)];
-        let cases: [(&[Message], Got); 6] = [
+        let cases: [(&[Kind], Got); 6] = [
             (&[], &all),
-            (&[Message::Truth], &all[1..]),
+            (&[Kind::Truth], &all[1..]),
             (
-                &[Message::WheelTicks, Message::SlamPose],
+                &[Kind::WheelTicks, Kind::SlamPose],
                 &[all[0], all[3], all[4]],
             ),
-            (&[Message::Scan], &[all[0], all[1], all[2], all[4]]),
+            (&[Kind::Scan], &[all[0], all[1], all[2], all[4]]),
             (
-                &[Message::BeamTruth],
+                &[Kind::BeamTruth],
                 &[all[0], all[1], all[2], ("scan", 0), all[4]],
             ),
-            (&[Message::ObservationTruth], &all[..4]),
+            (&[Kind::ObservationTruth], &all[..4]),
         ];
         for (unwanted, expected) in cases {
             let probe = Probe {
@@ -383,18 +295,32 @@ mod tests {
                 ..Probe::default()
             };
             let mut b = Background::spawn("probe", probe).unwrap();
-            for m in Message::ALL {
+            for m in Kind::ALL {
                 assert_eq!(b.wants(m), !unwanted.contains(&m), "{m:?}");
             }
-            b.true_pose(1, &Pose2::default());
-            b.wheel_ticks(&WheelTicks {
-                stamp_ns: 1,
-                left: 2,
-                right: 3,
-            });
-            b.slam_pose(1, &Pose2::default(), &[[0.0; 3]; 3]);
-            b.scan(&scan, &truth);
-            b.observation_truth(&ObservationTruth::default());
+            for e in [
+                Event::TruePose {
+                    stamp_ns: 1,
+                    pose: Pose2::default(),
+                },
+                Event::WheelTicks(WheelTicks {
+                    stamp_ns: 1,
+                    left: 2,
+                    right: 3,
+                }),
+                Event::SlamPose {
+                    stamp_ns: 1,
+                    pose: Pose2::default(),
+                    covariance: [[0.0; 3]; 3],
+                },
+                Event::Scan(Box::new(crate::run::Scan {
+                    scan: scan.clone(),
+                    truth: truth.clone(),
+                })),
+                Event::ObservationTruth(Box::default()),
+            ] {
+                b.event(&e);
+            }
             b.finish(None).unwrap();
             assert_eq!(
                 b.done.as_ref().unwrap().got,
@@ -457,7 +383,10 @@ mod tests {
             ..Probe::default()
         };
         let mut b = Background::spawn("probe", probe).unwrap();
-        b.true_pose(1, &Pose2::default());
+        b.event(&Event::TruePose {
+            stamp_ns: 1,
+            pose: Pose2::default(),
+        });
         let e = b.finish(None).unwrap_err();
         assert_eq!(e.to_string(), "disk full");
     }

@@ -46,11 +46,11 @@ use foxglove::Encode;
 use foxglove::messages as fg;
 use mcap::write::NoSeek;
 
-use super::OdometryRecord;
 use crate::estimate::Step;
 use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment, position_block};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
-use crate::run::{Message, RunEnd, RunStart, Sink};
+use crate::run::OdometryReading;
+use crate::run::{Event, Kind, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
 
 /// The run's start (JSON, `mjslam.RunStart`): the resolved scenario, the start pose, the lidar's mount, the true map, the encoders; first in every log.
@@ -395,7 +395,7 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
         let ch = w.add_channel(id, topic, "json", &none)?;
         channels.insert(topic, ch);
     }
-    let odometry = fox(w, OdometryRecord::get_schema())?;
+    let odometry = fox(w, OdometryReading::get_schema())?;
     channels.insert(
         ODOMETRY,
         w.add_channel(odometry, ODOMETRY, "protobuf", &none)?,
@@ -530,8 +530,8 @@ fn entity(ns: u64, id: &str) -> fg::SceneEntity {
     }
 }
 
-impl Sink for McapSink {
-    fn start(&mut self, start: &RunStart) {
+impl McapSink {
+    fn on_start(&mut self, start: &RunStart) {
         self.sensor = start.sensor;
         self.json(RUN_START, 0, start);
         self.file.with(|w, _| {
@@ -592,7 +592,7 @@ impl Sink for McapSink {
             .is_ok_and(|t| t.contains_key("slam"));
     }
 
-    fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
+    fn on_walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
         self.json(TRUTH_WALKERS, stamp_ns, &walkers);
         // Each walker a cylinder standing on the floor; the entity replaced at every message.
         let mut people = entity(stamp_ns, "walkers");
@@ -620,7 +620,7 @@ impl Sink for McapSink {
         self.proto(SCENE_WALKERS, stamp_ns, &update);
     }
 
-    fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
+    fn on_true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
         self.last_truth_ns = stamp_ns;
         self.proto(TRUTH_POSE, stamp_ns, &pose_in_frame(stamp_ns, pose));
         self.last_truth = *pose;
@@ -636,11 +636,11 @@ impl Sink for McapSink {
         }
     }
 
-    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
+    fn on_wheel_ticks(&mut self, ticks: &WheelTicks) {
         self.json(WHEEL_TICKS, ticks.stamp_ns, ticks);
     }
 
-    fn imu(&mut self, reading: &crate::msg::Imu) {
+    fn on_imu(&mut self, reading: &crate::msg::Imu) {
         if !self.has_imu {
             self.has_imu = true;
             self.file.with(|w, channels| {
@@ -653,8 +653,8 @@ impl Sink for McapSink {
         self.json(IMU, reading.stamp_ns, reading);
     }
 
-    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
-        let rec = OdometryRecord {
+    fn on_odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
+        let rec = OdometryReading {
             stamp_ns,
             delta: delta.copied(),
             pose: *pose,
@@ -669,10 +669,7 @@ impl Sink for McapSink {
         }
     }
 
-    fn wants(&self, message: Message) -> bool {
-        !matches!(message, Message::BeamTruth | Message::SlamPose)
-    }
-    fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
+    fn on_scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         let n = scan.ranges.len();
         let msg = fg::LaserScan {
             timestamp: Some(timestamp(scan.stamp_ns)),
@@ -690,19 +687,19 @@ impl Sink for McapSink {
         }
     }
 
-    fn marks(&mut self, marks: &PointScan) {
+    fn on_marks(&mut self, marks: &PointScan) {
         self.json(MARKS, marks.stamp_ns, marks);
     }
 
-    fn lines(&mut self, lines: &LineScan) {
+    fn on_lines(&mut self, lines: &LineScan) {
         self.json(LINES, lines.stamp_ns, lines);
     }
 
-    fn observation_truth(&mut self, truth: &ObservationTruth) {
+    fn on_observation_truth(&mut self, truth: &ObservationTruth) {
         self.json(TRUTH_OBSERVATIONS, truth.stamp_ns, truth);
     }
 
-    fn slam_step(&mut self, step: &Step) {
+    fn on_slam_step(&mut self, step: &Step) {
         let ns = step.stamp_ns;
         self.proto(SLAM_POSE, ns, &pose_in_frame(ns, &step.pose));
         // The map (and its σ) on its schedule (`MapSchedule`); the pose, its covariance, the
@@ -741,11 +738,36 @@ impl Sink for McapSink {
             },
         );
     }
+}
 
+impl Sink for McapSink {
+    fn event(&mut self, event: &Event) {
+        match event {
+            Event::Start(s) => self.on_start(s),
+            Event::Truth(_) | Event::TruePose { .. } => {
+                if let Some((ns, p)) = event.truth_pose() {
+                    self.on_true_pose(ns, p);
+                }
+            }
+            Event::Walkers { stamp_ns, walkers } => self.on_walkers(*stamp_ns, walkers),
+            Event::WheelTicks(t) => self.on_wheel_ticks(t),
+            Event::Imu(r) => self.on_imu(r),
+            Event::Odometry(o) => self.on_odometry(o.stamp_ns, o.delta.as_ref(), &o.pose),
+            Event::Scan(s) => self.on_scan(&s.scan, &s.truth),
+            Event::Marks(m) => self.on_marks(m),
+            Event::Lines(l) => self.on_lines(l),
+            Event::ObservationTruth(t) => self.on_observation_truth(t),
+            Event::SlamStep(s) => self.on_slam_step(s),
+            _ => {}
+        }
+    }
+
+    fn wants(&self, kind: Kind) -> bool {
+        !matches!(kind, Kind::BeamTruth | Kind::SlamPose)
+    }
     fn report(&self) -> Option<String> {
         Some(self.file.report(""))
     }
-
     fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
         if let Some(end) = end {
             let ns = self.last_truth_ns;

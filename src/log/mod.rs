@@ -11,11 +11,6 @@ pub mod proto;
 pub mod ros2;
 pub mod rrd;
 
-use serde::{Deserialize, Serialize};
-
-use crate::geometry::Pose2;
-use crate::msg::OdometryDelta;
-
 /// The logs a command writes: an MCAP (Foxglove's schemas, or a ROS 2 bag), a rerun
 /// recording, a stream to a rerun viewer.
 #[derive(Debug, Clone, Default)]
@@ -69,19 +64,6 @@ impl Logs {
         }
         Ok(tee)
     }
-}
-
-/// One encoder reading's odometry: the increment since the previous reading (none at the first)
-/// and the odometry-only pose after it. On the MCAP's `/odometry` in protobuf ([`proto`]); the
-/// serde form reads the JSON of logs written before 2026-12-21.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct OdometryRecord {
-    /// Time of the reading, ns.
-    pub stamp_ns: u64,
-    /// The increment since the previous reading (none at the first).
-    pub delta: Option<OdometryDelta>,
-    /// The odometry-only pose after it.
-    pub pose: Pose2,
 }
 
 /// When a log writes the whole map again: every 0.5 s of simulated time while the map has up

@@ -1,4 +1,4 @@
-//! `/odometry` in protobuf: [`OdometryRecord`] at the encoders' 100 Hz, the MCAP's busiest
+//! `/odometry` in protobuf: [`OdometryReading`] at the encoders' 100 Hz, the MCAP's busiest
 //! topic of our own. As JSON its 15 floats in shortest round-trip form were 448 bytes a message,
 //! 37% of the MCAP's bytes and ~30% of its writer's CPU; this encoding is ~165 bytes and the
 //! same numbers bit for bit.
@@ -42,9 +42,9 @@ use prost_types::{
     DescriptorProto, FieldDescriptorProto, FieldOptions, FileDescriptorProto, FileDescriptorSet,
 };
 
-use super::OdometryRecord;
 use crate::geometry::Pose2;
 use crate::msg::OdometryDelta;
+use crate::run::OdometryReading;
 
 /// The schema's name (the MCAP schema record's, and the message's full name).
 pub const ODOMETRY_SCHEMA: &str = "mjslam.OdometryRecord";
@@ -86,14 +86,14 @@ struct PoseMsg {
 }
 
 /// `rec` in the protobuf encoding, appended to `buf`.
-pub fn encode(rec: &OdometryRecord, buf: &mut Vec<u8>) {
+pub fn encode(rec: &OdometryReading, buf: &mut Vec<u8>) {
     let msg = message(rec);
     buf.reserve(msg.encoded_len());
     msg.encode_raw(buf);
 }
 
 /// So that the MCAP writes it as it writes Foxglove's messages (`McapSink::proto`).
-impl foxglove::Encode for OdometryRecord {
+impl foxglove::Encode for OdometryReading {
     type Error = prost::EncodeError;
 
     fn get_schema() -> Option<foxglove::Schema> {
@@ -109,7 +109,7 @@ impl foxglove::Encode for OdometryRecord {
     }
 }
 
-fn message(rec: &OdometryRecord) -> OdometryMsg {
+fn message(rec: &OdometryReading) -> OdometryMsg {
     OdometryMsg {
         stamp_ns: Some(rec.stamp_ns),
         delta: rec.delta.as_ref().map(|d| DeltaMsg {
@@ -129,7 +129,7 @@ fn message(rec: &OdometryRecord) -> OdometryMsg {
 }
 
 /// One `/odometry` message read back; the error names what is wrong with it.
-pub fn decode(data: &[u8]) -> Result<OdometryRecord> {
+pub fn decode(data: &[u8]) -> Result<OdometryReading> {
     let msg = OdometryMsg::decode(data).map_err(|e| anyhow!("not an {ODOMETRY_SCHEMA}: {e}"))?;
     let need = |v: Option<f64>, name: &str| v.ok_or_else(|| anyhow!("no {name}"));
     let delta = match msg.delta {
@@ -152,7 +152,7 @@ pub fn decode(data: &[u8]) -> Result<OdometryRecord> {
         }
     };
     let p = msg.pose.ok_or_else(|| anyhow!("no pose"))?;
-    Ok(OdometryRecord {
+    Ok(OdometryReading {
         stamp_ns: msg.stamp_ns.ok_or_else(|| anyhow!("no stamp_ns"))?,
         delta,
         pose: Pose2 {
@@ -164,7 +164,7 @@ pub fn decode(data: &[u8]) -> Result<OdometryRecord> {
 }
 
 /// The first of `rec`'s numbers that is not finite (NaN or ±∞), by field name, with its value.
-pub fn non_finite(rec: &OdometryRecord) -> Option<(&'static str, f64)> {
+pub fn non_finite(rec: &OdometryReading) -> Option<(&'static str, f64)> {
     const COVARIANCE: [&str; 9] = [
         "delta.covariance[0]",
         "delta.covariance[1]",
@@ -266,8 +266,8 @@ pub fn schema() -> &'static [u8] {
 mod tests {
     use super::*;
 
-    fn record(delta: bool) -> OdometryRecord {
-        OdometryRecord {
+    fn record(delta: bool) -> OdometryReading {
+        OdometryReading {
             stamp_ns: 40_000_000,
             delta: delta.then_some(OdometryDelta {
                 start_ns: 30_000_000,
@@ -293,7 +293,7 @@ mod tests {
         }
     }
 
-    fn bits(r: &OdometryRecord) -> Vec<u64> {
+    fn bits(r: &OdometryReading) -> Vec<u64> {
         let mut v = vec![r.stamp_ns, r.pose.x.to_bits(), r.pose.y.to_bits()];
         v.push(r.pose.theta.to_bits());
         if let Some(d) = &r.delta {
@@ -341,7 +341,7 @@ mod tests {
             junk in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..256),
         ) {
             let f = |i: usize| f64::from_bits(words[i]);
-            let rec = OdometryRecord {
+            let rec = OdometryReading {
                 stamp_ns: words[0],
                 delta: delta.then(|| OdometryDelta {
                     start_ns: words[1],
@@ -366,7 +366,7 @@ mod tests {
         assert_eq!(non_finite(&rec).map(|(f, _)| f), Some("delta.dtheta"));
         let mut d = rec.delta.unwrap();
         d.dtheta = 0.1;
-        let rec = OdometryRecord {
+        let rec = OdometryReading {
             delta: Some(d),
             ..rec
         };
@@ -375,12 +375,12 @@ mod tests {
             Some(("delta.covariance[6]", f64::INFINITY))
         );
         d.covariance[2][0] = 0.0;
-        let rec = OdometryRecord {
+        let rec = OdometryReading {
             delta: Some(d),
             ..rec
         };
         assert_eq!(non_finite(&rec), None);
-        let rec = OdometryRecord {
+        let rec = OdometryReading {
             pose: Pose2 {
                 y: f64::NEG_INFINITY,
                 ..rec.pose

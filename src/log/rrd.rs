@@ -84,7 +84,7 @@ use rerun::{
 use crate::estimate::{FeatureEstimate, Step};
 use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment, position_block};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan};
-use crate::run::{Message, RunEnd, RunStart, Sink};
+use crate::run::{self, Event, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, TrueMap};
 
 /// The timeline of simulated time (seconds since the run started).
@@ -1078,8 +1078,8 @@ impl RrdSink {
     }
 }
 
-impl Sink for RrdSink {
-    fn start(&mut self, start: &RunStart) {
+impl RrdSink {
+    fn on_start(&mut self, start: &RunStart) {
         self.sensor = start.sensor;
         match self.open(start) {
             Ok(rec) => {
@@ -1095,14 +1095,14 @@ impl Sink for RrdSink {
         }
     }
 
-    fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
+    fn on_true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
         self.truth = *pose;
         if self.rec.is_some() {
             self.paths[0].push(&mut self.batch, stamp_ns, pt(pose.x, pose.y));
         }
     }
 
-    fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
+    fn on_walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
         if self.rec.is_none() {
             return;
         }
@@ -1120,7 +1120,7 @@ impl Sink for RrdSink {
         }
     }
 
-    fn imu(&mut self, reading: &crate::msg::Imu) {
+    fn on_imu(&mut self, reading: &crate::msg::Imu) {
         if self.rec.is_none() || !self.has_imu {
             return;
         }
@@ -1129,7 +1129,7 @@ impl Sink for RrdSink {
             .scalars("metrics/yaw_rate/gyro", &[reading.angular_velocity[2]]);
     }
 
-    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
+    fn on_odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
         self.odometry = *pose;
         if self.rec.is_none() {
             return;
@@ -1159,16 +1159,7 @@ impl Sink for RrdSink {
         }
     }
 
-    fn wants(&self, message: Message) -> bool {
-        !matches!(
-            message,
-            Message::BeamTruth
-                | Message::WheelTicks
-                | Message::SlamPose
-                | Message::ObservationTruth
-        )
-    }
-    fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
+    fn on_scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         self.scans += 1;
         if self.has_slam {
             self.scan = Some(scan.clone());
@@ -1181,17 +1172,17 @@ impl Sink for RrdSink {
         }
     }
 
-    fn marks(&mut self, marks: &PointScan) {
+    fn on_marks(&mut self, marks: &PointScan) {
         self.has_slam = true;
         self.marks = Some(marks.clone());
     }
 
-    fn lines(&mut self, lines: &LineScan) {
+    fn on_lines(&mut self, lines: &LineScan) {
         self.has_slam = true;
         self.lines = Some(lines.clone());
     }
 
-    fn slam_step(&mut self, step: &Step) {
+    fn on_slam_step(&mut self, step: &Step) {
         self.has_slam = true;
         if self.rec.is_none() {
             return;
@@ -1209,14 +1200,43 @@ impl Sink for RrdSink {
         self.log_perception(marks.as_ref(), lines.as_ref(), &step.pose);
         self.log_metrics(step);
     }
+}
 
+impl Sink for RrdSink {
+    fn event(&mut self, event: &Event) {
+        match event {
+            Event::Start(s) => self.on_start(s),
+            Event::Truth(_) | Event::TruePose { .. } => {
+                if let Some((ns, p)) = event.truth_pose() {
+                    self.on_true_pose(ns, p);
+                }
+            }
+            Event::Walkers { stamp_ns, walkers } => self.on_walkers(*stamp_ns, walkers),
+            Event::Imu(r) => self.on_imu(r),
+            Event::Odometry(o) => self.on_odometry(o.stamp_ns, o.delta.as_ref(), &o.pose),
+            Event::Scan(s) => self.on_scan(&s.scan, &s.truth),
+            Event::Marks(m) => self.on_marks(m),
+            Event::Lines(l) => self.on_lines(l),
+            Event::SlamStep(s) => self.on_slam_step(s),
+            _ => {}
+        }
+    }
+
+    fn wants(&self, kind: run::Kind) -> bool {
+        !matches!(
+            kind,
+            run::Kind::BeamTruth
+                | run::Kind::WheelTicks
+                | run::Kind::SlamPose
+                | run::Kind::ObservationTruth
+        )
+    }
     fn report(&self) -> Option<String> {
         Some(match &self.target {
             Target::File(p) => format!("wrote {}", p.display()),
             other => format!("streamed the run to {}", other.describe()),
         })
     }
-
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
         self.send_paths();
         for path in &mut self.paths {

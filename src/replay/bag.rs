@@ -11,9 +11,9 @@ use crate::geometry::{FeatureKind, Pose2};
 use crate::harness::Harness;
 use crate::msg::{LineScan, OdometryDelta, OdometryPose, PointScan};
 use crate::perception::front::{FrontEnd, OdometryTrail};
-use crate::run::{Record, RunStart, Sink};
-use crate::scenario::LoadedScenario;
-use crate::source::{Input, ros2};
+use crate::run::{Event, Kind, OdometryReading, Record, RunStart, Sink};
+use crate::scenario::{LoadedScenario, SlamSettings};
+use crate::source::ros2;
 use crate::truth::{ObservationTruth, TrueMap};
 
 /// Which topics of a bag to read.
@@ -59,26 +59,7 @@ pub fn replay(
     sink: &mut dyn Sink,
 ) -> Result<BagRun> {
     let s = &scenario.scenario;
-    let Some(cfg) = s.slam.clone() else {
-        anyhow::bail!(
-            "{}: has no [slam] table to replay with",
-            scenario.path.display()
-        );
-    };
-    let gyro = cfg.motion == crate::scenario::MotionMode::EncodersGyro;
-    match (&topics.imu, gyro) {
-        (None, true) => anyhow::bail!(
-            "{}: slam.motion is \"encoders+gyro\": give the bag's IMU topic with --imu-topic \
-             (e.g. /imu), or set motion = \"encoders\"",
-            scenario.path.display()
-        ),
-        (Some(t), false) => anyhow::bail!(
-            "--imu-topic {t}: {}'s slam.motion is \"encoders\", which does not use the IMU; set \
-             motion = \"encoders+gyro\" (and an [imu] table for its figures)",
-            scenario.path.display()
-        ),
-        _ => {}
-    }
+    let cfg = slam_settings(scenario, topics)?;
     let robot = crate::robot::RobotDescription::load(&scenario.robot_path)?;
     let data = {
         use std::io::Seek;
@@ -102,7 +83,7 @@ pub fn replay(
         .events
         .iter()
         .filter_map(|e| match e {
-            Input::OdometryPose(o) => Some(*o),
+            Event::OdometryPose(o) => Some(*o),
             _ => None,
         })
         .collect();
@@ -126,108 +107,56 @@ pub fn replay(
         poses: &poses,
         increments: &increments,
     };
+    let mut stage = Perception {
+        front: &front,
+        trail,
+        deltas: &deltas,
+        uses: [FeatureKind::Point, FeatureKind::Line].map(|k| cfg.features.contains(&k)),
+        readings: 0,
+        scans: 0,
+        deskewed: 0,
+    };
     let mut est: Option<Harness> = None;
-    let (mut readings, mut scans, mut deskewed) = (0usize, 0usize, 0usize);
     let started = std::time::Instant::now();
-    for e in &data.events {
-        match e {
-            Input::OdometryPose(o) => {
-                readings += 1;
-                let delta: Option<&OdometryDelta> = (readings > 1).then(|| &deltas[readings - 2]);
-                let est = match &mut est {
-                    Some(est) => est,
-                    None => {
-                        // What the robot's software is told (the IMU's figures for the
-                        // gyro's fusion), from the scenario.
-                        let description = crate::harness::describe(s, robot.belief(), sensor);
-                        sink.start(&RunStart {
-                            scenario_toml: scenario.resolved_toml()?,
-                            scenario_path: scenario.path.display().to_string(),
-                            start: o.pose,
-                            sensor,
-                            truth: TrueMap::default(),
-                            encoders: Vec::new(),
-                            description: Some(description.clone()),
-                        });
-                        est.insert(
-                            Harness::of_kind(
-                                &crate::scenario::EstimatorSettings::default(),
-                                s.seed,
-                                o.pose,
-                                &cfg,
-                                &TrueMap::default(),
-                                Some(&description),
-                            )
-                            .map_err(|e| anyhow::anyhow!("{}: {e}", scenario.path.display()))?,
-                        )
-                    }
-                };
-                // No truth: the odometry stands in where the estimator wants one.
-                est.odometry(o.stamp_ns, delta, o.pose, o.pose, sink)
-                    .map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: {}: the increment to the message stamped {:.9} s: {e}",
-                            path.display(),
-                            topics.odometry,
-                            o.stamp_ns as f64 * 1e-9
-                        )
-                    })?;
-            }
-            Input::Scan(raw) => {
-                let Some(est) = est.as_mut() else {
-                    continue; // before the first odometry: no pose to map from
-                };
-                scans += 1;
-                sink.scan(raw, &[]);
-                est.on_laser(raw);
-                // De-skewed into the lidar's frame at the scan's stamp (its first beam), where
-                // the estimator is.
-                let (marks, lines, was_deskewed) = observe(
-                    &front,
-                    raw,
-                    raw.stamp_ns,
-                    trail,
-                    [est.uses(FeatureKind::Point), est.uses(FeatureKind::Line)],
-                );
-                deskewed += usize::from(was_deskewed);
-                let stamp_ns = raw.stamp_ns;
-                let truth = ObservationTruth {
-                    stamp_ns,
-                    marks: vec![None; marks.as_ref().map_or(0, |m| m.marks.len())],
-                    lines: vec![None; lines.as_ref().map_or(0, |l| l.lines.len())],
-                };
-                est.on_scan(stamp_ns, marks, lines, truth, sink)
-                    .map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: {}: the perception of the scan stamped {:.9} s: {e}",
-                            path.display(),
-                            topics.scan,
-                            stamp_ns as f64 * 1e-9
-                        )
-                    })?;
-            }
-            Input::Imu(r) => {
-                if let Some(est) = est.as_mut() {
-                    est.imu(r, sink).map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: {}: the reading stamped {:.9} s: {e}",
-                            path.display(),
-                            topics.imu.as_deref().unwrap_or_default(),
-                            r.stamp_ns as f64 * 1e-9
-                        )
-                    })?;
+    for raw in data.events {
+        for event in stage.adapt(raw) {
+            let est = match &mut est {
+                Some(est) => est,
+                None => {
+                    let Event::Odometry(first) = &event else {
+                        continue; // an IMU reading before it
+                    };
+                    let harness = start(scenario, &robot, sensor, &cfg, first.pose, sink)?;
+                    est.insert(harness)
                 }
-            }
-            Input::Odometry(_) | Input::Marks(_) => {}
+            };
+            let (kind, stamp_ns) = (event.kind(), event.stamp_ns().unwrap_or(0));
+            est.feed(event, sink).map_err(|e| {
+                let (topic, what) = match kind {
+                    Kind::Odometry => (topics.odometry.as_str(), "the increment to the message"),
+                    Kind::Imu => (topics.imu.as_deref().unwrap_or_default(), "the reading"),
+                    _ => (topics.scan.as_str(), "the perception of the scan"),
+                };
+                anyhow::anyhow!(
+                    "{}: {topic}: {what} stamped {:.9} s: {e}",
+                    path.display(),
+                    stamp_ns as f64 * 1e-9
+                )
+            })?;
         }
     }
+    let Perception {
+        readings,
+        scans,
+        deskewed,
+        ..
+    } = stage;
     let Some(est) = est else {
         anyhow::bail!("{}: no odometry on {}", path.display(), topics.odometry);
     };
     let seconds = started.elapsed().as_secs_f64();
     sink.finish(None)?;
-    let mut record = est.finish();
-    record.truth_known = false;
+    let record = est.finish();
     Ok(BagRun {
         record,
         readings,
@@ -238,6 +167,122 @@ pub fn replay(
         mount_from_tf: data.laser_mount.is_some(),
         seconds,
     })
+}
+
+/// The scenario's `[slam]` settings, refused with the IMU topic given where the motion model
+/// does not use it or missing where it does.
+fn slam_settings(scenario: &LoadedScenario, topics: &Topics) -> Result<SlamSettings> {
+    let Some(cfg) = scenario.scenario.slam.clone() else {
+        anyhow::bail!(
+            "{}: has no [slam] table to replay with",
+            scenario.path.display()
+        );
+    };
+    let gyro = cfg.motion == crate::scenario::MotionMode::EncodersGyro;
+    match (&topics.imu, gyro) {
+        (None, true) => anyhow::bail!(
+            "{}: slam.motion is \"encoders+gyro\": give the bag's IMU topic with --imu-topic \
+             (e.g. /imu), or set motion = \"encoders\"",
+            scenario.path.display()
+        ),
+        (Some(t), false) => anyhow::bail!(
+            "--imu-topic {t}: {}'s slam.motion is \"encoders\", which does not use the IMU; set \
+             motion = \"encoders+gyro\" (and an [imu] table for its figures)",
+            scenario.path.display()
+        ),
+        _ => Ok(cfg),
+    }
+}
+
+/// The harness at the bag's first odometry pose (`at`), with the estimator told what the
+/// robot's software is (the scenario's robot and sensors, the laser at `sensor`); the sink
+/// gets the run's start.
+fn start(
+    scenario: &LoadedScenario,
+    robot: &crate::robot::RobotDescription,
+    sensor: Pose2,
+    cfg: &SlamSettings,
+    at: Pose2,
+    sink: &mut dyn Sink,
+) -> Result<Harness> {
+    let s = &scenario.scenario;
+    let description = crate::harness::describe(s, robot.belief(), sensor);
+    let mut harness = Harness::of_kind(
+        &crate::scenario::EstimatorSettings::default(),
+        s.seed,
+        at,
+        cfg,
+        &TrueMap::default(),
+        Some(&description),
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", scenario.path.display()))?
+    .without_truth();
+    let start = Event::Start(Box::new(RunStart {
+        scenario_toml: scenario.resolved_toml()?,
+        scenario_path: scenario.path.display().to_string(),
+        start: at,
+        sensor,
+        truth: TrueMap::default(),
+        encoders: Vec::new(),
+        description: Some(description),
+    }));
+    harness.feed(start, sink)?;
+    Ok(harness)
+}
+
+/// The bag's raw events as the harness takes them (the adapter between a bag and the
+/// harness): each odometry pose as its increment ([`Event::Odometry`]), each raw scan after
+/// the first odometry as the scan, its marks and lines from the perception front end and an
+/// [`Event::ObservationTruth`] of no truth; IMU readings as they are.
+struct Perception<'a> {
+    front: &'a FrontEnd,
+    trail: OdometryTrail<'a>,
+    /// The increments between consecutive odometry poses (`hw::odometry`).
+    deltas: &'a [OdometryDelta],
+    /// Whether the settings use marks and lines.
+    uses: [bool; 2],
+    /// Odometry messages, scans and de-skewed scans so far.
+    readings: usize,
+    scans: usize,
+    deskewed: usize,
+}
+
+impl Perception<'_> {
+    fn adapt(&mut self, raw: Event) -> Vec<Event> {
+        match raw {
+            Event::OdometryPose(o) => {
+                self.readings += 1;
+                let delta = (self.readings > 1).then(|| self.deltas[self.readings - 2]);
+                vec![Event::Odometry(OdometryReading {
+                    stamp_ns: o.stamp_ns,
+                    delta,
+                    pose: o.pose,
+                })]
+            }
+            // Before the first odometry: no pose to map from.
+            Event::Scan(_) if self.readings == 0 => Vec::new(),
+            Event::Scan(scan) => {
+                self.scans += 1;
+                // De-skewed into the lidar's frame at the scan's stamp (its first beam), where
+                // the estimator is.
+                let stamp_ns = scan.scan.stamp_ns;
+                let (marks, lines, was_deskewed) =
+                    observe(self.front, &scan.scan, stamp_ns, self.trail, self.uses);
+                self.deskewed += usize::from(was_deskewed);
+                let truth = ObservationTruth {
+                    stamp_ns,
+                    marks: vec![None; marks.as_ref().map_or(0, |m| m.marks.len())],
+                    lines: vec![None; lines.as_ref().map_or(0, |l| l.lines.len())],
+                };
+                let mut events = vec![Event::Scan(scan)];
+                events.extend(marks.map(|m| Event::Marks(Box::new(m))));
+                events.extend(lines.map(|l| Event::Lines(Box::new(l))));
+                events.push(Event::ObservationTruth(Box::new(truth)));
+                events
+            }
+            e => vec![e],
+        }
+    }
 }
 
 internal! {

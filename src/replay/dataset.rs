@@ -9,10 +9,10 @@ use anyhow::Result;
 
 use crate::estimate::FeatureEstimate;
 use crate::geometry::{FeatureKind, Pose2};
+use crate::run::Event;
 use crate::run::NoSink;
 use crate::scenario::{Gate, LinearizationMode, SlamSettings};
 use crate::slam::batch::{self, Problem, Start, Stop};
-use crate::source::Input;
 use crate::source::dataset::Dataset;
 
 /// The estimator's settings for a dataset: `scenario`'s `[slam]` table when given, else the
@@ -49,7 +49,7 @@ pub fn filter(
     cfg: &crate::scenario::SlamSettings,
     path: &Path,
 ) -> Result<Filtered> {
-    use crate::truth::{ObservationTruth, TrueMap};
+    use crate::truth::TrueMap;
     if cfg.motion == crate::scenario::MotionMode::EncodersGyro {
         anyhow::bail!(
             "{}: a dataset has no IMU readings: slam.motion = \"encoders+gyro\" cannot be \
@@ -57,32 +57,20 @@ pub fn filter(
             path.display()
         );
     }
-    let mut est = crate::harness::Harness::new(Pose2::default(), cfg, &TrueMap::default());
-    let mut odometry = Pose2::default();
-    est.odometry(0, None, odometry, odometry, &mut NoSink)?;
+    let mut est =
+        crate::harness::Harness::new(Pose2::default(), cfg, &TrueMap::default()).without_truth();
     let started = std::time::Instant::now();
     let (mut predictions, mut sightings) = (0usize, 0usize);
-    let at = |stamp_ns: u64| format!("{}: t = {} s", path.display(), stamp_ns as f64 * 1e-9);
     for e in &data.events {
         match e {
-            Input::Odometry(d) => {
-                odometry = odometry.oplus(&Pose2::new(d.dx, d.dy, d.dtheta));
-                est.odometry(d.stamp_ns, Some(d), odometry, odometry, &mut NoSink)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", at(d.stamp_ns)))?;
-                predictions += 1;
-            }
-            Input::Marks(scan) => {
-                sightings += scan.marks.len();
-                let truth = ObservationTruth {
-                    stamp_ns: scan.stamp_ns,
-                    marks: vec![None; scan.marks.len()],
-                    lines: Vec::new(),
-                };
-                est.on_scan(scan.stamp_ns, Some(scan.clone()), None, truth, &mut NoSink)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", at(scan.stamp_ns)))?;
-            }
-            Input::OdometryPose(_) | Input::Scan(_) | Input::Imu(_) => {}
+            Event::Odometry(o) if o.delta.is_some() => predictions += 1,
+            Event::Marks(scan) => sightings += scan.marks.len(),
+            _ => {}
         }
+        let stamp_ns = e.stamp_ns().unwrap_or(0);
+        est.feed(e.clone(), &mut NoSink).map_err(|e| {
+            anyhow::anyhow!("{}: t = {} s: {e}", path.display(), stamp_ns as f64 * 1e-9)
+        })?;
     }
     Ok(Filtered {
         estimator: est,
@@ -215,7 +203,7 @@ pub fn replay(
             path.display(),
             data.events
                 .iter()
-                .filter(|e| matches!(e, Input::Odometry(_)))
+                .filter(|e| matches!(e, Event::Odometry(o) if o.delta.is_some()))
                 .count(),
             data.landmarks.len()
         ),
@@ -232,73 +220,9 @@ pub fn replay(
     ];
     let mut warnings = Vec::new();
     if options.batch {
-        let batch_error =
-            |e: batch::BatchError| anyhow::anyhow!("{}: batch least squares: {e}", path.display());
-        let problem =
-            Problem::new(Pose2::default(), &batch_inputs(&data.events)).map_err(batch_error)?;
-        // Two starts: the filter's estimate (each pose after its update, its final map) and
-        // dead reckoning; the lower cost is the reference.
-        let filter_map: BTreeMap<String, nalgebra::Vector2<f64>> = map
-            .iter()
-            .filter_map(|f| {
-                let id = f.label.clone()?;
-                Some((id, nalgebra::Vector2::new(f.mean[0], f.mean[1])))
-            })
-            .collect();
-        let mut solutions = Vec::new();
-        for (name, start) in [
-            (
-                "from the filter's estimate",
-                Start::Given {
-                    poses: &slam_path,
-                    landmarks: &filter_map,
-                },
-            ),
-            ("from dead reckoning", Start::DeadReckoning),
-        ] {
-            let started = std::time::Instant::now();
-            let sol = problem.solve(start, options.huber).map_err(batch_error)?;
-            solutions.push((name, sol, started.elapsed().as_secs_f64()));
-        }
-        let best = solutions
-            .iter()
-            .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost))
-            .map(|s| s.1.cost)
-            .expect("two solutions");
-        let kind = if options.huber.is_some() {
-            "batch (Huber)      "
-        } else {
-            "batch least squares"
-        };
-        for (name, sol, time) in &solutions {
-            // A start whose iterations converged to a cost above another's stopped in a
-            // local minimum: it did not converge to the optimum.
-            let verdict = if sol.cost > best * (1.0 + 1e-6) {
-                let times = sol.cost / best;
-                match sol.stop {
-                    Stop::MaxIterations => {
-                        format!("not converged (iteration limit; {times:.1}× the lowest cost)")
-                    }
-                    _ => format!(
-                        "not converged to the optimum ({}, in a local minimum {times:.1}× the lowest cost)",
-                        sol.stop
-                    ),
-                }
-            } else {
-                sol.stop.to_string()
-            };
-            lines.push(format!(
-                "{kind}  {name}: {verdict} after {} iterations in {time:.2} s; cost {:.1} over {} dof (mean {:.3})",
-                sol.iterations,
-                sol.cost,
-                sol.dof,
-                sol.cost / sol.dof.max(1) as f64
-            ));
-        }
-        let (_, sol, _) = solutions
-            .iter()
-            .find(|s| s.1.cost == best)
-            .expect("the best");
+        let solutions = solve_batch(&data, path, options.huber, &map, &slam_path)?;
+        let best = batch_verdicts(&solutions, options.huber.is_some(), &mut lines);
+        let (_, sol, _) = &solutions[best];
         if sol.stop != Stop::Converged {
             warnings.push(format!(
                 "{}: the batch's best solution is {}; the comparison below is with it",
@@ -306,61 +230,8 @@ pub fn replay(
                 sol.stop
             ));
         }
-        let reference: BTreeMap<String, ([f64; 2], [[f64; 2]; 2])> = sol
-            .landmarks
-            .iter()
-            .map(|(id, (m, c))| {
-                (
-                    id.clone(),
-                    ([m.x, m.y], [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]),
-                )
-            })
-            .collect();
-        // The batch's map in map.csv's layout: a point per landmark, its sightings counted.
-        let mut sightings_of: BTreeMap<&str, u32> = Default::default();
-        for e in &data.events {
-            if let Input::Marks(s) = e {
-                for m in &s.marks {
-                    *sightings_of
-                        .entry(m.id.as_deref().unwrap_or(""))
-                        .or_default() += 1;
-                }
-            }
-        }
-        let batch_map: Vec<FeatureEstimate> = reference
-            .iter()
-            .enumerate()
-            .map(|(j, (id, (m, c)))| FeatureEstimate {
-                uid: j as u64,
-                kind: FeatureKind::Point,
-                mean: *m,
-                covariance: *c,
-                observations: sightings_of.get(id.as_str()).copied().unwrap_or(0),
-                confirmed: true,
-                label: Some(id.clone()),
-                extent: None,
-                radius_offset: None,
-            })
-            .collect();
-        crate::outputs::write_file(out, "batch_map.csv", &crate::outputs::map_csv(&batch_map))?;
-        crate::outputs::write_file(
-            out,
-            "batch.tum",
-            &crate::eval::tum::to_tum(&rec.stamps_ns, &sol.poses),
-        )?;
+        lines.push(write_batch(out, &data, &rec.stamps_ns, sol, &map)?);
         wrote.extend(["batch_map.csv", "batch.tum"]);
-        lines.push(match crate::eval::maps::compare(&map, &reference) {
-            Some(c) => format!(
-                "EKF map vs batch     {} landmarks: RMS {:.3} m ({:.3} m after a rigid alignment), max {:.3} m; batch inside the EKF's 95% ellipse {:.0}%, inside both ellipses combined {:.0}%",
-                c.common,
-                c.rms,
-                c.rms_aligned,
-                c.max,
-                100.0 * c.inside_filter_95,
-                100.0 * c.inside_combined_95
-            ),
-            None => "EKF map vs batch     no landmark in common".to_owned(),
-        });
     }
     Ok(DatasetRun {
         lines,
@@ -369,14 +240,166 @@ pub fn replay(
     })
 }
 
+/// The batch least squares of `data` solved from two starts: the filter's estimate (each pose
+/// after its update, `slam_path`, and its final `map`) and dead reckoning; each solution with
+/// its wall time, s.
+fn solve_batch(
+    data: &crate::source::dataset::Dataset,
+    path: &Path,
+    huber: Option<f64>,
+    map: &[FeatureEstimate],
+    slam_path: &[Pose2],
+) -> Result<Vec<(&'static str, batch::Solution, f64)>> {
+    let batch_error =
+        |e: batch::BatchError| anyhow::anyhow!("{}: batch least squares: {e}", path.display());
+    let problem =
+        Problem::new(Pose2::default(), &batch_inputs(&data.events)).map_err(batch_error)?;
+    let filter_map: BTreeMap<String, nalgebra::Vector2<f64>> = map
+        .iter()
+        .filter_map(|f| {
+            let id = f.label.clone()?;
+            Some((id, nalgebra::Vector2::new(f.mean[0], f.mean[1])))
+        })
+        .collect();
+    let mut solutions = Vec::new();
+    for (name, start) in [
+        (
+            "from the filter's estimate",
+            Start::Given {
+                poses: slam_path,
+                landmarks: &filter_map,
+            },
+        ),
+        ("from dead reckoning", Start::DeadReckoning),
+    ] {
+        let started = std::time::Instant::now();
+        let sol = problem.solve(start, huber).map_err(batch_error)?;
+        solutions.push((name, sol, started.elapsed().as_secs_f64()));
+    }
+    Ok(solutions)
+}
+
+/// A summary line per solution (converged, or stopped short of the lowest cost and why);
+/// returns the index of the lowest cost's, the reference.
+fn batch_verdicts(
+    solutions: &[(&'static str, batch::Solution, f64)],
+    huber: bool,
+    lines: &mut Vec<String>,
+) -> usize {
+    let best = solutions
+        .iter()
+        .map(|s| s.1.cost)
+        .min_by(f64::total_cmp)
+        .expect("two solutions");
+    let kind = if huber {
+        "batch (Huber)      "
+    } else {
+        "batch least squares"
+    };
+    for (name, sol, time) in solutions {
+        // A start whose iterations converged to a cost above another's stopped in a
+        // local minimum: it did not converge to the optimum.
+        let verdict = if sol.cost > best * (1.0 + 1e-6) {
+            let times = sol.cost / best;
+            match sol.stop {
+                Stop::MaxIterations => {
+                    format!("not converged (iteration limit; {times:.1}× the lowest cost)")
+                }
+                _ => format!(
+                    "not converged to the optimum ({}, in a local minimum {times:.1}× the lowest cost)",
+                    sol.stop
+                ),
+            }
+        } else {
+            sol.stop.to_string()
+        };
+        lines.push(format!(
+            "{kind}  {name}: {verdict} after {} iterations in {time:.2} s; cost {:.1} over {} dof (mean {:.3})",
+            sol.iterations,
+            sol.cost,
+            sol.dof,
+            sol.cost / sol.dof.max(1) as f64
+        ));
+    }
+    solutions
+        .iter()
+        .position(|s| s.1.cost == best)
+        .expect("the best")
+}
+
+/// Writes the batch's solution (`batch_map.csv` in map.csv's layout, `batch.tum` at the
+/// readings' `stamps_ns`) into `out`; the line comparing the filter's `map` with it.
+fn write_batch(
+    out: &Path,
+    data: &crate::source::dataset::Dataset,
+    stamps_ns: &[u64],
+    sol: &batch::Solution,
+    map: &[FeatureEstimate],
+) -> Result<String> {
+    let reference: BTreeMap<String, ([f64; 2], [[f64; 2]; 2])> = sol
+        .landmarks
+        .iter()
+        .map(|(id, (m, c))| {
+            (
+                id.clone(),
+                ([m.x, m.y], [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]),
+            )
+        })
+        .collect();
+    // The batch's map in map.csv's layout: a point per landmark, its sightings counted.
+    let mut sightings_of: BTreeMap<&str, u32> = Default::default();
+    for e in &data.events {
+        if let Event::Marks(s) = e {
+            for m in &s.marks {
+                *sightings_of
+                    .entry(m.id.as_deref().unwrap_or(""))
+                    .or_default() += 1;
+            }
+        }
+    }
+    let batch_map: Vec<FeatureEstimate> = reference
+        .iter()
+        .enumerate()
+        .map(|(j, (id, (m, c)))| FeatureEstimate {
+            uid: j as u64,
+            kind: FeatureKind::Point,
+            mean: *m,
+            covariance: *c,
+            observations: sightings_of.get(id.as_str()).copied().unwrap_or(0),
+            confirmed: true,
+            label: Some(id.clone()),
+            extent: None,
+            radius_offset: None,
+        })
+        .collect();
+    crate::outputs::write_file(out, "batch_map.csv", &crate::outputs::map_csv(&batch_map))?;
+    crate::outputs::write_file(
+        out,
+        "batch.tum",
+        &crate::eval::tum::to_tum(stamps_ns, &sol.poses),
+    )?;
+    Ok(match crate::eval::maps::compare(map, &reference) {
+        Some(c) => format!(
+            "EKF map vs batch     {} landmarks: RMS {:.3} m ({:.3} m after a rigid alignment), max {:.3} m; batch inside the EKF's 95% ellipse {:.0}%, inside both ellipses combined {:.0}%",
+            c.common,
+            c.rms,
+            c.rms_aligned,
+            c.max,
+            100.0 * c.inside_filter_95,
+            100.0 * c.inside_combined_95
+        ),
+        None => "EKF map vs batch     no landmark in common".to_owned(),
+    })
+}
+
 /// A source's odometry increments and sightings as the batch's inputs, in order.
-pub fn batch_inputs(events: &[Input]) -> Vec<batch::Input<'_>> {
+pub fn batch_inputs(events: &[Event]) -> Vec<batch::Input<'_>> {
     events
         .iter()
         .filter_map(|e| match e {
-            Input::Odometry(d) => Some(batch::Input::Odometry(d)),
-            Input::Marks(s) => Some(batch::Input::Scan(s)),
-            Input::OdometryPose(_) | Input::Scan(_) | Input::Imu(_) => None,
+            Event::Odometry(o) => o.delta.as_ref().map(batch::Input::Odometry),
+            Event::Marks(s) => Some(batch::Input::Scan(s)),
+            _ => None,
         })
         .collect()
 }

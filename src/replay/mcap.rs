@@ -1,9 +1,9 @@
 //! Replay: the estimator re-run from an MCAP log's sensor channels alone (no MuJoCo).
 //!
-//! The log is read front to back as its records (`source::mcap`), in the order they were
-//! written: odometry
-//! increments are predicted with, and each scan's marks and lines are observed when that scan's
-//! `/truth/observations` record (written after them) arrives, exactly as online. With the
+//! The log is read front to back as the run's events (`source::mcap`), in the order they were
+//! written, and fed to the harness as online: odometry increments are predicted with, and each
+//! scan's marks and lines are observed when that scan's `/truth/observations` (written after
+//! them) arrives. With the
 //! recorded settings the estimate is the online one bit for bit; with other settings it is the
 //! alternative run. A log cut short (a killed run) is replayed up to its last complete record,
 //! with a warning.
@@ -17,12 +17,11 @@ use anyhow::{Result, bail};
 
 use crate::estimate::Step;
 use crate::geometry::{FeatureKind, Pose2};
-use crate::harness::Harness;
+use crate::harness::{Harness, StepError};
 use crate::log::mcap as topics;
-use crate::msg::{LineScan, PointScan};
-use crate::run::{RunEnd, RunStart, Sink, Summary};
+use crate::run::{Event, Kind, RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{EstimatorSpec, Scenario, SlamSettings};
-use crate::source::mcap::{self as source, Log, Record, Start};
+use crate::source::mcap::{self as source, Log};
 use crate::source::{Error, Problem};
 
 /// What a replay uses instead of what the log recorded (default: nothing, the recorded run's
@@ -180,9 +179,6 @@ struct Replayer<'a> {
     last_truth: Option<Pose2>,
     last_odometry: Pose2,
     distance: f64,
-    /// The current scan's observations, until its `/truth/observations` record arrives.
-    marks: Option<PointScan>,
-    lines: Option<LineScan>,
     steps: Vec<Step>,
     recorded_steps: Vec<Step>,
     keep_steps: bool,
@@ -201,8 +197,7 @@ struct Replayer<'a> {
 impl Replayer<'_> {
     /// The run's start: the estimator built from the recorded settings (or the replacement
     /// ones).
-    fn start(&mut self, start: Start, sink: &mut dyn Sink) -> Result<()> {
-        let Start { run, scenario } = start;
+    fn start(&mut self, run: RunStart, scenario: Scenario, sink: &mut dyn Sink) -> Result<()> {
         // A log is data: a replay runs no program it names (only one the user gives).
         if self.with.estimator.is_none()
             && let Some(e) = &scenario.estimator
@@ -248,15 +243,16 @@ impl Replayer<'_> {
         // The record's history (every step's associations and truth, every path sample) is
         // kept with the steps only: without, the replay's memory does not grow with the log.
         est.keep_history(self.keep_steps);
-        self.est = Some(est);
         self.truth_pose = run.start;
         self.last_odometry = run.start;
         let scenario_toml = s.to_toml(self.path)?;
-        sink.start(&RunStart {
+        let start = Event::Start(Box::new(RunStart {
             scenario_toml,
             description,
             ..run
-        });
+        }));
+        est.feed(start, sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.est = Some(est);
         self.scenario = Some(scenario);
         Ok(())
     }
@@ -322,86 +318,76 @@ impl Replayer<'_> {
         )))
     }
 
-    /// One record after the start, in the order it was written; `at` names its place.
-    fn record<R: std::io::Read>(
+    /// One event of the log, in the order it was written: the start builds the harness; the
+    /// recorded estimate is compared with the replayed one; everything else is fed.
+    fn event<R: std::io::Read>(
         &mut self,
-        record: Record,
+        event: Event,
         log: &Log<R>,
         sink: &mut dyn Sink,
     ) -> Result<()> {
         let at = |problem: Problem| Error::new(self.path, log.place(), problem);
-        match record {
-            Record::Start(start) => self.start(*start, sink)?,
-            Record::TruthPose { stamp_ns, pose } => {
-                self.truth_pose = pose;
+        if let Event::Start(run) = event {
+            let scenario = log.scenario().expect("read with the start").clone();
+            return self.start(*run, scenario, sink);
+        }
+        match &event {
+            Event::TruePose { pose, .. } => {
                 if let Some(prev) = self.last_truth {
-                    self.distance += self.truth_pose.distance(&prev);
+                    self.distance += pose.distance(&prev);
                 }
-                self.last_truth = Some(self.truth_pose);
-                sink.true_pose(stamp_ns, &self.truth_pose);
+                self.truth_pose = *pose;
+                self.last_truth = Some(*pose);
             }
-            Record::Walkers { stamp_ns, walkers } => sink.walkers(stamp_ns, &walkers),
-            Record::Ticks(t) => sink.wheel_ticks(&t),
-            Record::Imu(r) => {
-                let est = self.est.as_mut().expect("built at the start");
-                est.imu(&r, sink).map_err(|e| match e {
-                    crate::harness::StepError::Invalid(e) => anyhow::Error::from(at(e.into())),
-                    crate::harness::StepError::Estimator(f) => anyhow::anyhow!(f),
-                })?;
-            }
-            Record::Odometry(o) => {
-                let est = self.est.as_mut().expect("built at the start");
-                est.odometry(o.stamp_ns, o.delta.as_ref(), self.truth_pose, o.pose, sink)
-                    .map_err(|e| match e {
-                        crate::harness::StepError::Invalid(mut e) => {
-                            e.field = format!("delta.{}", e.field);
-                            anyhow::Error::from(at(e.into()))
-                        }
-                        crate::harness::StepError::Estimator(f) => anyhow::anyhow!(f),
-                    })?;
-                self.last_odometry = o.pose;
-            }
-            Record::Scan(scan) => {
-                sink.scan(&scan, &[]);
-                if let Some(est) = &mut self.est {
-                    est.on_laser(&scan);
-                }
-            }
-            Record::Marks(m) => {
-                self.marks = Some(m);
-                self.mark_scans += 1;
-            }
-            Record::Lines(l) => {
-                self.lines = Some(l);
-                self.line_scans += 1;
-            }
-            Record::Observations(t) => {
-                let (marks, lines) = (self.marks.take(), self.lines.take());
-                let est = self.est.as_mut().expect("built at the start");
-                let step = est
-                    .on_scan(t.stamp_ns, marks, lines, t, sink)
-                    .map_err(|e| at(format!("the scan's observations: {e}").into()))?;
-                self.comparison.replayed += 1;
-                if self.keep_steps {
-                    self.steps.push(step.clone());
-                }
-                self.pending.push_back(step);
-                if self.pending.len() > MAX_PENDING {
-                    // No recorded steps come (a log without them): nothing to compare with.
-                    self.pending.pop_front();
-                }
-            }
-            Record::Step(step) => {
+            Event::Odometry(o) => self.last_odometry = o.pose,
+            Event::Marks(_) => self.mark_scans += 1,
+            Event::Lines(_) => self.line_scans += 1,
+            Event::SlamStep(step) => {
                 self.comparison.recorded += 1;
                 match self.pending.pop_front() {
-                    Some(a) if same_estimate(&a, &step) => {}
+                    Some(a) if same_estimate(&a, step) => {}
                     _ => self.comparison.different += 1,
                 }
                 if self.keep_steps {
-                    self.recorded_steps.push(*step);
+                    self.recorded_steps.push((**step).clone());
                 }
+                return Ok(());
             }
-            Record::End(end) => self.end = Some(end),
+            Event::End(end) => {
+                self.end = Some((**end).clone());
+                return Ok(());
+            }
+            _ => {}
+        }
+        let Some(est) = self.est.as_mut() else {
+            bail!(
+                "{}: a message before the {} record",
+                self.path.display(),
+                topics::RUN_START
+            );
+        };
+        let kind = event.kind();
+        let step = est.feed(event, sink).map_err(|e| match (kind, e) {
+            (Kind::Marks | Kind::Lines | Kind::ObservationTruth, e) => {
+                anyhow::Error::from(at(format!("the scan's observations: {e}").into()))
+            }
+            (_, StepError::Estimator(f)) => anyhow::anyhow!(f),
+            (Kind::Odometry, StepError::Invalid(mut e)) => {
+                e.field = format!("delta.{}", e.field);
+                anyhow::Error::from(at(e.into()))
+            }
+            (_, StepError::Invalid(e)) => anyhow::Error::from(at(e.into())),
+        })?;
+        if let Some(step) = step {
+            self.comparison.replayed += 1;
+            if self.keep_steps {
+                self.steps.push(step.clone());
+            }
+            self.pending.push_back(step);
+            if self.pending.len() > MAX_PENDING {
+                // No recorded steps come (a log without them): nothing to compare with.
+                self.pending.pop_front();
+            }
         }
         Ok(())
     }
@@ -470,8 +456,6 @@ fn replay_records<R: std::io::Read>(
         last_truth: None,
         last_odometry: Pose2::default(),
         distance: 0.0,
-        marks: None,
-        lines: None,
         steps: Vec::new(),
         recorded_steps: Vec::new(),
         keep_steps,
@@ -490,7 +474,7 @@ fn replay_records<R: std::io::Read>(
         }
         match log.next() {
             None => break,
-            Some(record) => r.record(record?, &log, sink)?,
+            Some(event) => r.event(event?, &log, sink)?,
         }
     }
     let end = r.run_end(interrupted, log.last_ns());

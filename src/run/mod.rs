@@ -1,8 +1,8 @@
 //! The run contract: what a run (a mission, or a replay of its log) hands to its sinks, and
 //! what it ends with.
 //!
-//! Every log format is a [`Sink`]; [`Tee`] hands each message to all the enabled ones, so a run
-//! without logs pays nothing.
+//! What happens in a run is one stream of [`Event`]s; every log format is a [`Sink`] of them,
+//! and [`Tee`] hands each event to all the enabled ones, so a run without logs pays nothing.
 
 pub mod tally;
 
@@ -11,51 +11,228 @@ use serde::{Deserialize, Serialize};
 
 use crate::estimate::Step;
 use crate::geometry::{Pose2, wrap_angle};
-use crate::msg::{Imu, LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
-use crate::truth::{BeamTruth, GroundTruth, ObservationTruth, TrueMap};
+use crate::msg::{Imu, LaserScan, LineScan, OdometryDelta, OdometryPose, PointScan, WheelTicks};
+use crate::truth::{BeamTruth, GroundTruth, ObservationTruth, TrueMap, WalkerTruth};
 
-/// Receives what a run produces. Every method defaults to doing nothing, so a sink takes only
-/// what it needs.
-pub trait Sink {
-    /// Once, before the first step.
-    fn start(&mut self, _start: &RunStart) {}
-    /// The simulator's whole truth about the robot at an encoder reading (a mission only: a log
-    /// keeps only the pose). By default handed on as [`Sink::true_pose`].
-    fn truth(&mut self, truth: &GroundTruth) {
-        self.true_pose(truth.stamp_ns, &truth.pose);
-    }
-    /// The robot's true pose at an encoder reading (a mission, or a replay of its log).
-    fn true_pose(&mut self, _stamp_ns: u64, _pose: &Pose2) {}
+/// Everything that happens in a run, in the order it happens: what the mission makes and what
+/// the sources (an MCAP log, a ROS 2 bag, a dataset) yield, what the harness makes of it (the
+/// estimate), and what the logs record. The one vocabulary of a run: every [`Sink`] takes it
+/// through [`Sink::event`], and the harness is fed it (`harness::Harness::feed`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Once, before the first reading: the scenario, the truth, what the estimator is told.
+    Start(Box<RunStart>),
+    /// The simulator's whole truth about the robot at an encoder reading (a mission only: a
+    /// log keeps only the pose, [`Event::TruePose`]).
+    Truth(GroundTruth),
+    /// The robot's true pose at an encoder reading (a log's `/truth/pose`).
+    TruePose {
+        /// Its time, ns.
+        stamp_ns: u64,
+        /// The pose.
+        pose: Pose2,
+    },
     /// Where the world's walkers are (at the lidar's rate, in a world that has any).
-    fn walkers(&mut self, _stamp_ns: u64, _walkers: &[crate::truth::WalkerTruth]) {}
-    /// Each encoder reading's cumulative ticks.
-    fn wheel_ticks(&mut self, _ticks: &WheelTicks) {}
-    /// Each IMU reading (a robot with an `[imu]`).
-    fn imu(&mut self, _reading: &Imu) {}
-    /// Every encoder reading: the increment since the previous one (none at the first) and the
+    Walkers {
+        /// Its time, ns.
+        stamp_ns: u64,
+        /// The walkers.
+        walkers: Vec<WalkerTruth>,
+    },
+    /// An encoder reading's cumulative ticks.
+    WheelTicks(WheelTicks),
+    /// An IMU reading (a robot with an `[imu]`, a bag's `sensor_msgs/msg/Imu`).
+    Imu(Imu),
+    /// An odometry pose with its twist's covariance, as a bag's `nav_msgs/msg/Odometry` gives
+    /// it: the increments the estimator takes come from consecutive ones
+    /// (`hw::odometry::increments_from_poses`), as [`Event::Odometry`].
+    OdometryPose(OdometryPose),
+    /// An encoder reading's odometry: the increment since the previous reading and the
     /// odometry-only pose after it.
-    fn odometry(&mut self, _stamp_ns: u64, _delta: Option<&OdometryDelta>, _pose: &Pose2) {}
-    /// The SLAM estimate after every encoder reading's prediction: the pose and its
-    /// covariance (x, y, θ).
-    fn slam_pose(&mut self, _stamp_ns: u64, _pose: &Pose2, _covariance: &[[f64; 3]; 3]) {}
-    /// A scan and the per-beam truth it was made from (empty when unknown, as in a replay, or
-    /// when the sink does not want it: [`Message::BeamTruth`]).
-    fn scan(&mut self, _scan: &LaserScan, _truth: &[BeamTruth]) {}
-    /// Whether the sink uses a kind of message (by default, all). A sink on a thread of its
+    Odometry(OdometryReading),
+    /// The estimate after an encoder reading's prediction: the pose and its covariance
+    /// (x, y, θ).
+    SlamPose {
+        /// Its time, ns.
+        stamp_ns: u64,
+        /// The pose.
+        pose: Pose2,
+        /// Its covariance.
+        covariance: [[f64; 3]; 3],
+    },
+    /// A raw scan, and the per-beam truth it was made from (empty when unknown, as in a
+    /// replay, or when the sink does not want it: [`Kind::BeamTruth`]).
+    Scan(Box<Scan>),
+    /// The marks found in a scan, as the estimator gets them.
+    Marks(Box<PointScan>),
+    /// The lines extracted from a scan, as the estimator gets them.
+    Lines(Box<LineScan>),
+    /// The true identities of the scan's marks and lines (for scoring only), after them: the
+    /// moment the estimator observes the scan.
+    ObservationTruth(Box<ObservationTruth>),
+    /// The estimate after a scan's step.
+    SlamStep(Box<Step>),
+    /// How the run ended, as a log recorded it (a sink is told the end by [`Sink::finish`]).
+    End(Box<RunEnd>),
+}
+
+/// A raw scan and the truth of its beams ([`Event::Scan`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scan {
+    /// The scan.
+    pub scan: LaserScan,
+    /// Each beam's truth (empty when unknown).
+    pub truth: Vec<BeamTruth>,
+}
+
+/// An encoder reading's odometry ([`Event::Odometry`]): the increment since the previous
+/// reading (none at the first) and the odometry-only pose after it. On the MCAP's `/odometry`
+/// in protobuf (`log::proto`); the serde form reads the JSON of logs written before
+/// 2026-12-21.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OdometryReading {
+    /// Time of the reading, ns.
+    pub stamp_ns: u64,
+    /// The increment since the previous reading (none at the first).
+    pub delta: Option<OdometryDelta>,
+    /// The odometry-only pose after it.
+    pub pose: Pose2,
+}
+
+/// The kind of an [`Event`] (and the beams' truth that comes with a scan), for
+/// [`Sink::wants`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// [`Event::Start`].
+    Start,
+    /// [`Event::Truth`] and [`Event::TruePose`].
+    Truth,
+    /// [`Event::Walkers`].
+    Walkers,
+    /// [`Event::WheelTicks`].
+    WheelTicks,
+    /// [`Event::Imu`].
+    Imu,
+    /// [`Event::OdometryPose`].
+    OdometryPose,
+    /// [`Event::Odometry`].
+    Odometry,
+    /// [`Event::SlamPose`].
+    SlamPose,
+    /// [`Event::Scan`]'s scan.
+    Scan,
+    /// The per-beam truth beside [`Event::Scan`]'s scan.
+    BeamTruth,
+    /// [`Event::Marks`].
+    Marks,
+    /// [`Event::Lines`].
+    Lines,
+    /// [`Event::ObservationTruth`].
+    ObservationTruth,
+    /// [`Event::SlamStep`].
+    SlamStep,
+    /// [`Event::End`].
+    End,
+}
+
+impl Kind {
+    /// Every kind, in declaration order.
+    pub const ALL: [Kind; 15] = [
+        Kind::Start,
+        Kind::Truth,
+        Kind::Walkers,
+        Kind::WheelTicks,
+        Kind::Imu,
+        Kind::OdometryPose,
+        Kind::Odometry,
+        Kind::SlamPose,
+        Kind::Scan,
+        Kind::BeamTruth,
+        Kind::Marks,
+        Kind::Lines,
+        Kind::ObservationTruth,
+        Kind::SlamStep,
+        Kind::End,
+    ];
+}
+
+impl Event {
+    /// Its kind (a scan's is [`Kind::Scan`], whatever its beams' truth).
+    pub fn kind(&self) -> Kind {
+        match self {
+            Event::Start(_) => Kind::Start,
+            Event::Truth(_) | Event::TruePose { .. } => Kind::Truth,
+            Event::Walkers { .. } => Kind::Walkers,
+            Event::WheelTicks(_) => Kind::WheelTicks,
+            Event::Imu(_) => Kind::Imu,
+            Event::OdometryPose(_) => Kind::OdometryPose,
+            Event::Odometry(_) => Kind::Odometry,
+            Event::SlamPose { .. } => Kind::SlamPose,
+            Event::Scan(_) => Kind::Scan,
+            Event::Marks(_) => Kind::Marks,
+            Event::Lines(_) => Kind::Lines,
+            Event::ObservationTruth(_) => Kind::ObservationTruth,
+            Event::SlamStep(_) => Kind::SlamStep,
+            Event::End(_) => Kind::End,
+        }
+    }
+
+    /// Its time, ns (none for the start and the end).
+    pub fn stamp_ns(&self) -> Option<u64> {
+        Some(match self {
+            Event::Start(_) | Event::End(_) => return None,
+            Event::Truth(t) => t.stamp_ns,
+            Event::TruePose { stamp_ns, .. }
+            | Event::Walkers { stamp_ns, .. }
+            | Event::SlamPose { stamp_ns, .. } => *stamp_ns,
+            Event::WheelTicks(t) => t.stamp_ns,
+            Event::Imu(r) => r.stamp_ns,
+            Event::OdometryPose(o) => o.stamp_ns,
+            Event::Odometry(o) => o.stamp_ns,
+            Event::Scan(s) => s.scan.stamp_ns,
+            Event::Marks(m) => m.stamp_ns,
+            Event::Lines(l) => l.stamp_ns,
+            Event::ObservationTruth(t) => t.stamp_ns,
+            Event::SlamStep(s) => s.stamp_ns,
+        })
+    }
+
+    /// The robot's true pose, of [`Event::Truth`] and [`Event::TruePose`]: (stamp, pose).
+    pub fn truth_pose(&self) -> Option<(u64, &Pose2)> {
+        match self {
+            Event::Truth(t) => Some((t.stamp_ns, &t.pose)),
+            Event::TruePose { stamp_ns, pose } => Some((*stamp_ns, pose)),
+            _ => None,
+        }
+    }
+
+    /// A copy holding only what a sink that `wants` takes: none when it does not take the
+    /// kind, a scan without its beams' truth when it does not take that.
+    pub fn copy_for(&self, wants: impl Fn(Kind) -> bool) -> Option<Event> {
+        if !wants(self.kind()) {
+            return None;
+        }
+        Some(match self {
+            Event::Scan(s) if !wants(Kind::BeamTruth) => Event::Scan(Box::new(Scan {
+                scan: s.scan.clone(),
+                truth: Vec::new(),
+            })),
+            e => e.clone(),
+        })
+    }
+}
+
+/// Receives what a run produces: every [`Event`], through one method, and the end.
+pub trait Sink {
+    /// One event, in the run's order. By default ignored, so a sink takes only what it needs.
+    fn event(&mut self, _event: &Event) {}
+    /// Whether the sink uses a kind of event (by default, all). A sink on a thread of its
     /// own (`log::background`) is handed a copy only of what it uses: the logs do not write
     /// the beams' truth (copying it for them was 17 MB of a two_rows run's hand-over), nor does
     /// the MCAP the SLAM pose of every encoder reading, nor the .rrd the wheel ticks.
-    fn wants(&self, _message: Message) -> bool {
+    fn wants(&self, _kind: Kind) -> bool {
         true
     }
-    /// The marks found in a scan, as the estimator gets them.
-    fn marks(&mut self, _marks: &PointScan) {}
-    /// The lines extracted from a scan, as the estimator gets them.
-    fn lines(&mut self, _lines: &LineScan) {}
-    /// The true identities of the scan's marks and lines (for scoring only).
-    fn observation_truth(&mut self, _truth: &ObservationTruth) {}
-    /// The estimate after a scan's SLAM step.
-    fn slam_step(&mut self, _step: &Step) {}
     /// Once, at the end, also after an interruption (`end` then says so) or an error (`end` is
     /// `None`): a file sink finishes its file here.
     fn finish(&mut self, _end: Option<&RunEnd>) -> Result<()> {
@@ -71,54 +248,6 @@ pub trait Sink {
     }
 }
 
-/// The kinds of message a run hands its sinks, one for each method of [`Sink`] (and the beams'
-/// truth that comes with a scan), for [`Sink::wants`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Message {
-    /// [`Sink::truth`] and [`Sink::true_pose`].
-    Truth,
-    /// [`Sink::walkers`].
-    Walkers,
-    /// [`Sink::wheel_ticks`].
-    WheelTicks,
-    /// [`Sink::imu`].
-    Imu,
-    /// [`Sink::odometry`].
-    Odometry,
-    /// [`Sink::slam_pose`].
-    SlamPose,
-    /// [`Sink::scan`]'s scan.
-    Scan,
-    /// The per-beam truth [`Sink::scan`] gets beside its scan.
-    BeamTruth,
-    /// [`Sink::marks`].
-    Marks,
-    /// [`Sink::lines`].
-    Lines,
-    /// [`Sink::observation_truth`].
-    ObservationTruth,
-    /// [`Sink::slam_step`].
-    SlamStep,
-}
-
-impl Message {
-    /// Every kind, in declaration order.
-    pub const ALL: [Message; 12] = [
-        Message::Truth,
-        Message::Walkers,
-        Message::WheelTicks,
-        Message::Imu,
-        Message::Odometry,
-        Message::SlamPose,
-        Message::Scan,
-        Message::BeamTruth,
-        Message::Marks,
-        Message::Lines,
-        Message::ObservationTruth,
-        Message::SlamStep,
-    ];
-}
-
 /// A sink that takes nothing.
 pub struct NoSink;
 impl Sink for NoSink {}
@@ -126,62 +255,16 @@ impl Sink for NoSink {}
 /// Hands everything to every sink it holds.
 #[derive(Default)]
 pub struct Tee {
-    /// The sinks, each handed every message in turn.
+    /// The sinks, each handed every event in turn.
     pub sinks: Vec<Box<dyn Sink>>,
 }
 
 impl Sink for Tee {
-    fn start(&mut self, start: &RunStart) {
-        self.sinks.iter_mut().for_each(|s| s.start(start));
+    fn event(&mut self, event: &Event) {
+        self.sinks.iter_mut().for_each(|s| s.event(event));
     }
-    fn truth(&mut self, truth: &GroundTruth) {
-        self.sinks.iter_mut().for_each(|s| s.truth(truth));
-    }
-    fn walkers(&mut self, stamp_ns: u64, walkers: &[crate::truth::WalkerTruth]) {
-        self.sinks
-            .iter_mut()
-            .for_each(|s| s.walkers(stamp_ns, walkers));
-    }
-    fn true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
-        self.sinks
-            .iter_mut()
-            .for_each(|s| s.true_pose(stamp_ns, pose));
-    }
-    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
-        self.sinks.iter_mut().for_each(|s| s.wheel_ticks(ticks));
-    }
-    fn imu(&mut self, reading: &Imu) {
-        self.sinks.iter_mut().for_each(|s| s.imu(reading));
-    }
-    fn slam_pose(&mut self, stamp_ns: u64, pose: &Pose2, covariance: &[[f64; 3]; 3]) {
-        self.sinks
-            .iter_mut()
-            .for_each(|s| s.slam_pose(stamp_ns, pose, covariance));
-    }
-    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, pose: &Pose2) {
-        self.sinks
-            .iter_mut()
-            .for_each(|s| s.odometry(stamp_ns, delta, pose));
-    }
-    fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
-        self.sinks.iter_mut().for_each(|s| s.scan(scan, truth));
-    }
-    fn wants(&self, message: Message) -> bool {
-        self.sinks.iter().any(|s| s.wants(message))
-    }
-    fn marks(&mut self, marks: &PointScan) {
-        self.sinks.iter_mut().for_each(|s| s.marks(marks));
-    }
-    fn lines(&mut self, lines: &LineScan) {
-        self.sinks.iter_mut().for_each(|s| s.lines(lines));
-    }
-    fn observation_truth(&mut self, truth: &ObservationTruth) {
-        self.sinks
-            .iter_mut()
-            .for_each(|s| s.observation_truth(truth));
-    }
-    fn slam_step(&mut self, step: &Step) {
-        self.sinks.iter_mut().for_each(|s| s.slam_step(step));
+    fn wants(&self, kind: Kind) -> bool {
+        self.sinks.iter().any(|s| s.wants(kind))
     }
     fn begin_finish(&mut self, end: Option<&RunEnd>) {
         self.sinks.iter_mut().for_each(|s| s.begin_finish(end));

@@ -276,7 +276,7 @@ impl World {
     /// every other step does not integrate to the path the steps took: at a turn's start the
     /// two differ by a step's worth of rotation (~2 mrad at 1 rad/s), above a gyro-aided
     /// filter's σ. `None` without an IMU.
-    pub fn imu(&mut self) -> Option<([f64; 3], [f64; 3])> {
+    pub fn imu_truth(&mut self) -> Option<([f64; 3], [f64; 3])> {
         let [g, a] = self.imu_adr?;
         let q = &self.data.qpos()[self.base_qpos + 3..self.base_qpos + 7];
         let now = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(

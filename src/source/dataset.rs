@@ -32,16 +32,20 @@
 
 use std::path::Path;
 
-use super::{Error, Input, Place, Problem, clip};
+use super::{Error, Place, Problem, clip};
 use crate::geometry::Pose2;
 use crate::msg::{OdometryDelta, PointObs, PointScan, limits};
+use crate::run::{Event, OdometryReading};
+use crate::truth::ObservationTruth;
 
 /// A dataset read from a file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
-    /// Odometry increments ([`Input::Odometry`]) and scans of sightings ([`Input::Marks`]),
-    /// in file order.
-    pub events: Vec<Input>,
+    /// Odometry readings ([`Event::Odometry`]: the first at t = 0 without an increment, as an
+    /// encoder's first reading, then one per increment, its pose the increments composed from
+    /// the origin) and scans of sightings ([`Event::Marks`], each followed by its
+    /// [`Event::ObservationTruth`]: no truth), in file order: what the harness is fed.
+    pub events: Vec<Event>,
     /// The distinct landmark ids sighted.
     pub landmarks: std::collections::BTreeSet<String>,
 }
@@ -84,6 +88,13 @@ pub fn parse(text: &str, path: &Path) -> std::result::Result<Dataset, Error> {
             "no ODOMETRY/LANDMARK/BR (GTSAM) or ODOM/RB (mjslam) records",
         ));
     }
+    // The first reading: the origin, no increment yet.
+    let first = Event::Odometry(OdometryReading {
+        stamp_ns: 0,
+        delta: None,
+        pose: Pose2::default(),
+    });
+    b.events.insert(0, first);
     Ok(Dataset {
         events: b.events,
         landmarks: b.landmarks,
@@ -102,7 +113,9 @@ macro_rules! bail {
 
 #[derive(Default)]
 struct Builder {
-    events: Vec<Input>,
+    events: Vec<Event>,
+    /// The odometry-only pose so far (the increments composed from the origin).
+    odometry: Pose2,
     landmarks: std::collections::BTreeSet<String>,
     /// GTSAM: the latest pose's id, and how many odometry records led to it.
     pose: usize,
@@ -142,16 +155,23 @@ fn seconds_to_ns(t: f64) -> Result<u64> {
 impl Builder {
     fn flush_scan(&mut self) {
         if let Some((stamp_ns, marks)) = self.scan.take() {
-            self.events.push(Input::Marks(PointScan {
+            // The sightings' identities are the dataset's to give (their ids), not a truth.
+            let truth = ObservationTruth {
+                stamp_ns,
+                marks: vec![None; marks.len()],
+                lines: Vec::new(),
+            };
+            self.events.push(Event::Marks(Box::new(PointScan {
                 stamp_ns,
                 sensor: Pose2::default(),
                 marks,
-            }));
+            })));
+            self.events.push(Event::ObservationTruth(Box::new(truth)));
         }
     }
 
     /// An increment, checked against the estimator's bounds ([`OdometryDelta::check`]).
-    fn odometry(
+    fn increment(
         &mut self,
         start_ns: u64,
         stamp_ns: u64,
@@ -168,7 +188,14 @@ impl Builder {
         };
         delta.check()?;
         self.flush_scan();
-        self.events.push(Input::Odometry(delta));
+        self.odometry = self
+            .odometry
+            .oplus(&Pose2::new(delta.dx, delta.dy, delta.dtheta));
+        self.events.push(Event::Odometry(OdometryReading {
+            stamp_ns,
+            delta: Some(delta),
+            pose: self.odometry,
+        }));
         self.last_ns = stamp_ns;
         Ok(())
     }
@@ -238,7 +265,7 @@ impl Builder {
                     );
                 };
                 let k = self.steps;
-                self.odometry(
+                self.increment(
                     k * 1_000_000_000,
                     (k + 1) * 1_000_000_000,
                     [v[0], v[1], v[2]],
@@ -310,7 +337,7 @@ impl Builder {
                 let t = self.time(v[0])?;
                 let c = [[v[4], v[5], v[6]], [v[5], v[7], v[8]], [v[6], v[8], v[9]]];
                 let start = self.last_ns;
-                self.odometry(start, t, [v[1], v[2], v[3]], c)?;
+                self.increment(start, t, [v[1], v[2], v[3]], c)?;
             }
             "RB" => {
                 let v = numbers(&f[1..], 6, "t range bearing and three covariance entries")?;

@@ -1,4 +1,4 @@
-//! An mjslam MCAP log (`mjslam run --mcap`) read back as its [`Record`]s, in the order they
+//! An mjslam MCAP log (`mjslam run --mcap`) read back as the run's [`Event`]s, in the order they
 //! were written: the run's start (the recorded scenario), the truth, the sensor messages and
 //! the perception's outputs, the recorded estimate, the run's end. Every message is decoded and
 //! checked against [`crate::msg::limits`] before it is handed on; a message that fails is an
@@ -18,65 +18,15 @@ use foxglove::Decode;
 use foxglove::messages as fg;
 
 use super::{Error, Place, Problem};
-use crate::estimate::Step;
 use crate::geometry::{Pose2, wrap_angle};
-use crate::log::OdometryRecord;
 use crate::log::mcap as topics;
-use crate::msg::{Invalid, LaserScan, LineScan, PointScan, WheelTicks, check_pose};
-use crate::run::{RunEnd, RunStart};
+use crate::msg::{Invalid, LaserScan, LineScan, PointScan, check_pose};
+use crate::run::OdometryReading;
+use crate::run::{Event, RunEnd, RunStart};
 use crate::scenario::{Lidar, Scenario};
-use crate::truth::{ObservationTruth, WalkerTruth};
+use crate::truth::WalkerTruth;
 
-/// One message of an mjslam log, decoded and checked.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Record {
-    /// The run's start (`/run/start`), with the scenario it recorded.
-    Start(Box<Start>),
-    /// The true pose (`/truth/pose`) at `stamp_ns`.
-    TruthPose {
-        /// Its time, ns.
-        stamp_ns: u64,
-        /// The pose.
-        pose: Pose2,
-    },
-    /// The walkers where they were (`/truth/walkers`) at `stamp_ns`.
-    Walkers {
-        /// Its time, ns.
-        stamp_ns: u64,
-        /// The walkers.
-        walkers: Vec<WalkerTruth>,
-    },
-    /// The encoders' counts (`/wheel_ticks`).
-    Ticks(WheelTicks),
-    /// An IMU reading (`/imu`), checked.
-    Imu(crate::msg::Imu),
-    /// An odometry reading (`/odometry`): the increment (none at the first) and the pose.
-    Odometry(OdometryRecord),
-    /// A raw laser scan (`/lidar/scan`), with the recorded lidar's range limits and timing.
-    Scan(LaserScan),
-    /// The marks the perception found in a scan (`/perception/marks`).
-    Marks(PointScan),
-    /// The lines it extracted (`/perception/lines`).
-    Lines(LineScan),
-    /// What the simulator knew of a scan's observations (`/truth/observations`), written after
-    /// them: the moment the estimator observed them.
-    Observations(ObservationTruth),
-    /// The estimate recorded after a scan (`/slam/step`).
-    Step(Box<Step>),
-    /// The run's end (`/run/end`).
-    End(RunEnd),
-}
-
-/// A log's start: what the run recorded, and its scenario read back.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Start {
-    /// The `/run/start` record.
-    pub run: RunStart,
-    /// The scenario it holds, validated.
-    pub scenario: Scenario,
-}
-
-/// A log being read: an iterator of its [`Record`]s.
+/// A log being read: an iterator of its events ([`Event`]s), decoded and checked.
 pub struct Log<R: Read> {
     path: PathBuf,
     stream: ::mcap::io::MessageReader<R>,
@@ -91,6 +41,8 @@ pub struct Log<R: Read> {
     ns: u64,
     /// The recorded lidar (from the start): a scan's range limits and beam timing.
     lidar: Option<Lidar>,
+    /// The scenario the start records, validated.
+    scenario: Option<Scenario>,
     started: bool,
     warning: Option<String>,
     ended: bool,
@@ -129,6 +81,7 @@ impl<R: Read> Log<R> {
             topic: String::new(),
             ns: 0,
             lidar: None,
+            scenario: None,
             started: false,
             warning: None,
             ended: false,
@@ -149,6 +102,11 @@ impl<R: Read> Log<R> {
             index: None,
             log_time_ns: self.ns,
         }
+    }
+
+    /// The scenario the log's start records, validated (once the start is read).
+    pub fn scenario(&self) -> Option<&Scenario> {
+        self.scenario.as_ref()
     }
 
     /// The file's path.
@@ -206,7 +164,7 @@ impl<R: Read> Log<R> {
         schema: &str,
         encoding: &str,
         data: &[u8],
-    ) -> Result<Option<Record>, Error> {
+    ) -> Result<Option<Event>, Error> {
         let ns = self.ns;
         if topic == topics::RUN_START {
             let run: RunStart = self.json(schema, data)?;
@@ -215,8 +173,9 @@ impl<R: Read> Log<R> {
                 .map_err(|e| self.error(e.to_string()))?;
             check_start(&run).map_err(|e| self.error(e))?;
             self.lidar = Some(scenario.lidar.clone());
+            self.scenario = Some(scenario);
             self.started = true;
-            return Ok(Some(Record::Start(Box::new(Start { run, scenario }))));
+            return Ok(Some(Event::Start(Box::new(run))));
         }
         if !self.started && self.only.is_none() {
             return Err(Error::file(
@@ -232,7 +191,7 @@ impl<R: Read> Log<R> {
                 let p: fg::PoseInFrame = self.proto(schema, data)?;
                 let pose = pose_of(&p);
                 check_pose("pose", &pose).map_err(|e| self.error(e))?;
-                Record::TruthPose { stamp_ns: ns, pose }
+                Event::TruePose { stamp_ns: ns, pose }
             }
             topics::TRUTH_WALKERS => {
                 let walkers: Vec<WalkerTruth> = self.json(schema, data)?;
@@ -247,20 +206,20 @@ impl<R: Read> Log<R> {
                         [w.position[0], w.position[1], w.radius, w.height]
                     )));
                 }
-                Record::Walkers {
+                Event::Walkers {
                     stamp_ns: ns,
                     walkers,
                 }
             }
-            topics::WHEEL_TICKS => Record::Ticks(self.json(schema, data)?),
+            topics::WHEEL_TICKS => Event::WheelTicks(self.json(schema, data)?),
             topics::IMU => {
                 let r: crate::msg::Imu = self.json(schema, data)?;
                 r.check().map_err(|e| self.error(e))?;
-                Record::Imu(r)
+                Event::Imu(r)
             }
             topics::ODOMETRY => {
                 // protobuf since 2026-12-21; JSON in older logs.
-                let o: OdometryRecord = if encoding == "json" {
+                let o: OdometryReading = if encoding == "json" {
                     self.json(schema, data)?
                 } else {
                     crate::log::proto::decode(data).map_err(|e| self.error(format!("{e:#}")))?
@@ -270,7 +229,7 @@ impl<R: Read> Log<R> {
                     return Err(self.error(format!("{field} is {v}, expected a finite number")));
                 }
                 check_pose("pose", &o.pose).map_err(|e| self.error(e))?;
-                Record::Odometry(o)
+                Event::Odometry(o)
             }
             topics::LIDAR_SCAN => {
                 let s: fg::LaserScan = self.proto(schema, data)?;
@@ -301,24 +260,29 @@ impl<R: Read> Log<R> {
                     angles: None,
                 };
                 scan.check().map_err(|e| self.error(e))?;
-                Record::Scan(scan)
+                Event::Scan(Box::new(crate::run::Scan {
+                    scan,
+                    truth: Vec::new(),
+                }))
             }
             topics::MARKS => {
                 let m: PointScan = self.json(schema, data)?;
                 m.check().map_err(|e| self.error(e))?;
-                Record::Marks(m)
+                Event::Marks(Box::new(m))
             }
             topics::LINES => {
                 let l: LineScan = self.json(schema, data)?;
                 l.check().map_err(|e| self.error(e))?;
-                Record::Lines(l)
+                Event::Lines(Box::new(l))
             }
-            topics::TRUTH_OBSERVATIONS => Record::Observations(self.json(schema, data)?),
-            topics::SLAM_STEP => Record::Step(Box::new(self.json(schema, data)?)),
+            topics::TRUTH_OBSERVATIONS => {
+                Event::ObservationTruth(Box::new(self.json(schema, data)?))
+            }
+            topics::SLAM_STEP => Event::SlamStep(Box::new(self.json(schema, data)?)),
             topics::RUN_END => {
                 let end: RunEnd = self.json(schema, data)?;
                 check_end(&end).map_err(|e| self.error(e))?;
-                Record::End(end)
+                Event::End(Box::new(end))
             }
             _ => return Ok(None),
         }))
@@ -326,7 +290,7 @@ impl<R: Read> Log<R> {
 }
 
 impl<R: Read> Iterator for Log<R> {
-    type Item = Result<Record, Error>;
+    type Item = Result<Event, Error>;
 
     fn next(&mut self) -> Option<Self::Item> {
         while !self.ended {
@@ -399,7 +363,7 @@ pub fn record_limit(size: u64) -> usize {
 pub fn true_path(path: &Path) -> Result<Vec<(u64, Pose2)>, Error> {
     let mut out: Vec<(u64, Pose2)> = Vec::new();
     for r in open(path)?.only(&[topics::TRUTH_POSE]) {
-        if let Record::TruthPose { stamp_ns, pose } = r?
+        if let Event::TruePose { stamp_ns, pose } = r?
             && out.last().is_none_or(|(t, _)| *t < stamp_ns)
         {
             out.push((stamp_ns, pose));

@@ -1,7 +1,8 @@
-//! Where a replay's inputs come from, each source read in time order: a ROS 2 bag from any
-//! robot ([`ros2`]) and a recorded dataset in text ([`dataset`]) as [`Input`]s, an mjslam MCAP
-//! log ([`mcap`]), which also holds the truth and the recorded estimate, as its
-//! [`mcap::Record`]s. Every error is an [`Error`] that names the file, the place in it and what
+//! Where a replay's inputs come from, each source read in time order as the run's events
+//! ([`crate::run::Event`], the one vocabulary of a run): a ROS 2 bag from any robot ([`ros2`]:
+//! odometry poses, raw scans, IMU readings), a recorded dataset in text ([`dataset`]: odometry
+//! and sightings), an mjslam MCAP log ([`mcap`], which also holds the truth and the recorded
+//! estimate). Every error is an [`Error`] that names the file, the place in it and what
 //! was expected.
 
 pub mod dataset;
@@ -9,24 +10,6 @@ pub mod mcap;
 pub mod ros2;
 
 use std::path::{Path, PathBuf};
-
-use crate::msg::{LaserScan, OdometryDelta, OdometryPose, PointScan};
-
-/// One message of a source, whatever the source.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Input {
-    /// An odometry increment with its covariance (a dataset's odometry).
-    Odometry(OdometryDelta),
-    /// An odometry pose with its twist's covariance (a bag's `nav_msgs/msg/Odometry`): the
-    /// increments come from consecutive poses (`hw::odometry::increments_from_poses`).
-    OdometryPose(OdometryPose),
-    /// A raw laser scan, for the perception front end (`perception::front`).
-    Scan(LaserScan),
-    /// Marks already detected, with their covariances (a dataset's sightings).
-    Marks(PointScan),
-    /// An IMU reading (a bag's `sensor_msgs/msg/Imu`).
-    Imu(crate::msg::Imu),
-}
 
 /// A source that cannot be read as what it claims to be: the file, the place in it, and what
 /// was wrong there. Its text is one line, e.g. `bad.txt:2: `ODOM 1 1e308 …`: dx: expected a

@@ -5,17 +5,18 @@
 
 use std::path::Path;
 
-use super::{Error, Input, Place, Problem};
+use super::{Error, Place, Problem};
 use crate::geometry::Pose2;
 use crate::log::ros2::msgs::{self, TfMessage, from_cdr};
 use crate::msg::{LaserScan, OdometryPose};
+use crate::run::Event;
 
 /// What `replay` needs of a bag.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bag {
-    /// IMU readings ([`Input::Imu`]), odometry poses ([`Input::OdometryPose`]) and scans
-    /// ([`Input::Scan`]) by stamp (in that order at equal stamps).
-    pub events: Vec<Input>,
+    /// IMU readings ([`Event::Imu`]), odometry poses ([`Event::OdometryPose`]) and raw scans
+    /// ([`Event::Scan`]) by stamp (in that order at equal stamps).
+    pub events: Vec<Event>,
     /// The scans' frame (their `header.frame_id`).
     pub scan_frame: String,
     /// `base_link → <scan frame>` from `/tf_static`, when the bag has it (the odometry's
@@ -67,199 +68,290 @@ pub fn read_from(
     file.read_to_end(&mut bytes)
         .map_err(|e| Error::file(path, e))?;
     let stream = mcap::MessageStream::new(&bytes).map_err(|e| Error::file(path, e))?;
-    let mut topics: std::collections::BTreeMap<String, String> = Default::default();
-    let (mut odoms, mut scans, mut imus) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut scan_frame, mut base_frame) = (None::<String>, None::<String>);
-    let mut statics: Vec<msgs::TransformStamped> = Vec::new();
-    let mut run_start = None;
+    let mut reader = Reader {
+        path,
+        scan_topic,
+        odom_topic,
+        imu_topic,
+        topics: Default::default(),
+        odoms: Vec::new(),
+        scans: Vec::new(),
+        imus: Vec::new(),
+        scan_frame: None,
+        base_frame: None,
+        statics: Vec::new(),
+        run_start: None,
+    };
     for (k, m) in stream.enumerate() {
         let m = m.map_err(|e| Error::new(path, Place::Part(format!("message {k}")), e))?;
+        reader.message(k, &m)?;
+    }
+    reader.finish()
+}
+
+/// A bag being read: what its messages gave so far.
+struct Reader<'a> {
+    path: &'a Path,
+    scan_topic: &'a str,
+    odom_topic: &'a str,
+    imu_topic: Option<&'a str>,
+    /// Every topic met, with its schema.
+    topics: std::collections::BTreeMap<String, String>,
+    /// The odometry poses with their header stamps.
+    odoms: Vec<(u64, OdometryPose)>,
+    scans: Vec<LaserScan>,
+    imus: Vec<crate::msg::Imu>,
+    scan_frame: Option<String>,
+    /// The odometry's `child_frame_id`.
+    base_frame: Option<String>,
+    statics: Vec<msgs::TransformStamped>,
+    run_start: Option<String>,
+}
+
+impl Reader<'_> {
+    /// The `k`-th message of the bag.
+    fn message(&mut self, k: usize, m: &mcap::Message<'_>) -> Result<(), Error> {
         let topic = m.channel.topic.as_str();
+        let path = self.path;
         let place = || Place::Message {
             topic: topic.to_owned(),
             index: Some(k),
             log_time_ns: m.log_time,
         };
         let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-        topics
+        self.topics
             .entry(topic.to_owned())
             .or_insert_with(|| schema.to_owned());
-        let is_imu = imu_topic == Some(topic);
-        let wanted = topic == scan_topic || topic == odom_topic || is_imu;
-        if wanted {
-            let expected = if topic == scan_topic {
-                LASER_SCAN
-            } else if is_imu {
-                IMU
-            } else {
-                ODOMETRY
-            };
-            if schema != expected {
-                return Err(Error::file(
-                    path,
-                    format!("{topic} is of type `{schema}`, expected `{expected}`"),
-                ));
-            }
-            if m.channel.message_encoding != "cdr" {
-                return Err(Error::file(
-                    path,
-                    format!(
-                        "{topic} is encoded as `{}`, expected `cdr` (a ROS 2 bag)",
-                        m.channel.message_encoding
-                    ),
-                ));
-            }
+        let is_imu = self.imu_topic == Some(topic);
+        if topic == self.scan_topic || topic == self.odom_topic || is_imu {
+            self.check_channel(topic, schema, &m.channel.message_encoding, is_imu)?;
         }
+        let at = |problem: Problem| Error::new(path, place(), problem);
         let bad = |e: cdr::Error| {
-            Error::new(
-                path,
-                place(),
-                Problem::Decode {
-                    schema: schema.to_owned(),
-                    reason: e.to_string(),
-                },
-            )
+            at(Problem::Decode {
+                schema: schema.to_owned(),
+                reason: e.to_string(),
+            })
         };
-        if topic == odom_topic {
+        if topic == self.odom_topic {
             let o: msgs::Odometry = from_cdr(&m.data).map_err(bad)?;
-            base_frame.get_or_insert_with(|| o.child_frame_id.clone());
-            let p = &o.pose.pose;
-            let pose = Pose2::new(p.position.x, p.position.y, p.orientation.to_yaw());
-            crate::msg::check_pose("pose.pose", &pose).map_err(|e| Error::new(path, place(), e))?;
-            odoms.push((
-                stamp(&o.header).map_err(|e| Error::new(path, place(), e))?,
-                OdometryPose {
-                    stamp_ns: 0,
-                    pose,
-                    twist_covariance: crate::log::ros2::covariance3(&o.twist.covariance),
-                },
-            ));
-        } else if topic == scan_topic {
+            self.base_frame
+                .get_or_insert_with(|| o.child_frame_id.clone());
+            self.odoms.push(odometry(&o).map_err(at)?);
+        } else if topic == self.scan_topic {
             let s: msgs::LaserScan = from_cdr(&m.data).map_err(bad)?;
-            scan_frame.get_or_insert_with(|| s.header.frame_id.clone());
-            let ns = stamp(&s.header).map_err(|e| Error::new(path, place(), e))?;
-            let scan = LaserScan {
-                stamp_ns: ns,
-                angle_min: s.angle_min as f64,
-                angle_increment: s.angle_increment as f64,
-                range_min: s.range_min as f64,
-                range_max: s.range_max as f64,
-                ranges: s
-                    .ranges
-                    .iter()
-                    .map(|&r| {
-                        // ROS: outside [range_min, range_max] is no valid return.
-                        let r = r as f64;
-                        if r.is_finite() && (r < s.range_min as f64 || r > s.range_max as f64) {
-                            f64::INFINITY
-                        } else {
-                            r
-                        }
-                    })
-                    .collect(),
-                time_increment: s.time_increment as f64,
-                scan_time: s.scan_time as f64,
-                angles: None,
-            };
-            scan.check().map_err(|e| Error::new(path, place(), e))?;
-            scans.push(scan);
+            self.scan_frame
+                .get_or_insert_with(|| s.header.frame_id.clone());
+            self.scans.push(scan(&s).map_err(at)?);
         } else if is_imu {
             let i: msgs::Imu = from_cdr(&m.data).map_err(bad)?;
-            let v = |v: &msgs::Vector3| [v.x, v.y, v.z];
-            // The z axis's variance (a negative first entry: unknown, ROS's convention).
-            let var = |c: &[f64; 9]| if c[0] < 0.0 { 0.0 } else { c[8] };
-            let reading = crate::msg::Imu {
-                stamp_ns: stamp(&i.header).map_err(|e| Error::new(path, place(), e))?,
-                angular_velocity: v(&i.angular_velocity),
-                linear_acceleration: v(&i.linear_acceleration),
-                angular_velocity_variance: var(&i.angular_velocity_covariance),
-                linear_acceleration_variance: var(&i.linear_acceleration_covariance),
-            };
-            reading.check().map_err(|e| Error::new(path, place(), e))?;
-            imus.push(reading);
+            self.imus.push(imu(&i).map_err(at)?);
         } else if topic == "/tf_static" && schema == "tf2_msgs/msg/TFMessage" {
             if let Ok(tf) = from_cdr::<TfMessage>(&m.data) {
-                statics.extend(tf.transforms);
+                self.statics.extend(tf.transforms);
             }
         } else if topic == crate::log::ros2::RUN_START
             && let Ok(r) = from_cdr::<msgs::Record>(&m.data)
         {
-            run_start = Some(r.json);
+            self.run_start = Some(r.json);
         }
+        Ok(())
     }
-    let listing = || {
-        topics
-            .iter()
-            .map(|(t, s)| format!("{t} ({s})"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let mut counts = vec![(scan_topic, scans.len()), (odom_topic, odoms.len())];
-    if let Some(t) = imu_topic {
-        counts.push((t, imus.len()));
-    }
-    for (topic, n) in counts {
-        if n == 0 {
+
+    /// A topic the replay reads must hold the type it reads, in CDR.
+    fn check_channel(
+        &self,
+        topic: &str,
+        schema: &str,
+        encoding: &str,
+        is_imu: bool,
+    ) -> Result<(), Error> {
+        let expected = if topic == self.scan_topic {
+            LASER_SCAN
+        } else if is_imu {
+            IMU
+        } else {
+            ODOMETRY
+        };
+        if schema != expected {
             return Err(Error::file(
-                path,
-                format!(
-                    "no messages on {topic}; the bag has: {}",
-                    if topics.is_empty() {
-                        "no messages".to_owned()
-                    } else {
-                        listing()
-                    }
-                ),
+                self.path,
+                format!("{topic} is of type `{schema}`, expected `{expected}`"),
             ));
         }
-    }
-    for (topic, stamps) in [
-        (odom_topic, odoms.iter().map(|o| o.0).collect::<Vec<_>>()),
-        (scan_topic, scans.iter().map(|s| s.stamp_ns).collect()),
-        (
-            imu_topic.unwrap_or_default(),
-            imus.iter().map(|i| i.stamp_ns).collect(),
-        ),
-    ] {
-        if let Some(i) = stamps.windows(2).position(|w| w[1] < w[0]) {
-            return Err(Error::new(
-                path,
-                Place::Part(topic.to_owned()),
-                format!(
-                    "message {} is stamped {:.9} s, before the one before it ({:.9} s): \
-                     expected stamps that do not go back",
-                    i + 1,
-                    stamps[i + 1] as f64 * 1e-9,
-                    stamps[i] as f64 * 1e-9
-                ),
+        if encoding != "cdr" {
+            return Err(Error::file(
+                self.path,
+                format!("{topic} is encoded as `{encoding}`, expected `cdr` (a ROS 2 bag)"),
             ));
         }
+        Ok(())
     }
-    let scan_frame = scan_frame.unwrap_or_default();
-    let base = base_frame.unwrap_or_else(|| "base_link".into());
-    let laser_mount = statics
-        .iter()
-        .find(|t| t.header.frame_id == base && t.child_frame_id == scan_frame)
-        .map(|t| {
-            let tr = &t.transform;
-            Pose2::new(tr.translation.x, tr.translation.y, tr.rotation.to_yaw())
-        });
-    let mut events: Vec<(u64, u8, Input)> = odoms
-        .into_iter()
-        .map(|(ns, mut o)| {
-            o.stamp_ns = ns;
-            (ns, 1, Input::OdometryPose(o))
+
+    /// The bag read: every topic asked for has messages, each in stamp order; the events by
+    /// stamp and the laser's mount.
+    fn finish(self) -> Result<Bag, Error> {
+        self.check_counts()?;
+        self.check_order()?;
+        let scan_frame = self.scan_frame.unwrap_or_default();
+        let base = self.base_frame.unwrap_or_else(|| "base_link".into());
+        let laser_mount = self
+            .statics
+            .iter()
+            .find(|t| t.header.frame_id == base && t.child_frame_id == scan_frame)
+            .map(|t| {
+                let tr = &t.transform;
+                Pose2::new(tr.translation.x, tr.translation.y, tr.rotation.to_yaw())
+            });
+        let mut events: Vec<(u64, u8, Event)> = self
+            .odoms
+            .into_iter()
+            .map(|(ns, mut o)| {
+                o.stamp_ns = ns;
+                (ns, 1, Event::OdometryPose(o))
+            })
+            .chain(self.scans.into_iter().map(|scan| {
+                let stamp_ns = scan.stamp_ns;
+                let scan = crate::run::Scan {
+                    scan,
+                    truth: Vec::new(),
+                };
+                (stamp_ns, 2, Event::Scan(Box::new(scan)))
+            }))
+            .chain(
+                self.imus
+                    .into_iter()
+                    .map(|i| (i.stamp_ns, 0, Event::Imu(i))),
+            )
+            .collect();
+        events.sort_by_key(|e| (e.0, e.1));
+        Ok(Bag {
+            events: events.into_iter().map(|e| e.2).collect(),
+            scan_frame,
+            laser_mount,
+            run_start: self.run_start,
         })
-        .chain(scans.into_iter().map(|s| (s.stamp_ns, 2, Input::Scan(s))))
-        .chain(imus.into_iter().map(|i| (i.stamp_ns, 0, Input::Imu(i))))
-        .collect();
-    events.sort_by_key(|e| (e.0, e.1));
-    Ok(Bag {
-        events: events.into_iter().map(|e| e.2).collect(),
-        scan_frame,
-        laser_mount,
-        run_start,
-    })
+    }
+
+    /// Every topic asked for has messages; an error lists the bag's topics otherwise.
+    fn check_counts(&self) -> Result<(), Error> {
+        let mut counts = vec![
+            (self.scan_topic, self.scans.len()),
+            (self.odom_topic, self.odoms.len()),
+        ];
+        if let Some(t) = self.imu_topic {
+            counts.push((t, self.imus.len()));
+        }
+        let Some((topic, _)) = counts.into_iter().find(|&(_, n)| n == 0) else {
+            return Ok(());
+        };
+        let listing = if self.topics.is_empty() {
+            "no messages".to_owned()
+        } else {
+            self.topics
+                .iter()
+                .map(|(t, s)| format!("{t} ({s})"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        Err(Error::file(
+            self.path,
+            format!("no messages on {topic}; the bag has: {listing}"),
+        ))
+    }
+
+    /// Each topic's stamps do not go back.
+    fn check_order(&self) -> Result<(), Error> {
+        for (topic, stamps) in [
+            (
+                self.odom_topic,
+                self.odoms.iter().map(|o| o.0).collect::<Vec<_>>(),
+            ),
+            (
+                self.scan_topic,
+                self.scans.iter().map(|s| s.stamp_ns).collect(),
+            ),
+            (
+                self.imu_topic.unwrap_or_default(),
+                self.imus.iter().map(|i| i.stamp_ns).collect(),
+            ),
+        ] {
+            if let Some(i) = stamps.windows(2).position(|w| w[1] < w[0]) {
+                return Err(Error::new(
+                    self.path,
+                    Place::Part(topic.to_owned()),
+                    format!(
+                        "message {} is stamped {:.9} s, before the one before it ({:.9} s): \
+                         expected stamps that do not go back",
+                        i + 1,
+                        stamps[i + 1] as f64 * 1e-9,
+                        stamps[i] as f64 * 1e-9
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A `nav_msgs/msg/Odometry` as its header stamp and the pose with its twist's covariance.
+fn odometry(o: &msgs::Odometry) -> Result<(u64, OdometryPose), Problem> {
+    let p = &o.pose.pose;
+    let pose = Pose2::new(p.position.x, p.position.y, p.orientation.to_yaw());
+    crate::msg::check_pose("pose.pose", &pose)?;
+    Ok((
+        stamp(&o.header)?,
+        OdometryPose {
+            stamp_ns: 0,
+            pose,
+            twist_covariance: crate::log::ros2::covariance3(&o.twist.covariance),
+        },
+    ))
+}
+
+/// A `sensor_msgs/msg/LaserScan` as mjslam's scan, checked.
+fn scan(s: &msgs::LaserScan) -> Result<LaserScan, Problem> {
+    let scan = LaserScan {
+        stamp_ns: stamp(&s.header)?,
+        angle_min: s.angle_min as f64,
+        angle_increment: s.angle_increment as f64,
+        range_min: s.range_min as f64,
+        range_max: s.range_max as f64,
+        ranges: s
+            .ranges
+            .iter()
+            .map(|&r| {
+                // ROS: outside [range_min, range_max] is no valid return.
+                let r = r as f64;
+                if r.is_finite() && (r < s.range_min as f64 || r > s.range_max as f64) {
+                    f64::INFINITY
+                } else {
+                    r
+                }
+            })
+            .collect(),
+        time_increment: s.time_increment as f64,
+        scan_time: s.scan_time as f64,
+        angles: None,
+    };
+    scan.check()?;
+    Ok(scan)
+}
+
+/// A `sensor_msgs/msg/Imu` as mjslam's reading (the z axis's variances), checked.
+fn imu(i: &msgs::Imu) -> Result<crate::msg::Imu, Problem> {
+    let v = |v: &msgs::Vector3| [v.x, v.y, v.z];
+    // The z axis's variance (a negative first entry: unknown, ROS's convention).
+    let var = |c: &[f64; 9]| if c[0] < 0.0 { 0.0 } else { c[8] };
+    let reading = crate::msg::Imu {
+        stamp_ns: stamp(&i.header)?,
+        angular_velocity: v(&i.angular_velocity),
+        linear_acceleration: v(&i.linear_acceleration),
+        angular_velocity_variance: var(&i.angular_velocity_covariance),
+        linear_acceleration_variance: var(&i.linear_acceleration_covariance),
+    };
+    reading.check()?;
+    Ok(reading)
 }
 
 /// A header's stamp in ns; an error for a stamp before 1970.

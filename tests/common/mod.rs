@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use mjslam::msg::{LaserScan, OdometryDelta, WheelTicks};
 use mjslam::robot::RobotDescription;
-use mjslam::run::Sink;
+use mjslam::run::{Event, Sink};
 use mjslam::scenario::LoadedScenario;
 use mjslam::truth::{BeamTruth, GroundTruth};
 
@@ -89,13 +89,15 @@ pub struct Recorder {
     pub hits: Vec<Vec<BeamTruth>>,
 }
 
-impl Sink for Recorder {
+impl Recorder {
     fn truth(&mut self, truth: &GroundTruth) {
         self.truth.push(*truth);
     }
+
     fn wheel_ticks(&mut self, ticks: &WheelTicks) {
         self.ticks.push(*ticks);
     }
+
     fn odometry(
         &mut self,
         _stamp_ns: u64,
@@ -106,9 +108,22 @@ impl Sink for Recorder {
             self.deltas.push(*d);
         }
     }
+
     fn scan(&mut self, scan: &LaserScan, truth: &[BeamTruth]) {
         self.scans.push(scan.clone());
         self.hits.push(truth.to_vec());
+    }
+}
+
+impl Sink for Recorder {
+    fn event(&mut self, event: &Event) {
+        match event {
+            Event::Truth(t) => self.truth(t),
+            Event::WheelTicks(t) => self.wheel_ticks(t),
+            Event::Odometry(o) => self.odometry(o.stamp_ns, o.delta.as_ref(), &o.pose),
+            Event::Scan(s) => self.scan(&s.scan, &s.truth),
+            _ => {}
+        }
     }
 }
 

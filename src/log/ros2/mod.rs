@@ -35,7 +35,7 @@ use super::mcap::{McapFile, McapWriter};
 use crate::estimate::Step;
 use crate::geometry::{FeatureKind, Pose2, ellipse95_with, line_segment};
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan, WheelTicks};
-use crate::run::{Message, RunEnd, RunStart, Sink};
+use crate::run::{Event, Kind, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
 use msgs::*;
 
@@ -250,8 +250,8 @@ fn point(x: f64, y: f64) -> Vector3 {
     Vector3 { x, y, z: 0.02 }
 }
 
-impl Sink for Ros2Sink {
-    fn start(&mut self, start: &RunStart) {
+impl Ros2Sink {
+    fn on_start(&mut self, start: &RunStart) {
         self.record(RUN_START, 0, start);
         let scenario = toml::from_str::<toml::Table>(&start.scenario_toml).ok();
         self.has_slam = scenario.as_ref().is_some_and(|t| t.contains_key("slam"));
@@ -286,7 +286,7 @@ impl Sink for Ros2Sink {
         self.write(GROUND_TRUTH_MAP, 0, &MarkerArray { markers });
     }
 
-    fn true_pose(&mut self, stamp_ns: u64, p: &Pose2) {
+    fn on_true_pose(&mut self, stamp_ns: u64, p: &Pose2) {
         let msg = PoseWithCovarianceStamped {
             header: Header::new(stamp_ns, "map"),
             pose: PoseWithCovariance {
@@ -297,7 +297,7 @@ impl Sink for Ros2Sink {
         self.write(GROUND_TRUTH_POSE, stamp_ns, &msg);
     }
 
-    fn wheel_ticks(&mut self, ticks: &WheelTicks) {
+    fn on_wheel_ticks(&mut self, ticks: &WheelTicks) {
         if self.encoders.len() != 2 {
             return;
         }
@@ -325,7 +325,7 @@ impl Sink for Ros2Sink {
         self.write(JOINT_STATES, ticks.stamp_ns, &msg);
     }
 
-    fn imu(&mut self, r: &crate::msg::Imu) {
+    fn on_imu(&mut self, r: &crate::msg::Imu) {
         if !self.has_imu {
             self.has_imu = true;
             self.file.with(|w, channels| {
@@ -354,7 +354,7 @@ impl Sink for Ros2Sink {
         self.write(IMU, r.stamp_ns, &msg);
     }
 
-    fn odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, p: &Pose2) {
+    fn on_odometry(&mut self, stamp_ns: u64, delta: Option<&OdometryDelta>, p: &Pose2) {
         // The pose's covariance: P ← J₁ P J₁ᵀ + J₂ Q J₂ᵀ over the composition with the increment.
         let mut twist = Twist {
             linear: Vector3::default(),
@@ -394,7 +394,7 @@ impl Sink for Ros2Sink {
         self.tf(TF, stamp_ns, &[("odom", "base_link", *p)]);
     }
 
-    fn slam_pose(&mut self, stamp_ns: u64, p: &Pose2, covariance: &[[f64; 3]; 3]) {
+    fn on_slam_pose(&mut self, stamp_ns: u64, p: &Pose2, covariance: &[[f64; 3]; 3]) {
         let msg = PoseWithCovarianceStamped {
             header: Header::new(stamp_ns, "map"),
             pose: PoseWithCovariance {
@@ -405,10 +405,7 @@ impl Sink for Ros2Sink {
         self.write(SLAM_POSE, stamp_ns, &msg);
     }
 
-    fn wants(&self, message: Message) -> bool {
-        !matches!(message, Message::BeamTruth | Message::Walkers)
-    }
-    fn scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
+    fn on_scan(&mut self, scan: &LaserScan, _truth: &[BeamTruth]) {
         let n = scan.ranges.len();
         let msg = msgs::LaserScan {
             header: Header::new(scan.stamp_ns, "laser"),
@@ -432,19 +429,19 @@ impl Sink for Ros2Sink {
         }
     }
 
-    fn marks(&mut self, marks: &PointScan) {
+    fn on_marks(&mut self, marks: &PointScan) {
         self.record(MARKS, marks.stamp_ns, marks);
     }
 
-    fn lines(&mut self, lines: &LineScan) {
+    fn on_lines(&mut self, lines: &LineScan) {
         self.record(LINES, lines.stamp_ns, lines);
     }
 
-    fn observation_truth(&mut self, truth: &ObservationTruth) {
+    fn on_observation_truth(&mut self, truth: &ObservationTruth) {
         self.record(OBSERVATION_TRUTH, truth.stamp_ns, truth);
     }
 
-    fn slam_step(&mut self, step: &Step) {
+    fn on_slam_step(&mut self, step: &Step) {
         let ns = step.stamp_ns;
         // map → odom = (map → base_link) ∘ (odom → base_link)⁻¹.
         let correction = step.pose.oplus(&self.odometry.inverse().0);
@@ -483,11 +480,40 @@ impl Sink for Ros2Sink {
             self.record(SLAM_STEP, ns, &super::mcap::lean(step));
         }
     }
+}
 
+impl Sink for Ros2Sink {
+    fn event(&mut self, event: &Event) {
+        match event {
+            Event::Start(s) => self.on_start(s),
+            Event::Truth(_) | Event::TruePose { .. } => {
+                if let Some((ns, p)) = event.truth_pose() {
+                    self.on_true_pose(ns, p);
+                }
+            }
+            Event::WheelTicks(t) => self.on_wheel_ticks(t),
+            Event::Imu(r) => self.on_imu(r),
+            Event::Odometry(o) => self.on_odometry(o.stamp_ns, o.delta.as_ref(), &o.pose),
+            Event::SlamPose {
+                stamp_ns,
+                pose,
+                covariance,
+            } => self.on_slam_pose(*stamp_ns, pose, covariance),
+            Event::Scan(s) => self.on_scan(&s.scan, &s.truth),
+            Event::Marks(m) => self.on_marks(m),
+            Event::Lines(l) => self.on_lines(l),
+            Event::ObservationTruth(t) => self.on_observation_truth(t),
+            Event::SlamStep(s) => self.on_slam_step(s),
+            _ => {}
+        }
+    }
+
+    fn wants(&self, kind: Kind) -> bool {
+        !matches!(kind, Kind::BeamTruth | Kind::Walkers)
+    }
     fn report(&self) -> Option<String> {
         Some(self.file.report("ROS 2, "))
     }
-
     fn finish(&mut self, end: Option<&RunEnd>) -> Result<()> {
         if let Some(end) = end {
             let ns = self.last_ns;
