@@ -6,7 +6,7 @@
 
 use mjslam::geometry::Pose2;
 use mjslam::msg::{OdometryDelta, PointObs, PointScan};
-use mjslam::slam::{Association, Gates, Params, Slam};
+use mjslam::slam::{AssociationMethod, Gates, Params, Slam};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -155,7 +155,7 @@ fn jcbb_worst_case_step(bencher: divan::Bencher, iterations: u32) {
         .map(|i| [1.0 + 0.3 * (i % 6) as f64, -0.75 + 0.3 * (i / 6) as f64])
         .collect();
     let mut params = params();
-    params.association = Association::Jcbb;
+    params.association = AssociationMethod::Jcbb;
     params.points.new = 18.42;
     params.iterations = iterations;
     let mut rng = ChaCha8Rng::seed_from_u64(3);

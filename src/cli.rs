@@ -89,7 +89,7 @@ pub struct RunArgs {
     pub duration: Option<f64>,
     /// Override the scenario's slam.mode: `slam`, or `localization` on the true wall lines.
     #[arg(long, value_enum)]
-    pub mode: Option<Mode>,
+    pub mode: Option<mjslam::scenario::SlamMode>,
     /// Override the scenario's estimator (`[estimator]`): `ekf` (the EKF of [slam]),
     /// `ekf:standard|fej|oc` (with that linearization), `ekf:encoders|gyro` (predicting from
     /// the wheels alone, or the wheels and the IMU's gyro; combined as `ekf:fej:gyro`),
@@ -263,7 +263,7 @@ pub struct ReplayArgs {
     /// The EKF's linearization for a dataset: standard, fej or oc (the default without
     /// --scenario, or standard when --iterations asks for more than 1).
     #[arg(long, requires = "dataset", value_enum)]
-    pub linearization: Option<LinearizationArg>,
+    pub linearization: Option<mjslam::scenario::Linearization>,
     /// Iterations of each update for a dataset (default 1: the EKF; more: the iterated EKF,
     /// `[slam] iterations`; with the standard linearization only).
     #[arg(long, requires = "dataset", value_name = "N")]
@@ -301,17 +301,4 @@ pub struct ReplayArgs {
     pub scenario: Option<PathBuf>,
     #[command(flatten)]
     pub logs: LogArgs,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-pub enum LinearizationArg {
-    Standard,
-    Fej,
-    Oc,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-pub enum Mode {
-    Slam,
-    Localization,
 }

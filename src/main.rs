@@ -92,10 +92,7 @@ fn run(args: RunArgs) -> Result<()> {
                 args.scenario.display()
             );
         };
-        slam.mode = match mode {
-            Mode::Slam => SlamMode::Slam,
-            Mode::Localization => SlamMode::Localization,
-        };
+        slam.mode = mode;
         scenario.validate().context("--mode")?;
     }
     let resolved = scenario.resolved_toml()?;
@@ -390,13 +387,8 @@ fn replay_dataset(
     path: &std::path::Path,
     slam: Option<mjslam::scenario::SlamSettings>,
 ) -> Result<()> {
-    use mjslam::scenario::LinearizationMode as M;
     let options = mjslam::replay::dataset::Options {
-        linearization: args.linearization.map(|l| match l {
-            LinearizationArg::Standard => M::Standard,
-            LinearizationArg::Fej => M::Fej,
-            LinearizationArg::Oc => M::Oc,
-        }),
+        linearization: args.linearization,
         iterations: args.iterations,
         outlier_gate: args.outlier_gate,
         batch: args.batch,

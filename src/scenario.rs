@@ -452,7 +452,7 @@ pub struct EstimatorSpec {
     /// The `[estimator]` table it stands for.
     pub settings: EstimatorSettings,
     /// The `[slam] linearization` it replaces, for `ekf:…`.
-    pub linearization: Option<LinearizationMode>,
+    pub linearization: Option<Linearization>,
     /// The `[slam] motion` it replaces, for `ekf:encoders` and `ekf:gyro`.
     pub motion: Option<MotionMode>,
 }
@@ -480,12 +480,11 @@ impl std::str::FromStr for EstimatorSpec {
             ("ekf", Some(options)) => {
                 for o in options.split(':') {
                     match o {
-                        "standard" | "fej" | "oc" if spec.linearization.is_none() => {
-                            spec.linearization = Some(match o {
-                                "standard" => LinearizationMode::Standard,
-                                "fej" => LinearizationMode::Fej,
-                                _ => LinearizationMode::Oc,
-                            })
+                        o if spec.linearization.is_none()
+                            && <Linearization as clap::ValueEnum>::from_str(o, false).is_ok() =>
+                        {
+                            spec.linearization =
+                                <Linearization as clap::ValueEnum>::from_str(o, false).ok();
                         }
                         "encoders" | "gyro" if spec.motion.is_none() => {
                             spec.motion = Some(if o == "gyro" {
@@ -1025,8 +1024,10 @@ impl Default for Lines {
     }
 }
 
-/// What the estimator does with its map.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
+/// What the estimator does with its map (`[slam] mode`, and `run --mode`).
+#[derive(
+    Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema, clap::ValueEnum,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SlamMode {
     /// Build the map while localizing in it.
@@ -1105,43 +1106,8 @@ pub enum MotionMode {
     EncodersGyro,
 }
 
-/// Where the EKF's Jacobians are evaluated (see `slam::Linearization`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum LinearizationMode {
-    /// At the latest estimate (the lecture's and the lab's EKF).
-    #[default]
-    Standard,
-    /// First-estimates Jacobians (FEJ-EKF, Huang et al. 2008).
-    Fej,
-    /// Observability-constrained (OC-EKF, Huang et al. 2010).
-    Oc,
-    /// The papers' reference: Jacobians at the simulator's true state (the true pose, and the
-    /// true marks for known correspondence); a yardstick, not an estimator.
-    Ideal,
-}
-
-/// How a scan's observations update the filter (see `slam::Update`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum UpdateMode {
-    /// All of a scan's accepted observations in one update.
-    #[default]
-    Batch,
-    /// One update per observation.
-    Sequential,
-}
-
-/// How marks without ids are associated (see `slam::Association`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum AssociationMode {
-    /// Nearest neighbour under the gates.
-    #[default]
-    Nn,
-    /// Joint compatibility branch and bound (Neira & Tardós 2001).
-    Jcbb,
-}
+// The estimator's settings are the estimator's own enums (one per setting), taken as they are.
+pub use crate::slam::{AssociationMethod, Linearization, Update};
 
 /// A feature kind as a scenario file may spell it (the schema's view of [`FeatureKind`], whose
 /// serde aliases schemars does not see).
@@ -1186,13 +1152,13 @@ pub struct SlamSettings {
     pub motion: MotionMode,
     /// Where the Jacobians are evaluated: `standard` (default), `fej`, `oc`, or `ideal` (at
     /// the simulator's true state: the literature's reference, simulation only).
-    pub linearization: LinearizationMode,
+    pub linearization: Linearization,
     /// How marks are associated under unknown correspondence: `nn` (default, nearest
     /// neighbour) or `jcbb`.
-    pub association: AssociationMode,
+    pub association: AssociationMethod,
     /// How a scan's accepted observations update the filter: `batch` (default, one update per
     /// scan) or `sequential` (one per observation, the lab's loop).
-    pub update: UpdateMode,
+    pub update: Update,
     /// Iterations of each scan's update (default 1: the EKF). More make it an iterated EKF
     /// (Gauss–Newton on the scan's observations, relinearized at each iterate; Bell & Cathey
     /// 1993): it matters when one scan corrects the pose by much more than its linearization
@@ -1239,9 +1205,9 @@ impl Default for SlamSettings {
             min_observations: 1,
             initialization: InitializationMode::Jacobian,
             motion: MotionMode::Encoders,
-            linearization: LinearizationMode::Standard,
-            association: AssociationMode::Nn,
-            update: UpdateMode::Batch,
+            linearization: Linearization::Standard,
+            association: AssociationMethod::NearestNeighbour,
+            update: Update::Batch,
             iterations: 1,
             large_variance: 100.0,
             mode: SlamMode::Slam,
@@ -1352,7 +1318,7 @@ impl Scenario {
             e.validate(&c, s.slam.as_ref())?;
         }
         if let Some(r) = s.marks.radius_std
-            && s.slam.as_ref().map(|c| c.association) == Some(AssociationMode::Jcbb)
+            && s.slam.as_ref().map(|c| c.association) == Some(AssociationMethod::Jcbb)
         {
             return Err(c.invalid(
                 "marks.radius_std",
@@ -1844,14 +1810,14 @@ impl SlamSettings {
                 self.iterations.to_string(),
             ));
         }
-        if self.iterations > 1 && self.update != UpdateMode::Batch {
+        if self.iterations > 1 && self.update != Update::Batch {
             return Err(c.invalid(
                 "slam.iterations",
                 "1 with update = \"sequential\" (the iterated update is the batch one)",
                 self.iterations.to_string(),
             ));
         }
-        if self.iterations > 1 && self.linearization != LinearizationMode::Standard {
+        if self.iterations > 1 && self.linearization != Linearization::Standard {
             return Err(c.invalid(
                 "slam.iterations",
                 "1 with linearization other than \"standard\" (FEJ and OC fix the Jacobians the iterations would move)",

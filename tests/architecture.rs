@@ -16,7 +16,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("estimate", &["geometry", "msg"]),
     // The run's start records what the estimator was told (`seam::Description`).
     ("run", &["geometry", "msg", "truth", "estimate", "seam"]),
-    ("scenario", &["geometry", "inertial"]),
+    // The estimator's settings are its own enums (`slam::Linearization`, …), taken as they are.
+    ("scenario", &["geometry", "inertial", "slam"]),
     ("robot", &["geometry", "scenario", "seam"]),
     ("sim", &["geometry", "msg", "truth", "scenario", "robot"]),
     (
@@ -565,5 +566,82 @@ fn sinks_take_events_and_sources_yield_them() {
         enums,
         ["Place", "Problem"],
         "enums declared under src/source"
+    );
+}
+
+/// The variant names of every enum declared under `src/`: (file, enum, variants).
+fn enums(src: &Path) -> Vec<(String, String, Vec<String>)> {
+    let mut files = Vec::new();
+    rust_files(src, &mut files);
+    let mut out = Vec::new();
+    for file in &files {
+        let text = std::fs::read_to_string(file).unwrap();
+        let mut rest = text.as_str();
+        while let Some(i) = rest.find("pub enum ") {
+            let after = &rest[i + "pub enum ".len()..];
+            let name: String = after
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            let Some(open) = after.find('{') else { break };
+            let body = &after[open + 1..];
+            let mut depth = 0;
+            let mut end = body.len();
+            for (k, c) in body.char_indices() {
+                match c {
+                    '{' | '(' => depth += 1,
+                    '}' | ')' if depth > 0 => depth -= 1,
+                    '}' => {
+                        end = k;
+                        break;
+                    }
+                    _ => {}
+                }
+            }
+            // A variant: a line at the body's first level that starts with a capital.
+            let variants: Vec<String> = body[..end]
+                .lines()
+                .map(str::trim)
+                .filter(|l| l.starts_with(|c: char| c.is_ascii_uppercase()))
+                .map(|l| {
+                    l.chars()
+                        .take_while(|c| c.is_alphanumeric() || *c == '_')
+                        .collect()
+                })
+                .collect();
+            out.push((file.display().to_string(), name, variants));
+            rest = &body[end..];
+        }
+    }
+    out
+}
+
+/// One enum per setting: no two enums under `src/` have the same variants (a copy of a setting
+/// for the command line, the scenario or the estimator, joined to the first by a hand-written
+/// mapping, as `scenario::LinearizationMode` was of `slam::Linearization` and `cli::Mode` of `scenario::SlamMode`).
+#[test]
+fn no_setting_is_spelled_by_two_enums() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let all = enums(&src);
+    assert!(
+        all.iter()
+            .any(|(_, n, v)| n == "Linearization" && v.len() == 4),
+        "the scan reads the enums: {all:?}"
+    );
+    let mut copies = Vec::new();
+    for (i, a) in all.iter().enumerate() {
+        for b in &all[i + 1..] {
+            let (mut va, mut vb) = (a.2.clone(), b.2.clone());
+            va.sort();
+            vb.sort();
+            if va.len() >= 2 && va == vb {
+                copies.push(format!("{} {} and {} {}: {:?}", a.0, a.1, b.0, b.1, a.2));
+            }
+        }
+    }
+    assert!(
+        copies.is_empty(),
+        "one setting, two enums:\n{}",
+        copies.join("\n")
     );
 }

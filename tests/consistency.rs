@@ -348,7 +348,7 @@ fn circle_monte_carlo_standard_leaves_the_band_fej_oc_and_ideal_stay_inside() {
 
 /// Pose ANEES report of `runs` runs of circle_long.toml, cut to `duration`, with `lin`.
 fn circle_long(
-    lin: mjslam::scenario::LinearizationMode,
+    lin: mjslam::scenario::Linearization,
     runs: usize,
     duration: f64,
 ) -> mjslam::eval::monte_carlo::ScenarioReport {
@@ -398,11 +398,11 @@ fn circle_long_in_mujoco_the_standard_ekf_turns_overconfident_and_fej_does_not()
     // steps in band (mean 7.33), FEJ 91% (2.66), OC 93% (2.97). Here (8 runs of 20 min, band
     // [1.55, 4.92]): standard 37% (mean 5.22; 6.22 after 800 s, still climbing), FEJ 95% (2.57;
     // 2.55 after 800 s).
-    use mjslam::scenario::LinearizationMode;
+    use mjslam::scenario::Linearization;
     const RUNS: usize = 8;
     const DURATION: f64 = 1200.0;
-    let standard = circle_long(LinearizationMode::Standard, RUNS, DURATION);
-    let fej = circle_long(LinearizationMode::Fej, RUNS, DURATION);
+    let standard = circle_long(Linearization::Standard, RUNS, DURATION);
+    let fej = circle_long(Linearization::Fej, RUNS, DURATION);
     let (std_late, fej_late) = (late_mean(&standard, 800.0), late_mean(&fej, 800.0));
     eprintln!(
         "{RUNS} runs of {DURATION} s, band {:.2?}: standard {:.0}% in band (mean {:.2}, after 800 s {std_late:.2}); FEJ {:.0}% ({:.2}, {fej_late:.2})",
@@ -465,7 +465,7 @@ fn five_marks(from: &Pose2, ids: bool) -> PointScan {
 /// A scan whose marks, seen with an unmodelled heading error, sit next to their neighbours'
 /// predictions: four marks 0.6 m apart at 2 m and one near mark at 0.7 m. Returns, per
 /// observation, the uid of the feature it was used for (None: not used), with `association`.
-fn heading_error_scan(association: mjslam::slam::Association) -> Vec<Option<u64>> {
+fn heading_error_scan(association: mjslam::slam::AssociationMethod) -> Vec<Option<u64>> {
     let mut p = params(Linearization::Standard);
     p.association = association;
     let mut slam = Slam::new(Pose2::default(), p);
@@ -486,15 +486,15 @@ fn heading_error_scan(association: mjslam::slam::Association) -> Vec<Option<u64>
 
 #[test]
 fn jcbb_pairs_a_rotated_scan_correctly_where_nearest_neighbour_pairs_it_off_by_one() {
-    use mjslam::slam::Association;
-    let nn = heading_error_scan(Association::NearestNeighbour);
+    use mjslam::slam::AssociationMethod;
+    let nn = heading_error_scan(AssociationMethod::NearestNeighbour);
     let wrong = nn
         .iter()
         .enumerate()
         .filter(|(i, f)| f.is_some_and(|f| f != *i as u64))
         .count();
     assert!(wrong >= 1, "nearest neighbour: {nn:?}");
-    let jcbb = heading_error_scan(Association::Jcbb);
+    let jcbb = heading_error_scan(AssociationMethod::Jcbb);
     assert_eq!(jcbb, (0..5).map(Some).collect::<Vec<_>>(), "JCBB");
 }
 
@@ -542,8 +542,8 @@ fn in_the_orchard_nearest_neighbour_pairs_poles_wrong_after_the_outage_and_jcbb_
     // associations scored against the simulator's ids; cut to 170 s (the outage ends at 150 s).
     // Measured over the whole mission (README of 18f6fbd "JCBB"): nearest neighbour wrong on seeds 2, 8,
     // 18 and 20 (3, 3, 235, 1), JCBB on none (and on none of seeds 21-60); here the same.
-    use mjslam::scenario::AssociationMode;
-    let report = |association: AssociationMode| {
+    use mjslam::scenario::AssociationMethod;
+    let report = |association: AssociationMethod| {
         let mut s = common::scenario("orchard.toml");
         s.scenario.duration = 170.0;
         s.scenario.slam.as_mut().expect("[slam]").association = association;
@@ -556,7 +556,10 @@ fn in_the_orchard_nearest_neighbour_pairs_poles_wrong_after_the_outage_and_jcbb_
             .map(|m| (m.seed, m.wrong_associations))
             .collect()
     };
-    let (nn, jcbb) = (report(AssociationMode::Nn), report(AssociationMode::Jcbb));
+    let (nn, jcbb) = (
+        report(AssociationMethod::NearestNeighbour),
+        report(AssociationMethod::Jcbb),
+    );
     eprintln!(
         "wrong associations (seed, count): NN {:?}, JCBB {:?}; ANEES NN {:.1}, JCBB {:.2}",
         wrong(&nn),

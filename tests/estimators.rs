@@ -86,9 +86,9 @@ fn the_ideal_linearization_is_an_oracle_and_its_summary_says_so() {
         s.scenario.slam.as_mut().unwrap().linearization = linearization;
         Mission::new(s).unwrap().run(&mut NoSink).unwrap()
     };
-    use mjslam::scenario::LinearizationMode;
-    let ideal = run(LinearizationMode::Ideal);
-    let standard = run(LinearizationMode::Standard);
+    use mjslam::scenario::Linearization;
+    let ideal = run(Linearization::Ideal);
+    let standard = run(Linearization::Standard);
     let (ri, rs) = (
         ideal.slam.as_ref().unwrap(),
         standard.slam.as_ref().unwrap(),

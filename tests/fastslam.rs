@@ -146,7 +146,7 @@ fn estimator_specs_parse_and_bad_ones_say_what_is_expected() {
     assert_eq!(spec.settings.kind, EstimatorKind::Ekf);
     assert_eq!(
         spec.linearization,
-        Some(mjslam::scenario::LinearizationMode::Fej)
+        Some(mjslam::scenario::Linearization::Fej)
     );
     for bad in ["fastslam:0", "fastslam:x", "ekf:ideal", "pf", "odometry:3"] {
         let e = bad.parse::<EstimatorSpec>().unwrap_err();

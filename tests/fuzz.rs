@@ -497,9 +497,9 @@ fn corrupt_logs_and_mutated_scenarios_end_cleanly_under_a_memory_limit() {
 struct Combination {
     mode: mjslam::scenario::SlamMode,
     motion: mjslam::scenario::MotionMode,
-    linearization: mjslam::scenario::LinearizationMode,
+    linearization: mjslam::scenario::Linearization,
     features: Vec<mjslam::geometry::FeatureKind>,
-    association: mjslam::scenario::AssociationMode,
+    association: mjslam::scenario::AssociationMethod,
     kind: mjslam::scenario::EstimatorKind,
     correspondence: mjslam::scenario::Correspondence,
     imu: bool,
@@ -578,7 +578,7 @@ fn run_combination(
 fn every_combination_of_the_estimators_settings_runs_or_is_refused_in_one_line() {
     use mjslam::geometry::FeatureKind::{Line, Point};
     use mjslam::scenario::{
-        AssociationMode, Correspondence, EstimatorKind, LinearizationMode, MotionMode, SlamMode,
+        AssociationMethod, Correspondence, EstimatorKind, Linearization, MotionMode, SlamMode,
     };
     use rayon::prelude::*;
     let base = common::scenario("mixed.toml");
@@ -587,13 +587,15 @@ fn every_combination_of_the_estimators_settings_runs_or_is_refused_in_one_line()
     for mode in [SlamMode::Slam, SlamMode::Localization] {
         for motion in [MotionMode::Encoders, MotionMode::EncodersGyro] {
             for linearization in [
-                LinearizationMode::Standard,
-                LinearizationMode::Fej,
-                LinearizationMode::Oc,
-                LinearizationMode::Ideal,
+                Linearization::Standard,
+                Linearization::Fej,
+                Linearization::Oc,
+                Linearization::Ideal,
             ] {
                 for features in [vec![Point], vec![Line], vec![Point, Line]] {
-                    for association in [AssociationMode::Nn, AssociationMode::Jcbb] {
+                    for association in
+                        [AssociationMethod::NearestNeighbour, AssociationMethod::Jcbb]
+                    {
                         for kind in [
                             EstimatorKind::Ekf,
                             EstimatorKind::Odometry,
@@ -627,8 +629,8 @@ fn every_combination_of_the_estimators_settings_runs_or_is_refused_in_one_line()
         .into_iter()
         .filter(|c| {
             c.kind != EstimatorKind::Process
-                || (c.linearization == LinearizationMode::Standard
-                    && c.association == AssociationMode::Nn)
+                || (c.linearization == Linearization::Standard
+                    && c.association == AssociationMethod::NearestNeighbour)
         })
         .collect();
     assert_eq!(combinations.len(), 2400);

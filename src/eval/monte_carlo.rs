@@ -518,7 +518,7 @@ pub fn estimator_label(s: &crate::scenario::Scenario, name: Option<&str>) -> Str
         None => settings.label(),
     };
     let ideal =
-        s.slam.as_ref().map(|c| c.linearization) == Some(crate::scenario::LinearizationMode::Ideal);
+        s.slam.as_ref().map(|c| c.linearization) == Some(crate::scenario::Linearization::Ideal);
     match (ekf && ideal, base.is_empty()) {
         (true, true) => format!("ekf, {ORACLE}"),
         (true, false) => format!("{base}, {ORACLE}"),

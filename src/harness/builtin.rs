@@ -10,7 +10,7 @@ use crate::msg::{LineScan, OdometryDelta, Outcome, PointScan};
 use crate::scenario::{self, EstimatorKind, EstimatorSettings, Gate, InitializationMode, SlamMode};
 use crate::seam;
 use crate::slam::fastslam::{self, FastSlam};
-use crate::slam::{Gates, Initialization, Linearization, MapLine, Params, Slam};
+use crate::slam::{Gates, Initialization, MapLine, Params, Slam};
 use crate::truth::TrueMap;
 
 use super::gyro::GyroFusion;
@@ -35,20 +35,9 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
             InitializationMode::LargeVariance => Initialization::LargeVariance(cfg.large_variance),
         },
         unconfirmed_timeout_ns: (cfg.unconfirmed_timeout * 1e9) as u64,
-        linearization: match cfg.linearization {
-            scenario::LinearizationMode::Standard => Linearization::Standard,
-            scenario::LinearizationMode::Fej => Linearization::Fej,
-            scenario::LinearizationMode::Oc => Linearization::Oc,
-            scenario::LinearizationMode::Ideal => Linearization::Ideal,
-        },
-        association: match cfg.association {
-            scenario::AssociationMode::Nn => crate::slam::Association::NearestNeighbour,
-            scenario::AssociationMode::Jcbb => crate::slam::Association::Jcbb,
-        },
-        update: match cfg.update {
-            scenario::UpdateMode::Batch => crate::slam::Update::Batch,
-            scenario::UpdateMode::Sequential => crate::slam::Update::Sequential,
-        },
+        linearization: cfg.linearization,
+        association: cfg.association,
+        update: cfg.update,
         identified_gate: cfg.identified_gate.map(|g| g.d2()),
         duplicate_gate: cfg.duplicate_confidence.map(|c| Gate::Probability(c).d2()),
         iterations: cfg.iterations,
@@ -124,7 +113,7 @@ impl Ekf {
         description: Option<&seam::Description>,
     ) -> Result<Self, String> {
         let mut slam = Slam::new(start, params(cfg));
-        let ideal = cfg.linearization == scenario::LinearizationMode::Ideal;
+        let ideal = cfg.linearization == scenario::Linearization::Ideal;
         if ideal {
             // The reference linearization: the simulator's truth (the marks by name, which
             // are the ids of known correspondence; the pose at each reading, as an oracle).
@@ -238,8 +227,8 @@ impl seam::Estimator for Ekf {
                 // decide: its NIS is at most truncated there (approximately: the joint test also
                 // shapes it).
                 Some(match params.association {
-                    crate::slam::Association::Jcbb => params.points.new,
-                    crate::slam::Association::NearestNeighbour => params.points.accept,
+                    crate::slam::AssociationMethod::Jcbb => params.points.new,
+                    crate::slam::AssociationMethod::NearestNeighbour => params.points.accept,
                 })
             } else {
                 params.identified_gate.filter(|_| updated(true))

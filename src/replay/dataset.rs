@@ -11,7 +11,7 @@ use crate::estimate::FeatureEstimate;
 use crate::geometry::{FeatureKind, Pose2};
 use crate::run::Event;
 use crate::run::NoSink;
-use crate::scenario::{Gate, LinearizationMode, SlamSettings};
+use crate::scenario::{Gate, Linearization, SlamSettings};
 use crate::slam::batch::{self, Problem, Start, Stop};
 use crate::source::dataset::Dataset;
 
@@ -22,7 +22,7 @@ pub fn settings(scenario: Option<crate::scenario::SlamSettings>) -> crate::scena
     let given = scenario.is_some();
     let mut cfg = scenario.unwrap_or_default();
     if !given {
-        cfg.linearization = crate::scenario::LinearizationMode::Oc;
+        cfg.linearization = crate::scenario::Linearization::Oc;
     }
     cfg.features = vec![crate::geometry::FeatureKind::Point];
     cfg
@@ -84,7 +84,7 @@ pub fn filter(
 #[derive(Debug, Clone, Default)]
 pub struct Options {
     /// The linearization (default: the scenario's, else [`settings`]'s OC).
-    pub linearization: Option<LinearizationMode>,
+    pub linearization: Option<Linearization>,
     /// Iterations of the update (> 1: the iterated EKF, standard linearization only).
     pub iterations: Option<u32>,
     /// A χ² gate of this probability on identified sightings (outlier rejection).
@@ -120,7 +120,7 @@ impl Options {
         let from_scenario = slam.is_some();
         let mut cfg = settings(slam);
         if iterated && !from_scenario {
-            cfg.linearization = LinearizationMode::Standard;
+            cfg.linearization = Linearization::Standard;
         }
         if let Some(p) = self.outlier_gate {
             if !(p > 0.0 && p < 1.0) {
@@ -137,7 +137,7 @@ impl Options {
             if !(1..=50).contains(&n) {
                 anyhow::bail!("--iterations {n}: expected a whole number in [1, 50]");
             }
-            if n > 1 && cfg.linearization != LinearizationMode::Standard {
+            if n > 1 && cfg.linearization != Linearization::Standard {
                 anyhow::bail!(
                     "--iterations {n}: expected 1 with a linearization other than standard (FEJ and OC fix the Jacobians the iterations would move)"
                 );

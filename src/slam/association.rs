@@ -23,7 +23,7 @@ impl Slam {
         let gates = self.params.points;
         // (JCBB's joint test does not model radius offsets: marks that carry them are
         // associated by nearest neighbour; scenarios refuse the pair.)
-        let joint = (self.params.association == Association::Jcbb
+        let joint = (self.params.association == AssociationMethod::Jcbb
             && scan
                 .marks
                 .iter()

@@ -43,23 +43,43 @@ pub enum UpdateError {
 /// and `H_k N_k = 0`. The standard EKF evaluates Φ at the updated pose and H at the propagated
 /// pose and the current feature estimate, so neither holds, and the filter gains information
 /// along the rotation it cannot have: it turns overconfident over long missions.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+///
+/// The one enum of the setting: `[slam] linearization` (serde, the scenario's schema) and
+/// `replay --dataset --linearization` (clap, which does not offer `ideal`: a dataset has no
+/// truth) take it as it is.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
 pub enum Linearization {
     /// Every Jacobian at the latest estimate (the lecture's and the lab's EKF).
     #[default]
+    #[value(help = "every Jacobian at the latest estimate")]
     Standard,
-    /// First-estimates Jacobians: the motion Jacobian's heading column from the propagated
-    /// positions, `J (p̂_{k+1|k} − p̂_{k|k−1})` instead of `J (p̂_{k+1|k} − p̂_{k|k})`; the
-    /// measurement Jacobians at the robot's propagated pose `x̂_{k|k−1}` and at each feature's
-    /// first estimate (kept beside it); a new feature's pose Jacobian at the propagated pose.
-    /// Then `Φ_k N_k = N_{k+1}` and `H_k N_k = 0` with N at the propagated robot positions and
-    /// the features' first estimates.
+    /// First-estimates Jacobians (FEJ-EKF, Huang et al. 2008): the motion Jacobian's heading column
+    /// from the propagated positions, `J (p̂_{k+1|k} − p̂_{k|k−1})` instead of `J (p̂_{k+1|k} −
+    /// p̂_{k|k})`; the measurement Jacobians at the robot's propagated pose `x̂_{k|k−1}` and at
+    /// each feature's first estimate (kept beside it); a new feature's pose Jacobian at the
+    /// propagated pose. Then `Φ_k N_k = N_{k+1}` and `H_k N_k = 0` with N at the propagated robot
+    /// positions and the features' first estimates.
+    #[value(help = "first-estimates Jacobians (FEJ-EKF, Huang et al. 2008)")]
     Fej,
-    /// Observability-constrained: Φ as in FEJ, and each measurement Jacobian `H = [Hx Hm]` taken
-    /// at the latest estimate and replaced by the closest one (Frobenius norm) with `H N = 0`,
-    /// `H* = H (I − N (Nᵀ N)⁻¹ Nᵀ)`, N built as for FEJ. The projection form of the IJRR
-    /// paper's rule (as in Hesch et al., "Consistency analysis and improvement of vision-aided
-    /// inertial navigation", T-RO 2014), which keeps H nearer the latest estimate than FEJ does.
+    /// Observability-constrained (OC-EKF, Huang et al. 2010): Φ as in FEJ, and each measurement
+    /// Jacobian `H = [Hx Hm]` taken at the latest estimate and replaced by the closest one
+    /// (Frobenius norm) with `H N = 0`, `H* = H (I − N (Nᵀ N)⁻¹ Nᵀ)`, N built as for FEJ. The
+    /// projection form of the IJRR paper's rule (as in Hesch et al., "Consistency analysis and
+    /// improvement of vision-aided inertial navigation", T-RO 2014), which keeps H nearer the
+    /// latest estimate than FEJ does.
+    #[value(help = "observability-constrained (OC-EKF, Huang et al. 2010)")]
     Oc,
     /// The papers' "ideal EKF" reference, for simulation only: every Jacobian at the true
     /// state, the estimate itself the usual one. FEJ's equations with the true poses in place
@@ -67,6 +87,7 @@ pub enum Linearization {
     /// poses, `H` and `G` at the true pose) and the true landmark in place of a feature's first
     /// estimate, where the filter is told it ([`Ekf::set_true_pose`], the feature's `first`);
     /// features whose truth is unknown keep their first estimate.
+    #[value(skip)]
     Ideal,
 }
 

@@ -57,7 +57,7 @@ pub struct Params {
     /// Where the Jacobians are evaluated.
     pub linearization: Linearization,
     /// How marks without ids are associated.
-    pub association: Association,
+    pub association: AssociationMethod,
     /// How a scan's accepted observations update the filter.
     pub update: Update,
     /// Identified marks whose D² is above this are dropped as outliers (None: all are used).
@@ -82,7 +82,20 @@ type Pending = Vec<(usize, usize, Innovation, Vector2<f64>, Pose2)>;
 /// The two differ only through relinearization: the sequential update evaluates each
 /// observation's Jacobians (and, for lines, its association) at the state the previous
 /// observations of the scan left; for linear models they are equal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+///
+/// The one enum of the setting: `[slam] update` takes it as it is.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
 pub enum Update {
     /// One update per scan (default).
     #[default]
@@ -91,11 +104,25 @@ pub enum Update {
     Sequential,
 }
 
-/// How observations without ids are paired with features.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Association {
+/// How observations without ids are paired with features (`[slam] association`, which takes
+/// this enum as it is: `nn` or `jcbb`). A decision on one observation is an
+/// `estimate::Association`.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum AssociationMethod {
     /// Each observation with its individually nearest feature under the gates (the lab's rule).
     #[default]
+    #[serde(rename = "nn")]
     NearestNeighbour,
     /// Joint compatibility branch and bound over a scan's marks ([`jcbb`]); lines stay nearest
     /// neighbour.

@@ -22,7 +22,7 @@ fn params(min_observations: u32) -> Params {
         initialization: Initialization::Jacobian,
         unconfirmed_timeout_ns: 1_000_000_000,
         linearization: Linearization::Standard,
-        association: Association::NearestNeighbour,
+        association: AssociationMethod::NearestNeighbour,
         update: Update::Batch,
         iterations: 1,
         identified_gate: None,
