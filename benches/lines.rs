@@ -40,7 +40,7 @@ fn office_scan(beams: u32) -> (LaserScan, scenario::Lidar) {
         dropout_probability: 0.01,
         ..scenario::Lidar::default()
     };
-    let mut lidar = Lidar::new(&cfg, noise_rng(1, 2));
+    let mut lidar = Lidar::new(&cfg, noise_rng(1, mjslam::noise::Stream::Lidar));
     let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
     (lidar.read(0, &hits), cfg)
 }

@@ -11,8 +11,8 @@
 //! `accel_allan.png`.
 
 use mjslam::hw::imu::Imu;
-use mjslam::hw::noise_rng;
 use mjslam::scenario;
+use rand::SeedableRng;
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
@@ -21,7 +21,11 @@ fn main() -> anyhow::Result<()> {
     std::fs::create_dir_all(&out)?;
     let cfg = scenario::Imu::default();
     let n = (hours * 3600.0 * cfg.rate) as usize;
-    let mut imu = Imu::new(&cfg, noise_rng(1, 7));
+    // The draws docs/src/results/imu-allan.md was made with: seed 1 on ChaCha8's stream 7 (a
+    // recording of its own, apart from a run's streams, `mjslam::noise::Stream`).
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    rng.set_stream(7);
+    let mut imu = Imu::new(&cfg, rng);
     let max_tau = n / 20;
     let build = || {
         allan::Allan::builder()

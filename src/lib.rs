@@ -68,6 +68,7 @@ pub mod truth;
 // `internals` feature: they are no API and change without notice.
 internal! { pub mod control; }
 internal! { pub mod hw; }
+internal! { pub mod noise; }
 internal! { pub mod perception; }
 internal! { pub mod plot; }
 internal! { pub mod robot; }

@@ -17,13 +17,14 @@ use anyhow::{Result, bail};
 
 use crate::control::{Drive, Follower};
 use crate::geometry::{FeatureKind, Pose2};
-use crate::harness::{Harness, StepError};
+use crate::harness::{FeedError, Harness};
 use crate::hw::encoders::Encoders;
 use crate::hw::imu::Imu;
 use crate::hw::lidar::Lidar;
 use crate::hw::noise_rng;
 use crate::hw::odometry::Odometry;
 use crate::msg::{LineScan, PointObs, PointScan};
+use crate::noise::Stream;
 use crate::perception::front::{FrontEnd, OdometryTrail};
 use crate::robot::RobotDescription;
 use crate::run::{Event, Kind, OdometryReading, RunEnd, RunStart, Scan, Sink, Summary};
@@ -32,12 +33,6 @@ use crate::seam;
 pub use crate::sim::route_mujoco_messages;
 use crate::sim::{Labeller, World};
 use crate::truth::{BeamTruth, GroundTruth, ObservationTruth};
-
-/// Noise streams, one per source (see [`noise_rng`]).
-const ENCODER_STREAM: u64 = 1;
-const LIDAR_STREAM: u64 = 2;
-/// The IMU's (stream 3 is FastSLAM's own draws).
-const IMU_STREAM: u64 = 4;
 
 /// Fires every `period_ns`, on the first physics step at or after each multiple.
 #[derive(Debug)]
@@ -218,14 +213,14 @@ impl Mission {
             }
         };
         Ok(Self {
-            encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, ENCODER_STREAM)),
+            encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, Stream::Encoders)),
             odometry: Odometry::new(&robot, &s.encoders, start)
                 .with_readings_per_update((s.encoders.rate / s.lidar.rate).round().max(1.0) as u32),
-            lidar: Lidar::new(&s.lidar, noise_rng(s.seed, LIDAR_STREAM)),
+            lidar: Lidar::new(&s.lidar, noise_rng(s.seed, Stream::Lidar)),
             imu: s
                 .imu
                 .as_ref()
-                .map(|cfg| Imu::new(cfg, noise_rng(s.seed, IMU_STREAM))),
+                .map(|cfg| Imu::new(cfg, noise_rng(s.seed, Stream::Imu))),
             deskew_gyro: s
                 .slam
                 .as_ref()
@@ -595,8 +590,8 @@ impl Mission {
         };
         let (kind, stamp_ns) = (event.kind(), event.stamp_ns().unwrap_or(0));
         est.feed(event, sink).map_err(|e| match e {
-            StepError::Estimator(f) => anyhow::anyhow!(f),
-            StepError::Invalid(e) => {
+            FeedError::Estimator(f) => anyhow::anyhow!(f),
+            FeedError::Invalid(e) => {
                 let (file, what) = match kind {
                     Kind::Odometry => {
                         (self.scenario.robot_path.as_path(), "the odometry increment")
@@ -648,7 +643,7 @@ pub fn export_mjcf(loaded: &LoadedScenario, out: &std::path::Path) -> Result<Exp
     use anyhow::Context;
     let s = &loaded.scenario;
     let robot = RobotDescription::load(&loaded.robot_path)?;
-    let lidar = Lidar::new(&s.lidar, noise_rng(s.seed, 0));
+    let lidar = Lidar::new(&s.lidar, noise_rng(s.seed, Stream::Export));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

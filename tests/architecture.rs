@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 const ALLOWED: &[(&str, &[&str])] = &[
     ("geometry", &[]),
     ("inertial", &[]),
+    // The registry of the noise streams: every random draw's seed and stream.
+    ("noise", &[]),
     ("msg", &["geometry"]),
     ("truth", &["geometry"]),
     ("estimate", &["geometry", "msg"]),
@@ -22,10 +24,12 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("sim", &["geometry", "msg", "truth", "scenario", "robot"]),
     (
         "hw",
-        &["geometry", "inertial", "msg", "truth", "scenario", "robot"],
+        &[
+            "geometry", "inertial", "msg", "truth", "scenario", "robot", "noise",
+        ],
     ),
     ("perception", &["geometry", "msg", "scenario"]),
-    ("slam", &["geometry", "msg"]),
+    ("slam", &["geometry", "msg", "noise"]),
     // The estimator seam: what crosses it holds no truth (see the test below).
     ("seam", &["geometry", "msg", "estimate"]),
     // The seam over a pipe: its messages, and the child process behind the seam.
@@ -65,6 +69,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "seam",
             "process",
             "control",
+            "noise",
         ],
     ),
     (

@@ -74,7 +74,7 @@ fn rangefinders_equal_the_scan(scenario: &str, walkers: &[[f64; 2]]) -> (f64, us
     cfg.range_noise_per_m = 0.0;
     cfg.dropout_probability = 0.0;
     cfg.mixed_pixels = 0.0;
-    let mut lidar = Lidar::new(&cfg, noise_rng(0, 0));
+    let mut lidar = Lidar::new(&cfg, noise_rng(0, mjslam::noise::Stream::Export));
     let bearings = lidar.bearings().to_vec();
     let hits = mission.world.cast_rays(&bearings, cfg.max_range);
     let scan = lidar.read(0, &hits);

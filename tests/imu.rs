@@ -14,7 +14,7 @@ const RATE: f64 = 250.0;
 /// `n` static readings (at rest, level: no rotation, +g up) of the default IMU, seeded `seed`.
 fn static_recording(cfg: &scenario::Imu, seed: u64, n: usize) -> (Vec<f64>, Vec<f64>) {
     assert_eq!(cfg.rate, RATE);
-    let mut imu = Imu::new(cfg, noise_rng(seed, 7));
+    let mut imu = Imu::new(cfg, noise_rng(seed, mjslam::noise::Stream::Imu));
     let mut gyro_z = Vec::with_capacity(n);
     let mut accel_x = Vec::with_capacity(n);
     for k in 0..n {
@@ -119,7 +119,7 @@ fn the_bias_random_walks_variance_grows_linearly_with_time() {
     let last = (checkpoints[checkpoints.len() - 1] * RATE) as usize;
     let mut at: Vec<Vec<f64>> = vec![Vec::with_capacity(runs); checkpoints.len()];
     for seed in 0..runs as u64 {
-        let mut imu = Imu::new(&cfg, noise_rng(1000 + seed, 7));
+        let mut imu = Imu::new(&cfg, noise_rng(1000 + seed, mjslam::noise::Stream::Imu));
         for step in 0..=last {
             let r = imu.read((step as f64 * 1e9 / RATE) as u64, [0.0; 3], [0.0; 3]);
             for (i, t) in checkpoints.iter().enumerate() {
@@ -165,7 +165,7 @@ fn the_turn_on_bias_is_drawn_per_start_with_its_configured_spread() {
     let n = 2000;
     let draws: Vec<f64> = (0..n)
         .map(|seed| {
-            let mut imu = Imu::new(&cfg, noise_rng(seed, 7));
+            let mut imu = Imu::new(&cfg, noise_rng(seed, mjslam::noise::Stream::Imu));
             let a = imu.read(0, [0.0; 3], [0.0; 3]).angular_velocity[0];
             let b = imu.read(5_000_000, [0.0; 3], [0.0; 3]).angular_velocity[0];
             assert_eq!(a, b, "a turn-on bias does not wander");
@@ -205,7 +205,7 @@ fn scale_factor_and_misalignment_scale_and_couple_the_true_rate() {
     let n = 2000;
     let (mut z2, mut x2) = (0.0, 0.0);
     for seed in 0..n {
-        let mut imu = Imu::new(&cfg, noise_rng(seed, 7));
+        let mut imu = Imu::new(&cfg, noise_rng(seed, mjslam::noise::Stream::Imu));
         let r = imu.read(0, [0.0, 0.0, omega], [0.0; 3]);
         z2 += (r.angular_velocity[2] - omega).powi(2);
         // x reads (1 + s_x)·e_xz·ω: its spread is misalignment·ω to first order.

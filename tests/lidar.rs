@@ -49,7 +49,7 @@ fn noise_free_ranges_match_geometry() {
         for _ in 0..250 {
             world.step();
         }
-        let mut lidar = Lidar::new(&cfg, noise_rng(0, 2));
+        let mut lidar = Lidar::new(&cfg, noise_rng(0, mjslam::noise::Stream::Lidar));
         let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
         let scan = lidar.read(world.time_ns(), &hits);
         let pose = world.truth().pose;
@@ -119,7 +119,10 @@ fn the_lidar_sees_through_glass_to_the_wall_behind() {
     let (_dir, room) = common::temp_file("glass.xml", GLASS_ROOM);
     let start = Pose2::new(0.0, 0.0, 0.0);
     let mut world = World::load(&room, &robot, &Perturbation::default(), 0.002, start).unwrap();
-    let lidar = Lidar::new(&scenario::Lidar::default(), noise_rng(0, 2));
+    let lidar = Lidar::new(
+        &scenario::Lidar::default(),
+        noise_rng(0, mjslam::noise::Stream::Lidar),
+    );
     let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
     // Beam 180 points ahead (+x): through the pane at x = 1 to the east wall's face at x = 2.
     let i = lidar
@@ -152,7 +155,7 @@ fn range_noise_grows_with_range_and_mixed_pixels_fall_between_the_surfaces() {
         range_noise_per_m: 0.005,
         ..scenario::Lidar::default()
     };
-    let mut lidar = Lidar::new(&cfg, noise_rng(3, 2));
+    let mut lidar = Lidar::new(&cfg, noise_rng(3, mjslam::noise::Stream::Lidar));
     let hits: Vec<BeamTruth> = (0..200)
         .map(|i| hit(if i < 100 { 1.0 } else { 6.0 }))
         .collect();
@@ -185,7 +188,7 @@ fn range_noise_grows_with_range_and_mixed_pixels_fall_between_the_surfaces() {
         mixed_pixels: 0.3,
         ..scenario::Lidar::default()
     };
-    let mut lidar = Lidar::new(&cfg, noise_rng(4, 2));
+    let mut lidar = Lidar::new(&cfg, noise_rng(4, mjslam::noise::Stream::Lidar));
     let hits: Vec<BeamTruth> = (0..100)
         .map(|i| hit(if (40..60).contains(&i) { 2.0 } else { 5.0 }))
         .collect();
@@ -288,7 +291,10 @@ const SHAPES: &str = include_str!("worlds/shapes.xml");
 fn the_lidars_cull_answers_what_mj_multiray_answers() {
     use rand::{Rng, SeedableRng};
     let robot = common::robot();
-    let lidar = Lidar::new(&scenario::Lidar::default(), noise_rng(0, 2));
+    let lidar = Lidar::new(
+        &scenario::Lidar::default(),
+        noise_rng(0, mjslam::noise::Stream::Lidar),
+    );
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
     let (_dir, shapes) = common::temp_file("shapes.xml", SHAPES);
     let at = vec![[0.0, 0.0], [1.0, -1.0], [-2.0, 0.5]];

@@ -78,7 +78,7 @@ fn office_walls_found_once_accurately_and_never_bridged() {
         )
         .unwrap();
         settle(&mut world);
-        let mut lidar = Lidar::new(&lidar_cfg, noise_rng(0, 2));
+        let mut lidar = Lidar::new(&lidar_cfg, noise_rng(0, mjslam::noise::Stream::Lidar));
         let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
         let scan = lidar.read(world.time_ns(), &hits);
         let segments = extractor.extract(&scan);
@@ -234,7 +234,7 @@ fn extraction_covariance_matches_the_scatter_of_500_scans() {
         ..scenario::Lines::default()
     };
     let extractor = LineExtractor::new(&line_cfg, &lidar_cfg);
-    let mut lidar = Lidar::new(&lidar_cfg, noise_rng(11, 2));
+    let mut lidar = Lidar::new(&lidar_cfg, noise_rng(11, mjslam::noise::Stream::Lidar));
     let hits = world.cast_rays(lidar.bearings(), lidar.max_range());
     let (mut fits, mut predicted) = (Vec::new(), [0.0; 2]);
     for _ in 0..500 {

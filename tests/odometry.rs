@@ -38,7 +38,7 @@ impl Rig {
         .unwrap();
         Self {
             world,
-            encoders: Encoders::new(&robot, &cfg, noise_rng(0, 1)),
+            encoders: Encoders::new(&robot, &cfg, noise_rng(0, mjslam::noise::Stream::Encoders)),
             odometry: Odometry::new(&robot, &cfg, START),
         }
     }
@@ -163,7 +163,11 @@ fn odometry_covariance_matches_monte_carlo() {
     let mut samples = Vec::with_capacity(n);
     let mut predicted = None;
     for seed in 0..n as u64 {
-        let mut enc = Encoders::new(&robot, &cfg, noise_rng(seed, 1));
+        let mut enc = Encoders::new(
+            &robot,
+            &cfg,
+            noise_rng(seed, mjslam::noise::Stream::Encoders),
+        );
         let mut odo = Odometry::new(&robot, &cfg, Pose2::default());
         // A random starting phase within a tick, so quantization is uniform as the model says.
         let phase = (seed as f64 * 0.618_033_988_75).fract() * std::f64::consts::TAU / 2048.0;
@@ -215,7 +219,11 @@ fn lateral_skid_in_a_turn_is_real_and_covered() {
         Pose2::new(-5.0, -2.5, 0.0),
     )
     .unwrap();
-    let mut encoders = Encoders::new(&robot, &plain, noise_rng(0, 1));
+    let mut encoders = Encoders::new(
+        &robot,
+        &plain,
+        noise_rng(0, mjslam::noise::Stream::Encoders),
+    );
     let mut models = [
         Odometry::new(&robot, &plain, Pose2::default()),
         Odometry::new(&robot, &skid, Pose2::default()),
@@ -547,13 +555,21 @@ fn the_read_out_error_over_a_scan_interval_is_one_increments_not_ten() {
             (seed as f64 * 0.618_033_988_75).fract() * tick,
             (seed as f64 * 0.414_213_562_37).fract() * tick,
         ];
-        let mut enc = Encoders::new(&robot, &cfg, noise_rng(seed, 1));
+        let mut enc = Encoders::new(
+            &robot,
+            &cfg,
+            noise_rng(seed, mjslam::noise::Stream::Encoders),
+        );
         let mut odo = Odometry::new(&robot, &cfg, Pose2::default()).with_readings_per_update(10);
         let (pose, cov) = summed(&mut odo, &mut enc, phase);
         spread.get_or_insert(cov);
         samples.push([pose.x, pose.y, pose.theta]);
         if own.is_none() {
-            let mut enc = Encoders::new(&robot, &cfg, noise_rng(seed, 1));
+            let mut enc = Encoders::new(
+                &robot,
+                &cfg,
+                noise_rng(seed, mjslam::noise::Stream::Encoders),
+            );
             let mut odo = Odometry::new(&robot, &cfg, Pose2::default());
             own = Some(summed(&mut odo, &mut enc, phase).1);
         }

@@ -137,7 +137,7 @@ fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_bea
         skew: true,
         ..scenario::Lidar::default()
     };
-    let mut lidar = Lidar::new(&cfg, noise_rng(0, 2));
+    let mut lidar = Lidar::new(&cfg, noise_rng(0, mjslam::noise::Stream::Lidar));
     let (n, interval) = (lidar.bearings().len(), lidar.beam_interval_ns());
     let t0 = world.time_ns();
     let instant_hits = world.cast_rays(lidar.bearings(), lidar.max_range());

@@ -3,7 +3,7 @@
 //! χ² band, [`super::consistency`]).
 //!
 //! Run `i` (from 0) uses the seed `scenario.seed + i`; every noise source draws from its own
-//! stream of that seed (`hw::noise_rng`), so runs are independent and each is reproducible
+//! stream of that seed (`noise::Stream`, `noise::rng`), so runs are independent and each is reproducible
 //! alone (`mjslam run … --seed S`). Results are gathered in run order, so a report does not
 //! depend on how many threads produced it.
 

@@ -46,7 +46,7 @@ pub fn params(cfg: &scenario::SlamSettings) -> Params {
 }
 
 /// The EKF SLAM behind the seam.
-pub(super) struct Ekf {
+pub(super) struct EkfAdapter {
     pub(super) slam: Slam,
     /// The "ideal" linearization: the filter is handed the true pose (an oracle).
     ideal: bool,
@@ -65,7 +65,7 @@ pub(super) fn build(
     description: Option<&seam::Description>,
 ) -> Result<(Box<dyn seam::Estimator>, String), String> {
     let est: Box<dyn seam::Estimator> = match settings.kind {
-        EstimatorKind::Ekf => Box::new(Ekf::new(start, cfg, truth, description)?),
+        EstimatorKind::Ekf => Box::new(EkfAdapter::new(start, cfg, truth, description)?),
         EstimatorKind::Odometry => Box::new(DeadReckoning {
             pose: start,
             p: Matrix3::zeros(),
@@ -103,7 +103,7 @@ pub(super) fn build(
     Ok((est, name))
 }
 
-impl Ekf {
+impl EkfAdapter {
     /// SLAM (or localization on the true lines: the map it is given) from `start`; with
     /// `[slam] motion = "encoders+gyro"`, the gyro of `description`'s IMU fused.
     fn new(
@@ -154,17 +154,17 @@ impl Ekf {
                 .collect();
             slam.localize_on(&map);
         }
-        Ok(Ekf { slam, ideal, gyro })
+        Ok(EkfAdapter { slam, ideal, gyro })
     }
 }
 
-impl seam::Oracle for Ekf {
+impl seam::Oracle for EkfAdapter {
     fn true_pose(&mut self, pose: Pose2) {
         self.slam.set_truth(pose, []);
     }
 }
 
-impl seam::Estimator for Ekf {
+impl seam::Estimator for EkfAdapter {
     fn odometry(&mut self, delta: &OdometryDelta) {
         let Some(gyro) = &mut self.gyro else {
             self.slam.predict(delta);

@@ -19,11 +19,11 @@ use crate::seam;
 use crate::slam::Slam;
 use crate::truth::{ObservationTruth, TrueMap};
 
-use super::builtin::{self, Ekf};
+use super::builtin::{self, EkfAdapter};
 
 /// Why the testbed refused a message or the estimator failed on one.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum StepError {
+pub enum FeedError {
     /// A message outside its bounds: refused before it reached the estimator.
     #[error(transparent)]
     Invalid(#[from] Invalid),
@@ -133,7 +133,7 @@ impl Harness {
             &self
                 .est
                 .as_any()
-                .downcast_ref::<Ekf>()
+                .downcast_ref::<EkfAdapter>()
                 .expect("the EKF")
                 .slam
         }
@@ -169,7 +169,7 @@ impl Harness {
     ///   estimator only as increments (`hw::odometry`): it is refused.
     ///
     /// A message outside its bounds ([`crate::msg`]'s checks) is refused, and nothing changes.
-    pub fn feed(&mut self, event: Event, sink: &mut dyn Sink) -> Result<Option<Step>, StepError> {
+    pub fn feed(&mut self, event: Event, sink: &mut dyn Sink) -> Result<Option<Step>, FeedError> {
         match event {
             Event::Truth(t) => {
                 self.last_truth = t.pose;
@@ -230,7 +230,7 @@ impl Harness {
             }
             Event::SlamPose { .. } | Event::SlamStep(_) | Event::End(_) => {}
             Event::OdometryPose(_) => {
-                return Err(StepError::Estimator(
+                return Err(FeedError::Estimator(
                     "an odometry pose reaches the estimator only as increments (from \
                      hw::odometry); this route fed it whole"
                         .into(),
@@ -241,9 +241,9 @@ impl Harness {
     }
 
     /// The estimator's failure, if it has failed.
-    fn failed(&self) -> Result<(), StepError> {
+    fn failed(&self) -> Result<(), FeedError> {
         match self.est.failure() {
-            Some(f) => Err(StepError::Estimator(f)),
+            Some(f) => Err(FeedError::Estimator(f)),
             None => Ok(()),
         }
     }
@@ -251,7 +251,7 @@ impl Harness {
     /// An encoder reading: predicts with its increment (none at the first reading) and records
     /// the three paths. An increment outside its bounds ([`OdometryDelta::check`]) is refused,
     /// and nothing changes.
-    fn on_odometry(&mut self, o: &OdometryReading) -> Result<(), StepError> {
+    fn on_odometry(&mut self, o: &OdometryReading) -> Result<(), FeedError> {
         if self.truth_unknown {
             self.last_truth = o.pose;
         }
@@ -275,7 +275,7 @@ impl Harness {
         &mut self,
         truth: Box<ObservationTruth>,
         sink: &mut dyn Sink,
-    ) -> Result<Step, StepError> {
+    ) -> Result<Step, FeedError> {
         let (marks, lines) = (self.marks.take(), self.lines.take());
         let event = Event::ObservationTruth(truth);
         sink.event(&event);

@@ -13,7 +13,7 @@ mod builtin;
 mod feed;
 mod gyro;
 
-pub use feed::{Harness, StepError, describe};
+pub use feed::{FeedError, Harness, describe};
 internal! {
 /// For the tests and benchmarks: the filter's parameters from a `[slam]` table.
 #[cfg_attr(not(feature = "internals"), allow(unused_imports))]

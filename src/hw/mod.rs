@@ -7,13 +7,4 @@ pub mod imu;
 pub mod lidar;
 pub mod odometry;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-
-/// A generator for one noise source: the scenario seed picks the sequence, `stream` keeps the
-/// sources independent of each other (adding lidar noise does not change encoder noise).
-pub fn noise_rng(seed: u64, stream: u64) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(stream);
-    rng
-}
+pub use crate::noise::rng as noise_rng;

@@ -17,7 +17,7 @@ use anyhow::{Result, bail};
 
 use crate::estimate::Step;
 use crate::geometry::{FeatureKind, Pose2};
-use crate::harness::{Harness, StepError};
+use crate::harness::{FeedError, Harness};
 use crate::log::mcap as topics;
 use crate::run::{Event, Kind, RunEnd, RunStart, Sink, Summary};
 use crate::scenario::{EstimatorSpec, Scenario, SlamSettings};
@@ -371,12 +371,12 @@ impl Replayer<'_> {
             (Kind::Marks | Kind::Lines | Kind::ObservationTruth, e) => {
                 anyhow::Error::from(at(format!("the scan's observations: {e}").into()))
             }
-            (_, StepError::Estimator(f)) => anyhow::anyhow!(f),
-            (Kind::Odometry, StepError::Invalid(mut e)) => {
+            (_, FeedError::Estimator(f)) => anyhow::anyhow!(f),
+            (Kind::Odometry, FeedError::Invalid(mut e)) => {
                 e.field = format!("delta.{}", e.field);
                 anyhow::Error::from(at(e.into()))
             }
-            (_, StepError::Invalid(e)) => anyhow::Error::from(at(e.into())),
+            (_, FeedError::Invalid(e)) => anyhow::Error::from(at(e.into())),
         })?;
         if let Some(step) = step {
             self.comparison.replayed += 1;

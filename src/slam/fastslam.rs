@@ -45,7 +45,9 @@
 use std::collections::BTreeMap;
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
+
+use crate::noise::Stream;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
@@ -174,18 +176,13 @@ pub struct FastSlam {
     resamplings: u64,
 }
 
-/// The random stream of FastSLAM's draws.
-const STREAM: u64 = 3;
-
 const LN_2PI: f64 = 1.837_877_066_409_345_3;
 
 impl FastSlam {
-    /// `params.particles` particles at `start`, certain of it; every draw comes from `seed`
-    /// (ChaCha8 on a stream of its own: the mission's sensors take streams 1 and 2 of the
-    /// scenario's seed).
+    /// `params.particles` particles at `start`, certain of it; every draw comes from `seed`,
+    /// on FastSLAM's stream of it ([`Stream::FastSlam`]).
     pub fn new(start: Pose2, params: Params, seed: u64) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        rng.set_stream(STREAM);
+        let rng = crate::noise::rng(seed, Stream::FastSlam);
         let m = params.particles.max(1);
         let particle = Particle {
             pose: start,
