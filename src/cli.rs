@@ -1,5 +1,5 @@
 //! The command line's arguments (clap), apart from what the commands do (`main.rs`), so that
-//! tests/docs.rs can parse every `mjslam …` line of the documentation with the same parser.
+//! tests/suite/docs.rs can parse every `mjslam …` line of the documentation with the same parser.
 
 use std::path::PathBuf;
 

@@ -19,7 +19,7 @@
 //! with the odometry increments since, for steering and for the logged path; the estimate of
 //! the next scan replaces it. Numbers are JSON numbers (finite); angles in radians, lengths in
 //! metres, times in integer nanoseconds of simulated time. `schemas/` holds the JSON Schema of
-//! both message types, generated from these types (`tests/schemas.rs` checks them and says how to
+//! both message types, generated from these types (`tests/suite/schemas.rs` checks them and says how to
 //! regenerate them).
 
 use serde::{Deserialize, Serialize};

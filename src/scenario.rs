@@ -17,9 +17,6 @@
 //! ground) are the URDF's: `crate::robot`; what may enter the estimator from any source:
 //! [`crate::msg::limits`].
 
-// Not all of this module's public items are documented yet (the library surface's docs are
-// being filled in, module by module: issue "One way in").
-
 use std::path::{Path, PathBuf};
 
 use schemars::JsonSchema;

@@ -5,7 +5,7 @@
 //! lines with their covariances; ids only where the scenario grants known correspondence). It
 //! gives back its pose (with its covariance if it has one), its map, and for each observation
 //! the decision it took. No ground truth crosses the seam: nothing in this module's types
-//! holds the simulator's truth (`tests/architecture.rs` checks that this module uses only
+//! holds the simulator's truth (`tests/suite/architecture.rs` checks that this module uses only
 //! `geometry`, `msg` and `estimate`). The testbed (`crate::harness::Harness`) scores the
 //! outputs against the truth, measures the step time, and hands everything to the run's sinks.
 //!

@@ -7,9 +7,6 @@
 //! alone (`mjslam run … --seed S`). Results are gathered in run order, so a report does not
 //! depend on how many threads produced it.
 
-// Not all of this module's public items are documented yet (the library surface's docs are
-// being filled in, module by module: issue "One way in").
-
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 

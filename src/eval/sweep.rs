@@ -2,9 +2,6 @@
 //! min_observations, one run per cell, scored as the lab scores it ("bad lines": lines that
 //! stand for no wall, plus every copy of a wall beyond the first).
 
-// Not all of this module's public items are documented yet (the library surface's docs are
-// being filled in, module by module: issue "One way in").
-
 use std::fmt::Write as _;
 
 use rayon::prelude::*;

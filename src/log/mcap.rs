@@ -33,9 +33,6 @@
 //! The resolved scenario is also a metadata record `mjslam` and an attachment
 //! `scenario.resolved.toml`.
 
-// Not all of this module's public items are documented yet (the library surface's docs are
-// being filled in, module by module: issue "One way in").
-
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;

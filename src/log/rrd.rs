@@ -49,9 +49,6 @@
 //! and a crash (not an interrupt, which finishes the file) loses at most the last [`CUT_S`]
 //! simulated seconds of it.
 
-// Not all of this module's public items are documented yet (the library surface's docs are
-// being filled in, module by module: issue "One way in").
-
 use std::net::ToSocketAddrs;
 use std::path::{Path, PathBuf};
 use std::time::Duration;

@@ -7,9 +7,6 @@
 //! order, and an association is scored against what the map held before its step, which is
 //! known at that step.
 
-// Not all of this module's public items are documented yet (the library surface's docs are
-// being filled in, module by module: issue "One way in").
-
 use std::collections::BTreeMap;
 
 use crate::estimate::Association;

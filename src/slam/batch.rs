@@ -12,7 +12,7 @@
 //! GTSAM's `BetweenFactor<Pose2>` (SE(2)'s logarithm of the measured increment's inverse
 //! composed with the estimated one; u_k, Q_k the increment and its covariance), the sighting's
 //! its `BearingRangeFactor` (h the filter's own range–bearing model [`super::point::observe`],
-//! bearing wrapped). GTSAM reports `error = F / 2` ([`Solution::error`]); `tests/gtsam.rs`
+//! bearing wrapped). GTSAM reports `error = F / 2` ([`Solution::error`]); `tests/suite/gtsam.rs`
 //! checks that the two are the same function to 1e-9.
 //!
 //! **Levenberg–Marquardt** (damping λ·I as GTSAM's default; λ updated by the gain ratio ρ of

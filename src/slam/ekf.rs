@@ -39,7 +39,7 @@ pub enum UpdateError {
 /// J = [[0, −1], [1, 0]]
 /// ```
 ///
-/// ([`Ekf::null_space`]). A consistent linearization keeps them unobservable: `Φ_k N_k = N_{k+1}`
+/// (`Ekf::null_space`). A consistent linearization keeps them unobservable: `Φ_k N_k = N_{k+1}`
 /// and `H_k N_k = 0`. The standard EKF evaluates Φ at the updated pose and H at the propagated
 /// pose and the current feature estimate, so neither holds, and the filter gains information
 /// along the rotation it cannot have: it turns overconfident over long missions.
@@ -85,7 +85,7 @@ pub enum Linearization {
     /// state, the estimate itself the usual one. FEJ's equations with the true poses in place
     /// of the propagated ones (`Φ`'s heading column `J (p_{k+1} − p_k)` and `J2⊕` at the true
     /// poses, `H` and `G` at the true pose) and the true landmark in place of a feature's first
-    /// estimate, where the filter is told it ([`Ekf::set_true_pose`], the feature's `first`);
+    /// estimate, where the filter is told it (`Ekf::set_true_pose`, the feature's `first`);
     /// features whose truth is unknown keep their first estimate.
     #[value(skip)]
     Ideal,

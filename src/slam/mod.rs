@@ -78,7 +78,7 @@ type Pending = Vec<(usize, usize, Innovation, Vector2<f64>, Pose2)>;
 ///
 /// Association decides per observation in both; in [`Update::Batch`] every decision is taken
 /// against the state before the scan's update, then all of them go into one
-/// [`Ekf::update_batch`] (stacked H, one pass over P), and new features are added after it.
+/// `Ekf::update_batch` (stacked H, one pass over P), and new features are added after it.
 /// The two differ only through relinearization: the sequential update evaluates each
 /// observation's Jacobians (and, for lines, its association) at the state the previous
 /// observations of the scan left; for linear models they are equal.
@@ -124,7 +124,7 @@ pub enum AssociationMethod {
     #[default]
     #[serde(rename = "nn")]
     NearestNeighbour,
-    /// Joint compatibility branch and bound over a scan's marks ([`jcbb`]); lines stay nearest
+    /// Joint compatibility branch and bound over a scan's marks (`slam::jcbb`); lines stay nearest
     /// neighbour.
     Jcbb,
 }

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """A process estimator that misbehaves on its first scan, as argv[1] says, after writing its pid
-to argv[2] (for the tests of src/process.rs: tests/process.rs)."""
+to argv[2] (for the tests of src/process.rs: tests/suite/process.rs)."""
 
 import os
 import signal

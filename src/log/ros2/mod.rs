@@ -20,9 +20,6 @@
 //! Covariances are over (x, y, z, roll, pitch, yaw); z, roll and pitch, which a planar robot
 //! does not estimate, get a variance of 1e6 on the diagonal, as ROS 2's planar drivers do.
 
-// Not all of this module's public items are documented yet (the library surface's docs are
-// being filled in, module by module: issue "One way in").
-
 pub mod msgs;
 
 use std::collections::BTreeMap;

@@ -1,6 +1,6 @@
 //! The simulated robot (generated MJCF, compiled by MuJoCo) agrees with the URDF.
 
-mod common;
+use crate::common;
 
 use mjslam::geometry::Pose2;
 use mjslam::scenario::Perturbation;

@@ -2,9 +2,9 @@
 //! types give today, every shipped scenario validates against its schema, and the Python
 //! estimator package (python/) passes its own tests, among them that what it writes validates
 //! against the protocol's schemas. Regenerate the files after changing the protocol's or the
-//! scenario's types: `MJSLAM_WRITE_SCHEMAS=1 cargo test --test schemas`.
+//! scenario's types: `MJSLAM_WRITE_SCHEMAS=1 cargo test --test suite schemas::`.
 
-mod common;
+use crate::common;
 
 use mjslam::protocol::{FromEstimator, ToEstimator};
 
@@ -20,7 +20,7 @@ fn generated() -> Vec<(&'static str, String)> {
             pretty(schemars::schema_for!(FromEstimator)),
         ),
         // A scenario file's schema, for editors that check TOML against one (and the source
-        // of docs/src/scenarios/reference.md, tests/docs.rs).
+        // of docs/src/scenarios/reference.md, tests/suite/docs.rs).
         (
             "schemas/scenario.schema.json",
             pretty(schemars::schema_for!(mjslam::scenario::Scenario)),
@@ -35,7 +35,7 @@ fn the_committed_schemas_are_the_generated_ones() {
             path,
             &text,
             "MJSLAM_WRITE_SCHEMAS",
-            "cargo test --test schemas",
+            "cargo test --test suite schemas::",
         );
     }
 }

@@ -4,7 +4,7 @@
 //! (`perception.deskew`, which also adds the odometry's error over the scan to each line's
 //! covariance) gives back a map as good as the instant lidar's.
 
-mod common;
+use crate::common;
 
 use mjslam::mission::Mission;
 use mjslam::run::{Event, NoSink, Sink};
@@ -98,7 +98,7 @@ fn de_skewing_with_the_odometry_gives_back_the_instant_lidars_map() {
 }
 
 /// A room 8 m × 8 m around the origin: the east wall's inner face is the plane x = 3.
-const ROOM: &str = include_str!("worlds/room_skew.xml");
+const ROOM: &str = include_str!("../worlds/room_skew.xml");
 
 #[test]
 fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_beams() {

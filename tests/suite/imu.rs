@@ -2,7 +2,7 @@
 //! characterization measures them (IEEE Std 952: the Allan deviation of a long static
 //! recording), and the sensor MuJoCo realises on the robot reads the robot's true motion.
 
-mod common;
+use crate::common;
 
 use mjslam::hw::imu::Imu;
 use mjslam::hw::noise_rng;

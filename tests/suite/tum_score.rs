@@ -1,7 +1,7 @@
 //! Trajectories out (`run --tum`) and in (`score`): a run's own SLAM path scores to the run's
 //! ATE, a worse one to a larger error.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;

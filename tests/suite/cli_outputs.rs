@@ -2,7 +2,7 @@
 //! reads back, with every series drawn) and the per-step uncertainties, in which the loop
 //! closure is visible.
 
-mod common;
+use crate::common;
 
 #[test]
 fn run_writes_figure_and_sigma_table() {

@@ -1,6 +1,6 @@
 //! Same seed, same run; another seed, other noise.
 
-mod common;
+use crate::common;
 
 use mjslam::mission::Mission;
 

@@ -3,7 +3,7 @@
 //! turn and back along the second, 240 s: the trunks between the two lanes are seen from both).
 //! The full mission is measured in the README of 18f6fbd ("The forest").
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 

@@ -2,7 +2,7 @@
 //! rerun-sdk 0.36.3, both from the project's `.venv` (scripts/setup.sh --test); the mcap crate
 //! for the round trip; replay for determinism; SIGINT and truncation for lost data.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;

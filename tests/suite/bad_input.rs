@@ -2,7 +2,7 @@
 //! exhaust memory, hang, lose its log or print MuJoCo's own multi-line messages. Every one now
 //! ends in success with finite output, or in one error line with exit status 1.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -9,7 +9,7 @@ use mjslam::slam::batch::Problem;
 use mjslam::source::dataset;
 use nalgebra::Vector2;
 
-mod common;
+use crate::common;
 
 /// A map.csv's points by label (its layout: `mjslam::outputs`).
 fn read_map(path: &std::path::Path) -> BTreeMap<String, Vector2<f64>> {

@@ -1,7 +1,7 @@
 //! The lidar against geometry: noise-free ranges equal the true distances, and no ray ever
 //! reports the robot itself.
 
-mod common;
+use crate::common;
 
 use mjslam::geometry::Pose2;
 use mjslam::hw::lidar::Lidar;
@@ -12,7 +12,7 @@ use mjslam::scenario::{self, Perturbation};
 use mjslam::sim::World;
 
 /// A closed room whose inner faces are the planes x = 2.0, x = -1.5, y = 1.2, y = -1.8.
-const ROOM: &str = include_str!("worlds/room_lidar.xml");
+const ROOM: &str = include_str!("../worlds/room_lidar.xml");
 
 /// Distance from `o` along world bearing `phi` to the first of the room's walls.
 fn room_distance(o: [f64; 2], phi: f64) -> f64 {
@@ -111,7 +111,7 @@ fn an_outage_stops_the_scans_and_only_for_its_time() {
 }
 
 /// The room with a glass pane (geom group 4) standing 1 m in front of its east wall.
-const GLASS_ROOM: &str = include_str!("worlds/glass_room.xml");
+const GLASS_ROOM: &str = include_str!("../worlds/glass_room.xml");
 
 #[test]
 fn the_lidar_sees_through_glass_to_the_wall_behind() {
@@ -279,7 +279,7 @@ fn in_a_mission_mixed_pixels_appear_only_at_depth_discontinuities() {
 /// from 1 m on, at the side of a plane it can see, and a wall), with the geoms
 /// `mj_multiRay` leaves out: glass (group 4), a transparent geom and one of a transparent
 /// material.
-const SHAPES: &str = include_str!("worlds/shapes.xml");
+const SHAPES: &str = include_str!("../worlds/shapes.xml");
 
 /// The lidar's own cull (`World::cast_rays`) answers what MuJoCo's `mj_multiRay` answers, bit
 /// for bit: in every shipped world, from each of its route's waypoints, with the robot driven

@@ -1,6 +1,6 @@
 //! Ten simulated minutes of the office route: no NaN, no MuJoCo warning, no tilt over 2°.
 
-mod common;
+use crate::common;
 
 use mjslam::mission::Mission;
 use mjslam::scenario::PoseSource;

@@ -1,7 +1,7 @@
 //! Recorded datasets through the estimator: Victoria Park (GTSAM's planar format) end to end,
 //! mjslam's plain format, and clear errors for malformed files.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

@@ -4,7 +4,7 @@
 //! URDF, 4 mm/√m of random wheel slip, 1 cm lidar range noise and 1% dropouts. Odometry alone
 //! ends 0.9–3.2% of the ~33 m driven away from the truth on seeds 1–3.
 
-mod common;
+use crate::common;
 
 use mjslam::mission::Mission;
 use mjslam::msg::Outcome;

@@ -2,7 +2,7 @@
 //! growing with range, mixed pixels and glass. SLAM still maps the walls and only the walls it
 //! can see: none of the glass, and the wall behind the glass partition.
 
-mod common;
+use crate::common;
 
 use mjslam::geometry::FeatureKind;
 use mjslam::mission::Mission;

@@ -2,7 +2,7 @@
 //! scenario's `[[walkers]]` routes). The lidar sees them, where they are at each scan; the truth
 //! labels what they return as dynamic; the map keeps the walls only.
 
-mod common;
+use crate::common;
 
 use mjslam::geometry::FeatureKind;
 use mjslam::mission::Mission;

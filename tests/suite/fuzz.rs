@@ -5,7 +5,7 @@
 //! The suite runs a few hundred cases of each (seeded, so a failure reproduces). `scripts/dev
 //! fuzz` runs the same properties with `MJSLAM_FUZZ_CASES` cases each, in the release build.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

@@ -1,6 +1,6 @@
 //! Odometry against the simulator's ground truth, and its covariance against Monte Carlo.
 
-mod common;
+use crate::common;
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::hw::encoders::Encoders;

@@ -1,7 +1,7 @@
 //! `mjslam eval`: Monte Carlo runs whose report does not depend on the thread count, and whose
 //! run i is the scenario run with seed + i.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

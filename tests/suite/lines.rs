@@ -2,7 +2,7 @@
 //! once and accurately, no segment across two walls, degenerate scans handled, and a covariance
 //! that matches the scatter of the fit over many noisy scans.
 
-mod common;
+use crate::common;
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::hw::lidar::Lidar;
@@ -208,7 +208,7 @@ fn degenerate_scans_give_no_lines() {
 }
 
 /// One wall, x = 2 (its face towards the robot), 6 m long.
-const ONE_WALL: &str = include_str!("worlds/one_wall.xml");
+const ONE_WALL: &str = include_str!("../worlds/one_wall.xml");
 
 #[test]
 fn extraction_covariance_matches_the_scatter_of_500_scans() {

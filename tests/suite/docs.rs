@@ -3,7 +3,7 @@
 //! a file of the repository. Links are found by a Markdown parser (pulldown-cmark), not by a
 //! pattern, so code blocks and inline code are not taken for links.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 
@@ -207,13 +207,13 @@ fn the_link_check_reports_a_broken_link_and_image_and_nothing_else() {
 /// its type, default and description, rendered from the JSON Schema that schemars derives from
 /// the scenario's types (their doc comments are the descriptions, their `Default`s the
 /// defaults), so the page cannot drift from the parser. Regenerate it after changing
-/// `src/scenario.rs`: `MJSLAM_WRITE_DOCS=1 cargo test --test docs`.
+/// `src/scenario.rs`: `MJSLAM_WRITE_DOCS=1 cargo test --test suite docs::`.
 mod reference {
     use serde_json::{Map, Value};
 
     const INTRO: &str = "\
-<!-- Generated from the scenario types (src/scenario.rs) by tests/docs.rs: do not edit. -->
-<!-- Regenerate: MJSLAM_WRITE_DOCS=1 cargo test --test docs -->
+<!-- Generated from the scenario types (src/scenario.rs) by tests/suite/docs.rs: do not edit. -->
+<!-- Regenerate: MJSLAM_WRITE_DOCS=1 cargo test --test suite docs:: -->
 
 # Scenario reference
 
@@ -483,13 +483,13 @@ fn the_scenario_reference_is_what_the_types_give() {
         REFERENCE,
         &reference::markdown(),
         "MJSLAM_WRITE_DOCS",
-        "cargo test --test docs",
+        "cargo test --test suite docs::",
     );
 }
 
 /// The command line's own parser, the binary's `src/cli.rs` (the same clap types).
 #[allow(dead_code, unreachable_pub)]
-#[path = "../src/cli.rs"]
+#[path = "../../src/cli.rs"]
 mod cli;
 
 /// The `mjslam …` command lines of a document: each line of a code block that starts with
@@ -845,7 +845,7 @@ fn the_books_generated_tables_are_the_sources_own() {
     assert!(
         stale.is_empty(),
         "generated blocks not what their sources say (MJSLAM_WRITE_DOCS=1 cargo test --test \
-         docs rewrites them):\n{}",
+         suite docs:: rewrites them):\n{}",
         stale.join("\n")
     );
 }
@@ -908,7 +908,7 @@ fn the_books_structure_counts_are_the_scripts() {
     } else {
         assert!(
             filled == text,
-            "{}: its structure block is not `scripts/structure --summary`'s output (MJSLAM_WRITE_DOCS=1 cargo test --test docs rewrites it):\n{counts}",
+            "{}: its structure block is not `scripts/structure --summary`'s output (MJSLAM_WRITE_DOCS=1 cargo test --test suite docs:: rewrites it):\n{counts}",
             page.display()
         );
     }

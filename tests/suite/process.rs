@@ -2,7 +2,7 @@
 //! the built-ins, and every way it can fail reported as its failure — one line naming the
 //! estimator, the step and the field — with the run's logs finished and the child gone.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 
@@ -397,21 +397,21 @@ fn ekf_marks_py_in_the_loop_is_as_good_and_as_honest_as_the_built_in_ekf() {
 }
 
 /// GTSAM's iSAM2 in the loop (examples/estimators/isam2_marks.py), in one `mjslam eval` beside
-/// the EKF, FastSLAM, the numpy EKF and dead reckoning, 20 runs of two_rows on the same seeds:
-/// the smoother's ATE is no worse than the EKF's — the paired comparison does not find it
-/// higher (each estimator steers its own robot, so the routes and the means differ run by run:
-/// measured, iSAM2 0.0285 m and the EKF 0.0262 m, the difference's interval around 0) — and
-/// its ANEES is reported beside the others', inside the band at most steps.
+/// the EKF and dead reckoning, 20 runs of two_rows on the same seeds: the smoother's ATE is no
+/// worse than the EKF's — the paired comparison does not find it higher (each estimator steers
+/// its own robot, so the routes and the means differ run by run: measured, iSAM2 0.0285 m and
+/// the EKF 0.0262 m, the difference's interval around 0) — and its ANEES is reported beside the
+/// others', inside the band at most steps. (The report with FastSLAM and the numpy EKF beside
+/// them is the "Five estimators" study of docs/src/results/estimators.md, not a test.)
 #[test]
-fn isam2_in_the_loop_is_no_worse_than_the_ekf_in_a_five_estimator_report() {
+fn isam2_in_the_loop_is_no_worse_than_the_ekf_over_twenty_paired_seeds() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("eval");
     let python = common::venv("python");
     let cmd = |script: &str| format!("{} examples/estimators/{script}", python.display());
     let o = common::mjslam()
         .args(["eval", "scenarios/two_rows.toml", "--runs", "20"])
-        .args(["--estimator", "ekf,fastslam:100,odometry"])
-        .args(["--estimator-cmd", &cmd("ekf_marks.py")])
+        .args(["--estimator", "ekf,odometry"])
         .args(["--estimator-cmd", &cmd("isam2_marks.py")])
         .arg("--out")
         .arg(&out)
@@ -422,7 +422,7 @@ fn isam2_in_the_loop_is_no_worse_than_the_ekf_in_a_five_estimator_report() {
     let md =
         std::fs::read_to_string(out.join("report.md")).unwrap_or_else(|e| panic!("{e}: {stderr}"));
     assert!(
-        md.contains("| metric | ekf | fastslam:100 | odometry | ekf_marks.py | isam2_marks.py |"),
+        md.contains("| metric | ekf | odometry | isam2_marks.py |"),
         "{md}"
     );
     let reports: serde_json::Value =
@@ -442,9 +442,9 @@ fn isam2_in_the_loop_is_no_worse_than_the_ekf_in_a_five_estimator_report() {
         "the EKF's ATE is lower than iSAM2's: {}",
         c["verdict"]
     );
-    let anees = reports[4]["anees"].as_array().unwrap();
+    let anees = reports[2]["anees"].as_array().unwrap();
     assert!(anees.len() > 500, "iSAM2's ANEES has {} steps", anees.len());
-    let in_band = reports[4]["anees_in_band"].as_f64().unwrap();
+    let in_band = reports[2]["anees_in_band"].as_f64().unwrap();
     assert!(
         in_band >= 0.8,
         "iSAM2's ANEES in band at {in_band} of the steps"

@@ -3,7 +3,7 @@
 //! estimator, and `eval` with several side by side. (One particle on a linear-Gaussian toy
 //! equals a Kalman filter: `src/slam/fastslam/tests.rs`.)
 
-mod common;
+use crate::common;
 
 use mjslam::eval::monte_carlo::{self, RunResult};
 use mjslam::mission::Mission;

@@ -4,7 +4,7 @@
 //! way, every rangefinder reads what mjslam's lidar casts for that beam, to 1e-9 m; and the
 //! file steps the same physics as the simulator.
 
-mod common;
+use crate::common;
 
 use mjslam::hw::lidar::Lidar;
 use mjslam::hw::noise_rng;

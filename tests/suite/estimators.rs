@@ -1,7 +1,7 @@
 //! The estimators behind the seam (`mjslam::seam`), chosen by a scenario's `[estimator]` table,
 //! in the closed loop and scored by the testbed.
 
-mod common;
+use crate::common;
 
 use mjslam::mission::Mission;
 use mjslam::run::NoSink;
@@ -187,7 +187,7 @@ fn eval_names_the_estimator_in_its_report() {
 }
 
 #[allow(dead_code)]
-#[path = "../examples/own_estimator.rs"]
+#[path = "../../examples/own_estimator.rs"]
 mod own;
 
 /// A user's estimator through `Mission::with_estimator` (examples/own_estimator.rs, dead

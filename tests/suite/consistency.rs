@@ -5,7 +5,7 @@
 //! control: the standard EKF's pose ANEES leaves its χ² band, FEJ's and OC's stay inside; the
 //! same in closed loop in MuJoCo (scenarios/circle_long.toml, cut to 20 minutes).
 
-mod common;
+use crate::common;
 
 use mjslam::eval::consistency::{average, band, fraction_inside};
 use mjslam::geometry::{Pose2, wrap_angle};

@@ -2,7 +2,7 @@
 //! lab's comparison with EKF localization on the true map; and the lab's optional part
 //! (min_observations against a poor χ² threshold).
 
-mod common;
+use crate::common;
 
 use mjslam::mission::Mission;
 use mjslam::run::NoSink;

@@ -1,7 +1,7 @@
 //! Every bad input to `mjslam run` ends in a one-line error that names the file, the place and
 //! what was expected, with a non-zero exit and no panic.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

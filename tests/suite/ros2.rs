@@ -4,7 +4,7 @@
 //! of the same data; evo's bag reader scores `/slam/pose` against `/ground_truth/pose` with the
 //! run's own ATE; and the TF tree `map → odom → base_link` is the SLAM pose.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 
