@@ -207,21 +207,21 @@ fn the_link_check_reports_a_broken_link_and_image_and_nothing_else() {
 /// its type, default and description, rendered from the JSON Schema that schemars derives from
 /// the scenario's types (their doc comments are the descriptions, their `Default`s the
 /// defaults), so the page cannot drift from the parser. Regenerate it after changing
-/// `src/scenario.rs`: `MJSLAM_WRITE_DOCS=1 cargo test --test suite docs::`.
+/// `src/scenario/`: `MJSLAM_WRITE_DOCS=1 cargo test --test suite docs::`.
 mod reference {
     use serde_json::{Map, Value};
 
     const INTRO: &str = "\
-<!-- Generated from the scenario types (src/scenario.rs) by tests/suite/docs.rs: do not edit. -->
+<!-- Generated from the scenario types (src/scenario/) by tests/suite/docs.rs: do not edit. -->
 <!-- Regenerate: MJSLAM_WRITE_DOCS=1 cargo test --test suite docs:: -->
 
 # Scenario reference
 
 Every key a scenario file may hold, table by table, with its type, its default and what it
-means, generated from the types the parser reads (`src/scenario.rs`)
+means, generated from the types the parser reads (`src/scenario/`)
 so that it cannot drift from them. A file names only what it changes; an unknown key is an
 error, and so is a value outside its range (the ranges are in the parser's messages and in the
-module documentation of `src/scenario.rs`). Relative paths are the scenario file's folder's.
+module documentation of `src/scenario/mod.rs`). Relative paths are the scenario file's folder's.
 The same schema as a file for editors that check TOML against one (Taplo, Even Better TOML):
 `schemas/scenario.schema.json`.
 ";
@@ -816,7 +816,7 @@ fn fill_generated(text: &str, repo: &Path) -> (String, Vec<String>) {
 }
 
 /// The book's tables of log topics and recording entities are the logging modules' own
-/// (`src/log/mcap.rs`, `src/log/ros2/mod.rs`, `src/log/rrd.rs`): a topic added to the code's
+/// (`src/log/mcap.rs`, `src/log/ros2/mod.rs`, `src/log/rrd/mod.rs`): a topic added to the code's
 /// table and not to the book fails here. `MJSLAM_WRITE_DOCS=1` rewrites the blocks.
 #[test]
 fn the_books_generated_tables_are_the_sources_own() {
@@ -836,7 +836,7 @@ fn the_books_generated_tables_are_the_sources_own() {
         }
         found.extend(sources);
     }
-    for s in ["src/log/mcap.rs", "src/log/ros2/mod.rs", "src/log/rrd.rs"] {
+    for s in ["src/log/mcap.rs", "src/log/ros2/mod.rs", "src/log/rrd/mod.rs"] {
         assert!(
             found.iter().any(|f| f == s),
             "no generated block from {s}: {found:?}"

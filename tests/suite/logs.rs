@@ -1055,14 +1055,31 @@ fn connect_streams_the_run_to_a_rerun_server_and_fails_fast_without_one() {
         "{stderr}"
     );
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
-    // A rerun gRPC server (the rerun CLI saving what it receives) gets the run's entities.
+    // A rerun gRPC server (the rerun CLI saving what it receives) gets the run's entities. The
+    // CLI keeps its settings in a folder of the test's own, with its usage analytics off: in its
+    // first session on a machine with analytics on, it did not exit on SIGINT within 30 s
+    // (seen on this machine, whose network reaches no analytics server).
+    let config = dir.path().join("rerun-config");
+    let rerun = || {
+        let mut c = Command::new(common::venv("rerun"));
+        c.env("XDG_CONFIG_HOME", &config)
+            .env("XDG_DATA_HOME", &config)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null());
+        c
+    };
+    assert!(
+        rerun()
+            .args(["analytics", "disable"])
+            .status()
+            .unwrap()
+            .success()
+    );
     let port = free_port();
     let received = dir.path().join("received.rrd");
-    let mut server = Command::new(common::venv("rerun"))
+    let mut server = rerun()
         .args(["--port", &port.to_string(), "--save"])
         .arg(&received)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
