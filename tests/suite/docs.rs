@@ -836,7 +836,11 @@ fn the_books_generated_tables_are_the_sources_own() {
         }
         found.extend(sources);
     }
-    for s in ["src/log/mcap.rs", "src/log/ros2/mod.rs", "src/log/rrd/mod.rs"] {
+    for s in [
+        "src/log/mcap.rs",
+        "src/log/ros2/mod.rs",
+        "src/log/rrd/mod.rs",
+    ] {
         assert!(
             found.iter().any(|f| f == s),
             "no generated block from {s}: {found:?}"
