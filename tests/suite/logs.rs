@@ -1056,16 +1056,26 @@ fn connect_streams_the_run_to_a_rerun_server_and_fails_fast_without_one() {
     );
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     // A rerun gRPC server (the rerun CLI saving what it receives) gets the run's entities. The
-    // CLI keeps its settings in a folder of the test's own, with its usage analytics off: in its
-    // first session on a machine with analytics on, it did not exit on SIGINT within 30 s
-    // (seen on this machine, whose network reaches no analytics server).
+    // CLI keeps its settings in a folder of the test's own, its usage analytics off (nothing of
+    // the test's leaves the machine, nothing is written to the user's settings). SIGINT is set
+    // back to its default in it: a test run started in the background by a shell without job
+    // control inherits SIGINT ignored, and the CLI's Python wrapper then ignores the Ctrl-C
+    // below (seen: the server still running after 20 s, on every such run).
     let config = dir.path().join("rerun-config");
     let rerun = || {
+        use std::os::unix::process::CommandExt;
         let mut c = Command::new(common::venv("rerun"));
         c.env("XDG_CONFIG_HOME", &config)
             .env("XDG_DATA_HOME", &config)
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null());
+        // SAFETY: between fork and exec only `signal`, which is async-signal-safe, is called.
+        unsafe {
+            c.pre_exec(|| {
+                libc::signal(libc::SIGINT, libc::SIG_DFL);
+                Ok(())
+            });
+        }
         c
     };
     assert!(
