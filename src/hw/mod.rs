@@ -6,5 +6,3 @@ pub mod encoders;
 pub mod imu;
 pub mod lidar;
 pub mod odometry;
-
-pub use crate::noise::rng as noise_rng;

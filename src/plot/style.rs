@@ -12,7 +12,7 @@ pub(super) type DrawResult = std::result::Result<
     DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>,
 >;
 
-pub(super) static FONT: Once = Once::new();
+static FONT: Once = Once::new();
 
 /// Registers the embedded DejaVu Sans as plotters' "sans-serif" (no system fonts needed).
 pub(super) fn register_font() {

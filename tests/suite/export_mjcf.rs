@@ -7,9 +7,9 @@
 use crate::common;
 
 use mjslam::hw::lidar::Lidar;
-use mjslam::hw::noise_rng;
 use mjslam::mission::Mission;
 use mjslam::msg::WheelCommand;
+use mjslam::noise::rng as noise_rng;
 use mjslam::sim::mjcf::{LEFT_MOTOR, RIGHT_MOTOR, beam_name};
 
 /// The readings of the exported model's rangefinders in the state `mission.world` is in, and

@@ -5,7 +5,7 @@
 use crate::common;
 
 use mjslam::hw::imu::Imu;
-use mjslam::hw::noise_rng;
+use mjslam::noise::rng as noise_rng;
 use mjslam::scenario;
 
 /// Readings per second of the recordings below: the default `[imu]`'s.

@@ -5,9 +5,9 @@ use crate::common;
 
 use mjslam::geometry::Pose2;
 use mjslam::hw::lidar::Lidar;
-use mjslam::hw::noise_rng;
 use mjslam::mission::Mission;
 use mjslam::msg::WheelCommand;
+use mjslam::noise::rng as noise_rng;
 use mjslam::scenario::{self, Perturbation};
 use mjslam::sim::World;
 

@@ -6,8 +6,8 @@ use crate::common;
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::hw::lidar::Lidar;
-use mjslam::hw::noise_rng;
 use mjslam::msg::{LaserScan, WheelCommand};
+use mjslam::noise::rng as noise_rng;
 use mjslam::perception::lines::LineExtractor;
 use mjslam::scenario::{self, Perturbation};
 use mjslam::sim::World;

@@ -4,9 +4,9 @@ use crate::common;
 
 use mjslam::geometry::{Pose2, wrap_angle};
 use mjslam::hw::encoders::Encoders;
-use mjslam::hw::noise_rng;
 use mjslam::hw::odometry::Odometry;
 use mjslam::msg::WheelCommand;
+use mjslam::noise::rng as noise_rng;
 use mjslam::scenario::{self, Perturbation};
 use mjslam::sim::World;
 use mjslam::truth::GroundTruth;

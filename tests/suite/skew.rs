@@ -103,8 +103,9 @@ const ROOM: &str = include_str!("../worlds/room_skew.xml");
 #[test]
 fn turning_in_place_a_skewed_scan_turns_each_wall_by_the_rotation_during_its_beams() {
     use mjslam::geometry::{Pose2, wrap_angle};
-    use mjslam::hw::{lidar::Lidar, noise_rng};
+    use mjslam::hw::lidar::Lidar;
     use mjslam::msg::WheelCommand;
+    use mjslam::noise::rng as noise_rng;
     use mjslam::perception::lines::LineExtractor;
     use mjslam::scenario::{self, Perturbation};
     use mjslam::sim::World;
