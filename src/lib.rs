@@ -48,6 +48,7 @@ macro_rules! internal {
 pub mod estimate;
 pub mod eval;
 pub mod geometry;
+pub mod grid;
 pub mod harness;
 pub mod inertial;
 pub mod log;

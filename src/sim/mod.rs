@@ -5,6 +5,7 @@ mod compose;
 mod error;
 pub mod label;
 pub mod mjcf;
+mod raster;
 mod world;
 
 pub use compose::export_mjcf;

@@ -307,7 +307,7 @@ impl World {
     }
 
     /// The lidar's world position and rotation (row-major 3×3) from the base pose in qpos.
-    fn lidar_frame(&self) -> ([f64; 3], [[f64; 3]; 3]) {
+    pub(super) fn lidar_frame(&self) -> ([f64; 3], [[f64; 3]; 3]) {
         self.lidar_frame_of(&self.base_pose())
     }
 
@@ -477,6 +477,11 @@ impl World {
         let hits = self.cast_rays(bearings, max_range);
         self.fan = fan;
         hits
+    }
+
+    /// Every geom's position and rotation (row-major) from the last kinematics pass.
+    pub(super) fn geom_poses(&self) -> (&[[f64; 3]], &[[f64; 9]]) {
+        (self.data.geom_xpos(), self.data.geom_xmat())
     }
 
     /// Name of a geom, if it has one.

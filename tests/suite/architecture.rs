@@ -15,13 +15,18 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("noise", &[]),
     ("msg", &["geometry"]),
     ("truth", &["geometry"]),
+    // Occupancy grids: the mapper, the scores, map_server's files.
+    ("grid", &["geometry", "msg"]),
     ("estimate", &["geometry", "msg"]),
     // The run's start records what the estimator was told (`seam::Description`).
     ("run", &["geometry", "msg", "truth", "estimate", "seam"]),
     // The estimator's settings are its own enums (`slam::Linearization`, …), taken as they are.
     ("scenario", &["geometry", "inertial", "slam"]),
     ("robot", &["geometry", "scenario", "seam"]),
-    ("sim", &["geometry", "msg", "truth", "scenario", "robot"]),
+    (
+        "sim",
+        &["geometry", "msg", "truth", "grid", "scenario", "robot"],
+    ),
     (
         "hw",
         &[
