@@ -148,8 +148,14 @@ fn run(args: RunArgs) -> Result<()> {
             mission.scenario.scenario.seed
         );
         let seed = mission.scenario.scenario.seed;
-        if mjslam::outputs::write_run(out, &resolved, &summary_text, &summary, seed, &title)? {
-            println!("wrote {}", out.join("slam.png").display());
+        let wrote =
+            mjslam::outputs::write_run(out, &resolved, &summary_text, &summary, seed, &title)?;
+        if !wrote.is_empty() {
+            println!(
+                "wrote {} in {}",
+                mjslam::outputs::listed(&wrote),
+                out.display()
+            );
         }
     }
     if let (Some(dir), Some(rec)) = (&args.tum, &summary.slam) {

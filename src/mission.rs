@@ -114,6 +114,8 @@ pub struct Mission {
     /// increments' covariances over it: (start, end, covariance).
     odometry_trail: std::collections::VecDeque<(u64, Pose2)>,
     increment_trail: std::collections::VecDeque<(u64, u64, [[f64; 3]; 3])>,
+    /// The world's true occupancy grid (a run with a `[slam]` table), for the start's record.
+    true_grid: Option<crate::grid::TrueGrid>,
 }
 
 /// A builder of a user's estimator from what the robot's software knows at the start.
@@ -197,7 +199,18 @@ impl Mission {
                     Ok((w.clone(), *m))
                 })
                 .collect::<Result<Vec<_>>>()?;
-        let estimator = match (s.slam.as_ref(), custom) {
+        // The world's true grid, for the grid every estimate is mapped into.
+        let true_grid = match s.slam {
+            Some(_) => {
+                let mut route = s.route.waypoints.clone();
+                route.push([s.start[0], s.start[1]]);
+                Some(world.true_grid(s.grid.resolution, &route).map_err(|e| {
+                    anyhow::anyhow!("{}: grid.resolution: {e}", scenario.path.display())
+                })?)
+            }
+            None => None,
+        };
+        let mut estimator = match (s.slam.as_ref(), custom) {
             (None, _) => None,
             (Some(cfg), Some((name, make))) => {
                 let est = make(&describe(s, &robot, sensor));
@@ -212,7 +225,11 @@ impl Mission {
                 )
             }
         };
+        if let Some(h) = &mut estimator {
+            h.map_grid(s, true_grid.clone(), sensor);
+        }
         Ok(Self {
+            true_grid,
             encoders: Encoders::new(&robot, &s.encoders, noise_rng(s.seed, Stream::Encoders)),
             odometry: Odometry::new(&robot, &s.encoders, start)
                 .with_readings_per_update((s.encoders.rate / s.lidar.rate).round().max(1.0) as u32),
@@ -308,6 +325,7 @@ impl Mission {
                 .to_vec(),
             // What the estimator is told, so that the log replays alone.
             description: s.slam.is_some().then(|| self.description()),
+            true_grid: self.true_grid.clone(),
         })));
         let mut motion = Motion {
             start_z: self.world.truth().z,

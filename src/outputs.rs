@@ -90,8 +90,9 @@ pub fn write_trajectories(
     Ok(wrote)
 }
 
-/// Writes into `dir` the trajectories ([`write_trajectories`]), `map.csv`, and what `outputs`
-/// asks for (`metrics.json`, `slam.png`); returns the names written, in that order.
+/// Writes into `dir` the trajectories ([`write_trajectories`]), `map.csv`, what `outputs`
+/// asks for (`metrics.json`, `slam.png`) and the grids ([`write_grids`]); returns the names
+/// written, in that order.
 pub fn write(dir: &Path, rec: &Record, outputs: &Outputs) -> Result<Vec<&'static str>> {
     let mut wrote = write_trajectories(dir, rec, outputs.slam.as_deref())?;
     write_file(dir, "map.csv", &map_csv(rec.final_map()))?;
@@ -103,6 +104,32 @@ pub fn write(dir: &Path, rec: &Record, outputs: &Outputs) -> Result<Vec<&'static
     if let Some(title) = &outputs.figure {
         crate::plot::slam_figure(rec, title, &dir.join("slam.png"))?;
         wrote.push("slam.png");
+    }
+    wrote.extend(write_grids(dir, rec, outputs.figure.as_deref())?);
+    Ok(wrote)
+}
+
+/// Writes the record's occupancy grid as `map.pgm` + `map.yaml` (`map_server`'s files) and the
+/// true grid as `truth_map.pgm` + `truth_map.yaml`, and, with a `title`, `grid.png`: the grid
+/// over the truth, the disagreements coloured; returns the names written.
+pub fn write_grids(dir: &Path, rec: &Record, title: Option<&str>) -> Result<Vec<&'static str>> {
+    let mut wrote = Vec::new();
+    let Some(grid) = &rec.grid else {
+        return Ok(wrote);
+    };
+    let write = |g: &crate::grid::OccupancyGrid, stem: &str| {
+        g.write(dir, stem)
+            .with_context(|| format!("writing {}", dir.join(format!("{stem}.pgm")).display()))
+    };
+    write(grid, "map")?;
+    wrote.extend(["map.pgm", "map.yaml"]);
+    if let Some(truth) = &rec.true_grid {
+        write(&truth.grid, "truth_map")?;
+        wrote.extend(["truth_map.pgm", "truth_map.yaml"]);
+        if let (Some(title), Some(scores)) = (title, &rec.grid_scores) {
+            crate::plot::grid_figure(grid, &truth.grid, scores, title, &dir.join("grid.png"))?;
+            wrote.push("grid.png");
+        }
     }
     Ok(wrote)
 }
@@ -249,8 +276,8 @@ fn file_safe(name: &str) -> String {
 }
 
 /// A mission's `--out` folder: the resolved scenario, the summary's text and, for a run with
-/// an estimate, `sigma.csv`, `metrics.json` and the map figure `slam.png` titled `title`.
-/// Returns whether it drew the figure.
+/// an estimate, `sigma.csv`, `metrics.json`, the map figure `slam.png` titled `title` and the
+/// grids ([`write_grids`]). Returns the names of the estimate's files it wrote.
 pub fn write_run(
     out: &Path,
     resolved_toml: &str,
@@ -258,12 +285,12 @@ pub fn write_run(
     summary: &crate::run::Summary,
     seed: u64,
     title: &str,
-) -> Result<bool> {
+) -> Result<Vec<&'static str>> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_file(out, "scenario.resolved.toml", resolved_toml)?;
     write_file(out, "summary.txt", &format!("{summary_text}\n"))?;
     let Some(slam) = &summary.slam else {
-        return Ok(false);
+        return Ok(Vec::new());
     };
     write_file(out, "sigma.csv", &slam.sigma_csv())?;
     let metrics = crate::eval::monte_carlo::RunResult::of(0, seed, slam).metrics;
@@ -273,7 +300,9 @@ pub fn write_run(
         &serde_json::to_string_pretty(&metrics)?,
     )?;
     crate::plot::slam_figure(slam, title, &out.join("slam.png"))?;
-    Ok(true)
+    let mut wrote = vec!["slam.png"];
+    wrote.extend(write_grids(out, slam, Some(title))?);
+    Ok(wrote)
 }
 
 /// A sweep's `sweep.csv` and one map figure per cell into `out` (titles from the scenario's

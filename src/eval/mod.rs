@@ -519,6 +519,7 @@ impl std::fmt::Display for Record {
                 crate::msg::limits::MAX_STATE,
             )?;
         }
+        self.fmt_grid(f)?;
         for delta in [1.0, 5.0] {
             if let Some(e) = self.slam_rpe(delta) {
                 writeln!(
@@ -561,6 +562,51 @@ impl std::fmt::Display for Record {
                 "mean pose NEES       none: no step with an invertible pose covariance"
             )
         }
+    }
+}
+
+impl Record {
+    /// The summary's lines on the occupancy grid: its scores against the true grid, or its size
+    /// alone without one.
+    fn fmt_grid(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let Some(g) = &self.grid else {
+            return Ok(());
+        };
+        let size = format!("{} x {} cells of {} m", g.width, g.height, g.resolution);
+        match &self.grid_scores {
+            Some(s) => {
+                writeln!(
+                    f,
+                    "occupancy grid       F1 {:.3} (precision {:.3}, recall {:.3} within {} m), \
+                     mean distance {:.3} m",
+                    s.f1, s.precision, s.recall, s.tolerance, s.mean_distance
+                )?;
+                writeln!(
+                    f,
+                    "                     false free {:.2}%, coverage {:.1}% of the reachable \
+                     free space ({size})",
+                    100.0 * s.false_free,
+                    100.0 * s.coverage
+                )?;
+            }
+            None => {
+                let [occupied, free, _] = g.counts();
+                writeln!(
+                    f,
+                    "occupancy grid       {size}, {occupied} occupied, {free} free: no true grid \
+                     to score it against"
+                )?;
+            }
+        }
+        if let Some(t) = self.true_grid.as_ref().filter(|t| !t.left_out.is_empty()) {
+            writeln!(
+                f,
+                "true grid            leaves out {} geoms it cannot cut exactly: {}",
+                t.left_out.len(),
+                crate::scenario::clip(&t.left_out.join(", "))
+            )?;
+        }
+        Ok(())
     }
 }
 

@@ -218,8 +218,10 @@ impl OccupancyGrid {
             "image: {image}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\n\
              occupied_thresh: {}\nfree_thresh: {}\n",
             self.resolution,
-            self.origin[0],
-            self.origin[1],
+            // To the nanometre: a lattice's k · resolution reads as it was meant (−7.1, not
+            // −7.1000000000000005).
+            (self.origin[0] * 1e9).round() / 1e9,
+            (self.origin[1] * 1e9).round() / 1e9,
             f64::from(OCCUPIED_THRESHOLD) / 100.0,
             f64::from(FREE_THRESHOLD) / 100.0,
         )

@@ -16,4 +16,4 @@ pub mod score;
 
 pub use map::{GridError, OccupancyGrid, TrueGrid};
 pub use mapper::{GridSettings, Mapper};
-pub use score::{GridScores, score};
+pub use score::{GridScores, Verdict, score, verdicts};

@@ -12,10 +12,15 @@
 //! recall        = |{t ∈ W : d(t, O) ≤ τ}| / |W|
 //! F1            = 2 · precision · recall / (precision + recall)
 //! mean distance = mean of d(c, T) over c ∈ O
-//! false free    = |{c ∈ F : c's centre lies in a true obstacle's cell}| / |F|
+//! false free    = |{c ∈ F : c's centre lies in a true obstacle's cell t, d(t, O) > τ}| / |F|
 //! coverage      = |{r ∈ R : the map calls r free}| / |R|,   R the truly free cells reachable
 //!                 from the robot's start (4-connected)
 //! ```
+//!
+//! A free cell in an obstacle counts as false free only where no mapped wall is within the
+//! tolerance: a wall mapped a cell off leaves its edge cells free, and the planner that
+//! inflates the map's walls by τ is safe there; a glass pane mapped free along its length,
+//! with nothing mapped near it, is where it would drive into the glass.
 //!
 //! An empty set scores 0 (a map without walls has precision 0, a run that saw no wall recall
 //! 0), never NaN. The seen walls are the faces the robot's map reached: a wall behind another,
@@ -36,8 +41,8 @@ pub struct GridScores {
     pub f1: f64,
     /// Mean distance from an occupied cell to the nearest true obstacle, m.
     pub mean_distance: f64,
-    /// Free cells inside a true obstacle, over all free cells: where a planner would drive into
-    /// a wall.
+    /// Free cells inside a true obstacle with no mapped wall within the tolerance, over all
+    /// free cells: where a planner would drive into a wall.
     pub false_free: f64,
     /// Truly free cells reachable from the start that the map calls free, over all of them.
     pub coverage: f64,
@@ -124,6 +129,99 @@ pub fn distance_transform(sites: &[bool], width: usize, height: usize) -> Vec<f6
     g
 }
 
+/// What a map and the true grid say of each true cell, and the distances the scores need.
+struct Comparison<'a> {
+    truth: &'a OccupancyGrid,
+    w: usize,
+    h: usize,
+    /// The true obstacles' cells.
+    obstacle: Vec<bool>,
+    /// Each true cell's distance to the nearest true obstacle, in cells.
+    to_obstacle: Vec<f64>,
+    /// Each true cell's distance to the nearest cell holding a mapped wall's centre, in cells.
+    to_mapped: Vec<f64>,
+    /// What the map says at each true cell's centre.
+    called: Vec<Cell>,
+}
+
+impl<'a> Comparison<'a> {
+    fn new(map: &OccupancyGrid, truth: &'a OccupancyGrid) -> Self {
+        let (w, h) = (truth.width as usize, truth.height as usize);
+        let obstacle: Vec<bool> = truth
+            .data
+            .iter()
+            .map(|&v| v >= super::map::OCCUPIED_THRESHOLD)
+            .collect();
+        let to_obstacle = distance_transform(&obstacle, w, h);
+        // The map's occupied cells on the true lattice (a finer map's several in one cell).
+        let mut mapped = vec![false; w * h];
+        for j in 0..map.height as usize {
+            for i in 0..map.width as usize {
+                if map.cell(i, j) == Cell::Occupied
+                    && let Some((ti, tj)) = truth.cell_of(map.center(i, j))
+                {
+                    mapped[tj * w + ti] = true;
+                }
+            }
+        }
+        let to_mapped = distance_transform(&mapped, w, h);
+        let called = (0..w * h)
+            .map(|k| map.cell_at(truth.center(k % w, k / w)))
+            .collect();
+        Self {
+            truth,
+            w,
+            h,
+            obstacle,
+            to_obstacle,
+            to_mapped,
+            called,
+        }
+    }
+
+    /// The distance (m) from map-frame point p to the nearest true obstacle, through the true
+    /// cell nearest p (outside the true grid: that cell's distance plus the way to it).
+    fn distance(&self, p: [f64; 2]) -> f64 {
+        let t = self.truth;
+        let res = t.resolution;
+        let i = ((p[0] - t.origin[0]) / res)
+            .floor()
+            .clamp(0.0, self.w as f64 - 1.0) as usize;
+        let j = ((p[1] - t.origin[1]) / res)
+            .floor()
+            .clamp(0.0, self.h as f64 - 1.0) as usize;
+        let c = t.center(i, j);
+        let outside = if t.cell_of(p).is_some() {
+            0.0
+        } else {
+            (p[0] - c[0]).hypot(p[1] - c[1])
+        };
+        self.to_obstacle[j * self.w + i] * res + outside
+    }
+
+    /// Whether true cell k is a wall the map reached: a true obstacle with a 4-neighbour that
+    /// is truly free and that the map calls free.
+    fn seen_wall(&self, k: usize) -> bool {
+        let (w, h) = (self.w as i64, self.h as i64);
+        let (i, j) = ((k % self.w) as i64, (k / self.w) as i64);
+        self.obstacle[k]
+            && [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
+                .iter()
+                .any(|&(di, dj)| {
+                    let (ni, nj) = (i + di, j + dj);
+                    let n = (nj * w + ni) as usize;
+                    (0..w).contains(&ni)
+                        && (0..h).contains(&nj)
+                        && !self.obstacle[n]
+                        && self.called[n] == Cell::Free
+                })
+    }
+
+    fn within(&self, cells: f64, tolerance: f64) -> bool {
+        cells * self.truth.resolution <= tolerance + 1e-9 * self.truth.resolution
+    }
+}
+
 /// `map` scored against `truth` within `tolerance` m, the reachable free space grown from
 /// map-frame point `start` ([module docs](self)).
 pub fn score(
@@ -132,91 +230,43 @@ pub fn score(
     tolerance: f64,
     start: [f64; 2],
 ) -> GridScores {
-    let (w, h) = (truth.width as usize, truth.height as usize);
-    let res = truth.resolution;
-    let obstacle: Vec<bool> = truth
-        .data
-        .iter()
-        .map(|&v| v >= super::map::OCCUPIED_THRESHOLD)
-        .collect();
-    let to_obstacle = distance_transform(&obstacle, w, h);
-    // The distance (m) from map-frame point p to the nearest true obstacle, through the true
-    // cell nearest p (outside the true grid: that cell's distance plus the way to it).
-    let distance = |p: [f64; 2]| {
-        let i = ((p[0] - truth.origin[0]) / res)
-            .floor()
-            .clamp(0.0, w as f64 - 1.0) as usize;
-        let j = ((p[1] - truth.origin[1]) / res)
-            .floor()
-            .clamp(0.0, h as f64 - 1.0) as usize;
-        let c = truth.center(i, j);
-        let outside = if truth.cell_of(p).is_some() {
-            0.0
-        } else {
-            (p[0] - c[0]).hypot(p[1] - c[1])
-        };
-        to_obstacle[j * w + i] * res + outside
-    };
+    let cmp = Comparison::new(map, truth);
+    let w = cmp.w;
     let (mut occupied, mut near, mut free, mut false_free, mut sum) = (0u64, 0u64, 0u64, 0u64, 0.0);
-    // The map's occupied cells on the true lattice, for the recall.
-    let mut mapped = vec![false; w * h];
-    let mut called_free = vec![false; w * h];
     for j in 0..map.height as usize {
         for i in 0..map.width as usize {
             let c = map.center(i, j);
-            let on_truth = truth.cell_of(c);
             match map.cell(i, j) {
                 Cell::Occupied => {
                     occupied += 1;
-                    let d = distance(c);
+                    let d = cmp.distance(c);
                     sum += d;
-                    near += u64::from(d <= tolerance + 1e-9 * res);
-                    if let Some((ti, tj)) = on_truth {
-                        mapped[tj * w + ti] = true;
-                    }
+                    near += u64::from(d <= tolerance + 1e-9 * truth.resolution);
                 }
                 Cell::Free => {
                     free += 1;
-                    if let Some((ti, tj)) = on_truth {
-                        false_free += u64::from(obstacle[tj * w + ti]);
+                    if let Some((ti, tj)) = truth.cell_of(c) {
+                        let k = tj * w + ti;
+                        false_free +=
+                            u64::from(cmp.obstacle[k] && !cmp.within(cmp.to_mapped[k], tolerance));
                     }
                 }
                 Cell::Unknown => {}
             }
         }
     }
-    // What the map says of each true cell: the map's cell at its centre (a coarser map's cell
-    // covers several true cells, a finer one's centre falls in one).
-    for j in 0..h {
-        for i in 0..w {
-            called_free[j * w + i] =
-                map.cell_at(truth.center(i, j)) == Cell::Free || called_free[j * w + i];
-        }
-    }
-    let to_mapped = distance_transform(&mapped, w, h);
     let (mut seen, mut found) = (0u64, 0u64);
-    for j in 0..h {
-        for i in 0..w {
-            if !obstacle[j * w + i] {
-                continue;
-            }
-            let faces_free = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
-                .iter()
-                .any(|&(di, dj)| {
-                    let (ni, nj) = (i as i64 + di, j as i64 + dj);
-                    (0..w as i64).contains(&ni)
-                        && (0..h as i64).contains(&nj)
-                        && !obstacle[nj as usize * w + ni as usize]
-                        && called_free[nj as usize * w + ni as usize]
-                });
-            if faces_free {
-                seen += 1;
-                found += u64::from(to_mapped[j * w + i] * res <= tolerance + 1e-9 * res);
-            }
+    for k in 0..cmp.w * cmp.h {
+        if cmp.seen_wall(k) {
+            seen += 1;
+            found += u64::from(cmp.within(cmp.to_mapped[k], tolerance));
         }
     }
-    let reachable = reachable(&obstacle, w, h, truth.cell_of(start));
-    let reached = reachable.iter().filter(|&&k| called_free[k]).count() as u64;
+    let reachable = reachable(&cmp.obstacle, cmp.w, cmp.h, truth.cell_of(start));
+    let reached = reachable
+        .iter()
+        .filter(|&&k| cmp.called[k] == Cell::Free)
+        .count() as u64;
     let ratio = |a: u64, b: u64| if b == 0 { 0.0 } else { a as f64 / b as f64 };
     let (precision, recall) = (ratio(near, occupied), ratio(found, seen));
     GridScores {
@@ -240,6 +290,43 @@ pub fn score(
         reachable: reachable.len() as u64,
         tolerance,
     }
+}
+
+/// What a map says of a true cell, against the truth, as the grid figure colours it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Truly free, called free.
+    Free,
+    /// A true obstacle mapped (or a mapped wall within the tolerance of one).
+    Wall,
+    /// Called occupied, beyond the tolerance of any true obstacle.
+    FalseWall,
+    /// A seen true wall with no mapped wall within the tolerance.
+    MissedWall,
+    /// A true obstacle called free, no mapped wall within the tolerance: where a planner
+    /// would drive into it.
+    FalseFree,
+    /// A true obstacle the map never reached.
+    UnseenWall,
+    /// Truly free, unknown to the map.
+    Unknown,
+}
+
+/// Each true cell's [`Verdict`] (row by row, as the true grid's data).
+pub fn verdicts(map: &OccupancyGrid, truth: &OccupancyGrid, tolerance: f64) -> Vec<Verdict> {
+    let cmp = Comparison::new(map, truth);
+    (0..cmp.w * cmp.h)
+        .map(|k| match (cmp.obstacle[k], cmp.called[k]) {
+            (true, _) if cmp.within(cmp.to_mapped[k], tolerance) => Verdict::Wall,
+            (true, Cell::Free) => Verdict::FalseFree,
+            (true, _) if cmp.seen_wall(k) => Verdict::MissedWall,
+            (true, _) => Verdict::UnseenWall,
+            (false, Cell::Occupied) if cmp.within(cmp.to_obstacle[k], tolerance) => Verdict::Wall,
+            (false, Cell::Occupied) => Verdict::FalseWall,
+            (false, Cell::Free) => Verdict::Free,
+            (false, Cell::Unknown) => Verdict::Unknown,
+        })
+        .collect()
 }
 
 /// The free cells (indices) reachable from `start` through free 4-neighbours; none when the
@@ -361,9 +448,10 @@ mod tests {
         assert!((s.recall - 14.0 / 30.0).abs() < 1e-12, "{s:?}");
         let (p, r) = (0.75, 14.0 / 30.0);
         assert!((s.f1 - 2.0 * p * r / (p + r)).abs() < 1e-12);
-        // Free: 64 − 8 (the false wall) + 10 (the west column) = 66, of them 10 in the wall.
+        // Free: 64 − 8 (the false wall) + 10 (the west column) = 66, of them 10 in the wall;
+        // the corners (0, 0) and (0, 9) have a mapped wall beside them ((1, 0), (1, 9)): 8.
         assert_eq!(s.free, 66);
-        assert!((s.false_free - 10.0 / 66.0).abs() < 1e-12, "{s:?}");
+        assert!((s.false_free - 8.0 / 66.0).abs() < 1e-12, "{s:?}");
         // Coverage: of the 64 reachable free cells, 56 are called free.
         assert!((s.coverage - 56.0 / 64.0).abs() < 1e-12, "{s:?}");
         // Mean distance: 16 cells at 0, the inside wall's 8 at 0.4 m (i = 4 to the west wall's

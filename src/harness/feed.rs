@@ -20,6 +20,8 @@ use crate::slam::Slam;
 use crate::truth::{ObservationTruth, TrueMap};
 
 use super::builtin::{self, EkfAdapter};
+use super::grid::GridMapping;
+use crate::grid::TrueGrid;
 
 /// Why the testbed refused a message or the estimator failed on one.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -47,6 +49,8 @@ pub struct Harness {
     lines: Option<Box<LineScan>>,
     /// Steps and their wall time by map size / 100.
     timing: std::collections::BTreeMap<usize, (u64, f64)>,
+    /// The occupancy grid the estimate implies, when the route maps one ([`Self::map_grid`]).
+    grid: Option<GridMapping>,
 }
 
 impl Harness {
@@ -100,7 +104,16 @@ impl Harness {
             marks: None,
             lines: None,
             timing: Default::default(),
+            grid: None,
         }
+    }
+
+    /// Maps the run's raw scans into an occupancy grid from the estimator's poses
+    /// ([`crate::grid`], `[grid]` of `s`), scored at the end against `truth`, the world's true
+    /// grid (none in a run without truth); `mount` is the lidar as the robot believes it is
+    /// mounted. Call it before the first reading.
+    pub fn map_grid(&mut self, s: &scenario::Scenario, truth: Option<TrueGrid>, mount: Pose2) {
+        self.grid = Some(GridMapping::new(s, truth, mount, self.last_truth));
     }
 
     /// A run that knows no truth (a ROS 2 bag, a dataset): the odometry stands in for it
@@ -181,6 +194,9 @@ impl Harness {
             }
             Event::Odometry(o) => {
                 self.on_odometry(&o)?;
+                if let Some(g) = &mut self.grid {
+                    g.odometry(o.stamp_ns, o.pose);
+                }
                 sink.event(&Event::Odometry(o));
                 sink.event(&Event::SlamPose {
                     stamp_ns: o.stamp_ns,
@@ -197,6 +213,9 @@ impl Harness {
             Event::Scan(scan) => {
                 self.est.laser(&scan.scan);
                 self.failed()?;
+                if let Some(g) = &mut self.grid {
+                    g.scan(&scan.scan);
+                }
                 sink.event(&Event::Scan(scan));
             }
             Event::Marks(mut marks) => {
@@ -284,6 +303,9 @@ impl Harness {
         };
         let (step, started) = self.step(truth.stamp_ns, marks.as_deref(), lines.as_deref());
         self.failed()?;
+        if let Some(g) = &mut self.grid {
+            g.step(step.stamp_ns, step.pose);
+        }
         for (uid, index) in started {
             let t = truth.marks.get(index).cloned().flatten();
             self.rec.associations.created.entry(uid).or_insert(t);
@@ -384,6 +406,9 @@ impl Harness {
     pub fn finish(mut self) -> Record {
         let p = self.pose_covariance();
         self.rec.final_pose_covariance = position_block(&p);
+        if let Some(g) = self.grid.take() {
+            g.finish(&mut self.rec);
+        }
         self.rec
     }
 }

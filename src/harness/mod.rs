@@ -7,10 +7,13 @@
 //!   estimator is told);
 //! - `builtin.rs`: the built-in estimators behind the seam, and the filter's parameters from
 //!   the `[slam]` table;
-//! - `gyro.rs`: the gyro's fusion into the EKF's prediction.
+//! - `gyro.rs`: the gyro's fusion into the EKF's prediction;
+//! - `grid.rs`: the occupancy grid the estimate implies (the raw scans mapped from its poses),
+//!   scored against the world's true grid.
 
 mod builtin;
 mod feed;
+mod grid;
 mod gyro;
 
 pub use feed::{FeedError, Harness, describe};

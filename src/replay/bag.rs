@@ -217,6 +217,8 @@ fn start(
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", scenario.path.display()))?
     .without_truth();
+    // The grid the estimate implies (no truth to score it against: the bag has none).
+    harness.map_grid(s, None, sensor);
     let start = Event::Start(Box::new(RunStart {
         scenario_toml: scenario.resolved_toml()?,
         scenario_path: scenario.path.display().to_string(),
@@ -225,6 +227,7 @@ fn start(
         truth: TrueMap::default(),
         encoders: Vec::new(),
         description: Some(description),
+        true_grid: None,
     }));
     harness.feed(start, sink)?;
     Ok(harness)

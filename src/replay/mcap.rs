@@ -243,6 +243,10 @@ impl Replayer<'_> {
         // The record's history (every step's associations and truth, every path sample) is
         // kept with the steps only: without, the replay's memory does not grow with the log.
         est.keep_history(self.keep_steps);
+        // The grid the estimate implies, scored against the recorded true grid (none in a log
+        // written before it was recorded), the lidar where the robot believed it mounted.
+        let mount = description.as_ref().map_or(run.sensor, |d| d.lidar.mount);
+        est.map_grid(&s, run.true_grid.clone(), mount);
         self.truth_pose = run.start;
         self.last_odometry = run.start;
         let scenario_toml = s.to_toml(self.path)?;

@@ -312,6 +312,10 @@ pub struct RunStart {
     /// a run without a `[slam]` table.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub description: Option<crate::seam::Description>,
+    /// The world's true occupancy grid at the lidar's scan plane (`[grid] resolution`), what a
+    /// run's grid is scored against; `None` in logs written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub true_grid: Option<crate::grid::TrueGrid>,
 }
 
 /// How a run ended (what a log keeps of it; the estimator's part is the [`Record`]).
@@ -418,6 +422,13 @@ pub struct Record {
     /// Observations that would have started a feature, dropped because the state was full
     /// (`slam::MAX_STATE`).
     pub refused_for_size: u64,
+    /// The occupancy grid the estimate's poses imply (`grid::Mapper`, `[grid]`); none when
+    /// the run mapped no scan.
+    pub grid: Option<crate::grid::OccupancyGrid>,
+    /// The world's true grid it is scored against (none without a truth: a bag, a dataset).
+    pub true_grid: Option<crate::grid::TrueGrid>,
+    /// The grid's scores against the true grid.
+    pub grid_scores: Option<crate::grid::GridScores>,
 }
 
 /// One step's uncertainties: stamp (ns), the robot's position σ (m), every feature's `(uid, σ)`.
@@ -459,6 +470,9 @@ impl Default for Record {
                 tally::RelativeErrors::new(5.0),
             ],
             refused_for_size: 0,
+            grid: None,
+            true_grid: None,
+            grid_scores: None,
             associations: Default::default(),
             nis_tally: Default::default(),
             nees_tally: Default::default(),

@@ -369,6 +369,38 @@ impl Marks {
     }
 }
 
+impl crate::grid::GridSettings {
+    pub(super) fn validate(&self, c: &Check) -> Result<(), ScenarioError> {
+        c.positive("grid.resolution", self.resolution, 1.0, " m")?;
+        if self.resolution < 0.005 {
+            return Err(c.invalid(
+                "grid.resolution",
+                "at least 0.005 m (and at most 1 m)",
+                format!("{:?}", self.resolution),
+            ));
+        }
+        c.non_negative("grid.tolerance", self.tolerance, 10.0, " m")?;
+        if !(self.hit_probability > 0.5 && self.hit_probability < 1.0) {
+            return Err(c.invalid(
+                "grid.hit_probability",
+                "a probability in (0.5, 1): a return is evidence of an obstacle",
+                format!("{:?}", self.hit_probability),
+            ));
+        }
+        if !(self.miss_probability > 0.0 && self.miss_probability < 0.5) {
+            return Err(c.invalid(
+                "grid.miss_probability",
+                "a probability in (0, 0.5): a beam through a cell is evidence of free space",
+                format!("{:?}", self.miss_probability),
+            ));
+        }
+        if let Some(r) = self.clear_range {
+            c.non_negative("grid.clear_range", r, 1000.0, " m")?;
+        }
+        Ok(())
+    }
+}
+
 impl Gate {
     pub(super) fn validate(&self, c: &Check, key: &str) -> Result<(), ScenarioError> {
         match *self {

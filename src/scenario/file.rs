@@ -68,6 +68,10 @@ pub struct Scenario {
     /// EKF of `[slam]` without this table).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimator: Option<EstimatorSettings>,
+    /// `[grid]`: the occupancy grid every estimate is mapped into and scored in against the
+    /// world's true grid (defaults as documented on [`GridSettings`]).
+    #[serde(default)]
+    pub grid: GridSettings,
     /// Accuracy limits `mjslam eval` holds the runs of this scenario to (none by default).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub expect: Option<Expect>,
@@ -170,6 +174,12 @@ pub struct Expect {
     pub wrong_associations_max: Option<u64>,
     /// Smallest association precision of a run (right over right + wrong), 0–1.
     pub precision_min: Option<f64>,
+    /// Smallest occupancy-grid F1 of a run against the true grid, 0–1.
+    pub grid_f1_min: Option<f64>,
+    /// Largest share of a run's free grid cells that lie in a true obstacle, 0–1.
+    pub grid_false_free_max: Option<f64>,
+    /// Smallest share of the reachable free space a run's grid calls free, 0–1.
+    pub grid_coverage_min: Option<f64>,
 }
 
 /// `[physics]`: how MuJoCo steps the world.
@@ -358,6 +368,7 @@ impl Scenario {
         }
         s.lines.validate(&c)?;
         s.marks.validate(&c)?;
+        s.grid.validate(&c)?;
         if s.estimator.is_some() && s.slam.is_none() {
             return Err(c.invalid(
                 "estimator",
@@ -392,6 +403,9 @@ impl Scenario {
             for (key, v) in [
                 ("expect.anees_in_band_min", e.anees_in_band_min),
                 ("expect.precision_min", e.precision_min),
+                ("expect.grid_f1_min", e.grid_f1_min),
+                ("expect.grid_false_free_max", e.grid_false_free_max),
+                ("expect.grid_coverage_min", e.grid_coverage_min),
             ] {
                 if let Some(v) = v {
                     c.non_negative(key, v, 1.0, " (a fraction)")?;

@@ -25,6 +25,8 @@ mod perception;
 mod sensors;
 mod slam_settings;
 
+/// `[grid]`, the grid mapper's own settings, taken as they are.
+pub use crate::grid::GridSettings;
 pub use check::*;
 pub use error::*;
 pub use estimator::*;

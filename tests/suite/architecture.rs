@@ -19,9 +19,12 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("grid", &["geometry", "msg"]),
     ("estimate", &["geometry", "msg"]),
     // The run's start records what the estimator was told (`seam::Description`).
-    ("run", &["geometry", "msg", "truth", "estimate", "seam"]),
+    (
+        "run",
+        &["geometry", "msg", "truth", "grid", "estimate", "seam"],
+    ),
     // The estimator's settings are its own enums (`slam::Linearization`, …), taken as they are.
-    ("scenario", &["geometry", "inertial", "slam"]),
+    ("scenario", &["geometry", "inertial", "slam", "grid"]),
     ("robot", &["geometry", "scenario", "seam"]),
     (
         "sim",
@@ -47,13 +50,15 @@ const ALLOWED: &[(&str, &[&str])] = &[
     (
         "harness",
         &[
-            "geometry", "inertial", "slam", "msg", "truth", "estimate", "run", "scenario", "seam",
-            "process",
+            "geometry", "inertial", "slam", "msg", "truth", "grid", "estimate", "run", "scenario",
+            "seam", "process",
         ],
     ),
     (
         "eval",
-        &["geometry", "msg", "truth", "estimate", "run", "scenario"],
+        &[
+            "geometry", "msg", "truth", "grid", "estimate", "run", "scenario",
+        ],
     ),
     ("control", &["geometry", "msg", "scenario"]),
     (
@@ -110,8 +115,14 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "seam",
         ],
     ),
-    ("plot", &["geometry", "truth", "estimate", "eval", "run"]),
-    ("outputs", &["geometry", "estimate", "run", "eval", "plot"]),
+    (
+        "plot",
+        &["geometry", "truth", "grid", "estimate", "eval", "run"],
+    ),
+    (
+        "outputs",
+        &["geometry", "grid", "estimate", "run", "eval", "plot"],
+    ),
 ];
 
 /// The module a source file belongs to: `src/sim/world.rs` → `sim`, `src/run.rs` → `run`.
@@ -336,8 +347,8 @@ fn the_repository_tracks_no_third_party_data() {
 /// The library's surface: the modules `lib.rs` documents. The others are `#[doc(hidden)]`,
 /// public for the tests only.
 const SURFACE: &[&str] = &[
-    "estimate", "eval", "geometry", "harness", "inertial", "log", "mission", "msg", "outputs",
-    "process", "protocol", "replay", "run", "scenario", "seam", "source", "truth",
+    "estimate", "eval", "geometry", "grid", "harness", "inertial", "log", "mission", "msg",
+    "outputs", "process", "protocol", "replay", "run", "scenario", "seam", "source", "truth",
 ];
 
 /// The modules `lib.rs` declares, each with whether it is an inner one: declared through
