@@ -205,8 +205,9 @@ impl World {
         }
         let origin = [(b[0] - 1.0) / resolution, (b[1] - 1.0) / resolution]
             .map(|v| v.floor() * resolution);
+        // (Rounding's last bit does not add a column: 5.5 / 0.1 is 55.000000000000007.)
         let size = [b[2] + 1.0 - origin[0], b[3] + 1.0 - origin[1]]
-            .map(|v| (v / resolution).ceil().max(1.0));
+            .map(|v| (v / resolution - 1e-9).ceil().max(1.0));
         if size[0] * size[1] > MAX_CELLS as f64 {
             return Err(format!(
                 "the true map would have {} x {} cells of {resolution} m (at most {MAX_CELLS}: \

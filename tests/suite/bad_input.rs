@@ -532,6 +532,7 @@ fn a_recorded_scenario_out_of_range_is_an_error_on_replay() {
         truth: Default::default(),
         encoders: Vec::new(),
         description: None,
+        true_grid: None,
     })));
     sink.finish(None).unwrap();
     let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));
@@ -816,6 +817,7 @@ fn forged_log(path: &Path, write: impl FnOnce(&mut McapSink)) {
         truth: Default::default(),
         encoders: Vec::new(),
         description: None,
+        true_grid: None,
     })));
     write(&mut sink);
     sink.finish(None).unwrap();
@@ -1128,6 +1130,7 @@ fn errors_stay_one_line_whole_and_short_whatever_they_echo() {
         truth: Default::default(),
         encoders: Vec::new(),
         description: None,
+        true_grid: None,
     })));
     sink.finish(None).unwrap();
     let err = one_line_error(&mjslam(&["replay", path.to_str().unwrap()], dir.path()));

@@ -21,6 +21,7 @@ mod export_mjcf;
 mod fastslam;
 mod forest;
 mod fuzz;
+mod grids;
 mod gtsam;
 mod imu;
 mod jacobians;

@@ -364,6 +364,7 @@ fn odometry_stamped_back_in_time_is_a_one_line_error() {
         truth: Default::default(),
         encoders: Vec::new(),
         description: None,
+        true_grid: None,
     })));
     for ns in [0, 20_000_000, 10_000_000] {
         sink.event(&Event::Odometry(mjslam::run::OdometryReading {
