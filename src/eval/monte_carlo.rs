@@ -72,6 +72,25 @@ pub struct RunMetrics {
     /// The run's mean pose NEES (3 dof) over its steps (none without a covariance).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_nees: Option<f64>,
+    /// The occupancy grid's scores against the true grid (`grid::score`; none without a true
+    /// grid): F1 of the occupied cells within the tolerance.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_f1: Option<f64>,
+    /// The grid's occupied precision.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_precision: Option<f64>,
+    /// The grid's recall over the seen true walls.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_recall: Option<f64>,
+    /// Mean distance from the grid's occupied cells to the nearest true obstacle, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_mean_distance: Option<f64>,
+    /// The share of the grid's free cells inside a true obstacle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_false_free: Option<f64>,
+    /// The share of the reachable free space the grid calls free.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_coverage: Option<f64>,
 }
 
 /// Mean, standard deviation (N − 1) and largest value of a metric over the runs.
@@ -219,6 +238,22 @@ fn check(expect: &Expect, per_run: &[RunMetrics], anees_in_band: f64) -> Vec<Lim
             passed: measured <= limit,
         })
     };
+    // The worst run's value of a score that should be high; a run without it (no true grid)
+    // counts as 0, so that a limit is never passed by a run that could not be scored.
+    let least = |name: &str, limit: Option<f64>, f: fn(&RunMetrics) -> Option<f64>| {
+        limit.map(|limit| {
+            let measured = per_run
+                .iter()
+                .map(|m| f(m).unwrap_or(0.0))
+                .fold(f64::INFINITY, f64::min);
+            Limit {
+                name: name.to_owned(),
+                limit,
+                measured,
+                passed: measured >= limit,
+            }
+        })
+    };
     [
         max("ate_max", expect.ate_max, worst(|m| m.ate)),
         max(
@@ -247,6 +282,18 @@ fn check(expect: &Expect, per_run: &[RunMetrics], anees_in_band: f64) -> Vec<Lim
                 measured,
                 passed: measured >= limit,
             }
+        }),
+        least("grid_f1_min", expect.grid_f1_min, |m| m.grid_f1),
+        max(
+            "grid_false_free_max",
+            expect.grid_false_free_max,
+            per_run
+                .iter()
+                .map(|m| m.grid_false_free.unwrap_or(f64::INFINITY))
+                .fold(f64::NEG_INFINITY, f64::max),
+        ),
+        least("grid_coverage_min", expect.grid_coverage_min, |m| {
+            m.grid_coverage
         }),
         expect.anees_in_band_min.map(|limit| Limit {
             name: "anees_in_band_min".into(),
@@ -411,6 +458,12 @@ impl RunResult {
                     let nees: Vec<f64> = r.steps.iter().filter_map(|s| s.metrics.nees).collect();
                     (!nees.is_empty()).then(|| nees.iter().sum::<f64>() / nees.len() as f64)
                 },
+                grid_f1: r.grid_scores.map(|g| g.f1),
+                grid_precision: r.grid_scores.map(|g| g.precision),
+                grid_recall: r.grid_scores.map(|g| g.recall),
+                grid_mean_distance: r.grid_scores.map(|g| g.mean_distance),
+                grid_false_free: r.grid_scores.map(|g| g.false_free),
+                grid_coverage: r.grid_scores.map(|g| g.coverage),
             },
             nees: r
                 .steps
@@ -640,7 +693,13 @@ pub fn report(scenario: &str, expect: Option<&Expect>, results: &[RunResult]) ->
         ),
     ]);
     type Optional = (&'static str, fn(&RunMetrics) -> Option<f64>);
-    let optional: [Optional; 6] = [
+    let optional: [Optional; 12] = [
+        ("grid_f1", |m| m.grid_f1),
+        ("grid_precision", |m| m.grid_precision),
+        ("grid_recall", |m| m.grid_recall),
+        ("grid_mean_distance", |m| m.grid_mean_distance),
+        ("grid_false_free", |m| m.grid_false_free),
+        ("grid_coverage", |m| m.grid_coverage),
         ("line_rho_error", |m| m.line_rho_error),
         ("line_phi_error", |m| m.line_phi_error),
         ("rpe_translation_1m", |m| m.rpe_translation_1m),

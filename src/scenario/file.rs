@@ -176,7 +176,8 @@ pub struct Expect {
     pub precision_min: Option<f64>,
     /// Smallest occupancy-grid F1 of a run against the true grid, 0–1.
     pub grid_f1_min: Option<f64>,
-    /// Largest share of a run's free grid cells that lie in a true obstacle, 0–1.
+    /// Largest share of a run's free grid cells inside a true obstacle with no mapped wall
+    /// within the tolerance, 0–1.
     pub grid_false_free_max: Option<f64>,
     /// Smallest share of the reachable free space a run's grid calls free, 0–1.
     pub grid_coverage_min: Option<f64>,

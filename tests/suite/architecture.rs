@@ -68,6 +68,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "inertial",
             "msg",
             "truth",
+            "grid",
             "estimate",
             "run",
             "scenario",

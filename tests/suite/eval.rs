@@ -156,7 +156,8 @@ fn an_impossible_limit_fails_the_evaluation_and_its_junit_testcase() {
     let repo = common::repo();
     let scenario = two_rows(
         dir.path(),
-        "[expect]\nate_max = 1e-6\nwrong_associations_max = 0\n",
+        "[expect]\nate_max = 1e-6\nwrong_associations_max = 0\ngrid_f1_min = 0.999999\n\
+         grid_false_free_max = 0.01\n",
     );
     let junit = dir.path().join("junit.xml");
     let o = common::mjslam()
@@ -177,7 +178,9 @@ fn an_impossible_limit_fails_the_evaluation_and_its_junit_testcase() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(
-        stderr.contains("1 limit(s) not met") && stderr.contains("ate_max: measured 0.0"),
+        stderr.contains("2 limit(s) not met")
+            && stderr.contains("ate_max: measured 0.0")
+            && stderr.contains("grid_f1_min: measured 0.8"),
         "{stderr}"
     );
     // A real JUnit reader sees the failing case with its measured value, and the passing one.
@@ -189,7 +192,7 @@ fn an_impossible_limit_fails_the_evaluation_and_its_junit_testcase() {
     common::assert_ok(&out);
     let cases: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let cases = cases.as_array().unwrap();
-    assert_eq!(cases.len(), 2, "{cases:?}");
+    assert_eq!(cases.len(), 4, "{cases:?}");
     let ate = cases.iter().find(|c| c["name"] == "ate_max").unwrap();
     assert_eq!(ate["passed"], false);
     let msg = ate["messages"][0].as_str().unwrap();
@@ -202,4 +205,9 @@ fn an_impossible_limit_fails_the_evaluation_and_its_junit_testcase() {
         .find(|c| c["name"] == "wrong_associations_max")
         .unwrap();
     assert_eq!(wrong["passed"], true);
+    // The grid's limits: its F1 short of 0.999999 on a 10 s run (the walls half seen), its
+    // false free under 1%.
+    let passed = |name: &str| cases.iter().find(|c| c["name"] == name).unwrap()["passed"].clone();
+    assert_eq!(passed("grid_f1_min"), false);
+    assert_eq!(passed("grid_false_free_max"), true);
 }

@@ -84,12 +84,15 @@ pub fn compact(x: f64) -> String {
 }
 
 /// What a paired comparison compares, with the scale and unit its verdict shows it in.
-pub const COMPARED: [(&str, &str, f64, &str); 5] = [
+pub const COMPARED: [(&str, &str, f64, &str); 8] = [
     ("ate", "ATE", 1e3, "mm"),
     ("final_error", "final error", 1e3, "mm"),
     ("map_error", "map error", 1e3, "mm"),
     ("mean_nees", "mean pose NEES", 1.0, ""),
     ("wrong_associations", "wrong associations", 1.0, ""),
+    ("grid_f1", "grid F1", 1e2, "points"),
+    ("grid_false_free", "grid false free", 1e2, "points"),
+    ("grid_mean_distance", "grid mean distance", 1e3, "mm"),
 ];
 
 /// One metric of two estimators on one scenario, compared seed by seed
@@ -122,6 +125,9 @@ pub(super) fn metric_of(m: &RunMetrics, name: &str) -> f64 {
         "map_error" => m.map_error,
         "mean_nees" => m.mean_nees.unwrap_or(f64::NAN),
         "wrong_associations" => m.wrong_associations as f64,
+        "grid_f1" => m.grid_f1.unwrap_or(f64::NAN),
+        "grid_false_free" => m.grid_false_free.unwrap_or(f64::NAN),
+        "grid_mean_distance" => m.grid_mean_distance.unwrap_or(f64::NAN),
         _ => f64::NAN,
     }
 }
@@ -262,6 +268,9 @@ pub fn side_by_side(reports: &[ScenarioReport]) -> String {
         row("wrong associations", &if_associates("wrong_associations"));
         row("precision", &if_associates("precision"));
         row("recall", &if_associates("recall"));
+        row("grid F1", &mean("grid_f1"));
+        row("grid false free", &mean("grid_false_free"));
+        row("grid coverage", &mean("grid_coverage"));
         let mine: Vec<&Comparison> = comparisons
             .iter()
             .filter(|c| c.scenario == scenario)
