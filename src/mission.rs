@@ -376,6 +376,9 @@ impl Mission {
             }
             self.world.step();
         }
+        if let Some(h) = &self.estimator {
+            h.final_grid(sink);
+        }
         let final_truth = self.world.truth();
         motion.distance += final_truth.pose.distance(&motion.last.pose);
         Ok(Summary {

@@ -247,7 +247,7 @@ impl Harness {
             e @ (Event::Start(_) | Event::Walkers { .. } | Event::WheelTicks(_)) => {
                 sink.event(&e);
             }
-            Event::SlamPose { .. } | Event::SlamStep(_) | Event::End(_) => {}
+            Event::SlamPose { .. } | Event::SlamStep(_) | Event::Grid { .. } | Event::End(_) => {}
             Event::OdometryPose(_) => {
                 return Err(FeedError::Estimator(
                     "an odometry pose reaches the estimator only as increments (from \
@@ -303,9 +303,10 @@ impl Harness {
         };
         let (step, started) = self.step(truth.stamp_ns, marks.as_deref(), lines.as_deref());
         self.failed()?;
-        if let Some(g) = &mut self.grid {
-            g.step(step.stamp_ns, step.pose);
-        }
+        let grid = self
+            .grid
+            .as_mut()
+            .and_then(|g| g.step(step.stamp_ns, step.pose));
         for (uid, index) in started {
             let t = truth.marks.get(index).cloned().flatten();
             self.rec.associations.created.entry(uid).or_insert(t);
@@ -316,6 +317,12 @@ impl Harness {
         let Event::SlamStep(step) = event else {
             unreachable!("made above")
         };
+        if let Some(grid) = grid {
+            sink.event(&Event::Grid {
+                stamp_ns: step.stamp_ns,
+                grid: Box::new(grid),
+            });
+        }
         Ok(*step)
     }
 
@@ -400,6 +407,17 @@ impl Harness {
                 seconds,
             })
             .collect()
+    }
+
+    /// The grid the estimate implies at the end of the run, to `sink` ([`Event::Grid`]), when
+    /// the run maps one: every route calls it before [`Self::finish`].
+    pub fn final_grid(&self, sink: &mut dyn Sink) {
+        if let Some((stamp_ns, grid)) = self.grid.as_ref().and_then(|g| g.last()) {
+            sink.event(&Event::Grid {
+                stamp_ns,
+                grid: Box::new(grid),
+            });
+        }
     }
 
     /// Ends the run: the record of every path, step and score.

@@ -13,6 +13,13 @@ use crate::scenario::Scenario;
 /// How long the odometry trail is kept, ns: longer than any scan's sweep.
 const TRAIL_NS: u64 = 2_000_000_000;
 
+/// How often the grid goes to the sinks (the logs' `/map`), ns of simulated time, for a grid
+/// of up to [`SCHEDULE_CELLS`] cells; a larger one's period grows with its size (a 250 m
+/// square at 5 cm: every 8 min), so that the log carries about as many cells either way.
+pub const GRID_PERIOD_NS: u64 = 5_000_000_000;
+/// The cells of a grid sent every [`GRID_PERIOD_NS`].
+pub const SCHEDULE_CELLS: u64 = 250_000;
+
 /// The harness's grid mapping: the mapper, the truth, and what a scan waits for.
 #[derive(Debug)]
 pub(super) struct GridMapping {
@@ -27,6 +34,9 @@ pub(super) struct GridMapping {
     trail: VecDeque<(u64, Pose2)>,
     /// The raw scan until its step.
     pending: Option<LaserScan>,
+    /// When the grid is next due to the sinks, and the last step's stamp.
+    due_ns: u64,
+    last_ns: u64,
 }
 
 impl GridMapping {
@@ -49,6 +59,8 @@ impl GridMapping {
             start: [start.x, start.y],
             trail: VecDeque::new(),
             pending: None,
+            due_ns: GRID_PERIOD_NS,
+            last_ns: 0,
         }
     }
 
@@ -70,10 +82,14 @@ impl GridMapping {
     }
 
     /// The step of the scan at `stamp_ns` gave the estimate `pose`: the scan is mapped from it.
-    pub(super) fn step(&mut self, stamp_ns: u64, pose: Pose2) {
-        let Some(scan) = self.pending.take() else {
-            return;
-        };
+    /// Returns the grid when it is due to the sinks ([`GRID_PERIOD_NS`]).
+    pub(super) fn step(
+        &mut self,
+        stamp_ns: u64,
+        pose: Pose2,
+    ) -> Option<crate::grid::OccupancyGrid> {
+        let scan = self.pending.take()?;
+        self.last_ns = stamp_ns;
         let reference = odometry_at(&self.trail, stamp_ns);
         let back = reference.map(|r| r.inverse().0);
         let trail = &self.trail;
@@ -83,6 +99,17 @@ impl GridMapping {
                 _ => pose,
             }
         });
+        (stamp_ns >= self.due_ns).then(|| {
+            let grid = self.mapper.grid();
+            let cells = u64::from(grid.width) * u64::from(grid.height);
+            self.due_ns = stamp_ns + GRID_PERIOD_NS * cells.div_ceil(SCHEDULE_CELLS).max(1);
+            grid
+        })
+    }
+
+    /// The grid now, with the last step's stamp (none before the first scan is mapped).
+    pub(super) fn last(&self) -> Option<(u64, crate::grid::OccupancyGrid)> {
+        (self.mapper.scans() > 0).then(|| (self.last_ns, self.mapper.grid()))
     }
 
     /// The grid, the truth and the scores into the record.

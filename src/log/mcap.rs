@@ -24,6 +24,8 @@
 //! | `/truth/walkers` | json `[WalkerTruth]` | where the world's walkers (moving people, boxes) are and their size, at the lidar's rate (only in a world that has walkers) |
 //! | `/scene/walkers` | foxglove.SceneUpdate | the walkers as cylinders standing on the floor (entity `walkers`), with `/truth/walkers` |
 //! | `/scene/map` | foxglove.SceneUpdate | every SLAM step the robot's 95% ellipse (entity `slam_robot`); the map with 95% ellipses (entity `slam`, kept until replaced) on the map's schedule (below) |
+//! | `/map` | foxglove.Grid | the occupancy grid the estimate implies (field `occupancy`, int8: −1 unknown, 0–100 percent occupied, as `nav_msgs/OccupancyGrid`), frame `world`, every 5 s of simulated time (less often for grids of over 250 000 cells) and at the end |
+//! | `/truth/map` | foxglove.Grid | the world's true grid (100 occupied, 0 free) at the lidar's scan plane, once at the start |
 //! | `/run/end` | json `RunEnd` | how the run ended (written by `finish`, also after Ctrl-C) |
 //!
 //! (`/slam/step` carries the map and its σ, and `/scene/map` the map, every 0.5 s of simulated
@@ -81,6 +83,10 @@ pub const TF: &str = "/tf";
 pub const SCENE_WORLD: &str = "/scene/world";
 /// The estimated map with its 95% ellipses, for Foxglove (protobuf `foxglove.SceneUpdate`).
 pub const SCENE_MAP: &str = "/scene/map";
+/// The occupancy grid the estimate implies (protobuf `foxglove.Grid`).
+pub const MAP: &str = "/map";
+/// The world's true occupancy grid (protobuf `foxglove.Grid`), once at the start.
+pub const TRUTH_MAP: &str = "/truth/map";
 /// The walkers' true positions and sizes (JSON), where the scenario has walkers.
 pub const TRUTH_WALKERS: &str = "/truth/walkers";
 /// The walkers for Foxglove's 3D panel (protobuf `foxglove.SceneUpdate`).
@@ -412,6 +418,10 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
     for topic in [SCENE_WORLD, SCENE_MAP, SCENE_WALKERS] {
         channels.insert(topic, w.add_channel(scene, topic, "protobuf", &none)?);
     }
+    let grid = fox(w, fg::Grid::get_schema())?;
+    for topic in [MAP, TRUTH_MAP] {
+        channels.insert(topic, w.add_channel(grid, topic, "protobuf", &none)?);
+    }
     Ok(())
 }
 
@@ -427,6 +437,31 @@ struct RunStartSchema {
     truth: serde_json::Value,
     encoders: Vec<(String, u32)>,
     description: Option<crate::seam::Description>,
+    true_grid: Option<serde_json::Value>,
+}
+
+/// An occupancy grid as Foxglove's `Grid`: one int8 field `occupancy` a cell (`nav_msgs`'s
+/// values), rows from the lowest y, its corner at the grid's origin in frame `world`.
+fn fg_grid(ns: u64, g: &crate::grid::OccupancyGrid) -> fg::Grid {
+    use fg::packed_element_field::NumericType;
+    fg::Grid {
+        timestamp: Some(timestamp(ns)),
+        frame_id: "world".into(),
+        pose: Some(fg_pose(&Pose2::new(g.origin[0], g.origin[1], 0.0))),
+        column_count: g.width,
+        cell_size: Some(fg::Vector2 {
+            x: g.resolution,
+            y: g.resolution,
+        }),
+        row_stride: g.width,
+        cell_stride: 1,
+        fields: vec![fg::PackedElementField {
+            name: "occupancy".into(),
+            offset: 0,
+            r#type: NumericType::Int8 as i32,
+        }],
+        data: g.data.iter().map(|&v| v as u8).collect::<Vec<u8>>().into(),
+    }
 }
 
 fn timestamp(ns: u64) -> fg::Timestamp {
@@ -531,6 +566,9 @@ impl McapSink {
     fn on_start(&mut self, start: &RunStart) {
         self.sensor = start.sensor;
         self.json(RUN_START, 0, start);
+        if let Some(t) = &start.true_grid {
+            self.proto(TRUTH_MAP, 0, &fg_grid(0, &t.grid));
+        }
         self.file.with(|w, _| {
             w.write_metadata(&mcap::records::Metadata {
                 name: "mjslam".into(),
@@ -755,6 +793,7 @@ impl Sink for McapSink {
             Event::Lines(l) => self.on_lines(l),
             Event::ObservationTruth(t) => self.on_observation_truth(t),
             Event::SlamStep(s) => self.on_slam_step(s),
+            Event::Grid { stamp_ns, grid } => self.proto(MAP, *stamp_ns, &fg_grid(*stamp_ns, grid)),
             _ => {}
         }
     }

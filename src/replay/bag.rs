@@ -155,6 +155,7 @@ pub fn replay(
         anyhow::bail!("{}: no odometry on {}", path.display(), topics.odometry);
     };
     let seconds = started.elapsed().as_secs_f64();
+    est.final_grid(sink);
     sink.finish(None)?;
     let record = est.finish();
     Ok(BagRun {

@@ -492,6 +492,7 @@ fn replay_records<R: std::io::Read>(
             topics::RUN_START
         );
     };
+    est.final_grid(sink);
     sink.finish(Some(&end))?;
     Ok(Replay {
         notes,

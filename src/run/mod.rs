@@ -72,6 +72,14 @@ pub enum Event {
     ObservationTruth(Box<ObservationTruth>),
     /// The estimate after a scan's step.
     SlamStep(Box<Step>),
+    /// The occupancy grid the estimate implies so far (`grid::Mapper`), on a schedule and at
+    /// the end.
+    Grid {
+        /// Its time, ns.
+        stamp_ns: u64,
+        /// The grid.
+        grid: Box<crate::grid::OccupancyGrid>,
+    },
     /// How the run ended, as a log recorded it (a sink is told the end by [`Sink::finish`]).
     End(Box<RunEnd>),
 }
@@ -131,13 +139,15 @@ pub enum Kind {
     ObservationTruth,
     /// [`Event::SlamStep`].
     SlamStep,
+    /// [`Event::Grid`].
+    Grid,
     /// [`Event::End`].
     End,
 }
 
 impl Kind {
     /// Every kind, in declaration order.
-    pub const ALL: [Kind; 15] = [
+    pub const ALL: [Kind; 16] = [
         Kind::Start,
         Kind::Truth,
         Kind::Walkers,
@@ -152,6 +162,7 @@ impl Kind {
         Kind::Lines,
         Kind::ObservationTruth,
         Kind::SlamStep,
+        Kind::Grid,
         Kind::End,
     ];
 }
@@ -173,6 +184,7 @@ impl Event {
             Event::Lines(_) => Kind::Lines,
             Event::ObservationTruth(_) => Kind::ObservationTruth,
             Event::SlamStep(_) => Kind::SlamStep,
+            Event::Grid { .. } => Kind::Grid,
             Event::End(_) => Kind::End,
         }
     }
@@ -184,6 +196,7 @@ impl Event {
             Event::Truth(t) => t.stamp_ns,
             Event::TruePose { stamp_ns, .. }
             | Event::Walkers { stamp_ns, .. }
+            | Event::Grid { stamp_ns, .. }
             | Event::SlamPose { stamp_ns, .. } => *stamp_ns,
             Event::WheelTicks(t) => t.stamp_ns,
             Event::Imu(r) => r.stamp_ns,

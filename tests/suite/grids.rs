@@ -232,11 +232,14 @@ fn office_mapped_from_the_ekf_matches_the_walls_and_dead_reckoning_on_the_same_s
 }
 
 #[test]
-fn a_runs_grid_files_are_what_nav2s_map_server_loads() {
+fn a_runs_grid_files_are_what_nav2s_map_server_loads_and_its_log_carries_the_same_grids() {
     let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("run.mcap");
     let out = common::mjslam()
         .args(["run", "scenarios/loop.toml", "--out"])
         .arg(dir.path())
+        .arg("--mcap")
+        .arg(&mcap)
         .output()
         .unwrap();
     let text = common::assert_ok(&out);
