@@ -1,6 +1,7 @@
 //! The files a run leaves in its output folder, written by one function for every command
 //! (`run --out`, `replay` of a ROS 2 bag or a dataset): the trajectories as TUM files, the
-//! final map as one CSV layout, the metrics, the figure.
+//! final map as one CSV layout, the metrics, the figure, the occupancy grids (`map_server`'s
+//! PGM + YAML, and the grid over the truth as a PNG).
 //!
 //! `map.csv` has one row per feature of the final map:
 //!
