@@ -17,8 +17,16 @@ fn room_scan(p: Pose2, beams: usize) -> LaserScan {
     let ranges = (0..beams)
         .map(|i| {
             let (s, c) = (p.theta + i as f64 * step).sin_cos();
-            let tx = if c > 0.0 { (6.0 - p.x) / c } else { (-6.0 - p.x) / c };
-            let ty = if s > 0.0 { (4.0 - p.y) / s } else { (-4.0 - p.y) / s };
+            let tx = if c > 0.0 {
+                (6.0 - p.x) / c
+            } else {
+                (-6.0 - p.x) / c
+            };
+            let ty = if s > 0.0 {
+                (4.0 - p.y) / s
+            } else {
+                (-4.0 - p.y) / s
+            };
             let r = tx.min(ty);
             if r <= 8.0 { r } else { f64::INFINITY }
         })
@@ -45,7 +53,11 @@ fn room_truth() -> OccupancyGrid {
 /// A mapper on the true grid's lattice that has seen the room from three places.
 fn mapped() -> Mapper {
     let mut m = Mapper::like(&GridSettings::default(), &room_truth(), 8.0);
-    for p in [Pose2::new(-3.0, 0.5, 0.3), Pose2::new(0.0, 0.0, 0.0), Pose2::new(3.0, -1.0, 1.0)] {
+    for p in [
+        Pose2::new(-3.0, 0.5, 0.3),
+        Pose2::new(0.0, 0.0, 0.0),
+        Pose2::new(3.0, -1.0, 1.0),
+    ] {
         m.insert(&room_scan(p, 360), &Pose2::default(), |_| p);
     }
     m

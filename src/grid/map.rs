@@ -152,7 +152,7 @@ impl OccupancyGrid {
         let i = ((p[0] - self.origin[0]) / self.resolution).floor();
         let j = ((p[1] - self.origin[1]) / self.resolution).floor();
         (i >= 0.0 && j >= 0.0 && i < f64::from(self.width) && j < f64::from(self.height))
-            .then(|| (i as usize, j as usize))
+            .then_some((i as usize, j as usize))
     }
 
     /// The centre of cell (i, j), map frame, m.

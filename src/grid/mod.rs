@@ -6,7 +6,7 @@
 //!   open (`map_server`'s PGM and YAML).
 //! - [`mapper`]: the log-odds mapper that turns any estimator's poses and the raw scans into a
 //!   grid (the map its trajectory implies).
-//! - [`score`]: a grid scored against the world's true grid (`sim`'s rasterization of the
+//! - [`score`](mod@score): a grid scored against the world's true grid (`sim`'s rasterization of the
 //!   geometry): occupied precision, recall and F1 within a tolerance, the mean distance to the
 //!   nearest true obstacle, the false-free share and the coverage of the reachable free space.
 

@@ -385,7 +385,7 @@ mod tests {
             }
         }
         assert!(
-            distance_transform(&vec![false; 6], 3, 2)
+            distance_transform(&[false; 6], 3, 2)
                 .iter()
                 .all(|d| d.is_infinite())
         );
