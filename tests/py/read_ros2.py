@@ -3,7 +3,8 @@ definition of mjslam_msgs/msg/Record) and prints, as JSON: the header's profile,
 message encodings and the summary's message count (PyPI `mcap`), the messages per topic (every
 one deserialized), the first scan's ranges, and the largest gap between map → odom → base_link on
 /tf and the SLAM step's pose at the same stamp (m, rad); the first ten /imu messages' fields (a
-robot with an IMU)."""
+robot with an IMU); of /map and /truth/map each message's stamp and the last one's frame, size,
+origin and cells by class (the occupancy grids)."""
 import json
 import math
 import sys
@@ -18,6 +19,7 @@ first_scan = None
 map_odom, odom_base, steps = {}, {}, {}
 types = {}
 imu = []
+grids = {}
 with Reader(sys.argv[1]) as reader:
     for c in reader.connections:
         if c.msgtype not in store.types:
@@ -49,6 +51,21 @@ with Reader(sys.argv[1]) as reader:
                 "angular_velocity_covariance": [float(v) for v in m.angular_velocity_covariance],
                 "linear_acceleration_covariance": [float(v) for v in m.linear_acceleration_covariance],
                 "orientation_covariance": [float(v) for v in m.orientation_covariance],
+            })
+        elif c.topic in ("/map", "/truth/map"):
+            g = grids.setdefault(c.topic, {"times": []})
+            g["times"].append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+            data = [int(v) for v in m.data]
+            g.update({
+                "frame_id": m.header.frame_id,
+                "resolution": float(m.info.resolution),
+                "size": [m.info.width, m.info.height],
+                "origin": [m.info.origin.position.x, m.info.origin.position.y],
+                "cells": len(data),
+                "occupied": sum(1 for v in data if v >= 65),
+                "free": sum(1 for v in data if 0 <= v <= 25),
+                "unknown": sum(1 for v in data if v < 0),
+                "out_of_range": sum(1 for v in data if v > 100 or v < -1),
             })
         elif c.topic == "/mjslam/slam_step":
             s = json.loads(m.json)
@@ -92,4 +109,5 @@ print(json.dumps({
     "tf_gap_theta": gap_theta,
     "custom_types": sorted(types),
     "imu": imu,
+    "grids": grids,
 }))

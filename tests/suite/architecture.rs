@@ -86,7 +86,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     (
         "log",
         &[
-            "geometry", "msg", "truth", "estimate", "run", "scenario", "seam",
+            "geometry", "msg", "truth", "grid", "estimate", "run", "scenario", "seam",
         ],
     ),
     (

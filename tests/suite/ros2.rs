@@ -77,6 +77,28 @@ fn a_ros2_profile_run_is_read_by_rosbags_and_scored_by_evo() {
     // /tf: odom → base_link at every reading, map → odom at every SLAM step.
     assert_eq!(n("/tf"), m("/odometry") + m("/slam/step"));
     assert_eq!((n("/tf_static"), n("/ground_truth/map")), (1, 1));
+    // The occupancy grids as nav_msgs/msg/OccupancyGrid, decoded by rosbags: the same cells as
+    // the foxglove profile's foxglove.Grid of the same run.
+    assert_eq!((n("/map"), n("/truth/map")), (m("/map"), 1));
+    assert!(
+        n("/map") >= 6,
+        "30 s of grids every 5 s and at the end: {}",
+        n("/map")
+    );
+    let fox_grids = common::python("read_grids.py", &[&fox]);
+    for topic in ["/map", "/truth/map"] {
+        let (g, h) = (&r["grids"][topic], &fox_grids[topic]);
+        assert_eq!(g["frame_id"], "map", "{topic}");
+        assert_eq!(g["out_of_range"], 0, "{topic}");
+        assert!(
+            (g["resolution"].as_f64().unwrap() - 0.05).abs() < 1e-7,
+            "{topic}"
+        );
+        for key in ["cells", "occupied", "free", "unknown"] {
+            assert_eq!(g[key], h[key], "{topic} {key}");
+        }
+        assert_eq!(g["times"], h["times"], "{topic}");
+    }
     assert!(
         n("/slam/map") >= 60,
         "the map every 0.5 s: {}",

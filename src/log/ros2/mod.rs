@@ -14,6 +14,8 @@
 //! | `/slam/pose` | `geometry_msgs/msg/PoseWithCovarianceStamped` | the SLAM pose in `map` with its covariance at every encoder reading (the prediction; updated at each scan) |
 //! | `/slam/map` | `visualization_msgs/msg/MarkerArray` | the map on its schedule (`MapSchedule`): lines over their seen extent, marks as 95% ellipses |
 //! | `/ground_truth/map` | `visualization_msgs/msg/MarkerArray` | the true walls and poles, once (transient local) |
+//! | `/map` | `nav_msgs/msg/OccupancyGrid` | the occupancy grid the estimate implies, frame `map`, every 5 s of simulated time (less often for grids of over 250 000 cells) and at the end (transient local, as `map_server` and slam_toolbox publish it) |
+//! | `/truth/map` | `nav_msgs/msg/OccupancyGrid` | the world's true grid at the lidar's scan plane (100 occupied, 0 free), once (transient local) |
 //! | `/mjslam/run_start`, `/mjslam/observation_truth`, `/mjslam/marks`, `/mjslam/lines`, `/mjslam/slam_step`, `/mjslam/run_end` | `mjslam_msgs/msg/Record` | our own records, each as the JSON of the foxglove profile's channel (`/run/start` …) |
 //!
 //! The map frame is the simulator's world frame (the SLAM map starts at the true start pose).
@@ -56,6 +58,10 @@ pub const SLAM_POSE: &str = "/slam/pose";
 pub const SLAM_MAP: &str = "/slam/map";
 /// The true map (`visualization_msgs/msg/MarkerArray`).
 pub const GROUND_TRUTH_MAP: &str = "/ground_truth/map";
+/// The occupancy grid the estimate implies (`nav_msgs/msg/OccupancyGrid`).
+pub const MAP: &str = "/map";
+/// The world's true occupancy grid (`nav_msgs/msg/OccupancyGrid`).
+pub const TRUTH_MAP: &str = "/truth/map";
 /// mjslam's run start as JSON in a string message, for `replay` of the bag.
 pub const RUN_START: &str = "/mjslam/run_start";
 /// mjslam's observation truth as JSON in a string message.
@@ -175,7 +181,7 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
     fn of<T: Ros2Message>() -> (&'static str, &'static str) {
         (T::NAME, T::DEFINITION)
     }
-    let topics: [(&'static str, (&'static str, &'static str), bool); 15] = [
+    let topics: [(&'static str, (&'static str, &'static str), bool); 17] = [
         (SCAN, of::<msgs::LaserScan>(), false),
         (ODOM, of::<Odometry>(), false),
         (JOINT_STATES, of::<JointState>(), false),
@@ -185,6 +191,8 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
         (SLAM_POSE, of::<PoseWithCovarianceStamped>(), false),
         (SLAM_MAP, of::<MarkerArray>(), false),
         (GROUND_TRUTH_MAP, of::<MarkerArray>(), true),
+        (MAP, of::<OccupancyGrid>(), true),
+        (TRUTH_MAP, of::<OccupancyGrid>(), true),
         (RUN_START, of::<Record>(), true),
         (OBSERVATION_TRUTH, of::<Record>(), false),
         (MARKS, of::<Record>(), false),
@@ -203,6 +211,22 @@ fn add_channels(w: &mut McapWriter, channels: &mut BTreeMap<&'static str, u16>) 
         channels.insert(topic, ch);
     }
     Ok(())
+}
+
+/// An occupancy grid as `nav_msgs/OccupancyGrid`, frame `map`, stamped `ns` (its load time
+/// too).
+fn occupancy_grid(ns: u64, g: &crate::grid::OccupancyGrid) -> OccupancyGrid {
+    OccupancyGrid {
+        header: Header::new(ns, "map"),
+        info: MapMetaData {
+            map_load_time: Time::from_ns(ns),
+            resolution: g.resolution as f32,
+            width: g.width,
+            height: g.height,
+            origin: pose(&Pose2::new(g.origin[0], g.origin[1], 0.0)),
+        },
+        data: g.data.clone(),
+    }
 }
 
 /// A planar pose as a ROS pose.
@@ -281,6 +305,9 @@ impl Ros2Sink {
             markers.push(pole);
         }
         self.write(GROUND_TRUTH_MAP, 0, &MarkerArray { markers });
+        if let Some(t) = &start.true_grid {
+            self.write(TRUTH_MAP, 0, &occupancy_grid(0, &t.grid));
+        }
     }
 
     fn on_true_pose(&mut self, stamp_ns: u64, p: &Pose2) {
@@ -501,6 +528,9 @@ impl Sink for Ros2Sink {
             Event::Lines(l) => self.on_lines(l),
             Event::ObservationTruth(t) => self.on_observation_truth(t),
             Event::SlamStep(s) => self.on_slam_step(s),
+            Event::Grid { stamp_ns, grid } => {
+                self.write(MAP, *stamp_ns, &occupancy_grid(*stamp_ns, grid));
+            }
             _ => {}
         }
     }

@@ -53,6 +53,29 @@ message!(
     "visualization_msgs__MarkerArray.msg"
 );
 message!(Record, "mjslam_msgs/msg/Record", "mjslam_msgs__Record.msg");
+message!(
+    OccupancyGrid,
+    "nav_msgs/msg/OccupancyGrid",
+    "nav_msgs__OccupancyGrid.msg"
+);
+
+/// `nav_msgs/MapMetaData`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MapMetaData {
+    pub map_load_time: Time,
+    pub resolution: f32,
+    pub width: u32,
+    pub height: u32,
+    pub origin: Pose,
+}
+
+/// `nav_msgs/OccupancyGrid`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyGrid {
+    pub header: Header,
+    pub info: MapMetaData,
+    pub data: Vec<i8>,
+}
 
 /// `builtin_interfaces/Time` (and `Duration`, the same layout).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
