@@ -338,9 +338,21 @@ fn rrd_is_loaded_by_rerun_sdk_with_every_entity() {
         assert!(t >= 1 && t <= steps, "{e}: {t} of {steps}");
     }
     assert!(r["/world/perception/lines"]["times"].as_u64().unwrap() > steps / 2);
-    for e in ["/world/truth/walls", "/world/truth/marks", "/world"] {
+    for e in [
+        "/world/truth/walls",
+        "/world/truth/marks",
+        "/world",
+        "/world/truth/grid",
+    ] {
         assert_eq!(r[e]["static"], true, "{e}: {}", r[e]);
     }
+    // The estimate's occupancy grid every 5 s of the 20 s (and again at the end, at 20 s).
+    assert_eq!(
+        r["/world/slam/grid"]["times"].as_u64(),
+        Some(4),
+        "{}",
+        r["/world/slam/grid"]
+    );
 }
 
 /// Relative luminance (sRGB, 0–1) of an RGBA colour given as 0xRRGGBBAA.

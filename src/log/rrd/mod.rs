@@ -17,6 +17,8 @@
 //! | `world/truth/walls`, `world/truth/marks` | LineStrips2D, Points2D (static) | the true world |
 //! | `world/truth/walkers/NAME` | Points2D | each walker (a moving person or box) where it is, a disc of its footprint, at the lidar's rate |
 //! | `world/{truth,odometry,slam}/path/NN`, `…/path/block/NNNNN`, `…/path/tail` | LineStrips2D | the paths, every pose sample: pieces of [`PIECE_S`] simulated seconds on [`SLOTS`] entities taken in turn (NN), a row each second; every [`BLOCK_S`] seconds the block's samples in one row of an entity of its own (NNNNN counts blocks); the points since the last whole second in `tail`, a row every 0.1 s; each row carries its colour, width and draw order |
+//! | `world/truth/grid` | Transform3D + Image (static) | the world's true occupancy grid, under everything: true obstacles grey, the rest transparent; pixel (i, j) is cell (i, j), the transform placing it at the grid's origin with the cell size as scale |
+//! | `world/slam/grid` | Transform3D + Image | the occupancy grid the estimate implies, above the truth's and under the paths: occupied light blue, free dark, unknown transparent; every 5 s of simulated time (less often for grids of over 250 000 cells) and at the end |
 //! | `world/{truth,odometry,slam}/robot` | Points2D | where each thinks the robot is |
 //! | `world/slam/robot_ellipse` | LineStrips2D | the robot's 95% position ellipse |
 //! | `world/slam/map/marks`, `…/mark_ellipses` | Points2D, LineStrips2D | the mapped marks and their 95% ellipses (the map: every 0.5 s of sim time, less often beyond 100 features: `log::MapSchedule`) |
@@ -59,7 +61,9 @@ mod rerun {
         RecordingStreamResult, SerializedComponentBatch, SerializedComponentColumn, SpawnOptions,
         blueprint, external, log, sink, spawn,
     };
-    pub use re_sdk_types::archetypes::{LineStrips2D, Points2D, Scalars, SeriesLines, Transform3D};
+    pub use re_sdk_types::archetypes::{
+        Image, LineStrips2D, Points2D, Scalars, SeriesLines, Transform3D,
+    };
     pub use re_sdk_types::components::Radius;
     pub use re_sdk_types::datatypes::{Angle, RotationAxisAngle};
 }

@@ -497,7 +497,10 @@ impl RrdSink {
         self.sensor = start.sensor;
         match self.open(start) {
             Ok(rec) => {
-                let r = Self::log_world(&rec, &start.truth, self.has_imu);
+                let mut r = Self::log_world(&rec, &start.truth, self.has_imu);
+                if let (Ok(()), Some(t)) = (&r, &start.true_grid) {
+                    r = log_grid(&rec, "world/truth/grid", &t.grid, true, 0.1);
+                }
                 self.rec = Some(rec);
                 self.try_(r);
             }
@@ -507,6 +510,17 @@ impl RrdSink {
                 }
             }
         }
+    }
+
+    /// The estimate's grid at `stamp_ns`, logged as it comes (every few seconds: no batch).
+    fn on_grid(&mut self, stamp_ns: u64, grid: &crate::grid::OccupancyGrid) {
+        let Some(rec) = &self.rec else {
+            return;
+        };
+        rec.set_duration_secs(TIMELINE, stamp_ns as f64 * 1e-9);
+        rec.set_time_sequence(SCAN_TIMELINE, self.scans as i64);
+        let r = log_grid(rec, "world/slam/grid", grid, false, 0.2);
+        self.try_(r);
     }
 
     fn on_true_pose(&mut self, stamp_ns: u64, pose: &Pose2) {
@@ -632,6 +646,7 @@ impl Sink for RrdSink {
             Event::Marks(m) => self.on_marks(m),
             Event::Lines(l) => self.on_lines(l),
             Event::SlamStep(s) => self.on_slam_step(s),
+            Event::Grid { stamp_ns, grid } => self.on_grid(*stamp_ns, grid),
             _ => {}
         }
     }
@@ -664,5 +679,40 @@ impl Sink for RrdSink {
             Some(e) => Err(e),
             None => Ok(()),
         }
+    }
+}
+
+/// `grid` as an image at `entity` (static for the truth), pixel (i, j) cell (i, j), placed by a
+/// transform at the grid's origin scaled by its cell size, drawn at `order` (under the paths):
+/// the truth's obstacles grey; the estimate's occupied cells light blue and free ones dark;
+/// the rest transparent.
+fn log_grid(
+    rec: &rerun::RecordingStream,
+    entity: &str,
+    grid: &crate::grid::OccupancyGrid,
+    truth: bool,
+    order: f32,
+) -> rerun::RecordingStreamResult<()> {
+    use crate::grid::map::{Cell, classify};
+    let pixels: Vec<u8> = grid
+        .data
+        .iter()
+        .flat_map(|&v| match (classify(v), truth) {
+            (Cell::Occupied, true) => [150, 150, 150, 255],
+            (Cell::Occupied, false) => [110, 180, 255, 255],
+            (Cell::Free, false) => [45, 45, 55, 255],
+            _ => [0, 0, 0, 0],
+        })
+        .collect();
+    let transform = rerun::Transform3D::from_translation_scale(
+        [grid.origin[0] as f32, grid.origin[1] as f32, 0.0],
+        [grid.resolution as f32, grid.resolution as f32, 1.0],
+    );
+    let image = rerun::Image::from_rgba32(pixels, [grid.width, grid.height]).with_draw_order(order);
+    if truth {
+        rec.log_static(entity, &transform)?;
+        rec.log_static(entity, &image)
+    } else {
+        rec.log(entity, &[&transform as &dyn rerun::AsComponents, &image])
     }
 }
