@@ -499,7 +499,7 @@ impl RrdSink {
             Ok(rec) => {
                 let mut r = Self::log_world(&rec, &start.truth, self.has_imu);
                 if let (Ok(()), Some(t)) = (&r, &start.true_grid) {
-                    r = log_grid(&rec, "world/truth/grid", &t.grid, true, 0.1);
+                    r = log_grid(&rec, "world/truth/grid", &t.grid, None, 0.1);
                 }
                 self.rec = Some(rec);
                 self.try_(r);
@@ -517,9 +517,8 @@ impl RrdSink {
         let Some(rec) = &self.rec else {
             return;
         };
-        rec.set_duration_secs(TIMELINE, stamp_ns as f64 * 1e-9);
-        rec.set_time_sequence(SCAN_TIMELINE, self.scans as i64);
-        let r = log_grid(rec, "world/slam/grid", grid, false, 0.2);
+        let at = Some((stamp_ns as f64 * 1e-9, self.scans as i64));
+        let r = log_grid(rec, "world/slam/grid", grid, at, 0.2);
         self.try_(r);
     }
 
@@ -682,17 +681,19 @@ impl Sink for RrdSink {
     }
 }
 
-/// `grid` as an image at `entity` (static for the truth), pixel (i, j) cell (i, j), placed by a
-/// transform at the grid's origin scaled by its cell size, drawn at `order` (under the paths):
-/// the truth's obstacles grey; the estimate's occupied cells light blue and free ones dark;
-/// the rest transparent.
+/// `grid` as an image at `entity`, pixel (i, j) cell (i, j), placed by a transform at the
+/// grid's origin scaled by its cell size, drawn at `order` (under the paths): static without
+/// `at` (the truth: its obstacles grey), else one row at `at` (sim time s, scan) sent as its own
+/// chunk (as every row here: no chunk cut by the SDK's wall-clock batcher), the estimate's
+/// occupied cells light blue and free ones dark; the rest transparent.
 fn log_grid(
     rec: &rerun::RecordingStream,
     entity: &str,
     grid: &crate::grid::OccupancyGrid,
-    truth: bool,
+    at: Option<(f64, i64)>,
     order: f32,
 ) -> rerun::RecordingStreamResult<()> {
+    let truth = at.is_none();
     use crate::grid::map::{Cell, classify};
     let pixels: Vec<u8> = grid
         .data
@@ -709,10 +710,21 @@ fn log_grid(
         [grid.resolution as f32, grid.resolution as f32, 1.0],
     );
     let image = rerun::Image::from_rgba32(pixels, [grid.width, grid.height]).with_draw_order(order);
-    if truth {
-        rec.log_static(entity, &transform)?;
-        rec.log_static(entity, &image)
-    } else {
-        rec.log(entity, &[&transform as &dyn rerun::AsComponents, &image])
+    match at {
+        None => {
+            rec.log_static(entity, &transform)?;
+            rec.log_static(entity, &image)
+        }
+        Some((t, scan)) => {
+            let mut columns: Vec<_> = transform.columns_of_unit_batches()?.collect();
+            columns.extend(image.columns_of_unit_batches()?);
+            Chunk {
+                entity: entity.to_owned(),
+                times: vec![t],
+                scans: vec![scan],
+                columns,
+            }
+            .send(rec)
+        }
     }
 }
