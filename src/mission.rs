@@ -118,6 +118,17 @@ pub struct Mission {
     true_grid: Option<crate::grid::TrueGrid>,
 }
 
+/// The world's true grid at `[grid] resolution`, over the route (the grid every estimate is
+/// mapped into is scored against it).
+fn true_grid(scenario: &LoadedScenario, world: &World) -> Result<crate::grid::TrueGrid> {
+    let s = &scenario.scenario;
+    let mut route = s.route.waypoints.clone();
+    route.push([s.start[0], s.start[1]]);
+    world
+        .true_grid(s.grid.resolution, &route)
+        .map_err(|e| anyhow::anyhow!("{}: grid.resolution: {e}", scenario.path.display()))
+}
+
 /// A builder of a user's estimator from what the robot's software knows at the start.
 type MakeEstimator<'a> = Box<dyn FnOnce(&seam::Description) -> Box<dyn seam::Estimator> + 'a>;
 
@@ -199,15 +210,8 @@ impl Mission {
                     Ok((w.clone(), *m))
                 })
                 .collect::<Result<Vec<_>>>()?;
-        // The world's true grid, for the grid every estimate is mapped into.
         let true_grid = match s.slam {
-            Some(_) => {
-                let mut route = s.route.waypoints.clone();
-                route.push([s.start[0], s.start[1]]);
-                Some(world.true_grid(s.grid.resolution, &route).map_err(|e| {
-                    anyhow::anyhow!("{}: grid.resolution: {e}", scenario.path.display())
-                })?)
-            }
+            Some(_) => Some(true_grid(&scenario, &world)?),
             None => None,
         };
         let mut estimator = match (s.slam.as_ref(), custom) {

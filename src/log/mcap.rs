@@ -52,6 +52,9 @@ use crate::run::OdometryReading;
 use crate::run::{Event, Kind, RunEnd, RunStart, Sink};
 use crate::truth::{BeamTruth, ObservationTruth};
 
+mod messages;
+use messages::*;
+
 /// The run's start (JSON, `mjslam.RunStart`): the resolved scenario, the start pose, the lidar's mount, the true map, the encoders; first in every log.
 pub const RUN_START: &str = "/run/start";
 /// The simulator's true base pose (protobuf `foxglove.PoseInFrame`), at every physics step.
@@ -438,79 +441,6 @@ struct RunStartSchema {
     encoders: Vec<(String, u32)>,
     description: Option<crate::seam::Description>,
     true_grid: Option<serde_json::Value>,
-}
-
-/// An occupancy grid as Foxglove's `Grid`: one int8 field `occupancy` a cell (`nav_msgs`'s
-/// values), rows from the lowest y, its corner at the grid's origin in frame `world`.
-fn fg_grid(ns: u64, g: &crate::grid::OccupancyGrid) -> fg::Grid {
-    use fg::packed_element_field::NumericType;
-    fg::Grid {
-        timestamp: Some(timestamp(ns)),
-        frame_id: "world".into(),
-        pose: Some(fg_pose(&Pose2::new(g.origin[0], g.origin[1], 0.0))),
-        column_count: g.width,
-        cell_size: Some(fg::Vector2 {
-            x: g.resolution,
-            y: g.resolution,
-        }),
-        row_stride: g.width,
-        cell_stride: 1,
-        fields: vec![fg::PackedElementField {
-            name: "occupancy".into(),
-            offset: 0,
-            r#type: NumericType::Int8 as i32,
-        }],
-        data: g.data.iter().map(|&v| v as u8).collect::<Vec<u8>>().into(),
-    }
-}
-
-fn timestamp(ns: u64) -> fg::Timestamp {
-    fg::Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
-}
-
-fn fg_pose(p: &Pose2) -> fg::Pose {
-    let (s, c) = (0.5 * p.theta).sin_cos();
-    fg::Pose {
-        position: Some(fg::Vector3 {
-            x: p.x,
-            y: p.y,
-            z: 0.0,
-        }),
-        orientation: Some(fg::Quaternion {
-            x: 0.0,
-            y: 0.0,
-            z: s,
-            w: c,
-        }),
-    }
-}
-
-fn pose_in_frame(ns: u64, p: &Pose2) -> fg::PoseInFrame {
-    fg::PoseInFrame {
-        timestamp: Some(timestamp(ns)),
-        frame_id: "world".into(),
-        pose: Some(fg_pose(p)),
-    }
-}
-
-fn color(r: f64, g: f64, b: f64, a: f64) -> Option<fg::Color> {
-    Some(fg::Color { r, g, b, a })
-}
-
-fn line(points: &[(f64, f64)], rgba: (f64, f64, f64, f64), thickness: f64) -> fg::LinePrimitive {
-    fg::LinePrimitive {
-        r#type: fg::line_primitive::Type::LineStrip as i32,
-        pose: Some(fg_pose(&Pose2::default())),
-        thickness,
-        scale_invariant: false,
-        points: points
-            .iter()
-            .map(|&(x, y)| fg::Point3 { x, y, z: 0.02 })
-            .collect(),
-        color: color(rgba.0, rgba.1, rgba.2, rgba.3),
-        colors: Vec::new(),
-        indices: Vec::new(),
-    }
 }
 
 /// `/slam/step` between map records: the step without the map and the map's σ.
