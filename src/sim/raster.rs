@@ -210,8 +210,8 @@ impl World {
             .map(|v| (v / resolution - 1e-9).ceil().max(1.0));
         if size[0] * size[1] > MAX_CELLS as f64 {
             return Err(format!(
-                "the true map would have {} x {} cells of {resolution} m (at most {MAX_CELLS}: \
-                 a coarser [grid] resolution)",
+                "the true map would have {} x {} cells of {resolution} m, expected at most \
+                 {MAX_CELLS} (a coarser [grid] resolution)",
                 size[0], size[1]
             ));
         }

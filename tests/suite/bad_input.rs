@@ -134,6 +134,34 @@ fn hostile_numbers_are_one_line_errors_naming_the_key() {
             Some(("duration = 2.0", "duration = inf")),
             "duration",
         ),
+        ("[grid]\nresolution = 0.001".into(), None, "grid.resolution"),
+        ("[grid]\ntolerance = inf".into(), None, "grid.tolerance"),
+        (
+            "[grid]\nhit_probability = 0.4".into(),
+            None,
+            "grid.hit_probability",
+        ),
+        (
+            "[grid]\nmiss_probability = nan".into(),
+            None,
+            "grid.miss_probability",
+        ),
+        (
+            "[grid]\nclear_range = -1.0".into(),
+            None,
+            "grid.clear_range",
+        ),
+        (
+            "[expect]\ngrid_f1_min = 2.0".into(),
+            None,
+            "expect.grid_f1_min",
+        ),
+        // Valid, but the forest's true grid at 5 mm would hold 650 million cells.
+        (
+            format!("{slam}\n[grid]\nresolution = 0.005"),
+            Some(("two_rows.xml", "forest.xml")),
+            "grid.resolution",
+        ),
     ] {
         let path = scenario(dir.path(), &extra, |t| match edit {
             Some((from, to)) => t.replace(from, to),
