@@ -35,9 +35,7 @@ impl Labeller {
         // A walker's geoms are labelled `dynamic:<name>`.
         let geom_names = (0..world.model().geom_type().len())
             .map(|g| {
-                let name = world
-                    .geom_name(g)
-                    .map_or_else(|| format!("geom_{g}"), str::to_owned);
+                let name = world.geom_label(g);
                 if world.moving_geom(g).is_some() {
                     format!("{DYNAMIC}{name}")
                 } else {

@@ -190,8 +190,7 @@ impl World {
                 Some(Some(c)) => cuts.push(c),
                 Some(None) => {} // the plane misses it
                 None => left_out.push(
-                    self.geom_name(g)
-                        .map_or_else(|| format!("geom_{g}"), str::to_owned),
+                    self.geom_label(g),
                 ),
             }
         }

@@ -484,6 +484,12 @@ impl World {
         (self.data.geom_xpos(), self.data.geom_xmat())
     }
 
+    /// A geom's name, or `geom_ID` for an unnamed one (how summaries and labels name it).
+    pub fn geom_label(&self, id: usize) -> String {
+        self.geom_name(id)
+            .map_or_else(|| format!("geom_{id}"), str::to_owned)
+    }
+
     /// Name of a geom, if it has one.
     pub fn geom_name(&self, id: usize) -> Option<&str> {
         self.model().id_to_name(MjtObjBase::mjOBJ_GEOM, id)
@@ -571,9 +577,7 @@ impl World {
                     && self.moving_geom(g).is_none()
             })
             .map(|g| {
-                let name = self
-                    .geom_name(g)
-                    .map_or_else(|| format!("geom_{g}"), str::to_owned);
+                let name = self.geom_label(g);
                 (name, self.geom_position(g))
             })
             .collect()
@@ -603,9 +607,7 @@ impl World {
             // Local x and y axes in the world (columns of the row-major rotation).
             let ax = [m[0], m[3]];
             let ay = [m[1], m[4]];
-            let name = self
-                .geom_name(g)
-                .map_or_else(|| format!("geom_{g}"), str::to_owned);
+            let name = self.geom_label(g);
             for (axis, other, half, half_other, tag) in [
                 (ax, ay, size[0], size[1], "x"),
                 (ay, ax, size[1], size[0], "y"),
