@@ -380,8 +380,8 @@ impl Mission {
             }
             self.world.step();
         }
-        if let Some(h) = &self.estimator {
-            h.final_grid(sink);
+        if let Some(h) = &mut self.estimator {
+            h.end(sink).map_err(|e| anyhow::anyhow!("{e}"))?;
         }
         let final_truth = self.world.truth();
         motion.distance += final_truth.pose.distance(&motion.last.pose);

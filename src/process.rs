@@ -23,8 +23,9 @@ use nalgebra::Matrix3;
 
 use crate::estimate::{Association, FeatureEstimate};
 use crate::geometry::{FeatureKind, Pose2};
+use crate::grid::OccupancyGrid;
 use crate::msg::{LaserScan, LineScan, OdometryDelta, PointScan};
-use crate::protocol::{self, Decision, Estimate, FromEstimator, Provides, ToEstimator};
+use crate::protocol::{self, Decision, Estimate, Final, FromEstimator, Provides, ToEstimator};
 use crate::seam::{self, Description, ScanReport};
 
 /// How long the child may take to answer `start` (an interpreter importing its libraries).
@@ -71,8 +72,12 @@ pub struct Process {
     pose: Pose2,
     p: Matrix3<f64>,
     map: Vec<FeatureEstimate>,
+    /// Its last grid (hello's `provides.grid`).
+    grid: Option<OccupancyGrid>,
     /// Scans answered so far.
     scans: u64,
+    /// Whether `end` was sent.
+    ended: bool,
     failure: Option<String>,
 }
 
@@ -154,7 +159,9 @@ impl Process {
             pose: description.start,
             p: Matrix3::zeros(),
             map: Vec::new(),
+            grid: None,
             scans: 0,
+            ended: false,
             failure: None,
         };
         process.send(&ToEstimator::Start {
@@ -190,9 +197,10 @@ impl Process {
                     process.imu = imu;
                 }
             }
-            Some(FromEstimator::Estimate(_)) => {
-                process.fail("the start", "expected a `hello` message, found `estimate`")
-            }
+            Some(m @ (FromEstimator::Estimate(_) | FromEstimator::Final(_))) => process.fail(
+                "the start",
+                &format!("expected a `hello` message, found `{}`", m.name()),
+            ),
             None => {}
         }
         match process.failure.take() {
@@ -324,6 +332,9 @@ impl Process {
         if let Some(map) = &e.map {
             self.map = map.iter().map(protocol::Feature::estimate).collect();
         }
+        if e.grid.is_some() {
+            self.grid = e.grid;
+        }
         e.decisions
             .unwrap_or_default()
             .into_iter()
@@ -368,6 +379,9 @@ fn check(e: &Estimate, provides: Provides, marks: usize, lines: usize) -> Result
     if let Some(c) = &e.covariance {
         covariance("estimate.covariance", 3, c.as_flattened())?;
     }
+    if let Some(g) = &e.grid {
+        g.check().map_err(|e| format!("estimate.grid: {e}"))?;
+    }
     for (i, f) in e.map.iter().flatten().enumerate() {
         let what = format!("estimate.map[{i}]");
         finite(&what, &[f.mean[0], f.mean[1]])?;
@@ -400,6 +414,37 @@ fn check(e: &Estimate, provides: Provides, marks: usize, lines: usize) -> Result
         if let crate::msg::Outcome::Updated { nis, .. } = d.outcome {
             finite(&format!("estimate.decisions[{i}].nis"), &[nis])?;
         }
+    }
+    Ok(())
+}
+
+/// What a final answer must hold: a trajectory of at most [`protocol::MAX_TRAJECTORY`] finite
+/// poses in time order; a grid that passes its check.
+fn check_final(f: &Final) -> Result<(), String> {
+    if f.trajectory.len() > protocol::MAX_TRAJECTORY {
+        return Err(format!(
+            "final.trajectory: {} poses, expected at most {}",
+            f.trajectory.len(),
+            protocol::MAX_TRAJECTORY
+        ));
+    }
+    for (i, w) in f.trajectory.iter().enumerate() {
+        let p = w.pose;
+        if ![p.x, p.y, p.theta].iter().all(|v| v.is_finite()) {
+            return Err(format!(
+                "final.trajectory[{i}].pose: a number that is not finite"
+            ));
+        }
+        if i > 0 && w.stamp_ns < f.trajectory[i - 1].stamp_ns {
+            return Err(format!(
+                "final.trajectory[{i}].stamp_ns: {} is before the pose before it ({}); expected time order",
+                w.stamp_ns,
+                f.trajectory[i - 1].stamp_ns
+            ));
+        }
+    }
+    if let Some(g) = &f.grid {
+        g.check().map_err(|e| format!("final.grid: {e}"))?;
     }
     Ok(())
 }
@@ -482,8 +527,11 @@ impl seam::Estimator for Process {
                 );
                 self.take(e, &place, m, l)
             }
-            Some(FromEstimator::Hello { .. }) => {
-                self.fail(&place, "expected an `estimate` message, found `hello`");
+            Some(m @ (FromEstimator::Hello { .. } | FromEstimator::Final(_))) => {
+                self.fail(
+                    &place,
+                    &format!("expected an `estimate` message, found `{}`", m.name()),
+                );
                 Vec::new()
             }
             None => Vec::new(),
@@ -509,6 +557,64 @@ impl seam::Estimator for Process {
         self.map.clone()
     }
 
+    fn grid(&self) -> Option<&OccupancyGrid> {
+        self.grid.as_ref()
+    }
+
+    fn smoother(&self) -> bool {
+        self.provides.trajectory
+    }
+
+    /// `end`; a smoother's `final` answer awaited (within the step timeout) and checked.
+    fn end(&mut self) -> Option<Vec<(u64, Pose2)>> {
+        if self.ended || self.failure.is_some() {
+            return None;
+        }
+        self.send(&ToEstimator::End);
+        self.ended = true;
+        if self.provides.grid && self.grid.is_none() && !self.provides.trajectory {
+            self.fail(
+                "the end",
+                "estimate.grid: none sent, and hello said it provides one",
+            );
+        }
+        if !self.provides.trajectory {
+            if let Some(w) = &mut self.stdin {
+                let _ = w.flush();
+            }
+            return None;
+        }
+        let f = match self.receive("the end", self.timeout)? {
+            FromEstimator::Final(f) => f,
+            m => {
+                self.fail(
+                    "the end",
+                    &format!("expected a `final` message, found `{}`", m.name()),
+                );
+                return None;
+            }
+        };
+        if let Err(problem) = check_final(&f) {
+            self.fail("the end", &problem);
+            return None;
+        }
+        if f.grid.is_some() {
+            self.grid = f.grid;
+        }
+        if self.provides.grid && self.grid.is_none() {
+            self.fail(
+                "the end",
+                "final.grid: none sent, and hello said it provides one",
+            );
+        }
+        Some(
+            f.trajectory
+                .into_iter()
+                .map(|p| (p.stamp_ns, p.pose))
+                .collect(),
+        )
+    }
+
     fn failure(&self) -> Option<String> {
         self.failure.clone()
     }
@@ -521,7 +627,7 @@ impl seam::Estimator for Process {
 impl Drop for Process {
     /// `end`, then a moment to exit, then kill; always reaped.
     fn drop(&mut self) {
-        if self.failure.is_none() {
+        if self.failure.is_none() && !self.ended {
             self.send(&ToEstimator::End);
         }
         if let Some(mut w) = self.stdin.take() {

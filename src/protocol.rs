@@ -13,7 +13,9 @@
 //!    pose's covariance, its map, a decision per observation). The testbed waits for it (a
 //!    per-step timeout) before the run goes on, so a deterministic estimator gives the same
 //!    logs every time.
-//! 4. `end`: the run is over; the estimator exits.
+//! 4. `end`: the run is over; the estimator exits. A smoother (`provides.trajectory`) first
+//!    answers `final`: its final trajectory (and its grid, if it sends one), from which the
+//!    testbed maps the run's raw scans again.
 //!
 //! Between two estimates the testbed carries the last estimated pose (and covariance) forward
 //! with the odometry increments since, for steering and for the logged path; the estimate of
@@ -26,6 +28,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::estimate::FeatureEstimate;
 use crate::geometry::{FeatureKind, Pose2};
+use crate::grid::OccupancyGrid;
 use crate::msg::{LaserScan, LineScan, OdometryDelta, Outcome, PointScan};
 use crate::seam::Description;
 
@@ -98,7 +101,45 @@ pub enum FromEstimator {
     },
     /// The answer to `scan`.
     Estimate(Estimate),
+    /// The answer to `end`, from an estimator whose hello says it provides a `trajectory`.
+    Final(Final),
 }
+
+impl FromEstimator {
+    /// The message's `type`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Hello { .. } => "hello",
+            Self::Estimate(_) => "estimate",
+            Self::Final(_) => "final",
+        }
+    }
+}
+
+/// A smoother's last word: its final trajectory (and its grid).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Final {
+    /// The final estimate of the poses, in time order (at most [`MAX_TRAJECTORY`]): each
+    /// raw scan is mapped again from the pose at its step (interpolated between two poses).
+    pub trajectory: Vec<StampedPose>,
+    /// Its final grid, as in an estimate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid: Option<OccupancyGrid>,
+}
+
+/// A pose at a time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StampedPose {
+    /// The time, ns.
+    pub stamp_ns: u64,
+    /// The pose in the map frame (m, rad).
+    pub pose: Pose2,
+}
+
+/// The most poses a final trajectory may hold (a day at 100 Hz).
+pub const MAX_TRAJECTORY: usize = 10_000_000;
 
 /// Which outputs an estimator's estimates hold (what it leaves out, the reports leave out).
 #[derive(
@@ -115,6 +156,13 @@ pub struct Provides {
     /// A decision per observation (without them there are no association scores).
     #[serde(default)]
     pub decisions: bool,
+    /// Its own occupancy grid, in some estimates (at least one before the end): the testbed
+    /// scores the last one sent and maps nothing itself.
+    #[serde(default)]
+    pub grid: bool,
+    /// A final trajectory, in a `final` answer to `end` (a smoother's).
+    #[serde(default)]
+    pub trajectory: bool,
 }
 
 /// An estimate after a scan.
@@ -133,6 +181,11 @@ pub struct Estimate {
     /// then lines.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub decisions: Option<Vec<Decision>>,
+    /// Its occupancy grid now, in `nav_msgs/OccupancyGrid`'s terms (resolution, origin,
+    /// width, height, cells −1 or 0–100; at most 25 000 000 cells), when it builds one: sent as
+    /// often as it likes (it stands until the next).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid: Option<OccupancyGrid>,
 }
 
 /// One feature of an estimator's map.

@@ -4,9 +4,10 @@
 //! covariance, and each scan's observations as the testbed's perception gives them (marks and
 //! lines with their covariances; ids only where the scenario grants known correspondence). It
 //! gives back its pose (with its covariance if it has one), its map, and for each observation
-//! the decision it took. No ground truth crosses the seam: nothing in this module's types
+//! the decision it took; if it builds one, its occupancy grid; if it smooths, its final
+//! trajectory at the end. No ground truth crosses the seam: nothing in this module's types
 //! holds the simulator's truth (`tests/suite/architecture.rs` checks that this module uses only
-//! `geometry`, `msg` and `estimate`). The testbed (`crate::harness::Harness`) scores the
+//! `geometry`, `msg`, `grid` and `estimate`). The testbed (`crate::harness::Harness`) scores the
 //! outputs against the truth, measures the step time, and hands everything to the run's sinks.
 //!
 //! An estimator that needs the truth to work (the EKF's "ideal" linearization, a reference,
@@ -17,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::estimate::{Association, FeatureEstimate};
 use crate::geometry::{FeatureKind, Pose2};
+use crate::grid::OccupancyGrid;
 use crate::msg::{Imu, LaserScan, LineScan, OdometryDelta, PointScan};
 
 /// What an estimator is told before the first message: the robot and its sensors as the
@@ -179,6 +181,29 @@ pub trait Estimator {
 
     /// The current map: every feature with its uid, kind, mean and covariance.
     fn map(&self) -> Vec<FeatureEstimate>;
+
+    /// The estimator's own occupancy grid, when it builds one (in `nav_msgs/OccupancyGrid`'s
+    /// terms, checked by the testbed like every message: [`OccupancyGrid::check`]). The testbed
+    /// asks after every scan's step and at the end; once it has one, it maps nothing itself and
+    /// scores the estimator's grid. None (the default): the testbed maps the raw scans from the
+    /// estimator's poses ([`crate::grid`]).
+    fn grid(&self) -> Option<&OccupancyGrid> {
+        None
+    }
+
+    /// Whether [`Self::end`] gives a final trajectory (a smoother's): the testbed then keeps
+    /// the run's raw scans, to map them again from it. Asked once, before the first message.
+    fn smoother(&self) -> bool {
+        false
+    }
+
+    /// The run is over (called once, after the last message): a smoother's final trajectory,
+    /// `(stamp ns, pose)` in time order, from which the testbed maps every raw scan again
+    /// (each from the trajectory's pose at the scan's step, interpolated between its poses).
+    /// None (the default): the poses estimated at each step stand.
+    fn end(&mut self) -> Option<Vec<(u64, Pose2)>> {
+        None
+    }
 
     /// Why the estimator can go on no longer, once it cannot (a process estimator that died,
     /// hung or answered nonsense): one line naming the estimator, the step and the field. The

@@ -14,7 +14,9 @@ not know: each observation is moved to the robot frame first (the point, exactly
 covariance through the transform's Jacobian, to first order). After each scan iSAM2 updates;
 the estimate reported is the newest pose (the smoother's estimate now, given everything so
 far), its covariance iSAM2's marginal (GTSAM's Pose2 tangent is in the body frame: rotated into
-the world's x, y), and the map with each mark's marginal. No decisions: with ids the
+the world's x, y), and the map with each mark's marginal. At the end, the smoothed poses of
+every scan are its final trajectory (`provides.trajectory`): the testbed maps the raw scans
+again from them, so its occupancy grid is the smoother's, not the filter-like newest poses'. No decisions: with ids the
 association is the testbed's to score, and iSAM2 has no per-observation innovation test.
 """
 
@@ -37,7 +39,7 @@ FLOOR = 1e-12
 class Isam2Marks(Estimator):
     name = "isam2_marks.py"
     version = "1"
-    provides = {"covariance": True, "map": True, "decisions": False}
+    provides = {"covariance": True, "map": True, "decisions": False, "trajectory": True}
 
     def start(self, description):
         if not description["known_correspondence"]:
@@ -54,6 +56,7 @@ class Isam2Marks(Estimator):
         self.graph.add(gtsam.PriorFactorPose2(X(0), start, prior))
         self.values.insert(X(0), start)
         self.k = 0
+        self.stamps = [0]                         # the stamp of each pose X(k)
         self.pose = (s["x"], s["y"], s["theta"])  # the newest pose's estimate
         self.delta = (0.0, 0.0, 0.0)              # odometry since it, compounded
         self.q = np.zeros((3, 3))
@@ -84,6 +87,7 @@ class Isam2Marks(Estimator):
             d = gtsam.Pose2(*self.delta)
             self.graph.add(gtsam.BetweenFactorPose2(X(self.k), X(self.k + 1), d, noise))
             self.k += 1
+            self.stamps.append(stamp_ns)
             here = compose(self.pose, self.delta)
             self.values.insert(X(self.k), gtsam.Pose2(*here))
             self.delta, self.q, self.moved = (0.0, 0.0, 0.0), np.zeros((3, 3)), False
@@ -137,6 +141,12 @@ class Isam2Marks(Estimator):
             features.append({"id": j, "kind": "point", "mean": [float(mean[0]), float(mean[1])],
                              "covariance": (0.5 * (mc + mc.T)).tolist(), "label": key})
         return {"pose": pose(*self.pose), "covariance": cov.tolist(), "map": features}
+
+    def end(self):
+        estimate = self.isam.calculateEstimate()
+        poses = [estimate.atPose2(X(k)) for k in range(self.k + 1)]
+        return {"trajectory": [{"stamp_ns": t, "pose": pose(p.x(), p.y(), p.theta())}
+                               for t, p in zip(self.stamps, poses)]}
 
 
 if __name__ == "__main__":

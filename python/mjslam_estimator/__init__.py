@@ -11,8 +11,10 @@ one JSON object per line:
   ``laser`` (a raw scan, if wanted) and ``imu`` (an IMU reading, if wanted and the robot has
   an IMU): no answer;
 - ``scan`` (the scan's marks and lines as the testbed's perception gives them) -> ``estimate``
-  (the pose, and whatever it provides of covariance, map, decisions);
-- ``end``: the loop returns.
+  (the pose, and whatever it provides of covariance, map, decisions, and its occupancy grid
+  when it builds one: see :func:`grid`);
+- ``end`` -> a smoother (``provides["trajectory"]``) answers ``final`` (its final trajectory,
+  from :meth:`Estimator.end`); then the loop returns.
 
 Subclass :class:`Estimator`, override what you need, and call :func:`run` with an instance.
 Angles are radians, lengths metres, times integer nanoseconds; poses are ``{"x", "y",
@@ -32,6 +34,7 @@ __all__ = [
     "compose",
     "wrap",
     "pose",
+    "grid",
     "updated",
     "new",
     "dropped",
@@ -46,8 +49,9 @@ class Estimator:
     """An estimator: override :meth:`scan` (required) and the others as needed.
 
     Class attributes say what the ``hello`` answer says: ``name``, ``version``, ``provides``
-    (a dict of ``covariance``, ``map``, ``decisions`` booleans: what the estimates hold) and
-    ``laser`` (whether raw scans are wanted), ``imu`` (whether IMU readings are wanted).
+    (a dict of ``covariance``, ``map``, ``decisions``, ``grid``, ``trajectory`` booleans: what
+    the estimates hold, and whether :meth:`end` gives a final trajectory) and ``laser``
+    (whether raw scans are wanted), ``imu`` (whether IMU readings are wanted).
     """
 
     name = "python estimator"
@@ -77,6 +81,12 @@ class Estimator:
         ``mean``, ``covariance``, optional ``label``) and ``decisions`` (one per observation,
         see :func:`updated`, :func:`new`, :func:`dropped`)."""
         raise NotImplementedError("an estimator answers each scan with an estimate")
+
+    def end(self):
+        """The run is over. A smoother (``provides["trajectory"]``) returns its last word: a
+        dict with ``trajectory``, a time-ordered list of ``{"stamp_ns", "pose"}`` (the testbed
+        maps every raw scan again from the pose at its step), and optionally ``grid``."""
+        return None
 
 
 def _write(out, message):
@@ -128,6 +138,12 @@ def run(estimator, stdin=None, stdout=None):
             _write(stdout, estimate)
             scans += 1
         elif kind == "end":
+            if estimator.provides.get("trajectory"):
+                final = dict(estimator.end() or {"trajectory": []})
+                final["type"] = "final"
+                _write(stdout, final)
+            else:
+                estimator.end()
             break
         else:
             raise ProtocolError("unknown message type %r" % (kind,))
@@ -151,6 +167,18 @@ def compose(a, b):
 def pose(x, y, theta):
     """A pose as the protocol writes it."""
     return {"x": float(x), "y": float(y), "theta": float(theta)}
+
+
+def grid(resolution, origin, width, height, data):
+    """An occupancy grid as the protocol writes it (``nav_msgs/OccupancyGrid``'s terms): cells
+    of side ``resolution`` m, cell (0, 0)'s lower-left corner at ``origin`` (x, y) in the map
+    frame, ``data`` the ``width * height`` cells row by row from the lowest y, each -1
+    (unknown) or 0-100 (the probability, percent, that it is occupied)."""
+    data = [int(v) for v in data]
+    if len(data) != width * height:
+        raise ValueError("grid: %d cells for %d x %d" % (len(data), width, height))
+    return {"resolution": float(resolution), "origin": [float(origin[0]), float(origin[1])],
+            "width": int(width), "height": int(height), "data": data}
 
 
 def updated(kind, index, feature, nis):

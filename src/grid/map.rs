@@ -59,6 +59,10 @@ pub struct TrueGrid {
     pub left_out: Vec<String>,
 }
 
+/// The YAML's `free_thresh`: the unknown grey (205) at exactly `(255 − 205)/255` = 0.19608
+/// is not below it, so it loads as unknown; the free white (254, 0.0039) loads as free.
+pub const LOAD_FREE_THRESHOLD: f64 = 0.196;
+
 /// What a cell is, by `map_server`'s thresholds ([`OCCUPIED_THRESHOLD`], [`FREE_THRESHOLD`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Cell {
@@ -212,7 +216,12 @@ impl OccupancyGrid {
     }
 
     /// The YAML `map_server` (Nav2) loads beside the PGM named `image`: every key of its map
-    /// format (image, mode, resolution, origin, negate, occupied_thresh, free_thresh).
+    /// format (image, mode, resolution, origin, negate, occupied_thresh, free_thresh). The
+    /// thresholds are the loader's, for the trinary image: a pixel `p` reads as occupied when
+    /// `(255 − p)/255 > occupied_thresh`, free when below `free_thresh`, unknown between.
+    /// `free_thresh` is [`LOAD_FREE_THRESHOLD`] (ROS 1 `map_saver`'s), not Nav2's default 0.25:
+    /// at 0.25 the unknown grey (205, 0.196) reads as free, and a planner plans through
+    /// unexplored space (slam_toolbox#587).
     pub fn yaml(&self, image: &str) -> String {
         format!(
             "image: {image}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\n\
@@ -223,7 +232,7 @@ impl OccupancyGrid {
             (self.origin[0] * 1e9).round() / 1e9,
             (self.origin[1] * 1e9).round() / 1e9,
             f64::from(OCCUPIED_THRESHOLD) / 100.0,
-            f64::from(FREE_THRESHOLD) / 100.0,
+            LOAD_FREE_THRESHOLD,
         )
     }
 
@@ -283,7 +292,7 @@ mod tests {
         let yaml = grid().yaml("m.pgm");
         assert!(yaml.contains("origin: [-1, 2, 0.0]\n"), "{yaml}");
         assert!(
-            yaml.contains("occupied_thresh: 0.65\nfree_thresh: 0.25\n"),
+            yaml.contains("occupied_thresh: 0.65\nfree_thresh: 0.196\n"),
             "{yaml}"
         );
     }

@@ -113,7 +113,8 @@ impl Harness {
     /// grid (none in a run without truth); `mount` is the lidar as the robot believes it is
     /// mounted. Call it before the first reading.
     pub fn map_grid(&mut self, s: &scenario::Scenario, truth: Option<TrueGrid>, mount: Pose2) {
-        self.grid = Some(GridMapping::new(s, truth, mount, self.last_truth));
+        let smoother = self.est.smoother();
+        self.grid = Some(GridMapping::new(s, truth, mount, self.last_truth, smoother));
     }
 
     /// A run that knows no truth (a ROS 2 bag, a dataset): the odometry stands in for it
@@ -303,10 +304,13 @@ impl Harness {
         };
         let (step, started) = self.step(truth.stamp_ns, marks.as_deref(), lines.as_deref());
         self.failed()?;
-        let grid = self
-            .grid
-            .as_mut()
-            .and_then(|g| g.step(step.stamp_ns, step.pose));
+        let own = self.est.grid();
+        let grid = match &mut self.grid {
+            Some(g) => g
+                .step(step.stamp_ns, step.pose, own)
+                .map_err(|e| self.grid_refused(step.stamp_ns, &e))?,
+            None => None,
+        };
         for (uid, index) in started {
             let t = truth.marks.get(index).cloned().flatten();
             self.rec.associations.created.entry(uid).or_insert(t);
@@ -409,15 +413,35 @@ impl Harness {
             .collect()
     }
 
-    /// The grid the estimate implies at the end of the run, to `sink` ([`Event::Grid`]), when
-    /// the run maps one: every route calls it before [`Self::finish`].
-    pub fn final_grid(&self, sink: &mut dyn Sink) {
-        if let Some((stamp_ns, grid)) = self.grid.as_ref().and_then(|g| g.last()) {
-            sink.event(&Event::Grid {
+    /// The estimator's grid refused (its own, by [`crate::grid::OccupancyGrid::check`]).
+    fn grid_refused(&self, stamp_ns: u64, e: &crate::grid::GridError) -> FeedError {
+        FeedError::Estimator(format!(
+            "estimator `{}`: its grid at t = {:.3} s: {e}",
+            self.rec.estimator,
+            stamp_ns as f64 * 1e-9
+        ))
+    }
+
+    /// The run is over: the estimator's last word ([`seam::Estimator::end`]: a smoother's
+    /// final trajectory), and the grid the run ends with to `sink` ([`Event::Grid`]), when it
+    /// maps one (the estimator's own, or the scans mapped from its final trajectory or along
+    /// the run). Every route calls it once, before [`Self::finish`].
+    pub fn end(&mut self, sink: &mut dyn Sink) -> Result<(), FeedError> {
+        let trajectory = self.est.end();
+        self.failed()?;
+        let Some(g) = &mut self.grid else {
+            return Ok(());
+        };
+        let last_ns = g.last_ns();
+        match g.end(self.est.grid(), trajectory) {
+            Ok(Some((stamp_ns, grid))) => sink.event(&Event::Grid {
                 stamp_ns,
                 grid: Box::new(grid),
-            });
+            }),
+            Ok(None) => {}
+            Err(e) => return Err(self.grid_refused(last_ns, &e)),
         }
+        Ok(())
     }
 
     /// Ends the run: the record of every path, step and score.

@@ -151,11 +151,11 @@ pub fn replay(
         deskewed,
         ..
     } = stage;
-    let Some(est) = est else {
+    let Some(mut est) = est else {
         anyhow::bail!("{}: no odometry on {}", path.display(), topics.odometry);
     };
     let seconds = started.elapsed().as_secs_f64();
-    est.final_grid(sink);
+    est.end(sink).map_err(|e| anyhow::anyhow!("{e}"))?;
     sink.finish(None)?;
     let record = est.finish();
     Ok(BagRun {

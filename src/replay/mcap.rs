@@ -492,7 +492,8 @@ fn replay_records<R: std::io::Read>(
             topics::RUN_START
         );
     };
-    est.final_grid(sink);
+    let mut est = est;
+    est.end(sink).map_err(|e| anyhow::anyhow!("{e}"))?;
     sink.finish(Some(&end))?;
     Ok(Replay {
         notes,

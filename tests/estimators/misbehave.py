@@ -17,7 +17,9 @@ with open(pidfile, "w") as f:
 
 class Misbehaving(Estimator):
     name = "misbehaving"
-    provides = {"covariance": True, "map": False, "decisions": True}
+    provides = {"covariance": True, "map": False, "decisions": True,
+                "grid": mode in ("no-grid", "bad-grid", "huge-grid"),
+                "trajectory": mode == "final-out-of-order"}
 
     def start(self, description):
         self.start_pose = description["start"]
@@ -56,8 +58,16 @@ class Misbehaving(Estimator):
             ok["decisions"] = [{"kind": "point", "index": 99, "decision": "dropped"}]
         if mode == "no-covariance":
             del ok["covariance"]
+        if mode == "bad-grid":
+            ok["grid"] = {"resolution": 0.05, "origin": [0, 0], "width": 2, "height": 2, "data": [0, 0, 100]}
+        if mode == "huge-grid":
+            ok["grid"] = {"resolution": 0.05, "origin": [0, 0], "width": 100000, "height": 100000, "data": []}
         sys.stderr.write("answering scan %d\n" % stamp_ns)
         return ok
+
+    def end(self):
+        p = self.start_pose
+        return {"trajectory": [{"stamp_ns": 2, "pose": p}, {"stamp_ns": 1, "pose": p}]}
 
 
 run(Misbehaving())

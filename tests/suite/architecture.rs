@@ -39,12 +39,12 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("perception", &["geometry", "msg", "scenario"]),
     ("slam", &["geometry", "msg", "noise"]),
     // The estimator seam: what crosses it holds no truth (see the test below).
-    ("seam", &["geometry", "msg", "estimate"]),
+    ("seam", &["geometry", "msg", "grid", "estimate"]),
     // The seam over a pipe: its messages, and the child process behind the seam.
-    ("protocol", &["geometry", "msg", "estimate", "seam"]),
+    ("protocol", &["geometry", "msg", "grid", "estimate", "seam"]),
     (
         "process",
-        &["geometry", "msg", "estimate", "seam", "protocol"],
+        &["geometry", "msg", "grid", "estimate", "seam", "protocol"],
     ),
     // The harness: the bench an estimator sits on (builds, feeds, scores and times it).
     (

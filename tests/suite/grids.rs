@@ -279,6 +279,25 @@ fn a_runs_grid_files_are_what_nav2s_map_server_loads_and_its_log_carries_the_sam
         let pixels = header[4];
         assert_eq!(pixels.len(), size[0] * size[1]);
         assert!(pixels.iter().all(|p| [0, 205, 254].contains(p)));
+        // Read as map_server reads it (trinary: occ = (255 - p)/255 against the YAML's
+        // thresholds), each pixel is what was written: grey unknown (not free, as it is at
+        // Nav2's default free_thresh 0.25), white free, black occupied.
+        let thresh = |key: &str| -> f64 {
+            let line = yaml.lines().find(|l| l.starts_with(key)).unwrap();
+            line[key.len() + 2..].trim().parse().unwrap()
+        };
+        let (occupied, free) = (thresh("occupied_thresh"), thresh("free_thresh"));
+        let load = |p: u8| {
+            let occ = (255.0 - f64::from(p)) / 255.0;
+            if occ > occupied {
+                100
+            } else if occ < free {
+                0
+            } else {
+                -1
+            }
+        };
+        assert_eq!((load(0), load(254), load(205)), (100, 0, -1), "{yaml}");
         // loop's outer wall is mapped: black pixels are there, and most of the map is free.
         let black = pixels.iter().filter(|&&p| p == 0).count();
         let white = pixels.iter().filter(|&&p| p == 254).count();
@@ -286,5 +305,95 @@ fn a_runs_grid_files_are_what_nav2s_map_server_loads_and_its_log_carries_the_sam
             black > 500 && white > 10 * black,
             "{stem}: {black} black, {white} white"
         );
+    }
+}
+
+/// `office` for 120 s steered by the truth (so that every estimator drives the same path and
+/// sees the same scans), run with `estimator` (`--estimator X` or `--estimator-cmd X`) into
+/// `out`; its metrics.json.
+fn office_steered_by_the_truth(out: &std::path::Path, estimator: [&str; 2]) -> serde_json::Value {
+    let repo = common::repo();
+    let text = std::fs::read_to_string(repo.join("scenarios/office.toml"))
+        .unwrap()
+        .replace("\"../models", &format!("\"{}/models", repo.display()))
+        .replace("steer_by = \"slam\"", "steer_by = \"ground_truth\"");
+    let scenario = out.with_extension("toml");
+    std::fs::write(&scenario, text).unwrap();
+    let o = common::mjslam()
+        .arg("run")
+        .arg(&scenario)
+        .args(["--duration", "120", "--out"])
+        .arg(out)
+        .arg("--tum")
+        .arg(out)
+        .args(estimator)
+        .current_dir(&repo)
+        .output()
+        .unwrap();
+    common::assert_ok(&o);
+    serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap()
+}
+
+/// An estimator's own grid is what gets scored, not the grid its poses imply; and a smoother's
+/// final trajectory is what its grid is mapped from. A process estimator that dead-reckons
+/// (tests/estimators/given_map.py) hands over, as its own grid, the EKF run's map as Nav2's
+/// map_server would load it from map.pgm + map.yaml: its scores are the EKF's to the bit and
+/// its map.pgm the EKF's byte for byte, while dead reckoning's own map scores far worse. The
+/// same estimator as a smoother whose final trajectory is the true path: its grid is as good
+/// as the EKF's (the EKF's poses are within millimetres of the truth), its path still dead
+/// reckoning's.
+#[test]
+fn an_estimators_own_grid_and_a_smoothers_final_trajectory_are_what_get_scored() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str| dir.path().join(name);
+    let ekf = office_steered_by_the_truth(&out("ekf"), ["--estimator", "ekf"]);
+    let dead = office_steered_by_the_truth(&out("dead"), ["--estimator", "odometry"]);
+    let given = |mode: &str, file: &str| {
+        format!(
+            "python3 tests/estimators/given_map.py {mode} {}",
+            out("ekf").join(file).display()
+        )
+    };
+    let own = office_steered_by_the_truth(
+        &out("own"),
+        ["--estimator-cmd", &given("grid", "map.yaml")],
+    );
+    let smoothed = office_steered_by_the_truth(
+        &out("smoothed"),
+        ["--estimator-cmd", &given("final", "truth.tum")],
+    );
+    let keys = [
+        "grid_f1",
+        "grid_precision",
+        "grid_recall",
+        "grid_mean_distance",
+        "grid_false_free",
+        "grid_coverage",
+    ];
+    for k in keys {
+        assert_eq!(own[k], ekf[k], "{k}: own grid {} vs EKF {}", own[k], ekf[k]);
+    }
+    assert_eq!(
+        std::fs::read(out("own").join("map.pgm")).unwrap(),
+        std::fs::read(out("ekf").join("map.pgm")).unwrap(),
+        "the own grid's map.pgm is not the EKF's"
+    );
+    let f1 = |m: &serde_json::Value| m["grid_f1"].as_f64().unwrap();
+    assert!(f1(&ekf) >= 0.99, "EKF F1 {}", f1(&ekf));
+    assert!(
+        f1(&dead) < f1(&ekf) - 0.3,
+        "dead reckoning's grid F1 {} is not far below the EKF's {}",
+        f1(&dead),
+        f1(&ekf)
+    );
+    assert!(
+        f1(&smoothed) >= f1(&ekf) - 0.005 && smoothed["grid_false_free"].as_f64().unwrap() <= 0.001,
+        "the smoother's grid: F1 {} (the EKF's {}), false free {}",
+        f1(&smoothed),
+        f1(&ekf),
+        smoothed["grid_false_free"]
+    );
+    for m in [&own, &smoothed] {
+        assert_eq!(m["ate"], dead["ate"], "the process estimator's path is dead reckoning's");
     }
 }

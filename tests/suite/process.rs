@@ -231,6 +231,38 @@ fn an_output_the_hello_promised_must_come() {
     );
 }
 
+#[test]
+fn an_estimators_grid_is_checked_like_every_message() {
+    fails(
+        "bad-grid",
+        &[
+            "scan 1",
+            "estimate.grid: occupancy grid: data is 3 values, expected width x height = 4 values",
+        ],
+    );
+    fails(
+        "huge-grid",
+        &[
+            "scan 1",
+            "estimate.grid: occupancy grid: width x height is 100000 x 100000, expected 1 to 25000000 cells",
+        ],
+    );
+    fails(
+        "no-grid",
+        &[
+            "the end",
+            "estimate.grid: none sent, and hello said it provides one",
+        ],
+    );
+    fails(
+        "final-out-of-order",
+        &[
+            "the end",
+            "final.trajectory[1].stamp_ns: 1 is before the pose before it (2)",
+        ],
+    );
+}
+
 /// A signal to the testbed during a run, with the estimator misbehaving as `mode` says; returns
 /// the testbed's output, whether its estimator had stopped running 1 s after the testbed ended,
 /// and the log.
