@@ -10,7 +10,7 @@ import pathlib
 import jsonschema
 import pytest
 
-from mjslam_estimator import PROTOCOL, Estimator, compose, dropped, new, pose, run, updated, wrap
+from mjslam_estimator import PROTOCOL, Estimator, compose, dropped, grid, new, pose, run, updated, wrap
 from mjslam_estimator import ProtocolError
 
 SCHEMAS = pathlib.Path(__file__).resolve().parents[2] / "schemas"
@@ -104,6 +104,32 @@ def test_the_run_loop_answers_start_with_hello_and_each_scan_with_a_valid_estima
     assert estimate["decisions"][1] == {"kind": "point", "index": 1, "decision": "updated",
                                         "feature": 3, "nis": 1.25}
     assert dropped("line", 4) == {"kind": "line", "index": 4, "decision": "dropped"}
+
+
+class Smoother(Marks):
+    provides = {"covariance": True, "map": True, "decisions": True, "grid": True, "trajectory": True}
+
+    def scan(self, stamp_ns, marks, lines):
+        estimate = super().scan(stamp_ns, marks, lines)
+        estimate["grid"] = grid(0.05, (-1.0, 2.0), 3, 2, [-1, 0, 100, 65, 25, 30])
+        return estimate
+
+    def end(self):
+        return {"trajectory": [{"stamp_ns": 0, "pose": pose(-1.5, 2.5, 0.0)},
+                               {"stamp_ns": 100000000, "pose": pose(*self.x)}]}
+
+
+def test_a_smoother_answers_end_with_its_final_trajectory_and_its_grid_is_valid():
+    scans, answers = talk(Smoother(), from_the_testbed())
+    assert scans == 1
+    assert [a["type"] for a in answers] == ["hello", "estimate", "final"]
+    for a in answers:
+        jsonschema.validate(a, schema("from_estimator.schema.json"))
+    assert answers[1]["grid"]["data"] == [-1, 0, 100, 65, 25, 30]
+    assert answers[2]["trajectory"][1]["stamp_ns"] == 100000000
+    # A grid of the wrong size is refused here, before it is sent.
+    with pytest.raises(ValueError):
+        grid(0.05, (0, 0), 2, 2, [0, 0, 0])
 
 
 def test_an_invalid_estimate_fails_the_schema():

@@ -60,9 +60,9 @@ fn the_python_package_passes_its_tests() {
         "pytest: {out}{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    // The count could fail: every test ran (seven of the package, one smoke test of the pinned
+    // The count could fail: every test ran (eight of the package, one smoke test of the pinned
     // GTSAM with the pinned numpy, python/tests/test_gtsam.py).
-    assert!(out.contains("8 passed"), "{out}");
+    assert!(out.contains("9 passed"), "{out}");
 }
 
 /// The scenario schema says what the parser accepts: every shipped scenario validates against it
