@@ -68,6 +68,7 @@ pub mod truth;
 // one (Jacobians against finite differences, the physics, the extractors), through the
 // `internals` feature: they are no API and change without notice.
 internal! { pub mod control; }
+internal! { pub mod graph; }
 internal! { pub mod hw; }
 internal! { pub mod noise; }
 internal! { pub mod perception; }

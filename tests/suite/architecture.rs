@@ -38,6 +38,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ),
     ("perception", &["geometry", "msg", "scenario"]),
     ("slam", &["geometry", "msg", "noise"]),
+    // Scan matching and the pose graph: geometry only.
+    ("graph", &["geometry", "msg"]),
     // The estimator seam: what crosses it holds no truth (see the test below).
     ("seam", &["geometry", "msg", "grid", "estimate"]),
     // The seam over a pipe: its messages, and the child process behind the seam.

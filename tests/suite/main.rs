@@ -35,6 +35,7 @@ mod process;
 mod realistic;
 mod robot_model;
 mod ros2;
+mod scan_matching;
 mod schemas;
 mod skew;
 mod slam_office;
