@@ -83,7 +83,9 @@ impl GridMapping {
     pub(super) fn odometry(&mut self, stamp_ns: u64, pose: Pose2) {
         self.trail.push((stamp_ns, pose));
         // Trimmed in bulk (a smoother's trail is kept whole).
-        let old = self.trail.partition_point(|&(t, _)| t + TRAIL_NS < stamp_ns);
+        let old = self
+            .trail
+            .partition_point(|&(t, _)| t + TRAIL_NS < stamp_ns);
         if self.kept.is_none() && old > 1024 {
             self.trail.drain(..old);
         }
@@ -121,7 +123,14 @@ impl GridMapping {
         let Some(scan) = self.pending.take() else {
             return Ok(None);
         };
-        insert(&mut self.mapper, &self.trail, &self.mount, &scan, stamp_ns, pose);
+        insert(
+            &mut self.mapper,
+            &self.trail,
+            &self.mount,
+            &scan,
+            stamp_ns,
+            pose,
+        );
         if let Some(kept) = &mut self.kept {
             kept.push((stamp_ns, scan));
         }

@@ -39,7 +39,9 @@ use std::collections::BTreeMap;
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, SMatrix, Vector2, Vector3};
 
 use super::point;
-use crate::geometry::{Pose2, mat2, wrap_angle};
+use crate::geometry::{Pose2, between_residual, mat2, retract, wrap_angle};
+#[cfg(test)]
+use crate::geometry::between;
 use crate::msg::{OdometryDelta, PointScan};
 
 /// The iterations stop after this many linearizations (an outcome of [`Stop::MaxIterations`]).
@@ -164,82 +166,14 @@ pub struct Problem {
     first_seen: Vec<Vector2<f64>>,
 }
 
-/// The relative pose ⊖a ⊕ b and its Jacobians with respect to a and b.
-fn between(a: &Pose2, b: &Pose2) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
-    let (s, c) = a.theta.sin_cos();
-    let (dx, dy) = (b.x - a.x, b.y - a.y);
-    let v = Vector3::new(
-        c * dx + s * dy,
-        -s * dx + c * dy,
-        wrap_angle(b.theta - a.theta),
-    );
-    #[rustfmt::skip]
-    let ja = Matrix3::new(
-        -c, -s, -s * dx + c * dy,
-         s, -c, -c * dx - s * dy,
-        0.0, 0.0, -1.0,
-    );
-    #[rustfmt::skip]
-    let jb = Matrix3::new(
-         c,   s, 0.0,
-        -s,   c, 0.0,
-        0.0, 0.0, 1.0,
-    );
-    (v, ja, jb)
-}
-
-/// SE(2)'s logarithm of the pose (t, θ) (θ in (−π, π]) as GTSAM's `Pose2::Logmap` computes
-/// it, (V(θ)⁻¹ t, θ), and its Jacobian with respect to (t, θ). V(θ)⁻¹ = [[γ, θ/2], [−θ/2, γ]]
-/// with γ = (θ/2)·cot(θ/2).
-fn log_se2(t: Vector2<f64>, theta: f64) -> (Vector3<f64>, Matrix3<f64>) {
-    let (gamma, dgamma) = if theta.abs() < 1e-4 {
-        let t2 = theta * theta;
-        (
-            1.0 - t2 / 12.0 - t2 * t2 / 720.0,
-            -theta / 6.0 - t2 * theta / 180.0,
-        )
-    } else {
-        let h = 0.5 * theta;
-        let (s, c) = h.sin_cos();
-        (h * c / s, 0.5 * c / s - 0.5 * h / (s * s))
-    };
-    let h = 0.5 * theta;
-    let r = Vector3::new(gamma * t.x + h * t.y, -h * t.x + gamma * t.y, theta);
-    #[rustfmt::skip]
-    let j = Matrix3::new(
-        gamma, h, dgamma * t.x + 0.5 * t.y,
-        -h, gamma, -0.5 * t.x + dgamma * t.y,
-        0.0, 0.0, 1.0,
-    );
-    (r, j)
-}
-
-/// Adds a world-frame increment to a pose (the iterations' parameterization).
-fn retract(p: &Pose2, d: &Vector3<f64>) -> Pose2 {
-    Pose2::new(p.x + d.x, p.y + d.y, wrap_angle(p.theta + d.z))
-}
-
 fn mat3(c: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| c[i][j])
 }
 
 /// The odometry residual Log(u⁻¹ ⊕ (a⁻¹ ⊕ b)) (GTSAM's `BetweenFactor<Pose2>`) and its
-/// Jacobians with respect to a and b.
+/// Jacobians with respect to a and b ([`between_residual`]).
 fn odo_residual(a: &Pose2, b: &Pose2, o: &Odo) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
-    let (v, ja, jb) = between(a, b);
-    // e = u⁻¹ ⊕ v: t_e = R(u_θ)ᵀ (v_t − u_t), θ_e = v_θ − u_θ.
-    let (s, c) = o.u.theta.sin_cos();
-    let (dx, dy) = (v.x - o.u.x, v.y - o.u.y);
-    let te = Vector2::new(c * dx + s * dy, -s * dx + c * dy);
-    let (r, jlog) = log_se2(te, wrap_angle(v.z - o.u.theta));
-    #[rustfmt::skip]
-    let de = Matrix3::new(
-         c,   s, 0.0,
-        -s,   c, 0.0,
-        0.0, 0.0, 1.0,
-    );
-    let j = jlog * de;
-    (r, j * ja, j * jb)
+    between_residual(a, b, &o.u)
 }
 
 fn sighting_residual(

@@ -354,10 +354,8 @@ fn an_estimators_own_grid_and_a_smoothers_final_trajectory_are_what_get_scored()
             out("ekf").join(file).display()
         )
     };
-    let own = office_steered_by_the_truth(
-        &out("own"),
-        ["--estimator-cmd", &given("grid", "map.yaml")],
-    );
+    let own =
+        office_steered_by_the_truth(&out("own"), ["--estimator-cmd", &given("grid", "map.yaml")]);
     let smoothed = office_steered_by_the_truth(
         &out("smoothed"),
         ["--estimator-cmd", &given("final", "truth.tum")],
@@ -394,6 +392,9 @@ fn an_estimators_own_grid_and_a_smoothers_final_trajectory_are_what_get_scored()
         smoothed["grid_false_free"]
     );
     for m in [&own, &smoothed] {
-        assert_eq!(m["ate"], dead["ate"], "the process estimator's path is dead reckoning's");
+        assert_eq!(
+            m["ate"], dead["ate"],
+            "the process estimator's path is dead reckoning's"
+        );
     }
 }

@@ -31,6 +31,7 @@ mod logs;
 mod odometry;
 mod paired;
 mod people;
+mod pose_graph;
 mod process;
 mod realistic;
 mod robot_model;

@@ -12,7 +12,9 @@ use statrs::distribution::{ChiSquared, ContinuousCDF};
 /// A room of 8 m × 6 m with a pillar and a cupboard: wall segments `[a, b]`, m.
 fn room() -> Vec<[[f64; 2]; 2]> {
     let poly = |pts: &[[f64; 2]]| -> Vec<[[f64; 2]; 2]> {
-        (0..pts.len()).map(|k| [pts[k], pts[(k + 1) % pts.len()]]).collect()
+        (0..pts.len())
+            .map(|k| [pts[k], pts[(k + 1) % pts.len()]])
+            .collect()
     };
     let mut walls = poly(&[[0.0, 0.0], [8.0, 0.0], [8.0, 6.0], [0.0, 6.0]]);
     walls.extend(poly(&[[5.0, 2.0], [5.6, 2.0], [5.6, 2.6], [5.0, 2.6]]));
@@ -43,7 +45,12 @@ fn sampled(walls: &[[[f64; 2]; 2]]) -> LocalMap {
 
 /// 360 beams from `pose` against `walls` out to 8 m, each range with N(0, σ) noise: the
 /// returns of a lidar at the robot's origin.
-fn scan(walls: &[[[f64; 2]; 2]], pose: Pose2, sigma: f64, rng: &mut rand_chacha::ChaCha8Rng) -> Returns {
+fn scan(
+    walls: &[[[f64; 2]; 2]],
+    pose: Pose2,
+    sigma: f64,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Returns {
     let noise = Normal::new(0.0, sigma).unwrap();
     let mut points = Vec::new();
     for k in 0..360 {
@@ -94,7 +101,11 @@ fn the_matcher_recovers_a_known_offset_to_a_fraction_of_a_cell() {
         (Pose2::new(1.5, 1.2, 3.1), [0.05, 0.28, 0.14]),
     ] {
         let points = scan(&walls, truth, 0.01, &mut rng);
-        let prior = Pose2::new(truth.x + offset[0], truth.y + offset[1], truth.theta + offset[2]);
+        let prior = Pose2::new(
+            truth.x + offset[0],
+            truth.y + offset[1],
+            truth.theta + offset[2],
+        );
         let m = match_scan(&map, &points, prior, &flat, &settings).unwrap();
         let (dx, dy) = (m.pose.x - truth.x, m.pose.y - truth.y);
         let dtheta = mjslam::geometry::wrap_angle(m.pose.theta - truth.theta);
@@ -130,7 +141,9 @@ fn the_matchers_covariance_is_honest_over_many_noisy_trials() {
         let truth = Pose2::new(
             rand_distr::Uniform::new(1.0, 4.5).unwrap().sample(&mut rng),
             rand_distr::Uniform::new(0.8, 4.2).unwrap().sample(&mut rng),
-            rand_distr::Uniform::new(-3.1, 3.1).unwrap().sample(&mut rng),
+            rand_distr::Uniform::new(-3.1, 3.1)
+                .unwrap()
+                .sample(&mut rng),
         );
         let points = scan(&walls, truth, 0.01, &mut rng);
         let prior = Pose2::new(
@@ -145,10 +158,16 @@ fn the_matchers_covariance_is_honest_over_many_noisy_trials() {
         alone += nees(&m, truth);
     }
     let chi = ChiSquared::new(3.0 * n as f64).unwrap();
-    let band = [chi.inverse_cdf(0.025) / n as f64, chi.inverse_cdf(0.975) / n as f64];
+    let band = [
+        chi.inverse_cdf(0.025) / n as f64,
+        chi.inverse_cdf(0.975) / n as f64,
+    ];
     for (what, total) in [("with the prior", with_prior), ("the scan alone", alone)] {
         let mean = total / n as f64;
-        eprintln!("{what}: mean NEES {mean:.3} (band [{:.3}, {:.3}])", band[0], band[1]);
+        eprintln!(
+            "{what}: mean NEES {mean:.3} (band [{:.3}, {:.3}])",
+            band[0], band[1]
+        );
         assert!(
             (band[0]..=band[1]).contains(&mean),
             "{what}: mean NEES {mean:.3} outside [{:.3}, {:.3}]",
@@ -168,7 +187,11 @@ fn in_a_corridor_the_matcher_knows_it_is_lost_along_the_axis() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let truth = Pose2::new(0.0, 0.9, 0.05);
     let points = scan(&walls, truth, 0.01, &mut rng);
-    let p = Matrix3::from_diagonal(&Vector3::new(0.1f64.powi(2), 0.1f64.powi(2), 0.05f64.powi(2)));
+    let p = Matrix3::from_diagonal(&Vector3::new(
+        0.1f64.powi(2),
+        0.1f64.powi(2),
+        0.05f64.powi(2),
+    ));
     let prior = Pose2::new(0.07, 0.95, 0.02);
     let m = match_scan(&map, &points, prior, &p, &settings).unwrap();
     let info = m.information;
@@ -184,7 +207,11 @@ fn in_a_corridor_the_matcher_knows_it_is_lost_along_the_axis() {
         m.covariance[(0, 0)],
         p[(0, 0)]
     );
-    assert!(m.covariance[(1, 1)] < 1e-3 * p[(1, 1)], "y variance {:.3e}", m.covariance[(1, 1)]);
+    assert!(
+        m.covariance[(1, 1)] < 1e-3 * p[(1, 1)],
+        "y variance {:.3e}",
+        m.covariance[(1, 1)]
+    );
     assert!((m.pose.y - truth.y).abs() < 0.003, "y {:.4}", m.pose.y);
     // Along the axis the estimate stays at the prior's x.
     assert!((m.pose.x - prior.x).abs() < 0.003, "x {:.4}", m.pose.x);
