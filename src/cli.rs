@@ -94,7 +94,8 @@ pub struct RunArgs {
     /// `ekf:standard|fej|oc` (with that linearization), `ekf:encoders|gyro` (predicting from
     /// the wheels alone, or the wheels and the IMU's gyro; combined as `ekf:fej:gyro`),
     /// `odometry` (dead reckoning, the baseline), `fastslam` or `fastslam:M` (FastSLAM 2.0
-    /// with M particles, default 100).
+    /// with M particles, default 100), `graph` (scan matching and a pose graph over the raw
+    /// scans; in progress).
     #[arg(long, value_name = "ESTIMATOR", conflicts_with = "estimator_cmd")]
     pub estimator: Option<EstimatorSpec>,
     /// Run this estimator in a child process instead (the process protocol, src/protocol.rs),
@@ -139,7 +140,7 @@ pub struct EvalArgs {
     pub duration: Option<f64>,
     /// The estimators to evaluate, comma-separated (default: each scenario's own): `ekf`,
     /// `ekf:standard|fej|oc`, `ekf:encoders|gyro` (`ekf:fej:gyro`), `odometry`, `fastslam`,
-    /// `fastslam:M`. Several run on the same seeds and the report puts them side by side, with
+    /// `fastslam:M`, `graph`. Several run on the same seeds and the report puts them side by side, with
     /// paired comparisons.
     #[arg(long, value_name = "ESTIMATORS", value_delimiter = ',')]
     pub estimator: Vec<EstimatorSpec>,
@@ -284,7 +285,7 @@ pub struct ReplayArgs {
     pub outlier_gate: Option<f64>,
     /// For an mjslam log: run this estimator on the recorded run instead of the recorded one
     /// (open loop: the robot drove by the recorded estimate): `ekf`, `ekf:standard|fej|oc`,
-    /// `ekf:encoders|gyro`, `odometry`, `fastslam`, `fastslam:M`.
+    /// `ekf:encoders|gyro`, `odometry`, `fastslam`, `fastslam:M`, `graph`.
     #[arg(long, value_name = "ESTIMATOR", conflicts_with = "estimator_cmd")]
     pub estimator: Option<EstimatorSpec>,
     /// For an mjslam log: run this estimator in a child process on the recorded run (the

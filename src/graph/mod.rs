@@ -7,3 +7,4 @@
 
 pub mod matcher;
 pub mod pose_graph;
+pub mod slam;

@@ -80,6 +80,19 @@ pub(super) fn build(
             };
             Box::new(FastSlam::new(start, fast, settings.seed.unwrap_or(seed)))
         }
+        EstimatorKind::Graph => {
+            let description = description.ok_or(
+                "the graph SLAM needs the lidar's mount and noise (a description of the robot), \
+                 and none was given",
+            )?;
+            let mut settings = crate::graph::slam::GraphSettings::default();
+            settings.matcher.sigma = description.lidar.range_noise_std.max(1e-4);
+            Box::new(GraphAdapter(crate::graph::slam::GraphSlam::new(
+                start,
+                description.lidar.mount,
+                settings,
+            )))
+        }
         EstimatorKind::Process => {
             let description = description.ok_or(
                 "a process estimator is started with what the robot's software is told (a \
@@ -379,6 +392,54 @@ impl seam::Estimator for DeadReckoning {
 
     fn map(&self) -> Vec<FeatureEstimate> {
         Vec::new()
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
+/// The graph SLAM behind the seam: raw scans in, its pose and covariance out, no features; a
+/// smoother (its keyframes' final poses at the end).
+struct GraphAdapter(crate::graph::slam::GraphSlam);
+
+impl seam::Estimator for GraphAdapter {
+    fn odometry(&mut self, delta: &OdometryDelta) {
+        self.0.odometry(delta);
+    }
+
+    fn laser(&mut self, scan: &crate::msg::LaserScan) {
+        self.0.laser(scan);
+    }
+
+    fn scan(
+        &mut self,
+        stamp_ns: u64,
+        _: Option<&PointScan>,
+        _: Option<&LineScan>,
+    ) -> seam::ScanReport {
+        self.0.step(stamp_ns);
+        seam::ScanReport::default()
+    }
+
+    fn pose(&self) -> Pose2 {
+        self.0.pose()
+    }
+
+    fn pose_covariance(&self) -> Option<[[f64; 3]; 3]> {
+        Some(arr3(&self.0.covariance()))
+    }
+
+    fn map(&self) -> Vec<FeatureEstimate> {
+        Vec::new()
+    }
+
+    fn smoother(&self) -> bool {
+        true
+    }
+
+    fn end(&mut self) -> Option<Vec<(u64, Pose2)>> {
+        Some(self.0.trajectory())
     }
 
     fn as_any(&self) -> &dyn std::any::Any {

@@ -200,6 +200,9 @@ pub enum EstimatorKind {
     /// An estimator in a child process (`command`), speaking the process protocol
     /// (`crate::protocol`).
     Process,
+    /// Graph SLAM over the raw scans: a correlative scan matcher, keyframes in a pose graph,
+    /// loop closures (`crate::graph`). In progress (issue 50): no scenario keys yet.
+    Graph,
 }
 
 impl EstimatorKind {
@@ -210,6 +213,7 @@ impl EstimatorKind {
             EstimatorKind::Odometry => "odometry",
             EstimatorKind::Fastslam => "fastslam",
             EstimatorKind::Process => "process",
+            EstimatorKind::Graph => "graph",
         }
     }
 }
@@ -217,7 +221,7 @@ impl EstimatorKind {
 /// An estimator as the command line names it (`--estimator`): `ekf`, `ekf:standard`,
 /// `ekf:fej`, `ekf:oc` (the EKF with that `[slam] linearization`), `ekf:encoders`,
 /// `ekf:gyro` (with that `[slam] motion`: the wheels alone, or the wheels and the gyro), both
-/// (`ekf:fej:gyro`), `odometry`, `fastslam` or `fastslam:M` (M particles).
+/// (`ekf:fej:gyro`), `odometry`, `fastslam` or `fastslam:M` (M particles), `graph`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorSpec {
     /// The spec as written: what names the estimator in an evaluation's report.
@@ -240,7 +244,7 @@ impl std::str::FromStr for EstimatorSpec {
         };
         let expected = "expected ekf, ekf:standard|fej|oc, ekf:encoders|gyro (or both, \
                         ekf:fej:gyro), odometry, fastslam or fastslam:M (M particles, 1 to \
-                        100000)";
+                        100000), graph";
         let bad = || format!("`{text}`: {expected}");
         let mut spec = EstimatorSpec {
             name: text.to_owned(),
@@ -271,6 +275,7 @@ impl std::str::FromStr for EstimatorSpec {
                 }
             }
             ("odometry", None) => spec.settings.kind = EstimatorKind::Odometry,
+            ("graph", None) => spec.settings.kind = EstimatorKind::Graph,
             ("fastslam", m) => {
                 spec.settings.kind = EstimatorKind::Fastslam;
                 if let Some(m) = m {

@@ -52,8 +52,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
     (
         "harness",
         &[
-            "geometry", "inertial", "slam", "msg", "truth", "grid", "estimate", "run", "scenario",
-            "seam", "process",
+            "geometry", "inertial", "slam", "graph", "msg", "truth", "grid", "estimate", "run",
+            "scenario", "seam", "process",
         ],
     ),
     (

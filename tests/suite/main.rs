@@ -21,6 +21,7 @@ mod export_mjcf;
 mod fastslam;
 mod forest;
 mod fuzz;
+mod graph_slam;
 mod grids;
 mod gtsam;
 mod imu;
