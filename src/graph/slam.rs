@@ -232,8 +232,8 @@ impl GraphSlam {
         self.local = None;
     }
 
-    /// Loop closures from keyframe `to`: the old keyframes near it, matched over a wide window;
-    /// each accepted one a robust edge. Returns whether any was.
+    /// A loop closure from keyframe `to`: the three old keyframes nearest it, matched in turn
+    /// over a wide window; the first accepted one a robust edge. Returns whether one was.
     fn close_loops(&mut self, to: usize) -> bool {
         let here = self.graph.poses[to];
         let Some(newest) = to.checked_sub(self.settings.closure_gap) else {
@@ -286,7 +286,10 @@ impl GraphSlam {
                 relative,
                 covariance: cov,
             });
+            // One closure a keyframe: a second from the same scan to the old keyframe's
+            // neighbour would count the same returns twice.
             closed = true;
+            break;
         }
         closed
     }

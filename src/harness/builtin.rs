@@ -87,6 +87,8 @@ pub(super) fn build(
             )?;
             let mut settings = crate::graph::slam::GraphSettings::default();
             settings.matcher.sigma = description.lidar.range_noise_std.max(1e-4);
+            // The local map is made of single scans: its points are as noisy as the returns.
+            settings.matcher.map_sigma = settings.matcher.sigma;
             Box::new(GraphAdapter(crate::graph::slam::GraphSlam::new(
                 start,
                 description.lidar.mount,
