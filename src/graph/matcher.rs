@@ -191,29 +191,22 @@ impl LocalMap {
 }
 
 /// Per cell, the maximum of `cost` over the `c × c` block of cells it starts (cells past the
-/// edge count as `floor`): two passes of a sliding maximum.
+/// edge count as `floor`): a sliding maximum along the rows, then along the columns.
 fn block_max(cost: &[f32], width: usize, height: usize, c: usize, floor: f32) -> Vec<f32> {
-    let mut rows = vec![floor; cost.len()];
-    for j in 0..height {
-        for i in 0..width {
-            let mut m = floor;
-            for a in i..(i + c).min(width) {
-                m = m.max(cost[j * width + a]);
+    // The maximum over `c` cells from each, along lines of `len` cells `step` apart.
+    let slide = |src: &[f32], lines: usize, len: usize, at: &dyn Fn(usize, usize) -> usize| {
+        let mut out = vec![floor; src.len()];
+        for line in 0..lines {
+            for k in 0..len {
+                out[at(line, k)] = (k..(k + c).min(len))
+                    .map(|a| src[at(line, a)])
+                    .fold(floor, f32::max);
             }
-            rows[j * width + i] = m;
         }
-    }
-    let mut out = vec![floor; cost.len()];
-    for j in 0..height {
-        for i in 0..width {
-            let mut m = floor;
-            for b in j..(j + c).min(height) {
-                m = m.max(rows[b * width + i]);
-            }
-            out[j * width + i] = m;
-        }
-    }
-    out
+        out
+    };
+    let rows = slide(cost, height, width, &|j, i| j * width + i);
+    slide(&rows, width, height, &|i, j| j * width + i)
 }
 
 /// A scan's returns as the matcher takes them: each point in the robot frame with the unit

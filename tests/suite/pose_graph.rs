@@ -15,6 +15,13 @@ fn info(sigma: [f64; 3]) -> Matrix3<f64> {
     ))
 }
 
+/// Whether `a` is within `tol` of `b` in x, y and the wrapped heading.
+fn close(a: &Pose2, b: &Pose2, tol: f64) -> bool {
+    (a.x - b.x).abs() < tol
+        && (a.y - b.y).abs() < tol
+        && mjslam::geometry::wrap_angle(a.theta - b.theta).abs() < tol
+}
+
 fn edge(from: usize, to: usize, measured: Pose2, sigma: [f64; 3], robust: bool) -> Edge {
     Edge {
         from,
@@ -51,9 +58,7 @@ fn a_chain_with_a_closure_solves_to_the_hand_worked_least_squares() {
             let want = start.oplus(&Pose2::new(x, 0.0, 0.0));
             let got = g.poses[k];
             assert!(
-                (got.x - want.x).abs() < 1e-9
-                    && (got.y - want.y).abs() < 1e-9
-                    && mjslam::geometry::wrap_angle(got.theta - want.theta).abs() < 1e-9,
+                close(&got, &want, 1e-9),
                 "start {start:?}: pose {k} {got:?}, expected {want:?}"
             );
         }
@@ -83,12 +88,7 @@ fn a_square_loop_is_recovered_from_a_perturbed_start() {
     assert!(solved.final_cost < 1e-16, "{solved:?}");
     for (k, c) in corners.iter().enumerate() {
         let p = g.poses[k];
-        assert!(
-            (p.x - c.x).abs() < 1e-8
-                && (p.y - c.y).abs() < 1e-8
-                && mjslam::geometry::wrap_angle(p.theta - c.theta).abs() < 1e-8,
-            "corner {k}: {p:?}, expected {c:?}"
-        );
+        assert!(close(&p, c, 1e-8), "corner {k}: {p:?}, expected {c:?}");
     }
 }
 
