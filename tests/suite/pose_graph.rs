@@ -150,21 +150,24 @@ fn the_graphs_gradient_is_its_costs_finite_difference() {
     }
 }
 
+/// A chain of `n` odometry edges of `step` with σ `sigma` from the origin, its poses at their
+/// dead reckoning.
+fn chain(n: usize, step: Pose2, sigma: [f64; 3]) -> PoseGraph {
+    let mut g = PoseGraph::new(Pose2::new(0.0, 0.0, 0.0));
+    let mut p = g.poses[0];
+    for k in 0..n {
+        p = p.oplus(&step);
+        g.add_pose(p);
+        g.edges.push(edge(k, k + 1, step, sigma, false));
+    }
+    g
+}
+
 /// At the solution of a loop of odometry edges with one closure, each pose's marginal is the
 /// block of the inverse of the dense information matrix.
 #[test]
 fn the_marginals_are_the_inverse_of_the_dense_information() {
-    let mut g = PoseGraph::new(Pose2::new(0.0, 0.0, 0.0));
-    let step = Pose2::new(0.5, 0.0, 0.3);
-    let mut p = g.poses[0];
-    for _ in 0..20 {
-        p = p.oplus(&step);
-        g.add_pose(p);
-    }
-    for k in 0..20 {
-        g.edges
-            .push(edge(k, k + 1, step, [0.02, 0.01, 0.005], false));
-    }
+    let mut g = chain(20, Pose2::new(0.5, 0.0, 0.3), [0.02, 0.01, 0.005]);
     let closing = g.poses[2].inverse().0.oplus(&g.poses[19]);
     g.edges.push(edge(2, 19, closing, [0.03, 0.03, 0.01], true));
     g.optimize(50).unwrap();
@@ -189,17 +192,7 @@ fn the_marginals_are_the_inverse_of_the_dense_information() {
 #[test]
 fn huber_bounds_a_wrong_closures_pull_as_worked_by_hand() {
     let solve = |robust: bool| {
-        let mut g = PoseGraph::new(Pose2::new(0.0, 0.0, 0.0));
-        let step = Pose2::new(0.5, 0.0, 0.0);
-        let mut p = g.poses[0];
-        for _ in 0..20 {
-            p = p.oplus(&step);
-            g.add_pose(p);
-        }
-        for k in 0..20 {
-            g.edges
-                .push(edge(k, k + 1, step, [0.01, 0.01, 0.002], false));
-        }
+        let mut g = chain(20, Pose2::new(0.5, 0.0, 0.0), [0.01, 0.01, 0.002]);
         g.edges.push(edge(
             0,
             20,
