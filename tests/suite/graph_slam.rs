@@ -34,3 +34,24 @@ fn the_graph_slam_on_office_beats_the_odometry_fivefold_and_maps_the_walls() {
         );
     }
 }
+
+/// A graph run's log replays to the recorded estimate bit for bit: the matcher, the keyframes
+/// and the graph are deterministic functions of the events (office, 60 s).
+#[test]
+fn a_graph_run_replays_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("graph.mcap");
+    let o = common::mjslam()
+        .args(["run", "scenarios/office.toml", "--duration", "60"])
+        .args(["--estimator", "graph", "--mcap"])
+        .arg(&mcap)
+        .current_dir(common::repo())
+        .output()
+        .unwrap();
+    common::assert_ok(&o);
+    let text = common::replay(&mcap, &[]);
+    assert!(
+        text.contains("the estimate is the recorded one, bit for bit"),
+        "{text}"
+    );
+}
