@@ -571,9 +571,9 @@ fn run_combination(
 /// finite summary or is refused in one line before it starts; never a panic. (Found by mutating
 /// the shipped scenarios: `slippery.toml` with `mode = "localization"` panicked in the EKF, its
 /// gyro's states put in after the map's lines.) A process estimator is told none of the EKF's
-/// own settings (linearization, association), so it runs with their defaults only: 96 of its
-/// combinations, not 768. 2 400 combinations on `mixed.toml` (marks and lines), one simulated
-/// second each.
+/// own settings (linearization, association), nor does the graph SLAM use them, so each runs
+/// with their defaults only: 96 of its combinations, not 768. 2 496 combinations on
+/// `mixed.toml` (marks and lines), one simulated second each.
 #[test]
 fn every_combination_of_the_estimators_settings_runs_or_is_refused_in_one_line() {
     use mjslam::geometry::FeatureKind::{Line, Point};
@@ -601,6 +601,7 @@ fn every_combination_of_the_estimators_settings_runs_or_is_refused_in_one_line()
                             EstimatorKind::Odometry,
                             EstimatorKind::Fastslam,
                             EstimatorKind::Process,
+                            EstimatorKind::Graph,
                         ] {
                             for correspondence in [Correspondence::Known, Correspondence::Unknown] {
                                 for imu in [false, true] {
@@ -628,12 +629,12 @@ fn every_combination_of_the_estimators_settings_runs_or_is_refused_in_one_line()
     let combinations: Vec<Combination> = all
         .into_iter()
         .filter(|c| {
-            c.kind != EstimatorKind::Process
+            !matches!(c.kind, EstimatorKind::Process | EstimatorKind::Graph)
                 || (c.linearization == Linearization::Standard
                     && c.association == AssociationMethod::NearestNeighbour)
         })
         .collect();
-    assert_eq!(combinations.len(), 2400);
+    assert_eq!(combinations.len(), 2496);
     let outcomes: Vec<(Combination, Result<Outcome, String>)> = combinations
         .into_par_iter()
         .map(|c| {
