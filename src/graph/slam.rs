@@ -21,7 +21,7 @@ pub struct GraphSettings {
     pub matcher: MatchSettings,
     /// A keyframe after this distance from the last, m (default 0.3).
     pub keyframe_distance: f64,
-    /// A keyframe after this turn from the last, rad (default 0.25).
+    /// A keyframe after this turn from the last, rad (default 15°).
     pub keyframe_angle: f64,
     /// The keyframes the local map is made of (default 10).
     pub local_keyframes: usize,
@@ -43,7 +43,7 @@ impl Default for GraphSettings {
         Self {
             matcher: MatchSettings::default(),
             keyframe_distance: 0.3,
-            keyframe_angle: 0.25,
+            keyframe_angle: 15f64.to_radians(),
             local_keyframes: 10,
             min_hits: 0.5,
             closure_gap: 30,

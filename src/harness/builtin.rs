@@ -85,7 +85,7 @@ pub(super) fn build(
                 "the graph SLAM needs the lidar's mount and noise (a description of the robot), \
                  and none was given",
             )?;
-            let mut settings = crate::graph::slam::GraphSettings::default();
+            let mut settings = settings.graph();
             settings.matcher.sigma = description.lidar.range_noise_std.max(1e-4);
             // The local map is made of single scans: its points are as noisy as the returns.
             settings.matcher.map_sigma = settings.matcher.sigma;

@@ -32,6 +32,20 @@ pub struct EstimatorSettings {
     /// `process`: how long the estimator may take to answer a scan, s (default 5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timeout: Option<f64>,
+    /// `graph`: a keyframe after this distance from the last, m (default 0.3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keyframe_distance: Option<f64>,
+    /// `graph`: a keyframe after this turn from the last, degrees (default 15).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keyframe_angle_deg: Option<f64>,
+    /// `graph`: the keyframes the local map each scan is matched against is made of (default
+    /// 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub local_keyframes: Option<usize>,
+    /// `graph`: loop closures are sought among old keyframes within this distance of a new one,
+    /// m (default 2; 0: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closure_distance: Option<f64>,
 }
 
 impl EstimatorSettings {
@@ -91,6 +105,25 @@ impl EstimatorSettings {
         format!("`{}`", one_line(&quoted.join(" "), 400))
     }
 
+    /// The graph SLAM's settings: the keys set here over the defaults
+    /// ([`crate::graph::slam::GraphSettings`]).
+    pub fn graph(&self) -> crate::graph::slam::GraphSettings {
+        let mut g = crate::graph::slam::GraphSettings::default();
+        if let Some(d) = self.keyframe_distance {
+            g.keyframe_distance = d;
+        }
+        if let Some(a) = self.keyframe_angle_deg {
+            g.keyframe_angle = a.to_radians();
+        }
+        if let Some(n) = self.local_keyframes {
+            g.local_keyframes = n;
+        }
+        if let Some(d) = self.closure_distance {
+            g.closure_distance = d;
+        }
+        g
+    }
+
     /// A process estimator's answer timeout (`timeout`, default 5 s).
     pub fn timeout(&self) -> std::time::Duration {
         std::time::Duration::from_secs_f64(self.timeout.unwrap_or(5.0))
@@ -128,6 +161,26 @@ impl EstimatorSettings {
                 self.seed.is_some(),
                 EstimatorKind::Fastslam,
             ),
+            (
+                "estimator.keyframe_distance",
+                self.keyframe_distance.is_some(),
+                EstimatorKind::Graph,
+            ),
+            (
+                "estimator.keyframe_angle_deg",
+                self.keyframe_angle_deg.is_some(),
+                EstimatorKind::Graph,
+            ),
+            (
+                "estimator.local_keyframes",
+                self.local_keyframes.is_some(),
+                EstimatorKind::Graph,
+            ),
+            (
+                "estimator.closure_distance",
+                self.closure_distance.is_some(),
+                EstimatorKind::Graph,
+            ),
         ] {
             if set && self.kind != owner {
                 return Err(c.invalid(
@@ -163,6 +216,24 @@ impl EstimatorSettings {
         }
         if let Some(r) = self.resample_below {
             c.non_negative("estimator.resample_below", r, 1.0, " (a fraction)")?;
+        }
+        if let Some(d) = self.keyframe_distance {
+            c.positive("estimator.keyframe_distance", d, 10.0, " m")?;
+        }
+        if let Some(a) = self.keyframe_angle_deg {
+            c.positive("estimator.keyframe_angle_deg", a, 180.0, " degrees")?;
+        }
+        if let Some(n) = self.local_keyframes
+            && !(1..=100).contains(&n)
+        {
+            return Err(c.invalid(
+                "estimator.local_keyframes",
+                "a number of keyframes in [1, 100]",
+                n.to_string(),
+            ));
+        }
+        if let Some(d) = self.closure_distance {
+            c.non_negative("estimator.closure_distance", d, 100.0, " m")?;
         }
         if self.kind == EstimatorKind::Fastslam
             && let Some(slam) = slam
@@ -201,7 +272,8 @@ pub enum EstimatorKind {
     /// (`crate::protocol`).
     Process,
     /// Graph SLAM over the raw scans: a correlative scan matcher, keyframes in a pose graph,
-    /// loop closures (`crate::graph`). In progress (issue 50): no scenario keys yet.
+    /// loop closures (`crate::graph`; `keyframe_distance`, `keyframe_angle_deg`,
+    /// `local_keyframes`, `closure_distance`). In progress (issue 50).
     Graph,
 }
 

@@ -24,7 +24,10 @@ const ALLOWED: &[(&str, &[&str])] = &[
         &["geometry", "msg", "truth", "grid", "estimate", "seam"],
     ),
     // The estimator's settings are its own enums (`slam::Linearization`, …), taken as they are.
-    ("scenario", &["geometry", "inertial", "slam", "grid"]),
+    (
+        "scenario",
+        &["geometry", "inertial", "slam", "graph", "grid"],
+    ),
     ("robot", &["geometry", "scenario", "seam"]),
     (
         "sim",

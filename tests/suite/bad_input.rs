@@ -156,6 +156,31 @@ fn hostile_numbers_are_one_line_errors_naming_the_key() {
             None,
             "expect.grid_f1_min",
         ),
+        (
+            format!("{slam}\n[estimator]\nkind = \"graph\"\nkeyframe_distance = 0.0"),
+            None,
+            "estimator.keyframe_distance",
+        ),
+        (
+            format!("{slam}\n[estimator]\nkind = \"graph\"\nkeyframe_angle_deg = 400.0"),
+            None,
+            "estimator.keyframe_angle_deg",
+        ),
+        (
+            format!("{slam}\n[estimator]\nkind = \"graph\"\nlocal_keyframes = 0"),
+            None,
+            "estimator.local_keyframes",
+        ),
+        (
+            format!("{slam}\n[estimator]\nkind = \"graph\"\nclosure_distance = inf"),
+            None,
+            "estimator.closure_distance",
+        ),
+        (
+            format!("{slam}\n[estimator]\nkind = \"ekf\"\nlocal_keyframes = 5"),
+            None,
+            "estimator.local_keyframes",
+        ),
         // Valid, but the forest's true grid at 5 mm would hold 650 million cells.
         (
             format!("{slam}\n[grid]\nresolution = 0.005"),
