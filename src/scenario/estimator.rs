@@ -105,8 +105,8 @@ impl EstimatorSettings {
         format!("`{}`", one_line(&quoted.join(" "), 400))
     }
 
-    /// The graph SLAM's settings: the keys set here over the defaults
-    /// ([`crate::graph::slam::GraphSettings`]).
+    /// The graph SLAM's settings (`graph::slam::GraphSettings`): the keys set here over its
+    /// defaults.
     pub fn graph(&self) -> crate::graph::slam::GraphSettings {
         let mut g = crate::graph::slam::GraphSettings::default();
         if let Some(d) = self.keyframe_distance {
