@@ -181,6 +181,14 @@ impl LocalMap {
         (i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height).then_some((i, j))
     }
 
+    /// The map point nearest `q`'s cell, if it lies within √`gate2` of `q`.
+    fn nearest_within(&self, q: [f64; 2], gate2: f64) -> Option<usize> {
+        let (i, j) = self.cell(q)?;
+        let k = self.nearest[j as usize * self.width + i as usize];
+        let m = *self.points.get(k as usize)?;
+        ((q[0] - m[0]).powi(2) + (q[1] - m[1]).powi(2) <= gate2).then_some(k as usize)
+    }
+
     fn at(&self, table: &[f32], i: i64, j: i64) -> f32 {
         if i < 0 || j < 0 || i as usize >= self.width || j as usize >= self.height {
             self.floor
@@ -409,15 +417,10 @@ fn refine(
         let mut g = Vector3::zeros();
         for (p, b) in returns.points.iter().zip(&returns.beams) {
             let q = [pose.x + c * p[0] - s * p[1], pose.y + s * p[0] + c * p[1]];
-            let Some((i, j)) = map.cell(q) else { continue };
-            let k = map.nearest[j as usize * map.width + i as usize];
-            if k == u32::MAX {
+            let Some(k) = map.nearest_within(q, gate2) else {
                 continue;
-            }
-            let (m, nrm) = (map.points[k as usize], map.normals[k as usize]);
-            if (q[0] - m[0]).powi(2) + (q[1] - m[1]).powi(2) > gate2 {
-                continue;
-            }
+            };
+            let (m, nrm) = (map.points[k], map.normals[k]);
             let e = nrm[0] * (q[0] - m[0]) + nrm[1] * (q[1] - m[1]);
             let along = nrm[0] * (c * b[0] - s * b[1]) + nrm[1] * (s * b[0] + c * b[1]);
             let w = 1.0 / (range2 * along * along + map2 + floor);
@@ -460,16 +463,7 @@ fn hits(map: &LocalMap, points: &[[f64; 2]], pose: &Pose2, settings: &MatchSetti
     let gate2 = settings.gate().powi(2);
     let found = points
         .iter()
-        .filter(|p| {
-            let q = pose.transform_point(**p);
-            map.cell(q).is_some_and(|(i, j)| {
-                let k = map.nearest[j as usize * map.width + i as usize];
-                k != u32::MAX && {
-                    let m = map.points[k as usize];
-                    (q[0] - m[0]).powi(2) + (q[1] - m[1]).powi(2) <= gate2
-                }
-            })
-        })
+        .filter(|p| map.nearest_within(pose.transform_point(**p), gate2).is_some())
         .count();
     found as f64 / points.len() as f64
 }

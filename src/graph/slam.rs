@@ -96,8 +96,6 @@ pub struct GraphSlam {
     /// The pose now (the last keyframe's ⊕ the last match since) and its covariance.
     pose: Pose2,
     cov: Matrix3<f64>,
-    /// The relative pose of the last match from the last keyframe and its covariance.
-    relative: Option<(Pose2, Matrix3<f64>)>,
     closures: Vec<Closure>,
     /// Every step's pose as its keyframe's ⊕ the relative pose: (stamp, keyframe, relative).
     steps: Vec<(u64, usize, Pose2)>,
@@ -118,7 +116,6 @@ impl GraphSlam {
             local: None,
             pose: start,
             cov: Matrix3::zeros(),
-            relative: None,
             closures: Vec::new(),
             steps: Vec::new(),
         }
@@ -182,7 +179,6 @@ impl GraphSlam {
             None => (prior, prior_cov),
         };
         let relative = last.inverse().0.oplus(&pose);
-        self.relative = Some((relative, rel_cov));
         // The pose now, and its covariance: the keyframe's carried through, the match's added.
         let (_, j1, _) = last.compose(&relative);
         self.pose = pose;
@@ -228,7 +224,6 @@ impl GraphSlam {
         self.cov = self.keyframe_cov;
         self.odo = Pose2::default();
         self.odo_cov = Matrix3::zeros();
-        self.relative = None;
         self.local = None;
     }
 
